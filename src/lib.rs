@@ -1,0 +1,4 @@
+//! gasfx: a node-graph FX tool for gas at low and high speeds, after Gao, Li, Hu and
+//! Barsky, "Simulating Gaseous Fluids with Low and High Speeds" (Pacific Graphics 2009).
+
+pub mod sim;

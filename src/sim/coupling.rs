@@ -1,0 +1,426 @@
+//! The exchange between particles and grid, the only module that sees both: drag (eq 8)
+//! with its reaction on the grid, conversion of slow particles into grid quantities
+//! (§3.3, eqs 11–15), and the fast particles' smoke splat for rendering (§3.4 step 2).
+
+use super::grid::{FaceImpulse, GridParams, GridState};
+use super::kernels::transfer_gaussian;
+use super::sph::Particles;
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// Drag coupling (eq 8).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DragParams {
+    /// k_d of eq 8, 1/m. Default 3.2 (the Jet's value).
+    ///
+    /// We read eq 8 as the force on a particle of unit mass, i.e. the acceleration
+    /// `a = k_d (ū − v) |ū − v|`; the particle gains `m a Δt` and the grid cell holding it
+    /// loses the same momentum. Per substep the velocity change is limited to the
+    /// relative velocity (`k_d |ū − v| Δt ≤ 1`) so a large k_d cannot overshoot.
+    pub kd: f32,
+}
+
+/// Conversion of slow particles (§3.3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ConvertParams {
+    /// Particles slower than `threshold · dx / Δt_grid` are converted. Default 5.
+    pub threshold: f32,
+    /// Transfer radius r_t, metres (Table 2). The cell holding the particle always takes
+    /// part, so an r_t below dx still transfers.
+    pub rt: f32,
+    /// Smoke per unit mass, α of eq 14.
+    pub alpha: f32,
+    /// Effective pressure per unit mass, β of eq 13 (m²/s² per mass unit).
+    pub beta: f32,
+    /// Particles younger than this (seconds) are not converted: the Arch's particles are
+    /// born at rest and must first feel their own pressure. Default: one grid step.
+    pub min_age: f32,
+}
+
+/// Coupling constants shared by drag and conversion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CouplingParams {
+    pub drag: Option<DragParams>,
+    pub convert: Option<ConvertParams>,
+    /// Constant cell fluid mass m_g of eqs 12 and 15, in particle-mass units; also the
+    /// mass by which reaction impulses become grid velocity. Default 1.
+    pub cell_mass: f32,
+}
+
+/// Distributes momentum `j` (per axis) to the cell's faces: half to each of the two faces
+/// along an axis, or all to the open one when the other is blocked, so that
+/// Σ_faces m_g Δu = j exactly.
+fn push_cell_impulse(
+    grid: &GridState,
+    gp: &GridParams,
+    cell: (usize, usize, usize),
+    j: Vec3,
+    m_g: f32,
+    out: &mut Vec<FaceImpulse>,
+) {
+    let d = grid.dims;
+    let (i, jj, k) = cell;
+    for axis in 0..3 {
+        if j[axis] == 0.0 {
+            continue;
+        }
+        let fd = d.face(axis);
+        let lo = [i, jj, k];
+        let mut hi = lo;
+        hi[axis] += 1;
+        let faces = [fd.idx(lo[0], lo[1], lo[2]), fd.idx(hi[0], hi[1], hi[2])];
+        let open = [face_open(grid, gp, axis, lo), face_open(grid, gp, axis, hi)];
+        let n = open.iter().filter(|&&o| o).count();
+        if n == 0 {
+            continue;
+        }
+        let dv = j[axis] / (m_g * n as f32);
+        for f in 0..2 {
+            if open[f] {
+                out.push(FaceImpulse {
+                    axis: axis as u8,
+                    face: faces[f] as u32,
+                    dv,
+                });
+            }
+        }
+    }
+}
+
+/// Whether a face can carry velocity (not against a solid or a closed side).
+fn face_open(grid: &GridState, gp: &GridParams, axis: usize, f: [usize; 3]) -> bool {
+    let d = grid.dims;
+    let n = d.axis_len(axis);
+    let a = f[axis];
+    let cell = |c: [usize; 3]| grid.solid[d.idx(c[0], c[1], c[2])] == 0;
+    let mut below = f;
+    if a == 0 {
+        return gp.boundary[2 * axis] == super::grid::Boundary::Open && cell(f);
+    }
+    below[axis] -= 1;
+    if a == n {
+        return gp.boundary[2 * axis + 1] == super::grid::Boundary::Open && cell(below);
+    }
+    cell(f) && cell(below)
+}
+
+/// Cell holding world point `x`, clamped into the grid.
+pub fn cell_containing(gp: &GridParams, x: Vec3) -> (usize, usize, usize) {
+    let g = gp.to_grid(x);
+    let d = gp.dims;
+    (
+        (g.x.max(0.0) as usize).min(d.nx - 1),
+        (g.y.max(0.0) as usize).min(d.ny - 1),
+        (g.z.max(0.0) as usize).min(d.nz - 1),
+    )
+}
+
+/// Drag accelerations of eq 8 for all particles, and the equal and opposite impulses queued
+/// on the grid (for a substep of `dt` seconds). Sequential, in particle order, so the queue
+/// is the same whatever the thread count.
+pub fn drag(
+    ps: &Particles,
+    grid: &mut GridState,
+    gp: &GridParams,
+    drag: &DragParams,
+    mass: f32,
+    cell_mass: f32,
+    dt: f32,
+    acc: &mut [Vec3],
+) {
+    let mut queue = std::mem::take(&mut grid.impulses);
+    for i in 0..ps.len() {
+        let ubar = grid.velocity_at(gp, ps.x[i]);
+        let rel = ubar - ps.v[i];
+        let speed = rel.length();
+        let factor = (drag.kd * speed).min(1.0 / dt);
+        let a = rel * factor;
+        acc[i] += a;
+        push_cell_impulse(
+            grid,
+            gp,
+            cell_containing(gp, ps.x[i]),
+            -a * (mass * dt),
+            cell_mass,
+            &mut queue,
+        );
+    }
+    grid.impulses = queue;
+}
+
+/// One cell's share of a converted particle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transfer {
+    pub cell: usize,
+    /// m_j of eq 11.
+    pub mass: f32,
+}
+
+/// Eq 11: the particle's mass spread over the non-solid cells whose centres lie within
+/// r_t, with normalised Gaussian weights (the holding cell always included). Σ m_j = m.
+pub fn transfer_weights(
+    grid: &GridState,
+    gp: &GridParams,
+    x: Vec3,
+    rt: f32,
+    mass: f32,
+    out: &mut Vec<Transfer>,
+) {
+    out.clear();
+    let d = grid.dims;
+    let g = gp.to_grid(x);
+    let reach = (rt / gp.dx).ceil() as i64 + 1;
+    let home = cell_containing(gp, x);
+    let home_idx = d.idx(home.0, home.1, home.2);
+    let (ci, cj, ck) = (g.x.floor() as i64, g.y.floor() as i64, g.z.floor() as i64);
+    let mut total = 0.0f64;
+    for k in ck - reach..=ck + reach {
+        for j in cj - reach..=cj + reach {
+            for i in ci - reach..=ci + reach {
+                if i < 0
+                    || j < 0
+                    || k < 0
+                    || i >= d.nx as i64
+                    || j >= d.ny as i64
+                    || k >= d.nz as i64
+                {
+                    continue;
+                }
+                let (iu, ju, ku) = (i as usize, j as usize, k as usize);
+                let c = d.idx(iu, ju, ku);
+                if grid.solid[c] != 0 {
+                    continue;
+                }
+                let d2 = (gp.cell_center(iu, ju, ku) - x).length_squared();
+                let mut w = transfer_gaussian(d2, rt);
+                if c == home_idx && w == 0.0 {
+                    w = 1e-30; // r_t smaller than the distance to the nearest centre
+                }
+                if w > 0.0 {
+                    out.push(Transfer { cell: c, mass: w });
+                    total += w as f64;
+                }
+            }
+        }
+    }
+    if out.is_empty() {
+        // the holding cell is solid: give it all anyway rather than losing the mass
+        out.push(Transfer {
+            cell: home_idx,
+            mass: 1.0,
+        });
+        total = 1.0;
+    }
+    for t in out.iter_mut() {
+        t.mass = ((t.mass as f64 / total) * mass as f64) as f32;
+    }
+}
+
+/// Cell-centred velocity of cell `c` (the average of its faces).
+pub fn cell_velocity(grid: &GridState, c: usize) -> Vec3 {
+    let d = grid.dims;
+    let (i, j, k) = d.ijk(c);
+    let f = |a: usize, hi: [usize; 3]| grid.face_array(a)[d.face(a).idx(hi[0], hi[1], hi[2])];
+    Vec3::new(
+        0.5 * (f(0, [i, j, k]) + f(0, [i + 1, j, k])),
+        0.5 * (f(1, [i, j, k]) + f(1, [i, j + 1, k])),
+        0.5 * (f(2, [i, j, k]) + f(2, [i, j, k + 1])),
+    )
+}
+
+/// Converts particle `i` into the grid (eqs 11–15). The velocity increment of eq 12 is
+/// applied to the cell's faces with the same momentum bookkeeping as drag (half to each
+/// face along an axis), so a cell's momentum m_g Δu_j lands exactly on the grid.
+pub fn convert_particle(
+    ps: &Particles,
+    i: usize,
+    grid: &mut GridState,
+    gp: &GridParams,
+    cp: &ConvertParams,
+    mass: f32,
+    cell_mass: f32,
+    scratch: &mut Vec<Transfer>,
+) {
+    transfer_weights(grid, gp, ps.x[i], cp.rt, mass, scratch);
+    let mut queue = std::mem::take(&mut grid.impulses);
+    let (vi, ti) = (ps.v[i], ps.temperature[i]);
+    for t in scratch.iter() {
+        let c = t.cell;
+        let mj = t.mass;
+        let uj = cell_velocity(grid, c);
+        let du = (vi - uj) * (mj / (cell_mass + mj)); // eq 12
+        grid.effective_pressure[c] += cp.beta * mj; // eq 13
+        grid.smoke[c] += cp.alpha * mj; // eq 14
+        let tj = grid.temperature[c];
+        grid.temperature[c] += mj * (ti - tj) / (cell_mass + mj); // eq 15
+        let (ci, cj, ck) = grid.dims.ijk(c);
+        push_cell_impulse(
+            grid,
+            gp,
+            (ci, cj, ck),
+            du * cell_mass,
+            cell_mass,
+            &mut queue,
+        );
+    }
+    // eq 12 acts now, not at the end of the frame: apply this particle's increments
+    let start = grid.impulses.len();
+    for f in &queue[start..] {
+        let arr = grid.face_array_mut(f.axis as usize);
+        arr[f.face as usize] += f.dv;
+    }
+    queue.truncate(start);
+    grid.impulses = queue;
+}
+
+/// Splats the smoke of the particles still alive (α m each) into the render-only density,
+/// with normalised Gaussian weights over each particle's own radius.
+pub fn splat_render_density(
+    ps: &Particles,
+    grid: &mut GridState,
+    gp: &GridParams,
+    alpha: f32,
+    mass: f32,
+    scratch: &mut Vec<Transfer>,
+) {
+    for i in 0..ps.len() {
+        transfer_weights(grid, gp, ps.x[i], ps.radius[i], mass, scratch);
+        for t in scratch.iter() {
+            grid.render_density[t.cell] += alpha * t.mass;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::field::Dims;
+    use crate::sim::grid::GridSolver;
+
+    fn setup() -> (GridState, GridParams) {
+        let d = Dims::new(16, 16, 16);
+        let gp = GridParams::new(d, 0.01);
+        let mut g = GridState::new(d);
+        for (n, u) in g.u.iter_mut().enumerate() {
+            *u = ((n as f32) * 0.1).sin() * 0.5;
+        }
+        for (n, v) in g.v.iter_mut().enumerate() {
+            *v = ((n as f32) * 0.07).cos() * 0.3;
+        }
+        (g, gp)
+    }
+
+    fn particles() -> Particles {
+        let mut ps = Particles::default();
+        for n in 0..50 {
+            let t = n as f32;
+            ps.push(
+                Vec3::new(
+                    0.03 + 0.002 * t,
+                    0.08 + 0.0005 * t,
+                    0.05 + 0.001 * (t * 0.3).sin(),
+                ),
+                Vec3::new(3.0 * (t * 0.2).cos(), 2.0, -1.0 + 0.05 * t),
+                0.015,
+                0.0,
+            );
+        }
+        ps
+    }
+
+    #[test]
+    fn drag_exchange_conserves_total_momentum() {
+        let (mut g, gp) = setup();
+        let ps0 = particles();
+        let (mass, m_g, dt) = (1.0f32, 0.7f32, 1.0 / 300.0);
+        let before_p = ps0.momentum(mass);
+        let before_g = g.momentum(m_g as f64);
+        let mut ps = ps0.clone();
+        let mut acc = vec![Vec3::ZERO; ps.len()];
+        drag(
+            &ps,
+            &mut g,
+            &gp,
+            &DragParams { kd: 3.2 },
+            mass,
+            m_g,
+            dt,
+            &mut acc,
+        );
+        for i in 0..ps.len() {
+            ps.v[i] += acc[i] * dt;
+        }
+        // the reaction lands on the grid in the grid step's first stage
+        let mut solver = GridSolver::new(gp.clone(), &g);
+        solver.params.vorticity = 0.0;
+        solver.params.buoyancy_temperature = 0.0;
+        let impulses = std::mem::take(&mut g.impulses);
+        assert!(!impulses.is_empty());
+        for f in &impulses {
+            g.face_array_mut(f.axis as usize)[f.face as usize] += f.dv;
+        }
+        let after_p = ps.momentum(mass);
+        let after_g = g.momentum(m_g as f64);
+        for a in 0..3 {
+            let before = before_p[a] + before_g[a];
+            let after = after_p[a] + after_g[a];
+            let exchanged = (after_p[a] - before_p[a]).abs();
+            assert!(exchanged > 1e-3, "drag must do something");
+            assert!(
+                (after - before).abs() <= 1e-6 * before.abs().max(exchanged),
+                "axis {a}: {before} -> {after}"
+            );
+        }
+    }
+
+    #[test]
+    fn conversion_puts_exactly_m_into_the_cells_and_follows_eq12() {
+        let (mut g, gp) = setup();
+        let ps = particles();
+        let cp = ConvertParams {
+            threshold: 5.0,
+            rt: 0.025,
+            alpha: 0.6,
+            beta: 0.2,
+            min_age: 0.0,
+        };
+        let (mass, m_g) = (1.0f32, 0.8f32);
+        let mut w = Vec::new();
+        transfer_weights(&g, &gp, ps.x[7], cp.rt, mass, &mut w);
+        assert!(w.len() > 20);
+        let total: f64 = w.iter().map(|t| t.mass as f64).sum();
+        assert!((total - mass as f64).abs() < 1e-6);
+        let smoke0: f64 = g.smoke.iter().map(|&s| s as f64).sum();
+        let mut scratch = Vec::new();
+        // eq 12 per cell: record the increments the converter computes and applies
+        let u_before: Vec<Vec3> = w.iter().map(|t| cell_velocity(&g, t.cell)).collect();
+        let mom0 = g.momentum(m_g as f64);
+        convert_particle(&ps, 7, &mut g, &gp, &cp, mass, m_g, &mut scratch);
+        let mom1 = g.momentum(m_g as f64);
+        let expected: Vec3 = w
+            .iter()
+            .zip(&u_before)
+            .map(|(t, u)| (ps.v[7] - *u) * (t.mass / (m_g + t.mass)) * m_g)
+            .sum();
+        for a in 0..3 {
+            assert!(
+                ((mom1[a] - mom0[a]) - expected[a] as f64).abs() < 1e-5,
+                "axis {a}"
+            );
+        }
+        let smoke1: f64 = g.smoke.iter().map(|&s| s as f64).sum();
+        assert!((smoke1 - smoke0 - (cp.alpha * mass) as f64).abs() < 1e-6);
+        let eff: f64 = g.effective_pressure.iter().map(|&s| s as f64).sum();
+        assert!((eff - (cp.beta * mass) as f64).abs() < 1e-6);
+    }
+
+    #[test]
+    fn transfer_radius_below_dx_still_uses_the_holding_cell() {
+        let (g, gp) = setup();
+        let mut w = Vec::new();
+        transfer_weights(&g, &gp, Vec3::new(0.0512, 0.0577, 0.05), 0.001, 2.0, &mut w);
+        assert_eq!(w.len(), 1);
+        assert_eq!(w[0].cell, g.dims.idx(5, 5, 5));
+        assert!((w[0].mass - 2.0).abs() < 1e-6);
+    }
+}

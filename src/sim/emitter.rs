@@ -1,0 +1,183 @@
+//! Particle sources: shapes that emit SPH particles every substep or in one burst, and
+//! can move (position, velocity, acceleration over time — the rising rocket).
+
+use super::sph::Particles;
+use glam::Vec3;
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use serde::{Deserialize, Serialize};
+
+/// Where particles are born, relative to the emitter's current position.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum EmitShape {
+    Point,
+    /// A disc of `radius` facing the emission direction.
+    Disc {
+        radius: f32,
+    },
+    Sphere {
+        radius: f32,
+    },
+    Box {
+        half: Vec3,
+    },
+}
+
+/// Emitter parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EmitterParams {
+    pub shape: EmitShape,
+    /// Position at time 0, metres.
+    pub position: Vec3,
+    /// Emitter velocity and acceleration: position(t) = p + v t + ½ a t².
+    pub velocity: Vec3,
+    pub acceleration: Vec3,
+    /// Emission direction (normalised on use).
+    pub direction: Vec3,
+    /// Initial particle speed relative to the emitter, m/s.
+    pub speed: f32,
+    /// Half-angle of the emission cone, degrees.
+    pub spread_deg: f32,
+    /// Particles per particle substep while active.
+    pub rate: u32,
+    /// Particles emitted once, at the first substep of `start_frame`.
+    pub burst: u32,
+    /// Particle temperature t_i, kelvin above ambient.
+    pub temperature: f32,
+    /// Active frames [start, end] (inclusive); end < 0 = forever.
+    pub start_frame: i64,
+    pub end_frame: i64,
+    pub seed: u64,
+}
+
+/// Emitter state that persists between frames (for resume, it must be saved).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Emitter {
+    pub params: EmitterParams,
+    pub rng: Pcg64Mcg,
+}
+
+impl Emitter {
+    pub fn new(params: EmitterParams) -> Self {
+        let rng = Pcg64Mcg::seed_from_u64(params.seed);
+        Self { params, rng }
+    }
+
+    pub fn position_at(&self, t: f32) -> Vec3 {
+        let p = &self.params;
+        p.position + p.velocity * t + 0.5 * p.acceleration * t * t
+    }
+
+    pub fn velocity_at(&self, t: f32) -> Vec3 {
+        self.params.velocity + self.params.acceleration * t
+    }
+
+    fn active(&self, frame: i64) -> bool {
+        let p = &self.params;
+        frame >= p.start_frame && (p.end_frame < 0 || frame <= p.end_frame)
+    }
+
+    /// Emits this substep's particles at time `t` of frame `frame`; returns how many.
+    pub fn emit(
+        &mut self,
+        ps: &mut Particles,
+        frame: i64,
+        first_substep: bool,
+        t: f32,
+        r0: f32,
+    ) -> usize {
+        let mut count = 0;
+        if first_substep && frame == self.params.start_frame {
+            count += self.params.burst as usize;
+        }
+        if self.active(frame) {
+            count += self.params.rate as usize;
+        }
+        let origin = self.position_at(t);
+        let carrier = self.velocity_at(t);
+        let dir = self.params.direction.normalize_or(Vec3::Y);
+        let (t1, t2) = dir.any_orthonormal_pair();
+        let cos_max = self.params.spread_deg.to_radians().cos();
+        for _ in 0..count {
+            let offset = match self.params.shape {
+                EmitShape::Point => Vec3::ZERO,
+                EmitShape::Disc { radius } => {
+                    let r = radius * self.rng.random::<f32>().sqrt();
+                    let a = std::f32::consts::TAU * self.rng.random::<f32>();
+                    (t1 * a.cos() + t2 * a.sin()) * r
+                }
+                EmitShape::Sphere { radius } => loop {
+                    let q = Vec3::new(self.rng.random(), self.rng.random(), self.rng.random())
+                        * 2.0
+                        - 1.0;
+                    if q.length_squared() <= 1.0 {
+                        break q * radius;
+                    }
+                },
+                EmitShape::Box { half } => {
+                    (Vec3::new(self.rng.random(), self.rng.random(), self.rng.random()) * 2.0 - 1.0)
+                        * half
+                }
+            };
+            // uniform direction in the cone around `dir`
+            let cz = 1.0 - self.rng.random::<f32>() * (1.0 - cos_max);
+            let sz = (1.0 - cz * cz).max(0.0).sqrt();
+            let phi = std::f32::consts::TAU * self.rng.random::<f32>();
+            let d = dir * cz + (t1 * phi.cos() + t2 * phi.sin()) * sz;
+            ps.push(
+                origin + offset,
+                carrier + d * self.params.speed,
+                r0,
+                self.params.temperature,
+            );
+        }
+        count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> EmitterParams {
+        EmitterParams {
+            shape: EmitShape::Disc { radius: 0.02 },
+            position: Vec3::new(0.5, 0.1, 0.5),
+            velocity: Vec3::ZERO,
+            acceleration: Vec3::new(0.0, 2.0, 0.0),
+            direction: Vec3::NEG_Y,
+            speed: 3.0,
+            spread_deg: 10.0,
+            rate: 40,
+            burst: 0,
+            temperature: 1.0,
+            start_frame: 0,
+            end_frame: -1,
+            seed: 1,
+        }
+    }
+
+    #[test]
+    fn emits_rate_in_the_cone_and_moves() {
+        let mut e = Emitter::new(params());
+        let mut ps = Particles::default();
+        assert_eq!(e.emit(&mut ps, 0, true, 1.0, 0.015), 40);
+        let origin = Vec3::new(0.5, 1.1, 0.5);
+        for (x, v) in ps.x.iter().zip(&ps.v) {
+            assert!((*x - origin).length() <= 0.02 + 1e-5);
+            assert!((x.y - origin.y).abs() < 1e-5, "disc faces the direction");
+            // carrier velocity at t=1 is (0,2,0)
+            let rel = *v - Vec3::new(0.0, 2.0, 0.0);
+            assert!((rel.length() - 3.0).abs() < 1e-4);
+            assert!(rel.normalize().dot(Vec3::NEG_Y) >= 10f32.to_radians().cos() - 1e-5);
+        }
+        let mut b = params();
+        b.burst = 800;
+        b.rate = 0;
+        let mut e = Emitter::new(b);
+        let mut ps = Particles::default();
+        assert_eq!(e.emit(&mut ps, 0, true, 0.0, 0.015), 800);
+        assert_eq!(e.emit(&mut ps, 0, false, 0.0, 0.015), 0);
+        assert_eq!(e.emit(&mut ps, 1, true, 0.0, 0.015), 0);
+    }
+}

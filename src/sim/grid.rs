@@ -1,0 +1,707 @@
+//! The low-speed gas: an incompressible, inviscid MAC grid (Fedkiw, Stam and Jensen 2001)
+//! with smoke and temperature, the grid half of Gao et al. 2009 §3.2. State, parameters and
+//! the solver's scratch memory are separate types.
+
+use super::advect::{self, Layout, Scheme, Velocity};
+use super::error::{SimError, check_finite};
+use super::field::{Dims, det_sum, par_max};
+use super::pressure::{PoissonSolver, SolveParams, SolveStats};
+use super::shapes::Shape;
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Behaviour of one side of the domain box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Boundary {
+    /// Free outflow: pressure is zero just outside, gas may leave.
+    #[default]
+    Open,
+    /// A wall: no flow through the side.
+    Closed,
+}
+
+/// Grid solver parameters. y is up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridParams {
+    /// Cells along x, y, z.
+    pub dims: Dims,
+    /// Cell size in metres (the paper's dx, Table 2).
+    pub dx: f32,
+    /// World position of the domain's minimum corner, metres.
+    pub origin: Vec3,
+    /// Grid time step in seconds; the paper uses the frame time, 1/30.
+    pub dt: f32,
+    /// Downward acceleration per unit of smoke density, m/s² (Fedkiw's α). Default 0.
+    pub buoyancy_smoke: f32,
+    /// Upward acceleration per kelvin above ambient, m/s²/K (Fedkiw's β). Default 0.02.
+    pub buoyancy_temperature: f32,
+    /// Vorticity confinement ε (dimensionless; force = ε dx (N × ω)). Default 0.05.
+    pub vorticity: f32,
+    /// Temperature diffusion k_T of eq 10, m²/s. Default 0.
+    pub temperature_diffusion: f32,
+    /// Exponential smoke decay rate, 1/s. Default 0 (smoke is conserved).
+    pub smoke_dissipation: f32,
+    /// Exponential cooling of temperature toward ambient, 1/s. Default 0.
+    pub cooling: f32,
+    pub advection: Scheme,
+    pub pressure: SolveParams,
+    /// −x, +x, −y, +y, −z, +z.
+    pub boundary: [Boundary; 6],
+}
+
+impl GridParams {
+    pub fn new(dims: Dims, dx: f32) -> Self {
+        let mut boundary = [Boundary::Open; 6];
+        boundary[2] = Boundary::Closed; // the ground
+        Self {
+            dims,
+            dx,
+            origin: Vec3::ZERO,
+            dt: 1.0 / 30.0,
+            buoyancy_smoke: 0.0,
+            buoyancy_temperature: 0.02,
+            vorticity: 0.05,
+            temperature_diffusion: 0.0,
+            smoke_dissipation: 0.0,
+            cooling: 0.0,
+            advection: Scheme::MacCormack,
+            pressure: SolveParams::default(),
+            boundary,
+        }
+    }
+    pub fn open_sides(&self) -> [bool; 6] {
+        self.boundary.map(|b| b == Boundary::Open)
+    }
+    /// Grid-space coordinates (in cells) of a world point.
+    #[inline]
+    pub fn to_grid(&self, p: Vec3) -> Vec3 {
+        (p - self.origin) / self.dx
+    }
+    /// World position of the centre of cell (i, j, k).
+    #[inline]
+    pub fn cell_center(&self, i: usize, j: usize, k: usize) -> Vec3 {
+        self.origin + (Vec3::new(i as f32, j as f32, k as f32) + 0.5) * self.dx
+    }
+    pub fn extent(&self) -> Vec3 {
+        Vec3::new(
+            self.dims.nx as f32,
+            self.dims.ny as f32,
+            self.dims.nz as f32,
+        ) * self.dx
+    }
+}
+
+/// A velocity change on one face, queued by the particle phase (the reaction of eq 8)
+/// and applied in order at the start of the grid step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FaceImpulse {
+    pub axis: u8,
+    pub face: u32,
+    /// Velocity change in m/s.
+    pub dv: f32,
+}
+
+/// Everything that evolves on the grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GridState {
+    pub dims: Dims,
+    /// Face velocities, m/s.
+    pub u: Vec<f32>,
+    pub v: Vec<f32>,
+    pub w: Vec<f32>,
+    /// Solved (kinematic) pressure of the last step, m²/s²; the next solve starts from it.
+    pub pressure: Vec<f32>,
+    /// Smoke density (render units).
+    pub smoke: Vec<f32>,
+    /// Temperature above ambient, kelvin.
+    pub temperature: Vec<f32>,
+    /// 1 where a cell is solid.
+    pub solid: Vec<u8>,
+    /// Effective pressure of eq 13 accumulated this frame, m²/s².
+    pub effective_pressure: Vec<f32>,
+    /// Smoke of fast particles splatted for rendering this frame (§3.4 step 2).
+    pub render_density: Vec<f32>,
+    /// Reaction drag queued by the particle substeps.
+    pub impulses: Vec<FaceImpulse>,
+    /// Divergence (1/s) imposed on cells this step by divergence sources.
+    pub divergence_target: Vec<(u32, f32)>,
+}
+
+impl GridState {
+    pub fn new(dims: Dims) -> Self {
+        let n = dims.len();
+        Self {
+            dims,
+            u: vec![0.0; dims.face(0).len()],
+            v: vec![0.0; dims.face(1).len()],
+            w: vec![0.0; dims.face(2).len()],
+            pressure: vec![0.0; n],
+            smoke: vec![0.0; n],
+            temperature: vec![0.0; n],
+            solid: vec![0; n],
+            effective_pressure: vec![0.0; n],
+            render_density: vec![0.0; n],
+            impulses: Vec::new(),
+            divergence_target: Vec::new(),
+        }
+    }
+
+    /// Marks cells whose centre lies inside `shape` as solid.
+    pub fn rasterize_solids(&mut self, params: &GridParams, shape: &Shape) {
+        let d = self.dims;
+        self.solid.par_iter_mut().enumerate().for_each(|(c, s)| {
+            let (i, j, k) = d.ijk(c);
+            *s = u8::from(shape.contains(params.cell_center(i, j, k)));
+        });
+        self.zero_solid_faces(params);
+        for c in 0..d.len() {
+            if self.solid[c] != 0 {
+                self.smoke[c] = 0.0;
+                self.temperature[c] = 0.0;
+            }
+        }
+    }
+
+    pub fn velocity(&self) -> Velocity<'_> {
+        Velocity {
+            dims: self.dims,
+            u: &self.u,
+            v: &self.v,
+            w: &self.w,
+        }
+    }
+
+    /// Velocity at a world point.
+    pub fn velocity_at(&self, params: &GridParams, p: Vec3) -> Vec3 {
+        self.velocity().at(params.to_grid(p))
+    }
+
+    pub fn face_array_mut(&mut self, axis: usize) -> &mut Vec<f32> {
+        match axis {
+            0 => &mut self.u,
+            1 => &mut self.v,
+            _ => &mut self.w,
+        }
+    }
+    pub fn face_array(&self, axis: usize) -> &[f32] {
+        match axis {
+            0 => &self.u,
+            1 => &self.v,
+            _ => &self.w,
+        }
+    }
+
+    /// Sets the velocity of faces touching a solid cell or a closed side to zero.
+    pub fn zero_solid_faces(&mut self, params: &GridParams) {
+        let d = self.dims;
+        let solid = &self.solid;
+        let closed = params.boundary.map(|b| b == Boundary::Closed);
+        for axis in 0..3 {
+            let fd = d.face(axis);
+            let n_axis = d.axis_len(axis);
+            let arr = match axis {
+                0 => &mut self.u,
+                1 => &mut self.v,
+                _ => &mut self.w,
+            };
+            arr.par_chunks_mut(fd.slab())
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    for j in 0..fd.ny {
+                        for i in 0..fd.nx {
+                            let ijk = [i, j, k];
+                            let a = ijk[axis];
+                            let blocked = if a == 0 {
+                                closed[2 * axis] || solid[cell_of(d, ijk, axis, 0)] != 0
+                            } else if a == n_axis {
+                                closed[2 * axis + 1] || solid[cell_of(d, ijk, axis, 1)] != 0
+                            } else {
+                                solid[cell_of(d, ijk, axis, 1)] != 0
+                                    || solid[cell_of(d, ijk, axis, 0)] != 0
+                            };
+                            if blocked {
+                                slab[j * fd.nx + i] = 0.0;
+                            }
+                        }
+                    }
+                });
+        }
+    }
+
+    /// Σ m_g u over all faces, per axis: the grid's momentum for a cell mass `m_g`.
+    pub fn momentum(&self, cell_mass: f64) -> [f64; 3] {
+        [0, 1, 2].map(|a| {
+            let f = self.face_array(a);
+            det_sum(f.len(), |i| f[i] as f64) * cell_mass
+        })
+    }
+
+    /// ½ Σ m_g u² over all faces.
+    pub fn kinetic_energy(&self, cell_mass: f64) -> f64 {
+        (0..3)
+            .map(|a| {
+                let f = self.face_array(a);
+                det_sum(f.len(), |i| (f[i] as f64).powi(2))
+            })
+            .sum::<f64>()
+            * 0.5
+            * cell_mass
+    }
+
+    /// The output density of §3.4 step 4: grid smoke plus the fast particles' splat.
+    pub fn merged_density(&self, out: &mut Vec<f32>) {
+        out.resize(self.dims.len(), 0.0);
+        out.par_iter_mut()
+            .zip(self.smoke.par_iter().zip(self.render_density.par_iter()))
+            .for_each(|(o, (s, r))| *o = s + r);
+    }
+}
+
+/// Index of the cell on side `side` (0 = lower, 1 = upper) of the face `ijk` along `axis`.
+#[inline(always)]
+fn cell_of(d: Dims, ijk: [usize; 3], axis: usize, side: usize) -> usize {
+    let mut c = ijk;
+    c[axis] = c[axis] + side - 1;
+    d.idx(c[0], c[1], c[2])
+}
+
+/// What one grid step did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GridStepReport {
+    pub pressure: SolveStats,
+    /// max |∇·u| (1/s) after projection over cells with no effective pressure and no
+    /// divergence target.
+    pub max_divergence: f64,
+    /// Seconds per stage, in order.
+    pub stages: Vec<(&'static str, f64)>,
+}
+
+/// The grid solver: owns its parameters, the Poisson hierarchy and scratch arrays only.
+#[derive(Debug, Clone)]
+pub struct GridSolver {
+    pub params: GridParams,
+    poisson: PoissonSolver,
+    /// Solid mask the hierarchy was built for.
+    built_for: Vec<u8>,
+    /// Unknowns of the pressure system (fluid cells), as the hierarchy sees them.
+    fluid: Vec<u8>,
+    face_tmp: [Vec<f32>; 3],
+    /// MacCormack's backward pass for a face component (sized for the largest).
+    face_scratch: Vec<f32>,
+    cell_tmp: [Vec<f32>; 5],
+    rhs: Vec<f32>,
+}
+
+impl GridSolver {
+    pub fn new(params: GridParams, state: &GridState) -> Self {
+        let d = params.dims;
+        let fluid: Vec<u8> = state.solid.iter().map(|&s| u8::from(s == 0)).collect();
+        let poisson = PoissonSolver::new(d, &fluid, params.open_sides());
+        Self {
+            fluid: poisson.fluid().to_vec(),
+            poisson,
+            built_for: state.solid.clone(),
+            face_tmp: [0, 1, 2].map(|a| vec![0.0; d.face(a).len()]),
+            face_scratch: vec![0.0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
+            cell_tmp: std::array::from_fn(|_| vec![0.0; d.len()]),
+            rhs: vec![0.0; d.len()],
+            params,
+        }
+    }
+
+    /// One grid step (§3.4 step 3): reaction drag and body forces, advection, temperature
+    /// diffusion, projection with the effective pressure. Clears the frame accumulators.
+    pub fn step(&mut self, s: &mut GridState) -> Result<GridStepReport, SimError> {
+        if s.solid != self.built_for {
+            *self = GridSolver::new(self.params.clone(), s);
+        }
+        let mut rep = GridStepReport::default();
+        let mut stage =
+            |name: &'static str, t: Instant| rep.stages.push((name, t.elapsed().as_secs_f64()));
+
+        let t = Instant::now();
+        self.apply_impulses(s);
+        self.body_forces(s);
+        s.zero_solid_faces(&self.params);
+        for (a, name) in ["u", "v", "w"].iter().enumerate() {
+            check_finite("forces", name, s.face_array(a))?;
+        }
+        stage("forces", t);
+
+        let t = Instant::now();
+        self.advect(s);
+        s.zero_solid_faces(&self.params);
+        for (a, name) in ["u", "v", "w"].iter().enumerate() {
+            check_finite("advection", name, s.face_array(a))?;
+        }
+        check_finite("advection", "smoke", &s.smoke)?;
+        check_finite("advection", "temperature", &s.temperature)?;
+        stage("advection", t);
+
+        let t = Instant::now();
+        self.diffuse_temperature(s);
+        self.decay(s);
+        check_finite("diffusion", "temperature", &s.temperature)?;
+        stage("diffusion", t);
+
+        let t = Instant::now();
+        let (solve, maxdiv) = self.project(s);
+        check_finite("projection", "pressure", &s.pressure)?;
+        for (a, name) in ["u", "v", "w"].iter().enumerate() {
+            check_finite("projection", name, s.face_array(a))?;
+        }
+        stage("projection", t);
+        rep.pressure = solve;
+        rep.max_divergence = maxdiv;
+        s.effective_pressure.par_iter_mut().for_each(|p| *p = 0.0);
+        s.divergence_target.clear();
+        Ok(rep)
+    }
+
+    fn apply_impulses(&self, s: &mut GridState) {
+        let imp = std::mem::take(&mut s.impulses);
+        for f in &imp {
+            s.face_array_mut(f.axis as usize)[f.face as usize] += f.dv;
+        }
+    }
+
+    /// Buoyancy (Fedkiw et al. 2001 eq 8) on v-faces and vorticity confinement (eq 11).
+    fn body_forces(&mut self, s: &mut GridState) {
+        let p = &self.params;
+        let d = p.dims;
+        let dt = p.dt;
+        // buoyancy on interior v faces from the two adjacent cells
+        if p.buoyancy_smoke != 0.0 || p.buoyancy_temperature != 0.0 {
+            let fd = d.face(1);
+            let (smoke, temp) = (&s.smoke, &s.temperature);
+            let (a, b) = (p.buoyancy_smoke, p.buoyancy_temperature);
+            s.v.par_chunks_mut(fd.slab())
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    for j in 1..d.ny {
+                        for i in 0..d.nx {
+                            let lo = d.idx(i, j - 1, k);
+                            let hi = d.idx(i, j, k);
+                            let sm = 0.5 * (smoke[lo] + smoke[hi]);
+                            let tm = 0.5 * (temp[lo] + temp[hi]);
+                            slab[j * fd.nx + i] += dt * (-a * sm + b * tm);
+                        }
+                    }
+                });
+        }
+        if p.vorticity > 0.0 {
+            self.vorticity_confinement(s);
+        }
+    }
+
+    fn vorticity_confinement(&mut self, s: &mut GridState) {
+        let p = &self.params;
+        let d = p.dims;
+        let (dx, dt, eps) = (p.dx, p.dt, p.vorticity);
+        let [wx, wy, wz, wm, _] = &mut self.cell_tmp;
+        let (u, v, w, solid) = (&s.u, &s.v, &s.w, &s.solid);
+        let fu = d.face(0);
+        let fv = d.face(1);
+        let fw = d.face(2);
+        // cell-centred velocity by face averaging
+        let uc = |i: usize, j: usize, k: usize| {
+            Vec3::new(
+                0.5 * (u[fu.idx(i, j, k)] + u[fu.idx(i + 1, j, k)]),
+                0.5 * (v[fv.idx(i, j, k)] + v[fv.idx(i, j + 1, k)]),
+                0.5 * (w[fw.idx(i, j, k)] + w[fw.idx(i, j, k + 1)]),
+            )
+        };
+        // ω = ∇ × u by central differences (one-sided at the domain edge)
+        let curl: Vec<Vec3> = (0..d.len())
+            .into_par_iter()
+            .map(|c| {
+                let (i, j, k) = d.ijk(c);
+                if solid[c] != 0 {
+                    return Vec3::ZERO;
+                }
+                let (im, ip) = (i.saturating_sub(1), (i + 1).min(d.nx - 1));
+                let (jm, jp) = (j.saturating_sub(1), (j + 1).min(d.ny - 1));
+                let (km, kp) = (k.saturating_sub(1), (k + 1).min(d.nz - 1));
+                let ddx = (uc(ip, j, k) - uc(im, j, k)) / ((ip - im).max(1) as f32 * dx);
+                let ddy = (uc(i, jp, k) - uc(i, jm, k)) / ((jp - jm).max(1) as f32 * dx);
+                let ddz = (uc(i, j, kp) - uc(i, j, km)) / ((kp - km).max(1) as f32 * dx);
+                Vec3::new(ddy.z - ddz.y, ddz.x - ddx.z, ddx.y - ddy.x)
+            })
+            .collect();
+        wm.par_iter_mut()
+            .zip(curl.par_iter())
+            .for_each(|(m, w)| *m = w.length());
+        // f = ε dx (N × ω), N = ∇|ω| / |∇|ω||
+        let wm = &*wm;
+        let force: Vec<Vec3> = (0..d.len())
+            .into_par_iter()
+            .map(|c| {
+                if solid[c] != 0 {
+                    return Vec3::ZERO;
+                }
+                let (i, j, k) = d.ijk(c);
+                let g = |a: usize, b: usize| wm[a] - wm[b];
+                let gx = g(
+                    d.idx((i + 1).min(d.nx - 1), j, k),
+                    d.idx(i.saturating_sub(1), j, k),
+                );
+                let gy = g(
+                    d.idx(i, (j + 1).min(d.ny - 1), k),
+                    d.idx(i, j.saturating_sub(1), k),
+                );
+                let gz = g(
+                    d.idx(i, j, (k + 1).min(d.nz - 1)),
+                    d.idx(i, j, k.saturating_sub(1)),
+                );
+                let n = Vec3::new(gx, gy, gz);
+                let len = n.length();
+                if len < 1e-12 {
+                    return Vec3::ZERO;
+                }
+                (n / len).cross(curl[c]) * (eps * dx)
+            })
+            .collect();
+        for (a, f) in [wx, wy, wz].into_iter().enumerate() {
+            f.par_iter_mut()
+                .zip(force.par_iter())
+                .for_each(|(o, v)| *o = v[a]);
+        }
+        let comps = [&self.cell_tmp[0], &self.cell_tmp[1], &self.cell_tmp[2]];
+        for axis in 0..3 {
+            let fd = d.face(axis);
+            let fc = comps[axis];
+            let arr = s.face_array_mut(axis);
+            arr.par_chunks_mut(fd.slab())
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    for j in 0..fd.ny {
+                        for i in 0..fd.nx {
+                            let ijk = [i, j, k];
+                            if ijk[axis] == 0 || ijk[axis] == d.axis_len(axis) {
+                                continue;
+                            }
+                            let f =
+                                0.5 * (fc[cell_of(d, ijk, axis, 0)] + fc[cell_of(d, ijk, axis, 1)]);
+                            slab[j * fd.nx + i] += dt * f;
+                        }
+                    }
+                });
+        }
+    }
+
+    fn advect(&mut self, s: &mut GridState) {
+        let p = &self.params;
+        let d = p.dims;
+        let dtc = p.dt / p.dx;
+        let scheme = p.advection;
+        // velocity: advect each component through the old velocity field
+        let [nu, nv, nw] = &mut self.face_tmp;
+        {
+            let vel = s.velocity();
+            for (axis, dst) in [&mut *nu, &mut *nv, &mut *nw].into_iter().enumerate() {
+                let l = Layout::face(d, axis);
+                let tmp = &mut self.face_scratch[..l.dims.len()];
+                advect::advect(scheme, vel_component(&vel, axis), dst, tmp, l, vel, dtc);
+            }
+        }
+        // scalars through the old velocity too (before swapping in the new one)
+        let l = Layout::cells(d);
+        let [c0, c1, c2, c3, _] = &mut self.cell_tmp;
+        {
+            let vel = s.velocity();
+            advect::advect(scheme, &s.smoke, c0, c1, l, vel, dtc);
+            advect::advect(scheme, &s.temperature, c2, c3, l, vel, dtc);
+        }
+        std::mem::swap(&mut s.smoke, c0);
+        std::mem::swap(&mut s.temperature, c2);
+        std::mem::swap(&mut s.u, nu);
+        std::mem::swap(&mut s.v, nv);
+        std::mem::swap(&mut s.w, nw);
+        let solid = &s.solid;
+        s.smoke
+            .par_iter_mut()
+            .zip(s.temperature.par_iter_mut())
+            .zip(solid.par_iter())
+            .for_each(|((sm, t), &sd)| {
+                if sd != 0 {
+                    *sm = 0.0;
+                    *t = 0.0;
+                }
+            });
+    }
+
+    /// Explicit diffusion of temperature only (eq 10), no flux through solids or sides,
+    /// substepped to stay stable (k_T Δt / dx² ≤ 1/6 per substep).
+    fn diffuse_temperature(&mut self, s: &mut GridState) {
+        let p = &self.params;
+        if p.temperature_diffusion <= 0.0 {
+            return;
+        }
+        let d = p.dims;
+        let lam_total = p.temperature_diffusion * p.dt / (p.dx * p.dx);
+        let n = (lam_total / 0.15).ceil().max(1.0) as usize;
+        let lam = lam_total / n as f32;
+        let solid = &s.solid;
+        let tmp = &mut self.cell_tmp[0];
+        for _ in 0..n {
+            let t = &s.temperature;
+            tmp.par_chunks_mut(d.slab())
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    for j in 0..d.ny {
+                        for i in 0..d.nx {
+                            let c = d.idx(i, j, k);
+                            if solid[c] != 0 {
+                                slab[j * d.nx + i] = 0.0;
+                                continue;
+                            }
+                            let mut acc = 0.0;
+                            let mut add = |ok: bool, nb: usize| {
+                                if ok && solid[nb] == 0 {
+                                    acc += t[nb] - t[c];
+                                }
+                            };
+                            add(i > 0, c.wrapping_sub(1));
+                            add(i + 1 < d.nx, c + 1);
+                            add(j > 0, c.wrapping_sub(d.nx));
+                            add(j + 1 < d.ny, c + d.nx);
+                            add(k > 0, c.wrapping_sub(d.slab()));
+                            add(k + 1 < d.nz, c + d.slab());
+                            slab[j * d.nx + i] = t[c] + lam * acc;
+                        }
+                    }
+                });
+            std::mem::swap(&mut s.temperature, tmp);
+        }
+    }
+
+    fn decay(&self, s: &mut GridState) {
+        let p = &self.params;
+        if p.smoke_dissipation > 0.0 {
+            let f = (-p.smoke_dissipation * p.dt).exp();
+            s.smoke.par_iter_mut().for_each(|x| *x *= f);
+        }
+        if p.cooling > 0.0 {
+            let f = (-p.cooling * p.dt).exp();
+            s.temperature.par_iter_mut().for_each(|x| *x *= f);
+        }
+    }
+
+    /// Pressure projection with the effective pressure of eq 13: solve `A p = b`, then
+    /// subtract `Δt/dx ∇(p + Δp)` from the face velocities. Returns the solve statistics
+    /// and the largest remaining divergence over cells without effective pressure.
+    fn project(&mut self, s: &mut GridState) -> (SolveStats, f64) {
+        let p = &self.params;
+        let d = p.dims;
+        let (dx, dt) = (p.dx, p.dt);
+        let fluid = &self.fluid;
+        let [_, _, _, total, div_target] = &mut self.cell_tmp;
+        div_target.par_iter_mut().for_each(|x| *x = 0.0);
+        for &(c, dv) in &s.divergence_target {
+            div_target[c as usize] += dv;
+        }
+        {
+            let (u, v, w) = (&s.u, &s.v, &s.w);
+            let div_target = &*div_target;
+            self.rhs
+                .par_chunks_mut(d.slab())
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    for j in 0..d.ny {
+                        for i in 0..d.nx {
+                            let c = d.idx(i, j, k);
+                            let flux = flux_out(d, u, v, w, i, j, k);
+                            // A p = −(dx/Δt)(flux − div_target·dx)
+                            slab[j * d.nx + i] = if fluid[c] != 0 {
+                                -(dx / dt) * (flux - div_target[c] * dx)
+                            } else {
+                                0.0
+                            };
+                        }
+                    }
+                });
+        }
+        let stats = self.poisson.solve(&self.rhs, &mut s.pressure, p.pressure);
+        // total pressure = solved + effective
+        total
+            .par_iter_mut()
+            .zip(s.pressure.par_iter().zip(s.effective_pressure.par_iter()))
+            .zip(fluid.par_iter())
+            .for_each(|((t, (a, b)), &f)| *t = if f != 0 { a + b } else { 0.0 });
+        let total = &*total;
+        let scale = dt / dx;
+        let open = p.open_sides();
+        for axis in 0..3 {
+            let fd = d.face(axis);
+            let n_axis = d.axis_len(axis);
+            let arr = match axis {
+                0 => &mut s.u,
+                1 => &mut s.v,
+                _ => &mut s.w,
+            };
+            arr.par_chunks_mut(fd.slab())
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    for j in 0..fd.ny {
+                        for i in 0..fd.nx {
+                            let ijk = [i, j, k];
+                            let a = ijk[axis];
+                            let o = &mut slab[j * fd.nx + i];
+                            if a == 0 {
+                                let c = cell_of(d, ijk, axis, 1);
+                                if open[2 * axis] && fluid[c] != 0 {
+                                    *o -= scale * total[c];
+                                }
+                            } else if a == n_axis {
+                                let c = cell_of(d, ijk, axis, 0);
+                                if open[2 * axis + 1] && fluid[c] != 0 {
+                                    *o += scale * total[c];
+                                }
+                            } else {
+                                let lo = cell_of(d, ijk, axis, 0);
+                                let hi = cell_of(d, ijk, axis, 1);
+                                if fluid[lo] != 0 && fluid[hi] != 0 {
+                                    *o -= scale * (total[hi] - total[lo]);
+                                } else if fluid[lo] != 0 || fluid[hi] != 0 {
+                                    // a face between fluid and solid: no flow through it
+                                    *o = 0.0;
+                                }
+                            }
+                        }
+                    }
+                });
+        }
+        s.zero_solid_faces(p);
+        let (u, v, w) = (&s.u, &s.v, &s.w);
+        let (eff, dtg) = (&s.effective_pressure, &*div_target);
+        let maxdiv = par_max(d.len(), |c| {
+            if fluid[c] == 0 || eff[c] != 0.0 || dtg[c] != 0.0 {
+                return 0.0;
+            }
+            let (i, j, k) = d.ijk(c);
+            (flux_out(d, u, v, w, i, j, k) / dx).abs() as f64
+        });
+        (stats, maxdiv)
+    }
+}
+
+/// Net outward face velocity of cell (i, j, k), m/s (divergence × dx).
+#[inline]
+fn flux_out(d: Dims, u: &[f32], v: &[f32], w: &[f32], i: usize, j: usize, k: usize) -> f32 {
+    let fu = d.face(0);
+    let fv = d.face(1);
+    let fw = d.face(2);
+    (u[fu.idx(i + 1, j, k)] - u[fu.idx(i, j, k)])
+        + (v[fv.idx(i, j + 1, k)] - v[fv.idx(i, j, k)])
+        + (w[fw.idx(i, j, k + 1)] - w[fw.idx(i, j, k)])
+}
+
+fn vel_component<'a>(v: &Velocity<'a>, axis: usize) -> &'a [f32] {
+    match axis {
+        0 => v.u,
+        1 => v.v,
+        _ => v.w,
+    }
+}

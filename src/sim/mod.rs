@@ -1,0 +1,19 @@
+//! The physics of Gao et al. 2009: MAC grid, SPH particles, their coupling, and the
+//! per-frame step that ties them together. Knows nothing of graphs, files or GUI.
+
+pub mod advect;
+pub mod coupling;
+pub mod emitter;
+pub mod error;
+pub mod field;
+pub mod grid;
+pub mod kernels;
+pub mod pressure;
+pub mod shapes;
+pub mod sph;
+pub mod world;
+
+pub use error::SimError;
+pub use field::Dims;
+pub use grid::{Boundary, GridParams, GridState};
+pub use world::{FrameReport, Simulation, SimulationSetup};

@@ -1,0 +1,380 @@
+//! The frame step of Gao et al. 2009 §3.4: emit, K particle substeps (density and radius,
+//! SPH and drag forces, leap-frog, collisions, conversion), the fast particles' render
+//! splat, one grid step, and a report. Each stage is named and timed.
+
+use super::coupling::{self, CouplingParams, Transfer};
+use super::emitter::Emitter;
+use super::error::SimError;
+use super::field::det_sum;
+use super::grid::{Boundary, GridParams, GridSolver, GridState};
+use super::shapes::Shape;
+use super::sph::{self, NeighbourGrid, Particles, SphParams};
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Injection of smoke, temperature or velocity into the cells inside a shape.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GridSource {
+    pub shape: Shape,
+    /// Smoke density added per second.
+    pub smoke_rate: f32,
+    /// Temperature (K above ambient) the cells are raised to (never lowered).
+    pub temperature: f32,
+    /// Velocity imposed on the faces inside the shape, m/s (zero = leave as is).
+    pub velocity: Vec3,
+    /// Active while start ≤ t < end (seconds); end < 0 = forever.
+    pub start: f32,
+    pub end: f32,
+}
+
+/// Feldman et al. 2003 artificial divergence inside a shape (the paper's grid-only
+/// baseline for the Arch).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DivergenceSource {
+    pub shape: Shape,
+    /// Target ∇·u in the cells inside, 1/s.
+    pub divergence: f32,
+    pub start: f32,
+    pub end: f32,
+}
+
+fn active(t: f32, start: f32, end: f32) -> bool {
+    t >= start && (end < 0.0 || t < end)
+}
+
+/// Everything needed to build a simulation: what the graph compiler produces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulationSetup {
+    pub grid: GridParams,
+    pub sph: Option<SphParams>,
+    pub coupling: CouplingParams,
+    pub emitters: Vec<super::emitter::EmitterParams>,
+    /// Particle substeps per grid step (K).
+    pub substeps: usize,
+    pub obstacles: Option<Shape>,
+    pub sources: Vec<GridSource>,
+    pub divergence_sources: Vec<DivergenceSource>,
+}
+
+/// Substep count from the fastest emitter speed (§3.4: the particle step is 1/10 to 1/3
+/// of the grid step "depending on initial particle velocity"): enough substeps that a
+/// particle at that speed moves at most `cells_per_substep` cells, clamped to [min, max].
+pub fn substeps_for_speed(
+    speed: f32,
+    dt: f32,
+    dx: f32,
+    cells_per_substep: f32,
+    min: usize,
+    max: usize,
+) -> usize {
+    let k = (speed * dt / (cells_per_substep * dx)).ceil();
+    (k.max(0.0) as usize).clamp(min, max)
+}
+
+/// Per-frame figures (the `stats.jsonl` record).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FrameReport {
+    pub frame: i64,
+    /// Simulated time at the end of the frame, seconds.
+    pub time: f64,
+    pub particles: usize,
+    pub emitted: usize,
+    pub converted: usize,
+    /// Particles that left through an open side this frame.
+    pub lost: usize,
+    /// Σ merged density · dx³.
+    pub smoke_total: f64,
+    /// Grid (½ m_g Σ u²) plus particle (½ m Σ v²) kinetic energy.
+    pub kinetic_energy: f64,
+    /// Grid plus particle momentum.
+    pub momentum: [f64; 3],
+    pub max_divergence: f64,
+    pub pressure_iterations: usize,
+    pub pressure_residual: f64,
+    pub sph_seconds: f64,
+    pub grid_seconds: f64,
+    /// Seconds per named stage, in order.
+    pub stages: Vec<(String, f64)>,
+}
+
+/// A running simulation: state plus the solvers' scratch.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    pub setup: SimulationSetup,
+    pub grid: GridState,
+    pub particles: Particles,
+    pub emitters: Vec<Emitter>,
+    /// Frames completed.
+    pub frame: i64,
+    solver: GridSolver,
+    neighbours: NeighbourGrid,
+    acc: Vec<Vec3>,
+    transfer: Vec<Transfer>,
+    merged: Vec<f32>,
+}
+
+impl Simulation {
+    pub fn new(setup: SimulationSetup) -> Self {
+        let mut grid = GridState::new(setup.grid.dims);
+        if let Some(shape) = &setup.obstacles {
+            grid.rasterize_solids(&setup.grid, shape);
+        }
+        let solver = GridSolver::new(setup.grid.clone(), &grid);
+        let emitters = setup.emitters.iter().cloned().map(Emitter::new).collect();
+        Self {
+            grid,
+            particles: Particles::default(),
+            emitters,
+            frame: 0,
+            solver,
+            neighbours: NeighbourGrid::default(),
+            acc: Vec::new(),
+            transfer: Vec::new(),
+            merged: Vec::new(),
+            setup,
+        }
+    }
+
+    pub fn time(&self) -> f64 {
+        self.frame as f64 * self.setup.grid.dt as f64
+    }
+
+    /// Parameters that may change between frames without a reset (live edits).
+    pub fn grid_params_mut(&mut self) -> &mut GridParams {
+        &mut self.solver.params
+    }
+
+    /// The merged output density of the last frame (grid smoke + render splat).
+    pub fn merged_density(&self) -> &[f32] {
+        &self.merged
+    }
+
+    /// Advances one animation frame.
+    pub fn step_frame(&mut self) -> Result<FrameReport, SimError> {
+        let mut rep = FrameReport {
+            frame: self.frame + 1,
+            ..Default::default()
+        };
+        let gp = self.solver.params.clone();
+        let t0 = self.time() as f32;
+        let mut stages: Vec<(String, f64)> = Vec::new();
+        let mut time_it = |name: &str, t: Instant| {
+            let s = t.elapsed().as_secs_f64();
+            match stages.iter_mut().find(|(n, _)| n == name) {
+                Some(e) => e.1 += s,
+                None => stages.push((name.to_string(), s)),
+            }
+            s
+        };
+
+        // grid sources act over the whole frame
+        let t = Instant::now();
+        self.apply_sources(&gp, t0);
+        rep.grid_seconds += time_it("sources", t);
+
+        // (1)+(2) particle phase
+        self.grid.render_density.iter_mut().for_each(|x| *x = 0.0);
+        if let Some(sp) = self.setup.sph {
+            let k = self.setup.substeps.max(1);
+            let dtp = gp.dt / k as f32;
+            for s in 0..k {
+                let ts = t0 + s as f32 * dtp;
+                let t = Instant::now();
+                for e in &mut self.emitters {
+                    rep.emitted += e.emit(&mut self.particles, self.frame, s == 0, ts, sp.r0);
+                }
+                rep.sph_seconds += time_it("emit", t);
+                let t = Instant::now();
+                self.neighbours
+                    .build(&self.particles.x, sph::max_radius(&sp));
+                sph::density_and_radius(&mut self.particles, &self.neighbours, &sp);
+                rep.sph_seconds += time_it("density", t);
+                let t = Instant::now();
+                sph::sph_accelerations(&self.particles, &self.neighbours, &sp, &mut self.acc);
+                if let Some(dp) = self.setup.coupling.drag {
+                    coupling::drag(
+                        &self.particles,
+                        &mut self.grid,
+                        &gp,
+                        &dp,
+                        sp.mass,
+                        self.setup.coupling.cell_mass,
+                        dtp,
+                        &mut self.acc,
+                    );
+                }
+                rep.sph_seconds += time_it("forces", t);
+                let t = Instant::now();
+                self.integrate(&gp, dtp, &mut rep);
+                rep.sph_seconds += time_it("integrate", t);
+                let t = Instant::now();
+                if let Some(cp) = self.setup.coupling.convert {
+                    rep.converted += self.convert(&gp, &cp, sp.mass);
+                }
+                rep.sph_seconds += time_it("convert", t);
+            }
+            let t = Instant::now();
+            if let Some(cp) = self.setup.coupling.convert {
+                coupling::splat_render_density(
+                    &self.particles,
+                    &mut self.grid,
+                    &gp,
+                    cp.alpha,
+                    sp.mass,
+                    &mut self.transfer,
+                );
+            }
+            rep.sph_seconds += time_it("splat", t);
+        }
+        for v in &self.particles.v {
+            if !v.is_finite() {
+                return Err(SimError::NonFinite {
+                    stage: "particles",
+                    field: "velocity",
+                    index: 0,
+                });
+            }
+        }
+
+        // (3) grid phase
+        let t = Instant::now();
+        for ds in &self.setup.divergence_sources {
+            if active(t0, ds.start, ds.end) {
+                let d = gp.dims;
+                for c in 0..d.len() {
+                    let (i, j, k) = d.ijk(c);
+                    if ds.shape.contains(gp.cell_center(i, j, k)) && self.grid.solid[c] == 0 {
+                        self.grid.divergence_target.push((c as u32, ds.divergence));
+                    }
+                }
+            }
+        }
+        let g = self.solver.step(&mut self.grid)?;
+        rep.grid_seconds += t.elapsed().as_secs_f64();
+        for (name, s) in &g.stages {
+            stages.push((name.to_string(), *s));
+        }
+        rep.pressure_iterations = g.pressure.iterations;
+        rep.pressure_residual = g.pressure.relative_residual;
+        rep.max_divergence = g.max_divergence;
+
+        // (4) output
+        self.grid.merged_density(&mut self.merged);
+        self.frame += 1;
+        let dx3 = (gp.dx as f64).powi(3);
+        let m = &self.merged;
+        rep.smoke_total = det_sum(m.len(), |i| m[i] as f64) * dx3;
+        let mass = self.setup.sph.map_or(1.0, |s| s.mass);
+        let mg = self.setup.coupling.cell_mass as f64;
+        rep.kinetic_energy = self.grid.kinetic_energy(mg) + self.particles.kinetic_energy(mass);
+        let pg = self.grid.momentum(mg);
+        let pp = self.particles.momentum(mass);
+        rep.momentum = [pg[0] + pp[0], pg[1] + pp[1], pg[2] + pp[2]];
+        rep.particles = self.particles.len();
+        rep.time = self.time();
+        rep.stages = stages;
+        Ok(rep)
+    }
+
+    fn apply_sources(&mut self, gp: &GridParams, t: f32) {
+        let d = gp.dims;
+        for src in &self.setup.sources {
+            if !active(t, src.start, src.end) {
+                continue;
+            }
+            for c in 0..d.len() {
+                let (i, j, k) = d.ijk(c);
+                if self.grid.solid[c] != 0 || !src.shape.contains(gp.cell_center(i, j, k)) {
+                    continue;
+                }
+                self.grid.smoke[c] += src.smoke_rate * gp.dt;
+                self.grid.temperature[c] = self.grid.temperature[c].max(src.temperature);
+                if src.velocity != Vec3::ZERO {
+                    for axis in 0..3 {
+                        let fd = d.face(axis);
+                        let mut hi = [i, j, k];
+                        hi[axis] += 1;
+                        let arr = self.grid.face_array_mut(axis);
+                        arr[fd.idx(i, j, k)] = src.velocity[axis];
+                        arr[fd.idx(hi[0], hi[1], hi[2])] = src.velocity[axis];
+                    }
+                }
+            }
+        }
+        self.grid.zero_solid_faces(gp);
+    }
+
+    /// Leap-frog (kick then drift), obstacle collisions, domain sides.
+    fn integrate(&mut self, gp: &GridParams, dt: f32, rep: &mut FrameReport) {
+        let ps = &mut self.particles;
+        for i in 0..ps.len() {
+            ps.v[i] += self.acc[i] * dt;
+            ps.x[i] += ps.v[i] * dt;
+            ps.age[i] += dt;
+        }
+        if let Some(shape) = &self.setup.obstacles {
+            sph::collide(ps, shape, 0.25 * gp.dx);
+        }
+        let lo = gp.origin;
+        let hi = gp.origin + gp.extent();
+        let mut keep = vec![true; ps.len()];
+        let mut lost = 0;
+        for i in 0..ps.len() {
+            for a in 0..3 {
+                let (l, h) = (lo[a], hi[a]);
+                let x = ps.x[i][a];
+                let side = if x < l {
+                    Some(0)
+                } else if x > h {
+                    Some(1)
+                } else {
+                    None
+                };
+                if let Some(s) = side {
+                    if gp.boundary[2 * a + s] == Boundary::Open {
+                        keep[i] = false;
+                    } else {
+                        ps.x[i][a] = x.clamp(l, h);
+                        ps.v[i][a] = 0.0;
+                    }
+                }
+            }
+            if !keep[i] {
+                lost += 1;
+            }
+        }
+        if lost > 0 {
+            ps.retain_mask(&keep);
+        }
+        rep.lost += lost;
+    }
+
+    /// Converts every particle slower than the threshold (and old enough), in order.
+    fn convert(&mut self, gp: &GridParams, cp: &coupling::ConvertParams, mass: f32) -> usize {
+        let vmin = cp.threshold * gp.dx / gp.dt;
+        let n = self.particles.len();
+        let mut keep = vec![true; n];
+        let mut count = 0;
+        for i in 0..n {
+            if self.particles.age[i] >= cp.min_age && self.particles.v[i].length() < vmin {
+                coupling::convert_particle(
+                    &self.particles,
+                    i,
+                    &mut self.grid,
+                    gp,
+                    cp,
+                    mass,
+                    self.setup.coupling.cell_mass,
+                    &mut self.transfer,
+                );
+                keep[i] = false;
+                count += 1;
+            }
+        }
+        if count > 0 {
+            self.particles.retain_mask(&keep);
+        }
+        count
+    }
+}
