@@ -214,9 +214,9 @@ impl GridState {
                             let ijk = [i, j, k];
                             let a = ijk[axis];
                             let blocked = if a == 0 {
-                                closed[2 * axis] || solid[cell_of(d, ijk, axis, 0)] != 0
+                                closed[2 * axis] || solid[cell_of(d, ijk, axis, 1)] != 0
                             } else if a == n_axis {
-                                closed[2 * axis + 1] || solid[cell_of(d, ijk, axis, 1)] != 0
+                                closed[2 * axis + 1] || solid[cell_of(d, ijk, axis, 0)] != 0
                             } else {
                                 solid[cell_of(d, ijk, axis, 1)] != 0
                                     || solid[cell_of(d, ijk, axis, 0)] != 0
@@ -271,8 +271,8 @@ fn cell_of(d: Dims, ijk: [usize; 3], axis: usize, side: usize) -> usize {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct GridStepReport {
     pub pressure: SolveStats,
-    /// max |∇·u| (1/s) after projection over cells with no effective pressure and no
-    /// divergence target.
+    /// max |∇·u| (1/s) after projection over cells untouched by effective pressure or
+    /// divergence targets (neither in the cell nor in a face neighbour).
     pub max_divergence: f64,
     /// Seconds per stage, in order.
     pub stages: Vec<(&'static str, f64)>,
@@ -323,6 +323,10 @@ impl GridSolver {
 
         let t = Instant::now();
         self.apply_impulses(s);
+        // sources and conversion wrote smoke and temperature: catch their NaN by name
+        check_finite("forces", "smoke", &s.smoke)?;
+        check_finite("forces", "temperature", &s.temperature)?;
+        check_finite("forces", "effective_pressure", &s.effective_pressure)?;
         self.body_forces(s);
         s.zero_solid_faces(&self.params);
         for (a, name) in ["u", "v", "w"].iter().enumerate() {
@@ -592,7 +596,7 @@ impl GridSolver {
     /// Pressure projection with the effective pressure of eq 13: solve `A p = b`, then
     /// subtract `Δt/dx ∇(p + Δp)` from the face velocities. Returns the solve statistics
     /// and the largest remaining divergence over cells without effective pressure.
-    fn project(&mut self, s: &mut GridState) -> (SolveStats, f64) {
+    pub fn project(&mut self, s: &mut GridState) -> (SolveStats, f64) {
         let p = &self.params;
         let d = p.dims;
         let (dx, dt) = (p.dx, p.dt);
@@ -676,11 +680,25 @@ impl GridSolver {
         s.zero_solid_faces(p);
         let (u, v, w) = (&s.u, &s.v, &s.w);
         let (eff, dtg) = (&s.effective_pressure, &*div_target);
+        // Δp in a cell also changes the flux of its six neighbours (u −= Δt/dx ∇Δp), so a
+        // cell is excluded when it or a face neighbour carries effective pressure or a
+        // divergence target.
+        let touched = |c: usize| eff[c] != 0.0 || dtg[c] != 0.0;
         let maxdiv = par_max(d.len(), |c| {
-            if fluid[c] == 0 || eff[c] != 0.0 || dtg[c] != 0.0 {
+            if fluid[c] == 0 {
                 return 0.0;
             }
             let (i, j, k) = d.ijk(c);
+            let near = touched(c)
+                || (i > 0 && touched(c - 1))
+                || (i + 1 < d.nx && touched(c + 1))
+                || (j > 0 && touched(c - d.nx))
+                || (j + 1 < d.ny && touched(c + d.nx))
+                || (k > 0 && touched(c - d.slab()))
+                || (k + 1 < d.nz && touched(c + d.slab()));
+            if near {
+                return 0.0;
+            }
             (flux_out(d, u, v, w, i, j, k) / dx).abs() as f64
         });
         (stats, maxdiv)
