@@ -1,1 +1,205 @@
-fn main() {}
+//! The `gasfx` command line: run a graph headless, check it, list the nodes.
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use gasfx::compile::{self, Schedule};
+use gasfx::graph::{self, Graph, document};
+use gasfx::runtime::{self, Executor, Job};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+#[derive(Parser)]
+#[command(
+    name = "gasfx",
+    version,
+    about = "Node-graph FX for gas at low and high speeds (Gao et al. 2009)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Simulate a graph and write its frames and stats.
+    Run {
+        graph: PathBuf,
+        /// Frames to write, e.g. 1-48 or 12 (default: the graph's `frames`).
+        #[arg(long)]
+        frames: Option<String>,
+        /// Output folder (default: out/<graph name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a parameter: NODE.PARAM=VALUE (RON syntax, e.g. grid.vorticity=0.1).
+        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+        set: Vec<String>,
+        /// Worker threads (default: all cores). Results are identical for any count.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Multiply the grid resolution, keeping the domain (proxy runs).
+        #[arg(long, default_value_t = 1.0)]
+        scale: f32,
+        /// Skip image outputs (stats are still written).
+        #[arg(long)]
+        no_render: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a graph and print its step schedule.
+    Check {
+        graph: PathBuf,
+        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+        set: Vec<String>,
+        #[arg(long, default_value_t = 1.0)]
+        scale: f32,
+    },
+    /// List node kinds (or print the full reference as Markdown).
+    Nodes {
+        #[arg(long)]
+        markdown: bool,
+    },
+}
+
+fn parse_frames(s: &str) -> Result<(i64, i64)> {
+    let bad =
+        || format!("--frames `{s}`: write a frame number or a range like 1-48 (frames start at 1)");
+    let (a, b) = match s.split_once('-') {
+        Some((a, b)) => (a.trim().parse::<i64>().ok(), b.trim().parse::<i64>().ok()),
+        None => {
+            let v = s.trim().parse::<i64>().ok();
+            (v, v)
+        }
+    };
+    match (a, b) {
+        (Some(a), Some(b)) if a >= 1 && b >= a => Ok((a, b)),
+        _ => bail!(bad()),
+    }
+}
+
+fn apply_sets(g: &mut Graph, sets: &[String]) -> Result<()> {
+    for s in sets {
+        let (lhs, value) = s
+            .split_once('=')
+            .with_context(|| format!("--set `{s}`: write NODE.PARAM=VALUE"))?;
+        let (node, param) = lhs
+            .split_once('.')
+            .with_context(|| format!("--set `{s}`: write NODE.PARAM=VALUE"))?;
+        let ids: Vec<String> = g.nodes.iter().map(|n| n.id.clone()).collect();
+        let n = g.node_mut(node).with_context(|| {
+            format!("--set `{s}`: no node `{node}` (nodes: {})", ids.join(", "))
+        })?;
+        let spec = n.spec().param(param).with_context(|| {
+            let names: Vec<&str> = n.spec().params.iter().map(|p| p.name).collect();
+            format!(
+                "--set `{s}`: node `{node}` ({}) has no parameter `{param}` (parameters: {})",
+                n.kind,
+                names.join(", ")
+            )
+        })?;
+        let v =
+            document::parse_value(spec, value).map_err(|e| anyhow::anyhow!("--set `{s}`: {e}"))?;
+        n.set(param, v)
+            .map_err(|e| anyhow::anyhow!("--set `{s}`: {e}"))?;
+    }
+    Ok(())
+}
+
+fn load(path: &Path, sets: &[String], scale: f32) -> Result<Schedule> {
+    if !(scale.is_finite() && scale > 0.0 && scale <= 8.0) {
+        bail!("--scale {scale}: give a factor in (0, 8], e.g. 0.25 for a quarter-resolution proxy");
+    }
+    let mut g = graph::load_file(path)?;
+    apply_sets(&mut g, sets)?;
+    let file = path.display().to_string();
+    Ok(compile::compile(&g, &file, scale)?)
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Nodes { markdown } => {
+            print!(
+                "{}",
+                if markdown {
+                    graph::spec::markdown()
+                } else {
+                    graph::spec::listing()
+                }
+            );
+        }
+        Cmd::Check { graph, set, scale } => {
+            let s = load(&graph, &set, scale)?;
+            print!("{}", s.describe());
+        }
+        Cmd::Run {
+            graph,
+            frames,
+            out,
+            set,
+            threads,
+            scale,
+            no_render,
+            quiet,
+        } => {
+            let schedule = load(&graph, &set, scale)?;
+            let frames = match frames {
+                Some(f) => parse_frames(&f)?,
+                None => schedule.frames,
+            };
+            let out = out.unwrap_or_else(|| PathBuf::from("out").join(&schedule.name));
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()
+                .context("cannot start worker threads")?;
+            let bar = ProgressBar::new((frames.1) as u64);
+            if quiet || !std::io::stderr().is_terminal() {
+                bar.set_draw_target(ProgressDrawTarget::hidden());
+            } else {
+                bar.set_style(
+                    ProgressStyle::with_template("{bar:30} frame {pos}/{len} {msg} ETA {eta}")
+                        .expect("valid template"),
+                );
+            }
+            let dt = schedule.setup.grid.dt as f64;
+            let job = Job {
+                out_dir: out.clone(),
+                frames,
+                render: !no_render,
+            };
+            let mut exec = Executor::new(schedule);
+            let started = std::time::Instant::now();
+            pool.install(|| {
+                runtime::run_job(&mut exec, &job, |p| {
+                    bar.set_position(p.frame as u64);
+                    let spf = p.report.sph_seconds + p.report.grid_seconds + p.render_seconds;
+                    bar.set_message(format!(
+                        "sim {:.2} s, {:.2} s/frame, {} particles",
+                        p.frame as f64 * dt,
+                        spf,
+                        p.report.particles
+                    ));
+                })
+            })?;
+            bar.finish_and_clear();
+            if !quiet {
+                eprintln!(
+                    "gasfx: wrote frames {}-{} to {} in {:.1} s",
+                    frames.0,
+                    frames.1,
+                    out.display(),
+                    started.elapsed().as_secs_f64()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("gasfx: error: {e:#}");
+        std::process::exit(1);
+    }
+}

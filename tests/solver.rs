@@ -164,6 +164,10 @@ fn temperature_diffuses_and_smoke_does_not() {
 }
 
 fn coupled_setup() -> SimulationSetup {
+    let obstacle = Shape::Sphere {
+        center: Vec3::new(0.078, 0.15, 0.078),
+        radius: 0.02,
+    };
     let d = Dims::new(20, 28, 20);
     let mut grid = GridParams::new(d, 0.0078);
     grid.buoyancy_temperature = 0.05;
@@ -197,10 +201,9 @@ fn coupled_setup() -> SimulationSetup {
             seed: 9,
         }],
         substeps: 3,
-        obstacles: Some(Shape::Sphere {
-            center: Vec3::new(0.078, 0.15, 0.078),
-            radius: 0.02,
-        }),
+        grid_steps_per_frame: 1,
+        obstacles: Some(obstacle.clone()),
+        particle_obstacles: Some(obstacle),
         sources: vec![],
         divergence_sources: vec![],
     }

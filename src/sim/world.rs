@@ -52,7 +52,13 @@ pub struct SimulationSetup {
     pub emitters: Vec<super::emitter::EmitterParams>,
     /// Particle substeps per grid step (K).
     pub substeps: usize,
+    /// Grid steps per animation frame (1 in the paper's hybrid runs; 3 for Fig 3c's
+    /// grid-only Δt = 1/90 at 30 frames per second).
+    pub grid_steps_per_frame: usize,
+    /// Solids of the grid.
     pub obstacles: Option<Shape>,
+    /// Solids the particles collide with (usually the same shapes).
+    pub particle_obstacles: Option<Shape>,
     pub sources: Vec<GridSource>,
     pub divergence_sources: Vec<DivergenceSource>,
 }
@@ -68,7 +74,8 @@ pub fn substeps_for_speed(
     min: usize,
     max: usize,
 ) -> usize {
-    let k = (speed * dt / (cells_per_substep * dx)).ceil();
+    // a hair below the exact ratio so 3.0000001 (float noise) still gives 3
+    let k = (speed * dt / (cells_per_substep * dx) - 1e-4).ceil();
     (k.max(0.0) as usize).clamp(min, max)
 }
 
@@ -96,6 +103,25 @@ pub struct FrameReport {
     pub grid_seconds: f64,
     /// Seconds per named stage, in order.
     pub stages: Vec<(String, f64)>,
+}
+
+/// Accumulated seconds per named stage, in first-seen order.
+#[derive(Default)]
+struct Stages(Vec<(String, f64)>);
+
+impl Stages {
+    fn push(&mut self, name: &str, s: f64) {
+        match self.0.iter_mut().find(|(n, _)| n == name) {
+            Some(e) => e.1 += s,
+            None => self.0.push((name.to_string(), s)),
+        }
+    }
+    /// Adds the time since `t` to `name` and returns it.
+    fn add(&mut self, name: &str, t: Instant) -> f64 {
+        let s = t.elapsed().as_secs_f64();
+        self.push(name, s);
+        s
+    }
 }
 
 /// A running simulation: state plus the solvers' scratch.
@@ -136,8 +162,11 @@ impl Simulation {
         }
     }
 
+    /// Simulated seconds at the end of the last frame.
     pub fn time(&self) -> f64 {
-        self.frame as f64 * self.setup.grid.dt as f64
+        self.frame as f64
+            * self.setup.grid.dt as f64
+            * self.setup.grid_steps_per_frame.max(1) as f64
     }
 
     /// Parameters that may change between frames without a reset (live edits).
@@ -150,7 +179,8 @@ impl Simulation {
         &self.merged
     }
 
-    /// Advances one animation frame.
+    /// Advances one animation frame: `grid_steps_per_frame` cycles of (particle phase,
+    /// grid step), then the merged output.
     pub fn step_frame(&mut self) -> Result<FrameReport, SimError> {
         let mut rep = FrameReport {
             frame: self.frame + 1,
@@ -158,106 +188,19 @@ impl Simulation {
         };
         let gp = self.solver.params.clone();
         let t0 = self.time() as f32;
-        let mut stages: Vec<(String, f64)> = Vec::new();
-        let mut time_it = |name: &str, t: Instant| {
-            let s = t.elapsed().as_secs_f64();
-            match stages.iter_mut().find(|(n, _)| n == name) {
-                Some(e) => e.1 += s,
-                None => stages.push((name.to_string(), s)),
-            }
-            s
-        };
-
-        // grid sources act over the whole frame
-        let t = Instant::now();
-        self.apply_sources(&gp, t0);
-        rep.grid_seconds += time_it("sources", t);
-
-        // (1)+(2) particle phase
+        let mut stages = Stages::default();
         self.grid.render_density.iter_mut().for_each(|x| *x = 0.0);
-        if let Some(sp) = self.setup.sph {
-            let k = self.setup.substeps.max(1);
-            let dtp = gp.dt / k as f32;
-            for s in 0..k {
-                let ts = t0 + s as f32 * dtp;
-                let t = Instant::now();
-                for e in &mut self.emitters {
-                    rep.emitted += e.emit(&mut self.particles, self.frame, s == 0, ts, sp.r0);
-                }
-                rep.sph_seconds += time_it("emit", t);
-                let t = Instant::now();
-                self.neighbours
-                    .build(&self.particles.x, sph::max_radius(&sp));
-                sph::density_and_radius(&mut self.particles, &self.neighbours, &sp);
-                rep.sph_seconds += time_it("density", t);
-                let t = Instant::now();
-                sph::sph_accelerations(&self.particles, &self.neighbours, &sp, &mut self.acc);
-                if let Some(dp) = self.setup.coupling.drag {
-                    coupling::drag(
-                        &self.particles,
-                        &mut self.grid,
-                        &gp,
-                        &dp,
-                        sp.mass,
-                        self.setup.coupling.cell_mass,
-                        dtp,
-                        &mut self.acc,
-                    );
-                }
-                rep.sph_seconds += time_it("forces", t);
-                let t = Instant::now();
-                self.integrate(&gp, dtp, &mut rep);
-                rep.sph_seconds += time_it("integrate", t);
-                let t = Instant::now();
-                if let Some(cp) = self.setup.coupling.convert {
-                    rep.converted += self.convert(&gp, &cp, sp.mass);
-                }
-                rep.sph_seconds += time_it("convert", t);
-            }
-            let t = Instant::now();
-            if let Some(cp) = self.setup.coupling.convert {
-                coupling::splat_render_density(
-                    &self.particles,
-                    &mut self.grid,
-                    &gp,
-                    cp.alpha,
-                    sp.mass,
-                    &mut self.transfer,
-                );
-            }
-            rep.sph_seconds += time_it("splat", t);
+        let cycles = self.setup.grid_steps_per_frame.max(1);
+        for c in 0..cycles {
+            self.cycle(
+                &gp,
+                t0 + c as f32 * gp.dt,
+                c == 0,
+                c + 1 == cycles,
+                &mut rep,
+                &mut stages,
+            )?;
         }
-        for v in &self.particles.v {
-            if !v.is_finite() {
-                return Err(SimError::NonFinite {
-                    stage: "particles",
-                    field: "velocity",
-                    index: 0,
-                });
-            }
-        }
-
-        // (3) grid phase
-        let t = Instant::now();
-        for ds in &self.setup.divergence_sources {
-            if active(t0, ds.start, ds.end) {
-                let d = gp.dims;
-                for c in 0..d.len() {
-                    let (i, j, k) = d.ijk(c);
-                    if ds.shape.contains(gp.cell_center(i, j, k)) && self.grid.solid[c] == 0 {
-                        self.grid.divergence_target.push((c as u32, ds.divergence));
-                    }
-                }
-            }
-        }
-        let g = self.solver.step(&mut self.grid)?;
-        rep.grid_seconds += t.elapsed().as_secs_f64();
-        for (name, s) in &g.stages {
-            stages.push((name.to_string(), *s));
-        }
-        rep.pressure_iterations = g.pressure.iterations;
-        rep.pressure_residual = g.pressure.relative_residual;
-        rep.max_divergence = g.max_divergence;
 
         // (4) output
         self.grid.merged_density(&mut self.merged);
@@ -273,8 +216,116 @@ impl Simulation {
         rep.momentum = [pg[0] + pp[0], pg[1] + pp[1], pg[2] + pp[2]];
         rep.particles = self.particles.len();
         rep.time = self.time();
-        rep.stages = stages;
+        rep.stages = stages.0;
         Ok(rep)
+    }
+
+    /// One grid step with its particle substeps (§3.4 steps 1–3).
+    fn cycle(
+        &mut self,
+        gp: &GridParams,
+        t0: f32,
+        first: bool,
+        last: bool,
+        rep: &mut FrameReport,
+        stages: &mut Stages,
+    ) -> Result<(), SimError> {
+        let t = Instant::now();
+        self.apply_sources(gp, t0);
+        rep.grid_seconds += stages.add("sources", t);
+
+        if let Some(sp) = self.setup.sph {
+            let k = self.setup.substeps.max(1);
+            let dtp = gp.dt / k as f32;
+            for s in 0..k {
+                let ts = t0 + s as f32 * dtp;
+                let t = Instant::now();
+                for e in &mut self.emitters {
+                    rep.emitted += e.emit(
+                        &mut self.particles,
+                        self.frame + 1,
+                        first && s == 0,
+                        ts,
+                        sp.r0,
+                    );
+                }
+                rep.sph_seconds += stages.add("emit", t);
+                let t = Instant::now();
+                self.neighbours
+                    .build(&self.particles.x, sph::max_radius(&sp));
+                sph::density_and_radius(&mut self.particles, &self.neighbours, &sp);
+                rep.sph_seconds += stages.add("density", t);
+                let t = Instant::now();
+                sph::sph_accelerations(&self.particles, &self.neighbours, &sp, &mut self.acc);
+                if let Some(dp) = self.setup.coupling.drag {
+                    coupling::drag(
+                        &self.particles,
+                        &mut self.grid,
+                        gp,
+                        &dp,
+                        sp.mass,
+                        self.setup.coupling.cell_mass,
+                        dtp,
+                        &mut self.acc,
+                    );
+                }
+                rep.sph_seconds += stages.add("forces", t);
+                let t = Instant::now();
+                self.integrate(gp, dtp, rep);
+                rep.sph_seconds += stages.add("integrate", t);
+                let t = Instant::now();
+                if let Some(cp) = self.setup.coupling.convert {
+                    rep.converted += self.convert(gp, &cp, sp.mass);
+                }
+                rep.sph_seconds += stages.add("convert", t);
+            }
+            for (i, v) in self.particles.v.iter().enumerate() {
+                if !v.is_finite() || !self.particles.x[i].is_finite() {
+                    return Err(SimError::NonFinite {
+                        stage: "particles",
+                        field: "velocity",
+                        index: i,
+                    });
+                }
+            }
+            if last {
+                // the render splat shows the particles alive at the end of the frame
+                let t = Instant::now();
+                if let Some(cp) = self.setup.coupling.convert {
+                    coupling::splat_render_density(
+                        &self.particles,
+                        &mut self.grid,
+                        gp,
+                        cp.alpha,
+                        sp.mass,
+                        &mut self.transfer,
+                    );
+                }
+                rep.sph_seconds += stages.add("splat", t);
+            }
+        }
+
+        let t = Instant::now();
+        for ds in &self.setup.divergence_sources {
+            if active(t0, ds.start, ds.end) {
+                let d = gp.dims;
+                for c in 0..d.len() {
+                    let (i, j, k) = d.ijk(c);
+                    if ds.shape.contains(gp.cell_center(i, j, k)) && self.grid.solid[c] == 0 {
+                        self.grid.divergence_target.push((c as u32, ds.divergence));
+                    }
+                }
+            }
+        }
+        let g = self.solver.step(&mut self.grid)?;
+        rep.grid_seconds += t.elapsed().as_secs_f64();
+        for (name, s) in &g.stages {
+            stages.push(name, *s);
+        }
+        rep.pressure_iterations = rep.pressure_iterations.max(g.pressure.iterations);
+        rep.pressure_residual = rep.pressure_residual.max(g.pressure.relative_residual);
+        rep.max_divergence = rep.max_divergence.max(g.max_divergence);
+        Ok(())
     }
 
     fn apply_sources(&mut self, gp: &GridParams, t: f32) {
@@ -313,7 +364,7 @@ impl Simulation {
             ps.x[i] += ps.v[i] * dt;
             ps.age[i] += dt;
         }
-        if let Some(shape) = &self.setup.obstacles {
+        if let Some(shape) = &self.setup.particle_obstacles {
             sph::collide(ps, shape, 0.25 * gp.dx);
         }
         let lo = gp.origin;

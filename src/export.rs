@@ -1,0 +1,105 @@
+//! Files a run leaves behind: PNG frames, the stats JSON lines, all written atomically
+//! (a temporary file in the same folder, then a rename), so a reader never sees half a
+//! file and a crash never damages an earlier complete one.
+
+use crate::sim::FrameReport;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Writes `bytes` to `path` atomically.
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".gasfx-")
+        .suffix(".tmp")
+        .tempfile_in(dir)?;
+    tmp.write_all(bytes)?;
+    tmp.as_file().sync_data()?;
+    tmp.persist(path).map_err(|e| e.error)?;
+    Ok(())
+}
+
+/// `frames/<name>.<frame:04>.png`, the naming farm tools expect.
+pub fn frame_path(out: &Path, name: &str, frame: i64) -> PathBuf {
+    out.join("frames").join(format!("{name}.{frame:04}.png"))
+}
+
+/// Encodes an RGB image as PNG in memory and writes it atomically.
+pub fn write_png(path: &Path, img: &image::RgbImage) -> std::io::Result<()> {
+    let mut buf = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut buf), image::ImageFormat::Png)
+        .map_err(std::io::Error::other)?;
+    atomic_write(path, &buf)
+}
+
+/// 64-bit hash of the density's bits (xxh3), as 16 hex digits.
+pub fn density_hash(density: &[f32]) -> String {
+    let bytes: Vec<u8> = density
+        .iter()
+        .flat_map(|v| v.to_bits().to_le_bytes())
+        .collect();
+    format!("{:016x}", xxhash_rust::xxh3::xxh3_64(&bytes))
+}
+
+/// The stats.jsonl record of one frame.
+pub fn stats_record(r: &FrameReport, render_seconds: f64, hash: &str) -> serde_json::Value {
+    let stages: serde_json::Map<String, serde_json::Value> = r
+        .stages
+        .iter()
+        .map(|(n, s)| (n.clone(), serde_json::json!(s)))
+        .collect();
+    serde_json::json!({
+        "frame": r.frame,
+        "time": r.time,
+        "particles": r.particles,
+        "emitted": r.emitted,
+        "converted": r.converted,
+        "lost": r.lost,
+        "smoke_total": r.smoke_total,
+        "kinetic_energy": r.kinetic_energy,
+        "momentum": r.momentum,
+        "max_divergence": r.max_divergence,
+        "pressure_iterations": r.pressure_iterations,
+        "pressure_residual": r.pressure_residual,
+        "sph_seconds": r.sph_seconds,
+        "grid_seconds": r.grid_seconds,
+        "render_seconds": render_seconds,
+        "density_hash": hash,
+        "stages": stages,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_write_replaces_and_leaves_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.txt");
+        atomic_write(&p, b"one").unwrap();
+        atomic_write(&p, b"two").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"two");
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names.len(), 1, "{names:?}");
+    }
+
+    #[test]
+    fn hash_depends_on_every_bit() {
+        let a = vec![0.0f32, 1.0, 2.0];
+        let mut b = a.clone();
+        b[2] = f32::from_bits(b[2].to_bits() ^ 1);
+        assert_ne!(density_hash(&a), density_hash(&b));
+        assert_eq!(density_hash(&a), density_hash(&a.clone()));
+        assert_eq!(
+            frame_path(Path::new("o"), "beauty", 7),
+            Path::new("o/frames/beauty.0007.png")
+        );
+    }
+}

@@ -1,0 +1,10 @@
+//! The document: node kinds and their parameter specifications, typed ports, links,
+//! validation, and RON load/save through versioned file types.
+
+pub mod document;
+pub mod error;
+pub mod spec;
+
+pub use document::{Graph, Link, Node, load_file, load_str};
+pub use error::{ErrorKind, GraphError};
+pub use spec::{NodeSpec, ParamKind, ParamSpec, ParamValue, PortType, catalogue, find_spec};
