@@ -227,10 +227,12 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
     let grid = match grids.as_slice() {
         [one] => *one,
         [] => {
-            return Err(
-                GraphError::new(ErrorKind::Structure, file, "the graph has no `grid` node")
-                    .hint("add a grid node: every gasfx effect ends on the grid"),
-            );
+            return Err(GraphError::new(
+                ErrorKind::Structure,
+                file,
+                "the graph has no `grid` node",
+            )
+            .hint("add a grid node: every gasfx effect ends on the grid"));
         }
         [_, second, ..] => {
             return Err(err(

@@ -289,7 +289,8 @@ impl Coarse {
             cdx,
             bounds,
             sigma: p.density_scale.max(0.0),
-            h: p.step.max(0.05) * cdx,
+            // The coarse data is already low-passed to cdx; finer light steps buy nothing.
+            h: cdx,
         }
     }
 
@@ -580,7 +581,9 @@ impl<'a> Scene<'a> {
         let scatter = p.smoke_color * p.albedo * p.density_scale.max(0.0);
         let (light, amb) = (self.light_rad * phase, self.amb_rad);
         let inv_te = 1.0 / p.emission_temperature.max(1e-6);
-        let cdx = v.coarse.cdx;
+        // Sample positions in fine and coarse cell-centre units, linear in t.
+        let (g0, gd) = ((ro - v.origin) / v.dx - 0.5, rd / v.dx);
+        let (s0, sd) = ((ro - v.origin) / v.coarse.cdx - 0.5, rd / v.coarse.cdx);
         let shadow = Field {
             dims: v.coarse.dims,
             data: &v.shadow,
@@ -607,9 +610,9 @@ impl<'a> Scene<'a> {
                 block_end = exit.max(t + 1e-4 * v.dx);
             }
             let seg = h.min(t1 - t);
-            let ps = ro + rd * (t + jitter * seg);
+            let ts = t + jitter * seg;
             t += seg;
-            let gc = (ps - v.origin) / v.dx - 0.5;
+            let gc = g0 + gd * ts;
             let rho = v.density.sample(gc).max(0.0);
             let emit = match v.temperature {
                 Some(tf) => blackbody(tf.sample(gc) * inv_te) * p.emission,
@@ -619,7 +622,7 @@ impl<'a> Scene<'a> {
             if sigma <= 0.0 && emit == Vec3::ZERO {
                 continue;
             }
-            let lt = shadow.sample((ps - v.origin) / cdx - 0.5);
+            let lt = shadow.sample(s0 + sd * ts);
             let source = scatter * rho * (light * lt + amb) + emit;
             let x = sigma * seg;
             let st = (-x).exp();
@@ -1243,26 +1246,32 @@ mod tests {
             ..RenderParams::default()
         }
         .framed(&v);
-        let _ = render(&v, &p);
-        let t0 = std::time::Instant::now();
-        let img = render(&v, &p);
-        let dt = t0.elapsed();
-        let t1 = std::time::Instant::now();
-        let _ = transmittance_volume(&v, &p, 2);
-        eprintln!(
-            "render 960x540 of 128^3: {dt:?} (shadow volume alone {:?}), {} threads",
-            t1.elapsed(),
-            rayon::current_num_threads()
-        );
-        let t2 = std::time::Instant::now();
-        let _ = render(
-            &v,
-            &RenderParams {
+        let time = |threads: usize, p: &RenderParams| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let _ = render(&v, p);
+                let t0 = std::time::Instant::now();
+                let img = render(&v, p);
+                let t1 = std::time::Instant::now();
+                let _ = transmittance_volume(&v, p, 2);
+                (img, t1 - t0, t1.elapsed())
+            })
+        };
+        for threads in [1, 2] {
+            let (_, dt, ts) = time(threads, &p);
+            let bare = RenderParams {
                 ground: false,
                 ..p.clone()
-            },
-        );
-        eprintln!("no ground {:?}", t2.elapsed());
+            };
+            eprintln!(
+                "{threads} thread(s): 960x540 of 128^3 {dt:?} (shadow volume {ts:?}); no ground {:?}",
+                time(threads, &bare).1
+            );
+        }
+        let img = time(2, &p).0;
         img.save(std::env::temp_dir().join("gasfx_render_timing.png"))
             .unwrap();
     }

@@ -460,10 +460,11 @@ pub fn parse_value(spec: &ParamSpec, text: &str) -> Result<ParamValue, String> {
 /// Reads the version number without parsing the rest, so that a newer file is refused
 /// with a clear message rather than with the first field this program does not know.
 fn sniff_version(src: &str) -> Option<(u32, usize)> {
-    let at = src.find("version")?;
-    let rest = src[at + 7..].trim_start().strip_prefix(':')?.trim_start();
-    let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
-    digits.parse().ok().map(|v| (v, at))
+    src.match_indices("version").find_map(|(at, _)| {
+        let rest = src[at + 7..].trim_start().strip_prefix(':')?.trim_start();
+        let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+        digits.parse().ok().map(|v| (v, at))
+    })
 }
 
 /// Loads and validates a graph from RON text; `file` names it in errors.

@@ -15,8 +15,7 @@ pub struct DragParams {
     ///
     /// We read eq 8 as the force on a particle of unit mass, i.e. the acceleration
     /// `a = k_d (ū − v) |ū − v|`; the particle gains `m a Δt` and the grid cell holding it
-    /// loses the same momentum. Per substep the velocity change is limited to the
-    /// relative velocity (`k_d |ū − v| Δt ≤ 1`) so a large k_d cannot overshoot.
+    /// loses the same momentum (integrated semi-implicitly, see [`drag`]).
     pub kd: f32,
 }
 
@@ -116,8 +115,17 @@ pub fn cell_containing(gp: &GridParams, x: Vec3) -> (usize, usize, usize) {
 }
 
 /// Drag accelerations of eq 8 for all particles, and the equal and opposite impulses queued
-/// on the grid (for a substep of `dt` seconds). Sequential, in particle order, so the queue
-/// is the same whatever the thread count.
+/// on the grid (for a substep of `dt` seconds).
+///
+/// Integrated semi-implicitly per cell: with β_i = k_d |ū − v_i| and
+/// S_c = Σ_{j in cell c} β_j Δt m / m_g (how hard the particles in the cell pull on it), each
+/// particle's velocity change is `β_i Δt / (1 + β_i Δt + S_c) · (ū − v_i)`. For one particle
+/// this is backward Euler of the coupled particle–cell pair, so no amount of k_d or of
+/// particles crowding one cell can overshoot the common velocity; explicit eq 8 is the limit
+/// of small β Δt. The same impulse, with the opposite sign, goes to the cell: momentum is
+/// conserved exactly. Sequential, in particle order, so the queue is the same whatever the
+/// thread count.
+#[allow(clippy::too_many_arguments)]
 pub fn drag(
     ps: &Particles,
     grid: &mut GridState,
@@ -128,22 +136,28 @@ pub fn drag(
     dt: f32,
     acc: &mut [Vec3],
 ) {
+    let d = grid.dims;
+    let n = ps.len();
+    let mut rel = Vec::with_capacity(n);
+    let mut beta_dt = Vec::with_capacity(n);
+    let mut cells = Vec::with_capacity(n);
+    let mut pull: std::collections::HashMap<usize, f32> = std::collections::HashMap::new();
+    for i in 0..n {
+        let r = grid.velocity_at(gp, ps.x[i]) - ps.v[i];
+        let b = drag.kd * r.length() * dt;
+        let c = cell_containing(gp, ps.x[i]);
+        *pull.entry(d.idx(c.0, c.1, c.2)).or_insert(0.0) += b * mass / cell_mass;
+        rel.push(r);
+        beta_dt.push(b);
+        cells.push(c);
+    }
     let mut queue = std::mem::take(&mut grid.impulses);
-    for i in 0..ps.len() {
-        let ubar = grid.velocity_at(gp, ps.x[i]);
-        let rel = ubar - ps.v[i];
-        let speed = rel.length();
-        let factor = (drag.kd * speed).min(1.0 / dt);
-        let a = rel * factor;
-        acc[i] += a;
-        push_cell_impulse(
-            grid,
-            gp,
-            cell_containing(gp, ps.x[i]),
-            -a * (mass * dt),
-            cell_mass,
-            &mut queue,
-        );
+    for i in 0..n {
+        let c = cells[i];
+        let s = pull[&d.idx(c.0, c.1, c.2)];
+        let dv = rel[i] * (beta_dt[i] / (1.0 + beta_dt[i] + s));
+        acc[i] += dv / dt;
+        push_cell_impulse(grid, gp, c, -dv * mass, cell_mass, &mut queue);
     }
     grid.impulses = queue;
 }

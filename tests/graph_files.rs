@@ -1,0 +1,161 @@
+//! Graph documents: the broken-file corpus, save/load identity, the generated reference.
+
+use gasfx::compile::{self, ChangeCost, change_cost};
+use gasfx::graph::{self, spec::ParamValue};
+use std::path::{Path, PathBuf};
+
+fn files(dir: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(dir))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "ron"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// Every file in tests/broken starts with `// expect: Kind | text`: loading (then
+/// compiling) it must fail with that kind, the text, and a file:line:column position.
+#[test]
+fn broken_graphs_give_the_expected_errors() {
+    let all = files("tests/broken");
+    assert!(all.len() >= 15);
+    for path in all {
+        let src = std::fs::read_to_string(&path).unwrap();
+        let expect = src
+            .lines()
+            .next()
+            .unwrap()
+            .strip_prefix("// expect: ")
+            .expect("expect line");
+        let (kind, text) = expect.split_once(" | ").unwrap();
+        let file = path.display().to_string();
+        let err = match graph::load_str(&src, &file) {
+            Err(e) => e,
+            Ok(g) => {
+                compile::compile(&g, &file, 1.0).expect_err(&format!("{file} must not compile"))
+            }
+        };
+        let msg = err.to_string();
+        assert_eq!(format!("{:?}", err.kind), kind, "{file}: {msg}");
+        assert!(msg.contains(text), "{file}: `{msg}` lacks `{text}`");
+        assert!(!err.hint.is_empty(), "{file}: no hint in `{msg}`");
+        if err.kind != graph::ErrorKind::Structure {
+            let (line, col) = err
+                .pos
+                .unwrap_or_else(|| panic!("{file}: no position in `{msg}`"));
+            assert!(line > 1 && col >= 1, "{file}: position {line}:{col}");
+            assert!(msg.starts_with(&format!("{file}:{line}:{col}: ")), "{msg}");
+        }
+    }
+}
+
+#[test]
+fn parameter_errors_point_at_the_parameter_line() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/broken/out_of_range.ron");
+    let src = std::fs::read_to_string(&path).unwrap();
+    let err = graph::load_str(&src, "f").unwrap_err();
+    let (line, _) = err.pos.unwrap();
+    assert!(
+        src.lines()
+            .nth(line - 1)
+            .unwrap()
+            .contains("\"vorticity\": -1.0")
+    );
+}
+
+#[test]
+fn shipped_graphs_load_compile_and_round_trip() {
+    let all = files("graphs");
+    assert!(all.len() >= 8);
+    for path in all {
+        let g = graph::load_file(&path).unwrap_or_else(|e| panic!("{e}"));
+        let file = path.display().to_string();
+        compile::compile(&g, &file, 1.0).unwrap_or_else(|e| panic!("{e}"));
+        let text = g.to_ron();
+        let again = graph::load_str(&text, "saved").unwrap_or_else(|e| panic!("{e}\n{text}"));
+        assert_eq!(g, again, "{file}");
+        assert_eq!(text, again.to_ron(), "saving is stable");
+        assert_eq!(
+            path.file_stem().unwrap().to_str().unwrap(),
+            g.name,
+            "file name matches graph name"
+        );
+    }
+}
+
+#[test]
+fn node_reference_is_in_sync() {
+    let committed =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/nodes.md"))
+            .unwrap();
+    assert_eq!(
+        committed,
+        graph::spec::markdown(),
+        "run `cargo run -- nodes --markdown > docs/nodes.md`"
+    );
+}
+
+#[test]
+fn every_default_is_valid_and_in_range() {
+    for n in graph::catalogue() {
+        let node = graph::Node::new(n.kind, "x").unwrap();
+        for p in &n.params {
+            graph::document::check_value(p, p.default.clone())
+                .unwrap_or_else(|e| panic!("{}.{}: {e}", n.kind, p.name));
+            assert!(!p.description.is_empty());
+        }
+        assert_eq!(node.params.len(), n.params.len());
+    }
+}
+
+#[test]
+fn live_edits_are_classified() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/jet.ron");
+    let g = graph::load_file(&path).unwrap();
+    let mut live = g.clone();
+    live.node_mut("grid")
+        .unwrap()
+        .set("vorticity", ParamValue::Float(0.2))
+        .unwrap();
+    assert_eq!(change_cost(&g, &live), ChangeCost::Live);
+    let mut reset = g.clone();
+    reset
+        .node_mut("grid")
+        .unwrap()
+        .set("resolution", ParamValue::Int3([64, 64, 64]))
+        .unwrap();
+    assert_eq!(change_cost(&g, &reset), ChangeCost::Reset);
+    let mut rewired = g.clone();
+    rewired.links.pop();
+    assert_eq!(change_cost(&g, &rewired), ChangeCost::Reset);
+    assert_eq!(change_cost(&g, &g.clone()), ChangeCost::Nothing);
+    assert!(
+        live.node_mut("grid")
+            .unwrap()
+            .set("vorticity", ParamValue::Float(-3.0))
+            .is_err()
+    );
+}
+
+#[test]
+fn substeps_follow_the_emitter_speed() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/jet.ron");
+    let mut g = graph::load_file(&path).unwrap();
+    // 450 cells/s at 5 cells per substep over 1/30 s: exactly 3 substeps
+    assert_eq!(compile::compile(&g, "jet", 1.0).unwrap().setup.substeps, 3);
+    g.node_mut("emitter")
+        .unwrap()
+        .set("speed", ParamValue::Float(3.51 * 3.0))
+        .unwrap();
+    assert_eq!(compile::compile(&g, "jet", 1.0).unwrap().setup.substeps, 9);
+    g.node_mut("emitter")
+        .unwrap()
+        .set("speed", ParamValue::Float(100.0))
+        .unwrap();
+    assert_eq!(
+        compile::compile(&g, "jet", 1.0).unwrap().setup.substeps,
+        10,
+        "capped at max_substeps"
+    );
+}
