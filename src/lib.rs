@@ -1,6 +1,10 @@
 //! gasfx: a node-graph FX tool for gas at low and high speeds, after Gao, Li, Hu and
 //! Barsky, "Simulating Gaseous Fluids with Low and High Speeds" (Pacific Graphics 2009).
 
+// Load and compile errors carry file, position, node, parameter and a hint: they are
+// large, and they are the cold path, so boxing them would only add noise.
+#![allow(clippy::result_large_err)]
+
 pub mod compile;
 pub mod export;
 pub mod graph;

@@ -28,20 +28,21 @@ pub struct RenderParams {
     pub width: u32,
     /// Image height in pixels. Default 240.
     pub height: u32,
-    /// Eye position, metres. Default (0.5, 0.65, 3.2): in front (+z) of a 1 m cube at the origin.
+    /// Eye position, metres. Default (0.5, 0.65, 3.2): in front (+z) of a 1 m cube at the
+    /// origin; [`RenderParams::framed`] aims at any other domain.
     pub camera_position: Vec3,
-    /// Point looked at, metres. Default (0.5, 0.5, 0.5); see [`RenderParams::framed`].
+    /// Point looked at, metres. Default (0.5, 0.5, 0.5).
     pub camera_target: Vec3,
     /// Vertical field of view, degrees (clamped to 1..179). Default 35.
     pub fov_deg: f32,
-    /// Direction toward the (directional) light, normalised on use. Default (-0.5, 1, 0.6):
+    /// Direction toward the directional light, normalised on use. Default (-0.5, 1, 0.6):
     /// upper left, in front.
     pub light_direction: Vec3,
     /// Default (1, 0.96, 0.9), a warm white.
     pub light_color: Vec3,
     /// Irradiance multiplier of the light. Default 1.5.
     pub light_intensity: f32,
-    /// Unshadowed sky light on smoke and surfaces as a fraction of the key light
+    /// Unshadowed sky light on smoke and surfaces, as a fraction of the key light
     /// (light_color × light_intensity × ambient). Default 0.3.
     pub ambient: f32,
     /// Extinction coefficient per unit density per metre. Default 8.
@@ -52,7 +53,7 @@ pub struct RenderParams {
     pub smoke_color: Vec3,
     /// Emitted radiance per metre of gas at `emission_temperature` (0 = off). Default 0.
     pub emission: f32,
-    /// Temperature above ambient (K) that maps to the hottest, yellow-white colour. Default 1000.
+    /// Temperature above ambient (K) of the hottest, yellow-white colour. Default 1000.
     pub emission_temperature: f32,
     /// Draw a ground plane at y = origin.y that receives the volume's shadow. Default true.
     pub ground: bool,
@@ -62,7 +63,7 @@ pub struct RenderParams {
     pub background_top: Vec3,
     /// Backdrop straight down. Default (0.55, 0.6, 0.7).
     pub background_bottom: Vec3,
-    /// Ray-march step as a fraction of dx (clamped to ≥ 0.05). Default 0.75.
+    /// Camera-ray step as a fraction of dx (at least 0.05). Default 0.75.
     pub step: f32,
     /// Multiplies radiance before the filmic tone map. Default 1.
     pub exposure: f32,
@@ -96,8 +97,8 @@ impl Default for RenderParams {
 }
 
 impl RenderParams {
-    /// These parameters with the camera moved to look at `vol`'s centre from the front
-    /// (+z), slightly above, far enough back that the whole box fits the field of view.
+    /// These parameters with the camera aimed at `vol`'s centre from the front (+z) and a
+    /// little above, far enough back for the whole box to fit the field of view.
     pub fn framed(mut self, vol: &Volume) -> Self {
         let ext = extent(vol.dims, vol.dx);
         let centre = vol.origin + 0.5 * ext;
@@ -110,18 +111,18 @@ impl RenderParams {
     }
 }
 
-/// Forward lobe of the Henyey–Greenstein phase function; smoke scatters mildly forward.
+/// Forward lobe of the Henyey–Greenstein phase function: smoke scatters mildly forward.
 const HG_G: f32 = 0.25;
 /// Side of an empty-space-skipping block, cells.
 const BLOCK: usize = 8;
 /// The shadow volume never exceeds this many cells per axis, which bounds its cost.
 const MAX_SHADOW_RES: usize = 64;
 /// A block whose optical depth (or emitted radiance) across its diagonal is below this is
-/// skipped: the error it can cause is far below one 8-bit level.
+/// skipped: the error is far below one 8-bit level, and smoke tails no longer cost a march.
 const SKIP_EPS: f32 = 2e-5;
-/// Light marches stop once this optical depth is reached (transmittance < 1e-5).
+/// Light marches stop at this optical depth (transmittance 1e-5).
 const TAU_MAX: f32 = 11.5;
-/// Camera marches stop once this little of the background remains visible.
+/// Camera marches stop once this little of what lies behind remains visible.
 const T_MIN: f32 = 1e-4;
 const SOLID_ALBEDO: f32 = 0.5;
 
@@ -133,12 +134,12 @@ pub fn render(vol: &Volume, p: &RenderParams) -> RgbImage {
     }
     let scene = Scene::new(vol, p);
     let cam = Camera::new(p);
-    let row_len = p.width as usize * 3;
-    img.par_chunks_mut(row_len)
+    // Every pixel depends only on its own coordinates: the image is the same for any split.
+    img.par_chunks_mut(p.width as usize * 3)
         .enumerate()
         .for_each(|(y, row)| {
             for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                let c = scene.radiance(cam.pos, cam.ray(x as u32, y as u32), pixel_jitter(x, y));
+                let c = scene.radiance(cam.pos, cam.ray(x, y), pixel_jitter(x, y));
                 px.copy_from_slice(&encode(c * p.exposure));
             }
         });
@@ -148,9 +149,9 @@ pub fn render(vol: &Volume, p: &RenderParams) -> RgbImage {
 /// Light transmittance from each cell centre toward the light (a "shadow volume"), at
 /// reduced resolution for speed. Exposed for tests and reuse by render().
 ///
-/// Coarse cell (I, J, K) covers fine cells I·divisor .. (I+1)·divisor along each axis and
-/// is centred at origin + (I + 0.5)·divisor·dx. The march goes through the block-averaged
-/// density, which is the right prefilter for the coarse step.
+/// Coarse cell (I, J, K) covers fine cells I·divisor .. (I+1)·divisor on each axis and is
+/// centred at origin + (I + 0.5)·divisor·dx. Rays march through the block-averaged density,
+/// the right prefilter for steps one coarse cell long.
 pub fn transmittance_volume(vol: &Volume, p: &RenderParams, divisor: usize) -> (Dims, Vec<f32>) {
     let div = divisor.max(1);
     let d = vol.dims;
@@ -162,10 +163,8 @@ pub fn transmittance_volume(vol: &Volume, p: &RenderParams, divisor: usize) -> (
 }
 
 fn valid(vol: &Volume) -> bool {
-    !vol.dims.is_empty()
-        && vol.dx > 0.0
-        && vol.dx.is_finite()
-        && vol.density.len() >= vol.dims.len()
+    let finite = vol.dx > 0.0 && vol.dx.is_finite() && vol.origin.is_finite();
+    finite && !vol.dims.is_empty() && vol.density.len() >= vol.dims.len()
 }
 
 fn extent(d: Dims, dx: f32) -> Vec3 {
@@ -176,22 +175,42 @@ fn light_dir(p: &RenderParams) -> Vec3 {
     p.light_direction.try_normalize().unwrap_or(Vec3::Y)
 }
 
+/// World bounds of the cells (side `w`) of `d` for which `on` holds, or None.
+fn bounds(d: Dims, w: f32, origin: Vec3, on: impl Fn(usize) -> bool) -> Option<(Vec3, Vec3)> {
+    let (mut lo, mut hi) = ([usize::MAX; 3], [0; 3]);
+    for c in (0..d.len()).filter(|&c| on(c)) {
+        let (i, j, k) = d.ijk(c);
+        for (a, v) in [i, j, k].into_iter().enumerate() {
+            lo[a] = lo[a].min(v);
+            hi[a] = hi[a].max(v + 1);
+        }
+    }
+    let f = |a: [usize; 3]| origin + Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32) * w;
+    (lo[0] != usize::MAX).then(|| (f(lo), f(hi)))
+}
+
 /// A cell-centred scalar field with clamped trilinear lookups.
 #[derive(Clone, Copy)]
 struct Field<'a> {
     dims: Dims,
+    /// Largest cell-centre coordinate on each axis.
+    top: Vec3,
     data: &'a [f32],
 }
 
-impl Field<'_> {
-    /// `g` is in cell-centre units (cell i's centre is at i). Clamping makes the edge cells
-    /// extend to the domain faces; callers never sample outside the domain.
+impl<'a> Field<'a> {
+    fn new(dims: Dims, data: &'a [f32]) -> Self {
+        let top = Vec3::new(dims.nx as f32, dims.ny as f32, dims.nz as f32) - 1.0;
+        Self { dims, top, data }
+    }
+
+    /// `g` is in cell-centre units (cell i's centre is at i). Clamping stretches the edge
+    /// cells to the domain faces; callers never sample outside the domain.
     #[inline(always)]
     fn sample(&self, g: Vec3) -> f32 {
         let d = self.dims;
-        let top = Vec3::new(d.nx as f32, d.ny as f32, d.nz as f32) - 1.0;
-        // max() before min() also maps a NaN coordinate to 0, keeping the index in range.
-        let g = g.max(Vec3::ZERO).min(top);
+        // max() before min() also sends a NaN coordinate to 0, keeping indices in range.
+        let g = g.max(Vec3::ZERO).min(self.top);
         let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
         let f = g - Vec3::new(i as f32, j as f32, k as f32);
         let si = usize::from(i + 1 < d.nx);
@@ -207,7 +226,7 @@ impl Field<'_> {
 }
 
 /// Ray against an axis-aligned box: (t_enter, t_exit, axis of the entered face), or None
-/// when the ray misses or the box is entirely behind the origin.
+/// when the ray misses it or it lies behind the origin.
 fn ray_box(ro: Vec3, rd: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32, usize)> {
     let (mut t0, mut t1, mut axis) = (f32::NEG_INFINITY, f32::INFINITY, 0);
     for a in 0..3 {
@@ -218,110 +237,85 @@ fn ray_box(ro: Vec3, rd: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32, usize)> 
             }
             continue;
         }
-        let inv = 1.0 / rd[a];
-        let (ta, tb) = ((lo[a] - ro[a]) * inv, (hi[a] - ro[a]) * inv);
-        let (tn, tf) = (ta.min(tb), ta.max(tb));
-        if tn > t0 {
-            t0 = tn;
-            axis = a;
+        let (ta, tb) = ((lo[a] - ro[a]) / rd[a], (hi[a] - ro[a]) / rd[a]);
+        if ta.min(tb) > t0 {
+            (t0, axis) = (ta.min(tb), a);
         }
-        t1 = t1.min(tf);
+        t1 = t1.min(ta.max(tb));
     }
     (t1 >= t0.max(0.0)).then_some((t0, t1, axis))
 }
 
-/// The block-averaged density that light (shadow) rays march through.
+/// The block-averaged density that light rays march through.
 struct Coarse {
     dims: Dims,
     data: Vec<f32>,
     origin: Vec3,
     cdx: f32,
-    /// World bounds of the non-zero coarse cells (grown by the trilinear support), clipped
-    /// to the domain; None when there is nothing to cast a shadow.
+    /// Where the trilinear coarse density is non-zero, clipped to the domain.
     bounds: Option<(Vec3, Vec3)>,
     sigma: f32,
-    h: f32,
 }
 
 impl Coarse {
     fn new(vol: &Volume, p: &RenderParams, div: usize) -> Self {
         let d = vol.dims;
         let cd = Dims::new(d.nx.div_ceil(div), d.ny.div_ceil(div), d.nz.div_ceil(div));
+        let span = |c: usize, n: usize| c * div..((c + 1) * div).min(n);
         let data: Vec<f32> = (0..cd.len())
             .into_par_iter()
             .map(|c| {
                 let (ci, cj, ck) = cd.ijk(c);
-                let (mut sum, mut n) = (0.0f32, 0u32);
-                for k in ck * div..((ck + 1) * div).min(d.nz) {
-                    for j in cj * div..((cj + 1) * div).min(d.ny) {
-                        for i in ci * div..((ci + 1) * div).min(d.nx) {
+                let (mut sum, mut n) = (0.0f32, 0.0f32);
+                for k in span(ck, d.nz) {
+                    for j in span(cj, d.ny) {
+                        for i in span(ci, d.nx) {
                             sum += vol.density[d.idx(i, j, k)].max(0.0);
-                            n += 1;
+                            n += 1.0;
                         }
                     }
                 }
-                sum / n.max(1) as f32
+                sum / n
             })
             .collect();
         let cdx = vol.dx * div as f32;
-        let mut lo = [usize::MAX; 3];
-        let mut hi = [0usize; 3];
-        for (c, _) in data.iter().enumerate().filter(|(_, v)| **v > 0.0) {
-            let (i, j, k) = cd.ijk(c);
-            for (a, v) in [i, j, k].into_iter().enumerate() {
-                lo[a] = lo[a].min(v);
-                hi[a] = hi[a].max(v);
-            }
-        }
         let box_hi = vol.origin + extent(d, vol.dx);
-        let bounds = (lo[0] != usize::MAX).then(|| {
-            let l = Vec3::new(lo[0] as f32, lo[1] as f32, lo[2] as f32) - 0.5;
-            let h = Vec3::new(hi[0] as f32, hi[1] as f32, hi[2] as f32) + 1.5;
-            (
-                (vol.origin + l * cdx).max(vol.origin),
-                (vol.origin + h * cdx).min(box_hi),
-            )
-        });
+        // A non-zero coarse cell reaches half a cell further through interpolation.
+        let grow = Vec3::splat(0.5 * cdx);
+        let bounds = bounds(cd, cdx, vol.origin, |c| data[c] > 0.0)
+            .map(|(lo, hi)| ((lo - grow).max(vol.origin), (hi + grow).min(box_hi)));
+        let sigma = p.density_scale.max(0.0);
         Self {
             dims: cd,
             data,
             origin: vol.origin,
             cdx,
             bounds,
-            sigma: p.density_scale.max(0.0),
-            // The coarse data is already low-passed to cdx; finer light steps buy nothing.
-            h: cdx,
+            sigma,
         }
     }
 
     /// exp(−optical depth) toward the light from every coarse cell centre.
     fn transmittance(&self, light: Vec3) -> Vec<f32> {
-        let cd = self.dims;
-        (0..cd.len())
+        (0..self.dims.len())
             .into_par_iter()
             .map(|c| {
-                let (i, j, k) = cd.ijk(c);
+                let (i, j, k) = self.dims.ijk(c);
                 let centre = Vec3::new(i as f32, j as f32, k as f32) + 0.5;
                 (-self.optical_depth(self.origin + centre * self.cdx, light)).exp()
             })
             .collect()
     }
 
-    /// Optical depth from `p0` to the light along `l`, midpoint rule on a fixed step.
+    /// Optical depth from `p0` toward the light along `l`: midpoint rule, one-cell steps.
     fn optical_depth(&self, p0: Vec3, l: Vec3) -> f32 {
-        let Some((lo, hi)) = self.bounds else {
+        let Some((t0, t1, _)) = self.bounds.and_then(|(lo, hi)| ray_box(p0, l, lo, hi)) else {
             return 0.0;
         };
-        let Some((t0, t1, _)) = ray_box(p0, l, lo, hi) else {
-            return 0.0;
-        };
-        let f = Field {
-            dims: self.dims,
-            data: &self.data,
-        };
+        let f = Field::new(self.dims, &self.data);
         let (mut t, mut tau) = (t0.max(0.0), 0.0);
         while t < t1 && tau < TAU_MAX {
-            let seg = self.h.min(t1 - t);
+            let seg = self.cdx.min(t1 - t);
             let g = (p0 + l * (t + 0.5 * seg) - self.origin) / self.cdx - 0.5;
             tau += self.sigma * f.sample(g) * seg;
             t += seg;
@@ -330,40 +324,96 @@ impl Coarse {
     }
 }
 
+/// Transmittance toward the light from the ground plane, on a lattice over the only area
+/// the volume can shadow; a ground pixel then costs a bilinear lookup, not a march.
+struct GroundShadow {
+    lo: Vec3,
+    cell: f32,
+    n: (usize, usize),
+    data: Vec<f32>,
+}
+
+impl GroundShadow {
+    fn new(c: &Coarse, light: Vec3, y: f32) -> Option<Self> {
+        let (blo, bhi) = c.bounds?;
+        if light.y < 1e-3 {
+            return None;
+        }
+        // A ground point is shadowed only if its light ray meets the gas bounds, i.e. if it
+        // lies in the hull of the bounds' corners projected along the light.
+        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        for k in 0..8 {
+            let corner = Vec3::select(glam::BVec3::new(k & 1 > 0, k & 2 > 0, k & 4 > 0), bhi, blo);
+            let q = corner - light * ((corner.y - y) / light.y);
+            (lo, hi) = (lo.min(q), hi.max(q));
+        }
+        // Grazing light stretches the area; the node cap keeps the cost bounded.
+        let cell = c.cdx.max((hi - lo).max_element() / 511.0);
+        let n = (
+            ((hi.x - lo.x) / cell) as usize + 3,
+            ((hi.z - lo.z) / cell) as usize + 3,
+        );
+        let data = (0..n.0 * n.1)
+            .into_par_iter()
+            .map(|q| {
+                let p = lo + Vec3::new((q % n.0) as f32, 0.0, (q / n.0) as f32) * cell;
+                (-c.optical_depth(p, light)).exp()
+            })
+            .collect();
+        Some(Self { lo, cell, n, data })
+    }
+
+    fn at(&self, p: Vec3) -> f32 {
+        let (u, w) = ((p.x - self.lo.x) / self.cell, (p.z - self.lo.z) / self.cell);
+        let inside = u >= 0.0 && w >= 0.0;
+        if !(inside && u < (self.n.0 - 1) as f32 && w < (self.n.1 - 1) as f32) {
+            return 1.0;
+        }
+        let (i, j) = (u as usize, w as usize);
+        let (fu, fw) = (u - i as f32, w - j as f32);
+        let at = |a: usize, b: usize| self.data[a + self.n.0 * b];
+        let r0 = at(i, j) + (at(i + 1, j) - at(i, j)) * fu;
+        let r1 = at(i, j + 1) + (at(i + 1, j + 1) - at(i, j + 1)) * fu;
+        r0 + (r1 - r0) * fw
+    }
+}
+
 struct Camera {
     pos: Vec3,
     fwd: Vec3,
     right: Vec3,
     up: Vec3,
-    tx: f32,
-    ty: f32,
-    w: f32,
-    h: f32,
+    /// Half-extents of the image plane at distance 1, and the image size.
+    tan: (f32, f32),
+    size: (f32, f32),
 }
 
 impl Camera {
     fn new(p: &RenderParams) -> Self {
-        let fwd = (p.camera_target - p.camera_position)
-            .try_normalize()
-            .unwrap_or(Vec3::NEG_Z);
+        let fwd = (p.camera_target - p.camera_position).try_normalize();
+        let fwd = fwd.unwrap_or(Vec3::NEG_Z);
         // Looking straight up or down leaves "right" undefined; any horizontal axis will do.
         let right = fwd.cross(Vec3::Y).try_normalize().unwrap_or(Vec3::X);
         let ty = (p.fov_deg.clamp(1.0, 179.0).to_radians() * 0.5).tan();
-        let (w, h) = (p.width.max(1) as f32, p.height.max(1) as f32);
+        let size = (p.width.max(1) as f32, p.height.max(1) as f32);
+        let (pos, up, tan) = (
+            p.camera_position,
+            right.cross(fwd),
+            (ty * size.0 / size.1, ty),
+        );
         Self {
-            pos: p.camera_position,
+            pos,
             fwd,
             right,
-            up: right.cross(fwd),
-            tx: ty * w / h,
-            ty,
-            w,
-            h,
+            up,
+            tan,
+            size,
         }
     }
-    fn ray(&self, x: u32, y: u32) -> Vec3 {
-        let sx = ((x as f32 + 0.5) / self.w * 2.0 - 1.0) * self.tx;
-        let sy = (1.0 - (y as f32 + 0.5) / self.h * 2.0) * self.ty;
+
+    fn ray(&self, x: usize, y: usize) -> Vec3 {
+        let sx = ((x as f32 + 0.5) / self.size.0 * 2.0 - 1.0) * self.tan.0;
+        let sy = (1.0 - (y as f32 + 0.5) / self.size.1 * 2.0) * self.tan.1;
         (self.fwd + self.right * sx + self.up * sy).normalize()
     }
 }
@@ -372,16 +422,14 @@ impl Camera {
 /// slicing artefacts into fine noise, and depends only on the pixel, so it is deterministic.
 fn pixel_jitter(x: usize, y: usize) -> f32 {
     let mut h = (x as u32).wrapping_mul(0x9E37_79B1) ^ (y as u32).wrapping_mul(0x85EB_CA77);
-    h ^= h >> 15;
-    h = h.wrapping_mul(0x2C1B_3C6D);
-    h ^= h >> 12;
-    h = h.wrapping_mul(0x297A_2D39);
+    h = (h ^ (h >> 15)).wrapping_mul(0x2C1B_3C6D);
+    h = (h ^ (h >> 12)).wrapping_mul(0x297A_2D39);
     h ^= h >> 15;
     ((h >> 8) as f32 + 0.5) / (1u32 << 24) as f32
 }
 
 fn henyey_greenstein(cos: f32) -> f32 {
-    // Normalised to a sphere average of 1, so g = 0 reduces to the plain isotropic case.
+    // Normalised to a sphere average of 1, so that g = 0 is the plain isotropic case.
     let g2 = HG_G * HG_G;
     let d = (1.0 + g2 - 2.0 * HG_G * cos).max(1e-6);
     (1.0 - g2) / (d * d.sqrt())
@@ -398,7 +446,8 @@ fn blackbody(x: f32) -> Vec3 {
     Vec3::new(1.0, 0.05 + 0.8 * s(0.2, 1.0), 0.75 * s(0.6, 1.3)) * (x * x * x * x)
 }
 
-/// Exposure-scaled linear radiance → 8-bit sRGB via the Narkowicz ACES filmic curve.
+/// Exposed linear radiance → 8-bit sRGB through the Narkowicz ACES filmic curve, which keeps
+/// lit smoke from clipping flat white.
 fn encode(c: Vec3) -> [u8; 3] {
     let f = |x: f32| {
         let x = x.max(0.0);
@@ -413,7 +462,7 @@ fn encode(c: Vec3) -> [u8; 3] {
     [f(c.x), f(c.y), f(c.z)]
 }
 
-/// The volume prepared for marching: validated slices, skip blocks, shadows.
+/// The volume made ready for marching: checked slices, skip blocks, shadows.
 struct Prepared<'a> {
     dims: Dims,
     dx: f32,
@@ -422,7 +471,7 @@ struct Prepared<'a> {
     density: Field<'a>,
     temperature: Option<Field<'a>>,
     solid: Option<&'a [u8]>,
-    /// Per BLOCK³ block: may a sample inside it see non-negligible gas?
+    /// Per BLOCK³ block: can a sample inside it see non-negligible gas?
     occ: Vec<bool>,
     bdims: Dims,
     occ_bounds: Option<(Vec3, Vec3)>,
@@ -432,70 +481,131 @@ struct Prepared<'a> {
     ground_shadow: Option<GroundShadow>,
 }
 
-/// Transmittance toward the light from points of the ground plane, on a 2D lattice over the
-/// area where the volume can cast a shadow at all; a ground pixel then costs one bilinear
-/// lookup instead of a march of its own.
-struct GroundShadow {
-    lo: (f32, f32),
-    cell: f32,
-    n: (usize, usize),
-    data: Vec<f32>,
-}
-
-impl GroundShadow {
-    fn new(c: &Coarse, light: Vec3, y: f32) -> Option<Self> {
-        let (blo, bhi) = c.bounds?;
-        if light.y < 1e-3 {
-            return None;
-        }
-        // A ground point is shadowed only if its light ray meets the gas bounds, i.e. it is
-        // a projection of the box along the light, inside the hull of the projected corners.
-        let (mut lo, mut hi) = (
-            (f32::INFINITY, f32::INFINITY),
-            (f32::NEG_INFINITY, f32::NEG_INFINITY),
+impl<'a> Prepared<'a> {
+    fn new(vol: &Volume<'a>, p: &RenderParams) -> Self {
+        let (d, dx, origin) = (vol.dims, vol.dx, vol.origin);
+        let n = d.len();
+        let temperature = vol.temperature.filter(|t| t.len() >= n && p.emission > 0.0);
+        let temperature = temperature.map(|t| Field::new(d, t));
+        let solid = vol.solid.filter(|s| s.len() >= n);
+        let bd = Dims::new(
+            d.nx.div_ceil(BLOCK),
+            d.ny.div_ceil(BLOCK),
+            d.nz.div_ceil(BLOCK),
         );
-        for k in 0..8 {
-            let corner = Vec3::select(
-                glam::BVec3::new(k & 1 != 0, k & 2 != 0, k & 4 != 0),
-                bhi,
-                blo,
-            );
-            let q = corner - light * ((corner.y - y) / light.y);
-            lo = (lo.0.min(q.x), lo.1.min(q.z));
-            hi = (hi.0.max(q.x), hi.1.max(q.z));
-        }
-        // Grazing light stretches the area; the node cap keeps the cost bounded.
-        let span = (hi.0 - lo.0).max(hi.1 - lo.1);
-        let cell = c.cdx.max(span / 511.0);
-        let n = (
-            ((hi.0 - lo.0) / cell).ceil() as usize + 2,
-            ((hi.1 - lo.1) / cell).ceil() as usize + 2,
-        );
-        let data = (0..n.0 * n.1)
+        let diag = BLOCK as f32 * dx * 3f32.sqrt();
+        let (tau_k, emit_k) = (p.density_scale.max(0.0) * diag, p.emission * diag);
+        let inv_te = 1.0 / p.emission_temperature.max(1e-6);
+        // Samples in a block interpolate cells up to one beyond it, so look there too.
+        let reach =
+            |c: usize, n: usize| (c * BLOCK).saturating_sub(1)..(c * BLOCK + BLOCK + 1).min(n);
+        let occ: Vec<bool> = (0..bd.len())
             .into_par_iter()
-            .map(|q| {
-                let p = Vec3::new(
-                    lo.0 + (q % n.0) as f32 * cell,
-                    y,
-                    lo.1 + (q / n.0) as f32 * cell,
-                );
-                (-c.optical_depth(p, light)).exp()
+            .map(|b| {
+                let (bi, bj, bk) = bd.ijk(b);
+                let hot = |c: usize| {
+                    temperature.is_some_and(|t| blackbody(t.data[c] * inv_te).x * emit_k > SKIP_EPS)
+                };
+                reach(bk, d.nz).any(|k| {
+                    reach(bj, d.ny).any(|j| {
+                        reach(bi, d.nx).any(|i| {
+                            let c = d.idx(i, j, k);
+                            vol.density[c] * tau_k > SKIP_EPS || hot(c)
+                        })
+                    })
+                })
             })
             .collect();
-        Some(Self { lo, cell, n, data })
+        let hi = origin + extent(d, dx);
+        let occ_bounds = bounds(bd, BLOCK as f32 * dx, origin, |b| occ[b]);
+        let solid_bounds = solid.and_then(|s| bounds(d, dx, origin, |c| s[c] != 0));
+        let div = 2usize.max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SHADOW_RES));
+        let coarse = Coarse::new(vol, p, div);
+        let shadow = coarse.transmittance(light_dir(p));
+        let ground_shadow = p
+            .ground
+            .then(|| GroundShadow::new(&coarse, light_dir(p), origin.y));
+        Self {
+            dims: d,
+            dx,
+            origin,
+            hi,
+            density: Field::new(d, vol.density),
+            temperature,
+            solid,
+            occ,
+            bdims: bd,
+            occ_bounds: occ_bounds.map(|(l, h)| (l, h.min(hi))),
+            solid_bounds,
+            coarse,
+            shadow,
+            ground_shadow: ground_shadow.flatten(),
+        }
     }
 
-    fn at(&self, p: Vec3) -> f32 {
-        let (u, w) = ((p.x - self.lo.0) / self.cell, (p.z - self.lo.1) / self.cell);
-        if !(u >= 0.0 && w >= 0.0 && u < (self.n.0 - 1) as f32 && w < (self.n.1 - 1) as f32) {
-            return 1.0;
+    fn shadow_at(&self, pt: Vec3) -> f32 {
+        let f = Field::new(self.coarse.dims, &self.shadow);
+        f.sample((pt - self.origin) / self.coarse.cdx - 0.5)
+    }
+
+    /// First solid cell along the ray within [t0, t1], by a 3D DDA over the fine grid:
+    /// (distance, outward normal of the face the ray came in through).
+    fn first_solid(
+        &self,
+        ro: Vec3,
+        rd: Vec3,
+        t0: f32,
+        t1: f32,
+        axis: usize,
+    ) -> Option<(f32, Vec3)> {
+        let (solid, (lo, hi)) = (self.solid?, self.solid_bounds?);
+        let (a, b, s_axis) = ray_box(ro, rd, lo, hi)?;
+        let (ta, tb) = (t0.max(a), t1.min(b));
+        if ta > tb {
+            return None;
         }
-        let (i, j) = (u as usize, w as usize);
-        let (fu, fw) = (u - i as f32, w - j as f32);
-        let at = |a: usize, b: usize| self.data[a + self.n.0 * b];
-        let r0 = at(i, j) + (at(i + 1, j) - at(i, j)) * fu;
-        let r1 = at(i, j + 1) + (at(i + 1, j + 1) - at(i, j + 1)) * fu;
-        r0 + (r1 - r0) * fw
+        let face = |ax: usize| {
+            let mut n = Vec3::ZERO;
+            n[ax] = -rd[ax].signum();
+            n
+        };
+        // An eye inside a solid has no entry face; let the surface face the eye.
+        let mut normal = if ta <= 0.0 {
+            -rd
+        } else {
+            face(if a >= t0 { s_axis } else { axis })
+        };
+        let d = self.dims;
+        let n = [d.nx as i64, d.ny as i64, d.nz as i64];
+        let g = (ro + rd * ta - self.origin) / self.dx;
+        let (mut cell, mut step) = ([0i64; 3], [0i64; 3]);
+        let (mut t_next, mut t_delta) = ([f32::INFINITY; 3], [f32::INFINITY; 3]);
+        for ax in 0..3 {
+            cell[ax] = (g[ax].floor() as i64).clamp(0, n[ax] - 1);
+            if rd[ax].abs() > 1e-12 {
+                step[ax] = if rd[ax] > 0.0 { 1 } else { -1 };
+                let edge = (cell[ax] + i64::from(rd[ax] > 0.0)) as f32;
+                t_next[ax] = (self.origin[ax] + edge * self.dx - ro[ax]) / rd[ax];
+                t_delta[ax] = self.dx / rd[ax].abs();
+            }
+        }
+        let mut t = ta;
+        for _ in 0..n[0] + n[1] + n[2] + 3 {
+            if solid[d.idx(cell[0] as usize, cell[1] as usize, cell[2] as usize)] != 0 {
+                return Some((t, normal));
+            }
+            let ax = (0..3)
+                .min_by(|&i, &j| t_next[i].total_cmp(&t_next[j]))
+                .unwrap_or(0);
+            cell[ax] += step[ax];
+            if t_next[ax] > tb || cell[ax] < 0 || cell[ax] >= n[ax] {
+                return None;
+            }
+            t = t_next[ax].max(t);
+            t_next[ax] += t_delta[ax];
+            normal = face(ax);
+        }
+        None
     }
 }
 
@@ -504,7 +614,7 @@ struct Scene<'a> {
     light: Vec3,
     light_rad: Vec3,
     amb_rad: Vec3,
-    /// Largest side of the domain, metres: sets the checker size and the ground fade.
+    /// Largest side of the domain, metres: sets the checker size and the ground's fade.
     size: f32,
     vol: Option<Prepared<'a>>,
 }
@@ -513,7 +623,7 @@ impl<'a> Scene<'a> {
     fn new(vol: &Volume<'a>, p: &'a RenderParams) -> Self {
         let light_rad = p.light_color * p.light_intensity;
         let size = extent(vol.dims, vol.dx).max_element();
-        let mut s = Self {
+        Self {
             p,
             light: light_dir(p),
             light_rad,
@@ -523,12 +633,8 @@ impl<'a> Scene<'a> {
             } else {
                 1.0
             },
-            vol: None,
-        };
-        if valid(vol) {
-            s.vol = Some(Prepared::new(vol, p));
+            vol: valid(vol).then(|| Prepared::new(vol, p)),
         }
-        s
     }
 
     fn background(&self, rd: Vec3) -> Vec3 {
@@ -538,11 +644,9 @@ impl<'a> Scene<'a> {
 
     /// Linear radiance arriving at `ro` from direction `rd`.
     fn radiance(&self, ro: Vec3, rd: Vec3, jitter: f32) -> Vec3 {
-        let p = self.p;
         let ground_y = self.vol.as_ref().map_or(0.0, |v| v.origin.y);
-        let mut far = self.background(rd);
-        let mut t_far = f32::INFINITY;
-        if p.ground && rd.y < 0.0 && ro.y > ground_y {
+        let (mut far, mut t_far) = (self.background(rd), f32::INFINITY);
+        if self.p.ground && rd.y < 0.0 && ro.y > ground_y {
             t_far = (ground_y - ro.y) / rd.y;
             far = self.ground(ro + rd * t_far, t_far, rd);
         }
@@ -553,77 +657,79 @@ impl<'a> Scene<'a> {
         let (t0, mut t1) = (t0.max(0.0), t1.min(t_far));
         if let Some((ts, n)) = v.first_solid(ro, rd, t0, t1, axis) {
             t1 = ts;
-            far = self.solid(ro + rd * ts, n);
+            far = self.solid(v, ro + rd * ts, n);
         }
-        let Some((lo, hi)) = v.occ_bounds else {
+        let Some((a, b, _)) = v.occ_bounds.and_then(|(lo, hi)| ray_box(ro, rd, lo, hi)) else {
             return far;
         };
-        let Some((a, b, _)) = ray_box(ro, rd, lo, hi) else {
-            return far;
-        };
-        let (l, t) = self.march(v, ro, rd, t0.max(a), t1.min(b), jitter);
+        let (l, t) = self.march(v, ro, rd, (t0.max(a), t1.min(b)), jitter);
         l + far * t
     }
 
-    /// Single scattering plus emission between t0 and t1: (radiance, transmittance).
+    /// Single scattering plus emission over `span` of the ray: (radiance, transmittance).
     fn march(
         &self,
         v: &Prepared,
         ro: Vec3,
         rd: Vec3,
-        t0: f32,
-        t1: f32,
+        span: (f32, f32),
         jitter: f32,
     ) -> (Vec3, f32) {
         let p = self.p;
         let h = p.step.max(0.05) * v.dx;
-        let phase = henyey_greenstein(rd.dot(self.light));
-        let scatter = p.smoke_color * p.albedo * p.density_scale.max(0.0);
-        let (light, amb) = (self.light_rad * phase, self.amb_rad);
+        let sigma_k = p.density_scale.max(0.0);
+        let scatter = p.smoke_color * p.albedo * sigma_k;
+        let light = self.light_rad * henyey_greenstein(rd.dot(self.light));
         let inv_te = 1.0 / p.emission_temperature.max(1e-6);
-        // Sample positions in fine and coarse cell-centre units, linear in t.
+        // Sample positions in fine and coarse cell-centre units are linear in t.
         let (g0, gd) = ((ro - v.origin) / v.dx - 0.5, rd / v.dx);
         let (s0, sd) = ((ro - v.origin) / v.coarse.cdx - 0.5, rd / v.coarse.cdx);
-        let shadow = Field {
-            dims: v.coarse.dims,
-            data: &v.shadow,
-        };
-        let block_w = BLOCK as f32 * v.dx;
-        let (mut l, mut trans, mut t) = (Vec3::ZERO, 1.0f32, t0);
-        // Where the ray leaves the occupied block it is in; the block test is only redone then.
+        let shadow = Field::new(v.coarse.dims, &v.shadow);
+        // Light transmittance only varies on the coarse grid's scale: look it up at knots a
+        // coarse cell apart along the ray and interpolate linearly in between.
+        let knot = v.coarse.cdx;
+        let (mut ka, mut kb) = ((f32::NEG_INFINITY, 0.0f32), (f32::NEG_INFINITY, 0.0f32));
+        let (bd, block_w) = (v.bdims, BLOCK as f32 * v.dx);
+        let top = Vec3::new(bd.nx as f32, bd.ny as f32, bd.nz as f32) - 1.0;
+        let (mut l, mut trans, mut t, t1) = (Vec3::ZERO, 1.0f32, span.0, span.1);
+        // Where the ray leaves the occupied block it is in; only then is the test redone.
         let mut block_end = f32::NEG_INFINITY;
         while t < t1 && trans > T_MIN {
             if t >= block_end {
-                let g = (ro + rd * t - v.origin) / v.dx;
-                let bd = v.bdims;
-                let b = (g / BLOCK as f32).floor().clamp(
-                    Vec3::ZERO,
-                    Vec3::new(bd.nx as f32, bd.ny as f32, bd.nz as f32) - 1.0,
-                );
+                let b = ((ro + rd * t - v.origin) / block_w)
+                    .floor()
+                    .clamp(Vec3::ZERO, top);
                 let lo = v.origin + b * block_w;
                 let exit = ray_box(ro, rd, lo, lo + block_w).map_or(t + h, |r| r.1);
+                // The nudge guarantees progress when t sits exactly on a block face.
+                block_end = exit.max(t) + 1e-4 * v.dx;
                 if !v.occ[bd.idx(b.x as usize, b.y as usize, b.z as usize)] {
-                    // The nudge guarantees progress when t sits exactly on a block face.
-                    t = exit.max(t) + 1e-4 * v.dx;
+                    t = block_end;
                     continue;
                 }
-                block_end = exit.max(t + 1e-4 * v.dx);
             }
             let seg = h.min(t1 - t);
             let ts = t + jitter * seg;
             t += seg;
             let gc = g0 + gd * ts;
             let rho = v.density.sample(gc).max(0.0);
-            let emit = match v.temperature {
-                Some(tf) => blackbody(tf.sample(gc) * inv_te) * p.emission,
-                None => Vec3::ZERO,
-            };
-            let sigma = p.density_scale.max(0.0) * rho;
+            let emit = v.temperature.map_or(Vec3::ZERO, |tf| {
+                blackbody(tf.sample(gc) * inv_te) * p.emission
+            });
+            let sigma = sigma_k * rho;
             if sigma <= 0.0 && emit == Vec3::ZERO {
                 continue;
             }
-            let lt = shadow.sample(s0 + sd * ts);
-            let source = scatter * rho * (light * lt + amb) + emit;
+            if ts > kb.0 {
+                ka = if ts <= kb.0 + knot {
+                    kb
+                } else {
+                    (ts, shadow.sample(s0 + sd * ts))
+                };
+                kb = (ka.0 + knot, shadow.sample(s0 + sd * (ka.0 + knot)));
+            }
+            let lt = ka.1 + (kb.1 - ka.1) * ((ts - ka.0) / knot);
+            let source = scatter * rho * (light * lt + self.amb_rad) + emit;
             let x = sigma * seg;
             let st = (-x).exp();
             // Exact integral of a constant source over the segment: (1 − e^{−σs}) / σ.
@@ -635,191 +741,26 @@ impl<'a> Scene<'a> {
     }
 
     fn ground(&self, pt: Vec3, dist: f32, rd: Vec3) -> Vec3 {
-        let p = self.p;
         let tile = 0.25 * self.size;
         let odd = ((pt.x / tile).floor() + (pt.z / tile).floor()).rem_euclid(2.0) >= 1.0;
         // Far away the checker would alias; let it melt into the plain ground colour.
-        let amp = (-dist / (8.0 * self.size)).exp();
-        let albedo = p.ground_color * (1.0 - if odd { 0.18 * amp } else { 0.0 });
-        let ndotl = self.light.y.max(0.0);
-        let shadow = self
-            .vol
-            .as_ref()
-            .and_then(|v| v.ground_shadow.as_ref())
-            .map_or(1.0, |g| g.at(pt));
-        let lit = albedo * (self.light_rad * ndotl * shadow + self.amb_rad);
-        let fade = 30.0 * self.size;
-        lit.lerp(
-            self.background(rd),
-            1.0 - (-(dist / fade) * (dist / fade)).exp(),
-        )
-    }
-
-    fn solid(&self, pt: Vec3, n: Vec3) -> Vec3 {
-        let Some(v) = &self.vol else {
-            return Vec3::ZERO;
-        };
-        let ndotl = n.dot(self.light).max(0.0);
-        // Look the shadow up half a cell outside the face, in the gas the face borders.
-        let g = (pt + n * (0.5 * v.dx) - v.origin) / v.coarse.cdx - 0.5;
-        let lt = Field {
-            dims: v.coarse.dims,
-            data: &v.shadow,
-        }
-        .sample(g);
-        SOLID_ALBEDO * (self.light_rad * ndotl * lt + self.amb_rad)
-    }
-}
-
-impl<'a> Prepared<'a> {
-    fn new(vol: &Volume<'a>, p: &RenderParams) -> Self {
-        let d = vol.dims;
-        let n = d.len();
-        let temperature = vol
-            .temperature
-            .filter(|t| t.len() >= n && p.emission > 0.0)
-            .map(|data| Field { dims: d, data });
-        let solid = vol.solid.filter(|s| s.len() >= n);
-        let bd = Dims::new(
-            d.nx.div_ceil(BLOCK),
-            d.ny.div_ceil(BLOCK),
-            d.nz.div_ceil(BLOCK),
-        );
-        let diag = BLOCK as f32 * vol.dx * 3f32.sqrt();
-        let (tau_k, emit_k) = (p.density_scale.max(0.0) * diag, p.emission * diag);
-        let inv_te = 1.0 / p.emission_temperature.max(1e-6);
-        // A block's samples read cells up to one beyond it (trilinear), so look there too.
-        let occ: Vec<bool> = (0..bd.len())
-            .into_par_iter()
-            .map(|b| {
-                let (bi, bj, bk) = bd.ijk(b);
-                let r = |c: usize, n: usize| {
-                    c * BLOCK - usize::from(c > 0)..(c * BLOCK + BLOCK + 1).min(n)
-                };
-                for k in r(bk, d.nz) {
-                    for j in r(bj, d.ny) {
-                        for i in r(bi, d.nx) {
-                            let c = d.idx(i, j, k);
-                            if vol.density[c] * tau_k > SKIP_EPS {
-                                return true;
-                            }
-                            if let Some(t) = temperature
-                                && blackbody(t.data[c] * inv_te).x * emit_k > SKIP_EPS
-                            {
-                                return true;
-                            }
-                        }
-                    }
-                }
-                false
-            })
-            .collect();
-        let cells = |on: &dyn Fn(usize) -> bool, total: usize, dm: Dims, w: f32| {
-            let (mut lo, mut hi) = ([usize::MAX; 3], [0usize; 3]);
-            for c in (0..total).filter(|&c| on(c)) {
-                let (i, j, k) = dm.ijk(c);
-                for (a, v) in [i, j, k].into_iter().enumerate() {
-                    lo[a] = lo[a].min(v);
-                    hi[a] = hi[a].max(v + 1);
-                }
-            }
-            let box_hi = vol.origin + extent(d, vol.dx);
-            let f = |a: [usize; 3]| Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32) * w;
-            (lo[0] != usize::MAX).then(|| (vol.origin + f(lo), (vol.origin + f(hi)).min(box_hi)))
-        };
-        let occ_bounds = cells(&|b| occ[b], bd.len(), bd, BLOCK as f32 * vol.dx);
-        let solid_bounds = solid.and_then(|s| cells(&|c| s[c] != 0, n, d, vol.dx));
-        let div = 2usize.max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SHADOW_RES));
-        let coarse = Coarse::new(vol, p, div);
-        let shadow = coarse.transmittance(light_dir(p));
-        let ground_shadow = if p.ground {
-            GroundShadow::new(&coarse, light_dir(p), vol.origin.y)
+        let dim = if odd {
+            0.18 * (-dist / (8.0 * self.size)).exp()
         } else {
-            None
+            0.0
         };
-        Self {
-            dims: d,
-            dx: vol.dx,
-            origin: vol.origin,
-            hi: vol.origin + extent(d, vol.dx),
-            density: Field {
-                dims: d,
-                data: vol.density,
-            },
-            temperature,
-            solid,
-            occ,
-            bdims: bd,
-            occ_bounds,
-            solid_bounds,
-            coarse,
-            shadow,
-            ground_shadow,
-        }
+        let gs = self.vol.as_ref().and_then(|v| v.ground_shadow.as_ref());
+        let shadow = gs.map_or(1.0, |g| g.at(pt));
+        let irradiance = self.light_rad * (self.light.y.max(0.0) * shadow) + self.amb_rad;
+        let lit = self.p.ground_color * (1.0 - dim) * irradiance;
+        let fog = dist / (30.0 * self.size);
+        lit.lerp(self.background(rd), 1.0 - (-fog * fog).exp())
     }
 
-    /// First solid cell along the ray within [t0, t1] (3D DDA over the fine grid):
-    /// (distance, outward normal of the face the ray entered through).
-    fn first_solid(
-        &self,
-        ro: Vec3,
-        rd: Vec3,
-        t0: f32,
-        t1: f32,
-        box_axis: usize,
-    ) -> Option<(f32, Vec3)> {
-        let (solid, (lo, hi)) = (self.solid?, self.solid_bounds?);
-        let (a, b, s_axis) = ray_box(ro, rd, lo, hi)?;
-        let (ta, tb) = (t0.max(a), t1.min(b));
-        if ta > tb {
-            return None;
-        }
-        let axis = if a >= t0 { s_axis } else { box_axis };
-        let face = |ax: usize| {
-            let mut n = Vec3::ZERO;
-            n[ax] = -rd[ax].signum();
-            n
-        };
-        // Starting inside a solid (camera in an obstacle) has no entry face: face the eye.
-        let mut normal = if ta <= 0.0 { -rd } else { face(axis) };
-        let d = self.dims;
-        let n = [d.nx as i64, d.ny as i64, d.nz as i64];
-        let g = (ro + rd * ta - self.origin) / self.dx;
-        let mut cell = [0i64; 3];
-        let (mut t_max, mut t_delta, mut stp) = ([f32::INFINITY; 3], [f32::INFINITY; 3], [0i64; 3]);
-        for ax in 0..3 {
-            cell[ax] = (g[ax].floor() as i64).clamp(0, n[ax] - 1);
-            if rd[ax].abs() > 1e-12 {
-                stp[ax] = if rd[ax] > 0.0 { 1 } else { -1 };
-                let edge = cell[ax] + i64::from(rd[ax] > 0.0);
-                t_max[ax] = (self.origin[ax] + edge as f32 * self.dx - ro[ax]) / rd[ax];
-                t_delta[ax] = self.dx / rd[ax].abs();
-            }
-        }
-        let mut t = ta;
-        for _ in 0..(n[0] + n[1] + n[2] + 3) {
-            if solid[d.idx(cell[0] as usize, cell[1] as usize, cell[2] as usize)] != 0 {
-                return Some((t, normal));
-            }
-            let ax = if t_max[0] <= t_max[1] && t_max[0] <= t_max[2] {
-                0
-            } else if t_max[1] <= t_max[2] {
-                1
-            } else {
-                2
-            };
-            if t_max[ax] > tb {
-                return None;
-            }
-            t = t_max[ax].max(t);
-            cell[ax] += stp[ax];
-            if cell[ax] < 0 || cell[ax] >= n[ax] {
-                return None;
-            }
-            t_max[ax] += t_delta[ax];
-            normal = face(ax);
-        }
-        None
+    fn solid(&self, v: &Prepared, pt: Vec3, n: Vec3) -> Vec3 {
+        // The shadow is read half a cell outside the face, in the gas the face borders.
+        let lt = v.shadow_at(pt + n * (0.5 * v.dx));
+        SOLID_ALBEDO * (self.light_rad * (n.dot(self.light).max(0.0) * lt) + self.amb_rad)
     }
 }
 
@@ -836,32 +777,30 @@ mod tests {
             } else {
                 1.055 * y.powf(1.0 / 2.4) - 0.055
             };
-            (s * 255.0).round() as i32
+            (s * 255.0).round() as u8
         };
-        [f(c.x), f(c.y), f(c.z)].map(|v| v as u8)
+        [f(c.x), f(c.y), f(c.z)]
     }
 
-    /// Density of a sphere (hard = true) or Gaussian around `c` (metres), unit domain.
+    /// Density on an n³ unit domain: a sphere (hard) or a Gaussian of width r around `c`.
     fn blob(n: usize, c: Vec3, r: f32, rho: f32, hard: bool) -> Vec<f32> {
         let d = Dims::new(n, n, n);
-        let dx = 1.0 / n as f32;
-        (0..d.len())
-            .map(|i| {
-                let (a, b, k) = d.ijk(i);
-                let q = (Vec3::new(a as f32, b as f32, k as f32) + 0.5) * dx - c;
-                if hard {
-                    if q.length() < r { rho } else { 0.0 }
-                } else {
-                    rho * (-q.length_squared() / (2.0 * r * r)).exp()
-                }
-            })
-            .collect()
+        let at = |i: usize| {
+            let (a, b, k) = d.ijk(i);
+            let q = (Vec3::new(a as f32, b as f32, k as f32) + 0.5) / n as f32 - c;
+            match hard {
+                true => rho * f32::from(u8::from(q.length() < r)),
+                false => rho * (-q.length_squared() / (2.0 * r * r)).exp(),
+            }
+        };
+        (0..d.len()).map(at).collect()
     }
 
     fn vol(n: usize, density: &[f32]) -> Volume<'_> {
+        let (dims, dx) = (Dims::new(n, n, n), 1.0 / n as f32);
         Volume {
-            dims: Dims::new(n, n, n),
-            dx: 1.0 / n as f32,
+            dims,
+            dx,
             origin: Vec3::ZERO,
             density,
             temperature: None,
@@ -869,137 +808,123 @@ mod tests {
         }
     }
 
-    fn px(img: &RgbImage, x: u32, y: u32) -> [u8; 3] {
-        img.get_pixel(x, y).0
+    /// Default parameters for a small w×h image, with or without the ground.
+    fn small(w: u32, h: u32, ground: bool) -> RenderParams {
+        RenderParams {
+            width: w,
+            height: h,
+            ground,
+            ..RenderParams::default()
+        }
+    }
+
+    fn px(v: &Volume, p: &RenderParams, x: u32, y: u32) -> [u8; 3] {
+        render(v, p).get_pixel(x, y).0
+    }
+
+    fn brightness(c: [u8; 3]) -> i32 {
+        c.iter().map(|&v| i32::from(v)).sum()
     }
 
     #[test]
     fn empty_volume_renders_the_backdrop_gradient() {
         let density = vec![0.0; 16 * 16 * 16];
-        let v = vol(16, &density);
-        let p = RenderParams {
-            width: 31,
-            height: 21,
-            ground: false,
-            camera_position: Vec3::new(0.5, 0.5, 3.0),
-            camera_target: Vec3::splat(0.5),
-            ..RenderParams::default()
-        };
-        let img = render(&v, &p);
+        let mut p = small(31, 21, false);
+        (p.camera_position, p.camera_target) = (Vec3::new(0.5, 0.5, 3.0), Vec3::splat(0.5));
+        let img = render(&vol(16, &density), &p);
         let ty = (p.fov_deg.to_radians() * 0.5).tan();
         for y in 0..p.height {
-            // Centre column of a horizontal camera: the ray is fwd + up·s, so its y is s/√(1+s²).
+            // Centre column of a level camera: the ray is fwd + up·s, so its y is s/√(1+s²).
             let s = ty * (1.0 - (y as f32 + 0.5) / p.height as f32 * 2.0);
             let t = 0.5 * (s / (1.0 + s * s).sqrt()) + 0.5;
             let want = expected_u8(p.background_bottom * (1.0 - t) + p.background_top * t);
-            let got = px(&img, 15, y);
-            for c in 0..3 {
-                assert!(
-                    (got[c] as i32 - want[c] as i32).abs() <= 1,
-                    "row {y}: {got:?} vs {want:?}"
-                );
-            }
+            let got = img.get_pixel(15, y).0;
+            let off = (0..3).map(|c| (i32::from(got[c]) - i32::from(want[c])).abs());
+            assert!(off.max() <= Some(1), "row {y}: {got:?} vs {want:?}");
         }
-        assert_ne!(px(&img, 15, 0), px(&img, 15, 20), "the gradient must vary");
+        assert_ne!(img.get_pixel(15, 0), img.get_pixel(15, 20), "no gradient");
     }
 
     #[test]
     fn shadow_volume_follows_beer_lambert_through_a_slab() {
-        let d = Dims::new(48, 32, 48);
-        let dx = 1.0 / 16.0;
+        let (d, dx, k) = (Dims::new(48, 32, 48), 1.0 / 16.0, 2.0);
         let density: Vec<f32> = (0..d.len())
-            .map(|c| if d.ijk(c).1 >= 16 { 1.0 } else { 0.0 })
+            .map(|c| f32::from(u8::from(d.ijk(c).1 >= 16)))
             .collect();
         let v = Volume {
             dims: d,
             dx,
-            origin: Vec3::ZERO,
-            density: &density,
-            temperature: None,
-            solid: None,
+            ..vol(1, &density)
         };
-        let k = 2.0;
-        let check = |dir: Vec3, div: usize, cell: (usize, usize, usize), path: f32| {
+        let check = |dir: Vec3, div: usize, (i, j, l): (usize, usize, usize), path: f32| {
             let p = RenderParams {
                 light_direction: dir,
                 density_scale: k,
-                ..RenderParams::default()
+                ..Default::default()
             };
             let (cd, t) = transmittance_volume(&v, &p, div);
-            let got = t[cd.idx(cell.0, cell.1, cell.2)];
-            let want = (-k * 1.0 * path).exp();
+            let (got, want) = (t[cd.idx(i, j, l)], (-k * 1.0 * path).exp());
             assert!(
                 (got / want - 1.0).abs() < 0.03,
-                "div {div} {cell:?}: {got} vs {want}"
+                "div {div} ({i},{j},{l}): {got} vs {want}"
             );
         };
-        // Below the slab, straight up: the whole 1 m slab.
+        // Below the 1 m slab of unit density, light straight above.
         check(Vec3::Y, 1, (24, 4, 24), 1.0);
         check(Vec3::Y, 2, (12, 2, 12), 1.0);
         // Inside it: from the cell centre (y = 24.5 dx) to the top (32 dx).
         check(Vec3::Y, 1, (24, 24, 24), 7.5 * dx);
-        // 30° off vertical the path grows by 1/cos 30°; the light's length must not matter.
+        check(Vec3::Y, 1, (24, 31, 24), 0.5 * dx);
+        // 30° off vertical the path grows by 1/cos 30°; the light vector's length is moot.
         let dir = Vec3::new(0.5, 0.75f32.sqrt(), 0.0) * 3.0;
         check(dir, 1, (24, 4, 24), 1.0 / 0.75f32.sqrt());
         check(dir, 2, (12, 2, 12), 1.0 / 0.75f32.sqrt());
-        // Nothing above the slab's top cells' upper halves except themselves.
-        let (cd, t) = transmittance_volume(&v, &RenderParams::default(), 2);
-        assert_eq!(cd, Dims::new(24, 16, 24));
+        let (cd, t) = transmittance_volume(&v, &RenderParams::default(), 3);
+        assert_eq!(cd, Dims::new(16, 11, 16));
         assert!(t.iter().all(|x| (0.0..=1.0).contains(x)));
     }
 
     #[test]
     fn denser_smoke_hides_more_and_hot_gas_glows() {
         let n = 24;
-        let base = RenderParams {
-            width: 21,
-            height: 21,
-            ground: false,
-            ..RenderParams::default()
-        };
         let empty = vec![0.0; n * n * n];
-        let p = base.clone().framed(&vol(n, &empty));
-        let bg = px(&render(&vol(n, &empty), &p), 10, 10);
-        let centre = Vec3::splat(0.5);
-        let mut last_lit = 0;
-        let mut last_dark = i32::MAX;
+        let p = small(21, 21, false).framed(&vol(n, &empty));
+        // Lit from the eye against black, smoke brightens with density as 1 − e^{−2τ}; with
+        // no light at all it is a pure absorber and the backdrop can only darken.
+        let mut front = p.clone();
+        (front.background_top, front.background_bottom) = (Vec3::ZERO, Vec3::ZERO);
+        front.light_direction = p.camera_position - p.camera_target;
         let dark = RenderParams {
             light_intensity: 0.0,
             ..p.clone()
         };
-        for rho in [0.1, 0.4, 1.6, 6.4] {
-            let d = blob(n, centre, 0.15, rho, false);
-            let lit = px(&render(&vol(n, &d), &p), 10, 10);
-            let diff: i32 = (0..3).map(|c| (lit[c] as i32 - bg[c] as i32).abs()).sum();
-            assert!(
-                diff > last_lit,
-                "rho {rho}: difference {diff} not above {last_lit}"
+        assert_eq!(brightness(px(&vol(n, &empty), &front, 10, 10)), 0);
+        let (mut lit, mut absorbed) = (0, brightness(px(&vol(n, &empty), &dark, 10, 10)));
+        for rho in [0.05, 0.2, 0.8, 3.2] {
+            let d = blob(n, Vec3::splat(0.5), 0.15, rho, false);
+            let (a, b) = (
+                brightness(px(&vol(n, &d), &front, 10, 10)),
+                brightness(px(&vol(n, &d), &dark, 10, 10)),
             );
-            last_lit = diff;
-            // A pure absorber (no light at all) can only get darker.
-            let a = px(&render(&vol(n, &d), &dark), 10, 10);
-            let sum: i32 = a.iter().map(|&c| c as i32).sum();
             assert!(
-                sum < last_dark,
-                "rho {rho}: absorber {sum} not below {last_dark}"
+                a > lit && b < absorbed,
+                "rho {rho}: lit {lit} -> {a}, absorber {absorbed} -> {b}"
             );
-            last_dark = sum;
+            (lit, absorbed) = (a, b);
         }
-        let d = blob(n, centre, 0.15, 1.0, false);
-        let temp: Vec<f32> = blob(n, centre, 0.15, 1000.0, false);
+        let d = blob(n, Vec3::splat(0.5), 0.15, 0.2, false);
+        let temp = blob(n, Vec3::splat(0.5), 0.15, 1000.0, false);
         let hot = Volume {
             temperature: Some(&temp),
             ..vol(n, &d)
         };
-        let off = px(&render(&hot, &p), 10, 10);
+        let off = px(&hot, &p, 10, 10);
         let on = px(
-            &render(
-                &hot,
-                &RenderParams {
-                    emission: 3.0,
-                    ..p.clone()
-                },
-            ),
+            &hot,
+            &RenderParams {
+                emission: 3.0,
+                ..p.clone()
+            },
             10,
             10,
         );
@@ -1007,60 +932,49 @@ mod tests {
             on[0] > off[0] + 10,
             "emission should redden: {off:?} -> {on:?}"
         );
-        assert!(on[0] > on[2], "hot gas is warm-coloured: {on:?}");
+        assert!(
+            on[0] > on[1] && on[1] > on[2],
+            "hot gas is warm-coloured: {on:?}"
+        );
     }
 
     #[test]
     fn a_blob_shadows_the_ground_below_it() {
         let n = 32;
         let d = blob(n, Vec3::new(0.5, 0.6, 0.5), 0.15, 5.0, true);
-        let v = vol(n, &d);
-        let p = RenderParams {
-            width: 21,
-            height: 21,
-            light_direction: Vec3::Y,
-            density_scale: 10.0,
-            camera_position: Vec3::new(0.5, 1.2, 2.5),
-            camera_target: Vec3::new(0.5, 0.0, 0.5),
-            ..RenderParams::default()
-        };
-        let under = px(&render(&v, &p), 10, 10);
-        // The same view shifted 2 m (8 checker tiles, same tile parity) sees open ground.
-        let shift = Vec3::new(-2.0, 0.0, 0.0);
-        let q = RenderParams {
-            camera_position: p.camera_position + shift,
-            camera_target: p.camera_target + shift,
-            ..p.clone()
-        };
-        let open = px(&render(&v, &q), 10, 10);
-        for c in 0..3 {
-            assert!(
-                (under[c] as f32) < 0.75 * open[c] as f32,
-                "shadow {under:?} vs lit {open:?}"
-            );
-        }
-        // Without the blob the two views agree, so the difference is the shadow.
+        let mut p = small(21, 21, true);
+        (p.light_direction, p.density_scale) = (Vec3::Y, 10.0);
+        // The centre pixel sees the ground under the blob, past it, not through it.
+        (p.camera_position, p.camera_target) = (Vec3::new(0.5, 1.2, 2.5), Vec3::new(0.5, 0.0, 0.5));
+        let under = px(&vol(n, &d), &p, 10, 10);
+        // The same view 2 m aside (8 checker tiles, so the same tile shade) sees open ground.
+        let mut q = p.clone();
+        q.camera_position.x -= 2.0;
+        q.camera_target.x -= 2.0;
+        let open = px(&vol(n, &d), &q, 10, 10);
+        assert!(
+            (0..3).all(|c| f32::from(under[c]) < 0.75 * f32::from(open[c])),
+            "{under:?} vs {open:?}"
+        );
+        // Without the blob both views agree, so the difference is the shadow.
         let none = vec![0.0; d.len()];
-        let bare = px(&render(&vol(n, &none), &p), 10, 10);
-        for c in 0..3 {
-            assert!(
-                (bare[c] as i32 - open[c] as i32).abs() <= 1,
-                "{bare:?} vs {open:?}"
-            );
-        }
+        let bare = px(&vol(n, &none), &p, 10, 10);
+        assert!(
+            (0..3).all(|c| bare[c].abs_diff(open[c]) <= 1),
+            "{bare:?} vs {open:?}"
+        );
     }
 
+    /// Smoke, a hot core and a solid box, as (density, temperature, solid).
     fn busy_scene(n: usize) -> (Vec<f32>, Vec<f32>, Vec<u8>) {
         let d = blob(n, Vec3::new(0.45, 0.55, 0.5), 0.12, 2.0, false);
         let t = blob(n, Vec3::new(0.45, 0.5, 0.5), 0.08, 1200.0, false);
         let dm = Dims::new(n, n, n);
-        let s = (0..dm.len())
-            .map(|c| {
-                let (i, j, k) = dm.ijk(c);
-                u8::from(i > n * 5 / 8 && i < n * 7 / 8 && j < n / 3 && k > n / 4 && k < n * 3 / 4)
-            })
-            .collect();
-        (d, t, s)
+        let inside = |c: usize| {
+            let (i, j, k) = dm.ijk(c);
+            (n * 5 / 8 < i && i < n * 7 / 8) && j < n / 3 && (n / 4 < k && k < n * 3 / 4)
+        };
+        (d, t, (0..dm.len()).map(|c| u8::from(inside(c))).collect())
     }
 
     #[test]
@@ -1073,10 +987,8 @@ mod tests {
             ..vol(n, &d)
         };
         let p = RenderParams {
-            width: 64,
-            height: 48,
             emission: 2.0,
-            ..RenderParams::default()
+            ..small(64, 48, true)
         }
         .framed(&v);
         let images: Vec<Vec<u8>> = [1, 2, 3]
@@ -1089,60 +1001,58 @@ mod tests {
                 pool.install(|| render(&v, &p).into_raw())
             })
             .collect();
-        assert_eq!(images[0], images[1]);
-        assert_eq!(images[0], images[2]);
-        // The scene must actually contain something, or the comparison proves little.
-        let bg = render(
-            &vol(n, &vec![0.0; d.len()]),
-            &RenderParams {
-                ground: false,
-                ..p.clone()
-            },
-        )
-        .into_raw();
+        assert!(images[0] == images[1] && images[0] == images[2]);
+        // The scene must hold something, or the comparison proves little.
+        let bg = render(&vol(n, &vec![0.0; d.len()]), &p).into_raw();
         assert_ne!(images[0], bg);
     }
 
     #[test]
     fn solid_cells_are_grey_opaque_surfaces() {
-        let n = 16;
-        let d = vec![0.0; n * n * n];
-        let dm = Dims::new(n, n, n);
-        let s: Vec<u8> = (0..dm.len())
-            .map(|c| {
-                let (i, j, k) = dm.ijk(c);
-                u8::from((4..12).contains(&i) && (4..12).contains(&j) && (4..12).contains(&k))
-            })
-            .collect();
-        let white = RenderParams {
-            width: 21,
-            height: 21,
-            light_color: Vec3::ONE,
-            ground: false,
-            ..RenderParams::default()
+        let (n, dm) = (16, Dims::new(16, 16, 16));
+        let d = vec![0.0; dm.len()];
+        let in_cube = |c: usize| {
+            let (i, j, k) = dm.ijk(c);
+            [i, j, k].iter().all(|x| (4..12).contains(x))
         };
+        let s: Vec<u8> = (0..dm.len()).map(|c| u8::from(in_cube(c))).collect();
         let v = Volume {
             solid: Some(&s),
             ..vol(n, &d)
         };
-        let p = white.clone().framed(&v);
-        let hit = px(&render(&v, &p), 10, 10);
-        let bg = px(&render(&vol(n, &d), &p), 10, 10);
-        assert_ne!(hit, bg);
-        assert!(hit[0] == hit[1] && hit[1] == hit[2], "grey: {hit:?}");
-        // The front face (+z) is lit (light is in front), so it is brighter than ambient alone.
+        let p = RenderParams {
+            light_color: Vec3::ONE,
+            ..small(21, 21, false)
+        }
+        .framed(&v);
+        let (hit, bg) = (px(&v, &p, 10, 10), px(&vol(n, &d), &p, 10, 10));
+        assert!(
+            hit != bg && hit[0] == hit[1] && hit[1] == hit[2],
+            "grey: {hit:?} vs {bg:?}"
+        );
+        // The front (+z) face is lit by the default light, so it beats ambient alone.
         let amb = px(
-            &render(
-                &v,
-                &RenderParams {
-                    light_direction: Vec3::NEG_Z,
-                    ..p.clone()
-                },
-            ),
+            &v,
+            &RenderParams {
+                light_direction: Vec3::NEG_Z,
+                ..p.clone()
+            },
             10,
             10,
         );
         assert!(hit[0] > amb[0] + 20, "{hit:?} vs {amb:?}");
+        // Smoke in front of the surface hides part of it.
+        let fog = vec![1.0; dm.len()];
+        let veiled = px(
+            &Volume {
+                solid: Some(&s),
+                ..vol(n, &fog)
+            },
+            &p,
+            10,
+            10,
+        );
+        assert_ne!(veiled, hit);
     }
 
     #[test]
@@ -1154,125 +1064,123 @@ mod tests {
             solid: Some(&s),
             ..vol(n, &d)
         };
+        let hot = RenderParams {
+            emission: 1.0,
+            ..small(9, 7, true)
+        };
         for (w, h) in [(0, 0), (0, 7), (7, 0), (1, 1), (1, 5), (2, 1)] {
             let img = render(
                 &v,
                 &RenderParams {
                     width: w,
                     height: h,
-                    emission: 1.0,
-                    ..RenderParams::default()
+                    ..hot.clone()
                 },
             );
-            assert_eq!((img.width(), img.height()), (w, h));
-            assert_eq!(img.as_raw().len(), (w * h * 3) as usize);
+            assert_eq!(
+                (img.dimensions(), img.as_raw().len()),
+                ((w, h), (w * h * 3) as usize)
+            );
         }
-        // Eye inside the gas, inside a solid cell, looking straight down and straight up.
-        let small = RenderParams {
-            width: 9,
-            height: 7,
-            emission: 1.0,
-            ..RenderParams::default()
-        };
-        for (eye, target) in [
-            (Vec3::splat(0.45), Vec3::new(0.9, 0.5, 0.1)),
+        // The eye inside the gas, inside a solid, looking straight down, up, and nowhere.
+        let c = Vec3::splat(0.5);
+        let views = [
+            (Vec3::splat(0.45), Vec3::X),
             (Vec3::new(0.75, 0.1, 0.5), Vec3::ZERO),
-            (Vec3::splat(0.5), Vec3::new(0.5, -1.0, 0.5)),
-            (Vec3::splat(0.5), Vec3::new(0.5, 2.0, 0.5)),
-            (Vec3::splat(0.5), Vec3::splat(0.5)),
-        ] {
-            let img = render(
-                &v,
-                &RenderParams {
-                    camera_position: eye,
-                    camera_target: target,
-                    ..small.clone()
-                },
-            );
-            assert_eq!(img.dimensions(), (9, 7));
+            (c, -Vec3::Y),
+            (c, 2.0 * Vec3::Y),
+            (c, c),
+        ];
+        for (eye, target) in views {
+            let q = RenderParams {
+                camera_position: eye,
+                camera_target: target,
+                ..hot.clone()
+            };
+            assert_eq!(render(&v, &q).dimensions(), (9, 7));
         }
-        // Empty, mismatched and single-cell volumes; odd parameters.
+        let inside = RenderParams {
+            camera_position: c,
+            camera_target: Vec3::X,
+            ..hot.clone()
+        };
+        let empty = vec![0.0; d.len()];
+        assert_ne!(
+            render(&v, &inside),
+            render(&vol(n, &empty), &inside),
+            "the eye in the gas sees it"
+        );
+        // Empty, short and single-cell volumes; odd parameters.
         let e = Volume {
             dims: Dims::new(0, 0, 0),
-            dx: 0.1,
-            origin: Vec3::ZERO,
-            density: &[],
-            temperature: None,
-            solid: None,
+            ..vol(n, &[])
         };
-        assert_eq!(render(&e, &small).dimensions(), (9, 7));
-        assert_eq!(transmittance_volume(&e, &small, 2).1.len(), 0);
+        assert_eq!(render(&e, &hot).dimensions(), (9, 7));
+        assert!(transmittance_volume(&e, &hot, 2).1.is_empty());
         let short = Volume {
-            dims: Dims::new(4, 4, 4),
             density: &d[..10],
             temperature: Some(&t[..3]),
             solid: Some(&s[..1]),
-            ..vol(n, &d)
+            ..vol(4, &d)
         };
-        render(&short, &small);
+        render(&short, &hot);
         let one = [3.0f32];
         let single = Volume {
             dims: Dims::new(1, 1, 1),
             dx: 1.0,
-            origin: Vec3::ZERO,
-            density: &one,
             temperature: Some(&one),
-            solid: None,
+            ..vol(1, &one)
         };
-        let odd = RenderParams {
-            step: 0.0,
-            fov_deg: 0.0,
-            light_direction: Vec3::ZERO,
-            emission_temperature: 0.0,
-            ..small.clone()
-        };
+        let mut odd = hot.clone();
+        (
+            odd.step,
+            odd.fov_deg,
+            odd.light_direction,
+            odd.emission_temperature,
+        ) = (0.0, 0.0, Vec3::ZERO, 0.0);
         render(&single, &odd);
         for div in [0, 1, 3, 100] {
-            let (cd, tv) = transmittance_volume(&v, &small, div);
+            let (cd, tv) = transmittance_volume(&v, &hot, div);
             assert_eq!(cd.len(), tv.len());
         }
     }
 
-    /// Timing: `cargo test --lib render::tests::timing -- --ignored --nocapture`.
+    /// `cargo test --lib render::tests::timing -- --ignored --nocapture`
     #[test]
     #[ignore]
     fn timing_960x540_of_a_128_cubed_blob() {
         let n = 128;
         let d = blob(n, Vec3::splat(0.5), 0.15, 2.0, false);
         let v = vol(n, &d);
-        let p = RenderParams {
-            width: 960,
-            height: 540,
-            ..RenderParams::default()
-        }
-        .framed(&v);
-        let time = |threads: usize, p: &RenderParams| {
+        let p = small(960, 540, true).framed(&v);
+        for threads in [1, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            pool.install(|| {
-                let _ = render(&v, p);
-                let t0 = std::time::Instant::now();
-                let img = render(&v, p);
-                let t1 = std::time::Instant::now();
-                let _ = transmittance_volume(&v, p, 2);
-                (img, t1 - t0, t1.elapsed())
-            })
-        };
-        for threads in [1, 2] {
-            let (_, dt, ts) = time(threads, &p);
+            let best = |q: &RenderParams| {
+                let run = || pool.install(|| time(|| render(&v, q)));
+                (0..3).map(|_| run()).min().unwrap()
+            };
+            let sv = pool.install(|| time(|| transmittance_volume(&v, &p, 2)));
             let bare = RenderParams {
                 ground: false,
                 ..p.clone()
             };
             eprintln!(
-                "{threads} thread(s): 960x540 of 128^3 {dt:?} (shadow volume {ts:?}); no ground {:?}",
-                time(threads, &bare).1
+                "{threads} thread(s): {:?}, no ground {:?}, shadow volume {sv:?}",
+                best(&p),
+                best(&bare)
             );
         }
-        let img = time(2, &p).0;
-        img.save(std::env::temp_dir().join("gasfx_render_timing.png"))
+        render(&v, &p)
+            .save(std::env::temp_dir().join("gasfx_render_timing.png"))
             .unwrap();
+    }
+
+    fn time<T>(f: impl FnOnce() -> T) -> std::time::Duration {
+        let t0 = std::time::Instant::now();
+        std::hint::black_box(f());
+        t0.elapsed()
     }
 }

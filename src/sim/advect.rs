@@ -40,51 +40,72 @@ impl Layout {
     }
 }
 
-/// Trilinear sample at grid-space point `g` (units of cells, origin at the domain
-/// corner), clamped to the array; also returns the min and max of the 8 corners.
-#[inline]
-pub fn sample_minmax(f: &[f32], l: Layout, g: Vec3) -> (f32, f32, f32) {
+/// Lower corner index and weights of the trilinear stencil at grid-space point `g`,
+/// clamped to the array (arrays have at least 2 samples per axis).
+#[inline(always)]
+fn stencil(l: Layout, g: Vec3) -> (usize, [usize; 3], Vec3) {
     let d = l.dims;
     let p = g - l.offset;
     let fx = p.x.clamp(0.0, (d.nx - 1) as f32);
     let fy = p.y.clamp(0.0, (d.ny - 1) as f32);
     let fz = p.z.clamp(0.0, (d.nz - 1) as f32);
-    let i0 = (fx as usize).min(d.nx.saturating_sub(2));
-    let j0 = (fy as usize).min(d.ny.saturating_sub(2));
-    let k0 = (fz as usize).min(d.nz.saturating_sub(2));
-    let i1 = (i0 + 1).min(d.nx - 1);
-    let j1 = (j0 + 1).min(d.ny - 1);
-    let k1 = (k0 + 1).min(d.nz - 1);
-    let (tx, ty, tz) = (fx - i0 as f32, fy - j0 as f32, fz - k0 as f32);
+    let i0 = (fx as usize).min(d.nx - 2);
+    let j0 = (fy as usize).min(d.ny - 2);
+    let k0 = (fz as usize).min(d.nz - 2);
+    let t = Vec3::new(fx - i0 as f32, fy - j0 as f32, fz - k0 as f32);
+    (d.idx(i0, j0, k0), [1, d.nx, d.nx * d.ny], t)
+}
+
+/// Trilinear sample at grid-space point `g` (units of cells, origin at the domain
+/// corner), clamped to the array; also returns the min and max of the 8 corners.
+#[inline(always)]
+pub fn sample_minmax(f: &[f32], l: Layout, g: Vec3) -> (f32, f32, f32) {
+    let (b, [sx, sy, sz], t) = stencil(l, g);
     let v = [
-        f[d.idx(i0, j0, k0)],
-        f[d.idx(i1, j0, k0)],
-        f[d.idx(i0, j1, k0)],
-        f[d.idx(i1, j1, k0)],
-        f[d.idx(i0, j0, k1)],
-        f[d.idx(i1, j0, k1)],
-        f[d.idx(i0, j1, k1)],
-        f[d.idx(i1, j1, k1)],
+        f[b],
+        f[b + sx],
+        f[b + sy],
+        f[b + sx + sy],
+        f[b + sz],
+        f[b + sx + sz],
+        f[b + sy + sz],
+        f[b + sx + sy + sz],
     ];
-    let x00 = v[0] + (v[1] - v[0]) * tx;
-    let x10 = v[2] + (v[3] - v[2]) * tx;
-    let x01 = v[4] + (v[5] - v[4]) * tx;
-    let x11 = v[6] + (v[7] - v[6]) * tx;
-    let y0 = x00 + (x10 - x00) * ty;
-    let y1 = x01 + (x11 - x01) * ty;
-    let val = y0 + (y1 - y0) * tz;
     let mut lo = v[0];
     let mut hi = v[0];
     for &x in &v[1..] {
         lo = lo.min(x);
         hi = hi.max(x);
     }
-    (val, lo, hi)
+    (lerp8(&v, t), lo, hi)
 }
 
-#[inline]
+#[inline(always)]
+fn lerp8(v: &[f32; 8], t: Vec3) -> f32 {
+    let x00 = v[0] + (v[1] - v[0]) * t.x;
+    let x10 = v[2] + (v[3] - v[2]) * t.x;
+    let x01 = v[4] + (v[5] - v[4]) * t.x;
+    let x11 = v[6] + (v[7] - v[6]) * t.x;
+    let y0 = x00 + (x10 - x00) * t.y;
+    let y1 = x01 + (x11 - x01) * t.y;
+    y0 + (y1 - y0) * t.z
+}
+
+/// Trilinear sample at grid-space point `g`, clamped to the array.
+#[inline(always)]
 pub fn sample(f: &[f32], l: Layout, g: Vec3) -> f32 {
-    sample_minmax(f, l, g).0
+    let (b, [sx, sy, sz], t) = stencil(l, g);
+    let v = [
+        f[b],
+        f[b + sx],
+        f[b + sy],
+        f[b + sx + sy],
+        f[b + sz],
+        f[b + sx + sz],
+        f[b + sy + sz],
+        f[b + sx + sy + sz],
+    ];
+    lerp8(&v, t)
 }
 
 /// The velocity field (three staggered components), in metres per second.
@@ -108,49 +129,93 @@ impl Velocity<'_> {
     }
 }
 
-/// Advects `src` (laid out as `l`) through `vel` into `dst`; `dt_cells` is the time step
-/// divided by dx, so velocity × dt_cells is a displacement in cells. MacCormack needs a
-/// scratch array of the same size.
+/// One field to advect: source, destination and a scratch array of the same layout.
+pub struct Field<'a> {
+    pub src: &'a [f32],
+    pub dst: &'a mut [f32],
+    pub scratch: &'a mut [f32],
+}
+
+/// Advects every field of layout `l` through `vel` into its `dst`; `dt_cells` is the
+/// time step divided by dx (velocity × dt_cells is a displacement in cells). `points` is
+/// scratch for one backtraced point per sample: the backtrace is computed once per sample
+/// and shared by all fields of the layout, and MacCormack's clamp reuses it.
 pub fn advect(
     scheme: Scheme,
-    src: &[f32],
-    dst: &mut [f32],
-    scratch: &mut [f32],
+    fields: &mut [Field],
     l: Layout,
     vel: Velocity,
     dt_cells: f32,
+    points: &mut [Vec3],
 ) {
-    match scheme {
-        Scheme::SemiLagrangian => semi_lagrangian(src, dst, l, vel, dt_cells),
-        Scheme::MacCormack => {
-            // forward φ̂ = SL(φ, dt), backward φ̃ = SL(φ̂, −dt), then φ̂ + (φ − φ̃)/2
-            semi_lagrangian(src, dst, l, vel, dt_cells);
-            semi_lagrangian(dst, scratch, l, vel, -dt_cells);
-            let d = l.dims;
-            dst.par_chunks_mut(d.slab())
-                .enumerate()
-                .for_each(|(k, slab)| {
-                    for j in 0..d.ny {
-                        for i in 0..d.nx {
-                            let c = d.idx(i, j, k);
-                            let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
-                            let back = backtrace(vel, g, dt_cells);
-                            let (_, lo, hi) = sample_minmax(src, l, back);
-                            let fwd = slab[j * d.nx + i];
-                            let corrected = fwd + 0.5 * (src[c] - scratch[c]);
-                            // Selle et al.: fall back to the first-order value when the
-                            // correction leaves the range of the values it came from.
-                            slab[j * d.nx + i] = if corrected < lo || corrected > hi {
-                                fwd
-                            } else {
-                                corrected
-                            };
-                        }
+    let d = l.dims;
+    let points = &mut points[..d.len()];
+    points
+        .par_chunks_mut(d.slab())
+        .enumerate()
+        .for_each(|(k, slab)| {
+            for j in 0..d.ny {
+                for i in 0..d.nx {
+                    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
+                    slab[j * d.nx + i] = backtrace(vel, g, dt_cells);
+                }
+            }
+        });
+    let points = &*points;
+    // forward: φ̂ = φ at the backtraced point
+    for f in fields.iter_mut() {
+        let src = f.src;
+        f.dst
+            .par_iter_mut()
+            .zip(points.par_iter())
+            .with_min_len(4096)
+            .for_each(|(o, p)| *o = sample(src, l, *p));
+    }
+    if scheme == Scheme::SemiLagrangian {
+        return;
+    }
+    // backward φ̃ = φ̂ traced forward, then φ̂ + (φ − φ̃)/2, clamped to the values the
+    // forward sample came from (Selle et al. 2008); written to scratch, then copied back
+    // because dst is still being read at arbitrary points.
+    {
+        let views: Vec<(&[f32], &[f32], SharedOut)> = fields
+            .iter_mut()
+            .map(|f| (f.src, &*f.dst, SharedOut(f.scratch.as_mut_ptr())))
+            .collect();
+        (0..d.nz).into_par_iter().for_each(|k| {
+            for j in 0..d.ny {
+                for i in 0..d.nx {
+                    let c = d.idx(i, j, k);
+                    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
+                    let fwd_pt = backtrace(vel, g, -dt_cells);
+                    for (src, dst, out) in &views {
+                        let back = sample(dst, l, fwd_pt);
+                        let (_, lo, hi) = sample_minmax(src, l, points[c]);
+                        let fwd = dst[c];
+                        let corrected = fwd + 0.5 * (src[c] - back);
+                        let v = if corrected < lo || corrected > hi {
+                            fwd
+                        } else {
+                            corrected
+                        };
+                        // SAFETY: each cell c is written by exactly one iteration
+                        // (z-slab k owns its cells) and `out` is not read in this pass.
+                        unsafe { *out.0.add(c) = v };
                     }
-                });
-        }
+                }
+            }
+        });
+    }
+    for f in fields.iter_mut() {
+        f.dst.copy_from_slice(f.scratch);
     }
 }
+
+/// Output pointer shared by the slab-parallel MacCormack pass (see the SAFETY note).
+#[derive(Clone, Copy)]
+struct SharedOut(*mut f32);
+unsafe impl Send for SharedOut {}
+unsafe impl Sync for SharedOut {}
 
 /// RK2 (midpoint) backtrace of a grid-space point over `dt_cells` (seconds × 1/dx).
 #[inline]
@@ -158,20 +223,6 @@ fn backtrace(vel: Velocity, g: Vec3, dt_cells: f32) -> Vec3 {
     let v0 = vel.at(g);
     let mid = g - v0 * (0.5 * dt_cells);
     g - vel.at(mid) * dt_cells
-}
-
-fn semi_lagrangian(src: &[f32], dst: &mut [f32], l: Layout, vel: Velocity, dt_cells: f32) {
-    let d = l.dims;
-    dst.par_chunks_mut(d.slab())
-        .enumerate()
-        .for_each(|(k, slab)| {
-            for j in 0..d.ny {
-                for i in 0..d.nx {
-                    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
-                    slab[j * d.nx + i] = sample(src, l, backtrace(vel, g, dt_cells));
-                }
-            }
-        });
 }
 
 #[cfg(test)]
@@ -223,9 +274,15 @@ mod tests {
             let mut f = blob(d, Vec3::new(10.0, 10.0, 16.0), 3.0);
             let mut dst = vec![0.0; d.len()];
             let mut scratch = vec![0.0; d.len()];
+            let mut points = vec![Vec3::ZERO; d.len()];
             for _ in 0..10 {
                 // 0.7 cells per step along x
-                advect(scheme, &f, &mut dst, &mut scratch, l, vel, 0.7);
+                let mut fields = [Field {
+                    src: &f,
+                    dst: &mut dst,
+                    scratch: &mut scratch,
+                }];
+                advect(scheme, &mut fields, l, vel, 0.7, &mut points);
                 std::mem::swap(&mut f, &mut dst);
             }
             let c = centroid(d, &f);

@@ -46,6 +46,15 @@ pub struct CouplingParams {
     pub cell_mass: f32,
 }
 
+/// The two masses of the exchange, in particle-mass units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Masses {
+    /// Particle mass m.
+    pub particle: f32,
+    /// Constant cell fluid mass m_g.
+    pub cell: f32,
+}
+
 /// Distributes momentum `j` (per axis) to the cell's faces: half to each of the two faces
 /// along an axis, or all to the open one when the other is blocked, so that
 /// Σ_faces m_g Δu = j exactly.
@@ -125,17 +134,16 @@ pub fn cell_containing(gp: &GridParams, x: Vec3) -> (usize, usize, usize) {
 /// of small β Δt. The same impulse, with the opposite sign, goes to the cell: momentum is
 /// conserved exactly. Sequential, in particle order, so the queue is the same whatever the
 /// thread count.
-#[allow(clippy::too_many_arguments)]
 pub fn drag(
     ps: &Particles,
     grid: &mut GridState,
     gp: &GridParams,
     drag: &DragParams,
-    mass: f32,
-    cell_mass: f32,
+    m: Masses,
     dt: f32,
     acc: &mut [Vec3],
 ) {
+    let (mass, cell_mass) = (m.particle, m.cell);
     let d = grid.dims;
     let n = ps.len();
     let mut rel = Vec::with_capacity(n);
@@ -251,10 +259,10 @@ pub fn convert_particle(
     grid: &mut GridState,
     gp: &GridParams,
     cp: &ConvertParams,
-    mass: f32,
-    cell_mass: f32,
+    m: Masses,
     scratch: &mut Vec<Transfer>,
 ) {
+    let (mass, cell_mass) = (m.particle, m.cell);
     transfer_weights(grid, gp, ps.x[i], cp.rt, mass, scratch);
     let mut queue = std::mem::take(&mut grid.impulses);
     let (vi, ti) = (ps.v[i], ps.temperature[i]);
@@ -356,13 +364,15 @@ mod tests {
             &mut g,
             &gp,
             &DragParams { kd: 3.2 },
-            mass,
-            m_g,
+            Masses {
+                particle: mass,
+                cell: m_g,
+            },
             dt,
             &mut acc,
         );
-        for i in 0..ps.len() {
-            ps.v[i] += acc[i] * dt;
+        for (v, a) in ps.v.iter_mut().zip(&acc) {
+            *v += *a * dt;
         }
         // the reaction lands on the grid in the grid step's first stage
         let mut solver = GridSolver::new(gp.clone(), &g);
@@ -409,7 +419,18 @@ mod tests {
         // eq 12 per cell: record the increments the converter computes and applies
         let u_before: Vec<Vec3> = w.iter().map(|t| cell_velocity(&g, t.cell)).collect();
         let mom0 = g.momentum(m_g as f64);
-        convert_particle(&ps, 7, &mut g, &gp, &cp, mass, m_g, &mut scratch);
+        convert_particle(
+            &ps,
+            7,
+            &mut g,
+            &gp,
+            &cp,
+            Masses {
+                particle: mass,
+                cell: m_g,
+            },
+            &mut scratch,
+        );
         let mom1 = g.momentum(m_g as f64);
         let expected: Vec3 = w
             .iter()

@@ -290,6 +290,8 @@ pub struct GridSolver {
     face_tmp: [Vec<f32>; 3],
     /// MacCormack's backward pass for a face component (sized for the largest).
     face_scratch: Vec<f32>,
+    /// Backtraced points, one per sample of the largest layout.
+    points: Vec<Vec3>,
     cell_tmp: [Vec<f32>; 5],
     rhs: Vec<f32>,
 }
@@ -305,6 +307,7 @@ impl GridSolver {
             built_for: state.solid.clone(),
             face_tmp: [0, 1, 2].map(|a| vec![0.0; d.face(a).len()]),
             face_scratch: vec![0.0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
+            points: vec![Vec3::ZERO; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
             cell_tmp: std::array::from_fn(|_| vec![0.0; d.len()]),
             rhs: vec![0.0; d.len()],
             params,
@@ -502,21 +505,39 @@ impl GridSolver {
         let scheme = p.advection;
         // velocity: advect each component through the old velocity field
         let [nu, nv, nw] = &mut self.face_tmp;
+        let points = &mut self.points;
         {
             let vel = s.velocity();
             for (axis, dst) in [&mut *nu, &mut *nv, &mut *nw].into_iter().enumerate() {
                 let l = Layout::face(d, axis);
-                let tmp = &mut self.face_scratch[..l.dims.len()];
-                advect::advect(scheme, vel_component(&vel, axis), dst, tmp, l, vel, dtc);
+                let scratch = &mut self.face_scratch[..l.dims.len()];
+                let mut f = [advect::Field {
+                    src: vel_component(&vel, axis),
+                    dst,
+                    scratch,
+                }];
+                advect::advect(scheme, &mut f, l, vel, dtc, points);
             }
         }
-        // scalars through the old velocity too (before swapping in the new one)
+        // scalars through the old velocity too (before swapping in the new one), sharing
+        // one backtrace
         let l = Layout::cells(d);
         let [c0, c1, c2, c3, _] = &mut self.cell_tmp;
         {
             let vel = s.velocity();
-            advect::advect(scheme, &s.smoke, c0, c1, l, vel, dtc);
-            advect::advect(scheme, &s.temperature, c2, c3, l, vel, dtc);
+            let mut f = [
+                advect::Field {
+                    src: &s.smoke,
+                    dst: c0,
+                    scratch: c1,
+                },
+                advect::Field {
+                    src: &s.temperature,
+                    dst: c2,
+                    scratch: c3,
+                },
+            ];
+            advect::advect(scheme, &mut f, l, vel, dtc, points);
         }
         std::mem::swap(&mut s.smoke, c0);
         std::mem::swap(&mut s.temperature, c2);

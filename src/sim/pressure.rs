@@ -161,7 +161,7 @@ fn rb_pass(lv: &mut Level, colour: usize) {
 /// 1-D prolongation weights: for each fine index, its two coarse parents (clamped).
 fn parents(i: usize, nc: usize) -> [(usize, f32); 2] {
     let c = i / 2;
-    let other = if i % 2 == 0 {
+    let other = if i.is_multiple_of(2) {
         c.saturating_sub(1)
     } else {
         (c + 1).min(nc - 1)
@@ -415,20 +415,41 @@ impl PoissonSolver {
             p.iter_mut().for_each(|v| *v = 0.0);
             return SolveStats::default();
         }
-        let lv0 = &self.levels[0];
-        residual(d, &lv0.diag, &lv0.fluid, p, Some(&b), &mut self.r);
-        let mut rnorm = det_sum(n, |i| (self.r[i] as f64).powi(2)).sqrt();
+        // CG's recurrence residual drifts from the true one in f32, so the recurrence aims
+        // at half the tolerance and the true residual b − A p decides; if it is still
+        // above, CG restarts from it (rarely more than once).
         let mut it = 0;
-        if rnorm / bnorm <= params.tolerance {
-            return SolveStats {
-                iterations: 0,
-                relative_residual: rnorm / bnorm,
-            };
+        loop {
+            let lv0 = &self.levels[0];
+            residual(d, &lv0.diag, &lv0.fluid, p, Some(&b), &mut self.r);
+            let true_r = det_sum(n, |i| (self.r[i] as f64).powi(2)).sqrt() / bnorm;
+            if true_r <= params.tolerance || it >= params.max_iterations {
+                return SolveStats {
+                    iterations: it,
+                    relative_residual: true_r,
+                };
+            }
+            let used = self.cg(p, bnorm, 0.5 * params.tolerance, params.max_iterations - it);
+            if used == 0 {
+                // breakdown (no descent direction): report what we have
+                return SolveStats {
+                    iterations: it,
+                    relative_residual: true_r,
+                };
+            }
+            it += used;
         }
+    }
+
+    /// Preconditioned CG from the residual in `self.r`; returns the iterations used.
+    fn cg(&mut self, p: &mut [f32], bnorm: f64, tolerance: f64, max_iterations: usize) -> usize {
+        let d = self.levels[0].dims;
+        let n = d.len();
+        let mut it = 0;
         self.precondition();
         self.s.copy_from_slice(&self.z);
         let mut rz = det_sum(n, |i| self.r[i] as f64 * self.z[i] as f64);
-        while it < params.max_iterations {
+        while it < max_iterations {
             it += 1;
             let lv0 = &self.levels[0];
             residual(d, &lv0.diag, &lv0.fluid, &self.s, None, &mut self.q);
@@ -446,8 +467,8 @@ impl PoissonSolver {
                     *pv += alpha * s[i];
                     *rv -= alpha * q[i];
                 });
-            rnorm = det_sum(n, |i| (self.r[i] as f64).powi(2)).sqrt();
-            if rnorm / bnorm <= params.tolerance {
+            let rnorm = det_sum(n, |i| (self.r[i] as f64).powi(2)).sqrt();
+            if rnorm / bnorm <= tolerance {
                 break;
             }
             self.precondition();
@@ -461,14 +482,7 @@ impl PoissonSolver {
                 .with_min_len(4096)
                 .for_each(|(i, sv)| *sv = z[i] + beta * *sv);
         }
-        // Report the true residual, not the recurrence's (they drift apart in f32).
-        let lv0 = &self.levels[0];
-        residual(d, &lv0.diag, &lv0.fluid, p, Some(&b), &mut self.r);
-        let true_r = det_sum(n, |i| (self.r[i] as f64).powi(2)).sqrt();
-        SolveStats {
-            iterations: it,
-            relative_residual: true_r / bnorm,
-        }
+        it
     }
 
     fn precondition(&mut self) {

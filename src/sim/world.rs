@@ -169,6 +169,13 @@ impl Simulation {
             * self.setup.grid_steps_per_frame.max(1) as f64
     }
 
+    fn masses(&self) -> coupling::Masses {
+        coupling::Masses {
+            particle: self.setup.sph.map_or(1.0, |s| s.mass),
+            cell: self.setup.coupling.cell_mass,
+        }
+    }
+
     /// Parameters that may change between frames without a reset (live edits).
     pub fn grid_params_mut(&mut self) -> &mut GridParams {
         &mut self.solver.params
@@ -258,13 +265,13 @@ impl Simulation {
                 let t = Instant::now();
                 sph::sph_accelerations(&self.particles, &self.neighbours, &sp, &mut self.acc);
                 if let Some(dp) = self.setup.coupling.drag {
+                    let masses = self.masses();
                     coupling::drag(
                         &self.particles,
                         &mut self.grid,
                         gp,
                         &dp,
-                        sp.mass,
-                        self.setup.coupling.cell_mass,
+                        masses,
                         dtp,
                         &mut self.acc,
                     );
@@ -275,7 +282,7 @@ impl Simulation {
                 rep.sph_seconds += stages.add("integrate", t);
                 let t = Instant::now();
                 if let Some(cp) = self.setup.coupling.convert {
-                    rep.converted += self.convert(gp, &cp, sp.mass);
+                    rep.converted += self.convert(gp, &cp);
                 }
                 rep.sph_seconds += stages.add("convert", t);
             }
@@ -371,27 +378,26 @@ impl Simulation {
         let hi = gp.origin + gp.extent();
         let mut keep = vec![true; ps.len()];
         let mut lost = 0;
-        for i in 0..ps.len() {
+        for ((kept, x), v) in keep.iter_mut().zip(ps.x.iter_mut()).zip(ps.v.iter_mut()) {
             for a in 0..3 {
                 let (l, h) = (lo[a], hi[a]);
-                let x = ps.x[i][a];
-                let side = if x < l {
+                let side = if x[a] < l {
                     Some(0)
-                } else if x > h {
+                } else if x[a] > h {
                     Some(1)
                 } else {
                     None
                 };
                 if let Some(s) = side {
                     if gp.boundary[2 * a + s] == Boundary::Open {
-                        keep[i] = false;
+                        *kept = false;
                     } else {
-                        ps.x[i][a] = x.clamp(l, h);
-                        ps.v[i][a] = 0.0;
+                        x[a] = x[a].clamp(l, h);
+                        v[a] = 0.0;
                     }
                 }
             }
-            if !keep[i] {
+            if !*kept {
                 lost += 1;
             }
         }
@@ -402,26 +408,25 @@ impl Simulation {
     }
 
     /// Converts every particle slower than the threshold (and old enough), in order.
-    fn convert(&mut self, gp: &GridParams, cp: &coupling::ConvertParams, mass: f32) -> usize {
+    fn convert(&mut self, gp: &GridParams, cp: &coupling::ConvertParams) -> usize {
         let vmin = cp.threshold * gp.dx / gp.dt;
-        let n = self.particles.len();
-        let mut keep = vec![true; n];
+        let masses = self.masses();
+        let ps = &self.particles;
+        let keep: Vec<bool> = (0..ps.len())
+            .map(|i| ps.age[i] < cp.min_age || ps.v[i].length() >= vmin)
+            .collect();
         let mut count = 0;
-        for i in 0..n {
-            if self.particles.age[i] >= cp.min_age && self.particles.v[i].length() < vmin {
-                coupling::convert_particle(
-                    &self.particles,
-                    i,
-                    &mut self.grid,
-                    gp,
-                    cp,
-                    mass,
-                    self.setup.coupling.cell_mass,
-                    &mut self.transfer,
-                );
-                keep[i] = false;
-                count += 1;
-            }
+        for (i, _) in keep.iter().enumerate().filter(|(_, k)| !**k) {
+            coupling::convert_particle(
+                &self.particles,
+                i,
+                &mut self.grid,
+                gp,
+                cp,
+                masses,
+                &mut self.transfer,
+            );
+            count += 1;
         }
         if count > 0 {
             self.particles.retain_mask(&keep);

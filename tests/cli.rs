@@ -1,0 +1,199 @@
+//! The command line as a farm uses it: exit codes, outputs, atomic files, determinism.
+
+use std::path::Path;
+use std::process::Command;
+
+fn gasfx() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gasfx"))
+}
+
+fn graph(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("graphs")
+        .join(format!("{name}.ron"))
+        .display()
+        .to_string()
+}
+
+fn run(args: &[&str]) -> std::process::Output {
+    gasfx().args(args).output().unwrap()
+}
+
+#[test]
+fn thread_count_does_not_change_a_single_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    for (out, threads) in [(&a, "1"), (&b, "2")] {
+        let o = run(&[
+            "run",
+            &graph("arch"),
+            "--scale",
+            "0.25",
+            "--frames",
+            "1-3",
+            "--threads",
+            threads,
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for f in 1..=3 {
+        let name = format!("frames/beauty.{f:04}.png");
+        assert_eq!(
+            std::fs::read(a.join(&name)).unwrap(),
+            std::fs::read(b.join(&name)).unwrap(),
+            "{name}"
+        );
+    }
+    let hashes = |p: &Path| -> Vec<String> {
+        std::fs::read_to_string(p.join("stats.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["density_hash"]
+                    .as_str()
+                    .unwrap()
+                    .to_string()
+            })
+            .collect()
+    };
+    assert_eq!(hashes(&a), hashes(&b));
+    assert_eq!(hashes(&a).len(), 3);
+}
+
+#[test]
+fn stats_have_the_documented_fields_and_frames_their_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let o = run(&[
+        "run",
+        &graph("jet"),
+        "--scale",
+        "0.125",
+        "--frames",
+        "2-3",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stats = std::fs::read_to_string(out.join("stats.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = stats
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2);
+    for field in [
+        "frame",
+        "time",
+        "particles",
+        "emitted",
+        "converted",
+        "smoke_total",
+        "kinetic_energy",
+        "momentum",
+        "max_divergence",
+        "pressure_iterations",
+        "pressure_residual",
+        "sph_seconds",
+        "grid_seconds",
+        "render_seconds",
+        "density_hash",
+    ] {
+        assert!(lines[0].get(field).is_some(), "missing {field}");
+    }
+    assert_eq!(lines[0]["frame"], 2);
+    assert_eq!(lines[0]["density_hash"].as_str().unwrap().len(), 16);
+    let mut names: Vec<String> = std::fs::read_dir(out.join("frames"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["beauty.0002.png", "beauty.0003.png"]);
+    // a second run into the same folder replaces frames and leaves no temporaries
+    let o = run(&[
+        "run",
+        &graph("jet"),
+        "--scale",
+        "0.125",
+        "--frames",
+        "2-3",
+        "--quiet",
+        "--no-render",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    let all: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert!(all.iter().all(|n| !n.ends_with(".tmp")), "{all:?}");
+}
+
+#[test]
+fn an_existing_file_as_output_is_refused_and_left_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("precious");
+    std::fs::write(&f, b"keep me").unwrap();
+    let o = run(&[
+        "run",
+        &graph("arch"),
+        "--scale",
+        "0.25",
+        "--frames",
+        "1",
+        "--quiet",
+        "--out",
+        f.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a folder"));
+    assert_eq!(std::fs::read(&f).unwrap(), b"keep me");
+}
+
+#[test]
+fn bad_input_exits_non_zero_with_a_fix_and_no_panic() {
+    let broken = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/broken/out_of_range.ron");
+    for args in [
+        vec!["check", broken.to_str().unwrap()],
+        vec!["run", broken.to_str().unwrap()],
+        vec!["run", "/nonexistent/graph.ron"],
+    ] {
+        let o = run(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains("fix:") || err.contains("cannot read"), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let jet = graph("jet");
+    for args in [
+        vec!["run", &jet, "--set", "grid.vorticity=lots"],
+        vec!["run", &jet, "--set", "nosuch.x=1"],
+        vec!["run", &jet, "--frames", "0-3"],
+        vec!["run", &jet, "--scale=-1"],
+    ] {
+        let o = run(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.starts_with("gasfx: error:"), "{err}");
+    }
+}
+
+#[test]
+fn set_overrides_a_parameter_and_check_prints_the_schedule() {
+    let o = run(&["check", &graph("jet"), "--set", "emitter.speed=10.53"]);
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("K = 9 substeps"), "{text}");
+    let o = run(&["check", &graph("jet_grid_450_dt90")]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("3 grid steps") && text.contains("no particle phase"),
+        "{text}"
+    );
+    let o = run(&["nodes", "--markdown"]);
+    assert!(String::from_utf8_lossy(&o.stdout).starts_with("# gasfx node reference"));
+}
