@@ -1,1 +1,123 @@
-fn main() {}
+//! Solver benchmarks: pressure solve, full grid step, SPH substep.
+//! `cargo bench --bench solver`; prints the machine load first (these machines are
+//! shared: compare medians, and ratios measured in one run).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use gasfx::sim::Dims;
+use gasfx::sim::grid::{GridParams, GridSolver, GridState};
+use gasfx::sim::pressure::{PoissonSolver, SolveParams};
+use gasfx::sim::sph::{self, NeighbourGrid, Particles, SphParams};
+use glam::Vec3;
+use std::hint::black_box;
+
+fn rand01(s: &mut u64) -> f32 {
+    *s = s
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    (*s >> 40) as f32 / (1u64 << 24) as f32
+}
+
+/// A smoke state with a warm blob and some swirl, so every stage has work to do.
+fn smoke_state(d: Dims, dx: f32) -> (GridParams, GridState) {
+    let p = GridParams::new(d, dx);
+    let mut s = GridState::new(d);
+    let mut seed = 1;
+    for c in 0..d.len() {
+        let (i, j, k) = d.ijk(c);
+        let q = Vec3::new(
+            i as f32 / d.nx as f32 - 0.5,
+            j as f32 / d.ny as f32 - 0.3,
+            k as f32 / d.nz as f32 - 0.5,
+        );
+        let b = (-q.length_squared() * 40.0).exp();
+        s.smoke[c] = b;
+        s.temperature[c] = 20.0 * b;
+    }
+    for u in s.u.iter_mut().chain(s.v.iter_mut()).chain(s.w.iter_mut()) {
+        *u = rand01(&mut seed) - 0.5;
+    }
+    (p, s)
+}
+
+fn pressure(c: &mut Criterion) {
+    let mut g = c.benchmark_group("pressure_solve");
+    g.sample_size(10);
+    for n in [64usize, 128] {
+        let d = Dims::new(n, n, n);
+        let fluid = vec![1u8; d.len()];
+        let mut open = [false; 6];
+        open[3] = true;
+        let mut solver = PoissonSolver::new(d, &fluid, open);
+        let mut seed = 3;
+        let b: Vec<f32> = (0..d.len()).map(|_| rand01(&mut seed) - 0.5).collect();
+        let mut p = vec![0.0; d.len()];
+        let st = solver.solve(&b, &mut p, SolveParams::default());
+        eprintln!(
+            "pressure {n}³: {} iterations to relative residual {:.2e}",
+            st.iterations, st.relative_residual
+        );
+        g.bench_function(format!("{n}^3"), |bench| {
+            bench.iter(|| {
+                p.iter_mut().for_each(|x| *x = 0.0);
+                black_box(solver.solve(&b, &mut p, SolveParams::default()))
+            })
+        });
+    }
+    g.finish();
+}
+
+fn grid_step(c: &mut Criterion) {
+    let mut g = c.benchmark_group("grid_step");
+    g.sample_size(10);
+    for (d, dx) in [
+        (Dims::new(64, 64, 64), 0.0156),
+        (Dims::new(128, 128, 128), 0.0078),
+        (Dims::new(192, 128, 128), 0.0052),
+    ] {
+        let (p, s0) = smoke_state(d, dx);
+        let mut solver = GridSolver::new(p, &s0);
+        let mut s = s0.clone();
+        g.bench_function(format!("{}x{}x{}", d.nx, d.ny, d.nz), |bench| {
+            bench.iter(|| black_box(solver.step(&mut s).unwrap()))
+        });
+    }
+    g.finish();
+}
+
+fn sph_substep(c: &mut Criterion) {
+    let mut g = c.benchmark_group("sph_substep");
+    let p = SphParams::default();
+    for n in [600usize, 5000] {
+        // a jet-like cloud: particles at about r0/2 spacing
+        let mut ps = Particles::default();
+        let mut seed = 5;
+        let side = (n as f32).cbrt() * p.r0 * 0.5;
+        for _ in 0..n {
+            let x = Vec3::new(rand01(&mut seed), rand01(&mut seed), rand01(&mut seed)) * side;
+            ps.push(x, Vec3::X * 3.0, p.r0, 10.0);
+        }
+        let mut nb = NeighbourGrid::default();
+        let mut acc = Vec::new();
+        g.bench_function(format!("{n}_particles"), |bench| {
+            bench.iter(|| {
+                nb.build(&ps.x, sph::max_radius(&p));
+                sph::density_and_radius(&mut ps, &nb, &p);
+                sph::sph_accelerations(&ps, &nb, &p, &mut acc);
+                black_box(acc.len())
+            })
+        });
+    }
+    g.finish();
+}
+
+fn load(_: &mut Criterion) {
+    let l = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    eprintln!(
+        "machine load (1/5/15 min): {} | threads: {}",
+        l.trim(),
+        rayon::current_num_threads()
+    );
+}
+
+criterion_group!(benches, load, pressure, grid_step, sph_substep);
+criterion_main!(benches);

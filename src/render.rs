@@ -38,7 +38,7 @@ pub struct RenderParams {
     /// Direction toward the directional light, normalised on use. Default (-0.5, 1, 0.6):
     /// upper left, in front.
     pub light_direction: Vec3,
-    /// Default (1, 0.96, 0.9), a warm white.
+    /// Colour of the light. Default (1, 0.96, 0.9), a warm white.
     pub light_color: Vec3,
     /// Irradiance multiplier of the light. Default 1.5.
     pub light_intensity: f32,
@@ -57,6 +57,7 @@ pub struct RenderParams {
     pub emission_temperature: f32,
     /// Draw a ground plane at y = origin.y that receives the volume's shadow. Default true.
     pub ground: bool,
+    /// Diffuse albedo of the ground (alternate checker tiles are 18% darker).
     /// Default (0.2, 0.19, 0.17).
     pub ground_color: Vec3,
     /// Backdrop straight up. Default (0.15, 0.3, 0.65).

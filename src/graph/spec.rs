@@ -999,7 +999,7 @@ fn build() -> Vec<NodeSpec> {
                     true,
                     "direction toward the light",
                 ),
-                f("light_intensity", 3.0, 0.0, 1e4, "", true, "light strength"),
+                f("light_intensity", 1.5, 0.0, 1e4, "", true, "light strength"),
                 v3(
                     "light_color",
                     [1.0, 0.96, 0.9],
@@ -1009,7 +1009,7 @@ fn build() -> Vec<NodeSpec> {
                     true,
                     "light colour (linear RGB)",
                 ),
-                f("ambient", 0.35, 0.0, 10.0, "", true, "sky light"),
+                f("ambient", 0.3, 0.0, 10.0, "", true, "sky light"),
                 f(
                     "density_scale",
                     60.0,
@@ -1019,10 +1019,10 @@ fn build() -> Vec<NodeSpec> {
                     true,
                     "extinction per unit density",
                 ),
-                f("albedo", 0.85, 0.0, 1.0, "", true, "scattering albedo"),
+                f("albedo", 0.9, 0.0, 1.0, "", true, "scattering albedo"),
                 v3(
                     "smoke_color",
-                    [0.9, 0.9, 0.92],
+                    [0.92, 0.92, 0.95],
                     0.0,
                     10.0,
                     "",
@@ -1055,7 +1055,7 @@ fn build() -> Vec<NodeSpec> {
                 ),
                 v3(
                     "ground_color",
-                    [0.42, 0.4, 0.37],
+                    [0.2, 0.19, 0.17],
                     0.0,
                     10.0,
                     "",
@@ -1064,7 +1064,7 @@ fn build() -> Vec<NodeSpec> {
                 ),
                 v3(
                     "background_top",
-                    [0.32, 0.45, 0.65],
+                    [0.15, 0.3, 0.65],
                     0.0,
                     10.0,
                     "",
@@ -1073,7 +1073,7 @@ fn build() -> Vec<NodeSpec> {
                 ),
                 v3(
                     "background_bottom",
-                    [0.75, 0.78, 0.82],
+                    [0.55, 0.6, 0.7],
                     0.0,
                     10.0,
                     "",
