@@ -449,6 +449,60 @@ mod tests {
         assert!((eff - (cp.beta * mass) as f64).abs() < 1e-6);
     }
 
+    /// Eq 12 per cell, seen on the MAC faces: every face changes by the mean of the
+    /// Δu_j = m_j (v_i − u_j) / (m_g + m_j) of its two cells (zero for cells outside r_t),
+    /// with u_j the cell velocity before the conversion.
+    #[test]
+    fn conversion_applies_eq12_cell_by_cell() {
+        let (mut g, gp) = setup();
+        let ps = particles();
+        let cp = ConvertParams {
+            threshold: 5.0,
+            rt: 0.03,
+            alpha: 0.6,
+            beta: 0.2,
+            min_age: 0.0,
+        };
+        let m = Masses {
+            particle: 1.0,
+            cell: 0.5,
+        };
+        let mut w = Vec::new();
+        transfer_weights(&g, &gp, ps.x[7], cp.rt, m.particle, &mut w);
+        let d = g.dims;
+        let mut du = vec![Vec3::ZERO; d.len()];
+        for t in &w {
+            let uj = cell_velocity(&g, t.cell);
+            du[t.cell] = (ps.v[7] - uj) * (t.mass / (m.cell + t.mass));
+        }
+        let before = g.clone();
+        let mut scratch = Vec::new();
+        convert_particle(&ps, 7, &mut g, &gp, &cp, m, &mut scratch);
+        let mut checked = 0;
+        for axis in 0..3 {
+            let fd = d.face(axis);
+            for f in 0..fd.len() {
+                let (i, j, k) = fd.ijk(f);
+                let ijk = [i, j, k];
+                if ijk[axis] == 0 || ijk[axis] == d.axis_len(axis) {
+                    continue;
+                }
+                let mut lo = ijk;
+                lo[axis] -= 1;
+                let want = 0.5 * (du[d.idx(lo[0], lo[1], lo[2])][axis] + du[d.idx(i, j, k)][axis]);
+                let got = g.face_array(axis)[f] - before.face_array(axis)[f];
+                assert!(
+                    (got - want).abs() <= 1e-6,
+                    "axis {axis} face {f}: {got} vs {want}"
+                );
+                if want != 0.0 {
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 50, "{checked}");
+    }
+
     #[test]
     fn transfer_radius_below_dx_still_uses_the_holding_cell() {
         let (g, gp) = setup();

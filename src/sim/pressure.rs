@@ -79,29 +79,39 @@ fn build_diag(d: Dims, fluid: &[u8], open: &Sides) -> Vec<f32> {
     diag
 }
 
-/// Sum of the in-domain neighbour values of cell (i, j, k) (non-fluid cells hold zero).
+/// Sum of the in-domain neighbour values of cell (i, j, k) (non-fluid cells hold zero),
+/// reading values through `p`.
 #[inline(always)]
-fn nb_sum(d: Dims, p: &[f32], i: usize, j: usize, k: usize, c: usize) -> f32 {
+fn nb_sum_by(d: Dims, p: impl Fn(usize) -> f32, i: usize, j: usize, k: usize, c: usize) -> f32 {
+    if i > 0 && i + 1 < d.nx && j > 0 && j + 1 < d.ny && k > 0 && k + 1 < d.nz {
+        // interior: no edge tests (the common case)
+        return p(c - 1) + p(c + 1) + p(c - d.nx) + p(c + d.nx) + p(c - d.slab()) + p(c + d.slab());
+    }
     let mut s = 0.0;
     if i > 0 {
-        s += p[c - 1];
+        s += p(c - 1);
     }
     if i + 1 < d.nx {
-        s += p[c + 1];
+        s += p(c + 1);
     }
     if j > 0 {
-        s += p[c - d.nx];
+        s += p(c - d.nx);
     }
     if j + 1 < d.ny {
-        s += p[c + d.nx];
+        s += p(c + d.nx);
     }
     if k > 0 {
-        s += p[c - d.slab()];
+        s += p(c - d.slab());
     }
     if k + 1 < d.nz {
-        s += p[c + d.slab()];
+        s += p(c + d.slab());
     }
     s
+}
+
+#[inline(always)]
+fn nb_sum(d: Dims, p: &[f32], i: usize, j: usize, k: usize, c: usize) -> f32 {
+    nb_sum_by(d, |n| p[n], i, j, k, c)
 }
 
 /// out = b − A x (or A x when `b` is None), zero outside the fluid.
@@ -127,30 +137,27 @@ fn residual(d: Dims, diag: &[f32], fluid: &[u8], x: &[f32], b: Option<&[f32]>, o
         });
 }
 
-/// Raw pointer that may be shared across threads. Used only by the red-black sweep, where
-/// each pass writes cells of one colour and reads only cells of the other colour, so no
-/// cell is read and written in the same pass.
-#[derive(Clone, Copy)]
-struct SharedMut(*mut f32);
-unsafe impl Send for SharedMut {}
-unsafe impl Sync for SharedMut {}
-
-/// One Gauss–Seidel pass over the cells of `colour` ((i+j+k) mod 2), in place.
+/// One Gauss–Seidel pass over the cells of `colour` ((i+j+k) mod 2), in place and in
+/// parallel over z-slabs. A pass writes cells of one colour and reads only cells of the
+/// other, so the result does not depend on the schedule; the values are accessed as
+/// relaxed atomics (plain loads and stores on x86) so that sharing them is sound.
 fn rb_pass(lv: &mut Level, colour: usize) {
+    use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
     let d = lv.dims;
-    let ptr = SharedMut(lv.x.as_mut_ptr());
+    // SAFETY: AtomicU32 has the size and alignment of u32 and so of f32; `lv.x` is
+    // borrowed exclusively for this function, so no other reference observes the cast.
+    let x: &[AtomicU32] =
+        unsafe { std::slice::from_raw_parts(lv.x.as_mut_ptr() as *const AtomicU32, lv.x.len()) };
     let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
-    (0..d.nz).into_par_iter().for_each(move |k| {
-        let ptr = ptr;
-        // SAFETY: see `SharedMut`; indices stay inside the array of d.len() cells.
-        let x = unsafe { std::slice::from_raw_parts_mut(ptr.0, d.len()) };
+    let get = |c: usize| f32::from_bits(x[c].load(Relaxed));
+    (0..d.nz).into_par_iter().for_each(|k| {
         for j in 0..d.ny {
-            let start = (colour + j + k) % 2;
-            let mut i = start;
+            let mut i = (colour + j + k) % 2;
             while i < d.nx {
                 let c = d.idx(i, j, k);
                 if fluid[c] != 0 {
-                    x[c] = (b[c] + nb_sum(d, x, i, j, k, c)) / diag[c];
+                    let v = (b[c] + nb_sum_by(d, get, i, j, k, c)) / diag[c];
+                    x[c].store(v.to_bits(), Relaxed);
                 }
                 i += 2;
             }
