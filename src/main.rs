@@ -46,6 +46,18 @@ enum Cmd {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Continue from the newest valid checkpoint in the output folder.
+        #[arg(long, conflicts_with = "from_frame")]
+        resume: bool,
+        /// Re-simulate from the checkpoint of frame N.
+        #[arg(long, value_name = "N")]
+        from_frame: Option<i64>,
+        /// Keep the checkpoint of every Nth frame besides the newest two (0: none).
+        #[arg(long, default_value_t = 10, value_name = "N")]
+        keep_every: i64,
+        /// Write no checkpoints (a crashed run then cannot resume).
+        #[arg(long)]
+        no_checkpoints: bool,
     },
     /// Validate a graph and print its step schedule.
     Check {
@@ -141,18 +153,36 @@ fn run(cli: Cli) -> Result<()> {
             scale,
             no_render,
             quiet,
+            resume,
+            from_frame,
+            keep_every,
+            no_checkpoints,
         } => {
             let schedule = load(&graph, &set, scale)?;
             let frames = match frames {
                 Some(f) => parse_frames(&f)?,
                 None => schedule.frames,
             };
+            if keep_every < 0 {
+                bail!(
+                    "--keep-every {keep_every}: give 0 (keep only the newest two) or a positive frame interval"
+                );
+            }
+            let resume = match (resume, from_frame) {
+                (_, Some(n)) => runtime::Resume::FromFrame(n),
+                (true, None) => runtime::Resume::Latest,
+                (false, None) => runtime::Resume::Fresh,
+            };
+            let checkpoints = (!no_checkpoints).then_some(gasfx::checkpoint::Retention {
+                keep_last: 2,
+                keep_every,
+            });
             let out = out.unwrap_or_else(|| PathBuf::from("out").join(&schedule.name));
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads.unwrap_or(0))
                 .build()
                 .context("cannot start worker threads")?;
-            let bar = ProgressBar::new((frames.1) as u64);
+            let bar = ProgressBar::new(frames.1 as u64);
             if quiet || !std::io::stderr().is_terminal() {
                 bar.set_draw_target(ProgressDrawTarget::hidden());
             } else {
@@ -161,28 +191,37 @@ fn run(cli: Cli) -> Result<()> {
                         .expect("valid template"),
                 );
             }
-            let dt = schedule.setup.grid.dt as f64;
+            let frame_time =
+                schedule.setup.grid.dt as f64 * schedule.setup.grid_steps_per_frame as f64;
             let job = Job {
                 out_dir: out.clone(),
                 frames,
                 render: !no_render,
+                checkpoints,
+                resume,
             };
             let mut exec = Executor::new(schedule);
             let started = std::time::Instant::now();
-            pool.install(|| {
+            let summary = pool.install(|| {
                 runtime::run_job(&mut exec, &job, |p| {
                     bar.set_position(p.frame as u64);
                     let spf = p.report.sph_seconds + p.report.grid_seconds + p.render_seconds;
                     bar.set_message(format!(
                         "sim {:.2} s, {:.2} s/frame, {} particles",
-                        p.frame as f64 * dt,
+                        p.frame as f64 * frame_time,
                         spf,
                         p.report.particles
                     ));
                 })
             })?;
             bar.finish_and_clear();
+            for s in &summary.skipped {
+                eprintln!("gasfx: warning: skipped {s}");
+            }
             if !quiet {
+                if let Some(f) = summary.resumed_from {
+                    eprintln!("gasfx: resumed after frame {f}");
+                }
                 eprintln!(
                     "gasfx: wrote frames {}-{} to {} in {:.1} s",
                     frames.0,

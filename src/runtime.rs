@@ -1,6 +1,7 @@
 //! The executor that runs a compiled schedule frame by frame, and the batch job the CLI
 //! (and the GUI's "Render frames…") drive: simulate, render, write frames and stats.
 
+use crate::checkpoint;
 use crate::compile::{ImageOutput, Schedule};
 use crate::export;
 use crate::render::{self, Volume};
@@ -53,6 +54,17 @@ impl Executor {
     }
 }
 
+/// Where a job starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Resume {
+    /// From frame 0.
+    Fresh,
+    /// From the newest valid checkpoint in the output folder (or fresh if none).
+    Latest,
+    /// From the checkpoint of this frame (re-simulates what follows).
+    FromFrame(i64),
+}
+
 /// A batch job.
 #[derive(Debug, Clone)]
 pub struct Job {
@@ -60,10 +72,33 @@ pub struct Job {
     /// Inclusive frame range to write; frames before it are simulated but not written.
     pub frames: (i64, i64),
     pub render: bool,
+    /// Write a checkpoint after every frame, pruned by this policy (None: no cache).
+    pub checkpoints: Option<checkpoint::Retention>,
+    pub resume: Resume,
+}
+
+/// What a job did.
+#[derive(Debug, Default)]
+pub struct Summary {
+    pub reports: Vec<FrameReport>,
+    /// The checkpoint frame the job continued from.
+    pub resumed_from: Option<i64>,
+    /// Checkpoints skipped because they failed their checksum, with the reason.
+    pub skipped: Vec<String>,
 }
 
 #[derive(Debug, Error)]
 pub enum JobError {
+    #[error(transparent)]
+    Checkpoint(#[from] checkpoint::CheckpointError),
+    #[error(
+        "no checkpoint for frame {frame} in {dir} (available: {available}); run without --from-frame, or pick one of those"
+    )]
+    NoCheckpoint {
+        frame: i64,
+        dir: PathBuf,
+        available: String,
+    },
     #[error("output folder {path}: {message}")]
     Output { path: PathBuf, message: String },
     #[error("frame {frame}: {source}")]
@@ -86,7 +121,22 @@ pub fn prepare_output(dir: &Path) -> Result<(), JobError> {
                 .into(),
         });
     }
-    std::fs::create_dir_all(dir.join("frames")).map_err(io(dir))
+    std::fs::create_dir_all(dir.join("frames")).map_err(io(dir))?;
+    // sweep temporaries of an earlier run killed in the middle of a write (only ours:
+    // export::atomic_write names them .gasfx-*.tmp)
+    for sub in [
+        dir.to_path_buf(),
+        dir.join("frames"),
+        checkpoint::cache_dir(dir),
+    ] {
+        for e in std::fs::read_dir(&sub).into_iter().flatten().flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with(".gasfx-") && name.ends_with(".tmp") {
+                std::fs::remove_file(e.path()).map_err(io(&sub))?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// What the job reports after each frame (for progress bars).
@@ -97,50 +147,109 @@ pub struct Progress<'a> {
     pub render_seconds: f64,
 }
 
-/// Runs frames 1..=last, writing frames `job.frames` and the stats of those frames.
+/// Restores the newest usable checkpoint (or the one of `Resume::FromFrame`).
+fn resume(exec: &mut Executor, job: &Job, summary: &mut Summary) -> Result<(), JobError> {
+    let want = match job.resume {
+        Resume::Fresh => return Ok(()),
+        Resume::Latest => None,
+        Resume::FromFrame(f) => Some(f),
+    };
+    let on_disk = checkpoint::frames_on_disk(&job.out_dir);
+    let candidates: Vec<i64> = on_disk
+        .iter()
+        .rev()
+        .copied()
+        .filter(|&f| f <= job.frames.1 && want.is_none_or(|w| w == f))
+        .collect();
+    for f in candidates {
+        let path = checkpoint::path_for(&job.out_dir, f);
+        match checkpoint::restore(&path, &mut exec.sim) {
+            Ok(frame) => {
+                summary.resumed_from = Some(frame);
+                return Ok(());
+            }
+            Err(e @ checkpoint::CheckpointError::Invalid { .. }) => {
+                summary.skipped.push(e.to_string())
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    match want {
+        Some(frame) => Err(JobError::NoCheckpoint {
+            frame,
+            dir: checkpoint::cache_dir(&job.out_dir),
+            available: format!("{on_disk:?}"),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Stats lines of an earlier run for frames up to `last`, to keep on resume.
+fn earlier_stats(path: &Path, first: i64, last: i64) -> Vec<String> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| {
+            serde_json::from_str::<serde_json::Value>(l)
+                .ok()
+                .and_then(|v| v["frame"].as_i64())
+                .is_some_and(|f| f >= first && f <= last)
+        })
+        .map(str::to_string)
+        .collect()
+}
+
+/// Runs frames up to `job.frames.1`, writing frames `job.frames` and their stats, and a
+/// checkpoint after every frame; with `Resume`, continues from a checkpoint.
 pub fn run_job(
     exec: &mut Executor,
     job: &Job,
     mut progress: impl FnMut(Progress),
-) -> Result<Vec<FrameReport>, JobError> {
+) -> Result<Summary, JobError> {
     prepare_output(&job.out_dir)?;
+    let mut summary = Summary::default();
+    resume(exec, job, &mut summary)?;
     let stats_path = job.out_dir.join(&exec.schedule.stats_file);
     let mut lines = String::new();
-    let mut reports = Vec::new();
+    if let Some(f) = summary.resumed_from {
+        for l in earlier_stats(&stats_path, job.frames.0, f) {
+            lines.push_str(&l);
+            lines.push('\n');
+        }
+    }
     while exec.frame() < job.frames.1 {
         let frame = exec.frame() + 1;
         let report = exec
             .step()
             .map_err(|source| JobError::Sim { frame, source })?;
-        if frame < job.frames.0 {
-            progress(Progress {
-                frame,
-                last: job.frames.1,
-                report: &report,
-                render_seconds: 0.0,
-            });
-            continue;
-        }
-        let t = Instant::now();
-        if job.render {
-            for out in &exec.schedule.images {
-                let img = exec.render(out);
-                let p = export::frame_path(&job.out_dir, &out.name, frame);
-                export::write_png(&p, &img).map_err(io(&p))?;
+        let mut render_seconds = 0.0;
+        if frame >= job.frames.0 {
+            let t = Instant::now();
+            if job.render {
+                for out in &exec.schedule.images {
+                    let img = exec.render(out);
+                    let p = export::frame_path(&job.out_dir, &out.name, frame);
+                    export::write_png(&p, &img).map_err(io(&p))?;
+                }
             }
+            render_seconds = t.elapsed().as_secs_f64();
+            let hash = export::density_hash(exec.sim.merged_density());
+            lines.push_str(&export::stats_record(&report, render_seconds, &hash).to_string());
+            lines.push('\n');
+            export::atomic_write(&stats_path, lines.as_bytes()).map_err(io(&stats_path))?;
         }
-        let render_seconds = t.elapsed().as_secs_f64();
-        let hash = export::density_hash(exec.sim.merged_density());
-        lines.push_str(&export::stats_record(&report, render_seconds, &hash).to_string());
-        lines.push('\n');
-        export::atomic_write(&stats_path, lines.as_bytes()).map_err(io(&stats_path))?;
+        if let Some(policy) = job.checkpoints {
+            let dir = checkpoint::cache_dir(&job.out_dir);
+            checkpoint::write(&job.out_dir, &exec.sim).map_err(io(&dir))?;
+            checkpoint::prune(&job.out_dir, policy).map_err(io(&dir))?;
+        }
         progress(Progress {
             frame,
             last: job.frames.1,
             report: &report,
             render_seconds,
         });
-        reports.push(report);
+        summary.reports.push(report);
     }
-    Ok(reports)
+    Ok(summary)
 }

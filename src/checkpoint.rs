@@ -1,0 +1,256 @@
+//! Checkpoints: the full simulation state after a frame (grid fields, particles, emitter
+//! random-number state, frame number, a hash of the compiled setup), written atomically
+//! under `DIR/cache/`, verified by checksum on load, and refused when they come from a
+//! different graph, resolution or program version.
+//!
+//! File layout (little endian): magic `GASFXCK1`, u32 header length, header JSON, the raw
+//! f32 payload (grid u, v, w, pressure, smoke, temperature; particle x, v, density,
+//! ref_density, radius, temperature, age), then the xxh3-64 of everything before it. The
+//! format is ours because it is only ever read back by the same gasfx build; volumes for
+//! other programs go through the VDB/Mitsuba writers.
+
+use crate::sim::emitter::Emitter;
+use crate::sim::{Simulation, SimulationSetup};
+use glam::Vec3;
+use rand_pcg::Pcg64Mcg;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+const MAGIC: &[u8; 8] = b"GASFXCK1";
+
+#[derive(Debug, Error)]
+pub enum CheckpointError {
+    #[error("checkpoint {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error(
+        "checkpoint {path} was written for a different graph, resolution or gasfx version; it was not used (delete {cache} or choose another --out to start over)"
+    )]
+    Mismatch { path: PathBuf, cache: PathBuf },
+    #[error("checkpoint {0}: {1}")]
+    Io(PathBuf, std::io::Error),
+}
+
+#[derive(Serialize, Deserialize)]
+struct Header {
+    program: String,
+    setup_hash: String,
+    frame: i64,
+    cells: usize,
+    particles: usize,
+    rngs: Vec<Pcg64Mcg>,
+}
+
+/// Identifies the simulation a checkpoint belongs to: every solver parameter, the
+/// resolution and the program version (render settings are not part of it).
+pub fn setup_hash(setup: &SimulationSetup) -> String {
+    let text = format!("gasfx {} {:?}", env!("CARGO_PKG_VERSION"), setup);
+    format!("{:016x}", xxhash_rust::xxh3::xxh3_64(text.as_bytes()))
+}
+
+pub fn cache_dir(out: &Path) -> PathBuf {
+    out.join("cache")
+}
+
+pub fn path_for(out: &Path, frame: i64) -> PathBuf {
+    cache_dir(out).join(format!("state.{frame:04}.gfxc"))
+}
+
+fn push_f32(buf: &mut Vec<u8>, v: &[f32]) {
+    for x in v {
+        buf.extend_from_slice(&x.to_le_bytes());
+    }
+}
+
+fn push_vec3(buf: &mut Vec<u8>, v: &[Vec3]) {
+    for p in v {
+        push_f32(buf, &p.to_array());
+    }
+}
+
+/// Writes the state after the current frame; returns the file written.
+pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
+    std::fs::create_dir_all(cache_dir(out))?;
+    let g = &sim.grid;
+    let ps = &sim.particles;
+    let header = Header {
+        program: env!("CARGO_PKG_VERSION").into(),
+        setup_hash: setup_hash(&sim.setup),
+        frame: sim.frame,
+        cells: g.dims.len(),
+        particles: ps.len(),
+        rngs: sim.emitters.iter().map(|e| e.rng.clone()).collect(),
+    };
+    let head = serde_json::to_vec(&header).map_err(std::io::Error::other)?;
+    let mut buf = Vec::with_capacity(
+        16 + head.len()
+            + 4 * (g.u.len() + g.v.len() + g.w.len() + 3 * g.dims.len() + 13 * ps.len()),
+    );
+    buf.extend_from_slice(MAGIC);
+    buf.extend_from_slice(&(head.len() as u32).to_le_bytes());
+    buf.extend_from_slice(&head);
+    for f in [&g.u, &g.v, &g.w, &g.pressure, &g.smoke, &g.temperature] {
+        push_f32(&mut buf, f);
+    }
+    push_vec3(&mut buf, &ps.x);
+    push_vec3(&mut buf, &ps.v);
+    for f in [
+        &ps.density,
+        &ps.ref_density,
+        &ps.radius,
+        &ps.temperature,
+        &ps.age,
+    ] {
+        push_f32(&mut buf, f);
+    }
+    let sum = xxhash_rust::xxh3::xxh3_64(&buf);
+    buf.extend_from_slice(&sum.to_le_bytes());
+    let path = path_for(out, sim.frame);
+    crate::export::atomic_write(&path, &buf)?;
+    Ok(path)
+}
+
+/// Reads `path` into `sim` (built from the same setup). Nothing is changed on error.
+pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError> {
+    let bad = |m: &str| CheckpointError::Invalid {
+        path: path.to_path_buf(),
+        message: m.to_string(),
+    };
+    let buf = std::fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
+    if buf.len() < 20 || &buf[..8] != MAGIC {
+        return Err(bad("not a gasfx checkpoint"));
+    }
+    let (body, tail) = buf.split_at(buf.len() - 8);
+    let sum = u64::from_le_bytes(tail.try_into().expect("8 bytes"));
+    if xxhash_rust::xxh3::xxh3_64(body) != sum {
+        return Err(bad("checksum mismatch (truncated or corrupted)"));
+    }
+    let hlen = u32::from_le_bytes(body[8..12].try_into().expect("4 bytes")) as usize;
+    let header: Header = serde_json::from_slice(
+        body.get(12..12 + hlen)
+            .ok_or_else(|| bad("header cut short"))?,
+    )
+    .map_err(|e| bad(&format!("header: {e}")))?;
+    if header.setup_hash != setup_hash(&sim.setup)
+        || header.cells != sim.grid.dims.len()
+        || header.rngs.len() != sim.emitters.len()
+    {
+        return Err(CheckpointError::Mismatch {
+            path: path.to_path_buf(),
+            cache: path.parent().unwrap_or(Path::new(".")).to_path_buf(),
+        });
+    }
+    let mut payload = &body[12 + hlen..];
+    let mut take = |n: usize| -> Result<Vec<f32>, CheckpointError> {
+        let bytes = n * 4;
+        if payload.len() < bytes {
+            return Err(bad("payload cut short"));
+        }
+        let (a, rest) = payload.split_at(bytes);
+        payload = rest;
+        Ok(a.chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect())
+    };
+    let g = &sim.grid;
+    let (nu, nv, nw, nc, np) = (
+        g.u.len(),
+        g.v.len(),
+        g.w.len(),
+        g.dims.len(),
+        header.particles,
+    );
+    let fields = [
+        take(nu)?,
+        take(nv)?,
+        take(nw)?,
+        take(nc)?,
+        take(nc)?,
+        take(nc)?,
+    ];
+    let to_vec3 = |v: Vec<f32>| {
+        v.chunks_exact(3)
+            .map(|c| Vec3::new(c[0], c[1], c[2]))
+            .collect::<Vec<_>>()
+    };
+    let x = to_vec3(take(3 * np)?);
+    let v = to_vec3(take(3 * np)?);
+    let rest = [take(np)?, take(np)?, take(np)?, take(np)?, take(np)?];
+    if !payload.is_empty() {
+        return Err(bad("trailing bytes"));
+    }
+    let [u, vv, w, pressure, smoke, temperature] = fields;
+    let g = &mut sim.grid;
+    (g.u, g.v, g.w, g.pressure, g.smoke, g.temperature) = (u, vv, w, pressure, smoke, temperature);
+    g.effective_pressure.iter_mut().for_each(|x| *x = 0.0);
+    g.render_density.iter_mut().for_each(|x| *x = 0.0);
+    g.impulses.clear();
+    g.divergence_target.clear();
+    let [density, ref_density, radius, temp, age] = rest;
+    let ps = &mut sim.particles;
+    (
+        ps.x,
+        ps.v,
+        ps.density,
+        ps.ref_density,
+        ps.radius,
+        ps.temperature,
+        ps.age,
+    ) = (x, v, density, ref_density, radius, temp, age);
+    for (e, rng) in sim.emitters.iter_mut().zip(header.rngs) {
+        *e = Emitter {
+            params: e.params.clone(),
+            rng,
+        };
+    }
+    sim.frame = header.frame;
+    Ok(header.frame)
+}
+
+/// Frames that have a checkpoint file in `out`, ascending.
+pub fn frames_on_disk(out: &Path) -> Vec<i64> {
+    let mut v: Vec<i64> = std::fs::read_dir(cache_dir(out))
+        .into_iter()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.ok()?.file_name().into_string().ok()?;
+            name.strip_prefix("state.")?
+                .strip_suffix(".gfxc")?
+                .parse()
+                .ok()
+        })
+        .collect();
+    v.sort_unstable();
+    v
+}
+
+/// Which checkpoints to keep on disk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Retention {
+    /// The newest this many are always kept. Default 2.
+    pub keep_last: usize,
+    /// Also every frame divisible by this (0 = none). Default 10.
+    pub keep_every: i64,
+}
+
+impl Default for Retention {
+    fn default() -> Self {
+        Self {
+            keep_last: 2,
+            keep_every: 10,
+        }
+    }
+}
+
+/// Deletes checkpoints the retention policy does not keep.
+pub fn prune(out: &Path, r: Retention) -> std::io::Result<()> {
+    let frames = frames_on_disk(out);
+    let newest: Vec<i64> = frames.iter().rev().take(r.keep_last).copied().collect();
+    for f in frames {
+        let keep = newest.contains(&f) || (r.keep_every > 0 && f % r.keep_every == 0);
+        if !keep {
+            std::fs::remove_file(path_for(out, f))?;
+        }
+    }
+    Ok(())
+}

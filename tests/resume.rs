@@ -1,0 +1,197 @@
+//! Checkpoints and resume: a run killed with SIGKILL at any moment and resumed gives the
+//! same frames and stats as an uninterrupted run, bit for bit.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn graph(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("graphs")
+        .join(format!("{name}.ron"))
+        .display()
+        .to_string()
+}
+
+const FRAMES: &str = "1-16";
+
+fn args(out: &Path) -> Vec<String> {
+    [
+        "run",
+        &graph("jet"),
+        "--scale",
+        "0.25",
+        "--frames",
+        FRAMES,
+        "--quiet",
+        "--threads",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+/// Stats without the wall-clock fields, which legitimately differ between runs.
+fn stats(out: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(out.join("stats.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let o = v.as_object_mut().unwrap();
+            for k in ["sph_seconds", "grid_seconds", "render_seconds", "stages"] {
+                o.remove(k);
+            }
+            v
+        })
+        .collect()
+}
+
+fn frames(out: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(out.join("frames"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn reference(dir: &Path) -> std::path::PathBuf {
+    let out = dir.join("reference");
+    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
+        .args(args(&out))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+#[test]
+fn sigkill_then_resume_is_bit_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = reference(dir.path());
+    for kill_after in [2usize, 7] {
+        let out = dir.path().join(format!("killed{kill_after}"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_gasfx"))
+            .args(args(&out))
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        // kill as soon as `kill_after` frames are on disk: mid-frame, mid-write, anywhere
+        let start = Instant::now();
+        loop {
+            let n = std::fs::read_to_string(out.join("stats.jsonl"))
+                .map(|s| s.lines().count())
+                .unwrap_or(0);
+            if n >= kill_after || start.elapsed() > Duration::from_secs(60) {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        child.kill().unwrap(); // SIGKILL on unix
+        child.wait().unwrap();
+        let mut a = args(&out);
+        a.push("--resume".into());
+        let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
+            .args(&a)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            stats(&out),
+            stats(&reference),
+            "stats after kill at {kill_after}"
+        );
+        assert_eq!(
+            frames(&out),
+            frames(&reference),
+            "frames after kill at {kill_after}"
+        );
+        // a temporary left by the killed write is swept on the next start
+        for sub in ["", "cache", "frames"] {
+            let left: Vec<_> = std::fs::read_dir(out.join(sub))
+                .unwrap()
+                .map(|e| e.unwrap().file_name())
+                .filter(|n| n.to_string_lossy().ends_with(".tmp"))
+                .collect();
+            assert!(left.is_empty(), "{sub}: {left:?}");
+        }
+    }
+}
+
+#[test]
+fn corrupted_checkpoint_falls_back_and_other_graphs_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = reference(dir.path());
+    // retention: the newest two and every 10th
+    let mut cached: Vec<String> = std::fs::read_dir(out.join("cache"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".gfxc"))
+        .collect();
+    cached.sort();
+    assert_eq!(
+        cached,
+        ["state.0010.gfxc", "state.0015.gfxc", "state.0016.gfxc"]
+    );
+    let expected = stats(&out);
+    let newest = out.join("cache/state.0016.gfxc");
+    let len = std::fs::metadata(&newest).unwrap().len();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&newest)
+        .unwrap()
+        .set_len(len / 2)
+        .unwrap();
+    let mut a = args(&out);
+    a.push("--resume".into());
+    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
+        .args(&a)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("skipped") && err.contains("checksum"), "{err}");
+    assert_eq!(stats(&out), expected);
+
+    // a checkpoint of another graph is never used
+    let mut a = args(&out);
+    a.extend([
+        "--resume".into(),
+        "--set".into(),
+        "grid.vorticity=0.2".into(),
+    ]);
+    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
+        .args(&a)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("different graph"), "{err}");
+
+    // --from-frame re-simulates from frame 10 and lands on the same result
+    let mut a = args(&out);
+    a.extend(["--from-frame".into(), "10".into()]);
+    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
+        .args(&a)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(stats(&out), expected);
+    let mut a = args(&out);
+    a.extend(["--from-frame".into(), "3".into()]);
+    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
+        .args(&a)
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no checkpoint for frame 3"));
+}
