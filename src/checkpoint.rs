@@ -204,6 +204,7 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
         };
     }
     sim.frame = header.frame;
+    sim.rebuild_output();
     Ok(header.frame)
 }
 

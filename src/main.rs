@@ -59,6 +59,26 @@ enum Cmd {
         #[arg(long)]
         no_checkpoints: bool,
     },
+    /// Render frames of an earlier run from its checkpoints, without simulating.
+    Render {
+        graph: PathBuf,
+        /// Frames to render, e.g. 1-48 (each needs its checkpoint: run with --keep-every 1).
+        #[arg(long)]
+        frames: String,
+        /// The folder of the simulation run (default: out/<graph name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a parameter (render settings may differ from the simulation run;
+        /// solver settings may not).
+        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+        set: Vec<String>,
+        #[arg(long)]
+        threads: Option<usize>,
+        #[arg(long, default_value_t = 1.0)]
+        scale: f32,
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Validate a graph and print its step schedule.
     Check {
         graph: PathBuf,
@@ -139,6 +159,20 @@ fn run(cli: Cli) -> Result<()> {
                     graph::spec::listing()
                 }
             );
+        }
+        Cmd::Render { graph, frames, out, set, threads, scale, quiet } => {
+            let schedule = load(&graph, &set, scale)?;
+            let frames = parse_frames(&frames)?;
+            let out = out.unwrap_or_else(|| PathBuf::from("out").join(&schedule.name));
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads.unwrap_or(0)).build().context("cannot start worker threads")?;
+            let mut exec = Executor::new(schedule);
+            pool.install(|| {
+                runtime::render_from_cache(&mut exec, &out, frames, |f| {
+                    if !quiet {
+                        eprintln!("gasfx: rendered frame {f}");
+                    }
+                })
+            })?;
         }
         Cmd::Check { graph, set, scale } => {
             let s = load(&graph, &set, scale)?;

@@ -125,7 +125,7 @@ const SKIP_EPS: f32 = 2e-5;
 const TAU_MAX: f32 = 11.5;
 /// Camera marches stop once this little of what lies behind remains visible.
 const T_MIN: f32 = 1e-4;
-const SOLID_ALBEDO: f32 = 0.5;
+const SOLID_ALBEDO: f32 = 0.3;
 
 /// Renders the volume to an 8-bit sRGB image (row-major RGB, top row first).
 pub fn render(vol: &Volume, p: &RenderParams) -> RgbImage {

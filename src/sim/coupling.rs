@@ -296,7 +296,8 @@ pub fn convert_particle(
 }
 
 /// Splats the smoke of the particles still alive (α m each) into the render-only density,
-/// with normalised Gaussian weights over each particle's own radius.
+/// with normalised Gaussian weights over 1.5 times each particle's own radius (the paper
+/// gives no kernel; at the bare radius isolated fast particles render as specks).
 pub fn splat_render_density(
     ps: &Particles,
     grid: &mut GridState,
@@ -306,7 +307,7 @@ pub fn splat_render_density(
     scratch: &mut Vec<Transfer>,
 ) {
     for i in 0..ps.len() {
-        transfer_weights(grid, gp, ps.x[i], ps.radius[i], mass, scratch);
+        transfer_weights(grid, gp, ps.x[i], 1.5 * ps.radius[i], mass, scratch);
         for t in scratch.iter() {
             grid.render_density[t.cell] += alpha * t.mass;
         }

@@ -181,6 +181,17 @@ impl Simulation {
         &mut self.solver.params
     }
 
+    /// Recomputes the frame's output density (grid smoke + the splat of the particles
+    /// alive) from the state alone, e.g. after a checkpoint was restored. Gives the same
+    /// bits the frame step produced.
+    pub fn rebuild_output(&mut self) {
+        self.grid.render_density.iter_mut().for_each(|x| *x = 0.0);
+        if let (Some(sp), Some(cp)) = (self.setup.sph, self.setup.coupling.convert) {
+            coupling::splat_render_density(&self.particles, &mut self.grid, &self.solver.params, cp.alpha, sp.mass, &mut self.transfer);
+        }
+        self.grid.merged_density(&mut self.merged);
+    }
+
     /// The merged output density of the last frame (grid smoke + render splat).
     pub fn merged_density(&self) -> &[f32] {
         &self.merged
