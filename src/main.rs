@@ -160,11 +160,22 @@ fn run(cli: Cli) -> Result<()> {
                 }
             );
         }
-        Cmd::Render { graph, frames, out, set, threads, scale, quiet } => {
+        Cmd::Render {
+            graph,
+            frames,
+            out,
+            set,
+            threads,
+            scale,
+            quiet,
+        } => {
             let schedule = load(&graph, &set, scale)?;
             let frames = parse_frames(&frames)?;
             let out = out.unwrap_or_else(|| PathBuf::from("out").join(&schedule.name));
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads.unwrap_or(0)).build().context("cannot start worker threads")?;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()
+                .context("cannot start worker threads")?;
             let mut exec = Executor::new(schedule);
             pool.install(|| {
                 runtime::render_from_cache(&mut exec, &out, frames, |f| {

@@ -257,12 +257,21 @@ pub fn run_job(
 /// Renders frames `frames` of an earlier run from its checkpoints, without simulating
 /// (farm renders in parallel while the simulation runs once). Needs the checkpoint of
 /// every frame in the range (`--keep-every 1` on the simulation run).
-pub fn render_from_cache(exec: &mut Executor, out_dir: &Path, frames: (i64, i64), mut progress: impl FnMut(i64)) -> Result<(), JobError> {
+pub fn render_from_cache(
+    exec: &mut Executor,
+    out_dir: &Path,
+    frames: (i64, i64),
+    mut progress: impl FnMut(i64),
+) -> Result<(), JobError> {
     prepare_output(out_dir)?;
     let on_disk = checkpoint::frames_on_disk(out_dir);
     for frame in frames.0..=frames.1 {
         if !on_disk.contains(&frame) {
-            return Err(JobError::NoCheckpoint { frame, dir: checkpoint::cache_dir(out_dir), available: format!("{on_disk:?}") });
+            return Err(JobError::NoCheckpoint {
+                frame,
+                dir: checkpoint::cache_dir(out_dir),
+                available: format!("{on_disk:?}"),
+            });
         }
         checkpoint::restore(&checkpoint::path_for(out_dir, frame), &mut exec.sim)?;
         for out in &exec.schedule.images {

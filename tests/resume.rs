@@ -202,19 +202,41 @@ fn render_from_cache_reproduces_the_simulated_frames() {
     let out = dir.path().join("sim");
     let mut a = args(&out);
     a.extend(["--keep-every".into(), "1".into()]);
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx")).args(&a).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
+        .args(&a)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let simulated = frames(&out);
     std::fs::remove_dir_all(out.join("frames")).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args(["render", &graph("jet"), "--scale", "0.25", "--frames", FRAMES, "--quiet", "--out", out.to_str().unwrap()])
+        .args([
+            "render",
+            &graph("jet"),
+            "--scale",
+            "0.25",
+            "--frames",
+            FRAMES,
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(frames(&out), simulated);
     // a frame whose checkpoint is missing is a clear error
     let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args(["render", &graph("jet"), "--scale", "0.25", "--frames", "17", "--out", out.to_str().unwrap()])
+        .args([
+            "render",
+            &graph("jet"),
+            "--scale",
+            "0.25",
+            "--frames",
+            "17",
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(1));

@@ -187,7 +187,14 @@ impl Simulation {
     pub fn rebuild_output(&mut self) {
         self.grid.render_density.iter_mut().for_each(|x| *x = 0.0);
         if let (Some(sp), Some(cp)) = (self.setup.sph, self.setup.coupling.convert) {
-            coupling::splat_render_density(&self.particles, &mut self.grid, &self.solver.params, cp.alpha, sp.mass, &mut self.transfer);
+            coupling::splat_render_density(
+                &self.particles,
+                &mut self.grid,
+                &self.solver.params,
+                cp.alpha,
+                sp.mass,
+                &mut self.transfer,
+            );
         }
         self.grid.merged_density(&mut self.merged);
     }
