@@ -60,17 +60,8 @@ fn stencil(l: Layout, g: Vec3) -> (usize, [usize; 3], Vec3) {
 /// corner), clamped to the array; also returns the min and max of the 8 corners.
 #[inline(always)]
 pub fn sample_minmax(f: &[f32], l: Layout, g: Vec3) -> (f32, f32, f32) {
-    let (b, [sx, sy, sz], t) = stencil(l, g);
-    let v = [
-        f[b],
-        f[b + sx],
-        f[b + sy],
-        f[b + sx + sy],
-        f[b + sz],
-        f[b + sx + sz],
-        f[b + sy + sz],
-        f[b + sx + sy + sz],
-    ];
+    let (b, s, t) = stencil(l, g);
+    let v = corners(f, b, s);
     let mut lo = v[0];
     let mut hi = v[0];
     for &x in &v[1..] {
@@ -78,6 +69,12 @@ pub fn sample_minmax(f: &[f32], l: Layout, g: Vec3) -> (f32, f32, f32) {
         hi = hi.max(x);
     }
     (lerp8(&v, t), lo, hi)
+}
+
+/// The 8 corner values of the stencil at base index `b` with strides `s`.
+#[inline(always)]
+fn corners(f: &[f32], b: usize, [sx, sy, sz]: [usize; 3]) -> [f32; 8] {
+    [f[b], f[b + sx], f[b + sy], f[b + sx + sy], f[b + sz], f[b + sx + sz], f[b + sy + sz], f[b + sx + sy + sz]]
 }
 
 #[inline(always)]
@@ -94,18 +91,8 @@ fn lerp8(v: &[f32; 8], t: Vec3) -> f32 {
 /// Trilinear sample at grid-space point `g`, clamped to the array.
 #[inline(always)]
 pub fn sample(f: &[f32], l: Layout, g: Vec3) -> f32 {
-    let (b, [sx, sy, sz], t) = stencil(l, g);
-    let v = [
-        f[b],
-        f[b + sx],
-        f[b + sy],
-        f[b + sx + sy],
-        f[b + sz],
-        f[b + sx + sz],
-        f[b + sy + sz],
-        f[b + sx + sy + sz],
-    ];
-    lerp8(&v, t)
+    let (b, s, t) = stencil(l, g);
+    lerp8(&corners(f, b, s), t)
 }
 
 /// The velocity field (three staggered components), in metres per second.
