@@ -454,7 +454,9 @@ pub fn check_value(spec: &ParamSpec, v: ParamValue) -> Result<ParamValue, String
 /// Parses `text` (RON syntax, e.g. `0.5`, `(0, 1, 0)`, `"open"`) for parameter `spec`.
 pub fn parse_value(spec: &ParamSpec, text: &str) -> Result<ParamValue, String> {
     // a bare word is accepted for text and choices on the command line (`name=beauty`)
-    if matches!(spec.kind, ParamKind::Text | ParamKind::Choice(_)) && !text.trim_start().starts_with('"') {
+    if matches!(spec.kind, ParamKind::Text | ParamKind::Choice(_))
+        && !text.trim_start().starts_with('"')
+    {
         return check_value(spec, ParamValue::Text(text.to_string()));
     }
     let v: ron::Value = ron::from_str(text).map_err(|e| format!("cannot read `{text}`: {e}"))?;

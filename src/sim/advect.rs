@@ -74,7 +74,16 @@ pub fn sample_minmax(f: &[f32], l: Layout, g: Vec3) -> (f32, f32, f32) {
 /// The 8 corner values of the stencil at base index `b` with strides `s`.
 #[inline(always)]
 fn corners(f: &[f32], b: usize, [sx, sy, sz]: [usize; 3]) -> [f32; 8] {
-    [f[b], f[b + sx], f[b + sy], f[b + sx + sy], f[b + sz], f[b + sx + sz], f[b + sy + sz], f[b + sx + sy + sz]]
+    [
+        f[b],
+        f[b + sx],
+        f[b + sy],
+        f[b + sx + sy],
+        f[b + sz],
+        f[b + sx + sz],
+        f[b + sy + sz],
+        f[b + sx + sy + sz],
+    ]
 }
 
 #[inline(always)]
