@@ -27,12 +27,47 @@ pub struct ImageOutput {
     pub include_particles: bool,
 }
 
+/// A volume sequence to write each frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VolumeOutput {
+    pub node: String,
+    /// File stem: volumes/<name>.<frame:04>.vdb (or <name>_<channel>.<frame:04>.vol).
+    pub name: String,
+    pub format: VolumeFormat,
+    pub half: bool,
+    pub temperature: bool,
+    pub velocity: bool,
+    pub include_particles: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VolumeFormat {
+    Vdb,
+    Vol,
+}
+
+impl VolumeOutput {
+    /// The output `--volumes FORMAT` adds when the graph has none of that format.
+    pub fn shortcut(format: VolumeFormat) -> Self {
+        Self {
+            node: "--volumes".into(),
+            name: "volume".into(),
+            format,
+            half: false,
+            temperature: true,
+            velocity: true,
+            include_particles: true,
+        }
+    }
+}
+
 /// The compiled graph.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Schedule {
     pub name: String,
     pub setup: SimulationSetup,
     pub images: Vec<ImageOutput>,
+    pub volumes: Vec<VolumeOutput>,
     pub stats_file: String,
     pub frames: (i64, i64),
     /// Node ids feeding each solver stage, for the printed schedule.
@@ -392,6 +427,23 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
             include_particles: merge.bool("include_particles"),
         });
     }
+    let mut volumes = Vec::new();
+    for n in g.nodes.iter().filter(|n| n.kind == "volume_output") {
+        let merge = upstream(g, &n.id, "density").expect("required input");
+        volumes.push(VolumeOutput {
+            node: n.id.clone(),
+            name: n.text("name").to_string(),
+            format: if n.text("format") == "vol" {
+                VolumeFormat::Vol
+            } else {
+                VolumeFormat::Vdb
+            },
+            half: n.text("precision") == "half",
+            temperature: n.bool("temperature"),
+            velocity: n.bool("velocity"),
+            include_particles: merge.bool("include_particles"),
+        });
+    }
     let mut names: Vec<&str> = images.iter().map(|i| i.name.as_str()).collect();
     names.sort();
     if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
@@ -419,6 +471,26 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
         )
         .param("file")
         .hint("e.g. \"stats.jsonl\""));
+    }
+    for (node, name) in images
+        .iter()
+        .map(|i| (&i.node, &i.name))
+        .chain(volumes.iter().map(|v| (&v.node, &v.name)))
+    {
+        if name.is_empty()
+            || !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "_-".contains(c))
+        {
+            return Err(err(
+                ErrorKind::BadValue,
+                file,
+                node,
+                format!("output name `{name}` must be letters, digits, _ or -"),
+                "e.g. \"beauty\"",
+            )
+            .param("name"));
+        }
     }
     for i in &images {
         if i.name.is_empty()
@@ -457,6 +529,7 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
             divergence_sources,
         },
         images,
+        volumes,
         stats_file,
         frames: g.frames,
         emitters: emitter_ids,
@@ -548,6 +621,21 @@ impl Schedule {
                 ""
             }
         );
+        for v in &self.volumes {
+            let _ = writeln!(
+                o,
+                "  5. merge -> volumes/{}.####.{} ({}density{}{})",
+                v.name,
+                if v.format == VolumeFormat::Vdb {
+                    "vdb"
+                } else {
+                    "vol"
+                },
+                if v.half { "half, " } else { "" },
+                if v.temperature { ", temperature" } else { "" },
+                if v.velocity { ", vel" } else { "" }
+            );
+        }
         for i in &self.images {
             let _ = writeln!(
                 o,

@@ -12,3 +12,4 @@ pub mod graph;
 pub mod render;
 pub mod runtime;
 pub mod sim;
+pub mod volume;

@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use gasfx::compile::{self, Schedule};
+use gasfx::compile::{self, Schedule, VolumeFormat};
 use gasfx::graph::{self, Graph, document};
 use gasfx::runtime::{self, Executor, Job};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -40,9 +40,13 @@ enum Cmd {
         /// Multiply the grid resolution, keeping the domain (proxy runs).
         #[arg(long, default_value_t = 1.0)]
         scale: f32,
-        /// Skip image outputs (stats are still written).
+        /// Skip image and volume outputs (stats are still written).
         #[arg(long)]
         no_render: bool,
+        /// Also write volumes per frame (volumes/volume.####.vdb or .vol), as if the graph
+        /// had a volume_output node of that format.
+        #[arg(long, value_name = "vdb|vol")]
+        volumes: Option<String>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -197,17 +201,32 @@ fn run(cli: Cli) -> Result<()> {
             threads,
             scale,
             no_render,
+            volumes,
             quiet,
             resume,
             from_frame,
             keep_every,
             no_checkpoints,
         } => {
-            let schedule = load(&graph, &set, scale)?;
+            let mut schedule = load(&graph, &set, scale)?;
             let frames = match frames {
                 Some(f) => parse_frames(&f)?,
                 None => schedule.frames,
             };
+            if let Some(v) = volumes {
+                let format = match v.as_str() {
+                    "vdb" => VolumeFormat::Vdb,
+                    "vol" => VolumeFormat::Vol,
+                    other => {
+                        bail!("--volumes {other}: give vdb (OpenVDB) or vol (Mitsuba grid volume)")
+                    }
+                };
+                if !schedule.volumes.iter().any(|o| o.format == format) {
+                    schedule
+                        .volumes
+                        .push(compile::VolumeOutput::shortcut(format));
+                }
+            }
             if keep_every < 0 {
                 bail!(
                     "--keep-every {keep_every}: give 0 (keep only the newest two) or a positive frame interval"

@@ -2,10 +2,11 @@
 //! (and the GUI's "Render frames…") drive: simulate, render, write frames and stats.
 
 use crate::checkpoint;
-use crate::compile::{ImageOutput, Schedule};
+use crate::compile::{ImageOutput, Schedule, VolumeFormat, VolumeOutput};
 use crate::export;
 use crate::render::{self, Volume};
 use crate::sim::{FrameReport, SimError, Simulation};
+use crate::volume;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use thiserror::Error;
@@ -38,6 +39,79 @@ impl Executor {
         } else {
             &self.sim.grid.smoke
         }
+    }
+
+    /// Writes one frame of a volume output under `dir/volumes/`.
+    pub fn write_volume(&self, out: &VolumeOutput, dir: &Path, frame: i64) -> std::io::Result<()> {
+        let gp = &self.schedule.setup.grid;
+        let place = volume::Placement {
+            dims: gp.dims,
+            dx: gp.dx,
+            origin: gp.origin,
+        };
+        let density: &[f32] = if out.include_particles {
+            self.sim.merged_density()
+        } else {
+            &self.sim.grid.smoke
+        };
+        let vdir = dir.join("volumes");
+        std::fs::create_dir_all(&vdir)?;
+        match out.format {
+            VolumeFormat::Vdb => {
+                let vel = if out.velocity {
+                    self.sim.grid.cell_velocities()
+                } else {
+                    Vec::new()
+                };
+                let mut grids = vec![volume::VdbGrid {
+                    name: "density",
+                    data: volume::Channel::Scalar(density),
+                }];
+                if out.temperature {
+                    grids.push(volume::VdbGrid {
+                        name: "temperature",
+                        data: volume::Channel::Scalar(&self.sim.grid.temperature),
+                    });
+                }
+                if out.velocity {
+                    grids.push(volume::VdbGrid {
+                        name: "vel",
+                        data: volume::Channel::Vector(&vel),
+                    });
+                }
+                export::atomic_write(
+                    &vdir.join(format!("{}.{frame:04}.vdb", out.name)),
+                    &volume::vdb_bytes(&grids, &place, out.half),
+                )
+            }
+            VolumeFormat::Vol => {
+                export::atomic_write(
+                    &vdir.join(format!("{}_density.{frame:04}.vol", out.name)),
+                    &volume::vol_bytes(density, &place),
+                )?;
+                if out.temperature {
+                    export::atomic_write(
+                        &vdir.join(format!("{}_temperature.{frame:04}.vol", out.name)),
+                        &volume::vol_bytes(&self.sim.grid.temperature, &place),
+                    )?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Writes every image and volume output of the current frame.
+    fn write_outputs(&self, dir: &Path, frame: i64) -> Result<(), JobError> {
+        for out in &self.schedule.images {
+            let img = self.render(out);
+            let p = export::frame_path(dir, &out.name, frame);
+            export::write_png(&p, &img).map_err(io(&p))?;
+        }
+        for out in &self.schedule.volumes {
+            let vdir = dir.join("volumes");
+            self.write_volume(out, dir, frame).map_err(io(&vdir))?;
+        }
+        Ok(())
     }
 
     pub fn render(&self, out: &ImageOutput) -> image::RgbImage {
@@ -226,11 +300,7 @@ pub fn run_job(
         if frame >= job.frames.0 {
             let t = Instant::now();
             if job.render {
-                for out in &exec.schedule.images {
-                    let img = exec.render(out);
-                    let p = export::frame_path(&job.out_dir, &out.name, frame);
-                    export::write_png(&p, &img).map_err(io(&p))?;
-                }
+                exec.write_outputs(&job.out_dir, frame)?;
             }
             render_seconds = t.elapsed().as_secs_f64();
             let hash = export::density_hash(exec.sim.merged_density());
@@ -274,11 +344,7 @@ pub fn render_from_cache(
             });
         }
         checkpoint::restore(&checkpoint::path_for(out_dir, frame), &mut exec.sim)?;
-        for out in &exec.schedule.images {
-            let img = exec.render(out);
-            let p = export::frame_path(out_dir, &out.name, frame);
-            export::write_png(&p, &img).map_err(io(&p))?;
-        }
+        exec.write_outputs(out_dir, frame)?;
         progress(frame);
     }
     Ok(())

@@ -1101,6 +1101,48 @@ fn build() -> Vec<NodeSpec> {
             params: vec![text("name", "beauty", "file name stem")],
         },
         NodeSpec {
+            kind: "volume_output",
+            category: "output",
+            description: "Writes the merged density (and temperature, velocity) per frame as OpenVDB volumes/<name>.<frame:04>.vdb or Mitsuba .vol files.",
+            inputs: vec![input(
+                "density",
+                Density,
+                true,
+                false,
+                "the volume to write",
+            )],
+            outputs: vec![],
+            params: vec![
+                text("name", "gas", "file name stem"),
+                choice(
+                    "format",
+                    "vdb",
+                    &["vdb", "vol"],
+                    false,
+                    "OpenVDB (sparse; grids density, temperature, vel) or Mitsuba grid volume (dense; one file per channel)",
+                ),
+                choice(
+                    "precision",
+                    "full",
+                    &["full", "half"],
+                    false,
+                    "32-bit or 16-bit floats (VDB only)",
+                ),
+                b(
+                    "temperature",
+                    true,
+                    false,
+                    "also write the temperature grid",
+                ),
+                b(
+                    "velocity",
+                    true,
+                    false,
+                    "also write the cell-centred velocity (VDB: vec3 grid `vel`)",
+                ),
+            ],
+        },
+        NodeSpec {
             kind: "stats",
             category: "output",
             description: "Per-frame figures (particles, smoke, energy, momentum, divergence, solver) as JSON lines.",

@@ -250,6 +250,23 @@ impl GridState {
             * cell_mass
     }
 
+    /// Cell-centred velocity (the average of each cell's faces), for export.
+    pub fn cell_velocities(&self) -> Vec<Vec3> {
+        let d = self.dims;
+        let (fu, fv, fw) = (d.face(0), d.face(1), d.face(2));
+        (0..d.len())
+            .into_par_iter()
+            .map(|c| {
+                let (i, j, k) = d.ijk(c);
+                Vec3::new(
+                    0.5 * (self.u[fu.idx(i, j, k)] + self.u[fu.idx(i + 1, j, k)]),
+                    0.5 * (self.v[fv.idx(i, j, k)] + self.v[fv.idx(i, j + 1, k)]),
+                    0.5 * (self.w[fw.idx(i, j, k)] + self.w[fw.idx(i, j, k + 1)]),
+                )
+            })
+            .collect()
+    }
+
     /// The output density of §3.4 step 4: grid smoke plus the fast particles' splat.
     pub fn merged_density(&self, out: &mut Vec<f32>) {
         out.resize(self.dims.len(), 0.0);
