@@ -8,8 +8,10 @@
 pub mod checkpoint;
 pub mod compile;
 pub mod export;
+pub mod farm;
 pub mod graph;
 pub mod render;
 pub mod runtime;
 pub mod sim;
 pub mod volume;
+pub mod wedge;

@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 use gasfx::compile::{self, Schedule, VolumeFormat};
 use gasfx::graph::{self, Graph, document};
 use gasfx::runtime::{self, Executor, Job};
+use gasfx::wedge;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -18,6 +19,86 @@ use std::path::{Path, PathBuf};
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum FarmCmd {
+    /// Write an Open Job Description template: one resumable simulation task per wedge,
+    /// then render tasks per frame chunk that depend on it.
+    Openjd {
+        graph: PathBuf,
+        /// Frames to simulate and render, e.g. 1-100.
+        #[arg(long)]
+        frames: String,
+        /// Frames per render task.
+        #[arg(long, default_value_t = 10)]
+        chunk: i64,
+        /// Output folder on the farm (default: out/<graph name>, made absolute).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+        set: Vec<String>,
+        #[arg(long = "wedge", value_name = "NODE.PARAM=V1,V2,...")]
+        wedge: Vec<String>,
+        #[arg(long, default_value_t = 1.0)]
+        scale: f32,
+        /// The gasfx command on the workers (default: this executable).
+        #[arg(long)]
+        gasfx: Option<String>,
+        /// Where to write the template.
+        #[arg(short = 'o', long = "output")]
+        output: PathBuf,
+    },
+}
+
+/// Parameter wedges: one simulation per combination, each in its own subfolder.
+#[derive(clap::Args, Clone, Default)]
+struct WedgeArgs {
+    /// NODE.PARAM=v1,v2,... (repeatable; the product of the lists is run). Each
+    /// combination goes to OUT/<param-value__...>/, listed in OUT/wedges.json.
+    #[arg(long = "wedge", value_name = "NODE.PARAM=V1,V2,...")]
+    wedge: Vec<String>,
+    /// Only the combination with this index (0-based, first wedge varies slowest), for
+    /// one farm task per wedge.
+    #[arg(long, value_name = "N", requires = "wedge")]
+    wedge_index: Option<usize>,
+}
+
+/// Output folders and extra --set overrides for each wedge combination to run.
+fn wedge_targets(w: &WedgeArgs, out: &Path) -> Result<Vec<(PathBuf, Vec<String>)>> {
+    if w.wedge.is_empty() {
+        return Ok(vec![(out.to_path_buf(), Vec::new())]);
+    }
+    let wedges = w
+        .wedge
+        .iter()
+        .map(|s| wedge::parse(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let all = wedge::combinations(&wedges);
+    let listing: Vec<serde_json::Value> = all
+        .iter()
+        .enumerate()
+        .map(|(i, c)| serde_json::json!({"index": i, "folder": c.name, "set": c.sets}))
+        .collect();
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    gasfx::export::atomic_write(
+        &out.join("wedges.json"),
+        serde_json::to_string_pretty(&listing)?.as_bytes(),
+    )?;
+    let chosen: Vec<&wedge::Combination> = match w.wedge_index {
+        Some(i) => vec![all.get(i).with_context(|| {
+            format!(
+                "--wedge-index {i}: there are {} combinations (0-{})",
+                all.len(),
+                all.len() - 1
+            )
+        })?],
+        None => all.iter().collect(),
+    };
+    Ok(chosen
+        .into_iter()
+        .map(|c| (out.join(&c.name), c.sets.clone()))
+        .collect())
 }
 
 #[derive(Subcommand)]
@@ -62,6 +143,8 @@ enum Cmd {
         /// Write no checkpoints (a crashed run then cannot resume).
         #[arg(long)]
         no_checkpoints: bool,
+        #[command(flatten)]
+        wedges: WedgeArgs,
     },
     /// Render frames of an earlier run from its checkpoints, without simulating.
     Render {
@@ -82,6 +165,13 @@ enum Cmd {
         scale: f32,
         #[arg(long)]
         quiet: bool,
+        #[command(flatten)]
+        wedges: WedgeArgs,
+    },
+    /// Job templates for render farms.
+    Farm {
+        #[command(subcommand)]
+        cmd: FarmCmd,
     },
     /// Validate a graph and print its step schedule.
     Check {
@@ -172,22 +262,92 @@ fn run(cli: Cli) -> Result<()> {
             threads,
             scale,
             quiet,
+            wedges,
         } => {
-            let schedule = load(&graph, &set, scale)?;
             let frames = parse_frames(&frames)?;
-            let out = out.unwrap_or_else(|| PathBuf::from("out").join(&schedule.name));
+            let name = load(&graph, &set, scale)?.name;
+            let out = out.unwrap_or_else(|| PathBuf::from("out").join(name));
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads.unwrap_or(0))
                 .build()
                 .context("cannot start worker threads")?;
-            let mut exec = Executor::new(schedule);
-            pool.install(|| {
-                runtime::render_from_cache(&mut exec, &out, frames, |f| {
-                    if !quiet {
-                        eprintln!("gasfx: rendered frame {f}");
-                    }
-                })
-            })?;
+            for (dir, extra) in wedge_targets(&wedges, &out)? {
+                let sets: Vec<String> = set.iter().cloned().chain(extra).collect();
+                let mut exec = Executor::new(load(&graph, &sets, scale)?);
+                pool.install(|| {
+                    runtime::render_from_cache(&mut exec, &dir, frames, |f| {
+                        if !quiet {
+                            eprintln!("gasfx: rendered {} frame {f}", dir.display());
+                        }
+                    })
+                })?;
+            }
+        }
+        Cmd::Farm {
+            cmd:
+                FarmCmd::Openjd {
+                    graph,
+                    frames,
+                    chunk,
+                    out,
+                    set,
+                    wedge,
+                    scale,
+                    gasfx,
+                    output,
+                },
+        } => {
+            let frames = parse_frames(&frames)?;
+            if chunk < 1 {
+                bail!("--chunk {chunk}: give at least 1 frame per render task");
+            }
+            let schedule = load(&graph, &set, scale)?;
+            let wedges = wedge
+                .iter()
+                .map(|s| wedge::parse(s))
+                .collect::<Result<Vec<_>, _>>()?;
+            let combos = wedge::combinations(&wedges);
+            // every combination must compile here, not fail on the farm
+            for c in &combos {
+                let sets: Vec<String> = set.iter().cloned().chain(c.sets.iter().cloned()).collect();
+                load(&graph, &sets, scale).with_context(|| format!("wedge {}", c.name))?;
+            }
+            let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+            let out = abs(&out.unwrap_or_else(|| PathBuf::from("out").join(&schedule.name)));
+            let graph_abs = abs(&graph);
+            let exe = match gasfx {
+                Some(g) => g,
+                None => std::env::current_exe()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_else(|_| "gasfx".into()),
+            };
+            let template_dir = abs(output
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new(".")));
+            let graph_rel = gasfx::farm::relative_to(&graph_abs, &template_dir);
+            let out_rel = gasfx::farm::relative_to(&out, &template_dir);
+            let job = gasfx::farm::FarmJob {
+                graph_name: &schedule.name,
+                graph: &graph_rel,
+                out: &out_rel,
+                gasfx: &exe,
+                frames,
+                chunk,
+                scale,
+                sets: &set,
+                wedges: &wedge,
+                wedge_count: combos.len(),
+            };
+            let text = serde_json::to_string_pretty(&gasfx::farm::openjd_template(&job))? + "\n";
+            gasfx::export::atomic_write(&output, text.as_bytes())
+                .with_context(|| format!("cannot write {}", output.display()))?;
+            eprintln!(
+                "gasfx: wrote {} ({} simulation task(s), {} render task(s))",
+                output.display(),
+                combos.len(),
+                combos.len() * gasfx::farm::chunks(frames, chunk).len()
+            );
         }
         Cmd::Check { graph, set, scale } => {
             let s = load(&graph, &set, scale)?;
@@ -207,26 +367,21 @@ fn run(cli: Cli) -> Result<()> {
             from_frame,
             keep_every,
             no_checkpoints,
+            wedges,
         } => {
-            let mut schedule = load(&graph, &set, scale)?;
+            let schedule = load(&graph, &set, scale)?;
             let frames = match frames {
                 Some(f) => parse_frames(&f)?,
                 None => schedule.frames,
             };
-            if let Some(v) = volumes {
-                let format = match v.as_str() {
-                    "vdb" => VolumeFormat::Vdb,
-                    "vol" => VolumeFormat::Vol,
-                    other => {
-                        bail!("--volumes {other}: give vdb (OpenVDB) or vol (Mitsuba grid volume)")
-                    }
-                };
-                if !schedule.volumes.iter().any(|o| o.format == format) {
-                    schedule
-                        .volumes
-                        .push(compile::VolumeOutput::shortcut(format));
+            let volumes = match volumes.as_deref() {
+                None => None,
+                Some("vdb") => Some(VolumeFormat::Vdb),
+                Some("vol") => Some(VolumeFormat::Vol),
+                Some(other) => {
+                    bail!("--volumes {other}: give vdb (OpenVDB) or vol (Mitsuba grid volume)")
                 }
-            }
+            };
             if keep_every < 0 {
                 bail!(
                     "--keep-every {keep_every}: give 0 (keep only the newest two) or a positive frame interval"
@@ -246,55 +401,71 @@ fn run(cli: Cli) -> Result<()> {
                 .num_threads(threads.unwrap_or(0))
                 .build()
                 .context("cannot start worker threads")?;
-            let bar = ProgressBar::new(frames.1 as u64);
-            if quiet || !std::io::stderr().is_terminal() {
-                bar.set_draw_target(ProgressDrawTarget::hidden());
-            } else {
-                bar.set_style(
-                    ProgressStyle::with_template("{bar:30} frame {pos}/{len} {msg} ETA {eta}")
-                        .expect("valid template"),
-                );
-            }
-            let frame_time =
-                schedule.setup.grid.dt as f64 * schedule.setup.grid_steps_per_frame as f64;
-            let job = Job {
-                out_dir: out.clone(),
-                frames,
-                render: !no_render,
-                checkpoints,
-                resume,
-            };
-            let mut exec = Executor::new(schedule);
-            let started = std::time::Instant::now();
-            let summary = pool.install(|| {
-                runtime::run_job(&mut exec, &job, |p| {
-                    bar.set_position(p.frame as u64);
-                    let spf = p.report.sph_seconds + p.report.grid_seconds + p.render_seconds;
-                    bar.set_message(format!(
-                        "sim {:.2} s, {:.2} s/frame, {} particles",
-                        p.frame as f64 * frame_time,
-                        spf,
-                        p.report.particles
-                    ));
-                })
-            })?;
-            bar.finish_and_clear();
-            for s in &summary.skipped {
-                eprintln!("gasfx: warning: skipped {s}");
-            }
-            if !quiet {
-                if let Some(f) = summary.resumed_from {
-                    eprintln!("gasfx: resumed after frame {f}");
+            for (dir, extra) in wedge_targets(&wedges, &out)? {
+                let sets: Vec<String> = set.iter().cloned().chain(extra).collect();
+                let mut schedule = load(&graph, &sets, scale)?;
+                if let Some(format) = volumes
+                    && !schedule.volumes.iter().any(|o| o.format == format)
+                {
+                    schedule
+                        .volumes
+                        .push(compile::VolumeOutput::shortcut(format));
                 }
-                eprintln!(
-                    "gasfx: wrote frames {}-{} to {} in {:.1} s",
-                    frames.0,
-                    frames.1,
-                    out.display(),
-                    started.elapsed().as_secs_f64()
-                );
+                let job = Job {
+                    out_dir: dir,
+                    frames,
+                    render: !no_render,
+                    checkpoints,
+                    resume,
+                };
+                run_one(schedule, &job, &pool, quiet)?;
             }
         }
+    }
+    Ok(())
+}
+
+/// One simulation job with a progress bar on stderr.
+fn run_one(schedule: Schedule, job: &Job, pool: &rayon::ThreadPool, quiet: bool) -> Result<()> {
+    let bar = ProgressBar::new(job.frames.1 as u64);
+    if quiet || !std::io::stderr().is_terminal() {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    } else {
+        bar.set_style(
+            ProgressStyle::with_template("{bar:30} frame {pos}/{len} {msg} ETA {eta}")
+                .expect("valid template"),
+        );
+    }
+    let frame_time = schedule.setup.grid.dt as f64 * schedule.setup.grid_steps_per_frame as f64;
+    let mut exec = Executor::new(schedule);
+    let started = std::time::Instant::now();
+    let summary = pool.install(|| {
+        runtime::run_job(&mut exec, job, |p| {
+            bar.set_position(p.frame as u64);
+            let spf = p.report.sph_seconds + p.report.grid_seconds + p.render_seconds;
+            bar.set_message(format!(
+                "sim {:.2} s, {:.2} s/frame, {} particles",
+                p.frame as f64 * frame_time,
+                spf,
+                p.report.particles
+            ));
+        })
+    })?;
+    bar.finish_and_clear();
+    for s in &summary.skipped {
+        eprintln!("gasfx: warning: skipped {s}");
+    }
+    if !quiet {
+        if let Some(f) = summary.resumed_from {
+            eprintln!("gasfx: resumed after frame {f}");
+        }
+        eprintln!(
+            "gasfx: wrote frames {}-{} to {} in {:.1} s",
+            job.frames.0,
+            job.frames.1,
+            job.out_dir.display(),
+            started.elapsed().as_secs_f64()
+        );
     }
     Ok(())
 }

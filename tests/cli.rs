@@ -197,3 +197,81 @@ fn set_overrides_a_parameter_and_check_prints_the_schedule() {
     let o = run(&["nodes", "--markdown"]);
     assert!(String::from_utf8_lossy(&o.stdout).starts_with("# gasfx node reference"));
 }
+
+#[test]
+fn wedges_run_the_product_into_named_folders_and_an_index_selects_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let all = dir.path().join("all");
+    let one = dir.path().join("one");
+    let base = [
+        "run",
+        &graph("arch"),
+        "--scale",
+        "0.25",
+        "--frames",
+        "1-3",
+        "--quiet",
+        "--no-render",
+    ]
+    .map(String::from)
+    .to_vec();
+    let wedge = [
+        "--wedge",
+        "grid.vorticity=0.02,0.2",
+        "--wedge",
+        "converter.beta=0.1,0.5",
+    ]
+    .map(String::from)
+    .to_vec();
+    let mut a = base.clone();
+    a.extend(wedge.clone());
+    a.extend(["--out".into(), all.display().to_string()]);
+    assert!(
+        run(&a.iter().map(String::as_str).collect::<Vec<_>>())
+            .status
+            .success()
+    );
+    let mut b = base.clone();
+    b.extend(wedge);
+    b.extend([
+        "--wedge-index".into(),
+        "2".into(),
+        "--out".into(),
+        one.display().to_string(),
+    ]);
+    assert!(
+        run(&b.iter().map(String::as_str).collect::<Vec<_>>())
+            .status
+            .success()
+    );
+    let listing: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(all.join("wedges.json")).unwrap()).unwrap();
+    assert_eq!(listing.as_array().unwrap().len(), 4);
+    assert_eq!(listing[2]["folder"], "vorticity-0.2__beta-0.1");
+    let hashes = |p: &Path| -> Vec<String> {
+        std::fs::read_to_string(p.join("stats.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["density_hash"]
+                    .as_str()
+                    .unwrap()
+                    .to_string()
+            })
+            .collect()
+    };
+    let h: Vec<Vec<String>> = (0..4)
+        .map(|i| hashes(&all.join(listing[i]["folder"].as_str().unwrap())))
+        .collect();
+    for i in 0..4 {
+        for j in i + 1..4 {
+            assert_ne!(h[i], h[j], "wedges {i} and {j} must differ");
+        }
+    }
+    assert_eq!(
+        hashes(&one.join("vorticity-0.2__beta-0.1")),
+        h[2],
+        "an index runs exactly that combination"
+    );
+    assert!(!one.join("vorticity-0.02__beta-0.1").exists());
+}
