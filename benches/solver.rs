@@ -51,7 +51,7 @@ fn pressure(c: &mut Criterion) {
         let mut seed = 3;
         let b: Vec<f32> = (0..d.len()).map(|_| rand01(&mut seed) - 0.5).collect();
         let mut p = vec![0.0; d.len()];
-        let st = solver.solve(&b, &mut p, SolveParams::default());
+        let st = solver.solve(&mut b.clone(), &mut p, SolveParams::default());
         eprintln!(
             "pressure {n}³: {} iterations to relative residual {:.2e}",
             st.iterations, st.relative_residual
@@ -59,7 +59,7 @@ fn pressure(c: &mut Criterion) {
         g.bench_function(format!("{n}^3"), |bench| {
             bench.iter(|| {
                 p.iter_mut().for_each(|x| *x = 0.0);
-                black_box(solver.solve(&b, &mut p, SolveParams::default()))
+                black_box(solver.solve(&mut b.clone(), &mut p, SolveParams::default()))
             })
         });
     }

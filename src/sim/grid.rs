@@ -437,13 +437,17 @@ impl GridSolver {
                 0.5 * (w[fw.idx(i, j, k)] + w[fw.idx(i, j, k + 1)]),
             )
         };
-        // ω = ∇ × u by central differences (one-sided at the domain edge)
-        let curl: Vec<Vec3> = (0..d.len())
-            .into_par_iter()
-            .map(|c| {
+        // ω = ∇ × u by central differences (one-sided at the domain edge), into the
+        // advection's point scratch (free until advection, and at least cells long)
+        let curl = &mut self.points[..d.len()];
+        curl.par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(c, out)| {
                 let (i, j, k) = d.ijk(c);
                 if solid[c] != 0 {
-                    return Vec3::ZERO;
+                    *out = Vec3::ZERO;
+                    return;
                 }
                 let (im, ip) = (i.saturating_sub(1), (i + 1).min(d.nx - 1));
                 let (jm, jp) = (j.saturating_sub(1), (j + 1).min(d.ny - 1));
@@ -451,47 +455,47 @@ impl GridSolver {
                 let ddx = (uc(ip, j, k) - uc(im, j, k)) / ((ip - im).max(1) as f32 * dx);
                 let ddy = (uc(i, jp, k) - uc(i, jm, k)) / ((jp - jm).max(1) as f32 * dx);
                 let ddz = (uc(i, j, kp) - uc(i, j, km)) / ((kp - km).max(1) as f32 * dx);
-                Vec3::new(ddy.z - ddz.y, ddz.x - ddx.z, ddx.y - ddy.x)
-            })
-            .collect();
+                *out = Vec3::new(ddy.z - ddz.y, ddz.x - ddx.z, ddx.y - ddy.x);
+            });
+        let curl = &*curl;
         wm.par_iter_mut()
             .zip(curl.par_iter())
             .for_each(|(m, w)| *m = w.length());
-        // f = ε dx (N × ω), N = ∇|ω| / |∇|ω||
+        // f = ε dx (N × ω), N = ∇|ω| / |∇|ω||, written per component
         let wm = &*wm;
-        let force: Vec<Vec3> = (0..d.len())
-            .into_par_iter()
-            .map(|c| {
-                if solid[c] != 0 {
-                    return Vec3::ZERO;
-                }
-                let (i, j, k) = d.ijk(c);
-                let g = |a: usize, b: usize| wm[a] - wm[b];
-                let gx = g(
-                    d.idx((i + 1).min(d.nx - 1), j, k),
-                    d.idx(i.saturating_sub(1), j, k),
-                );
-                let gy = g(
-                    d.idx(i, (j + 1).min(d.ny - 1), k),
-                    d.idx(i, j.saturating_sub(1), k),
-                );
-                let gz = g(
-                    d.idx(i, j, (k + 1).min(d.nz - 1)),
-                    d.idx(i, j, k.saturating_sub(1)),
-                );
-                let n = Vec3::new(gx, gy, gz);
-                let len = n.length();
-                if len < 1e-12 {
-                    return Vec3::ZERO;
-                }
-                (n / len).cross(curl[c]) * (eps * dx)
-            })
-            .collect();
-        for (a, f) in [wx, wy, wz].into_iter().enumerate() {
-            f.par_iter_mut()
-                .zip(force.par_iter())
-                .for_each(|(o, v)| *o = v[a]);
-        }
+        let force = |c: usize| -> Vec3 {
+            if solid[c] != 0 {
+                return Vec3::ZERO;
+            }
+            let (i, j, k) = d.ijk(c);
+            let g = |a: usize, b: usize| wm[a] - wm[b];
+            let gx = g(
+                d.idx((i + 1).min(d.nx - 1), j, k),
+                d.idx(i.saturating_sub(1), j, k),
+            );
+            let gy = g(
+                d.idx(i, (j + 1).min(d.ny - 1), k),
+                d.idx(i, j.saturating_sub(1), k),
+            );
+            let gz = g(
+                d.idx(i, j, (k + 1).min(d.nz - 1)),
+                d.idx(i, j, k.saturating_sub(1)),
+            );
+            let n = Vec3::new(gx, gy, gz);
+            let len = n.length();
+            if len < 1e-12 {
+                return Vec3::ZERO;
+            }
+            (n / len).cross(curl[c]) * (eps * dx)
+        };
+        wx.par_iter_mut()
+            .zip(wy.par_iter_mut().zip(wz.par_iter_mut()))
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(c, (fx, (fy, fz)))| {
+                let f = force(c);
+                (*fx, *fy, *fz) = (f.x, f.y, f.z);
+            });
         let comps = [&self.cell_tmp[0], &self.cell_tmp[1], &self.cell_tmp[2]];
         for axis in 0..3 {
             let fd = d.face(axis);
@@ -665,7 +669,9 @@ impl GridSolver {
                     }
                 });
         }
-        let stats = self.poisson.solve(&self.rhs, &mut s.pressure, p.pressure);
+        let stats = self
+            .poisson
+            .solve(&mut self.rhs, &mut s.pressure, p.pressure);
         // total pressure = solved + effective
         total
             .par_iter_mut()

@@ -400,23 +400,26 @@ impl PoissonSolver {
 
     /// Solves `A p = b` starting from the given `p`. Entries of `b` outside the fluid are
     /// ignored; `p` is zero there on return.
-    pub fn solve(&mut self, b_in: &[f32], p: &mut [f32], params: SolveParams) -> SolveStats {
+    /// `b` is used as scratch: it is masked to the fluid (and, for a closed box, made
+    /// mean-free) in place, which saves a copy of the right-hand side per solve.
+    pub fn solve(&mut self, b: &mut [f32], p: &mut [f32], params: SolveParams) -> SolveStats {
         let d = self.levels[0].dims;
         let n = d.len();
-        let fluid = self.levels[0].fluid.clone();
-        let mut b: Vec<f32> = b_in
-            .iter()
-            .zip(&fluid)
-            .map(|(&v, &f)| if f != 0 { v } else { 0.0 })
-            .collect();
-        for (pv, &f) in p.iter_mut().zip(&fluid) {
-            if f == 0 {
-                *pv = 0.0;
-            }
-        }
+        let fluid = &self.levels[0].fluid;
+        b.par_iter_mut()
+            .zip(p.par_iter_mut())
+            .zip(fluid.par_iter())
+            .with_min_len(4096)
+            .for_each(|((bv, pv), &f)| {
+                if f == 0 {
+                    *bv = 0.0;
+                    *pv = 0.0;
+                }
+            });
         if self.all_closed() {
-            remove_mean(&mut b, &fluid);
+            remove_mean(b, fluid);
         }
+        let b = &*b;
         let bnorm = det_sum(n, |i| (b[i] as f64) * (b[i] as f64)).sqrt();
         if bnorm == 0.0 {
             p.iter_mut().for_each(|v| *v = 0.0);
@@ -428,7 +431,7 @@ impl PoissonSolver {
         let mut it = 0;
         loop {
             let lv0 = &self.levels[0];
-            residual(d, &lv0.diag, &lv0.fluid, p, Some(&b), &mut self.r);
+            residual(d, &lv0.diag, &lv0.fluid, p, Some(b), &mut self.r);
             let true_r = det_sum(n, |i| (self.r[i] as f64).powi(2)).sqrt() / bnorm;
             if true_r <= params.tolerance || it >= params.max_iterations {
                 return SolveStats {
@@ -556,7 +559,7 @@ mod tests {
         let mut solver = PoissonSolver::new(d, &fluid, open);
         let b = random_rhs(d.len(), 7);
         let mut p = vec![0.0; d.len()];
-        let st = solver.solve(&b, &mut p, SolveParams::default());
+        let st = solver.solve(&mut b.clone(), &mut p, SolveParams::default());
         assert!(st.relative_residual <= 1e-5, "{st:?}");
         // Check the reported residual independently.
         let mut ap = vec![0.0; d.len()];
@@ -589,7 +592,7 @@ mod tests {
         let mut b = random_rhs(d.len(), 3);
         remove_mean(&mut b, &fluid);
         let mut p = vec![0.0; d.len()];
-        let st = solver.solve(&b, &mut p, SolveParams::default());
+        let st = solver.solve(&mut b, &mut p, SolveParams::default());
         assert!(st.relative_residual <= 1e-5, "{st:?}");
     }
 
