@@ -5,6 +5,7 @@
 // large, and they are the cold path, so boxing them would only add noise.
 #![allow(clippy::result_large_err)]
 
+pub mod bench;
 pub mod checkpoint;
 pub mod compile;
 pub mod export;

@@ -168,6 +168,22 @@ enum Cmd {
         #[command(flatten)]
         wedges: WedgeArgs,
     },
+    /// Performance figures: the paper's scenes, hybrid vs grid, render, memory.
+    Bench {
+        /// Folder holding the shipped graphs.
+        #[arg(long, default_value = "graphs")]
+        graphs: PathBuf,
+        /// Frames per scene (medians over frames 6..N).
+        #[arg(long, default_value_t = 20)]
+        frames: usize,
+        #[arg(long, default_value_t = 1.0)]
+        scale: f32,
+        /// Also run the scaling sweep.
+        #[arg(long)]
+        sweep: bool,
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Job templates for render farms.
     Farm {
         #[command(subcommand)]
@@ -348,6 +364,28 @@ fn run(cli: Cli) -> Result<()> {
                 combos.len(),
                 combos.len() * gasfx::farm::chunks(frames, chunk).len()
             );
+        }
+        Cmd::Bench {
+            graphs,
+            frames,
+            scale,
+            sweep,
+            threads,
+        } => {
+            if frames == 0 || !(scale > 0.0 && scale <= 8.0) {
+                bail!("--frames must be at least 1 and --scale in (0, 8]");
+            }
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()
+                .context("cannot start worker threads")?;
+            let opts = gasfx::bench::BenchOptions {
+                graphs_dir: &graphs,
+                frames,
+                scale,
+                sweep,
+            };
+            print!("{}", pool.install(|| gasfx::bench::run(&opts))?);
         }
         Cmd::Check { graph, set, scale } => {
             let s = load(&graph, &set, scale)?;

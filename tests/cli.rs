@@ -275,3 +275,29 @@ fn wedges_run_the_product_into_named_folders_and_an_index_selects_one() {
     );
     assert!(!one.join("vorticity-0.02__beta-0.1").exists());
 }
+
+#[test]
+fn bench_prints_the_scene_table() {
+    let graphs = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs");
+    let o = run(&[
+        "bench",
+        "--graphs",
+        graphs.to_str().unwrap(),
+        "--frames",
+        "2",
+        "--scale",
+        "0.125",
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for row in [
+        "| jet |",
+        "| missile |",
+        "| arch |",
+        "| rocket |",
+        "hybrid jet",
+        "render 960x540",
+    ] {
+        assert!(text.contains(row), "{row} missing in\n{text}");
+    }
+}

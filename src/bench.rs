@@ -1,0 +1,152 @@
+//! `gasfx bench`: the performance figures of issue 5 in one table — the paper's four
+//! scenes (simulation only), the hybrid-vs-grid comparison of Fig 3, a scaling sweep, a
+//! 960×540 render and the peak memory. Medians over a frame window; the machine load is
+//! printed with them because these machines are shared.
+
+use crate::compile;
+use crate::graph;
+use crate::runtime::Executor;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+pub struct BenchOptions<'a> {
+    pub graphs_dir: &'a Path,
+    /// Frames simulated per scene; the median is taken over frames 6..=frames.
+    pub frames: usize,
+    pub scale: f32,
+    /// Also run the scaling sweep (`jet_grid_450` at several scales).
+    pub sweep: bool,
+}
+
+struct Times {
+    median: f64,
+    min: f64,
+    max: f64,
+}
+
+fn stats(mut v: Vec<f64>) -> Times {
+    v.sort_by(f64::total_cmp);
+    Times {
+        median: v[v.len() / 2],
+        min: v[0],
+        max: v[v.len() - 1],
+    }
+}
+
+/// Simulates `name` for `frames` frames; returns the per-frame sim seconds of frames 6.. and
+/// the executor (for rendering its last frame).
+fn scene(o: &BenchOptions, name: &str, scale: f32) -> anyhow::Result<(Times, Executor)> {
+    let path = o.graphs_dir.join(format!("{name}.ron"));
+    let g = graph::load_file(&path)?;
+    let s = compile::compile(&g, &path.display().to_string(), scale)?;
+    let mut exec = Executor::new(s);
+    let mut t = Vec::new();
+    for f in 1..=o.frames {
+        let r = exec.step()?;
+        if f >= 6.min(o.frames) {
+            t.push(r.sph_seconds + r.grid_seconds);
+        }
+    }
+    Ok((stats(t), exec))
+}
+
+fn peak_rss_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = s
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
+}
+
+pub fn run(o: &BenchOptions) -> anyhow::Result<String> {
+    let mut out = String::new();
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let _ = writeln!(
+        out,
+        "gasfx bench: {} threads, load {}, {} frames per scene (medians of frames 6-{}), scale {}",
+        rayon::current_num_threads(),
+        load.split_whitespace()
+            .take(3)
+            .collect::<Vec<_>>()
+            .join(" "),
+        o.frames,
+        o.frames,
+        o.scale
+    );
+    let _ = writeln!(
+        out,
+        "\n| scene | cells | median s/frame | min | max | paper | target |\n|---|---|---|---|---|---|---|"
+    );
+    let scenes = [
+        ("jet", 20.2, 0.35),
+        ("missile", 31.1, 0.55),
+        ("arch", 3.2, 0.05),
+        ("rocket", 32.4, 0.4),
+    ];
+    let mut jet = None;
+    for (name, paper, target) in scenes {
+        let (t, exec) = scene(o, name, o.scale)?;
+        let _ = writeln!(
+            out,
+            "| {name} | {} | {:.3} | {:.3} | {:.3} | {paper} | {target} |",
+            exec.schedule.setup.grid.dims.len(),
+            t.median,
+            t.min,
+            t.max
+        );
+        if name == "jet" {
+            jet = Some((t.median, exec));
+        }
+    }
+    let (jet_s, jet_exec) = jet.expect("jet ran");
+    let (grid90, _) = scene(o, "jet_grid_450_dt90", o.scale)?;
+    let _ = writeln!(
+        out,
+        "\nhybrid jet (dt 1/30) vs grid alone (dt 1/90): {:.3} vs {:.3} s per frame, {:.2}x less (target >= 2.5x)",
+        jet_s,
+        grid90.median,
+        grid90.median / jet_s
+    );
+    // a 960x540 render of the jet's last frame
+    let mut r = jet_exec
+        .schedule
+        .images
+        .first()
+        .map(|i| i.clone())
+        .ok_or_else(|| anyhow::anyhow!("jet.ron has no image output"))?;
+    r.render.width = 960;
+    r.render.height = 540;
+    let t = Instant::now();
+    let _img = jet_exec.render(&r);
+    let _ = writeln!(
+        out,
+        "render 960x540 of the jet ({} cells): {:.3} s (target <= 0.5 s)",
+        jet_exec.schedule.setup.grid.dims.len(),
+        t.elapsed().as_secs_f64()
+    );
+    if o.sweep {
+        let _ = writeln!(
+            out,
+            "\n| jet_grid_450 scale | cells | median s/frame |\n|---|---|---|"
+        );
+        for s in [0.25f32, 0.5, 1.0] {
+            let (t, exec) = scene(o, "jet_grid_450", s * o.scale)?;
+            let _ = writeln!(
+                out,
+                "| {} | {} | {:.3} |",
+                s * o.scale,
+                exec.schedule.setup.grid.dims.len(),
+                t.median
+            );
+        }
+    }
+    if let Some(mb) = peak_rss_mb() {
+        let _ = writeln!(out, "\npeak RSS of this process: {mb:.0} MB");
+    }
+    Ok(out)
+}
