@@ -117,7 +117,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<String> {
         .schedule
         .images
         .first()
-        .map(|i| i.clone())
+        .cloned()
         .ok_or_else(|| anyhow::anyhow!("jet.ron has no image output"))?;
     r.render.width = 960;
     r.render.height = 540;
