@@ -146,7 +146,10 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<String> {
         }
     }
     if let Some(mb) = peak_rss_mb() {
-        let _ = writeln!(out, "\npeak RSS of this process: {mb:.0} MB");
+        let _ = writeln!(
+            out,
+            "\npeak RSS of this process: {mb:.0} MB (every scene in one process, two alive at once; `/usr/bin/time -v gasfx run` measures one run)"
+        );
     }
     Ok(out)
 }
