@@ -15,6 +15,20 @@ fn graph(name: &str) -> String {
         .to_string()
 }
 
+/// The `density_hash` of every line of DIR/stats.jsonl.
+fn hashes(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("stats.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["density_hash"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect()
+}
+
 fn run(args: &[&str]) -> std::process::Output {
     gasfx().args(args).output().unwrap()
 }
@@ -47,18 +61,6 @@ fn thread_count_does_not_change_a_single_bit() {
             "{name}"
         );
     }
-    let hashes = |p: &Path| -> Vec<String> {
-        std::fs::read_to_string(p.join("stats.jsonl"))
-            .unwrap()
-            .lines()
-            .map(|l| {
-                serde_json::from_str::<serde_json::Value>(l).unwrap()["density_hash"]
-                    .as_str()
-                    .unwrap()
-                    .to_string()
-            })
-            .collect()
-    };
     assert_eq!(hashes(&a), hashes(&b));
     assert_eq!(hashes(&a).len(), 3);
 }
@@ -248,18 +250,6 @@ fn wedges_run_the_product_into_named_folders_and_an_index_selects_one() {
         serde_json::from_str(&std::fs::read_to_string(all.join("wedges.json")).unwrap()).unwrap();
     assert_eq!(listing.as_array().unwrap().len(), 4);
     assert_eq!(listing[2]["folder"], "vorticity-0.2__beta-0.1");
-    let hashes = |p: &Path| -> Vec<String> {
-        std::fs::read_to_string(p.join("stats.jsonl"))
-            .unwrap()
-            .lines()
-            .map(|l| {
-                serde_json::from_str::<serde_json::Value>(l).unwrap()["density_hash"]
-                    .as_str()
-                    .unwrap()
-                    .to_string()
-            })
-            .collect()
-    };
     let h: Vec<Vec<String>> = (0..4)
         .map(|i| hashes(&all.join(listing[i]["folder"].as_str().unwrap())))
         .collect();

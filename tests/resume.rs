@@ -15,6 +15,13 @@ fn graph(name: &str) -> String {
 
 const FRAMES: &str = "1-16";
 
+fn gasfx(args: &[String]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_gasfx"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
 fn args(out: &Path) -> Vec<String> {
     [
         "run",
@@ -101,10 +108,7 @@ fn sigkill_then_resume_is_bit_identical() {
         child.wait().unwrap();
         let mut a = args(&out);
         a.push("--resume".into());
-        let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-            .args(&a)
-            .output()
-            .unwrap();
+        let o = gasfx(&a);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         assert_eq!(
             stats(&out),
@@ -154,10 +158,7 @@ fn corrupted_checkpoint_falls_back_and_other_graphs_are_refused() {
         .unwrap();
     let mut a = args(&out);
     a.push("--resume".into());
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args(&a)
-        .output()
-        .unwrap();
+    let o = gasfx(&a);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("skipped") && err.contains("checksum"), "{err}");
@@ -170,10 +171,7 @@ fn corrupted_checkpoint_falls_back_and_other_graphs_are_refused() {
         "--set".into(),
         "grid.vorticity=0.2".into(),
     ]);
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args(&a)
-        .output()
-        .unwrap();
+    let o = gasfx(&a);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("different graph"), "{err}");
@@ -181,18 +179,12 @@ fn corrupted_checkpoint_falls_back_and_other_graphs_are_refused() {
     // --from-frame re-simulates from frame 10 and lands on the same result
     let mut a = args(&out);
     a.extend(["--from-frame".into(), "10".into()]);
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args(&a)
-        .output()
-        .unwrap();
+    let o = gasfx(&a);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(stats(&out), expected);
     let mut a = args(&out);
     a.extend(["--from-frame".into(), "3".into()]);
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args(&a)
-        .output()
-        .unwrap();
+    let o = gasfx(&a);
     assert!(String::from_utf8_lossy(&o.stderr).contains("no checkpoint for frame 3"));
 }
 
@@ -202,10 +194,7 @@ fn render_from_cache_reproduces_the_simulated_frames() {
     let out = dir.path().join("sim");
     let mut a = args(&out);
     a.extend(["--keep-every".into(), "1".into()]);
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args(&a)
-        .output()
-        .unwrap();
+    let o = gasfx(&a);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let simulated = frames(&out);
     std::fs::remove_dir_all(out.join("frames")).unwrap();
