@@ -492,23 +492,6 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
             .param("name"));
         }
     }
-    for i in &images {
-        if i.name.is_empty()
-            || !i
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "_-".contains(c))
-        {
-            return Err(err(
-                ErrorKind::BadValue,
-                file,
-                &i.node,
-                format!("image name `{}` must be letters, digits, _ or -", i.name),
-                "e.g. \"beauty\"",
-            )
-            .param("name"));
-        }
-    }
 
     Ok(Schedule {
         name: g.name.clone(),

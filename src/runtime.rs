@@ -32,9 +32,9 @@ impl Executor {
         self.sim.step_frame()
     }
 
-    /// The density an image output draws: merged, or grid smoke only.
-    pub fn density_for(&self, out: &ImageOutput) -> &[f32] {
-        if out.include_particles {
+    /// The density an output draws: merged (the merge node's default), or grid smoke only.
+    pub fn density_for(&self, include_particles: bool) -> &[f32] {
+        if include_particles {
             self.sim.merged_density()
         } else {
             &self.sim.grid.smoke
@@ -49,11 +49,7 @@ impl Executor {
             dx: gp.dx,
             origin: gp.origin,
         };
-        let density: &[f32] = if out.include_particles {
-            self.sim.merged_density()
-        } else {
-            &self.sim.grid.smoke
-        };
+        let density = self.density_for(out.include_particles);
         let vdir = dir.join("volumes");
         std::fs::create_dir_all(&vdir)?;
         match out.format {
@@ -120,7 +116,7 @@ impl Executor {
             dims: gp.dims,
             dx: gp.dx,
             origin: gp.origin,
-            density: self.density_for(out),
+            density: self.density_for(out.include_particles),
             temperature: Some(&self.sim.grid.temperature),
             solid: Some(&self.sim.grid.solid),
         };

@@ -601,8 +601,7 @@ mod tests {
         for (nf, nc) in [(8, 4), (9, 5), (5, 3)] {
             let ch = children(nf, nc);
             for i in 0..nf {
-                for (c, w) in parents(i, nc) {
-                    let _ = w;
+                for (c, _) in parents(i, nc) {
                     assert!(ch[c].iter().any(|&(f, _)| f == i));
                 }
                 let total: f32 = parents(i, nc).iter().map(|p| p.1).sum();

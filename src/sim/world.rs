@@ -355,6 +355,10 @@ impl Simulation {
 
     fn apply_sources(&mut self, gp: &GridParams, t: f32) {
         let d = gp.dims;
+        // the projection already left solid faces at zero; only an injection can undo that
+        if !self.setup.sources.iter().any(|s| active(t, s.start, s.end)) {
+            return;
+        }
         for src in &self.setup.sources {
             if !active(t, src.start, src.end) {
                 continue;
