@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod checkpoint;
 pub mod compile;
+pub mod edit;
 pub mod export;
 pub mod farm;
 pub mod graph;

@@ -9,10 +9,12 @@
 //!     nodes: [ (id: "emitter", kind: "emitter", params: { "rate": 40, … }), … ],
 //!     links: [ (from: "emitter.particles", to: "sph.particles"), … ],
 //!     layout: { "emitter": (0.0, 0.0), … },
+//!     comments: [ (title: "fast gas", nodes: ["emitter", "sph"]), … ],
 //! )
 //! ```
 //! Every parameter of a node must be given (files are golden tests: nothing changes
-//! silently when a default does). `layout` holds editor positions only.
+//! silently when a default does). `layout` holds editor positions only; `comments`
+//! (optional) are the editor's titled frames around groups of nodes.
 
 use super::error::{ErrorKind, GraphError};
 use super::spec::{NodeSpec, ParamKind, ParamSpec, ParamValue, find_spec};
@@ -148,6 +150,16 @@ pub struct Graph {
     pub frames: (i64, i64),
     /// Editor positions by node id.
     pub layout: BTreeMap<String, (f32, f32)>,
+    /// Editor frames: a title drawn around a group of nodes (no effect on the result).
+    pub comments: Vec<Comment>,
+}
+
+/// A titled frame around nodes in the editor; it follows its nodes when they move.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Comment {
+    pub title: String,
+    pub nodes: Vec<String>,
 }
 
 pub const DEFAULT_FRAMES: (i64, i64) = (1, 120);
@@ -166,6 +178,7 @@ impl Graph {
             links: vec![],
             frames: DEFAULT_FRAMES,
             layout: BTreeMap::new(),
+            comments: Vec::new(),
         }
     }
     pub fn node(&self, id: &str) -> Option<&Node> {
@@ -205,6 +218,7 @@ impl Graph {
                 })
                 .collect(),
             layout: &self.layout,
+            comments: &self.comments,
         };
         let cfg = ron::ser::PrettyConfig::new()
             .struct_names(false)
@@ -215,7 +229,7 @@ impl Graph {
     }
     /// Checks the whole document; the same checks `load_str` applies.
     pub fn validate(&self, file: &str, src: &str) -> Result<(), GraphError> {
-        validate(self, file, src)
+        validate(self, file, src, true)
     }
 }
 
@@ -228,6 +242,8 @@ struct FileGraphOut<'a> {
     nodes: Vec<FileNodeOut<'a>>,
     links: Vec<FileLink>,
     layout: &'a BTreeMap<String, (f32, f32)>,
+    #[serde(skip_serializing_if = "<[Comment]>::is_empty")]
+    comments: &'a [Comment],
 }
 
 #[derive(Serialize)]
@@ -290,6 +306,8 @@ struct FileGraph {
     links: Vec<FileLink>,
     #[serde(default)]
     layout: BTreeMap<String, (f32, f32)>,
+    #[serde(default)]
+    comments: Vec<Comment>,
 }
 
 #[derive(Deserialize)]
@@ -475,6 +493,16 @@ fn sniff_version(src: &str) -> Option<(u32, usize)> {
 
 /// Loads and validates a graph from RON text; `file` names it in errors.
 pub fn load_str(src: &str, file: &str) -> Result<Graph, GraphError> {
+    load(src, file, true)
+}
+
+/// Loads a graph the editor may still be working on: every check of [`load_str`] except
+/// that required inputs may be unwired (the editor shows those on the node).
+pub fn load_draft_str(src: &str, file: &str) -> Result<Graph, GraphError> {
+    load(src, file, false)
+}
+
+fn load(src: &str, file: &str, complete: bool) -> Result<Graph, GraphError> {
     if let Some((v, at)) = sniff_version(src)
         && v > FORMAT_VERSION
     {
@@ -606,8 +634,9 @@ pub fn load_str(src: &str, file: &str) -> Result<Graph, GraphError> {
         nodes,
         links,
         layout: fg.layout,
+        comments: fg.comments,
     };
-    validate(&g, file, src)?;
+    validate(&g, file, src, complete)?;
     Ok(g)
 }
 
@@ -631,14 +660,29 @@ fn kind_hint(ps: &ParamSpec) -> String {
 /// Loads a graph file.
 pub fn load_file(path: &std::path::Path) -> Result<Graph, GraphError> {
     let file = path.display().to_string();
-    let src = std::fs::read_to_string(path).map_err(|e| {
-        GraphError::new(ErrorKind::Io, &file, format!("cannot read the graph: {e}"))
-            .hint("check the path")
-    })?;
-    load_str(&src, &file)
+    load(&read(path)?, &file, true)
 }
 
-fn validate(g: &Graph, file: &str, src: &str) -> Result<(), GraphError> {
+/// Loads a graph file that may be a draft (see [`load_draft_str`]).
+pub fn load_draft_file(path: &std::path::Path) -> Result<Graph, GraphError> {
+    let file = path.display().to_string();
+    load(&read(path)?, &file, false)
+}
+
+fn read(path: &std::path::Path) -> Result<String, GraphError> {
+    std::fs::read_to_string(path).map_err(|e| {
+        GraphError::new(
+            ErrorKind::Io,
+            &path.display().to_string(),
+            format!("cannot read the graph: {e}"),
+        )
+        .hint("check the path")
+    })
+}
+
+/// Document checks; `complete` adds the check that every required input is wired (a
+/// draft saved from the editor may be unfinished).
+fn validate(g: &Graph, file: &str, src: &str, complete: bool) -> Result<(), GraphError> {
     let mut seen = std::collections::HashSet::new();
     for n in &g.nodes {
         if n.id.is_empty() || !n.id.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
@@ -668,6 +712,20 @@ fn validate(g: &Graph, file: &str, src: &str) -> Result<(), GraphError> {
                 format!("unknown node kind `{}`", n.kind),
             )
             .node(&n.id));
+        }
+    }
+    for c in &g.comments {
+        if let Some(missing) = c.nodes.iter().find(|id| g.node(id).is_none()) {
+            return Err(GraphError::new(
+                ErrorKind::BadLink,
+                file,
+                format!(
+                    "comment `{}` frames node `{missing}`, which does not exist",
+                    c.title
+                ),
+            )
+            .at(locate_text(src, &c.title))
+            .hint("remove the id from the comment's `nodes`, or add the node"));
         }
     }
     for l in &g.links {
@@ -752,7 +810,7 @@ fn validate(g: &Graph, file: &str, src: &str) -> Result<(), GraphError> {
             .hint("remove the extra links (or join shapes with a `union` node)"));
         }
     }
-    for n in &g.nodes {
+    for n in g.nodes.iter().filter(|_| complete) {
         for p in &n.spec().inputs {
             if p.required && g.inputs(&n.id, p.name).next().is_none() {
                 return Err(GraphError::new(

@@ -5,6 +5,8 @@ pub mod document;
 pub mod error;
 pub mod spec;
 
-pub use document::{Graph, Link, Node, load_file, load_str};
+pub use document::{
+    Comment, Graph, Link, Node, PortRef, load_draft_file, load_draft_str, load_file, load_str,
+};
 pub use error::{ErrorKind, GraphError};
 pub use spec::{NodeSpec, ParamKind, ParamSpec, ParamValue, PortType, catalogue, find_spec};
