@@ -12,6 +12,7 @@ pub mod edit;
 pub mod export;
 pub mod farm;
 pub mod graph;
+pub mod live;
 pub mod render;
 pub mod runtime;
 pub mod sim;

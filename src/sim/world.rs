@@ -181,6 +181,27 @@ impl Simulation {
         &mut self.solver.params
     }
 
+    /// Takes the parameters of `setup` for the frames to come, keeping the state (fields,
+    /// particles, emitter random streams). `setup` must have the same structure (grid
+    /// size, node chain, obstacles): `compile::change_cost` says `Live` for such edits.
+    pub fn apply_live(&mut self, setup: SimulationSetup) -> Result<(), String> {
+        let same = setup.grid.dims == self.setup.grid.dims
+            && setup.emitters.len() == self.emitters.len()
+            && setup.sph.is_some() == self.setup.sph.is_some()
+            && setup.obstacles == self.setup.obstacles
+            && setup.sources.len() == self.setup.sources.len()
+            && setup.divergence_sources.len() == self.setup.divergence_sources.len();
+        if !same {
+            return Err("the new setup differs in structure; reset the simulation".into());
+        }
+        self.solver.params = setup.grid.clone();
+        for (e, p) in self.emitters.iter_mut().zip(&setup.emitters) {
+            e.params = p.clone();
+        }
+        self.setup = setup;
+        Ok(())
+    }
+
     /// Recomputes the frame's output density (grid smoke + the splat of the particles
     /// alive) from the state alone, e.g. after a checkpoint was restored. Gives the same
     /// bits the frame step produced.

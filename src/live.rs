@@ -1,0 +1,416 @@
+//! An interactive simulation on a worker thread, as the GUI runs it: play, pause, step,
+//! reset, live parameter changes, the frames of the session kept in memory under a cap,
+//! and batch renders with progress. The caller never waits on a step: commands go down a
+//! channel and frames come back on another. Nothing here knows about egui.
+
+use crate::checkpoint::Retention;
+use crate::compile::Schedule;
+use crate::runtime::{Executor, Job, Resume, run_job};
+use crate::sim::{Dims, FrameReport};
+use glam::Vec3;
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
+use std::thread::JoinHandle;
+
+/// What the viewport draws of one simulated frame.
+#[derive(Debug, Clone)]
+pub struct FrameView {
+    pub frame: i64,
+    /// Simulated seconds at the end of the frame.
+    pub time: f64,
+    pub report: FrameReport,
+    pub dims: Dims,
+    pub dx: f32,
+    pub origin: Vec3,
+    /// The merged output density (grid smoke + particle splat), x fastest.
+    pub density: Vec<f32>,
+    /// Solid cells (1) of the grid; shared by every frame of one reset.
+    pub solid: Arc<Vec<u8>>,
+    /// SPH particles: position and speed.
+    pub particles: Vec<[f32; 4]>,
+    /// Wall seconds the worker spent on the step.
+    pub step_seconds: f64,
+}
+
+impl FrameView {
+    fn capture(exec: &Executor, solid: &Arc<Vec<u8>>, report: FrameReport, secs: f64) -> Self {
+        let gp = &exec.schedule.setup.grid;
+        let p = &exec.sim.particles;
+        Self {
+            frame: exec.frame(),
+            time: exec.sim.time(),
+            report,
+            dims: gp.dims,
+            dx: gp.dx,
+            origin: gp.origin,
+            density: exec.sim.merged_density().to_vec(),
+            solid: solid.clone(),
+            particles: p
+                .x
+                .iter()
+                .zip(&p.v)
+                .map(|(x, v)| [x.x, x.y, x.z, v.length()])
+                .collect(),
+            step_seconds: secs,
+        }
+    }
+
+    /// Memory the frame holds (the solid mask is shared and not counted).
+    pub fn bytes(&self) -> usize {
+        self.density.len() * 4 + self.particles.len() * 16 + std::mem::size_of::<Self>()
+    }
+
+    /// World-space corners of the domain.
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        let size = Vec3::new(
+            self.dims.nx as f32,
+            self.dims.ny as f32,
+            self.dims.nz as f32,
+        ) * self.dx;
+        (self.origin, self.origin + size)
+    }
+}
+
+pub enum Command {
+    Play,
+    Pause,
+    /// Simulate one frame, then pause.
+    Step,
+    /// Start again from frame 0 with this schedule.
+    Reset(Box<Schedule>),
+    /// Take these parameters from the next frame on (same structure).
+    Live(Box<Schedule>),
+}
+
+pub enum Event {
+    Frame(Arc<FrameView>),
+    /// The simulation was reset (drop the frames kept so far).
+    Reset,
+    /// Playback reached the graph's last frame and paused.
+    Finished,
+    Failed(String),
+}
+
+/// The worker thread and its channels.
+pub struct Session {
+    commands: Sender<Command>,
+    events: Receiver<Event>,
+    worker: Option<JoinHandle<()>>,
+}
+
+impl Session {
+    pub fn start(schedule: Schedule) -> Self {
+        let (ctx, crx) = channel();
+        let (etx, erx) = channel();
+        let worker = std::thread::Builder::new()
+            .name("gasfx-sim".into())
+            .spawn(move || worker(schedule, crx, etx))
+            .expect("spawn the simulation thread");
+        Self {
+            commands: ctx,
+            events: erx,
+            worker: Some(worker),
+        }
+    }
+
+    pub fn send(&self, c: Command) {
+        // a worker that has gone away has reported why already
+        let _ = self.commands.send(c);
+    }
+
+    /// Events since the last call (never blocks).
+    pub fn poll(&self) -> Vec<Event> {
+        self.events.try_iter().collect()
+    }
+
+    /// Waits for the next event (tests and the CLI; the GUI polls).
+    pub fn wait(&self) -> Option<Event> {
+        self.events.recv().ok()
+    }
+}
+
+impl Drop for Session {
+    fn drop(&mut self) {
+        // Closing the channel stops the worker after the step it is in; do not wait for
+        // it (a 128³ frame takes seconds and the window should close at once).
+        let (dead, _) = channel();
+        drop(std::mem::replace(&mut self.commands, dead));
+        drop(self.worker.take());
+    }
+}
+
+fn solid_of(exec: &Executor) -> Arc<Vec<u8>> {
+    Arc::new(exec.sim.grid.solid.clone())
+}
+
+fn worker(schedule: Schedule, commands: Receiver<Command>, events: Sender<Event>) {
+    let mut exec = Executor::new(schedule);
+    let mut solid = solid_of(&exec);
+    let mut playing = false;
+    let mut step_once = false;
+    loop {
+        let busy = playing || step_once;
+        let cmd = if busy {
+            match commands.try_recv() {
+                Ok(c) => Some(c),
+                Err(TryRecvError::Empty) => None,
+                Err(TryRecvError::Disconnected) => return,
+            }
+        } else {
+            match commands.recv() {
+                Ok(c) => Some(c),
+                Err(_) => return,
+            }
+        };
+        if let Some(c) = cmd {
+            match c {
+                Command::Play => playing = true,
+                Command::Pause => playing = false,
+                Command::Step => step_once = true,
+                Command::Reset(s) => {
+                    exec = Executor::new(*s);
+                    solid = solid_of(&exec);
+                    step_once = false;
+                    if events.send(Event::Reset).is_err() {
+                        return;
+                    }
+                }
+                Command::Live(s) => {
+                    let s = *s;
+                    if let Err(e) = exec.sim.apply_live(s.setup.clone()) {
+                        let _ = events.send(Event::Failed(e));
+                    } else {
+                        exec.schedule = s;
+                    }
+                }
+            }
+            continue;
+        }
+        if exec.frame() >= exec.schedule.frames.1 {
+            playing = false;
+            step_once = false;
+            if events.send(Event::Finished).is_err() {
+                return;
+            }
+            continue;
+        }
+        step_once = false;
+        let t = std::time::Instant::now();
+        let ev = match exec.step() {
+            Ok(rep) => Event::Frame(Arc::new(FrameView::capture(
+                &exec,
+                &solid,
+                rep,
+                t.elapsed().as_secs_f64(),
+            ))),
+            Err(e) => {
+                playing = false;
+                Event::Failed(format!("frame {}: {e}", exec.frame() + 1))
+            }
+        };
+        if events.send(ev).is_err() {
+            return;
+        }
+    }
+}
+
+/// The frames simulated in this session, newest kept, oldest dropped past a byte cap.
+pub struct Timeline {
+    frames: VecDeque<Arc<FrameView>>,
+    cap_bytes: usize,
+    bytes: usize,
+}
+
+impl Timeline {
+    pub fn new(cap_bytes: usize) -> Self {
+        Self {
+            frames: VecDeque::new(),
+            cap_bytes,
+            bytes: 0,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.frames.clear();
+        self.bytes = 0;
+    }
+
+    pub fn push(&mut self, f: Arc<FrameView>) {
+        self.bytes += f.bytes();
+        self.frames.push_back(f);
+        // keep at least the newest frame whatever the cap
+        while self.bytes > self.cap_bytes && self.frames.len() > 1 {
+            let old = self.frames.pop_front().expect("len > 1");
+            self.bytes -= old.bytes();
+        }
+    }
+
+    /// First and last frame kept.
+    pub fn range(&self) -> Option<(i64, i64)> {
+        Some((self.frames.front()?.frame, self.frames.back()?.frame))
+    }
+
+    pub fn get(&self, frame: i64) -> Option<&Arc<FrameView>> {
+        let first = self.frames.front()?.frame;
+        self.frames.get(usize::try_from(frame - first).ok()?)
+    }
+
+    pub fn latest(&self) -> Option<&Arc<FrameView>> {
+        self.frames.back()
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.bytes
+    }
+
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+}
+
+/// Progress of a batch render started from the GUI.
+pub enum RenderEvent {
+    Frame { frame: i64, last: i64 },
+    Done { frames: usize, out_dir: PathBuf },
+    Failed(String),
+}
+
+/// Runs `gasfx run`'s job (same executor, same outputs, checkpoints) on its own thread.
+pub fn start_render(schedule: Schedule, out_dir: PathBuf) -> Receiver<RenderEvent> {
+    let (tx, rx) = channel();
+    std::thread::Builder::new()
+        .name("gasfx-render".into())
+        .spawn(move || {
+            let frames = schedule.frames;
+            let mut exec = Executor::new(schedule);
+            let job = Job {
+                out_dir: out_dir.clone(),
+                frames,
+                render: true,
+                checkpoints: Some(Retention::default()),
+                resume: Resume::Fresh,
+            };
+            let r = run_job(&mut exec, &job, |p| {
+                let _ = tx.send(RenderEvent::Frame {
+                    frame: p.frame,
+                    last: p.last,
+                });
+            });
+            let _ = tx.send(match r {
+                Ok(s) => RenderEvent::Done {
+                    frames: s.reports.len(),
+                    out_dir,
+                },
+                Err(e) => RenderEvent::Failed(e.to_string()),
+            });
+        })
+        .expect("spawn the render thread");
+    rx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::ParamValue;
+    use crate::{compile, edit, graph};
+
+    fn schedule(g: &graph::Graph) -> Schedule {
+        compile::compile(g, "t", 0.2).unwrap()
+    }
+
+    fn next_frame(s: &Session) -> Arc<FrameView> {
+        loop {
+            match s.wait().expect("worker alive") {
+                Event::Frame(f) => return f,
+                Event::Failed(e) => panic!("{e}"),
+                _ => {}
+            }
+        }
+    }
+
+    #[test]
+    fn steps_match_the_batch_executor_and_live_edits_apply_next_frame() {
+        let g = edit::starter_graph();
+        let s = Session::start(schedule(&g));
+        s.send(Command::Step);
+        let f1 = next_frame(&s);
+        assert_eq!(f1.frame, 1);
+
+        // the same frame from the executor `gasfx run` uses
+        let mut exec = Executor::new(schedule(&g));
+        exec.step().unwrap();
+        assert_eq!(exec.sim.merged_density(), &f1.density[..]);
+
+        // a live change: the state carries on, the parameter applies from frame 2
+        let mut g2 = g.clone();
+        edit::set_param(
+            &mut g2,
+            "grid",
+            "buoyancy_temperature",
+            ParamValue::Float(2.0),
+        )
+        .unwrap();
+        assert_eq!(compile::change_cost(&g, &g2), compile::ChangeCost::Live);
+        s.send(Command::Live(Box::new(schedule(&g2))));
+        s.send(Command::Step);
+        let f2 = next_frame(&s);
+        assert_eq!(f2.frame, 2);
+        exec.sim.apply_live(schedule(&g2).setup).unwrap();
+        exec.step().unwrap();
+        assert_eq!(exec.sim.merged_density(), &f2.density[..]);
+        let mut plain = Executor::new(schedule(&g));
+        plain.step().unwrap();
+        plain.step().unwrap();
+        assert_ne!(
+            plain.sim.merged_density(),
+            &f2.density[..],
+            "the edit had effect"
+        );
+
+        // reset starts again at frame 1
+        s.send(Command::Reset(Box::new(schedule(&g))));
+        s.send(Command::Step);
+        loop {
+            match s.wait().unwrap() {
+                Event::Reset => break,
+                Event::Frame(_) => {}
+                _ => {}
+            }
+        }
+        assert_eq!(next_frame(&s).density, f1.density);
+    }
+
+    #[test]
+    fn a_structural_setup_is_refused_live() {
+        let g = edit::starter_graph();
+        let mut exec = Executor::new(schedule(&g));
+        let bigger = compile::compile(&g, "t", 0.3).unwrap();
+        assert!(exec.sim.apply_live(bigger.setup).is_err());
+    }
+
+    #[test]
+    fn timeline_keeps_the_newest_frames_under_the_cap() {
+        let g = edit::starter_graph();
+        let s = Session::start(schedule(&g));
+        let mut frames = Vec::new();
+        for _ in 0..4 {
+            s.send(Command::Step);
+            frames.push(next_frame(&s));
+        }
+        let one = frames[0].bytes();
+        let mut t = Timeline::new(one * 2 + one / 2);
+        for f in &frames {
+            t.push(f.clone());
+        }
+        assert_eq!(t.range(), Some((3, 4)));
+        assert_eq!(t.get(3).unwrap().frame, 3);
+        assert!(t.get(2).is_none());
+        assert!(t.bytes() <= one * 2 + one / 2);
+    }
+}
