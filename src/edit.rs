@@ -413,13 +413,13 @@ pub fn starter_graph() -> Graph {
     g.description = "A new effect: a jet of fast gas slowing into smoke.".into();
     let chain = [
         ("emitter", (0.0, 0.0)),
-        ("sph", (220.0, 0.0)),
-        ("drag", (440.0, 0.0)),
-        ("converter", (660.0, 0.0)),
-        ("grid", (880.0, 0.0)),
-        ("merge", (1100.0, 0.0)),
-        ("render", (1320.0, 0.0)),
-        ("image_output", (1540.0, 0.0)),
+        ("sph", (350.0, 0.0)),
+        ("drag", (700.0, 0.0)),
+        ("converter", (1050.0, 0.0)),
+        ("grid", (1400.0, 0.0)),
+        ("merge", (1750.0, 0.0)),
+        ("render", (2100.0, 0.0)),
+        ("image_output", (2450.0, 0.0)),
     ];
     for (kind, pos) in chain {
         add_node(&mut g, kind, pos).expect("catalogue kind");
@@ -509,7 +509,7 @@ mod tests {
             from: p("sph_2.particles"),
             to: p("drag_2.particles")
         }));
-        assert_eq!(g.layout["sph_2"], (230.0, 20.0));
+        assert_eq!(g.layout["sph_2"], (360.0, 20.0));
         // through text too
         let again = Clip::from_ron(&clip.to_ron()).unwrap();
         assert_eq!(again, clip);

@@ -12,6 +12,8 @@ pub mod edit;
 pub mod export;
 pub mod farm;
 pub mod graph;
+#[cfg(feature = "gui")]
+pub mod gui;
 pub mod live;
 pub mod render;
 pub mod runtime;

@@ -100,13 +100,30 @@ pub struct Session {
     worker: Option<JoinHandle<()>>,
 }
 
+/// Called on the worker thread after each event is sent (the GUI asks for a repaint).
+pub type Waker = Arc<dyn Fn() + Send + Sync>;
+
 impl Session {
     pub fn start(schedule: Schedule) -> Self {
+        Self::start_with_waker(schedule, Arc::new(|| {}))
+    }
+
+    /// Starts the worker; `wake` runs after every event it sends.
+    pub fn start_with_waker(schedule: Schedule, wake: Waker) -> Self {
         let (ctx, crx) = channel();
         let (etx, erx) = channel();
         let worker = std::thread::Builder::new()
             .name("gasfx-sim".into())
-            .spawn(move || worker(schedule, crx, etx))
+            .spawn(move || {
+                // leave a core to the UI: the simulation is deterministic whatever the
+                // thread count, so this changes no result
+                let threads = std::thread::available_parallelism()
+                    .map_or(1, |n| n.get().saturating_sub(1).max(1));
+                match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+                    Ok(pool) => pool.install(|| worker(schedule, crx, etx, wake)),
+                    Err(_) => worker(schedule, crx, etx, wake),
+                }
+            })
             .expect("spawn the simulation thread");
         Self {
             commands: ctx,
@@ -145,7 +162,8 @@ fn solid_of(exec: &Executor) -> Arc<Vec<u8>> {
     Arc::new(exec.sim.grid.solid.clone())
 }
 
-fn worker(schedule: Schedule, commands: Receiver<Command>, events: Sender<Event>) {
+fn worker(schedule: Schedule, commands: Receiver<Command>, sink: Sender<Event>, wake: Waker) {
+    let events = Notify { sink, wake };
     let mut exec = Executor::new(schedule);
     let mut solid = solid_of(&exec);
     let mut playing = false;
@@ -213,6 +231,20 @@ fn worker(schedule: Schedule, commands: Receiver<Command>, events: Sender<Event>
         if events.send(ev).is_err() {
             return;
         }
+    }
+}
+
+/// The event channel plus the waker.
+struct Notify {
+    sink: Sender<Event>,
+    wake: Waker,
+}
+
+impl Notify {
+    fn send(&self, e: Event) -> Result<(), ()> {
+        self.sink.send(e).map_err(|_| ())?;
+        (self.wake)();
+        Ok(())
     }
 }
 

@@ -17,8 +17,9 @@ use std::path::{Path, PathBuf};
     about = "Node-graph FX for gas at low and high speeds (Gao et al. 2009)"
 )]
 struct Cli {
+    /// Without a command: the GUI on a machine with a display, this help otherwise.
     #[command(subcommand)]
-    cmd: Cmd,
+    cmd: Option<Cmd>,
 }
 
 #[derive(Subcommand)]
@@ -103,6 +104,18 @@ fn wedge_targets(w: &WedgeArgs, out: &Path) -> Result<Vec<(PathBuf, Vec<String>)
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Open the node editor with a live viewport (the artist's GUI).
+    #[cfg(feature = "gui")]
+    Gui {
+        /// Graph file to open (default: a new effect).
+        graph: Option<PathBuf>,
+        /// Start simulating at once.
+        #[arg(long)]
+        play: bool,
+        /// Preview resolution: the grid's resolution times this.
+        #[arg(long, default_value_t = 0.5)]
+        scale: f32,
+    },
     /// Simulate a graph and write its frames and stats.
     Run {
         graph: PathBuf,
@@ -258,8 +271,51 @@ fn load(path: &Path, sets: &[String], scale: f32) -> Result<Schedule> {
     Ok(compile::compile(&g, &file, scale)?)
 }
 
+fn has_display() -> bool {
+    ["DISPLAY", "WAYLAND_DISPLAY"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty()))
+}
+
 fn run(cli: Cli) -> Result<()> {
-    match cli.cmd {
+    let Some(cmd) = cli.cmd else {
+        #[cfg(feature = "gui")]
+        if has_display() {
+            return gasfx::gui::run(gasfx::gui::Options {
+                scale: 0.5,
+                ..Default::default()
+            })
+            .map_err(anyhow::Error::msg);
+        }
+        use clap::CommandFactory;
+        Cli::command().print_help()?;
+        if !has_display() {
+            eprintln!("\n(no display: `gasfx` alone opens the GUI where there is one)");
+        }
+        std::process::exit(2);
+    };
+    match cmd {
+        #[cfg(feature = "gui")]
+        Cmd::Gui { graph, play, scale } => {
+            if !(scale > 0.0 && scale <= 4.0) {
+                bail!("--scale {scale}: give a preview scale in (0, 4], e.g. 0.5");
+            }
+            if !has_display() {
+                bail!(
+                    "no display (DISPLAY / WAYLAND_DISPLAY unset): the GUI needs one; use `gasfx run` headless"
+                );
+            }
+            gasfx::gui::run(gasfx::gui::Options {
+                graph: graph.clone(),
+                play,
+                scale,
+            })
+            .map_err(anyhow::Error::msg)
+            .with_context(|| match &graph {
+                Some(g) => format!("gasfx gui {}", g.display()),
+                None => "gasfx gui".into(),
+            })?;
+        }
         Cmd::Nodes { markdown } => {
             print!(
                 "{}",

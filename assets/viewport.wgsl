@@ -1,0 +1,130 @@
+// gasfx viewport: ray-marches the merged density of one frame (and, optionally, the
+// solid cells) inside the domain box, with Beer–Lambert absorption, a short shadow ray
+// toward the light and the render node's colours. Drawn as one full-rect triangle inside
+// the egui paint callback's viewport.
+
+struct Uniforms {
+    inv_view_proj: mat4x4<f32>,
+    camera: vec4<f32>,        // xyz: eye position, w: 1 to encode sRGB here (linear target)
+    box_min: vec4<f32>,       // xyz: domain corner
+    box_max: vec4<f32>,       // xyz: opposite corner
+    dims: vec4<f32>,          // xyz: cells, w: march step in cells
+    shading: vec4<f32>,       // x: density scale (1/m), y: show solids, z: light intensity, w: ambient
+    light_dir: vec4<f32>,     // xyz: toward the light (normalised)
+    smoke_color: vec4<f32>,   // rgb, a: albedo
+    light_color: vec4<f32>,
+    sky_top: vec4<f32>,
+    sky_bottom: vec4<f32>,
+    rect: vec4<f32>,          // viewport in physical pixels: x, y, width, height
+};
+
+@group(0) @binding(0) var<uniform> u: Uniforms;
+// r: density, g: solid (0 or 1); unfilterable, so we interpolate by hand
+@group(0) @binding(1) var volume: texture_3d<f32>;
+
+@vertex
+fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+    let x = f32((i << 1u) & 2u);
+    let y = f32(i & 2u);
+    return vec4<f32>(x * 2.0 - 1.0, y * 2.0 - 1.0, 0.0, 1.0);
+}
+
+fn cell(i: vec3<i32>) -> vec2<f32> {
+    let n = vec3<i32>(u.dims.xyz) - vec3<i32>(1);
+    return textureLoad(volume, clamp(i, vec3<i32>(0), n), 0).rg;
+}
+
+// Trilinear sample at a world position (cell centres at (i + 0.5) dx).
+fn sample(p: vec3<f32>) -> vec2<f32> {
+    let g = (p - u.box_min.xyz) / (u.box_max.xyz - u.box_min.xyz) * u.dims.xyz - vec3<f32>(0.5);
+    let b = floor(g);
+    let f = g - b;
+    let i = vec3<i32>(b);
+    let c00 = mix(cell(i), cell(i + vec3<i32>(1, 0, 0)), f.x);
+    let c10 = mix(cell(i + vec3<i32>(0, 1, 0)), cell(i + vec3<i32>(1, 1, 0)), f.x);
+    let c01 = mix(cell(i + vec3<i32>(0, 0, 1)), cell(i + vec3<i32>(1, 0, 1)), f.x);
+    let c11 = mix(cell(i + vec3<i32>(0, 1, 1)), cell(i + vec3<i32>(1, 1, 1)), f.x);
+    return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+}
+
+// Entry and exit distances of the ray through the box (t0 > t1: miss).
+fn hit_box(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
+    let inv = 1.0 / d;
+    let a = (u.box_min.xyz - o) * inv;
+    let b = (u.box_max.xyz - o) * inv;
+    let lo = min(a, b);
+    let hi = max(a, b);
+    return vec2<f32>(max(max(lo.x, lo.y), max(lo.z, 0.0)), min(min(hi.x, hi.y), hi.z));
+}
+
+fn sky(d: vec3<f32>) -> vec3<f32> {
+    return mix(u.sky_bottom.rgb, u.sky_top.rgb, clamp(d.y * 1.5 + 0.2, 0.0, 1.0));
+}
+
+// Transmittance toward the light over a few growing steps.
+fn shadow(p: vec3<f32>, dx: f32) -> f32 {
+    var tau = 0.0;
+    var s = 2.0 * dx;
+    var q = p;
+    for (var k = 0; k < 6; k = k + 1) {
+        q = q + u.light_dir.xyz * s;
+        tau = tau + sample(q).r * u.shading.x * s;
+        s = s * 1.6;
+    }
+    return exp(-tau);
+}
+
+@fragment
+fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
+    let ndc = vec2<f32>(
+        (frag.x - u.rect.x) / u.rect.z * 2.0 - 1.0,
+        1.0 - (frag.y - u.rect.y) / u.rect.w * 2.0,
+    );
+    let far = u.inv_view_proj * vec4<f32>(ndc, 1.0, 1.0);
+    let eye = u.camera.xyz;
+    let dir = normalize(far.xyz / far.w - eye);
+    let bg = sky(dir);
+    let span = hit_box(eye, dir);
+    if span.x >= span.y {
+        return vec4<f32>(encode(bg), 1.0);
+    }
+    let size = u.box_max.xyz - u.box_min.xyz;
+    let dx = size.x / u.dims.x;
+    let ds = dx * u.dims.w;
+    var t = span.x + ds * 0.5;
+    var trans = 1.0;
+    var color = vec3<f32>(0.0);
+    let lit = u.light_color.rgb * u.shading.z;
+    let albedo = u.smoke_color.a;
+    loop {
+        if t >= span.y || trans < 0.01 {
+            break;
+        }
+        let p = eye + dir * t;
+        let s = sample(p);
+        if u.shading.y > 0.5 && s.g > 0.5 {
+            // solid: grey, lit by a fake normal from the ray and the light
+            let shade = 0.35 + 0.5 * max(dot(-dir, u.light_dir.xyz), 0.0);
+            color = color + trans * vec3<f32>(0.45, 0.45, 0.47) * shade;
+            trans = 0.0;
+            break;
+        }
+        let sigma = s.r * u.shading.x;
+        if sigma > 1e-4 {
+            let a = 1.0 - exp(-sigma * ds);
+            let light = lit * shadow(p, dx) * albedo + vec3<f32>(u.shading.w);
+            color = color + trans * a * u.smoke_color.rgb * light;
+            trans = trans * (1.0 - a);
+        }
+        t = t + ds;
+    }
+    return vec4<f32>(encode(color + trans * bg), 1.0);
+}
+
+fn encode(c: vec3<f32>) -> vec3<f32> {
+    let x = clamp(c, vec3<f32>(0.0), vec3<f32>(1.0));
+    if u.camera.w > 0.5 {
+        return pow(x, vec3<f32>(1.0 / 2.2));
+    }
+    return x;
+}

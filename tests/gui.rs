@@ -1,0 +1,262 @@
+//! The GUI driven through its real widgets with egui_kittest (AccessKit labels, pointer
+//! and key events; no window): the node finder, wiring by dragging between pins, a
+//! refused wire, undo/redo, a parameter drag, saving — and the saved file loaded headless.
+//! The snapshot test renders the editor with the Jet scene through wgpu (lavapipe in CI);
+//! update it with `UPDATE_SNAPSHOTS=1 cargo test --test gui`.
+#![cfg(feature = "gui")]
+
+use eframe::egui;
+use egui::accesskit::Role;
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use gasfx::edit::{self, Document};
+use gasfx::graph::{self, Graph, PortRef};
+use gasfx::gui::{App, Options, pin_position};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+fn options() -> Options {
+    Options {
+        graph: None,
+        play: false,
+        scale: 0.2,
+    }
+}
+
+fn harness(doc: Document) -> Harness<'static, App> {
+    let opts = options();
+    let mut h = Harness::builder()
+        .with_size(egui::Vec2::new(1400.0, 900.0))
+        .build_eframe(move |cc| App::new(cc, doc, &opts));
+    h.run();
+    h
+}
+
+fn port(s: &str) -> PortRef {
+    PortRef::parse(s).unwrap()
+}
+
+/// Presses on the pin `from`, moves to the pin `to` and releases, frame by frame.
+fn drag_wire(h: &mut Harness<'static, App>, from: (&str, &str), to: (&str, &str)) {
+    let ctx = h.ctx.clone();
+    let a = pin_position(&ctx, from.0, from.1, false).expect("output pin drawn");
+    let b = pin_position(&ctx, to.0, to.1, true).expect("input pin drawn");
+    h.hover_at(a);
+    h.run();
+    h.drag_at(a);
+    h.run();
+    for k in 1..=6 {
+        h.hover_at(a + (b - a) * (k as f32 / 6.0));
+        h.run();
+    }
+    h.drop_at(b);
+    h.run();
+}
+
+#[test]
+fn finder_adds_a_node_and_undo_redo_take_it_back() {
+    let mut h = harness(Document::untitled());
+    let before = h.state().doc.graph.clone();
+    h.key_press(egui::Key::Tab);
+    h.run();
+    h.get_by_label("Add node"); // the finder window is open
+    h.get_by_role_and_label(Role::TextInput, "Find")
+        .type_text("sphere");
+    h.run();
+    h.key_press(egui::Key::Enter);
+    h.run();
+    let g = &h.state().doc.graph;
+    assert_eq!(g.nodes.len(), before.nodes.len() + 1);
+    assert!(g.node("sphere").is_some_and(|n| n.kind == "sphere"));
+    assert!(h.query_by_label("Add node").is_none(), "the finder closes");
+
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert_eq!(h.state().doc.graph, before, "Ctrl+Z removes the node");
+    h.key_press_modifiers(
+        egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+        egui::Key::Z,
+    );
+    h.run();
+    assert!(
+        h.state().doc.graph.node("sphere").is_some(),
+        "Ctrl+Shift+Z brings it back"
+    );
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Y);
+    h.run();
+    assert!(
+        h.state().doc.graph.node("sphere").is_some(),
+        "Ctrl+Y redoes too"
+    );
+}
+
+/// The starter graph with a sphere and a grid source whose shape input is unwired.
+fn with_source() -> Document {
+    let mut g = edit::starter_graph();
+    g.layout.clear();
+    let ids = [
+        "emitter",
+        "sph",
+        "drag",
+        "converter",
+        "grid",
+        "merge",
+        "render",
+        "image_output",
+    ];
+    for (i, id) in ids.iter().enumerate() {
+        g.layout.insert(
+            id.to_string(),
+            ((i % 4) as f32 * 330.0, (i / 4) as f32 * 260.0),
+        );
+    }
+    edit::add_node(&mut g, "sphere", (0.0, 560.0)).unwrap();
+    edit::add_node(&mut g, "grid_source", (420.0, 560.0)).unwrap();
+    Document::new(g, None)
+}
+
+#[test]
+fn dragging_between_pins_wires_them_and_a_mismatch_is_refused_with_the_reason() {
+    let mut h = harness(with_source());
+    assert!(
+        h.state().errors.contains_key("grid_source"),
+        "the unwired required input is shown on the node"
+    );
+    drag_wire(&mut h, ("sphere", "shape"), ("grid_source", "shape"));
+    let g = &h.state().doc.graph;
+    assert!(
+        g.links
+            .iter()
+            .any(|l| l.from == port("sphere.shape") && l.to == port("grid_source.shape")),
+        "links: {:?}",
+        g.links
+    );
+    assert!(!h.state().errors.contains_key("grid_source"));
+
+    let before = h.state().doc.graph.clone();
+    drag_wire(&mut h, ("emitter", "particles"), ("render", "density"));
+    assert_eq!(
+        h.state().doc.graph,
+        before,
+        "a mismatched wire changes nothing"
+    );
+    let status = h.state().status.clone().unwrap_or_default();
+    assert!(
+        status.contains("Particles") && status.contains("Density"),
+        "status: {status}"
+    );
+    h.get_by_label_contains("the port types differ");
+}
+
+#[test]
+fn a_parameter_drag_is_one_undo_step_and_save_writes_what_run_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("effect.ron");
+    let mut d = Document::untitled();
+    d.save_as(&path).unwrap();
+    let mut h = harness(Document::open(&path).unwrap());
+    h.state_mut().inspected = Some("grid".into());
+    h.run();
+    let v0 = h.state().doc.graph.node("grid").unwrap().f32("vorticity");
+    let r = h
+        .get_by_role_and_label(Role::SpinButton, "vorticity")
+        .rect();
+    let c = r.center();
+    h.hover_at(c);
+    h.run();
+    h.drag_at(c);
+    h.run();
+    for k in 1..=5 {
+        h.hover_at(c + egui::vec2(8.0 * k as f32, 0.0));
+        h.run();
+    }
+    h.drop_at(c + egui::vec2(40.0, 0.0));
+    h.run();
+    let v1 = h.state().doc.graph.node("grid").unwrap().f32("vorticity");
+    assert!(v1 > v0, "dragging right raised vorticity: {v0} -> {v1}");
+    assert!(
+        h.state().doc.title().starts_with('●'),
+        "unsaved changes show in the title"
+    );
+
+    // the drag is one step
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert_eq!(
+        h.state().doc.graph.node("grid").unwrap().f32("vorticity"),
+        v0
+    );
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Y);
+    h.run();
+    assert_eq!(
+        h.state().doc.graph.node("grid").unwrap().f32("vorticity"),
+        v1
+    );
+
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::S);
+    h.run();
+    assert!(!h.state().doc.is_dirty());
+    let saved = graph::load_file(&path).expect("the saved file loads as a complete graph");
+    let mut expected: Graph = edit::starter_graph();
+    edit::set_param(
+        &mut expected,
+        "grid",
+        "vorticity",
+        graph::ParamValue::Float(h.state().doc.graph.node("grid").unwrap().f32("vorticity") as f64),
+    )
+    .unwrap();
+    // the stored value is the dragged f64; compare through the same accessor
+    assert_eq!(saved.nodes.len(), expected.nodes.len());
+    assert_eq!(saved.links, expected.links);
+    assert_eq!(saved.node("grid").unwrap().f32("vorticity"), v1);
+    for n in &expected.nodes {
+        if n.id != "grid" {
+            assert_eq!(saved.node(&n.id), Some(n), "node {} unchanged", n.id);
+        }
+    }
+    gasfx::compile::compile(&saved, "effect.ron", 0.25).expect("and `gasfx run` can compile it");
+}
+
+fn wait_for_frame(h: &mut Harness<'static, App>, frame: i64) {
+    let t = Instant::now();
+    while h.state().timeline.latest().is_none_or(|f| f.frame < frame) {
+        assert!(
+            t.elapsed() < Duration::from_secs(120),
+            "no frame {frame} in 120 s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+        h.step();
+    }
+}
+
+#[test]
+fn editor_with_the_jet_scene_renders_through_wgpu() {
+    let doc = Document::open(Path::new("graphs/jet.ron")).unwrap();
+    let opts = Options {
+        scale: 0.25,
+        ..options()
+    };
+    let mut h = Harness::builder()
+        .with_size(egui::Vec2::new(1280.0, 800.0))
+        .wgpu()
+        .build_eframe(move |cc| App::new(cc, doc, &opts));
+    h.run();
+    assert!(
+        h.state().viewport.gpu.is_some(),
+        "the viewport draws with wgpu"
+    );
+    for f in 1..=3 {
+        h.state_mut().step_frame();
+        wait_for_frame(&mut h, f);
+    }
+    h.state_mut().inspected = Some("emitter".into());
+    h.run();
+    // timings vary from run to run: mask them
+    for label in ["fps", "s/step"] {
+        let r = h.get_by_label_contains(label).rect();
+        h.mask(r);
+    }
+    h.snapshot("editor_jet");
+}
