@@ -291,3 +291,29 @@ fn bench_prints_the_scene_table() {
         assert!(text.contains(row), "{row} missing in\n{text}");
     }
 }
+
+#[test]
+fn without_a_display_bare_gasfx_prints_help_and_gui_explains() {
+    let out = gasfx()
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("Usage") && text.contains("run"), "{text}");
+    if cfg!(feature = "gui") {
+        let out = gasfx()
+            .args(["gui", "graphs/jet.ron"])
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("no display") && err.contains("gasfx run"),
+            "{err}"
+        );
+    }
+}

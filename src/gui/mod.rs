@@ -24,10 +24,10 @@ use viewport::Viewport;
 
 /// The scenes shipped with gasfx, built in so the menu works from any folder.
 pub const SCENES: &[(&str, &str)] = &[
-    ("Jet (Fig 3a, hybrid)", include_str!("../../graphs/jet.ron")),
-    ("Missile (Fig 1)", include_str!("../../graphs/missile.ron")),
-    ("Rocket (Fig 4)", include_str!("../../graphs/rocket.ron")),
-    ("Arch (Fig 2)", include_str!("../../graphs/arch.ron")),
+    ("Jet (Fig 3d, hybrid)", include_str!("../../graphs/jet.ron")),
+    ("Missile (Fig 2)", include_str!("../../graphs/missile.ron")),
+    ("Rocket (Fig 5)", include_str!("../../graphs/rocket.ron")),
+    ("Arch (Fig 4)", include_str!("../../graphs/arch.ron")),
     (
         "Arch, divergence source",
         include_str!("../../graphs/arch_divergence.ron"),
@@ -119,8 +119,8 @@ pub struct App {
     confirm: Option<Discard>,
     render_job: Option<RenderJob>,
     last_title: String,
-    ui_fps: f32,
-    last_frame: Option<Instant>,
+    /// Wall time of the last UI frame, milliseconds.
+    ui_ms: f32,
     /// The look of the viewport, taken from the graph's first render node.
     look: RenderParams,
     /// For the simulation thread to ask for a repaint when a frame is ready.
@@ -154,8 +154,7 @@ impl App {
             confirm: None,
             render_job: None,
             last_title: String::new(),
-            ui_fps: 0.0,
-            last_frame: None,
+            ui_ms: 0.0,
             look: RenderParams::default(),
             ctx: cc.egui_ctx.clone(),
         };
@@ -571,11 +570,22 @@ impl App {
             return;
         }
         let copy = ctx.input(|i| i.events.iter().any(|e| matches!(e, egui::Event::Copy)));
-        let paste = ctx.input(|i| i.events.iter().any(|e| matches!(e, egui::Event::Paste(_))));
+        let pasted = ctx.input(|i| {
+            i.events.iter().find_map(|e| match e {
+                egui::Event::Paste(t) => Some(t.clone()),
+                _ => None,
+            })
+        });
         if copy || sc(cmd, Key::C) {
             self.copy(ctx);
         }
-        if paste || sc(cmd, Key::V) {
+        if let Some(text) = pasted {
+            // nodes copied in another gasfx window arrive as graph text
+            if let Some(clip) = Clip::from_ron(&text) {
+                self.clipboard = Some(clip);
+            }
+            self.paste();
+        } else if sc(cmd, Key::V) {
             self.paste();
         }
         if sc(cmd, Key::D) {
@@ -749,8 +759,14 @@ impl App {
                     ui.label(format!("frame 0 / {last}"));
                 }
             }
-            ui.label(format!("{:.0} fps", self.ui_fps))
-                .on_hover_text("display frames per second");
+            let sim_fps = shown
+                .as_ref()
+                .map_or(0.0, |f| 1.0 / f.step_seconds.max(1e-6));
+            ui.label(format!("sim {sim_fps:.1} fps · UI {:.1} ms", self.ui_ms))
+                .on_hover_text(
+                    "frames the simulation computes per second, and the time the last UI \
+                     frame took (the UI never waits for the simulation)",
+                );
             if let Some((first, newest)) = self.timeline.range() {
                 ui.separator();
                 let mut f = self.shown.unwrap_or(newest);
@@ -1035,12 +1051,7 @@ impl App {
     /// One frame of the whole UI (the eframe entry point calls this).
     pub fn frame(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
-        let now = Instant::now();
-        if let Some(t) = self.last_frame {
-            let dt = (now - t).as_secs_f32().max(1e-4);
-            self.ui_fps = self.ui_fps * 0.9 + (1.0 / dt) * 0.1;
-        }
-        self.last_frame = Some(now);
+        let started = Instant::now();
         self.poll_session();
         self.poll_render();
         if ctx.input(|i| i.viewport().close_requested()) && self.doc.is_dirty() {
@@ -1087,6 +1098,7 @@ impl App {
         if self.render_job.is_some() {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
         }
+        self.ui_ms = started.elapsed().as_secs_f32() * 1000.0;
     }
 }
 
