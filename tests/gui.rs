@@ -11,7 +11,7 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use gasfx::edit::{self, Document};
 use gasfx::graph::{self, Graph, PortRef};
-use gasfx::gui::{App, Options, pin_position};
+use gasfx::gui::{App, Options, pin_position, title_position};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -259,4 +259,55 @@ fn editor_with_the_jet_scene_renders_through_wgpu() {
         h.mask(r);
     }
     h.snapshot("editor_jet");
+}
+
+#[test]
+fn clicking_a_title_inspects_dragging_it_moves_the_node_and_keys_duplicate_and_delete() {
+    let mut h = harness(Document::untitled());
+    // (AccessKit rectangles of the zoomed canvas are unscaled: use the drawn position)
+    let title = title_position(&h.ctx, "sph").expect("title drawn");
+    h.hover_at(title);
+    h.run();
+    h.drag_at(title);
+    h.run();
+    h.drop_at(title);
+    h.run();
+    assert_eq!(h.state().inspected.as_deref(), Some("sph"));
+
+    let p0 = h.state().doc.graph.layout["sph"];
+    let c = title;
+    h.hover_at(c);
+    h.run();
+    h.drag_at(c);
+    h.run();
+    for k in 1..=5 {
+        h.hover_at(c + egui::vec2(0.0, 12.0 * k as f32));
+        // the canvas repaints for as long as a node is dragged
+        h.run_steps(2);
+    }
+    h.drop_at(c + egui::vec2(0.0, 60.0));
+    h.run();
+    let p1 = h.state().doc.graph.layout["sph"];
+    assert!(p1.1 > p0.1, "dragged down: {p0:?} -> {p1:?}");
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert_eq!(
+        h.state().doc.graph.layout["sph"],
+        p0,
+        "the move is one undo step"
+    );
+
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::D);
+    h.run();
+    assert!(
+        h.state().doc.graph.node("sph_2").is_some(),
+        "Ctrl+D duplicates"
+    );
+    h.key_press(egui::Key::Delete);
+    h.run();
+    assert!(
+        h.state().doc.graph.node("sph").is_none(),
+        "Delete removes the inspected node"
+    );
+    assert!(h.state().doc.graph.node("sph_2").is_some());
 }

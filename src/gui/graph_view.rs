@@ -98,6 +98,11 @@ pub fn pin_position(ctx: &egui::Context, node: &str, port: &str, input: bool) ->
     ctx.data(|d| d.get_temp(pin_id(&key)))
 }
 
+/// Where the title of node `node` was last drawn, in screen points.
+pub fn title_position(ctx: &egui::Context, node: &str) -> Option<Pos2> {
+    ctx.data(|d| d.get_temp(egui::Id::new(("gasfx-title", node.to_string()))))
+}
+
 /// The node finder: a filter field and the kinds that match; returns the picked kind.
 /// `accept` filters the kinds offered (e.g. those with a port a dropped wire fits).
 pub fn finder(
@@ -364,11 +369,24 @@ impl SnarlViewer<String> for Viewer<'_> {
         let Some(spec) = self.spec(&id) else { return };
         let err = self.errors.get(&id);
         let text = egui::RichText::new(format!("{id}  ·  {}", spec.kind)).strong();
-        let r = ui.label(if err.is_some() {
+        let text = if err.is_some() {
             text.color(Color32::from_rgb(255, 110, 100))
         } else {
             text
-        });
+        };
+        // clicks inspect; drags still move the node
+        let r = ui.add(
+            egui::Label::new(text)
+                .selectable(false)
+                .sense(egui::Sense::click()),
+        );
+        let to_screen = ui
+            .ctx()
+            .layer_transform_to_global(ui.layer_id())
+            .unwrap_or_default();
+        let at = to_screen * r.rect.center();
+        ui.ctx()
+            .data_mut(|d| d.insert_temp(egui::Id::new(("gasfx-title", id.clone())), at));
         let r = match err {
             Some(e) => r.on_hover_text(format!("⚠ {e}")),
             None => r.on_hover_text(spec.description),

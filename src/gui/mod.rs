@@ -7,7 +7,7 @@ mod graph_view;
 mod params;
 pub mod viewport;
 
-pub use graph_view::{Action, pin_position};
+pub use graph_view::{Action, pin_position, title_position};
 
 use crate::compile::{self, ChangeCost};
 use crate::edit::{self, Clip, Document};
@@ -121,6 +121,7 @@ pub struct App {
     last_title: String,
     /// Wall time of the last UI frame, milliseconds.
     ui_ms: f32,
+    last_selection: Vec<String>,
     /// The look of the viewport, taken from the graph's first render node.
     look: RenderParams,
     /// For the simulation thread to ask for a repaint when a frame is ready.
@@ -155,6 +156,7 @@ impl App {
             render_job: None,
             last_title: String::new(),
             ui_ms: 0.0,
+            last_selection: Vec::new(),
             look: RenderParams::default(),
             ctx: cc.egui_ctx.clone(),
         };
@@ -1082,6 +1084,14 @@ impl App {
             .inner;
         for a in actions {
             self.apply(a);
+        }
+        // selecting one node inspects it (as in Houdini's network editor)
+        let selected = self.view.selected(&ctx);
+        if selected != self.last_selection {
+            if let [one] = selected.as_slice() {
+                self.inspected = Some(one.clone());
+            }
+            self.last_selection = selected;
         }
         self.finder_window(&ctx);
         self.confirm_dialog(&ctx);

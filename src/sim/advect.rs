@@ -104,6 +104,39 @@ pub fn sample(f: &[f32], l: Layout, g: Vec3) -> f32 {
     lerp8(&corners(f, b, s), t)
 }
 
+/// Trilinear sample at a point whose weights are mostly 0 (a lattice point of another
+/// layout: the first RK2 stage of a backtrace starts on one). It loads only the corners
+/// with non-zero weight and gives the value `sample` gives, up to the sign of a zero
+/// (lerp8 with a zero weight adds ±0, which only a zero result can show, and a zero
+/// velocity moves a point by ±0 either way).
+#[inline(always)]
+fn sample_sparse(f: &[f32], l: Layout, g: Vec3) -> f32 {
+    let (b, [sx, sy, sz], t) = stencil(l, g);
+    let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+    match (t.x != 0.0, t.y != 0.0, t.z != 0.0) {
+        (false, false, false) => f[b],
+        (true, false, false) => lerp(f[b], f[b + sx], t.x),
+        (false, true, false) => lerp(f[b], f[b + sy], t.y),
+        (false, false, true) => lerp(f[b], f[b + sz], t.z),
+        (true, true, false) => lerp(
+            lerp(f[b], f[b + sx], t.x),
+            lerp(f[b + sy], f[b + sx + sy], t.x),
+            t.y,
+        ),
+        (true, false, true) => lerp(
+            lerp(f[b], f[b + sx], t.x),
+            lerp(f[b + sz], f[b + sx + sz], t.x),
+            t.z,
+        ),
+        (false, true, true) => lerp(
+            lerp(f[b], f[b + sy], t.y),
+            lerp(f[b + sz], f[b + sy + sz], t.y),
+            t.z,
+        ),
+        (true, true, true) => lerp8(&corners(f, b, [sx, sy, sz]), t),
+    }
+}
+
 /// The velocity field (three staggered components), in metres per second.
 #[derive(Clone, Copy)]
 pub struct Velocity<'a> {
@@ -115,12 +148,22 @@ pub struct Velocity<'a> {
 
 impl Velocity<'_> {
     /// Velocity at grid-space point `g`.
-    #[inline]
+    #[inline(always)]
     pub fn at(&self, g: Vec3) -> Vec3 {
         Vec3::new(
             sample(self.u, Layout::face(self.dims, 0), g),
             sample(self.v, Layout::face(self.dims, 1), g),
             sample(self.w, Layout::face(self.dims, 2), g),
+        )
+    }
+
+    /// Velocity at a lattice point of some layout (see `sample_sparse`).
+    #[inline(always)]
+    fn at_lattice(&self, g: Vec3) -> Vec3 {
+        Vec3::new(
+            sample_sparse(self.u, Layout::face(self.dims, 0), g),
+            sample_sparse(self.v, Layout::face(self.dims, 1), g),
+            sample_sparse(self.w, Layout::face(self.dims, 2), g),
         )
     }
 }
@@ -213,10 +256,11 @@ struct SharedOut(*mut f32);
 unsafe impl Send for SharedOut {}
 unsafe impl Sync for SharedOut {}
 
-/// RK2 (midpoint) backtrace of a grid-space point over `dt_cells` (seconds × 1/dx).
-#[inline]
+/// RK2 (midpoint) backtrace of a grid-space lattice point over `dt_cells` (seconds ×
+/// 1/dx).
+#[inline(always)]
 fn backtrace(vel: Velocity, g: Vec3, dt_cells: f32) -> Vec3 {
-    let v0 = vel.at(g);
+    let v0 = vel.at_lattice(g);
     let mid = g - v0 * (0.5 * dt_cells);
     g - vel.at(mid) * dt_cells
 }
@@ -252,6 +296,31 @@ mod tests {
             m += v;
         }
         s / m
+    }
+
+    #[test]
+    fn sparse_sampling_at_lattice_points_equals_the_full_stencil() {
+        let d = Dims::new(7, 6, 5);
+        let f: Vec<f32> = (0..d.face(1).len())
+            .map(|n| ((n * 7919) % 113) as f32 * 0.37 - 20.0)
+            .collect();
+        let target = Layout::face(d, 1);
+        for from in [
+            Layout::cells(d),
+            Layout::face(d, 0),
+            Layout::face(d, 1),
+            Layout::face(d, 2),
+        ] {
+            for k in 0..from.dims.nz {
+                for j in 0..from.dims.ny {
+                    for i in 0..from.dims.nx {
+                        let g = Vec3::new(i as f32, j as f32, k as f32) + from.offset;
+                        let (a, b) = (sample(&f, target, g), sample_sparse(&f, target, g));
+                        assert!(a == b, "{g}: {a} vs {b}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
