@@ -46,12 +46,21 @@ impl Layout {
 fn stencil(l: Layout, g: Vec3) -> (usize, [usize; 3], Vec3) {
     let d = l.dims;
     let p = g - l.offset;
-    let fx = p.x.clamp(0.0, (d.nx - 1) as f32);
-    let fy = p.y.clamp(0.0, (d.ny - 1) as f32);
-    let fz = p.z.clamp(0.0, (d.nz - 1) as f32);
-    let i0 = (fx as usize).min(d.nx - 2);
-    let j0 = (fy as usize).min(d.ny - 2);
-    let k0 = (fz as usize).min(d.nz - 2);
+    // max/min rather than clamp: a NaN coordinate becomes 0 instead of NaN, so the
+    // unchecked conversion below always gets a finite value in [0, n-1] (a NaN velocity
+    // is still caught in the fields by the step's NaN check).
+    let fx = p.x.max(0.0).min((d.nx - 1) as f32);
+    let fy = p.y.max(0.0).min((d.ny - 1) as f32);
+    let fz = p.z.max(0.0).min((d.nz - 1) as f32);
+    // SAFETY: fx, fy, fz are finite and in [0, n-1] (see above), so they fit in u32;
+    // this skips the saturating-cast checks of `as`, a tenth of the advection time.
+    let (i0, j0, k0) = unsafe {
+        (
+            (fx.to_int_unchecked::<u32>() as usize).min(d.nx - 2),
+            (fy.to_int_unchecked::<u32>() as usize).min(d.ny - 2),
+            (fz.to_int_unchecked::<u32>() as usize).min(d.nz - 2),
+        )
+    };
     let t = Vec3::new(fx - i0 as f32, fy - j0 as f32, fz - k0 as f32);
     (d.idx(i0, j0, k0), [1, d.nx, d.nx * d.ny], t)
 }
