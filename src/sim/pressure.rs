@@ -18,8 +18,9 @@ struct Level {
     dims: Dims,
     /// 1 = fluid (an unknown), 0 = solid / not part of the system.
     fluid: Vec<u8>,
-    /// Diagonal of the operator; 0 outside the fluid.
-    diag: Vec<f32>,
+    /// Diagonal of the operator (a count of open faces, 0..=6, so a byte holds it
+    /// exactly: a quarter of the memory and bandwidth of f32); 0 outside the fluid.
+    diag: Vec<u8>,
     x: Vec<f32>,
     b: Vec<f32>,
     r: Vec<f32>,
@@ -33,7 +34,7 @@ impl Level {
         let fluid: Vec<u8> = fluid
             .iter()
             .zip(&diag)
-            .map(|(&f, &d)| u8::from(f == 1 && d > 0.0))
+            .map(|(&f, &d)| u8::from(f == 1 && d > 0))
             .collect();
         let n = dims.len();
         Self {
@@ -47,8 +48,8 @@ impl Level {
     }
 }
 
-fn build_diag(d: Dims, fluid: &[u8], open: &Sides) -> Vec<f32> {
-    let mut diag = vec![0.0f32; d.len()];
+fn build_diag(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
+    let mut diag = vec![0u8; d.len()];
     diag.par_chunks_mut(d.slab())
         .enumerate()
         .for_each(|(k, slab)| {
@@ -72,7 +73,7 @@ fn build_diag(d: Dims, fluid: &[u8], open: &Sides) -> Vec<f32> {
                     side(j + 1 < d.ny, c + d.nx, open[3]);
                     side(k > 0, c.wrapping_sub(d.slab()), open[4]);
                     side(k + 1 < d.nz, c + d.slab(), open[5]);
-                    slab[j * d.nx + i] = n as f32;
+                    slab[j * d.nx + i] = n;
                 }
             }
         });
@@ -115,7 +116,7 @@ fn nb_sum(d: Dims, p: &[f32], i: usize, j: usize, k: usize, c: usize) -> f32 {
 }
 
 /// out = b − A x (or A x when `b` is None), zero outside the fluid.
-fn residual(d: Dims, diag: &[f32], fluid: &[u8], x: &[f32], b: Option<&[f32]>, out: &mut [f32]) {
+fn residual(d: Dims, diag: &[u8], fluid: &[u8], x: &[f32], b: Option<&[f32]>, out: &mut [f32]) {
     out.par_chunks_mut(d.slab())
         .enumerate()
         .for_each(|(k, slab)| {
@@ -127,7 +128,7 @@ fn residual(d: Dims, diag: &[f32], fluid: &[u8], x: &[f32], b: Option<&[f32]>, o
                         *o = 0.0;
                         continue;
                     }
-                    let ax = diag[c] * x[c] - nb_sum(d, x, i, j, k, c);
+                    let ax = f32::from(diag[c]) * x[c] - nb_sum(d, x, i, j, k, c);
                     *o = match b {
                         Some(b) => b[c] - ax,
                         None => ax,
@@ -156,7 +157,7 @@ fn rb_pass(lv: &mut Level, colour: usize) {
             while i < d.nx {
                 let c = d.idx(i, j, k);
                 if fluid[c] != 0 {
-                    let v = (b[c] + nb_sum_by(d, get, i, j, k, c)) / diag[c];
+                    let v = (b[c] + nb_sum_by(d, get, i, j, k, c)) / f32::from(diag[c]);
                     x[c].store(v.to_bits(), Relaxed);
                 }
                 i += 2;
