@@ -65,19 +65,16 @@ fn stencil(l: Layout, g: Vec3) -> (usize, [usize; 3], Vec3) {
     (d.idx(i0, j0, k0), [1, d.nx, d.nx * d.ny], t)
 }
 
-/// Trilinear sample at grid-space point `g` (units of cells, origin at the domain
-/// corner), clamped to the array; also returns the min and max of the 8 corners.
+/// The min and max of the 8 corners of a stencil.
 #[inline(always)]
-pub fn sample_minmax(f: &[f32], l: Layout, g: Vec3) -> (f32, f32, f32) {
-    let (b, s, t) = stencil(l, g);
-    let v = corners(f, b, s);
+fn min_max(v: &[f32; 8]) -> (f32, f32) {
     let mut lo = v[0];
     let mut hi = v[0];
     for &x in &v[1..] {
         lo = lo.min(x);
         hi = hi.max(x);
     }
-    (lerp8(&v, t), lo, hi)
+    (lo, hi)
 }
 
 /// The 8 corner values of the stencil at base index `b` with strides `s`.
@@ -198,27 +195,34 @@ pub fn advect(
 ) {
     let d = l.dims;
     let points = &mut points[..d.len()];
-    points
-        .par_chunks_mut(d.slab())
-        .enumerate()
-        .for_each(|(k, slab)| {
-            for j in 0..d.ny {
-                for i in 0..d.nx {
-                    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
-                    slab[j * d.nx + i] = backtrace(vel, g, dt_cells);
+    // forward: φ̂ = φ at the backtraced point, every field from one stencil, in the same
+    // pass as the backtrace
+    {
+        let outs: Vec<(&[f32], SharedOut)> = fields
+            .iter_mut()
+            .map(|f| (f.src, SharedOut(f.dst.as_mut_ptr())))
+            .collect();
+        points
+            .par_chunks_mut(d.slab())
+            .enumerate()
+            .for_each(|(k, slab)| {
+                for j in 0..d.ny {
+                    for i in 0..d.nx {
+                        let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
+                        let p = backtrace(vel, g, dt_cells);
+                        slab[j * d.nx + i] = p;
+                        let (b, s, t) = stencil(l, p);
+                        let c = d.idx(i, j, k);
+                        for (src, out) in &outs {
+                            // SAFETY: cell c is written once, by the task of its z-slab
+                            // k; `dst` is not read in this pass.
+                            unsafe { *out.0.add(c) = lerp8(&corners(src, b, s), t) };
+                        }
+                    }
                 }
-            }
-        });
-    let points = &*points;
-    // forward: φ̂ = φ at the backtraced point
-    for f in fields.iter_mut() {
-        let src = f.src;
-        f.dst
-            .par_iter_mut()
-            .zip(points.par_iter())
-            .with_min_len(4096)
-            .for_each(|(o, p)| *o = sample(src, l, *p));
+            });
     }
+    let points = &*points;
     if scheme == Scheme::SemiLagrangian {
         return;
     }
@@ -236,9 +240,11 @@ pub fn advect(
                     let c = d.idx(i, j, k);
                     let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
                     let fwd_pt = backtrace(vel, g, -dt_cells);
+                    let (fb, fs, ft) = stencil(l, fwd_pt);
+                    let (bb, bs, _) = stencil(l, points[c]);
                     for (src, dst, out) in &views {
-                        let back = sample(dst, l, fwd_pt);
-                        let (_, lo, hi) = sample_minmax(src, l, points[c]);
+                        let back = lerp8(&corners(dst, fb, fs), ft);
+                        let (lo, hi) = min_max(&corners(src, bb, bs));
                         let fwd = dst[c];
                         let corrected = fwd + 0.5 * (src[c] - back);
                         let v = if corrected < lo || corrected > hi {
