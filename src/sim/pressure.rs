@@ -117,10 +117,13 @@ fn nb_sum(d: Dims, p: &[f32], i: usize, j: usize, k: usize, c: usize) -> f32 {
 
 /// out = b − A x (or A x when `b` is None), zero outside the fluid.
 fn residual(d: Dims, diag: &[u8], fluid: &[u8], x: &[f32], b: Option<&[f32]>, out: &mut [f32]) {
+    let (sy, sz) = (d.nx, d.slab());
     out.par_chunks_mut(d.slab())
         .enumerate()
         .for_each(|(k, slab)| {
             for j in 0..d.ny {
+                // rows away from the y and z faces test only i (same sums, same order)
+                let inner_row = j > 0 && j + 1 < d.ny && k > 0 && k + 1 < d.nz;
                 for i in 0..d.nx {
                     let c = d.idx(i, j, k);
                     let o = &mut slab[j * d.nx + i];
@@ -128,7 +131,12 @@ fn residual(d: Dims, diag: &[u8], fluid: &[u8], x: &[f32], b: Option<&[f32]>, ou
                         *o = 0.0;
                         continue;
                     }
-                    let ax = f32::from(diag[c]) * x[c] - nb_sum(d, x, i, j, k, c);
+                    let nb = if inner_row && i > 0 && i + 1 < d.nx {
+                        x[c - 1] + x[c + 1] + x[c - sy] + x[c + sy] + x[c - sz] + x[c + sz]
+                    } else {
+                        nb_sum(d, x, i, j, k, c)
+                    };
+                    let ax = f32::from(diag[c]) * x[c] - nb;
                     *o = match b {
                         Some(b) => b[c] - ax,
                         None => ax,
@@ -151,13 +159,26 @@ fn rb_pass(lv: &mut Level, colour: usize) {
         unsafe { std::slice::from_raw_parts(lv.x.as_mut_ptr() as *const AtomicU32, lv.x.len()) };
     let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
     let get = |c: usize| f32::from_bits(x[c].load(Relaxed));
+    let (sy, sz) = (d.nx, d.slab());
     (0..d.nz).into_par_iter().for_each(|k| {
         for j in 0..d.ny {
+            // rows away from the y and z faces test only i (same sums, same order)
+            let inner_row = j > 0 && j + 1 < d.ny && k > 0 && k + 1 < d.nz;
             let mut i = (colour + j + k) % 2;
             while i < d.nx {
                 let c = d.idx(i, j, k);
                 if fluid[c] != 0 {
-                    let v = (b[c] + nb_sum_by(d, get, i, j, k, c)) / f32::from(diag[c]);
+                    let nb = if inner_row && i > 0 && i + 1 < d.nx {
+                        get(c - 1)
+                            + get(c + 1)
+                            + get(c - sy)
+                            + get(c + sy)
+                            + get(c - sz)
+                            + get(c + sz)
+                    } else {
+                        nb_sum_by(d, get, i, j, k, c)
+                    };
+                    let v = (b[c] + nb) / f32::from(diag[c]);
                     x[c].store(v.to_bits(), Relaxed);
                 }
                 i += 2;
