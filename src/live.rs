@@ -419,6 +419,36 @@ mod tests {
     }
 
     #[test]
+    fn render_frames_writes_what_the_cli_job_writes() {
+        let mut g = edit::starter_graph();
+        g.frames = (1, 2);
+        let dir = tempfile::tempdir().unwrap();
+        let rx = start_render(schedule(&g), dir.path().to_path_buf());
+        let mut seen = Vec::new();
+        loop {
+            match rx.recv().unwrap() {
+                RenderEvent::Frame { frame, last } => seen.push((frame, last)),
+                RenderEvent::Done { frames, .. } => {
+                    assert_eq!(frames, 2);
+                    break;
+                }
+                RenderEvent::Failed(e) => panic!("{e}"),
+            }
+        }
+        assert_eq!(seen, vec![(1, 2), (2, 2)]);
+        let stats = std::fs::read_to_string(dir.path().join("stats.jsonl")).unwrap();
+        assert_eq!(stats.lines().count(), 2);
+        let png = dir.path().join("frames").join("beauty.0002.png");
+        assert!(png.is_file(), "{png:?}");
+        // the same frame as a batch run of the same schedule
+        let mut exec = Executor::new(schedule(&g));
+        exec.step().unwrap();
+        exec.step().unwrap();
+        let hash = crate::export::density_hash(exec.sim.merged_density());
+        assert!(stats.lines().last().unwrap().contains(&hash));
+    }
+
+    #[test]
     fn a_structural_setup_is_refused_live() {
         let g = edit::starter_graph();
         let mut exec = Executor::new(schedule(&g));
