@@ -231,8 +231,26 @@ fn wait_for_frame(h: &mut Harness<'static, App>, frame: i64) {
     }
 }
 
+/// Whether wgpu finds an adapter here (lavapipe counts). CI sets GASFX_REQUIRE_GPU_TESTS
+/// so that a missing driver fails there instead of skipping.
+fn gpu_available() -> bool {
+    let instance = eframe::wgpu::Instance::default();
+    let found = pollster::block_on(instance.request_adapter(&Default::default())).is_ok();
+    if !found {
+        assert!(
+            std::env::var_os("GASFX_REQUIRE_GPU_TESTS").is_none(),
+            "no wgpu adapter: install mesa-vulkan-drivers (see README, Tests)"
+        );
+        eprintln!("skipped: no wgpu adapter (install mesa-vulkan-drivers to run it)");
+    }
+    found
+}
+
 #[test]
 fn editor_with_the_jet_scene_renders_through_wgpu() {
+    if !gpu_available() {
+        return;
+    }
     let doc = Document::open(Path::new("graphs/jet.ron")).unwrap();
     let opts = Options {
         scale: 0.25,
@@ -254,10 +272,9 @@ fn editor_with_the_jet_scene_renders_through_wgpu() {
     h.state_mut().inspected = Some("emitter".into());
     h.run();
     // timings vary from run to run: mask them
-    for label in ["fps", "s/step"] {
-        let r = h.get_by_label_contains(label).rect();
-        h.mask(r);
-    }
+    let r = h.get_by_label_contains("s/step").rect();
+    // (the label is the last on its row: mask it to the window's edge)
+    h.mask(egui::Rect::from_min_max(r.min, egui::pos2(r.max.x + 300.0, r.max.y)));
     h.snapshot("editor_jet");
 }
 

@@ -208,6 +208,12 @@ impl App {
             _ => ChangeCost::Reset,
         };
         match cost {
+            // e.g. the frame range: no parameter changed, but playback must know
+            ChangeCost::Nothing if self.running.as_ref().is_some_and(|r| r.frames != g.frames) => {
+                if let Some(s) = &self.session {
+                    s.send(Command::Live(Box::new(schedule)));
+                }
+            }
             ChangeCost::Nothing => {}
             ChangeCost::Live => {
                 if let Some(s) = &self.session {
@@ -751,24 +757,13 @@ impl App {
                 Some(f) => {
                     ui.label(format!("frame {} / {last}", f.frame));
                     ui.label(format!("t = {:.3} s", f.time));
-                    ui.label(format!(
-                        "{} particles · {:.2} s/step",
-                        f.report.particles, f.step_seconds
-                    ))
-                    .on_hover_text("SPH particles alive and the worker's time for the frame");
+                    ui.label(format!("{} particles", f.report.particles))
+                        .on_hover_text("SPH particles alive");
                 }
                 None => {
                     ui.label(format!("frame 0 / {last}"));
                 }
             }
-            let sim_fps = shown
-                .as_ref()
-                .map_or(0.0, |f| 1.0 / f.step_seconds.max(1e-6));
-            ui.label(format!("sim {sim_fps:.1} fps · UI {:.1} ms", self.ui_ms))
-                .on_hover_text(
-                    "frames the simulation computes per second, and the time the last UI \
-                     frame took (the UI never waits for the simulation)",
-                );
             if let Some((first, newest)) = self.timeline.range() {
                 ui.separator();
                 let mut f = self.shown.unwrap_or(newest);
@@ -784,6 +779,18 @@ impl App {
                     self.shown = None;
                 }
             }
+            // timings last on the row: their width changes, nothing after them moves
+            ui.separator();
+            let step = shown.as_ref().map_or(0.0, |f| f.step_seconds);
+            ui.label(format!(
+                "{step:.2} s/step · sim {:.1} fps · UI {:.1} ms",
+                1.0 / step.max(1e-6),
+                self.ui_ms
+            ))
+            .on_hover_text(
+                "the worker's time for the shown frame, the frames it computes per second, \
+                 and the time the last UI frame took (the UI never waits for the simulation)",
+            );
         });
         if let Some(job) = &self.render_job {
             let n = (job.last - job.frame.min(job.last)).max(0);
