@@ -274,7 +274,10 @@ fn editor_with_the_jet_scene_renders_through_wgpu() {
     // timings vary from run to run: mask them
     let r = h.get_by_label_contains("s/step").rect();
     // (the label is the last on its row: mask it to the window's edge)
-    h.mask(egui::Rect::from_min_max(r.min, egui::pos2(r.max.x + 300.0, r.max.y)));
+    h.mask(egui::Rect::from_min_max(
+        r.min,
+        egui::pos2(r.max.x + 300.0, r.max.y),
+    ));
     h.snapshot("editor_jet");
 }
 
