@@ -258,6 +258,9 @@ pub fn render_params(n: &Node) -> RenderParams {
 
 /// Compiles a validated graph. `scale` multiplies the grid resolution (1 = as written).
 pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError> {
+    // the editor hands over drafts (inputs still unwired): check what the compiler
+    // relies on instead of assuming a graph loaded by `load_str`
+    g.validate(file, "")?;
     let grids: Vec<&Node> = g.nodes.iter().filter(|n| n.kind == "grid").collect();
     let grid = match grids.as_slice() {
         [one] => *one,

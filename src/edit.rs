@@ -261,6 +261,21 @@ pub fn add_comment(g: &mut Graph, title: &str, ids: &[String]) -> Result<usize, 
     Ok(g.comments.len() - 1)
 }
 
+/// Where the editor puts the `i`-th node of a graph that has no position for it.
+pub fn default_position(i: usize) -> (f32, f32) {
+    ((i % 6) as f32 * 440.0, (i / 6) as f32 * 420.0)
+}
+
+/// Gives every node without a layout entry its default position (the layout is optional
+/// in files; the editor needs one).
+pub fn fill_layout(g: &mut Graph) {
+    for (i, n) in g.nodes.iter().enumerate() {
+        g.layout
+            .entry(n.id.clone())
+            .or_insert_with(|| default_position(i));
+    }
+}
+
 /// The document being edited: the graph, where it lives, and its undo history.
 ///
 /// Undo keeps whole-graph snapshots: a graph is a few kilobytes, so a deep history costs
@@ -281,7 +296,8 @@ pub struct Document {
 const HISTORY: usize = 500;
 
 impl Document {
-    pub fn new(graph: Graph, path: Option<PathBuf>) -> Self {
+    pub fn new(mut graph: Graph, path: Option<PathBuf>) -> Self {
+        fill_layout(&mut graph);
         Self {
             saved: graph.clone(),
             graph,

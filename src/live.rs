@@ -11,7 +11,7 @@ use glam::Vec3;
 use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
+use std::sync::mpsc::{Receiver, Sender, SyncSender, TryRecvError, channel, sync_channel};
 use std::thread::JoinHandle;
 
 /// What the viewport draws of one simulated frame.
@@ -111,7 +111,9 @@ impl Session {
     /// Starts the worker; `wake` runs after every event it sends.
     pub fn start_with_waker(schedule: Schedule, wake: Waker) -> Self {
         let (ctx, crx) = channel();
-        let (etx, erx) = channel();
+        // a few frames in flight at most: if the UI stops draining (a modal file dialog),
+        // the worker waits instead of queueing frames past the timeline's memory cap
+        let (etx, erx) = sync_channel(4);
         let worker = std::thread::Builder::new()
             .name("gasfx-sim".into())
             .spawn(move || {
@@ -162,7 +164,7 @@ fn solid_of(exec: &Executor) -> Arc<Vec<u8>> {
     Arc::new(exec.sim.grid.solid.clone())
 }
 
-fn worker(schedule: Schedule, commands: Receiver<Command>, sink: Sender<Event>, wake: Waker) {
+fn worker(schedule: Schedule, commands: Receiver<Command>, sink: SyncSender<Event>, wake: Waker) {
     let events = Notify { sink, wake };
     let mut exec = Executor::new(schedule);
     let mut solid = solid_of(&exec);
@@ -236,7 +238,7 @@ fn worker(schedule: Schedule, commands: Receiver<Command>, sink: Sender<Event>, 
 
 /// The event channel plus the waker.
 struct Notify {
-    sink: Sender<Event>,
+    sink: SyncSender<Event>,
     wake: Waker,
 }
 
@@ -458,21 +460,39 @@ mod tests {
 
     #[test]
     fn timeline_keeps_the_newest_frames_under_the_cap() {
-        let g = edit::starter_graph();
-        let s = Session::start(schedule(&g));
-        let mut frames = Vec::new();
-        for _ in 0..4 {
-            s.send(Command::Step);
-            frames.push(next_frame(&s));
-        }
-        let one = frames[0].bytes();
+        let d = Dims::new(4, 4, 4);
+        let frame = |n: i64| {
+            Arc::new(FrameView {
+                frame: n,
+                time: n as f64,
+                report: FrameReport::default(),
+                dims: d,
+                dx: 0.25,
+                origin: Vec3::ZERO,
+                density: vec![n as f32; d.len()],
+                solid: Arc::new(vec![0; d.len()]),
+                particles: vec![[0.0; 4]; 3],
+                step_seconds: 0.0,
+            })
+        };
+        let one = frame(1).bytes();
         let mut t = Timeline::new(one * 2 + one / 2);
-        for f in &frames {
-            t.push(f.clone());
+        assert!(t.is_empty() && t.range().is_none());
+        for n in 1..=4 {
+            t.push(frame(n));
         }
-        assert_eq!(t.range(), Some((3, 4)));
-        assert_eq!(t.get(3).unwrap().frame, 3);
-        assert!(t.get(2).is_none());
-        assert!(t.bytes() <= one * 2 + one / 2);
+        assert_eq!(
+            t.range(),
+            Some((3, 4)),
+            "two fit under the cap, the oldest went"
+        );
+        assert_eq!(t.get(3).unwrap().density[0], 3.0);
+        assert!(t.get(2).is_none() && t.get(5).is_none());
+        assert_eq!(t.bytes(), 2 * one);
+        let mut tiny = Timeline::new(1);
+        tiny.push(frame(7));
+        assert_eq!(tiny.len(), 1, "the newest frame stays whatever the cap");
+        t.clear();
+        assert_eq!((t.len(), t.bytes()), (0, 0));
     }
 }

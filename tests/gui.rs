@@ -199,23 +199,19 @@ fn a_parameter_drag_is_one_undo_step_and_save_writes_what_run_reads() {
     h.run();
     assert!(!h.state().doc.is_dirty());
     let saved = graph::load_file(&path).expect("the saved file loads as a complete graph");
+    // the expected graph: the new document with the dragged value, nothing else changed
     let mut expected: Graph = edit::starter_graph();
-    edit::set_param(
-        &mut expected,
-        "grid",
-        "vorticity",
-        graph::ParamValue::Float(h.state().doc.graph.node("grid").unwrap().f32("vorticity") as f64),
-    )
-    .unwrap();
-    // the stored value is the dragged f64; compare through the same accessor
-    assert_eq!(saved.nodes.len(), expected.nodes.len());
-    assert_eq!(saved.links, expected.links);
+    let dragged = h
+        .state()
+        .doc
+        .graph
+        .node("grid")
+        .unwrap()
+        .get("vorticity")
+        .cloned();
+    edit::set_param(&mut expected, "grid", "vorticity", dragged.unwrap()).unwrap();
+    assert_eq!(saved, expected);
     assert_eq!(saved.node("grid").unwrap().f32("vorticity"), v1);
-    for n in &expected.nodes {
-        if n.id != "grid" {
-            assert_eq!(saved.node(&n.id), Some(n), "node {} unchanged", n.id);
-        }
-    }
     gasfx::compile::compile(&saved, "effect.ron", 0.25).expect("and `gasfx run` can compile it");
 }
 
@@ -273,11 +269,8 @@ fn editor_with_the_jet_scene_renders_through_wgpu() {
     h.run();
     // timings vary from run to run: mask them
     let r = h.get_by_label_contains("s/step").rect();
-    // (the label is the last on its row: mask it to the window's edge)
-    h.mask(egui::Rect::from_min_max(
-        r.min,
-        egui::pos2(r.max.x + 300.0, r.max.y),
-    ));
+    // (the label is the last on its row, and may wrap: mask to the window's corner)
+    h.mask(egui::Rect::from_min_max(r.min, egui::pos2(1280.0, 800.0)));
     h.snapshot("editor_jet");
 }
 

@@ -157,6 +157,11 @@ pub fn finder(
     picked
 }
 
+/// Where a node without a layout entry is drawn (`edit::fill_layout` uses the same).
+fn default_position(i: usize) -> (f32, f32) {
+    edit::default_position(i)
+}
+
 /// The editor's widget state.
 #[derive(Default)]
 pub struct GraphView {
@@ -171,22 +176,44 @@ pub struct GraphView {
 const WIDGET_ID: &str = "gasfx-node-editor";
 
 impl GraphView {
+    /// Brings the snarl in line with the graph in place: nodes that stay keep their
+    /// snarl id (so the widget's selection and collapsed state stay on them), removed
+    /// ones go, new ones come, positions follow the layout, wires are redone.
     fn sync(&mut self, g: &Graph) {
         if self.synced.as_ref() == Some(g) {
             return;
         }
-        let mut snarl = Snarl::new();
-        let mut ids = BTreeMap::new();
+        let gone: Vec<NodeId> = self
+            .snarl
+            .node_ids()
+            .filter(|(_, id)| g.node(id).is_none())
+            .map(|(n, _)| n)
+            .collect();
+        for n in gone {
+            self.snarl.remove_node(n);
+        }
+        let mut ids: BTreeMap<String, NodeId> = self
+            .snarl
+            .node_ids()
+            .map(|(n, id)| (id.clone(), n))
+            .collect();
         for (i, n) in g.nodes.iter().enumerate() {
-            let (x, y) = g
-                .layout
-                .get(&n.id)
-                .copied()
-                .unwrap_or((i as f32 * 220.0, 0.0));
-            ids.insert(
-                n.id.clone(),
-                snarl.insert_node(Pos2::new(x, y), n.id.clone()),
-            );
+            let (x, y) = g.layout.get(&n.id).copied().unwrap_or(default_position(i));
+            let pos = Pos2::new(x, y);
+            match ids.get(&n.id) {
+                Some(&sn) => {
+                    if let Some(info) = self.snarl.get_node_info_mut(sn) {
+                        info.pos = pos;
+                    }
+                }
+                None => {
+                    ids.insert(n.id.clone(), self.snarl.insert_node(pos, n.id.clone()));
+                }
+            }
+        }
+        let wires: Vec<(OutPinId, InPinId)> = self.snarl.wires().collect();
+        for (o, i) in wires {
+            self.snarl.disconnect(o, i);
         }
         for l in &g.links {
             let (Some(a), Some(b)) = (g.node(&l.from.node), g.node(&l.to.node)) else {
@@ -195,7 +222,7 @@ impl GraphView {
             let oi = a.spec().outputs.iter().position(|p| p.name == l.from.port);
             let ii = b.spec().inputs.iter().position(|p| p.name == l.to.port);
             if let (Some(output), Some(input)) = (oi, ii) {
-                snarl.connect(
+                self.snarl.connect(
                     OutPinId {
                         node: ids[&a.id],
                         output,
@@ -207,7 +234,6 @@ impl GraphView {
                 );
             }
         }
-        self.snarl = snarl;
         self.synced = Some(g.clone());
         self.rects.retain(|id, _| g.node(id).is_some());
     }

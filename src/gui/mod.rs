@@ -660,7 +660,13 @@ impl App {
                     self.save_as_dialog();
                 }
                 ui.separator();
-                if ui.button("Render frames…").clicked()
+                if ui
+                    .add_enabled(
+                        self.render_job.is_none(),
+                        egui::Button::new("Render frames…"),
+                    )
+                    .on_disabled_hover_text("a render is running (progress below)")
+                    .clicked()
                     && let Some(dir) = rfd::FileDialog::new().pick_folder()
                 {
                     self.render_frames(dir);
@@ -1095,8 +1101,11 @@ impl App {
         // selecting one node inspects it (as in Houdini's network editor)
         let selected = self.view.selected(&ctx);
         if selected != self.last_selection {
-            if let [one] = selected.as_slice() {
-                self.inspected = Some(one.clone());
+            match selected.as_slice() {
+                [one] => self.inspected = Some(one.clone()),
+                // clicking the empty canvas shows the graph's own settings
+                [] => self.inspected = None,
+                _ => {}
             }
             self.last_selection = selected;
         }

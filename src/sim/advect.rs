@@ -194,7 +194,15 @@ pub fn advect(
     points: &mut [Vec3],
 ) {
     let d = l.dims;
-    let points = &mut points[..d.len()];
+    let n = d.len();
+    // the raw writes below rely on these lengths
+    assert!(
+        fields
+            .iter()
+            .all(|f| f.src.len() == n && f.dst.len() == n && f.scratch.len() == n),
+        "advect: every field must have {n} samples"
+    );
+    let points = &mut points[..n];
     // forward: φ̂ = φ at the backtraced point, every field from one stencil, in the same
     // pass as the backtrace
     {

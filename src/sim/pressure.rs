@@ -80,11 +80,24 @@ fn build_diag(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
     diag
 }
 
-/// Sum of the in-domain neighbour values of cell (i, j, k) (non-fluid cells hold zero),
-/// reading values through `p`.
+/// Whether row (j, k) is away from the y and z faces (callers hoist this out of their
+/// i loops, so that only i is tested per cell).
 #[inline(always)]
-fn nb_sum_by(d: Dims, p: impl Fn(usize) -> f32, i: usize, j: usize, k: usize, c: usize) -> f32 {
-    if i > 0 && i + 1 < d.nx && j > 0 && j + 1 < d.ny && k > 0 && k + 1 < d.nz {
+fn inner_row(d: Dims, j: usize, k: usize) -> bool {
+    j > 0 && j + 1 < d.ny && k > 0 && k + 1 < d.nz
+}
+
+/// Sum of the in-domain neighbour values of cell (i, j, k) (non-fluid cells hold zero),
+/// reading values through `p`; `inner` is `inner_row(d, j, k)`.
+#[inline(always)]
+fn nb_sum_by(
+    d: Dims,
+    p: impl Fn(usize) -> f32,
+    (i, j, k): (usize, usize, usize),
+    c: usize,
+    inner: bool,
+) -> f32 {
+    if inner && i > 0 && i + 1 < d.nx {
         // interior: no edge tests (the common case)
         return p(c - 1) + p(c + 1) + p(c - d.nx) + p(c + d.nx) + p(c - d.slab()) + p(c + d.slab());
     }
@@ -111,19 +124,17 @@ fn nb_sum_by(d: Dims, p: impl Fn(usize) -> f32, i: usize, j: usize, k: usize, c:
 }
 
 #[inline(always)]
-fn nb_sum(d: Dims, p: &[f32], i: usize, j: usize, k: usize, c: usize) -> f32 {
-    nb_sum_by(d, |n| p[n], i, j, k, c)
+fn nb_sum(d: Dims, p: &[f32], ijk: (usize, usize, usize), c: usize, inner: bool) -> f32 {
+    nb_sum_by(d, |n| p[n], ijk, c, inner)
 }
 
 /// out = b − A x (or A x when `b` is None), zero outside the fluid.
 fn residual(d: Dims, diag: &[u8], fluid: &[u8], x: &[f32], b: Option<&[f32]>, out: &mut [f32]) {
-    let (sy, sz) = (d.nx, d.slab());
     out.par_chunks_mut(d.slab())
         .enumerate()
         .for_each(|(k, slab)| {
             for j in 0..d.ny {
-                // rows away from the y and z faces test only i (same sums, same order)
-                let inner_row = j > 0 && j + 1 < d.ny && k > 0 && k + 1 < d.nz;
+                let inner = inner_row(d, j, k);
                 for i in 0..d.nx {
                     let c = d.idx(i, j, k);
                     let o = &mut slab[j * d.nx + i];
@@ -131,12 +142,7 @@ fn residual(d: Dims, diag: &[u8], fluid: &[u8], x: &[f32], b: Option<&[f32]>, ou
                         *o = 0.0;
                         continue;
                     }
-                    let nb = if inner_row && i > 0 && i + 1 < d.nx {
-                        x[c - 1] + x[c + 1] + x[c - sy] + x[c + sy] + x[c - sz] + x[c + sz]
-                    } else {
-                        nb_sum(d, x, i, j, k, c)
-                    };
-                    let ax = f32::from(diag[c]) * x[c] - nb;
+                    let ax = f32::from(diag[c]) * x[c] - nb_sum(d, x, (i, j, k), c, inner);
                     *o = match b {
                         Some(b) => b[c] - ax,
                         None => ax,
@@ -159,25 +165,14 @@ fn rb_pass(lv: &mut Level, colour: usize) {
         unsafe { std::slice::from_raw_parts(lv.x.as_mut_ptr() as *const AtomicU32, lv.x.len()) };
     let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
     let get = |c: usize| f32::from_bits(x[c].load(Relaxed));
-    let (sy, sz) = (d.nx, d.slab());
     (0..d.nz).into_par_iter().for_each(|k| {
         for j in 0..d.ny {
-            // rows away from the y and z faces test only i (same sums, same order)
-            let inner_row = j > 0 && j + 1 < d.ny && k > 0 && k + 1 < d.nz;
+            let inner = inner_row(d, j, k);
             let mut i = (colour + j + k) % 2;
             while i < d.nx {
                 let c = d.idx(i, j, k);
                 if fluid[c] != 0 {
-                    let nb = if inner_row && i > 0 && i + 1 < d.nx {
-                        get(c - 1)
-                            + get(c + 1)
-                            + get(c - sy)
-                            + get(c + sy)
-                            + get(c - sz)
-                            + get(c + sz)
-                    } else {
-                        nb_sum_by(d, get, i, j, k, c)
-                    };
+                    let nb = nb_sum_by(d, get, (i, j, k), c, inner);
                     let v = (b[c] + nb) / f32::from(diag[c]);
                     x[c].store(v.to_bits(), Relaxed);
                 }
