@@ -19,8 +19,9 @@ struct Uniforms {
 };
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
-// r: density, g: solid (0 or 1); unfilterable, so we interpolate by hand
-@group(0) @binding(1) var volume: texture_3d<f32>;
+// density (r32float, unfilterable, so we interpolate by hand) and solid cells (0 or 1)
+@group(0) @binding(1) var density: texture_3d<f32>;
+@group(0) @binding(2) var solids: texture_3d<u32>;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
@@ -31,7 +32,8 @@ fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
 
 fn cell(i: vec3<i32>) -> vec2<f32> {
     let n = vec3<i32>(u.dims.xyz) - vec3<i32>(1);
-    return textureLoad(volume, clamp(i, vec3<i32>(0), n), 0).rg;
+    let c = clamp(i, vec3<i32>(0), n);
+    return vec2<f32>(textureLoad(density, c, 0).r, f32(textureLoad(solids, c, 0).r));
 }
 
 // Trilinear sample at a world position (cell centres at (i + 0.5) dx).

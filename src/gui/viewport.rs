@@ -119,8 +119,7 @@ struct Gpu {
     pipeline: wgpu::RenderPipeline,
     layout: wgpu::BindGroupLayout,
     uniforms: wgpu::Buffer,
-    /// The volume texture, its size, and the frame it holds.
-    volume: Option<(wgpu::Texture, [u32; 3], u64)>,
+    volume: Option<VolumeTextures>,
     bind: Option<wgpu::BindGroup>,
     format: wgpu::TextureFormat,
     blit: wgpu::RenderPipeline,
@@ -130,6 +129,17 @@ struct Gpu {
     image: Option<(wgpu::Texture, [u32; 2])>,
     blit_bind: Option<wgpu::BindGroup>,
     shown: Option<Vec<u32>>,
+}
+
+/// The shown frame on the GPU.
+struct VolumeTextures {
+    density: wgpu::Texture,
+    solid: wgpu::Texture,
+    size: [u32; 3],
+    /// The frame key whose density is loaded.
+    key: Option<u64>,
+    /// The solid mask loaded (its `Arc` address: one mask per reset).
+    solid_id: Option<usize>,
 }
 
 fn pipeline(
@@ -201,6 +211,14 @@ pub fn init(cc: &eframe::CreationContext<'_>) -> Option<GpuInfo> {
                 1,
                 wgpu::BindingType::Texture {
                     sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D3,
+                    multisampled: false,
+                },
+            ),
+            fragment_entry(
+                2,
+                wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Uint,
                     view_dimension: wgpu::TextureViewDimension::D3,
                     multisampled: false,
                 },
@@ -300,75 +318,86 @@ impl Paint {
         v
     }
 
+    /// Uploads the frame: the density straight from the frame's array (R32Float), the
+    /// solid mask (R8Uint) only when it changes (once per reset: frames share it).
     fn upload(&self, gpu: &mut Gpu, device: &wgpu::Device, queue: &wgpu::Queue) {
         let f = &self.frame;
         let size = [f.dims.nx as u32, f.dims.ny as u32, f.dims.nz as u32];
-        let stale = gpu
-            .volume
-            .as_ref()
-            .is_none_or(|(_, s, k)| *s != size || *k != self.key);
-        if !stale {
-            return;
-        }
+        let solid_id = Arc::as_ptr(&f.solid) as usize;
         let extent = wgpu::Extent3d {
             width: size[0],
             height: size[1],
             depth_or_array_layers: size[2],
         };
-        let reuse = gpu
-            .volume
-            .as_ref()
-            .filter(|(_, s, _)| *s == size)
-            .map(|(t, _, _)| t.clone());
-        let tex = reuse.unwrap_or_else(|| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some("gasfx density"),
-                size: extent,
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D3,
-                format: wgpu::TextureFormat::Rg32Float,
-                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                view_formats: &[],
-            })
-        });
-        let texels: Vec<[f32; 2]> = f
-            .density
-            .iter()
-            .zip(f.solid.iter())
-            .map(|(&d, &s)| [d, f32::from(s != 0)])
-            .collect();
-        queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &tex,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            bytemuck::cast_slice(&texels),
-            wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(size[0] * 8),
-                rows_per_image: Some(size[1]),
-            },
-            extent,
-        );
-        let view = tex.create_view(&wgpu::TextureViewDescriptor::default());
-        gpu.bind = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("gasfx viewport"),
-            layout: &gpu.layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: gpu.uniforms.as_entire_binding(),
+        let write = |tex: &wgpu::Texture, bytes: &[u8], texel: u32| {
+            queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: tex,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
                 },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&view),
+                bytes,
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(size[0] * texel),
+                    rows_per_image: Some(size[1]),
                 },
-            ],
-        }));
-        gpu.volume = Some((tex, size, self.key));
+                extent,
+            );
+        };
+        if gpu.volume.as_ref().is_none_or(|v| v.size != size) {
+            let make = |label, format| {
+                device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size: extent,
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D3,
+                    format,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                    view_formats: &[],
+                })
+            };
+            let density = make("gasfx density", wgpu::TextureFormat::R32Float);
+            let solid = make("gasfx solids", wgpu::TextureFormat::R8Uint);
+            let dv = density.create_view(&wgpu::TextureViewDescriptor::default());
+            let sv = solid.create_view(&wgpu::TextureViewDescriptor::default());
+            gpu.bind = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("gasfx viewport"),
+                layout: &gpu.layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: gpu.uniforms.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(&dv),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::TextureView(&sv),
+                    },
+                ],
+            }));
+            gpu.volume = Some(VolumeTextures {
+                density,
+                solid,
+                size,
+                key: None,
+                solid_id: None,
+            });
+        }
+        let v = gpu.volume.as_mut().expect("made above");
+        if v.key != Some(self.key) {
+            write(&v.density, bytemuck::cast_slice(&f.density), 4);
+            v.key = Some(self.key);
+        }
+        if v.solid_id != Some(solid_id) {
+            write(&v.solid, &f.solid, 1);
+            v.solid_id = Some(solid_id);
+        }
     }
 
     fn image_target(&self, gpu: &mut Gpu, device: &wgpu::Device) -> wgpu::TextureView {
