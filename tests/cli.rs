@@ -294,21 +294,20 @@ fn bench_prints_the_scene_table() {
 
 #[test]
 fn without_a_display_bare_gasfx_prints_help_and_gui_explains() {
-    let out = gasfx()
-        .env_remove("DISPLAY")
-        .env_remove("WAYLAND_DISPLAY")
-        .output()
-        .unwrap();
+    let headless = |args: &[&str]| {
+        gasfx()
+            .args(args)
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .unwrap()
+    };
+    let out = headless(&[]);
     assert_eq!(out.status.code(), Some(2));
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("Usage") && text.contains("run"), "{text}");
     if cfg!(feature = "gui") {
-        let out = gasfx()
-            .args(["gui", "graphs/jet.ron"])
-            .env_remove("DISPLAY")
-            .env_remove("WAYLAND_DISPLAY")
-            .output()
-            .unwrap();
+        let out = headless(&["gui", "graphs/jet.ron"]);
         assert_eq!(out.status.code(), Some(1));
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(

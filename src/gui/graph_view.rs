@@ -157,11 +157,6 @@ pub fn finder(
     picked
 }
 
-/// Where a node without a layout entry is drawn (`edit::fill_layout` uses the same).
-fn default_position(i: usize) -> (f32, f32) {
-    edit::default_position(i)
-}
-
 /// The editor's widget state.
 #[derive(Default)]
 pub struct GraphView {
@@ -198,7 +193,11 @@ impl GraphView {
             .map(|(n, id)| (id.clone(), n))
             .collect();
         for (i, n) in g.nodes.iter().enumerate() {
-            let (x, y) = g.layout.get(&n.id).copied().unwrap_or(default_position(i));
+            let (x, y) = g
+                .layout
+                .get(&n.id)
+                .copied()
+                .unwrap_or(edit::default_position(i));
             let pos = Pos2::new(x, y);
             match ids.get(&n.id) {
                 Some(&sn) => {

@@ -5,7 +5,7 @@
 
 use crate::live::FrameView;
 use crate::render::{self, RenderParams, Volume};
-use eframe::egui::{self, Color32, Pos2, Rect, Sense, Stroke, Vec2};
+use eframe::egui::{self, Color32, Pos2, Rect, Sense, Stroke};
 use eframe::egui_wgpu::{self, CallbackTrait, wgpu};
 use glam::{Mat4, Vec3, Vec4};
 use std::sync::Arc;
@@ -763,6 +763,3 @@ pub fn speed_color(t: f32) -> Color32 {
     };
     Color32::from_rgb((r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8)
 }
-
-/// The size the viewport wants by default.
-pub const MIN_SIZE: Vec2 = Vec2::new(320.0, 200.0);
