@@ -3,41 +3,13 @@
 //! shared: compare medians, and ratios measured in one run).
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use gasfx::bench::{rand01, smoke_state};
 use gasfx::sim::Dims;
-use gasfx::sim::grid::{GridParams, GridSolver, GridState};
+use gasfx::sim::grid::GridSolver;
 use gasfx::sim::pressure::{PoissonSolver, SolveParams};
 use gasfx::sim::sph::{self, NeighbourGrid, Particles, SphParams};
 use glam::Vec3;
 use std::hint::black_box;
-
-fn rand01(s: &mut u64) -> f32 {
-    *s = s
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
-    (*s >> 40) as f32 / (1u64 << 24) as f32
-}
-
-/// A smoke state with a warm blob and some swirl, so every stage has work to do.
-fn smoke_state(d: Dims, dx: f32) -> (GridParams, GridState) {
-    let p = GridParams::new(d, dx);
-    let mut s = GridState::new(d);
-    let mut seed = 1;
-    for c in 0..d.len() {
-        let (i, j, k) = d.ijk(c);
-        let q = Vec3::new(
-            i as f32 / d.nx as f32 - 0.5,
-            j as f32 / d.ny as f32 - 0.3,
-            k as f32 / d.nz as f32 - 0.5,
-        );
-        let b = (-q.length_squared() * 40.0).exp();
-        s.smoke[c] = b;
-        s.temperature[c] = 20.0 * b;
-    }
-    for u in s.u.iter_mut().chain(s.v.iter_mut()).chain(s.w.iter_mut()) {
-        *u = rand01(&mut seed) - 0.5;
-    }
-    (p, s)
-}
 
 fn pressure(c: &mut Criterion) {
     let mut g = c.benchmark_group("pressure_solve");

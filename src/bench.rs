@@ -6,6 +6,10 @@
 use crate::compile;
 use crate::graph;
 use crate::runtime::Executor;
+use crate::sim::Dims;
+use crate::sim::grid::{GridParams, GridSolver, GridState};
+use crate::sim::pressure::{PoissonSolver, SolveParams, SolveStats};
+use glam::Vec3;
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
@@ -17,6 +21,120 @@ pub struct BenchOptions<'a> {
     pub scale: f32,
     /// Also run the scaling sweep (`jet_grid_450` at several scales).
     pub sweep: bool,
+}
+
+/// A deterministic value in [0, 1) from a 64-bit LCG state.
+pub fn rand01(s: &mut u64) -> f32 {
+    *s = s
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    (*s >> 40) as f32 / (1u64 << 24) as f32
+}
+
+/// A smoke state with a warm blob and random velocities, so every stage of a grid step
+/// has work to do (the solver benchmarks' input).
+pub fn smoke_state(d: Dims, dx: f32) -> (GridParams, GridState) {
+    let p = GridParams::new(d, dx);
+    let mut s = GridState::new(d);
+    let mut seed = 1;
+    for c in 0..d.len() {
+        let (i, j, k) = d.ijk(c);
+        let q = Vec3::new(
+            i as f32 / d.nx as f32 - 0.5,
+            j as f32 / d.ny as f32 - 0.3,
+            k as f32 / d.nz as f32 - 0.5,
+        );
+        let b = (-q.length_squared() * 40.0).exp();
+        s.smoke[c] = b;
+        s.temperature[c] = 20.0 * b;
+    }
+    for u in s.u.iter_mut().chain(s.v.iter_mut()).chain(s.w.iter_mut()) {
+        *u = rand01(&mut seed) - 0.5;
+    }
+    (p, s)
+}
+
+/// The cases of the Taichi peer (`../shared/peers`): a pressure solve of an n³ box with
+/// closed walls and an open top, random right-hand side, to a true relative residual of
+/// 1e-5; and a whole grid step of `smoke_state`. Medians of `reps` runs (after one
+/// warm-up), with the per-stage split of the grid step.
+pub fn solver_figures(reps: usize) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "\n| case | cells | median s | min | max | MGPCG iterations | true rel. residual |\n|---|---|---|---|---|---|---|"
+    );
+    for n in [64usize, 128] {
+        let d = Dims::new(n, n, n);
+        let mut open = [false; 6];
+        open[3] = true;
+        let mut solver = PoissonSolver::new(d, &vec![1u8; d.len()], open);
+        let mut seed = 3;
+        let b: Vec<f32> = (0..d.len()).map(|_| rand01(&mut seed) - 0.5).collect();
+        let mut p = vec![0.0; d.len()];
+        let mut t = Vec::new();
+        let mut st = Default::default();
+        for r in 0..=reps {
+            p.iter_mut().for_each(|x| *x = 0.0);
+            let mut rhs = b.clone();
+            let t0 = Instant::now();
+            st = solver.solve(&mut rhs, &mut p, SolveParams::default());
+            if r > 0 {
+                t.push(t0.elapsed().as_secs_f64());
+            }
+        }
+        let s: SolveStats = st;
+        let t = stats(t);
+        let _ = writeln!(
+            out,
+            "| pressure solve {n}³ | {} | {:.4} | {:.4} | {:.4} | {} | {:.2e} |",
+            d.len(),
+            t.median,
+            t.min,
+            t.max,
+            s.iterations,
+            s.relative_residual
+        );
+    }
+    for n in [64usize, 128] {
+        let d = Dims::new(n, n, n);
+        let (params, s0) = smoke_state(d, 1.0 / n as f32);
+        let mut solver = GridSolver::new(params, &s0);
+        let mut t = Vec::new();
+        let mut stages: Vec<Vec<(&str, f64)>> = Vec::new();
+        let mut it = 0;
+        for r in 0..=reps {
+            let mut s = s0.clone();
+            let t0 = Instant::now();
+            let rep = solver.step(&mut s).expect("benchmark state is finite");
+            if r > 0 {
+                t.push(t0.elapsed().as_secs_f64());
+                stages.push(rep.stages.clone());
+                it = rep.pressure.iterations;
+            }
+        }
+        let split: Vec<String> = stages[0]
+            .iter()
+            .enumerate()
+            .map(|(i, (name, _))| {
+                format!(
+                    "{name} {:.3}",
+                    stats(stages.iter().map(|s| s[i].1).collect()).median
+                )
+            })
+            .collect();
+        let t = stats(t);
+        let _ = writeln!(
+            out,
+            "| grid step {n}³ ({}) | {} | {:.4} | {:.4} | {:.4} | {it} | |",
+            split.join(", "),
+            d.len(),
+            t.median,
+            t.min,
+            t.max
+        );
+    }
+    out
 }
 
 struct Times {

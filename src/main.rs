@@ -194,6 +194,10 @@ enum Cmd {
         /// Also run the scaling sweep.
         #[arg(long)]
         sweep: bool,
+        /// Only the solver figures: pressure solve and grid step at 64³ and 128³ (the
+        /// Taichi peer's cases), medians of this many runs.
+        #[arg(long, value_name = "REPS")]
+        solver: Option<usize>,
         #[arg(long)]
         threads: Option<usize>,
     },
@@ -426,8 +430,12 @@ fn run(cli: Cli) -> Result<()> {
             frames,
             scale,
             sweep,
+            solver,
             threads,
         } => {
+            if solver == Some(0) {
+                bail!("--solver needs at least 1 run");
+            }
             if frames == 0 || !(scale > 0.0 && scale <= 8.0) {
                 bail!("--frames must be at least 1 and --scale in (0, 8]");
             }
@@ -441,7 +449,10 @@ fn run(cli: Cli) -> Result<()> {
                 scale,
                 sweep,
             };
-            print!("{}", pool.install(|| gasfx::bench::run(&opts))?);
+            match solver {
+                Some(reps) => print!("{}", pool.install(|| gasfx::bench::solver_figures(reps))),
+                None => print!("{}", pool.install(|| gasfx::bench::run(&opts))?),
+            }
         }
         Cmd::Check { graph, set, scale } => {
             let s = load(&graph, &set, scale)?;

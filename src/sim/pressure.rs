@@ -128,59 +128,191 @@ fn nb_sum(d: Dims, p: &[f32], ijk: (usize, usize, usize), c: usize, inner: bool)
     nb_sum_by(d, |n| p[n], ijk, c, inner)
 }
 
+/// Levels below this many cells are smoothed on the calling thread: their passes are
+/// too short to pay for a parallel split (the result is the same either way).
+const SERIAL_BELOW: usize = 1 << 15;
+
+/// The five rows of `x` around interior row (j, k) that the 7-point stencil reads: the
+/// row itself (for x−, x+), y−, y+, z−, z+ (each `nx` long).
+#[inline(always)]
+fn stencil_rows(x: &[f32], d: Dims, row: usize) -> [&[f32]; 5] {
+    let (nx, s) = (d.nx, d.slab());
+    [
+        &x[row..row + nx],
+        &x[row - nx..row],
+        &x[row + nx..row + 2 * nx],
+        &x[row - s..row - s + nx],
+        &x[row + s..row + s + nx],
+    ]
+}
+
+/// The neighbour sum of cell i of an interior row, in `nb_sum_by`'s order.
+#[inline(always)]
+fn row_nb([xc, ym, yp, zm, zp]: &[&[f32]; 5], i: usize) -> f32 {
+    xc[i - 1] + xc[i + 1] + ym[i] + yp[i] + zm[i] + zp[i]
+}
+
 /// out = b − A x (or A x when `b` is None), zero outside the fluid.
 fn residual(d: Dims, diag: &[u8], fluid: &[u8], x: &[f32], b: Option<&[f32]>, out: &mut [f32]) {
+    let nx = d.nx;
     out.par_chunks_mut(d.slab())
         .enumerate()
         .for_each(|(k, slab)| {
             for j in 0..d.ny {
                 let inner = inner_row(d, j, k);
-                for i in 0..d.nx {
-                    let c = d.idx(i, j, k);
-                    let o = &mut slab[j * d.nx + i];
+                let row = d.idx(0, j, k);
+                let o = &mut slab[j * nx..(j + 1) * nx];
+                let cell = |i: usize| {
+                    let c = row + i;
                     if fluid[c] == 0 {
-                        *o = 0.0;
-                        continue;
+                        return 0.0;
                     }
                     let ax = f32::from(diag[c]) * x[c] - nb_sum(d, x, (i, j, k), c, inner);
-                    *o = match b {
+                    match b {
                         Some(b) => b[c] - ax,
                         None => ax,
-                    };
+                    }
+                };
+                if !inner || nx < 3 {
+                    for (i, o) in o.iter_mut().enumerate() {
+                        *o = cell(i);
+                    }
+                    continue;
+                }
+                o[0] = cell(0);
+                o[nx - 1] = cell(nx - 1);
+                // interior of an interior row: no edge tests, so the loop vectorises
+                // (same sums in the same order as `cell`)
+                let rows = stencil_rows(x, d, row);
+                let (dg, fl) = (&diag[row..row + nx], &fluid[row..row + nx]);
+                match b {
+                    Some(b) => {
+                        let b = &b[row..row + nx];
+                        for i in 1..nx - 1 {
+                            let ax = f32::from(dg[i]) * rows[0][i] - row_nb(&rows, i);
+                            o[i] = if fl[i] == 0 { 0.0 } else { b[i] - ax };
+                        }
+                    }
+                    None => {
+                        for i in 1..nx - 1 {
+                            let ax = f32::from(dg[i]) * rows[0][i] - row_nb(&rows, i);
+                            o[i] = if fl[i] == 0 { 0.0 } else { ax };
+                        }
+                    }
                 }
             }
         });
 }
 
-/// One Gauss–Seidel pass over the cells of `colour` ((i+j+k) mod 2), in place and in
-/// parallel over z-slabs. A pass writes cells of one colour and reads only cells of the
-/// other, so the result does not depend on the schedule; the values are accessed as
-/// relaxed atomics (plain loads and stores on x86) so that sharing them is sound.
+/// One Gauss–Seidel pass over the cells of `colour` ((i+j+k) mod 2), in place. A pass
+/// writes cells of one colour and reads only cells of the other, so its result does not
+/// depend on the order of the cells. It runs in two phases, z-slabs of even k then of odd
+/// k, each phase in parallel: a task writes only its own slab and reads its neighbours,
+/// which no task of the same phase writes. Inside an interior row the new value is
+/// computed for every cell (a branch-free loop the compiler vectorises) and stored only
+/// into the fluid cells of the colour; the values for the other cells are thrown away.
 fn rb_pass(lv: &mut Level, colour: usize) {
-    use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
     let d = lv.dims;
-    // SAFETY: AtomicU32 has the size and alignment of u32 and so of f32; `lv.x` is
-    // borrowed exclusively for this function, so no other reference observes the cast.
-    let x: &[AtomicU32] =
-        unsafe { std::slice::from_raw_parts(lv.x.as_mut_ptr() as *const AtomicU32, lv.x.len()) };
+    let (nx, ns) = (d.nx, d.slab());
     let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
-    let get = |c: usize| f32::from_bits(x[c].load(Relaxed));
-    (0..d.nz).into_par_iter().for_each(|k| {
+    let x = SharedX(lv.x.as_mut_ptr());
+    let slab_task = |k: usize, tmp: &mut Vec<f32>| {
+        // SAFETY: slab k is written only by this task, and the slabs k ± 1 it reads are
+        // not written during its phase (see above); all three lie inside `lv.x`.
+        let own = unsafe { std::slice::from_raw_parts_mut(x.at(k * ns), ns) };
+        let near = |kk: usize| unsafe { std::slice::from_raw_parts(x.at(kk * ns), ns) };
+        let below = if k > 0 { near(k - 1) } else { &[][..] };
+        let above = if k + 1 < d.nz { near(k + 1) } else { &[][..] };
+        let base = k * ns;
         for j in 0..d.ny {
             let inner = inner_row(d, j, k);
-            let mut i = (colour + j + k) % 2;
-            while i < d.nx {
-                let c = d.idx(i, j, k);
-                if fluid[c] != 0 {
-                    let nb = nb_sum_by(d, get, (i, j, k), c, inner);
-                    let v = (b[c] + nb) / f32::from(diag[c]);
-                    x[c].store(v.to_bits(), Relaxed);
+            let row = j * nx;
+            let first = (colour + j + k) % 2;
+            let update = |own: &mut [f32], i: usize| {
+                let c = base + row + i;
+                if fluid[c] == 0 {
+                    return;
                 }
-                i += 2;
+                let get = |n: usize| {
+                    if n < base {
+                        below[n + ns - base]
+                    } else if n >= base + ns {
+                        above[n - base - ns]
+                    } else {
+                        own[n - base]
+                    }
+                };
+                let v = (b[c] + nb_sum_by(d, get, (i, j, k), c, inner)) / f32::from(diag[c]);
+                own[row + i] = v;
+            };
+            if !inner || nx < 3 {
+                for i in (first..nx).step_by(2) {
+                    update(own, i);
+                }
+                continue;
+            }
+            {
+                let rows = [
+                    &own[row..row + nx],
+                    &own[row - nx..row],
+                    &own[row + nx..row + 2 * nx],
+                    &below[row..row + nx],
+                    &above[row..row + nx],
+                ];
+                let c0 = base + row;
+                let (dg, bb) = (&diag[c0..c0 + nx], &b[c0..c0 + nx]);
+                let t = &mut tmp[..nx];
+                for i in 1..nx - 1 {
+                    t[i] = (bb[i] + row_nb(&rows, i)) / f32::from(dg[i]);
+                }
+            }
+            let fl = &fluid[base + row..base + row + nx];
+            let o = &mut own[row..row + nx];
+            for i in (first..nx).step_by(2) {
+                if i == 0 || i == nx - 1 {
+                    continue;
+                }
+                if fl[i] != 0 {
+                    o[i] = tmp[i];
+                }
+            }
+            if first == 0 {
+                update(own, 0);
+            }
+            if (nx - 1) % 2 == first {
+                update(own, nx - 1);
             }
         }
-    });
+    };
+    if d.len() < SERIAL_BELOW {
+        let mut tmp = vec![0.0; nx];
+        for k in 0..d.nz {
+            slab_task(k, &mut tmp);
+        }
+        return;
+    }
+    for phase in 0..2 {
+        (0..(d.nz + 1 - phase) / 2)
+            .into_par_iter()
+            .for_each_init(|| vec![0.0; nx], |tmp, h| slab_task(2 * h + phase, tmp));
+    }
 }
+
+/// The unknowns of a level, shared by the tasks of one smoothing phase (see `rb_pass`).
+#[derive(Clone, Copy)]
+struct SharedX(*mut f32);
+impl SharedX {
+    /// Pointer to element `n` (a method, so closures capture the whole Sync wrapper).
+    ///
+    /// # Safety
+    /// `n` must lie inside the array.
+    #[inline(always)]
+    unsafe fn at(self, n: usize) -> *mut f32 {
+        unsafe { self.0.add(n) }
+    }
+}
+unsafe impl Send for SharedX {}
+unsafe impl Sync for SharedX {}
 
 /// 1-D prolongation weights: for each fine index, its two coarse parents (clamped).
 fn parents(i: usize, nc: usize) -> [(usize, f32); 2] {
@@ -213,20 +345,113 @@ fn children(nf: usize, nc: usize) -> Vec<Vec<(usize, f32)>> {
 struct Transfer {
     par: [Vec<[(usize, f32); 2]>; 3],
     chi: [Vec<Vec<(usize, f32)>>; 3],
+    /// Coarse x indices whose children are the regular four, 2i−1 … 2i+2 with weights
+    /// ¼ ¾ ¾ ¼ (all but the ends).
+    regular_x: std::ops::Range<usize>,
 }
 
 impl Transfer {
     fn new(f: Dims, c: Dims) -> Self {
         let p = |nf: usize, nc: usize| (0..nf).map(|i| parents(i, nc)).collect::<Vec<_>>();
+        let chi_x = children(f.nx, c.nx);
+        let regular = |i: usize| {
+            i > 0
+                && chi_x[i]
+                    == [
+                        (2 * i - 1, 0.25),
+                        (2 * i, 0.75),
+                        (2 * i + 1, 0.75),
+                        (2 * i + 2, 0.25),
+                    ]
+        };
+        let lo = (0..c.nx).find(|&i| regular(i)).unwrap_or(c.nx);
+        let hi = (lo..c.nx).find(|&i| !regular(i)).unwrap_or(c.nx);
         Self {
             par: [p(f.nx, c.nx), p(f.ny, c.ny), p(f.nz, c.nz)],
-            chi: [
-                children(f.nx, c.nx),
-                children(f.ny, c.ny),
-                children(f.nz, c.nz),
-            ],
+            chi: [chi_x, children(f.ny, c.ny), children(f.nz, c.nz)],
+            regular_x: lo..hi,
         }
     }
+}
+
+/// Restriction of the fine residual `fr` into the coarse right-hand side `cb` (½ Pᵀ),
+/// zero outside the coarse fluid. Row by row: each (z, y) pair of fine rows is added into
+/// the whole coarse row, so every coarse cell sums its 64 terms in the order z, y, x, as
+/// a per-cell loop would.
+fn restrict(t: &Transfer, fd: Dims, cd: Dims, fr: &[f32], cfluid: &[u8], cb: &mut [f32]) {
+    cb.par_chunks_mut(cd.slab())
+        .enumerate()
+        .for_each(|(kc, slab)| {
+            for jc in 0..cd.ny {
+                let acc = &mut slab[jc * cd.nx..(jc + 1) * cd.nx];
+                acc.fill(0.0);
+                for &(kf, wz) in &t.chi[2][kc] {
+                    for &(jf, wy) in &t.chi[1][jc] {
+                        let wyz = wy * wz;
+                        let base = fd.idx(0, jf, kf);
+                        let row = &fr[base..base + fd.nx];
+                        let add = |a: &mut f32, ic: usize| {
+                            for &(iff, wx) in &t.chi[0][ic] {
+                                *a += wx * wyz * row[iff];
+                            }
+                        };
+                        let r = t.regular_x.clone();
+                        for ic in (0..r.start).chain(r.end..cd.nx) {
+                            add(&mut acc[ic], ic);
+                        }
+                        // ¼ ¾ ¾ ¼ from 2i−1 … 2i+2; (w·wyz)·r as `add` computes it
+                        let (q, h) = (0.25 * wyz, 0.75 * wyz);
+                        for (ic, a) in acc[r.clone()].iter_mut().enumerate() {
+                            let f = 2 * (ic + r.start);
+                            *a += q * row[f - 1];
+                            *a += h * row[f];
+                            *a += h * row[f + 1];
+                            *a += q * row[f + 2];
+                        }
+                    }
+                }
+                let cf = &cfluid[cd.idx(0, jc, kc)..cd.idx(0, jc, kc) + cd.nx];
+                for (a, &f) in acc.iter_mut().zip(cf) {
+                    *a = if f == 0 { 0.0 } else { 0.5 * *a };
+                }
+            }
+        });
+}
+
+/// Adds the trilinear prolongation of the coarse `cx` into the fine `fx` on fluid cells.
+/// Row by row over the four coarse rows a fine row reads; each cell sums its 8 terms in
+/// the order z, y, x. The weights are products of ¼ and ¾, exact in f32, so forming them
+/// per row instead of per term gives the same values.
+fn prolong_add(t: &Transfer, fd: Dims, cd: Dims, cx: &[f32], ffluid: &[u8], fx: &mut [f32]) {
+    fx.par_chunks_mut(fd.slab())
+        .enumerate()
+        .for_each(|(k, slab)| {
+            for j in 0..fd.ny {
+                let mut rows = [(&cx[..0], 0.0f32); 4];
+                let mut n = 0;
+                for &(kc, wz) in &t.par[2][k] {
+                    for &(jc, wy) in &t.par[1][j] {
+                        let base = cd.idx(0, jc, kc);
+                        rows[n] = (&cx[base..base + cd.nx], wy * wz);
+                        n += 1;
+                    }
+                }
+                let fl = &ffluid[fd.idx(0, j, k)..fd.idx(0, j, k) + fd.nx];
+                let out = &mut slab[j * fd.nx..(j + 1) * fd.nx];
+                for (i, (o, &f)) in out.iter_mut().zip(fl).enumerate() {
+                    if f == 0 {
+                        continue;
+                    }
+                    let [(i0, w0), (i1, w1)] = t.par[0][i];
+                    let mut s = 0.0f32;
+                    for &(row, wyz) in &rows {
+                        s += w0 * wyz * row[i0];
+                        s += w1 * wyz * row[i1];
+                    }
+                    *o += s;
+                }
+            }
+        });
 }
 
 /// Settings of the solve.
@@ -348,65 +573,14 @@ impl PoissonSolver {
         {
             let (fine, coarse) = self.levels.split_at_mut(l + 1);
             let (f, c) = (&fine[l], &mut coarse[0]);
-            let t = &self.transfers[l];
-            let (fd, cd) = (f.dims, c.dims);
-            let fr = &f.r;
-            let cfluid = &c.fluid;
-            c.b.par_chunks_mut(cd.slab())
-                .enumerate()
-                .for_each(|(kc, slab)| {
-                    for jc in 0..cd.ny {
-                        for ic in 0..cd.nx {
-                            let cc = cd.idx(ic, jc, kc);
-                            if cfluid[cc] == 0 {
-                                slab[jc * cd.nx + ic] = 0.0;
-                                continue;
-                            }
-                            let mut s = 0.0f32;
-                            for &(kf, wz) in &t.chi[2][kc] {
-                                for &(jf, wy) in &t.chi[1][jc] {
-                                    let wyz = wy * wz;
-                                    let base = fd.idx(0, jf, kf);
-                                    for &(iff, wx) in &t.chi[0][ic] {
-                                        s += wx * wyz * fr[base + iff];
-                                    }
-                                }
-                            }
-                            slab[jc * cd.nx + ic] = 0.5 * s;
-                        }
-                    }
-                });
+            restrict(&self.transfers[l], f.dims, c.dims, &f.r, &c.fluid, &mut c.b);
         }
         self.vcycle(l + 1);
         // prolong coarse x and add into fine x
         {
             let (fine, coarse) = self.levels.split_at_mut(l + 1);
             let (f, c) = (&mut fine[l], &coarse[0]);
-            let t = &self.transfers[l];
-            let (fd, cd) = (f.dims, c.dims);
-            let cx = &c.x;
-            let ffluid = &f.fluid;
-            f.x.par_chunks_mut(fd.slab())
-                .enumerate()
-                .for_each(|(k, slab)| {
-                    for j in 0..fd.ny {
-                        for i in 0..fd.nx {
-                            let fc = fd.idx(i, j, k);
-                            if ffluid[fc] == 0 {
-                                continue;
-                            }
-                            let mut s = 0.0f32;
-                            for &(kc, wz) in &t.par[2][k] {
-                                for &(jc, wy) in &t.par[1][j] {
-                                    for &(ic, wx) in &t.par[0][i] {
-                                        s += wx * wy * wz * cx[cd.idx(ic, jc, kc)];
-                                    }
-                                }
-                            }
-                            slab[j * fd.nx + i] += s;
-                        }
-                    }
-                });
+            prolong_add(&self.transfers[l], f.dims, c.dims, &c.x, &f.fluid, &mut f.x);
         }
         let lv = &mut self.levels[l];
         for _ in 0..self.sweeps {
@@ -513,9 +687,12 @@ impl PoissonSolver {
     }
 
     fn precondition(&mut self) {
-        self.levels[0].b.copy_from_slice(&self.r);
+        // the V-cycle reads the finest level's b and leaves its result in x: lend it r
+        // and take x as z instead of copying (the V-cycle clears x first)
+        std::mem::swap(&mut self.levels[0].b, &mut self.r);
         self.vcycle(0);
-        self.z.copy_from_slice(&self.levels[0].x);
+        std::mem::swap(&mut self.levels[0].b, &mut self.r);
+        std::mem::swap(&mut self.z, &mut self.levels[0].x);
         if self.all_closed() {
             let fluid = std::mem::take(&mut self.levels[0].fluid);
             remove_mean(&mut self.z, &fluid);
