@@ -181,28 +181,74 @@ pub struct Field<'a> {
     pub scratch: &'a mut [f32],
 }
 
+/// Whether this CPU runs the AVX2 row kernels (checked once; they give the same bits as
+/// the scalar code, which the tests compare).
+fn use_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::env::var_os("GASFX_NO_SIMD").is_none()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Everything a row kernel needs: the layout, the velocity, the step in cells, and the
+/// fields' arrays as raw pointers (each row writes only its own samples).
+#[derive(Clone, Copy)]
+struct Ctx<'a> {
+    l: Layout,
+    vel: Velocity<'a>,
+    dt_cells: f32,
+}
+
 /// Advects every field of layout `l` through `vel` into its `dst`; `dt_cells` is the
-/// time step divided by dx (velocity × dt_cells is a displacement in cells). `points` is
-/// scratch for one backtraced point per sample: the backtrace is computed once per sample
-/// and shared by all fields of the layout, and MacCormack's clamp reuses it.
+/// time step divided by dx (velocity × dt_cells is a displacement in cells). `bases` is
+/// scratch for one stencil base index per sample: the backtrace is computed once per
+/// sample and shared by all fields of the layout, and MacCormack's clamp reuses its
+/// stencil.
 pub fn advect(
     scheme: Scheme,
     fields: &mut [Field],
     l: Layout,
     vel: Velocity,
     dt_cells: f32,
-    points: &mut [Vec3],
+    bases: &mut [u32],
+) {
+    advect_with(scheme, fields, l, vel, dt_cells, bases, use_avx2());
+}
+
+fn advect_with(
+    scheme: Scheme,
+    fields: &mut [Field],
+    l: Layout,
+    vel: Velocity,
+    dt_cells: f32,
+    bases: &mut [u32],
+    simd: bool,
 ) {
     let d = l.dims;
     let n = d.len();
-    // the raw writes below rely on these lengths
+    // the raw writes below rely on these lengths; base indices and the SIMD gathers'
+    // offsets are 32-bit
     assert!(
         fields
             .iter()
             .all(|f| f.src.len() == n && f.dst.len() == n && f.scratch.len() == n),
         "advect: every field must have {n} samples"
     );
-    let points = &mut points[..n];
+    assert!(
+        d.nx >= 2 && d.ny >= 2 && d.nz >= 2,
+        "advect: at least 2 samples per axis"
+    );
+    let vd = vel.dims;
+    assert!(
+        (0..3).all(|a| vd.face(a).len() < i32::MAX as usize) && n < i32::MAX as usize,
+        "advect: arrays must have fewer than 2^31 samples"
+    );
+    let bases = &mut bases[..n];
+    let ctx = Ctx { l, vel, dt_cells };
     // forward: φ̂ = φ at the backtraced point, every field from one stencil, in the same
     // pass as the backtrace
     {
@@ -210,27 +256,26 @@ pub fn advect(
             .iter_mut()
             .map(|f| (f.src, SharedOut(f.dst.as_mut_ptr())))
             .collect();
-        points
+        bases
             .par_chunks_mut(d.slab())
             .enumerate()
             .for_each(|(k, slab)| {
                 for j in 0..d.ny {
-                    for i in 0..d.nx {
-                        let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
-                        let p = backtrace(vel, g, dt_cells);
-                        slab[j * d.nx + i] = p;
-                        let (b, s, t) = stencil(l, p);
-                        let c = d.idx(i, j, k);
-                        for (src, out) in &outs {
-                            // SAFETY: cell c is written once, by the task of its z-slab
-                            // k; `dst` is not read in this pass.
-                            unsafe { *out.0.add(c) = lerp8(&corners(src, b, s), t) };
-                        }
+                    let row = &mut slab[j * d.nx..(j + 1) * d.nx];
+                    let mut i = 0;
+                    #[cfg(target_arch = "x86_64")]
+                    if simd {
+                        // SAFETY: AVX2 is present (checked by the caller); the kernel
+                        // writes only samples of this row.
+                        i = unsafe { avx2::forward_row(ctx, &outs, row, j, k) };
+                    }
+                    for (i, b) in row.iter_mut().enumerate().skip(i) {
+                        *b = forward_sample(ctx, &outs, i, j, k);
                     }
                 }
             });
     }
-    let points = &*points;
+    let bases = &*bases;
     if scheme == Scheme::SemiLagrangian {
         return;
     }
@@ -244,26 +289,14 @@ pub fn advect(
             .collect();
         (0..d.nz).into_par_iter().for_each(|k| {
             for j in 0..d.ny {
-                for i in 0..d.nx {
-                    let c = d.idx(i, j, k);
-                    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
-                    let fwd_pt = backtrace(vel, g, -dt_cells);
-                    let (fb, fs, ft) = stencil(l, fwd_pt);
-                    let (bb, bs, _) = stencil(l, points[c]);
-                    for (src, dst, out) in &views {
-                        let back = lerp8(&corners(dst, fb, fs), ft);
-                        let (lo, hi) = min_max(&corners(src, bb, bs));
-                        let fwd = dst[c];
-                        let corrected = fwd + 0.5 * (src[c] - back);
-                        let v = if corrected < lo || corrected > hi {
-                            fwd
-                        } else {
-                            corrected
-                        };
-                        // SAFETY: each cell c is written by exactly one iteration
-                        // (z-slab k owns its cells) and `out` is not read in this pass.
-                        unsafe { *out.0.add(c) = v };
-                    }
+                let mut i = 0;
+                #[cfg(target_arch = "x86_64")]
+                if simd {
+                    // SAFETY: as for the forward row
+                    i = unsafe { avx2::backward_row(ctx, &views, bases, j, k) };
+                }
+                for i in i..d.nx {
+                    backward_sample(ctx, &views, bases, i, j, k);
                 }
             }
         });
@@ -273,7 +306,63 @@ pub fn advect(
     }
 }
 
-/// Output pointer shared by the slab-parallel MacCormack pass (see the SAFETY note).
+/// Offsets of the 8 corners of a stencil from its base index.
+#[inline(always)]
+fn corner_offsets([sx, sy, sz]: [usize; 3]) -> [usize; 8] {
+    [0, sx, sy, sx + sy, sz, sx + sz, sy + sz, sx + sy + sz]
+}
+
+/// The forward sample (i, j, k): backtrace, write every field's value at the traced
+/// point into its `dst`, return the stencil base for the MacCormack clamp.
+#[inline(always)]
+fn forward_sample(ctx: Ctx, outs: &[(&[f32], SharedOut)], i: usize, j: usize, k: usize) -> u32 {
+    let l = ctx.l;
+    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
+    let p = backtrace(ctx.vel, g, ctx.dt_cells);
+    let (b, s, t) = stencil(l, p);
+    let c = l.dims.idx(i, j, k);
+    for (src, out) in outs {
+        // SAFETY: sample c is written once, by the task of its row; `dst` is not read
+        // in this pass.
+        unsafe { *out.0.add(c) = lerp8(&corners(src, b, s), t) };
+    }
+    b as u32
+}
+
+/// The MacCormack correction of sample (i, j, k) of every field, into its scratch.
+#[inline(always)]
+fn backward_sample(
+    ctx: Ctx,
+    views: &[(&[f32], &[f32], SharedOut)],
+    bases: &[u32],
+    i: usize,
+    j: usize,
+    k: usize,
+) {
+    let l = ctx.l;
+    let d = l.dims;
+    let c = d.idx(i, j, k);
+    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
+    let fwd_pt = backtrace(ctx.vel, g, -ctx.dt_cells);
+    let (fb, fs, ft) = stencil(l, fwd_pt);
+    let bb = bases[c] as usize;
+    for (src, dst, out) in views {
+        let back = lerp8(&corners(dst, fb, fs), ft);
+        let (lo, hi) = min_max(&corners(src, bb, fs));
+        let fwd = dst[c];
+        let corrected = fwd + 0.5 * (src[c] - back);
+        let v = if corrected < lo || corrected > hi {
+            fwd
+        } else {
+            corrected
+        };
+        // SAFETY: each sample c is written by exactly one iteration and `out` is not
+        // read in this pass.
+        unsafe { *out.0.add(c) = v };
+    }
+}
+
+/// Output pointer shared by the row-parallel passes (see the SAFETY notes).
 #[derive(Clone, Copy)]
 struct SharedOut(*mut f32);
 unsafe impl Send for SharedOut {}
@@ -286,6 +375,233 @@ fn backtrace(vel: Velocity, g: Vec3, dt_cells: f32) -> Vec3 {
     let v0 = vel.at_lattice(g);
     let mid = g - v0 * (0.5 * dt_cells);
     g - vel.at(mid) * dt_cells
+}
+
+/// The row kernels with AVX2, 8 samples at a time: the same operations in the same order
+/// as `forward_sample` / `backward_sample` (no fused multiply-adds), so the same bits.
+/// The first RK2 stage uses the full 8-corner stencil where the scalar code skips the
+/// zero-weight corners; the two differ at most in the sign of a zero, which moves no
+/// point (see `sample_sparse`). Written by hand: no crate vectorises gathers like these.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{Ctx, Layout, SharedOut, corner_offsets};
+    use std::arch::x86_64::*;
+
+    #[derive(Clone, Copy)]
+    struct V3 {
+        x: __m256,
+        y: __m256,
+        z: __m256,
+    }
+
+    /// One axis of `stencil`: clamped coordinate → (lower index, weight).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn axis(p: __m256, n: usize) -> (__m256i, __m256) {
+        // max(p, 0) returns 0 for a NaN p, like f32::max
+        let f = _mm256_min_ps(
+            _mm256_max_ps(p, _mm256_setzero_ps()),
+            _mm256_set1_ps((n - 1) as f32),
+        );
+        let i = _mm256_min_epi32(_mm256_cvttps_epi32(f), _mm256_set1_epi32((n - 2) as i32));
+        (i, _mm256_sub_ps(f, _mm256_cvtepi32_ps(i)))
+    }
+
+    /// `stencil` for 8 points: base indices and weights.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn stencil(l: Layout, g: V3) -> (__m256i, V3) {
+        {
+            let d = l.dims;
+            let (ix, tx) = axis(_mm256_sub_ps(g.x, _mm256_set1_ps(l.offset.x)), d.nx);
+            let (iy, ty) = axis(_mm256_sub_ps(g.y, _mm256_set1_ps(l.offset.y)), d.ny);
+            let (iz, tz) = axis(_mm256_sub_ps(g.z, _mm256_set1_ps(l.offset.z)), d.nz);
+            let yz = _mm256_add_epi32(iy, _mm256_mullo_epi32(iz, _mm256_set1_epi32(d.ny as i32)));
+            let b = _mm256_add_epi32(ix, _mm256_mullo_epi32(yz, _mm256_set1_epi32(d.nx as i32)));
+            (
+                b,
+                V3 {
+                    x: tx,
+                    y: ty,
+                    z: tz,
+                },
+            )
+        }
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn lerp(a: __m256, b: __m256, t: __m256) -> __m256 {
+        _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), t))
+    }
+
+    /// The 8 corners of each of 8 stencils.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn corners(f: &[f32], b: __m256i, offs: &[usize; 8]) -> [__m256; 8] {
+        let g = |o: usize| unsafe {
+            _mm256_i32gather_ps::<4>(f.as_ptr(), _mm256_add_epi32(b, _mm256_set1_epi32(o as i32)))
+        };
+        [
+            g(offs[0]),
+            g(offs[1]),
+            g(offs[2]),
+            g(offs[3]),
+            g(offs[4]),
+            g(offs[5]),
+            g(offs[6]),
+            g(offs[7]),
+        ]
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn lerp8(v: &[__m256; 8], t: V3) -> __m256 {
+        {
+            let x00 = lerp(v[0], v[1], t.x);
+            let x10 = lerp(v[2], v[3], t.x);
+            let x01 = lerp(v[4], v[5], t.x);
+            let x11 = lerp(v[6], v[7], t.x);
+            let y0 = lerp(x00, x10, t.y);
+            let y1 = lerp(x01, x11, t.y);
+            lerp(y0, y1, t.z)
+        }
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn sample(f: &[f32], l: Layout, g: V3) -> __m256 {
+        unsafe {
+            let (b, t) = stencil(l, g);
+            let d = l.dims;
+            lerp8(&corners(f, b, &corner_offsets([1, d.nx, d.nx * d.ny])), t)
+        }
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn velocity(ctx: Ctx, g: V3) -> V3 {
+        unsafe {
+            let v = ctx.vel;
+            V3 {
+                x: sample(v.u, Layout::face(v.dims, 0), g),
+                y: sample(v.v, Layout::face(v.dims, 1), g),
+                z: sample(v.w, Layout::face(v.dims, 2), g),
+            }
+        }
+    }
+
+    /// `backtrace` for 8 points.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn backtrace(ctx: Ctx, g: V3, dt_cells: f32) -> V3 {
+        unsafe {
+            let v0 = velocity(ctx, g);
+            let h = _mm256_set1_ps(0.5 * dt_cells);
+            let mid = V3 {
+                x: _mm256_sub_ps(g.x, _mm256_mul_ps(v0.x, h)),
+                y: _mm256_sub_ps(g.y, _mm256_mul_ps(v0.y, h)),
+                z: _mm256_sub_ps(g.z, _mm256_mul_ps(v0.z, h)),
+            };
+            let v1 = velocity(ctx, mid);
+            let dt = _mm256_set1_ps(dt_cells);
+            V3 {
+                x: _mm256_sub_ps(g.x, _mm256_mul_ps(v1.x, dt)),
+                y: _mm256_sub_ps(g.y, _mm256_mul_ps(v1.y, dt)),
+                z: _mm256_sub_ps(g.z, _mm256_mul_ps(v1.z, dt)),
+            }
+        }
+    }
+
+    /// Lattice points i .. i+8 of row (j, k) of layout `l`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn lattice(l: Layout, i: usize, j: usize, k: usize) -> V3 {
+        let lanes = _mm256_add_epi32(
+            _mm256_set1_epi32(i as i32),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        );
+        V3 {
+            x: _mm256_add_ps(_mm256_cvtepi32_ps(lanes), _mm256_set1_ps(l.offset.x)),
+            y: _mm256_set1_ps(j as f32 + l.offset.y),
+            z: _mm256_set1_ps(k as f32 + l.offset.z),
+        }
+    }
+
+    /// Forward samples of row (j, k) in blocks of 8; `row` receives the stencil bases.
+    /// Returns the first i left for the scalar code.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn forward_row(
+        ctx: Ctx,
+        outs: &[(&[f32], SharedOut)],
+        row: &mut [u32],
+        j: usize,
+        k: usize,
+    ) -> usize {
+        let l = ctx.l;
+        let d = l.dims;
+        let offs = corner_offsets([1, d.nx, d.nx * d.ny]);
+        let mut i = 0;
+        while i + 8 <= d.nx {
+            unsafe {
+                let p = backtrace(ctx, lattice(l, i, j, k), ctx.dt_cells);
+                let (b, t) = stencil(l, p);
+                let c = d.idx(i, j, k);
+                for (src, out) in outs {
+                    // SAFETY: samples c .. c+8 lie in this row, written only here
+                    _mm256_storeu_ps(out.0.add(c), lerp8(&corners(src, b, &offs), t));
+                }
+                _mm256_storeu_si256(row.as_mut_ptr().add(i) as *mut __m256i, b);
+            }
+            i += 8;
+        }
+        i
+    }
+
+    /// MacCormack corrections of row (j, k) in blocks of 8; returns the first i left.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn backward_row(
+        ctx: Ctx,
+        views: &[(&[f32], &[f32], SharedOut)],
+        bases: &[u32],
+        j: usize,
+        k: usize,
+    ) -> usize {
+        let l = ctx.l;
+        let d = l.dims;
+        let offs = corner_offsets([1, d.nx, d.nx * d.ny]);
+        let mut i = 0;
+        while i + 8 <= d.nx {
+            unsafe {
+                let c = d.idx(i, j, k);
+                let p = backtrace(ctx, lattice(l, i, j, k), -ctx.dt_cells);
+                let (fb, ft) = stencil(l, p);
+                let bb = _mm256_loadu_si256(bases.as_ptr().add(c) as *const __m256i);
+                for (src, dst, out) in views {
+                    let back = lerp8(&corners(dst, fb, &offs), ft);
+                    let v = corners(src, bb, &offs);
+                    let (mut lo, mut hi) = (v[0], v[0]);
+                    for x in &v[1..] {
+                        lo = _mm256_min_ps(lo, *x);
+                        hi = _mm256_max_ps(hi, *x);
+                    }
+                    let fwd = _mm256_loadu_ps(dst.as_ptr().add(c));
+                    let sc = _mm256_loadu_ps(src.as_ptr().add(c));
+                    let corrected = _mm256_add_ps(
+                        fwd,
+                        _mm256_mul_ps(_mm256_set1_ps(0.5), _mm256_sub_ps(sc, back)),
+                    );
+                    let out_of_range = _mm256_or_ps(
+                        _mm256_cmp_ps::<_CMP_LT_OQ>(corrected, lo),
+                        _mm256_cmp_ps::<_CMP_GT_OQ>(corrected, hi),
+                    );
+                    _mm256_storeu_ps(out.0.add(c), _mm256_blendv_ps(corrected, fwd, out_of_range));
+                }
+            }
+            i += 8;
+        }
+        i
+    }
 }
 
 #[cfg(test)]
@@ -346,6 +662,89 @@ mod tests {
         }
     }
 
+    /// The AVX2 row kernels give the scalar code's bits, for every layout, both schemes,
+    /// rows with and without a scalar tail, velocities that leave the domain (clamped
+    /// stencils) and fields with exact zeros.
+    #[test]
+    fn simd_rows_equal_the_scalar_code_bit_for_bit() {
+        if !use_avx2() {
+            eprintln!("skipped: no AVX2 on this CPU");
+            return;
+        }
+        let d = Dims::new(19, 12, 10);
+        let mut seed = 11u64;
+        let mut rnd = |scale: f32| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let r = (seed >> 40) as f32 / (1u64 << 24) as f32 - 0.5;
+            // a tenth of the values exactly zero
+            if (seed >> 20).is_multiple_of(10) {
+                0.0
+            } else {
+                r * scale
+            }
+        };
+        let u: Vec<f32> = (0..d.face(0).len()).map(|_| rnd(6.0)).collect();
+        let v: Vec<f32> = (0..d.face(1).len()).map(|_| rnd(6.0)).collect();
+        let w: Vec<f32> = (0..d.face(2).len()).map(|_| rnd(6.0)).collect();
+        let vel = Velocity {
+            dims: d,
+            u: &u,
+            v: &v,
+            w: &w,
+        };
+        for l in [
+            Layout::cells(d),
+            Layout::face(d, 0),
+            Layout::face(d, 1),
+            Layout::face(d, 2),
+        ] {
+            let n = l.dims.len();
+            let src: Vec<Vec<f32>> = (0..2).map(|_| (0..n).map(|_| rnd(2.0)).collect()).collect();
+            for scheme in [Scheme::SemiLagrangian, Scheme::MacCormack] {
+                let run = |simd: bool| {
+                    let mut dst = vec![vec![0.0; n]; 2];
+                    let mut scratch = vec![vec![0.0; n]; 2];
+                    let mut bases = vec![0u32; n];
+                    {
+                        let (d0, d1) = dst.split_at_mut(1);
+                        let (s0, s1) = scratch.split_at_mut(1);
+                        let mut fields = [
+                            Field {
+                                src: &src[0],
+                                dst: &mut d0[0],
+                                scratch: &mut s0[0],
+                            },
+                            Field {
+                                src: &src[1],
+                                dst: &mut d1[0],
+                                scratch: &mut s1[0],
+                            },
+                        ];
+                        advect_with(scheme, &mut fields, l, vel, 0.9, &mut bases, simd);
+                    }
+                    (dst, bases)
+                };
+                let (a, ab) = run(false);
+                let (b, bb) = run(true);
+                assert_eq!(ab, bb, "{scheme:?} offset {}: stencil bases", l.offset);
+                for f in 0..2 {
+                    for c in 0..n {
+                        assert_eq!(
+                            a[f][c].to_bits(),
+                            b[f][c].to_bits(),
+                            "{scheme:?} offset {} field {f} sample {c}: {} vs {}",
+                            l.offset,
+                            a[f][c],
+                            b[f][c]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn uniform_flow_translates_a_blob_and_maccormack_keeps_its_peak() {
         let d = Dims::new(32, 32, 32);
@@ -362,7 +761,7 @@ mod tests {
             let mut f = blob(d, Vec3::new(10.0, 10.0, 16.0), 3.0);
             let mut dst = vec![0.0; d.len()];
             let mut scratch = vec![0.0; d.len()];
-            let mut points = vec![Vec3::ZERO; d.len()];
+            let mut points = vec![0u32; d.len()];
             for _ in 0..10 {
                 // 0.7 cells per step along x
                 let mut fields = [Field {

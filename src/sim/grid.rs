@@ -307,8 +307,8 @@ pub struct GridSolver {
     face_tmp: [Vec<f32>; 3],
     /// MacCormack's backward pass for a face component (sized for the largest).
     face_scratch: Vec<f32>,
-    /// Backtraced points, one per sample of the largest layout.
-    points: Vec<Vec3>,
+    /// Stencil base of each backtraced point, one per sample of the largest layout.
+    bases: Vec<u32>,
     cell_tmp: [Vec<f32>; 5],
     rhs: Vec<f32>,
 }
@@ -324,7 +324,7 @@ impl GridSolver {
             built_for: state.solid.clone(),
             face_tmp: [0, 1, 2].map(|a| vec![0.0; d.face(a).len()]),
             face_scratch: vec![0.0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
-            points: vec![Vec3::ZERO; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
+            bases: vec![0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
             cell_tmp: std::array::from_fn(|_| vec![0.0; d.len()]),
             rhs: vec![0.0; d.len()],
             params,
@@ -437,64 +437,67 @@ impl GridSolver {
                 0.5 * (w[fw.idx(i, j, k)] + w[fw.idx(i, j, k + 1)]),
             )
         };
-        // ω = ∇ × u by central differences (one-sided at the domain edge), into the
-        // advection's point scratch (free until advection, and at least cells long)
-        let curl = &mut self.points[..d.len()];
-        curl.par_iter_mut()
+        // ω = ∇ × u by central differences (one-sided at the domain edge), one array
+        // per component, by z-slabs and rows
+        let ns = d.slab();
+        wx.par_chunks_mut(ns)
+            .zip(wy.par_chunks_mut(ns).zip(wz.par_chunks_mut(ns)))
             .enumerate()
-            .with_min_len(4096)
-            .for_each(|(c, out)| {
-                let (i, j, k) = d.ijk(c);
-                if solid[c] != 0 {
-                    *out = Vec3::ZERO;
-                    return;
-                }
-                let (im, ip) = (i.saturating_sub(1), (i + 1).min(d.nx - 1));
-                let (jm, jp) = (j.saturating_sub(1), (j + 1).min(d.ny - 1));
+            .for_each(|(k, (ox, (oy, oz)))| {
                 let (km, kp) = (k.saturating_sub(1), (k + 1).min(d.nz - 1));
-                let ddx = (uc(ip, j, k) - uc(im, j, k)) / ((ip - im).max(1) as f32 * dx);
-                let ddy = (uc(i, jp, k) - uc(i, jm, k)) / ((jp - jm).max(1) as f32 * dx);
-                let ddz = (uc(i, j, kp) - uc(i, j, km)) / ((kp - km).max(1) as f32 * dx);
-                *out = Vec3::new(ddy.z - ddz.y, ddz.x - ddx.z, ddx.y - ddy.x);
+                for j in 0..d.ny {
+                    let (jm, jp) = (j.saturating_sub(1), (j + 1).min(d.ny - 1));
+                    for i in 0..d.nx {
+                        let n = j * d.nx + i;
+                        if solid[k * ns + n] != 0 {
+                            (ox[n], oy[n], oz[n]) = (0.0, 0.0, 0.0);
+                            continue;
+                        }
+                        let (im, ip) = (i.saturating_sub(1), (i + 1).min(d.nx - 1));
+                        let ddx = (uc(ip, j, k) - uc(im, j, k)) / ((ip - im).max(1) as f32 * dx);
+                        let ddy = (uc(i, jp, k) - uc(i, jm, k)) / ((jp - jm).max(1) as f32 * dx);
+                        let ddz = (uc(i, j, kp) - uc(i, j, km)) / ((kp - km).max(1) as f32 * dx);
+                        (ox[n], oy[n], oz[n]) = (ddy.z - ddz.y, ddz.x - ddx.z, ddx.y - ddy.x);
+                    }
+                }
             });
-        let curl = &*curl;
         wm.par_iter_mut()
-            .zip(curl.par_iter())
-            .for_each(|(m, w)| *m = w.length());
-        // f = ε dx (N × ω), N = ∇|ω| / |∇|ω||, written per component
+            .zip(wx.par_iter().zip(wy.par_iter().zip(wz.par_iter())))
+            .for_each(|(m, (&x, (&y, &z)))| *m = Vec3::new(x, y, z).length());
+        // f = ε dx (N × ω), N = ∇|ω| / |∇|ω||, written per component over ω (each cell
+        // reads only its own ω)
         let wm = &*wm;
-        let force = |c: usize| -> Vec3 {
-            if solid[c] != 0 {
-                return Vec3::ZERO;
-            }
-            let (i, j, k) = d.ijk(c);
-            let g = |a: usize, b: usize| wm[a] - wm[b];
-            let gx = g(
-                d.idx((i + 1).min(d.nx - 1), j, k),
-                d.idx(i.saturating_sub(1), j, k),
-            );
-            let gy = g(
-                d.idx(i, (j + 1).min(d.ny - 1), k),
-                d.idx(i, j.saturating_sub(1), k),
-            );
-            let gz = g(
-                d.idx(i, j, (k + 1).min(d.nz - 1)),
-                d.idx(i, j, k.saturating_sub(1)),
-            );
-            let n = Vec3::new(gx, gy, gz);
-            let len = n.length();
-            if len < 1e-12 {
-                return Vec3::ZERO;
-            }
-            (n / len).cross(curl[c]) * (eps * dx)
-        };
-        wx.par_iter_mut()
-            .zip(wy.par_iter_mut().zip(wz.par_iter_mut()))
+        wx.par_chunks_mut(ns)
+            .zip(wy.par_chunks_mut(ns).zip(wz.par_chunks_mut(ns)))
             .enumerate()
-            .with_min_len(4096)
-            .for_each(|(c, (fx, (fy, fz)))| {
-                let f = force(c);
-                (*fx, *fy, *fz) = (f.x, f.y, f.z);
+            .for_each(|(k, (ox, (oy, oz)))| {
+                let (km, kp) = (k.saturating_sub(1), (k + 1).min(d.nz - 1));
+                for j in 0..d.ny {
+                    let (jm, jp) = (j.saturating_sub(1), (j + 1).min(d.ny - 1));
+                    for i in 0..d.nx {
+                        let n = j * d.nx + i;
+                        let c = k * ns + n;
+                        let f = if solid[c] != 0 {
+                            Vec3::ZERO
+                        } else {
+                            let g = |a: usize, b: usize| wm[a] - wm[b];
+                            let gx = g(
+                                d.idx((i + 1).min(d.nx - 1), j, k),
+                                d.idx(i.saturating_sub(1), j, k),
+                            );
+                            let gy = g(d.idx(i, jp, k), d.idx(i, jm, k));
+                            let gz = g(d.idx(i, j, kp), d.idx(i, j, km));
+                            let nv = Vec3::new(gx, gy, gz);
+                            let len = nv.length();
+                            if len < 1e-12 {
+                                Vec3::ZERO
+                            } else {
+                                (nv / len).cross(Vec3::new(ox[n], oy[n], oz[n])) * (eps * dx)
+                            }
+                        };
+                        (ox[n], oy[n], oz[n]) = (f.x, f.y, f.z);
+                    }
+                }
             });
         let comps = [&self.cell_tmp[0], &self.cell_tmp[1], &self.cell_tmp[2]];
         for axis in 0..3 {
@@ -526,7 +529,7 @@ impl GridSolver {
         let scheme = p.advection;
         // velocity: advect each component through the old velocity field
         let [nu, nv, nw] = &mut self.face_tmp;
-        let points = &mut self.points;
+        let points = &mut self.bases;
         {
             let vel = s.velocity();
             for (axis, dst) in [&mut *nu, &mut *nv, &mut *nw].into_iter().enumerate() {
