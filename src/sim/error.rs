@@ -18,13 +18,21 @@ pub enum SimError {
 
 /// Returns an error naming `stage` and `field` if any value is NaN or infinite.
 pub fn check_finite(stage: &'static str, field: &'static str, v: &[f32]) -> Result<(), SimError> {
-    // A plain scan is fast enough (memory bound) and finds the first bad index.
-    match v.iter().position(|x| !x.is_finite()) {
+    use rayon::prelude::*;
+    // Chunks scanned in parallel without early exit inside a chunk (a loop the compiler
+    // vectorises); the first bad chunk, then the first bad index in it, is reported.
+    const CHUNK: usize = 1 << 15;
+    let finite = |c: &[f32]| c.iter().fold(true, |ok, x| ok & x.is_finite());
+    match v.par_chunks(CHUNK).position_first(|c| !finite(c)) {
         None => Ok(()),
-        Some(index) => Err(SimError::NonFinite {
-            stage,
-            field,
-            index,
-        }),
+        Some(chunk) => {
+            let lo = chunk * CHUNK;
+            let index = lo + v[lo..].iter().position(|x| !x.is_finite()).unwrap_or(0);
+            Err(SimError::NonFinite {
+                stage,
+                field,
+                index,
+            })
+        }
     }
 }

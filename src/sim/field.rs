@@ -78,18 +78,6 @@ where
     partial.iter().sum()
 }
 
-/// Maximum of `f(index)` over `0..n` (max is order independent, so any split is exact).
-pub fn par_max<F>(n: usize, f: F) -> f64
-where
-    F: Fn(usize) -> f64 + Sync + Send,
-{
-    (0..n)
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(f)
-        .reduce(|| 0.0, f64::max)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,7 +4,7 @@
 
 use super::advect::{self, Layout, Scheme, Velocity};
 use super::error::{SimError, check_finite};
-use super::field::{Dims, det_sum, par_max};
+use super::field::{Dims, det_sum};
 use super::pressure::{PoissonSolver, SolveParams, SolveStats};
 use super::shapes::Shape;
 use glam::Vec3;
@@ -199,34 +199,22 @@ impl GridState {
         let solid = &self.solid;
         let closed = params.boundary.map(|b| b == Boundary::Closed);
         for axis in 0..3 {
-            let fd = d.face(axis);
-            let n_axis = d.axis_len(axis);
             let arr = match axis {
                 0 => &mut self.u,
                 1 => &mut self.v,
                 _ => &mut self.w,
             };
-            arr.par_chunks_mut(fd.slab())
-                .enumerate()
-                .for_each(|(k, slab)| {
-                    for j in 0..fd.ny {
-                        for i in 0..fd.nx {
-                            let ijk = [i, j, k];
-                            let a = ijk[axis];
-                            let blocked = if a == 0 {
-                                closed[2 * axis] || solid[cell_of(d, ijk, axis, 1)] != 0
-                            } else if a == n_axis {
-                                closed[2 * axis + 1] || solid[cell_of(d, ijk, axis, 0)] != 0
-                            } else {
-                                solid[cell_of(d, ijk, axis, 1)] != 0
-                                    || solid[cell_of(d, ijk, axis, 0)] != 0
-                            };
-                            if blocked {
-                                slab[j * fd.nx + i] = 0.0;
-                            }
-                        }
-                    }
-                });
+            for_each_face(d, axis, arr, |o, lo, up| {
+                let blocked = match (lo, up) {
+                    (None, Some(c)) => closed[2 * axis] || solid[c] != 0,
+                    (Some(c), None) => closed[2 * axis + 1] || solid[c] != 0,
+                    (Some(l), Some(u)) => solid[u] != 0 || solid[l] != 0,
+                    (None, None) => false,
+                };
+                if blocked {
+                    *o = 0.0;
+                }
+            });
         }
     }
 
@@ -276,12 +264,44 @@ impl GridState {
     }
 }
 
-/// Index of the cell on side `side` (0 = lower, 1 = upper) of the face `ijk` along `axis`.
-#[inline(always)]
-fn cell_of(d: Dims, ijk: [usize; 3], axis: usize, side: usize) -> usize {
-    let mut c = ijk;
-    c[axis] = c[axis] + side - 1;
-    d.idx(c[0], c[1], c[2])
+/// Calls `f(face, lower, upper)` for every face of the `axis` array `arr` (dims
+/// `d.face(axis)`), with the indices of the cells below and above the face (None outside
+/// the domain), in parallel over z-slabs. Row by row, so the cell indices come from a
+/// running offset instead of a division per face.
+fn for_each_face<F>(d: Dims, axis: usize, arr: &mut [f32], f: F)
+where
+    F: Fn(&mut f32, Option<usize>, Option<usize>) + Sync,
+{
+    let fd = d.face(axis);
+    arr.par_chunks_mut(fd.slab())
+        .enumerate()
+        .for_each(|(k, slab)| {
+            for (j, row) in slab.chunks_mut(fd.nx).enumerate() {
+                let a = [0, j, k][axis];
+                if axis == 0 {
+                    let c = d.idx(0, j, k);
+                    let last = d.nx;
+                    f(&mut row[0], None, Some(c));
+                    for (i, o) in row[1..last].iter_mut().enumerate() {
+                        f(o, Some(c + i), Some(c + i + 1));
+                    }
+                    f(&mut row[last], Some(c + last - 1), None);
+                } else {
+                    // a row of a y or z face array lines up with the cell rows on either
+                    // side of it
+                    let cell_row = |a: usize| {
+                        let mut ijk = [0, j, k];
+                        ijk[axis] = a;
+                        d.idx(ijk[0], ijk[1], ijk[2])
+                    };
+                    let up = (a < d.axis_len(axis)).then(|| cell_row(a));
+                    let lo = (a > 0).then(|| cell_row(a - 1));
+                    for (i, o) in row.iter_mut().enumerate() {
+                        f(o, lo.map(|c| c + i), up.map(|c| c + i));
+                    }
+                }
+            }
+        });
 }
 
 /// What one grid step did.
@@ -500,25 +520,13 @@ impl GridSolver {
                 }
             });
         let comps = [&self.cell_tmp[0], &self.cell_tmp[1], &self.cell_tmp[2]];
-        for axis in 0..3 {
-            let fd = d.face(axis);
-            let fc = comps[axis];
-            let arr = s.face_array_mut(axis);
-            arr.par_chunks_mut(fd.slab())
-                .enumerate()
-                .for_each(|(k, slab)| {
-                    for j in 0..fd.ny {
-                        for i in 0..fd.nx {
-                            let ijk = [i, j, k];
-                            if ijk[axis] == 0 || ijk[axis] == d.axis_len(axis) {
-                                continue;
-                            }
-                            let f =
-                                0.5 * (fc[cell_of(d, ijk, axis, 0)] + fc[cell_of(d, ijk, axis, 1)]);
-                            slab[j * fd.nx + i] += dt * f;
-                        }
-                    }
-                });
+        for (axis, fc) in comps.into_iter().enumerate() {
+            for_each_face(d, axis, s.face_array_mut(axis), |o, lo, up| {
+                if let (Some(l), Some(u)) = (lo, up) {
+                    let f = 0.5 * (fc[l] + fc[u]);
+                    *o += dt * f;
+                }
+            });
         }
     }
 
@@ -685,44 +693,29 @@ impl GridSolver {
         let scale = dt / dx;
         let open = p.open_sides();
         for axis in 0..3 {
-            let fd = d.face(axis);
-            let n_axis = d.axis_len(axis);
-            let arr = match axis {
-                0 => &mut s.u,
-                1 => &mut s.v,
-                _ => &mut s.w,
-            };
-            arr.par_chunks_mut(fd.slab())
-                .enumerate()
-                .for_each(|(k, slab)| {
-                    for j in 0..fd.ny {
-                        for i in 0..fd.nx {
-                            let ijk = [i, j, k];
-                            let a = ijk[axis];
-                            let o = &mut slab[j * fd.nx + i];
-                            if a == 0 {
-                                let c = cell_of(d, ijk, axis, 1);
-                                if open[2 * axis] && fluid[c] != 0 {
-                                    *o -= scale * total[c];
-                                }
-                            } else if a == n_axis {
-                                let c = cell_of(d, ijk, axis, 0);
-                                if open[2 * axis + 1] && fluid[c] != 0 {
-                                    *o += scale * total[c];
-                                }
-                            } else {
-                                let lo = cell_of(d, ijk, axis, 0);
-                                let hi = cell_of(d, ijk, axis, 1);
-                                if fluid[lo] != 0 && fluid[hi] != 0 {
-                                    *o -= scale * (total[hi] - total[lo]);
-                                } else if fluid[lo] != 0 || fluid[hi] != 0 {
-                                    // a face between fluid and solid: no flow through it
-                                    *o = 0.0;
-                                }
-                            }
+            for_each_face(d, axis, s.face_array_mut(axis), |o, lo, hi| {
+                match (lo, hi) {
+                    (None, Some(c)) => {
+                        if open[2 * axis] && fluid[c] != 0 {
+                            *o -= scale * total[c];
                         }
                     }
-                });
+                    (Some(c), None) => {
+                        if open[2 * axis + 1] && fluid[c] != 0 {
+                            *o += scale * total[c];
+                        }
+                    }
+                    (Some(lo), Some(hi)) => {
+                        if fluid[lo] != 0 && fluid[hi] != 0 {
+                            *o -= scale * (total[hi] - total[lo]);
+                        } else if fluid[lo] != 0 || fluid[hi] != 0 {
+                            // a face between fluid and solid: no flow through it
+                            *o = 0.0;
+                        }
+                    }
+                    (None, None) => {}
+                }
+            });
         }
         s.zero_solid_faces(p);
         let (u, v, w) = (&s.u, &s.v, &s.w);
@@ -731,23 +724,32 @@ impl GridSolver {
         // cell is excluded when it or a face neighbour carries effective pressure or a
         // divergence target.
         let touched = |c: usize| eff[c] != 0.0 || dtg[c] != 0.0;
-        let maxdiv = par_max(d.len(), |c| {
-            if fluid[c] == 0 {
-                return 0.0;
-            }
-            let (i, j, k) = d.ijk(c);
-            let near = touched(c)
-                || (i > 0 && touched(c - 1))
-                || (i + 1 < d.nx && touched(c + 1))
-                || (j > 0 && touched(c - d.nx))
-                || (j + 1 < d.ny && touched(c + d.nx))
-                || (k > 0 && touched(c - d.slab()))
-                || (k + 1 < d.nz && touched(c + d.slab()));
-            if near {
-                return 0.0;
-            }
-            (flux_out(d, u, v, w, i, j, k) / dx).abs() as f64
-        });
+        // by rows (max is order independent, so any split gives the same value)
+        let maxdiv = (0..d.nz)
+            .into_par_iter()
+            .map(|k| {
+                let mut m = 0.0f64;
+                for j in 0..d.ny {
+                    for i in 0..d.nx {
+                        let c = d.idx(i, j, k);
+                        if fluid[c] == 0 {
+                            continue;
+                        }
+                        let near = touched(c)
+                            || (i > 0 && touched(c - 1))
+                            || (i + 1 < d.nx && touched(c + 1))
+                            || (j > 0 && touched(c - d.nx))
+                            || (j + 1 < d.ny && touched(c + d.nx))
+                            || (k > 0 && touched(c - d.slab()))
+                            || (k + 1 < d.nz && touched(c + d.slab()));
+                        if !near {
+                            m = m.max((flux_out(d, u, v, w, i, j, k) / dx).abs() as f64);
+                        }
+                    }
+                }
+                m
+            })
+            .reduce(|| 0.0, f64::max);
         (stats, maxdiv)
     }
 }
