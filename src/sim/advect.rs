@@ -435,12 +435,27 @@ mod avx2 {
         _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), t))
     }
 
-    /// The 8 corners of each of 8 stencils.
+    /// The 8 corners of each of 8 stencils. Where the 8 bases are consecutive (the 8
+    /// points lie in 8 neighbouring cells of a row: every lattice point, and most
+    /// backtraced ones where the flow is slow or uniform) each corner is one contiguous
+    /// load instead of a gather; the values are the same either way.
     #[inline]
     #[target_feature(enable = "avx2")]
     unsafe fn corners(f: &[f32], b: __m256i, offs: &[usize; 8]) -> [__m256; 8] {
+        let b0 = _mm256_cvtsi256_si32(b);
+        let seq = _mm256_add_epi32(
+            _mm256_set1_epi32(b0),
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        );
+        let consecutive = _mm256_movemask_epi8(_mm256_cmpeq_epi32(b, seq)) == -1;
+        let p = f.as_ptr();
         let g = |o: usize| unsafe {
-            _mm256_i32gather_ps::<4>(f.as_ptr(), _mm256_add_epi32(b, _mm256_set1_epi32(o as i32)))
+            if consecutive {
+                // SAFETY: lanes 0..8 of this corner are the valid indices b0+o .. b0+o+8
+                _mm256_loadu_ps(p.add(b0 as usize + o))
+            } else {
+                _mm256_i32gather_ps::<4>(p, _mm256_add_epi32(b, _mm256_set1_epi32(o as i32)))
+            }
         };
         [
             g(offs[0]),
@@ -685,21 +700,34 @@ mod tests {
                 r * scale
             }
         };
-        let u: Vec<f32> = (0..d.face(0).len()).map(|_| rnd(6.0)).collect();
-        let v: Vec<f32> = (0..d.face(1).len()).map(|_| rnd(6.0)).collect();
-        let w: Vec<f32> = (0..d.face(2).len()).map(|_| rnd(6.0)).collect();
-        let vel = Velocity {
-            dims: d,
-            u: &u,
-            v: &v,
-            w: &w,
-        };
-        for l in [
-            Layout::cells(d),
-            Layout::face(d, 0),
-            Layout::face(d, 1),
-            Layout::face(d, 2),
-        ] {
+        // random velocities (gathers) and a slow uniform drift (contiguous loads, as in
+        // still air), each with the random fields
+        let random: Vec<Vec<f32>> = (0..3)
+            .map(|a| (0..d.face(a).len()).map(|_| rnd(6.0)).collect())
+            .collect();
+        let drift: Vec<Vec<f32>> = [0.3, -0.2, 0.1]
+            .iter()
+            .enumerate()
+            .map(|(a, &x)| vec![x; d.face(a).len()])
+            .collect();
+        for (vel, l) in [&random, &drift]
+            .into_iter()
+            .map(|f| Velocity {
+                dims: d,
+                u: &f[0],
+                v: &f[1],
+                w: &f[2],
+            })
+            .flat_map(|vel| {
+                [
+                    Layout::cells(d),
+                    Layout::face(d, 0),
+                    Layout::face(d, 1),
+                    Layout::face(d, 2),
+                ]
+                .map(|l| (vel, l))
+            })
+        {
             let n = l.dims.len();
             let src: Vec<Vec<f32>> = (0..2).map(|_| (0..n).map(|_| rnd(2.0)).collect()).collect();
             for scheme in [Scheme::SemiLagrangian, Scheme::MacCormack] {
