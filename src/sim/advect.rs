@@ -181,19 +181,6 @@ pub struct Field<'a> {
     pub scratch: &'a mut [f32],
 }
 
-/// Whether this CPU runs the AVX2 row kernels (checked once; they give the same bits as
-/// the scalar code, which the tests compare).
-fn use_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2") && std::env::var_os("GASFX_NO_SIMD").is_none()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 /// Everything a row kernel needs: the layout, the velocity, the step in cells, and the
 /// fields' arrays as raw pointers (each row writes only its own samples).
 #[derive(Clone, Copy)]
@@ -216,7 +203,7 @@ pub fn advect(
     dt_cells: f32,
     bases: &mut [u32],
 ) {
-    advect_with(scheme, fields, l, vel, dt_cells, bases, use_avx2());
+    advect_with(scheme, fields, l, vel, dt_cells, bases, super::field::avx2());
 }
 
 fn advect_with(
@@ -682,7 +669,7 @@ mod tests {
     /// stencils) and fields with exact zeros.
     #[test]
     fn simd_rows_equal_the_scalar_code_bit_for_bit() {
-        if !use_avx2() {
+        if !super::field::avx2() {
             eprintln!("skipped: no AVX2 on this CPU");
             return;
         }

@@ -55,6 +55,23 @@ impl Dims {
     }
 }
 
+/// Whether the AVX2 kernels of the advection and the pressure solve run: on x86-64 CPUs
+/// that have it (every one since 2013–15), unless `GASFX_NO_SIMD` is set (to compare).
+/// Checked once. They give the same bits as the portable code, which the tests compare.
+pub fn avx2() -> bool {
+    static AVX2: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *AVX2.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::is_x86_feature_detected!("avx2") && std::env::var_os("GASFX_NO_SIMD").is_none()
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    })
+}
+
 /// Sum of `f(index)` over `0..n` in f64, independent of the thread count: fixed-size
 /// chunks are summed in parallel and the chunk sums are added in order.
 pub fn det_sum<F>(n: usize, f: F) -> f64
@@ -68,8 +85,18 @@ where
         .map(|c| {
             let lo = c * CHUNK;
             let hi = (lo + CHUNK).min(n);
-            let mut s = 0.0f64;
-            for i in lo..hi {
+            // eight running sums (i mod 8) instead of one: the adds no longer wait on
+            // each other, and the loop vectorises; still a fixed order per chunk
+            let mut acc = [0.0f64; 8];
+            let mut i = lo;
+            while i + 8 <= hi {
+                for (l, a) in acc.iter_mut().enumerate() {
+                    *a += f(i + l);
+                }
+                i += 8;
+            }
+            let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+            for i in i..hi {
                 s += f(i);
             }
             s
@@ -92,21 +119,31 @@ mod tests {
     }
 
     #[test]
-    fn det_sum_matches_serial_sum_for_every_thread_count() {
-        let f = |i: usize| ((i as f64) * 0.37).sin() * 1e-3;
-        let serial: f64 = (0..100_000)
-            .map(f)
-            .collect::<Vec<_>>()
-            .chunks(4096)
-            .map(|c| c.iter().sum::<f64>())
-            .sum();
-        for threads in [1, 2, 3] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            let s = pool.install(|| det_sum(100_000, f));
-            assert_eq!(s.to_bits(), serial.to_bits());
-        }
+    fn det_sum_is_the_same_for_every_thread_count_and_accurate() {
+        let f = |i: usize| ((i as f64) * 0.37).sin() * 1e-3 + 2e-3;
+        let n = 100_003; // chunks and lanes with remainders
+        let exact: f64 = {
+            // Kahan-compensated serial sum as the reference
+            let (mut s, mut comp) = (0.0f64, 0.0f64);
+            for i in 0..n {
+                let y = f(i) - comp;
+                let t = s + y;
+                comp = (t - s) - y;
+                s = t;
+            }
+            s
+        };
+        let sums: Vec<f64> = [1, 2, 3]
+            .iter()
+            .map(|&threads| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                pool.install(|| det_sum(n, f))
+            })
+            .collect();
+        assert!(sums.iter().all(|s| s.to_bits() == sums[0].to_bits()), "{sums:?}");
+        assert!(((sums[0] - exact) / exact).abs() < 1e-13, "{} vs {exact}", sums[0]);
     }
 }

@@ -298,6 +298,37 @@ fn rb_pass(lv: &mut Level, colour: usize) {
     }
 }
 
+/// The first red pass from x = 0 in one write of x: every neighbour is zero, so a red
+/// fluid cell gets (b + 0)/d (the value `rb_pass` computes, sum of zeros included) and
+/// every other cell 0. Saves clearing x and reading the stencil.
+fn first_red_pass(lv: &mut Level) {
+    let d = lv.dims;
+    let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
+    let rows = |k: usize, slab: &mut [f32]| {
+        for (j, row) in slab.chunks_mut(d.nx).enumerate() {
+            let c0 = d.idx(0, j, k);
+            let first = (j + k) % 2;
+            let (dg, fl, bb) = (&diag[c0..c0 + d.nx], &fluid[c0..c0 + d.nx], &b[c0..c0 + d.nx]);
+            for (i, x) in row.iter_mut().enumerate() {
+                *x = if (i & 1) == first && fl[i] != 0 {
+                    (bb[i] + 0.0) / f32::from(dg[i])
+                } else {
+                    0.0
+                };
+            }
+        }
+    };
+    if d.len() < SERIAL_BELOW {
+        for (k, slab) in lv.x.chunks_mut(d.slab()).enumerate() {
+            rows(k, slab);
+        }
+    } else {
+        lv.x.par_chunks_mut(d.slab())
+            .enumerate()
+            .for_each(|(k, slab)| rows(k, slab));
+    }
+}
+
 /// The unknowns of a level, shared by the tasks of one smoothing phase (see `rb_pass`).
 #[derive(Clone, Copy)]
 struct SharedX(*mut f32);
@@ -552,10 +583,13 @@ impl PoissonSolver {
     fn vcycle(&mut self, l: usize) {
         let last = self.levels.len() - 1;
         let lv = &mut self.levels[l];
-        lv.x.iter_mut().for_each(|v| *v = 0.0);
+        // x starts at zero, so the first red pass is b/d on red cells (first_red_pass)
+        first_red_pass(lv);
         if l == last {
-            for _ in 0..self.coarse_sweeps {
-                rb_pass(lv, 0);
+            for sweep in 0..self.coarse_sweeps {
+                if sweep > 0 {
+                    rb_pass(lv, 0);
+                }
                 rb_pass(lv, 1);
             }
             for _ in 0..self.coarse_sweeps {
@@ -564,8 +598,10 @@ impl PoissonSolver {
             }
             return;
         }
-        for _ in 0..self.sweeps {
-            rb_pass(lv, 0);
+        for sweep in 0..self.sweeps {
+            if sweep > 0 {
+                rb_pass(lv, 0);
+            }
             rb_pass(lv, 1);
         }
         residual(lv.dims, &lv.diag, &lv.fluid, &lv.x, Some(&lv.b), &mut lv.r);
