@@ -449,38 +449,74 @@ impl GridSolver {
         let fu = d.face(0);
         let fv = d.face(1);
         let fw = d.face(2);
-        // cell-centred velocity by face averaging
-        let uc = |i: usize, j: usize, k: usize| {
-            Vec3::new(
-                0.5 * (u[fu.idx(i, j, k)] + u[fu.idx(i + 1, j, k)]),
-                0.5 * (v[fv.idx(i, j, k)] + v[fv.idx(i, j + 1, k)]),
-                0.5 * (w[fw.idx(i, j, k)] + w[fw.idx(i, j, k + 1)]),
-            )
-        };
         // ω = ∇ × u by central differences (one-sided at the domain edge), one array
-        // per component, by z-slabs and rows
+        // per component, by z-slabs and rows. Per row, the cell-centred velocity
+        // components the differences need (face averages) are first gathered into row
+        // buffers, so the difference loop is branch-free and vectorises; the values and
+        // their order of operations are those of the per-cell formula
+        // (uc(+) − uc(−)) / (span·dx).
         let ns = d.slab();
+        let nx = d.nx;
+        // component `a` of the cell-centred velocity of row (j, k) into `out`
+        let centre_row = |a: usize, j: usize, k: usize, out: &mut [f32]| {
+            let (f, fd) = match a {
+                0 => (u, fu),
+                1 => (v, fv),
+                _ => (w, fw),
+            };
+            let lo = fd.idx(0, j, k);
+            let hi = lo + [1, fd.nx, fd.slab()][a];
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = 0.5 * (f[lo + i] + f[hi + i]);
+            }
+        };
         wx.par_chunks_mut(ns)
             .zip(wy.par_chunks_mut(ns).zip(wz.par_chunks_mut(ns)))
             .enumerate()
-            .for_each(|(k, (ox, (oy, oz)))| {
-                let (km, kp) = (k.saturating_sub(1), (k + 1).min(d.nz - 1));
-                for j in 0..d.ny {
-                    let (jm, jp) = (j.saturating_sub(1), (j + 1).min(d.ny - 1));
-                    for i in 0..d.nx {
-                        let n = j * d.nx + i;
-                        if solid[k * ns + n] != 0 {
-                            (ox[n], oy[n], oz[n]) = (0.0, 0.0, 0.0);
-                            continue;
+            .for_each_init(
+                || vec![0.0f32; 10 * nx],
+                |buf, (k, (ox, (oy, oz)))| {
+                    let (km, kp) = (k.saturating_sub(1), (k + 1).min(d.nz - 1));
+                    let den_z = (kp - km).max(1) as f32 * dx;
+                    for j in 0..d.ny {
+                        let (jm, jp) = (j.saturating_sub(1), (j + 1).min(d.ny - 1));
+                        let den_y = (jp - jm).max(1) as f32 * dx;
+                        let mut rows = buf.chunks_mut(nx);
+                        let mut next = || rows.next().expect("10 row buffers");
+                        let (ay, az) = (next(), next()); // row (j, k): y, z
+                        let (bxm, bzm, bxp, bzp) = (next(), next(), next(), next()); // j ∓ 1: x, z
+                        let (cxm, cym, cxp, cyp) = (next(), next(), next(), next()); // k ∓ 1: x, y
+                        centre_row(1, j, k, ay);
+                        centre_row(2, j, k, az);
+                        centre_row(0, jm, k, bxm);
+                        centre_row(2, jm, k, bzm);
+                        centre_row(0, jp, k, bxp);
+                        centre_row(2, jp, k, bzp);
+                        centre_row(0, j, km, cxm);
+                        centre_row(1, j, km, cym);
+                        centre_row(0, j, kp, cxp);
+                        centre_row(1, j, kp, cyp);
+                        let sd = &solid[k * ns + j * nx..k * ns + (j + 1) * nx];
+                        let o = j * nx..(j + 1) * nx;
+                        let (ox, oy, oz) = (&mut ox[o.clone()], &mut oy[o.clone()], &mut oz[o]);
+                        let curl = |i: usize, im: usize, ip: usize| {
+                            let den_x = (ip - im).max(1) as f32 * dx;
+                            let (dxy, dxz) = ((ay[ip] - ay[im]) / den_x, (az[ip] - az[im]) / den_x);
+                            let (dyx, dyz) = ((bxp[i] - bxm[i]) / den_y, (bzp[i] - bzm[i]) / den_y);
+                            let (dzx, dzy) = ((cxp[i] - cxm[i]) / den_z, (cyp[i] - cym[i]) / den_z);
+                            (dyz - dzy, dzx - dxz, dxy - dyx)
+                        };
+                        let mut put = |i: usize, c: (f32, f32, f32)| {
+                            (ox[i], oy[i], oz[i]) = if sd[i] != 0 { (0.0, 0.0, 0.0) } else { c };
+                        };
+                        put(0, curl(0, 0, 1.min(nx - 1)));
+                        for i in 1..nx - 1 {
+                            put(i, curl(i, i - 1, i + 1));
                         }
-                        let (im, ip) = (i.saturating_sub(1), (i + 1).min(d.nx - 1));
-                        let ddx = (uc(ip, j, k) - uc(im, j, k)) / ((ip - im).max(1) as f32 * dx);
-                        let ddy = (uc(i, jp, k) - uc(i, jm, k)) / ((jp - jm).max(1) as f32 * dx);
-                        let ddz = (uc(i, j, kp) - uc(i, j, km)) / ((kp - km).max(1) as f32 * dx);
-                        (ox[n], oy[n], oz[n]) = (ddy.z - ddz.y, ddz.x - ddx.z, ddx.y - ddy.x);
+                        put(nx - 1, curl(nx - 1, nx.saturating_sub(2), nx - 1));
                     }
-                }
-            });
+                },
+            );
         wm.par_iter_mut()
             .zip(wx.par_iter().zip(wy.par_iter().zip(wz.par_iter())))
             .for_each(|(m, (&x, (&y, &z)))| *m = Vec3::new(x, y, z).length());
