@@ -530,20 +530,17 @@ impl GridSolver {
                 let (km, kp) = (k.saturating_sub(1), (k + 1).min(d.nz - 1));
                 for j in 0..d.ny {
                     let (jm, jp) = (j.saturating_sub(1), (j + 1).min(d.ny - 1));
-                    for i in 0..d.nx {
-                        let n = j * d.nx + i;
-                        let c = k * ns + n;
-                        let f = if solid[c] != 0 {
+                    let row = |j: usize, k: usize| &wm[d.idx(0, j, k)..d.idx(0, j, k) + nx];
+                    let (wc, wym, wyp, wzm, wzp) =
+                        (row(j, k), row(jm, k), row(jp, k), row(j, km), row(j, kp));
+                    let sd = &solid[d.idx(0, j, k)..d.idx(0, j, k) + nx];
+                    for i in 0..nx {
+                        let n = j * nx + i;
+                        let f = if sd[i] != 0 {
                             Vec3::ZERO
                         } else {
-                            let g = |a: usize, b: usize| wm[a] - wm[b];
-                            let gx = g(
-                                d.idx((i + 1).min(d.nx - 1), j, k),
-                                d.idx(i.saturating_sub(1), j, k),
-                            );
-                            let gy = g(d.idx(i, jp, k), d.idx(i, jm, k));
-                            let gz = g(d.idx(i, j, kp), d.idx(i, j, km));
-                            let nv = Vec3::new(gx, gy, gz);
+                            let gx = wc[(i + 1).min(nx - 1)] - wc[i.saturating_sub(1)];
+                            let nv = Vec3::new(gx, wyp[i] - wym[i], wzp[i] - wzm[i]);
                             let len = nv.length();
                             if len < 1e-12 {
                                 Vec3::ZERO
@@ -703,9 +700,10 @@ impl GridSolver {
                 .enumerate()
                 .for_each(|(k, slab)| {
                     for j in 0..d.ny {
+                        let flux_out = flux_row(d, u, v, w, j, k);
                         for i in 0..d.nx {
                             let c = d.idx(i, j, k);
-                            let flux = flux_out(d, u, v, w, i, j, k);
+                            let flux = flux_out(i);
                             // A p = −(dx/Δt)(flux − div_target·dx)
                             slab[j * d.nx + i] = if fluid[c] != 0 {
                                 -(dx / dt) * (flux - div_target[c] * dx)
@@ -766,6 +764,7 @@ impl GridSolver {
             .map(|k| {
                 let mut m = 0.0f64;
                 for j in 0..d.ny {
+                    let flux_out = flux_row(d, u, v, w, j, k);
                     for i in 0..d.nx {
                         let c = d.idx(i, j, k);
                         if fluid[c] == 0 {
@@ -779,7 +778,7 @@ impl GridSolver {
                             || (k > 0 && touched(c - d.slab()))
                             || (k + 1 < d.nz && touched(c + d.slab()));
                         if !near {
-                            m = m.max((flux_out(d, u, v, w, i, j, k) / dx).abs() as f64);
+                            m = m.max((flux_out(i) / dx).abs() as f64);
                         }
                     }
                 }
@@ -790,15 +789,20 @@ impl GridSolver {
     }
 }
 
-/// Net outward face velocity of cell (i, j, k), m/s (divergence × dx).
-#[inline]
-fn flux_out(d: Dims, u: &[f32], v: &[f32], w: &[f32], i: usize, j: usize, k: usize) -> f32 {
-    let fu = d.face(0);
-    let fv = d.face(1);
-    let fw = d.face(2);
-    (u[fu.idx(i + 1, j, k)] - u[fu.idx(i, j, k)])
-        + (v[fv.idx(i, j + 1, k)] - v[fv.idx(i, j, k)])
-        + (w[fw.idx(i, j, k + 1)] - w[fw.idx(i, j, k)])
+/// Net outward face velocity of cell i of row (j, k), m/s (divergence × dx), as a
+/// function of i (the row's face offsets are found once).
+#[inline(always)]
+fn flux_row<'a>(
+    d: Dims,
+    u: &'a [f32],
+    v: &'a [f32],
+    w: &'a [f32],
+    j: usize,
+    k: usize,
+) -> impl Fn(usize) -> f32 + 'a {
+    let (bu, bv, bw) = (d.face(0).idx(0, j, k), d.face(1).idx(0, j, k), d.face(2).idx(0, j, k));
+    let (sv, sw) = (d.nx, d.slab());
+    move |i| (u[bu + i + 1] - u[bu + i]) + (v[bv + i + sv] - v[bv + i]) + (w[bw + i + sw] - w[bw + i])
 }
 
 fn vel_component<'a>(v: &Velocity<'a>, axis: usize) -> &'a [f32] {
