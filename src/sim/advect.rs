@@ -203,7 +203,7 @@ pub fn advect(
     dt_cells: f32,
     bases: &mut [u32],
 ) {
-    advect_with(scheme, fields, l, vel, dt_cells, bases, super::field::avx2());
+    advect_with(scheme, fields, l, vel, dt_cells, bases, crate::sim::field::avx2());
 }
 
 fn advect_with(
@@ -669,7 +669,7 @@ mod tests {
     /// stencils) and fields with exact zeros.
     #[test]
     fn simd_rows_equal_the_scalar_code_bit_for_bit() {
-        if !super::field::avx2() {
+        if !crate::sim::field::avx2() {
             eprintln!("skipped: no AVX2 on this CPU");
             return;
         }
