@@ -20,7 +20,7 @@ def run_point(folder):
 
 
 def main():
-    if len(sys.argv) < 3 or len(sys.argv) % 2 == 0:
+    if len(sys.argv) < 4 or len(sys.argv) % 2 == 1:
         sys.exit("usage: plot_scaling.py OUT.svg CELLS1 FOLDER1 [CELLS2 FOLDER2 ...]")
     out = sys.argv[1]
     pts = []

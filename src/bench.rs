@@ -54,12 +54,42 @@ pub fn smoke_state(d: Dims, dx: f32) -> (GridParams, GridState) {
     (p, s)
 }
 
+/// Memory bandwidth in GB/s of the triad a = b + 3c over three arrays of 64 Mi floats on
+/// the current thread pool, counting 12 bytes per element (two reads, one write); best
+/// of 5. The floor for a frame is the bytes it must move divided by this.
+pub fn triad_bandwidth() -> f64 {
+    use rayon::prelude::*;
+    const N: usize = 64 << 20;
+    const CHUNK: usize = 1 << 16;
+    let (b, c) = (vec![1.0f32; N], vec![2.0f32; N]);
+    let mut a = vec![0.0f32; N];
+    let mut best = f64::MAX;
+    for _ in 0..5 {
+        let t = Instant::now();
+        a.par_chunks_mut(CHUNK)
+            .zip(b.par_chunks(CHUNK).zip(c.par_chunks(CHUNK)))
+            .for_each(|(a, (b, c))| {
+                for ((a, b), c) in a.iter_mut().zip(b).zip(c) {
+                    *a = b + 3.0 * c;
+                }
+            });
+        best = best.min(t.elapsed().as_secs_f64());
+        std::hint::black_box(&a);
+    }
+    12.0 * N as f64 / best / 1e9
+}
+
 /// The cases of the Taichi peer (`../shared/peers`): a pressure solve of an n³ box with
 /// closed walls and an open top, random right-hand side, to a true relative residual of
 /// 1e-5; and a whole grid step of `smoke_state`. Medians of `reps` runs (after one
 /// warm-up), with the per-stage split of the grid step.
 pub fn solver_figures(reps: usize) -> String {
     let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "memory bandwidth (STREAM-like triad a = b + s·c, three 256 MiB arrays, best of 5): {:.1} GB/s",
+        triad_bandwidth()
+    );
     let _ = writeln!(
         out,
         "\n| case | cells | median s | min | max | MGPCG iterations | true rel. residual |\n|---|---|---|---|---|---|---|"

@@ -203,7 +203,15 @@ pub fn advect(
     dt_cells: f32,
     bases: &mut [u32],
 ) {
-    advect_with(scheme, fields, l, vel, dt_cells, bases, crate::sim::field::avx2());
+    advect_with(
+        scheme,
+        fields,
+        l,
+        vel,
+        dt_cells,
+        bases,
+        crate::sim::field::avx2(),
+    );
 }
 
 fn advect_with(

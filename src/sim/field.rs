@@ -55,7 +55,7 @@ impl Dims {
     }
 }
 
-/// Whether the AVX2 kernels of the advection and the pressure solve run: on x86-64 CPUs
+/// Whether the AVX2 kernels of the advection run: on x86-64 CPUs
 /// that have it (every one since 2013–15), unless `GASFX_NO_SIMD` is set (to compare).
 /// Checked once. They give the same bits as the portable code, which the tests compare.
 pub fn avx2() -> bool {
@@ -95,7 +95,8 @@ where
                 }
                 i += 8;
             }
-            let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+            let mut s =
+                ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
             for i in i..hi {
                 s += f(i);
             }
@@ -143,7 +144,14 @@ mod tests {
                 pool.install(|| det_sum(n, f))
             })
             .collect();
-        assert!(sums.iter().all(|s| s.to_bits() == sums[0].to_bits()), "{sums:?}");
-        assert!(((sums[0] - exact) / exact).abs() < 1e-13, "{} vs {exact}", sums[0]);
+        assert!(
+            sums.iter().all(|s| s.to_bits() == sums[0].to_bits()),
+            "{sums:?}"
+        );
+        assert!(
+            ((sums[0] - exact) / exact).abs() < 1e-13,
+            "{} vs {exact}",
+            sums[0]
+        );
     }
 }

@@ -800,9 +800,15 @@ fn flux_row<'a>(
     j: usize,
     k: usize,
 ) -> impl Fn(usize) -> f32 + 'a {
-    let (bu, bv, bw) = (d.face(0).idx(0, j, k), d.face(1).idx(0, j, k), d.face(2).idx(0, j, k));
+    let (bu, bv, bw) = (
+        d.face(0).idx(0, j, k),
+        d.face(1).idx(0, j, k),
+        d.face(2).idx(0, j, k),
+    );
     let (sv, sw) = (d.nx, d.slab());
-    move |i| (u[bu + i + 1] - u[bu + i]) + (v[bv + i + sv] - v[bv + i]) + (w[bw + i + sw] - w[bw + i])
+    move |i| {
+        (u[bu + i + 1] - u[bu + i]) + (v[bv + i + sv] - v[bv + i]) + (w[bw + i + sw] - w[bw + i])
+    }
 }
 
 fn vel_component<'a>(v: &Velocity<'a>, axis: usize) -> &'a [f32] {

@@ -308,7 +308,11 @@ fn first_red_pass(lv: &mut Level) {
         for (j, row) in slab.chunks_mut(d.nx).enumerate() {
             let c0 = d.idx(0, j, k);
             let first = (j + k) % 2;
-            let (dg, fl, bb) = (&diag[c0..c0 + d.nx], &fluid[c0..c0 + d.nx], &b[c0..c0 + d.nx]);
+            let (dg, fl, bb) = (
+                &diag[c0..c0 + d.nx],
+                &fluid[c0..c0 + d.nx],
+                &b[c0..c0 + d.nx],
+            );
             for (i, x) in row.iter_mut().enumerate() {
                 *x = if (i & 1) == first && fl[i] != 0 {
                     (bb[i] + 0.0) / f32::from(dg[i])
