@@ -78,32 +78,39 @@ pub fn det_sum<F>(n: usize, f: F) -> f64
 where
     F: Fn(usize) -> f64 + Sync,
 {
-    const CHUNK: usize = 4096;
-    let chunks = n.div_ceil(CHUNK);
+    let chunks = n.div_ceil(SUM_CHUNK);
     let partial: Vec<f64> = (0..chunks)
         .into_par_iter()
         .map(|c| {
-            let lo = c * CHUNK;
-            let hi = (lo + CHUNK).min(n);
-            // eight running sums (i mod 8) instead of one: the adds no longer wait on
-            // each other, and the loop vectorises; still a fixed order per chunk
-            let mut acc = [0.0f64; 8];
-            let mut i = lo;
-            while i + 8 <= hi {
-                for (l, a) in acc.iter_mut().enumerate() {
-                    *a += f(i + l);
-                }
-                i += 8;
-            }
-            let mut s =
-                ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
-            for i in i..hi {
-                s += f(i);
-            }
-            s
+            let lo = c * SUM_CHUNK;
+            chunk_sum(lo, (lo + SUM_CHUNK).min(n), &f)
         })
         .collect();
     partial.iter().sum()
+}
+
+/// The chunk length of `det_sum`: a pass that computes its own chunk partials with
+/// `chunk_sum` over these chunks, and adds them in order, gets `det_sum`'s bits.
+pub const SUM_CHUNK: usize = 4096;
+
+/// The partial sum of `f(i)` over `lo..hi` as `det_sum` forms it for one chunk: eight
+/// running sums (i − lo mod 8) instead of one, so the adds no longer wait on each other
+/// and the loop vectorises; still a fixed order.
+#[inline(always)]
+pub fn chunk_sum(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let mut i = lo;
+    while i + 8 <= hi {
+        for (l, a) in acc.iter_mut().enumerate() {
+            *a += f(i + l);
+        }
+        i += 8;
+    }
+    let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    for i in i..hi {
+        s += f(i);
+    }
+    s
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@
 //! `d_c` counts the neighbours that are fluid or an open domain side. Values in non-fluid
 //! cells are kept at zero so the stencil needs no branches on cell type.
 
-use super::field::{Dims, det_sum};
+use super::field::{Dims, SUM_CHUNK, chunk_sum, det_sum};
 use rayon::prelude::*;
 
 /// Side flags: `open[2*axis + (0 for −, 1 for +)]`.
@@ -700,15 +700,22 @@ impl PoissonSolver {
             }
             let alpha = (rz / sq) as f32;
             let (s, q) = (&self.s, &self.q);
-            p.par_iter_mut()
-                .zip(self.r.par_iter_mut())
+            // p += αs, r −= αq and ‖r‖² in one pass, over det_sum's chunks (same bits)
+            let partial: Vec<f64> = p
+                .par_chunks_mut(SUM_CHUNK)
+                .zip(self.r.par_chunks_mut(SUM_CHUNK))
                 .enumerate()
-                .with_min_len(4096)
-                .for_each(|(i, (pv, rv))| {
-                    *pv += alpha * s[i];
-                    *rv -= alpha * q[i];
-                });
-            let rnorm = det_sum(n, |i| (self.r[i] as f64).powi(2)).sqrt();
+                .map(|(c, (pc, rc))| {
+                    let lo = c * SUM_CHUNK;
+                    let (sc, qc) = (&s[lo..lo + pc.len()], &q[lo..lo + pc.len()]);
+                    for (((pv, rv), &sv), &qv) in pc.iter_mut().zip(rc.iter_mut()).zip(sc).zip(qc) {
+                        *pv += alpha * sv;
+                        *rv -= alpha * qv;
+                    }
+                    chunk_sum(0, rc.len(), |i| (rc[i] as f64).powi(2))
+                })
+                .collect();
+            let rnorm = partial.iter().sum::<f64>().sqrt();
             if rnorm / bnorm <= tolerance {
                 break;
             }
