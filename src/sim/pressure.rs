@@ -24,9 +24,110 @@ struct Level {
     x: Vec<f32>,
     b: Vec<f32>,
     r: Vec<f32>,
+    /// Face weights of a coarse level whose faces are partly blocked (see `Weights`);
+    /// None where the plain operator is exact (every face fully open or fully shut).
+    weights: Option<Weights>,
+}
+
+/// The operator of a coarse level as face fractions: `w[a]` (laid out like the velocity
+/// component a, one more layer along a) holds for each coarse face the fraction of the
+/// fine faces under it that are open (fluid on both sides, or fluid against an open
+/// side), and `diag` their sum per cell. A thin channel of the fine grid then stays a
+/// thin connection on the coarse levels instead of a cell-wide one; where every fraction
+/// is 0 or 1 and matches the plain operator the level keeps the plain (fast) path.
+#[derive(Debug, Clone)]
+struct Weights {
+    w: [Vec<f32>; 3],
+    diag: Vec<f32>,
 }
 
 impl Level {
+    /// Weight of face `fi` (an index triple of `dims.face(a)`) of this level.
+    fn face_weight(&self, a: usize, fi: [usize; 3], open: &Sides) -> f32 {
+        let d = self.dims;
+        if let Some(w) = &self.weights {
+            return w.w[a][d.face(a).idx(fi[0], fi[1], fi[2])];
+        }
+        let n = d.axis_len(a);
+        // the cell `back` layers below the face along a
+        let cell = |back: usize| {
+            let mut c = fi;
+            c[a] -= back;
+            self.fluid[d.idx(c[0], c[1], c[2])] != 0
+        };
+        let open_face = if fi[a] == 0 {
+            open[2 * a] && cell(0)
+        } else if fi[a] == n {
+            open[2 * a + 1] && cell(1)
+        } else {
+            cell(0) && cell(1)
+        };
+        f32::from(u8::from(open_face))
+    }
+
+    /// Face fractions of the level of dims `cd` made from this one, or None when they
+    /// are all 0 or 1 and agree with the plain operator on `cfluid`.
+    fn coarse_weights(&self, cd: Dims, cfluid: &[u8], open: &Sides) -> Option<Weights> {
+        let fd = self.dims;
+        let w: [Vec<f32>; 3] = std::array::from_fn(|a| {
+            let cf = cd.face(a);
+            let (b1, b2) = ((a + 1) % 3, (a + 2) % 3);
+            (0..cf.len())
+                .map(|f| {
+                    let (i, j, k) = cf.ijk(f);
+                    let ci = [i, j, k];
+                    let mut sum = 0.0f32;
+                    for o1 in 0..2 {
+                        for o2 in 0..2 {
+                            let mut fi = [0; 3];
+                            fi[a] = (2 * ci[a]).min(fd.axis_len(a));
+                            fi[b1] = 2 * ci[b1] + o1;
+                            fi[b2] = 2 * ci[b2] + o2;
+                            if fi[b1] < fd.axis_len(b1) && fi[b2] < fd.axis_len(b2) {
+                                sum += self.face_weight(a, fi, open);
+                            }
+                        }
+                    }
+                    sum / 4.0
+                })
+                .collect()
+        });
+        let diag: Vec<f32> = (0..cd.len())
+            .map(|c| {
+                if cfluid[c] == 0 {
+                    return 0.0;
+                }
+                let (i, j, k) = cd.ijk(c);
+                let mut s = 0.0;
+                for (a, wa) in w.iter().enumerate() {
+                    let f = cd.face(a);
+                    let mut hi = [i, j, k];
+                    hi[a] += 1;
+                    s += wa[f.idx(i, j, k)] + wa[f.idx(hi[0], hi[1], hi[2])];
+                }
+                s
+            })
+            .collect();
+        // the plain operator's face weights on the coarse fluid
+        let plain = Level {
+            dims: cd,
+            fluid: cfluid.to_vec(),
+            diag: Vec::new(),
+            x: Vec::new(),
+            b: Vec::new(),
+            r: Vec::new(),
+            weights: None,
+        };
+        let exact = (0..3).all(|a| {
+            let cf = cd.face(a);
+            (0..cf.len()).all(|f| {
+                let (i, j, k) = cf.ijk(f);
+                w[a][f] == plain.face_weight(a, [i, j, k], open)
+            })
+        });
+        (!exact).then_some(Weights { w, diag })
+    }
+
     fn new(dims: Dims, fluid: Vec<u8>, open: &Sides) -> Self {
         let diag = build_diag(dims, &fluid, open);
         // A fluid cell whose every neighbour is solid or a closed side has no equation:
@@ -44,8 +145,63 @@ impl Level {
             x: vec![0.0; n],
             b: vec![0.0; n],
             r: vec![0.0; n],
+            weights: None,
         }
     }
+
+    /// A coarse level with face fractions `w` (see `Weights`): cells without an open
+    /// face leave the system.
+    fn weighted(dims: Dims, fluid: Vec<u8>, w: Weights) -> Self {
+        let fluid: Vec<u8> = fluid
+            .iter()
+            .zip(&w.diag)
+            .map(|(&f, &d)| u8::from(f == 1 && d > 0.0))
+            .collect();
+        let n = dims.len();
+        Self {
+            dims,
+            diag: vec![0; n],
+            fluid,
+            x: vec![0.0; n],
+            b: vec![0.0; n],
+            r: vec![0.0; n],
+            weights: Some(w),
+        }
+    }
+}
+
+/// Weighted neighbour sum of cell (i, j, k) of a level with face fractions, in
+/// `nb_sum_by`'s order.
+#[inline(always)]
+fn weighted_nb_sum(
+    d: Dims,
+    w: &Weights,
+    p: impl Fn(usize) -> f32,
+    (i, j, k): (usize, usize, usize),
+    c: usize,
+) -> f32 {
+    let [wx, wy, wz] = &w.w;
+    let (fx, fy, fz) = (d.face(0), d.face(1), d.face(2));
+    let mut s = 0.0;
+    if i > 0 {
+        s += wx[fx.idx(i, j, k)] * p(c - 1);
+    }
+    if i + 1 < d.nx {
+        s += wx[fx.idx(i + 1, j, k)] * p(c + 1);
+    }
+    if j > 0 {
+        s += wy[fy.idx(i, j, k)] * p(c - d.nx);
+    }
+    if j + 1 < d.ny {
+        s += wy[fy.idx(i, j + 1, k)] * p(c + d.nx);
+    }
+    if k > 0 {
+        s += wz[fz.idx(i, j, k)] * p(c - d.slab());
+    }
+    if k + 1 < d.nz {
+        s += wz[fz.idx(i, j, k + 1)] * p(c + d.slab());
+    }
+    s
 }
 
 fn build_diag(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
@@ -204,6 +360,25 @@ fn residual(d: Dims, diag: &[u8], fluid: &[u8], x: &[f32], b: Option<&[f32]>, ou
         });
 }
 
+/// out = b − A x on a level with face fractions, zero outside the fluid.
+fn weighted_residual(d: Dims, w: &Weights, fluid: &[u8], x: &[f32], b: &[f32], out: &mut [f32]) {
+    out.par_chunks_mut(d.slab())
+        .enumerate()
+        .for_each(|(k, slab)| {
+            for j in 0..d.ny {
+                for i in 0..d.nx {
+                    let c = d.idx(i, j, k);
+                    slab[j * d.nx + i] = if fluid[c] == 0 {
+                        0.0
+                    } else {
+                        let nb = weighted_nb_sum(d, w, |n| x[n], (i, j, k), c);
+                        b[c] - (w.diag[c] * x[c] - nb)
+                    };
+                }
+            }
+        });
+}
+
 /// One Gauss–Seidel pass over the cells of `colour` ((i+j+k) mod 2), in place. A pass
 /// writes cells of one colour and reads only cells of the other, so its result does not
 /// depend on the order of the cells. It runs in two phases, z-slabs of even k then of odd
@@ -215,6 +390,7 @@ fn rb_pass(lv: &mut Level, colour: usize) {
     let d = lv.dims;
     let (nx, ns) = (d.nx, d.slab());
     let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
+    let weights = lv.weights.as_ref();
     let x = SharedX(lv.x.as_mut_ptr());
     let slab_task = |k: usize, tmp: &mut Vec<f32>| {
         // SAFETY: slab k is written only by this task, and the slabs k ± 1 it reads are
@@ -228,6 +404,26 @@ fn rb_pass(lv: &mut Level, colour: usize) {
             let inner = inner_row(d, j, k);
             let row = j * nx;
             let first = (colour + j + k) % 2;
+            if let Some(w) = weights {
+                for i in (first..nx).step_by(2) {
+                    let c = base + row + i;
+                    if fluid[c] == 0 {
+                        continue;
+                    }
+                    let get = |n: usize| {
+                        if n < base {
+                            below[n + ns - base]
+                        } else if n >= base + ns {
+                            above[n - base - ns]
+                        } else {
+                            own[n - base]
+                        }
+                    };
+                    let v = (b[c] + weighted_nb_sum(d, w, get, (i, j, k), c)) / w.diag[c];
+                    own[row + i] = v;
+                }
+                continue;
+            }
             let update = |own: &mut [f32], i: usize| {
                 let c = base + row + i;
                 if fluid[c] == 0 {
@@ -304,21 +500,33 @@ fn rb_pass(lv: &mut Level, colour: usize) {
 fn first_red_pass(lv: &mut Level) {
     let d = lv.dims;
     let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
+    let weights = lv.weights.as_ref();
     let rows = |k: usize, slab: &mut [f32]| {
         for (j, row) in slab.chunks_mut(d.nx).enumerate() {
             let c0 = d.idx(0, j, k);
             let first = (j + k) % 2;
-            let (dg, fl, bb) = (
-                &diag[c0..c0 + d.nx],
-                &fluid[c0..c0 + d.nx],
-                &b[c0..c0 + d.nx],
-            );
-            for (i, x) in row.iter_mut().enumerate() {
-                *x = if (i & 1) == first && fl[i] != 0 {
-                    (bb[i] + 0.0) / f32::from(dg[i])
-                } else {
-                    0.0
-                };
+            let (fl, bb) = (&fluid[c0..c0 + d.nx], &b[c0..c0 + d.nx]);
+            match weights {
+                Some(w) => {
+                    let wd = &w.diag[c0..c0 + d.nx];
+                    for (i, x) in row.iter_mut().enumerate() {
+                        *x = if (i & 1) == first && fl[i] != 0 {
+                            (bb[i] + 0.0) / wd[i]
+                        } else {
+                            0.0
+                        };
+                    }
+                }
+                None => {
+                    let dg = &diag[c0..c0 + d.nx];
+                    for (i, x) in row.iter_mut().enumerate() {
+                        *x = if (i & 1) == first && fl[i] != 0 {
+                            (bb[i] + 0.0) / f32::from(dg[i])
+                        } else {
+                            0.0
+                        };
+                    }
+                }
             }
         }
     };
@@ -552,7 +760,11 @@ impl PoissonSolver {
                 }
             }
             transfers.push(Transfer::new(fd, cd));
-            levels.push(Level::new(cd, cf, &open));
+            let lv = match f.coarse_weights(cd, &cf, &open) {
+                Some(w) => Level::weighted(cd, cf, w),
+                None => Level::new(cd, cf, &open),
+            };
+            levels.push(lv);
         }
         let n = dims.len();
         Self {
@@ -608,7 +820,10 @@ impl PoissonSolver {
             }
             rb_pass(lv, 1);
         }
-        residual(lv.dims, &lv.diag, &lv.fluid, &lv.x, Some(&lv.b), &mut lv.r);
+        match &lv.weights {
+            Some(w) => weighted_residual(lv.dims, w, &lv.fluid, &lv.x, &lv.b, &mut lv.r),
+            None => residual(lv.dims, &lv.diag, &lv.fluid, &lv.x, Some(&lv.b), &mut lv.r),
+        }
         // restrict r (fine) into b (coarse)
         {
             let (fine, coarse) = self.levels.split_at_mut(l + 1);
@@ -823,6 +1038,38 @@ mod tests {
         eprintln!("MGPCG iterations: 32³ {small}, 64³ {large}");
         assert!(small <= 20, "32³ took {small} iterations");
         assert!(large <= small + 3, "32³: {small}, 64³: {large}");
+    }
+
+    /// A wall across the box with a one-cell slit (the rocket's underground channel in
+    /// miniature): the coarse levels carry the slit as face fractions, which takes 13
+    /// iterations at 64³ where the plain coarse operator took 21 (the open box: 8). A box
+    /// without solids keeps the plain operator on every level.
+    #[test]
+    fn a_thin_slit_keeps_the_iteration_count_low() {
+        let n = 64;
+        let d = Dims::new(n, n, n);
+        let mut fluid = vec![1u8; d.len()];
+        for k in 0..n {
+            for i in 0..n {
+                for j in n / 3..n / 3 + 3 {
+                    if i != n / 2 + 1 {
+                        fluid[d.idx(i, j, k)] = 0;
+                    }
+                }
+            }
+        }
+        let mut open = [false; 6];
+        open[3] = true;
+        let mut solver = PoissonSolver::new(d, &fluid, open);
+        let mut b = random_rhs(d.len(), 5);
+        let mut p = vec![0.0; d.len()];
+        let st = solver.solve(&mut b, &mut p, SolveParams::default());
+        eprintln!("slit 64³: {st:?}");
+        assert!(solver.levels[1..].iter().any(|l| l.weights.is_some()));
+        assert!(st.relative_residual <= 1e-5, "{st:?}");
+        assert!(st.iterations <= 15, "{st:?}");
+        let plain = PoissonSolver::new(d, &vec![1u8; d.len()], open);
+        assert!(plain.levels.iter().all(|l| l.weights.is_none()));
     }
 
     #[test]
