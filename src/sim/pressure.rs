@@ -404,26 +404,6 @@ fn rb_pass(lv: &mut Level, colour: usize) {
             let inner = inner_row(d, j, k);
             let row = j * nx;
             let first = (colour + j + k) % 2;
-            if let Some(w) = weights {
-                for i in (first..nx).step_by(2) {
-                    let c = base + row + i;
-                    if fluid[c] == 0 {
-                        continue;
-                    }
-                    let get = |n: usize| {
-                        if n < base {
-                            below[n + ns - base]
-                        } else if n >= base + ns {
-                            above[n - base - ns]
-                        } else {
-                            own[n - base]
-                        }
-                    };
-                    let v = (b[c] + weighted_nb_sum(d, w, get, (i, j, k), c)) / w.diag[c];
-                    own[row + i] = v;
-                }
-                continue;
-            }
             let update = |own: &mut [f32], i: usize| {
                 let c = base + row + i;
                 if fluid[c] == 0 {
@@ -438,10 +418,14 @@ fn rb_pass(lv: &mut Level, colour: usize) {
                         own[n - base]
                     }
                 };
-                let v = (b[c] + nb_sum_by(d, get, (i, j, k), c, inner)) / f32::from(diag[c]);
+                let v = match weights {
+                    Some(w) => (b[c] + weighted_nb_sum(d, w, get, (i, j, k), c)) / w.diag[c],
+                    None => (b[c] + nb_sum_by(d, get, (i, j, k), c, inner)) / f32::from(diag[c]),
+                };
                 own[row + i] = v;
             };
-            if !inner || nx < 3 {
+            // a level with face fractions takes the per-cell path everywhere
+            if !inner || nx < 3 || weights.is_some() {
                 for i in (first..nx).step_by(2) {
                     update(own, i);
                 }
