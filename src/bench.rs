@@ -103,7 +103,7 @@ pub fn solver_figures(reps: usize) -> String {
         let b: Vec<f32> = (0..d.len()).map(|_| rand01(&mut seed) - 0.5).collect();
         let mut p = vec![0.0; d.len()];
         let mut t = Vec::new();
-        let mut st = Default::default();
+        let mut st = SolveStats::default();
         for r in 0..=reps {
             p.iter_mut().for_each(|x| *x = 0.0);
             let mut rhs = b.clone();
@@ -113,7 +113,6 @@ pub fn solver_figures(reps: usize) -> String {
                 t.push(t0.elapsed().as_secs_f64());
             }
         }
-        let s: SolveStats = st;
         let t = stats(t);
         let _ = writeln!(
             out,
@@ -122,8 +121,8 @@ pub fn solver_figures(reps: usize) -> String {
             t.median,
             t.min,
             t.max,
-            s.iterations,
-            s.relative_residual
+            st.iterations,
+            st.relative_residual
         );
     }
     for n in [64usize, 128] {

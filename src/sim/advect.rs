@@ -1,7 +1,7 @@
 //! Advection of staggered and cell-centred fields: semi-Lagrangian with an RK2 backtrace
 //! (Stam 1999) and MacCormack with the extrema clamp (Selle et al. 2008).
 
-use super::field::Dims;
+use super::field::{Dims, SharedMut};
 use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -181,8 +181,7 @@ pub struct Field<'a> {
     pub scratch: &'a mut [f32],
 }
 
-/// Everything a row kernel needs: the layout, the velocity, the step in cells, and the
-/// fields' arrays as raw pointers (each row writes only its own samples).
+/// What every sample of a pass shares: the layout, the velocity and the step in cells.
 #[derive(Clone, Copy)]
 struct Ctx<'a> {
     l: Layout,
@@ -247,9 +246,9 @@ fn advect_with(
     // forward: φ̂ = φ at the backtraced point, every field from one stencil, in the same
     // pass as the backtrace
     {
-        let outs: Vec<(&[f32], SharedOut)> = fields
+        let outs: Vec<(&[f32], SharedMut)> = fields
             .iter_mut()
-            .map(|f| (f.src, SharedOut(f.dst.as_mut_ptr())))
+            .map(|f| (f.src, SharedMut(f.dst.as_mut_ptr())))
             .collect();
         bases
             .par_chunks_mut(d.slab())
@@ -278,9 +277,9 @@ fn advect_with(
     // forward sample came from (Selle et al. 2008); written to scratch, then copied back
     // because dst is still being read at arbitrary points.
     {
-        let views: Vec<(&[f32], &[f32], SharedOut)> = fields
+        let views: Vec<(&[f32], &[f32], SharedMut)> = fields
             .iter_mut()
-            .map(|f| (f.src, &*f.dst, SharedOut(f.scratch.as_mut_ptr())))
+            .map(|f| (f.src, &*f.dst, SharedMut(f.scratch.as_mut_ptr())))
             .collect();
         (0..d.nz).into_par_iter().for_each(|k| {
             for j in 0..d.ny {
@@ -310,7 +309,7 @@ fn corner_offsets([sx, sy, sz]: [usize; 3]) -> [usize; 8] {
 /// The forward sample (i, j, k): backtrace, write every field's value at the traced
 /// point into its `dst`, return the stencil base for the MacCormack clamp.
 #[inline(always)]
-fn forward_sample(ctx: Ctx, outs: &[(&[f32], SharedOut)], i: usize, j: usize, k: usize) -> u32 {
+fn forward_sample(ctx: Ctx, outs: &[(&[f32], SharedMut)], i: usize, j: usize, k: usize) -> u32 {
     let l = ctx.l;
     let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
     let p = backtrace(ctx.vel, g, ctx.dt_cells);
@@ -319,7 +318,7 @@ fn forward_sample(ctx: Ctx, outs: &[(&[f32], SharedOut)], i: usize, j: usize, k:
     for (src, out) in outs {
         // SAFETY: sample c is written once, by the task of its row; `dst` is not read
         // in this pass.
-        unsafe { *out.0.add(c) = lerp8(&corners(src, b, s), t) };
+        unsafe { *out.at(c) = lerp8(&corners(src, b, s), t) };
     }
     b as u32
 }
@@ -328,7 +327,7 @@ fn forward_sample(ctx: Ctx, outs: &[(&[f32], SharedOut)], i: usize, j: usize, k:
 #[inline(always)]
 fn backward_sample(
     ctx: Ctx,
-    views: &[(&[f32], &[f32], SharedOut)],
+    views: &[(&[f32], &[f32], SharedMut)],
     bases: &[u32],
     i: usize,
     j: usize,
@@ -353,15 +352,9 @@ fn backward_sample(
         };
         // SAFETY: each sample c is written by exactly one iteration and `out` is not
         // read in this pass.
-        unsafe { *out.0.add(c) = v };
+        unsafe { *out.at(c) = v };
     }
 }
-
-/// Output pointer shared by the row-parallel passes (see the SAFETY notes).
-#[derive(Clone, Copy)]
-struct SharedOut(*mut f32);
-unsafe impl Send for SharedOut {}
-unsafe impl Sync for SharedOut {}
 
 /// RK2 (midpoint) backtrace of a grid-space lattice point over `dt_cells` (seconds ×
 /// 1/dx).
@@ -379,7 +372,7 @@ fn backtrace(vel: Velocity, g: Vec3, dt_cells: f32) -> Vec3 {
 /// point (see `sample_sparse`). Written by hand: no crate vectorises gathers like these.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{Ctx, Layout, SharedOut, corner_offsets};
+    use super::{Ctx, Layout, SharedMut, corner_offsets};
     use std::arch::x86_64::*;
 
     #[derive(Clone, Copy)]
@@ -543,7 +536,7 @@ mod avx2 {
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn forward_row(
         ctx: Ctx,
-        outs: &[(&[f32], SharedOut)],
+        outs: &[(&[f32], SharedMut)],
         row: &mut [u32],
         j: usize,
         k: usize,
@@ -559,7 +552,7 @@ mod avx2 {
                 let c = d.idx(i, j, k);
                 for (src, out) in outs {
                     // SAFETY: samples c .. c+8 lie in this row, written only here
-                    _mm256_storeu_ps(out.0.add(c), lerp8(&corners(src, b, &offs), t));
+                    _mm256_storeu_ps(out.at(c), lerp8(&corners(src, b, &offs), t));
                 }
                 _mm256_storeu_si256(row.as_mut_ptr().add(i) as *mut __m256i, b);
             }
@@ -572,7 +565,7 @@ mod avx2 {
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn backward_row(
         ctx: Ctx,
-        views: &[(&[f32], &[f32], SharedOut)],
+        views: &[(&[f32], &[f32], SharedMut)],
         bases: &[u32],
         j: usize,
         k: usize,
@@ -605,7 +598,7 @@ mod avx2 {
                         _mm256_cmp_ps::<_CMP_LT_OQ>(corrected, lo),
                         _mm256_cmp_ps::<_CMP_GT_OQ>(corrected, hi),
                     );
-                    _mm256_storeu_ps(out.0.add(c), _mm256_blendv_ps(corrected, fwd, out_of_range));
+                    _mm256_storeu_ps(out.at(c), _mm256_blendv_ps(corrected, fwd, out_of_range));
                 }
             }
             i += 8;

@@ -72,6 +72,24 @@ pub fn avx2() -> bool {
     })
 }
 
+/// A raw pointer to an f32 array shared by the tasks of a parallel pass that each write
+/// disjoint elements (the callers state, at each use, why no two tasks touch the same
+/// element and nothing reads what another task writes).
+#[derive(Clone, Copy)]
+pub(crate) struct SharedMut(pub(crate) *mut f32);
+impl SharedMut {
+    /// Pointer to element `n` (a method, so closures capture the whole Sync wrapper).
+    ///
+    /// # Safety
+    /// `n` must lie inside the array.
+    #[inline(always)]
+    pub(crate) unsafe fn at(self, n: usize) -> *mut f32 {
+        unsafe { self.0.add(n) }
+    }
+}
+unsafe impl Send for SharedMut {}
+unsafe impl Sync for SharedMut {}
+
 /// Sum of `f(index)` over `0..n` in f64, independent of the thread count: fixed-size
 /// chunks are summed in parallel and the chunk sums are added in order.
 pub fn det_sum<F>(n: usize, f: F) -> f64

@@ -570,7 +570,7 @@ impl GridSolver {
         let scheme = p.advection;
         // velocity: advect each component through the old velocity field
         let [nu, nv, nw] = &mut self.face_tmp;
-        let points = &mut self.bases;
+        let bases = &mut self.bases;
         {
             let vel = s.velocity();
             for (axis, dst) in [&mut *nu, &mut *nv, &mut *nw].into_iter().enumerate() {
@@ -581,7 +581,7 @@ impl GridSolver {
                     dst,
                     scratch,
                 }];
-                advect::advect(scheme, &mut f, l, vel, dtc, points);
+                advect::advect(scheme, &mut f, l, vel, dtc, bases);
             }
         }
         // scalars through the old velocity too (before swapping in the new one), sharing
@@ -602,7 +602,7 @@ impl GridSolver {
                     scratch: c3,
                 },
             ];
-            advect::advect(scheme, &mut f, l, vel, dtc, points);
+            advect::advect(scheme, &mut f, l, vel, dtc, bases);
         }
         std::mem::swap(&mut s.smoke, c0);
         std::mem::swap(&mut s.temperature, c2);

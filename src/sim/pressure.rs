@@ -6,7 +6,7 @@
 //! `d_c` counts the neighbours that are fluid or an open domain side. Values in non-fluid
 //! cells are kept at zero so the stencil needs no branches on cell type.
 
-use super::field::{Dims, SUM_CHUNK, chunk_sum, det_sum};
+use super::field::{Dims, SUM_CHUNK, SharedMut, chunk_sum, det_sum};
 use rayon::prelude::*;
 
 /// Side flags: `open[2*axis + (0 for −, 1 for +)]`.
@@ -18,8 +18,9 @@ struct Level {
     dims: Dims,
     /// 1 = fluid (an unknown), 0 = solid / not part of the system.
     fluid: Vec<u8>,
-    /// Diagonal of the operator (a count of open faces, 0..=6, so a byte holds it
+    /// Diagonal of the plain operator (a count of open faces, 0..=6, so a byte holds it
     /// exactly: a quarter of the memory and bandwidth of f32); 0 outside the fluid.
+    /// Empty on a level with `weights`, whose diagonal is `Weights::diag`.
     diag: Vec<u8>,
     x: Vec<f32>,
     b: Vec<f32>,
@@ -41,28 +42,33 @@ struct Weights {
     diag: Vec<f32>,
 }
 
+/// Weight of face `fi` (an index triple of `d.face(a)`) in the plain operator on `fluid`:
+/// 1 between two fluid cells and between a fluid cell and an open side, else 0 (the
+/// counts `build_diag` adds up).
+fn plain_face_weight(d: Dims, fluid: &[u8], a: usize, fi: [usize; 3], open: &Sides) -> f32 {
+    // the cell `back` layers below the face along a
+    let cell = |back: usize| {
+        let mut c = fi;
+        c[a] -= back;
+        fluid[d.idx(c[0], c[1], c[2])] != 0
+    };
+    let open_face = if fi[a] == 0 {
+        open[2 * a] && cell(0)
+    } else if fi[a] == d.axis_len(a) {
+        open[2 * a + 1] && cell(1)
+    } else {
+        cell(0) && cell(1)
+    };
+    f32::from(u8::from(open_face))
+}
+
 impl Level {
     /// Weight of face `fi` (an index triple of `dims.face(a)`) of this level.
     fn face_weight(&self, a: usize, fi: [usize; 3], open: &Sides) -> f32 {
-        let d = self.dims;
-        if let Some(w) = &self.weights {
-            return w.w[a][d.face(a).idx(fi[0], fi[1], fi[2])];
+        match &self.weights {
+            Some(w) => w.w[a][self.dims.face(a).idx(fi[0], fi[1], fi[2])],
+            None => plain_face_weight(self.dims, &self.fluid, a, fi, open),
         }
-        let n = d.axis_len(a);
-        // the cell `back` layers below the face along a
-        let cell = |back: usize| {
-            let mut c = fi;
-            c[a] -= back;
-            self.fluid[d.idx(c[0], c[1], c[2])] != 0
-        };
-        let open_face = if fi[a] == 0 {
-            open[2 * a] && cell(0)
-        } else if fi[a] == n {
-            open[2 * a + 1] && cell(1)
-        } else {
-            cell(0) && cell(1)
-        };
-        f32::from(u8::from(open_face))
     }
 
     /// Face fractions of the level of dims `cd` made from this one, or None when they
@@ -108,21 +114,11 @@ impl Level {
                 s
             })
             .collect();
-        // the plain operator's face weights on the coarse fluid
-        let plain = Level {
-            dims: cd,
-            fluid: cfluid.to_vec(),
-            diag: Vec::new(),
-            x: Vec::new(),
-            b: Vec::new(),
-            r: Vec::new(),
-            weights: None,
-        };
         let exact = (0..3).all(|a| {
             let cf = cd.face(a);
             (0..cf.len()).all(|f| {
                 let (i, j, k) = cf.ijk(f);
-                w[a][f] == plain.face_weight(a, [i, j, k], open)
+                w[a][f] == plain_face_weight(cd, cfluid, a, [i, j, k], open)
             })
         });
         (!exact).then_some(Weights { w, diag })
@@ -160,7 +156,7 @@ impl Level {
         let n = dims.len();
         Self {
             dims,
-            diag: vec![0; n],
+            diag: Vec::new(),
             fluid,
             x: vec![0.0; n],
             b: vec![0.0; n],
@@ -391,7 +387,8 @@ fn rb_pass(lv: &mut Level, colour: usize) {
     let (nx, ns) = (d.nx, d.slab());
     let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
     let weights = lv.weights.as_ref();
-    let x = SharedX(lv.x.as_mut_ptr());
+    // shared by the tasks of one smoothing phase (see the SAFETY note below)
+    let x = SharedMut(lv.x.as_mut_ptr());
     let slab_task = |k: usize, tmp: &mut Vec<f32>| {
         // SAFETY: slab k is written only by this task, and the slabs k ± 1 it reads are
         // not written during its phase (see above); all three lie inside `lv.x`.
@@ -524,22 +521,6 @@ fn first_red_pass(lv: &mut Level) {
             .for_each(|(k, slab)| rows(k, slab));
     }
 }
-
-/// The unknowns of a level, shared by the tasks of one smoothing phase (see `rb_pass`).
-#[derive(Clone, Copy)]
-struct SharedX(*mut f32);
-impl SharedX {
-    /// Pointer to element `n` (a method, so closures capture the whole Sync wrapper).
-    ///
-    /// # Safety
-    /// `n` must lie inside the array.
-    #[inline(always)]
-    unsafe fn at(self, n: usize) -> *mut f32 {
-        unsafe { self.0.add(n) }
-    }
-}
-unsafe impl Send for SharedX {}
-unsafe impl Sync for SharedX {}
 
 /// 1-D prolongation weights: for each fine index, its two coarse parents (clamped).
 fn parents(i: usize, nc: usize) -> [(usize, f32); 2] {
