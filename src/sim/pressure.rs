@@ -6,7 +6,7 @@
 //! `d_c` counts the neighbours that are fluid or an open domain side. Values in non-fluid
 //! cells are kept at zero so the stencil needs no branches on cell type.
 
-use super::field::{Dims, SUM_CHUNK, SharedMut, chunk_sum, det_sum};
+use super::field::{Dims, SUM_CHUNK, SharedMut, avx2, chunk_sum, det_sum};
 use rayon::prelude::*;
 
 /// Side flags: `open[2*axis + (0 for −, 1 for +)]`.
@@ -304,131 +304,416 @@ fn row_nb([xc, ym, yp, zm, zp]: &[&[f32]; 5], i: usize) -> f32 {
     xc[i - 1] + xc[i + 1] + ym[i] + yp[i] + zm[i] + zp[i]
 }
 
-/// out = b − A x (or A x when `b` is None), zero outside the fluid.
-fn residual(d: Dims, diag: &[u8], fluid: &[u8], x: &[f32], b: Option<&[f32]>, out: &mut [f32]) {
+/// The face-fraction rows around interior row (j, k) of a weighted level, in
+/// `weighted_nb_sum`'s order: x faces (nx + 1 long, face i is the low face of cell i),
+/// y−, y+, z−, z+ (nx long each).
+#[inline(always)]
+fn weight_rows<'a>(w: &'a Weights, d: Dims, j: usize, k: usize) -> [&'a [f32]; 5] {
+    let (fx, fy, fz) = (d.face(0), d.face(1), d.face(2));
     let nx = d.nx;
-    out.par_chunks_mut(d.slab())
-        .enumerate()
-        .for_each(|(k, slab)| {
+    let at = |v: &'a [f32], o: usize, n: usize| &v[o..o + n];
+    [
+        at(&w.w[0], fx.idx(0, j, k), nx + 1),
+        at(&w.w[1], fy.idx(0, j, k), nx),
+        at(&w.w[1], fy.idx(0, j + 1, k), nx),
+        at(&w.w[2], fz.idx(0, j, k), nx),
+        at(&w.w[2], fz.idx(0, j, k + 1), nx),
+    ]
+}
+
+/// The weighted neighbour sum of cell i of an interior row, in `weighted_nb_sum`'s order.
+#[inline(always)]
+fn weighted_row_nb(
+    [wx, wym, wyp, wzm, wzp]: &[&[f32]; 5],
+    [xc, ym, yp, zm, zp]: &[&[f32]; 5],
+    i: usize,
+) -> f32 {
+    let mut s = 0.0f32;
+    s += wx[i] * xc[i - 1];
+    s += wx[i + 1] * xc[i + 1];
+    s += wym[i] * ym[i];
+    s += wyp[i] * yp[i];
+    s += wzm[i] * zm[i];
+    s += wzp[i] * zp[i];
+    s
+}
+
+/// Declares `fn $name(args)` that runs `$body(args)` compiled for AVX2 (8 lanes instead
+/// of SSE's 4) where the CPU has it (`avx2`), else the portable build of the same code.
+/// The row loops below use IEEE adds, multiplies and divides only (no FMA), so both
+/// builds give the same bits.
+macro_rules! avx2_dispatch {
+    ($(fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $body:ident;)*) => {$(
+        fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                unsafe fn fast($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                if avx2() {
+                    // SAFETY: the CPU has AVX2 (checked by `avx2`).
+                    return unsafe { fast($($arg),*) };
+                }
+            }
+            $body($($arg),*)
+        }
+    )*};
+}
+
+avx2_dispatch! {
+    fn inner_nb(rows: &[&[f32]; 5], dg: RowDiag, nb: &mut [f32]) => inner_nb_body;
+    fn residual_row(o: &mut [f32], xc: &[f32], nb: &[f32], dg: RowDiag, b: Option<&[f32]>, fl: &[u8]) => residual_row_body;
+    fn store_colour(o: &mut [f32], t: &[f32], fl: &[u8], first: usize) => store_colour_body;
+    fn first_red_row(row: &mut [f32], bb: &[f32], dg: RowDiag, fl: &[u8], first: u32) => first_red_row_body;
+    fn finish_smooth_row(bb: &[f32], dg: RowDiag, t: &mut [f32]) => finish_smooth_row_body;
+    fn prolong_row(rows: &[(&[f32], f32); 4], se: &mut [f32], so: &mut [f32], out: &mut [f32], fl: &[u8]) => prolong_row_body;
+}
+
+/// The diagonal of an interior row: the plain operator's bytes, or a face-fraction
+/// level's weight rows (`weight_rows`) and sums.
+#[derive(Clone, Copy)]
+enum RowDiag<'a> {
+    Plain(&'a [u8]),
+    Weighted([&'a [f32]; 5], &'a [f32]),
+}
+
+/// out = b − A x (or A x when `b` is None), zero outside the fluid; `weights` for a
+/// level with face fractions (then `diag` is unused).
+fn residual(
+    d: Dims,
+    diag: &[u8],
+    weights: Option<&Weights>,
+    fluid: &[u8],
+    x: &[f32],
+    b: Option<&[f32]>,
+    out: &mut [f32],
+) {
+    let nx = d.nx;
+    out.par_chunks_mut(d.slab()).enumerate().for_each_init(
+        || vec![0.0f32; nx],
+        |nb, (k, slab)| {
             for j in 0..d.ny {
-                let inner = inner_row(d, j, k);
                 let row = d.idx(0, j, k);
                 let o = &mut slab[j * nx..(j + 1) * nx];
-                let cell = |i: usize| {
-                    let c = row + i;
-                    if fluid[c] == 0 {
-                        return 0.0;
-                    }
-                    let ax = f32::from(diag[c]) * x[c] - nb_sum(d, x, (i, j, k), c, inner);
-                    match b {
-                        Some(b) => b[c] - ax,
-                        None => ax,
-                    }
-                };
-                if !inner || nx < 3 {
+                if nx < 3 {
                     for (i, o) in o.iter_mut().enumerate() {
-                        *o = cell(i);
+                        let c = row + i;
+                        *o = if fluid[c] == 0 {
+                            0.0
+                        } else {
+                            let ax = match weights {
+                                Some(w) => {
+                                    w.diag[c] * x[c] - weighted_nb_sum(d, w, |n| x[n], (i, j, k), c)
+                                }
+                                None => {
+                                    f32::from(diag[c]) * x[c]
+                                        - nb_sum(d, x, (i, j, k), c, inner_row(d, j, k))
+                                }
+                            };
+                            b.map_or(ax, |b| b[c] - ax)
+                        };
                     }
                     continue;
                 }
-                o[0] = cell(0);
-                o[nx - 1] = cell(nx - 1);
-                // interior of an interior row: no edge tests, so the loop vectorises
-                // (same sums in the same order as `cell`)
-                let rows = stencil_rows(x, d, row);
-                let (dg, fl) = (&diag[row..row + nx], &fluid[row..row + nx]);
-                match b {
-                    Some(b) => {
-                        let b = &b[row..row + nx];
-                        for i in 1..nx - 1 {
-                            let ax = f32::from(dg[i]) * rows[0][i] - row_nb(&rows, i);
-                            o[i] = if fl[i] == 0 { 0.0 } else { b[i] - ax };
-                        }
-                    }
-                    None => {
-                        for i in 1..nx - 1 {
-                            let ax = f32::from(dg[i]) * rows[0][i] - row_nb(&rows, i);
-                            o[i] = if fl[i] == 0 { 0.0 } else { ax };
-                        }
+                let dg = row_diag(d, diag, weights, j, k);
+                let nb = &mut nb[..nx];
+                row_nb_sums(d, x, j, k, dg, nb);
+                let fl = &fluid[row..row + nx];
+                residual_row(
+                    o,
+                    &x[row..row + nx],
+                    nb,
+                    dg,
+                    b.map(|b| &b[row..row + nx]),
+                    fl,
+                );
+            }
+        },
+    );
+}
+
+/// The diagonal of row (j, k): the plain operator's bytes, or the level's face-fraction
+/// rows and sums.
+#[inline(always)]
+fn row_diag<'a>(
+    d: Dims,
+    diag: &'a [u8],
+    weights: Option<&'a Weights>,
+    j: usize,
+    k: usize,
+) -> RowDiag<'a> {
+    let c0 = d.idx(0, j, k);
+    match weights {
+        Some(w) => RowDiag::Weighted(weight_rows(w, d, j, k), &w.diag[c0..c0 + d.nx]),
+        None => RowDiag::Plain(&diag[c0..c0 + d.nx]),
+    }
+}
+
+/// nb[i] = the (weighted) neighbour sum of every cell of row (j, k) of `x`, as
+/// `nb_sum_by` / `weighted_nb_sum` form it (nx ≥ 3).
+#[inline(always)]
+fn row_nb_sums(d: Dims, x: &[f32], j: usize, k: usize, dg: RowDiag, nb: &mut [f32]) {
+    let (nx, row) = (d.nx, d.idx(0, j, k));
+    if inner_row(d, j, k) {
+        let rows = stencil_rows(x, d, row);
+        inner_nb(&rows, dg, nb);
+    } else {
+        let present = [
+            (j > 0).then(|| &x[row - nx..row]),
+            (j + 1 < d.ny).then(|| &x[row + nx..row + 2 * nx]),
+            (k > 0).then(|| &x[row - d.slab()..row - d.slab() + nx]),
+            (k + 1 < d.nz).then(|| &x[row + d.slab()..row + d.slab() + nx]),
+        ];
+        edge_nb(&x[row..row + nx], present, dg, nb);
+    }
+}
+
+/// Neighbour sums of an interior row (`stencil_rows`): the vectorised interior and the
+/// two ends, which lack the x− or x+ neighbour and sum from 0 as `nb_sum_by` does.
+// the stencil reads i − 1, i, i + 1: the index form is the plain one here
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn inner_nb_body(rows: &[&[f32]; 5], dg: RowDiag, nb: &mut [f32]) {
+    let nx = nb.len();
+    match dg {
+        RowDiag::Plain(_) => {
+            for i in 1..nx - 1 {
+                nb[i] = row_nb(rows, i);
+            }
+        }
+        RowDiag::Weighted(wr, _) => {
+            for i in 1..nx - 1 {
+                nb[i] = weighted_row_nb(&wr, rows, i);
+            }
+        }
+    }
+    for i in [0, nx - 1] {
+        nb[i] = end_nb(rows, dg, i);
+    }
+}
+
+/// The neighbour sum of end cell i (0 or nx − 1) of an interior row.
+#[inline(always)]
+fn end_nb(rows: &[&[f32]; 5], dg: RowDiag, i: usize) -> f32 {
+    let [xc, ym, yp, zm, zp] = rows;
+    let nb = if i == 0 { 1 } else { i - 1 };
+    let mut s = 0.0f32;
+    match dg {
+        RowDiag::Plain(_) => {
+            s += xc[nb];
+            s += ym[i];
+            s += yp[i];
+            s += zm[i];
+            s += zp[i];
+        }
+        RowDiag::Weighted([wx, wym, wyp, wzm, wzp], _) => {
+            // the x face between i and nb: i + 1 for nb = i + 1, i for nb = i − 1
+            s += wx[i.max(nb)] * xc[nb];
+            s += wym[i] * ym[i];
+            s += wyp[i] * yp[i];
+            s += wzm[i] * zm[i];
+            s += wzp[i] * zp[i];
+        }
+    }
+    s
+}
+
+/// Neighbour sums of a row on the y or z faces of the level (the y/z neighbour rows
+/// outside are None): from 0, x−, x+, then the rows present, as `nb_sum_by` /
+/// `weighted_nb_sum` add them, formed as a few passes over the row.
+fn edge_nb(xc: &[f32], present: [Option<&[f32]>; 4], dg: RowDiag, t: &mut [f32]) {
+    let nx = t.len();
+    match dg {
+        RowDiag::Plain(_) => {
+            t[0] = 0.0 + xc[1];
+            for i in 1..nx - 1 {
+                t[i] = (0.0 + xc[i - 1]) + xc[i + 1];
+            }
+            t[nx - 1] = 0.0 + xc[nx - 2];
+            for r in present.iter().flatten() {
+                for (t, &r) in t.iter_mut().zip(r.iter()) {
+                    *t += r;
+                }
+            }
+        }
+        RowDiag::Weighted(wr, _) => {
+            let wx = wr[0];
+            t[0] = 0.0 + wx[1] * xc[1];
+            for i in 1..nx - 1 {
+                t[i] = (0.0 + wx[i] * xc[i - 1]) + wx[i + 1] * xc[i + 1];
+            }
+            t[nx - 1] = 0.0 + wx[nx - 1] * xc[nx - 2];
+            for (r, w) in present.iter().zip(&wr[1..]) {
+                if let Some(r) = r {
+                    for ((t, &r), &w) in t.iter_mut().zip(r.iter()).zip(w.iter()) {
+                        *t += w * r;
                     }
                 }
             }
-        });
+        }
+    }
 }
 
-/// out = b − A x on a level with face fractions, zero outside the fluid.
-fn weighted_residual(d: Dims, w: &Weights, fluid: &[u8], x: &[f32], b: &[f32], out: &mut [f32]) {
-    out.par_chunks_mut(d.slab())
-        .enumerate()
-        .for_each(|(k, slab)| {
-            for j in 0..d.ny {
-                for i in 0..d.nx {
-                    let c = d.idx(i, j, k);
-                    slab[j * d.nx + i] = if fluid[c] == 0 {
-                        0.0
-                    } else {
-                        let nb = weighted_nb_sum(d, w, |n| x[n], (i, j, k), c);
-                        b[c] - (w.diag[c] * x[c] - nb)
-                    };
+/// o = b − (d x − nb) (or d x − nb without b) on fluid cells, 0 elsewhere.
+#[inline(always)]
+fn residual_row_body(
+    o: &mut [f32],
+    xc: &[f32],
+    nb: &[f32],
+    dg: RowDiag,
+    b: Option<&[f32]>,
+    fl: &[u8],
+) {
+    macro_rules! rows {
+        ($dg:expr, $conv:expr) => {
+            match b {
+                Some(b) => {
+                    for (((((o, &x), &n), &d), &b), &f) in
+                        o.iter_mut().zip(xc).zip(nb).zip($dg).zip(b).zip(fl)
+                    {
+                        let ax = $conv(d) * x - n;
+                        *o = select(f != 0, b - ax, 0.0);
+                    }
+                }
+                None => {
+                    for ((((o, &x), &n), &d), &f) in o.iter_mut().zip(xc).zip(nb).zip($dg).zip(fl) {
+                        let ax = $conv(d) * x - n;
+                        *o = select(f != 0, ax, 0.0);
+                    }
                 }
             }
-        });
+        };
+    }
+    match dg {
+        RowDiag::Plain(dg) => rows!(dg, f32::from),
+        RowDiag::Weighted(_, wd) => rows!(wd, |d: f32| d),
+    }
 }
 
-/// One Gauss–Seidel pass over the cells of `colour` ((i+j+k) mod 2), in place. A pass
-/// writes cells of one colour and reads only cells of the other, so its result does not
-/// depend on the order of the cells. It runs in two phases, z-slabs of even k then of odd
-/// k, each phase in parallel: a task writes only its own slab and reads its neighbours,
-/// which no task of the same phase writes. Inside an interior row the new value is
-/// computed for every cell (a branch-free loop the compiler vectorises) and stored only
-/// into the fluid cells of the colour; the values for the other cells are thrown away.
-fn rb_pass(lv: &mut Level, colour: usize) {
+/// `if take { a } else { b }` as bit operations, so that loops of it vectorise (the
+/// compiler keeps a branch or a scalar cmov for the plain `if`).
+#[inline(always)]
+fn select(take: bool, a: f32, b: f32) -> f32 {
+    let m = (take as u32).wrapping_neg();
+    f32::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+}
+
+/// o[i] = t[i] on the cells of colour parity `first` that are fluid (a blend,
+/// branch-free).
+#[inline(always)]
+fn store_colour_body(o: &mut [f32], t: &[f32], fl: &[u8], first: usize) {
+    let first = first as u32;
+    for (i, ((o, &t), &f)) in o.iter_mut().zip(t).zip(fl).enumerate() {
+        let take = ((i as u32 & 1) == first) & (f != 0);
+        *o = select(take, t, *o);
+    }
+}
+
+/// A row of `Pass::FirstRed`: (b + 0)/d on the fluid cells of parity `first`, else 0.
+#[inline(always)]
+fn first_red_row_body(row: &mut [f32], bb: &[f32], dg: RowDiag, fl: &[u8], first: u32) {
+    let red = |i: usize, f: u8| ((i as u32 & 1) == first) & (f != 0);
+    match dg {
+        RowDiag::Plain(dg) => {
+            for (i, (((x, &b), &d), &f)) in row.iter_mut().zip(bb).zip(dg).zip(fl).enumerate() {
+                *x = select(red(i, f), (b + 0.0) / f32::from(d), 0.0);
+            }
+        }
+        RowDiag::Weighted(_, wd) => {
+            for (i, (((x, &b), &d), &f)) in row.iter_mut().zip(bb).zip(wd).zip(fl).enumerate() {
+                *x = select(red(i, f), (b + 0.0) / d, 0.0);
+            }
+        }
+    }
+}
+
+/// One smoothing pass of a fused sequence (see `smooth`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Pass {
+    /// The first red pass from x = 0: every neighbour is zero, so a red fluid cell gets
+    /// (b + 0)/d (the value a red pass computes, sum of zeros included) and every other
+    /// cell 0. Saves clearing x and reading the stencil.
+    FirstRed,
+    /// A Gauss–Seidel pass over the cells of this colour ((i+j+k) mod 2), in place: it
+    /// writes cells of one colour and reads only cells of the other, so its result does
+    /// not depend on the order of the cells.
+    Colour(usize),
+}
+
+/// Runs pass `pass` on z-slab `k` of the level whose x is at `x`. Inside an interior
+/// row the new value is computed for every cell (a branch-free loop the compiler
+/// vectorises) and stored only into the fluid cells of the colour; the values for the
+/// other cells are thrown away.
+///
+/// # Safety
+/// `x` points at the level's x; while this runs no other thread may write slabs
+/// k − 1 … k + 1 or read slab k (`smooth`'s schedule guarantees it).
+unsafe fn smooth_slab(lv: &Level, x: SharedMut, pass: Pass, k: usize, tmp: &mut [f32]) {
     let d = lv.dims;
     let (nx, ns) = (d.nx, d.slab());
     let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
     let weights = lv.weights.as_ref();
-    // shared by the tasks of one smoothing phase (see the SAFETY note below)
-    let x = SharedMut(lv.x.as_mut_ptr());
-    let slab_task = |k: usize, tmp: &mut Vec<f32>| {
-        // SAFETY: slab k is written only by this task, and the slabs k ± 1 it reads are
-        // not written during its phase (see above); all three lie inside `lv.x`.
-        let own = unsafe { std::slice::from_raw_parts_mut(x.at(k * ns), ns) };
-        let near = |kk: usize| unsafe { std::slice::from_raw_parts(x.at(kk * ns), ns) };
-        let below = if k > 0 { near(k - 1) } else { &[][..] };
-        let above = if k + 1 < d.nz { near(k + 1) } else { &[][..] };
-        let base = k * ns;
-        for j in 0..d.ny {
-            let inner = inner_row(d, j, k);
-            let row = j * nx;
-            let first = (colour + j + k) % 2;
-            let update = |own: &mut [f32], i: usize| {
-                let c = base + row + i;
-                if fluid[c] == 0 {
-                    return;
-                }
-                let get = |n: usize| {
-                    if n < base {
-                        below[n + ns - base]
-                    } else if n >= base + ns {
-                        above[n - base - ns]
-                    } else {
-                        own[n - base]
-                    }
+    // SAFETY: see the function's contract; all three slabs lie inside x.
+    let own = unsafe { std::slice::from_raw_parts_mut(x.at(k * ns), ns) };
+    let base = k * ns;
+    let colour = match pass {
+        Pass::FirstRed => {
+            for (j, row) in own.chunks_mut(nx).enumerate() {
+                let c0 = base + j * nx;
+                let first = ((j + k) % 2) as u32;
+                let (fl, bb) = (&fluid[c0..c0 + nx], &b[c0..c0 + nx]);
+                let dg = match weights {
+                    Some(w) => RowDiag::Weighted([&[][..]; 5], &w.diag[c0..c0 + nx]),
+                    None => RowDiag::Plain(&diag[c0..c0 + nx]),
                 };
-                let v = match weights {
-                    Some(w) => (b[c] + weighted_nb_sum(d, w, get, (i, j, k), c)) / w.diag[c],
-                    None => (b[c] + nb_sum_by(d, get, (i, j, k), c, inner)) / f32::from(diag[c]),
-                };
-                own[row + i] = v;
-            };
-            // a level with face fractions takes the per-cell path everywhere
-            if !inner || nx < 3 || weights.is_some() {
-                for i in (first..nx).step_by(2) {
-                    update(own, i);
-                }
-                continue;
+                first_red_row(row, bb, dg, fl, first);
             }
-            {
+            return;
+        }
+        Pass::Colour(c) => c,
+    };
+    let near = |kk: usize| unsafe { std::slice::from_raw_parts(x.at(kk * ns), ns) };
+    let below = if k > 0 { near(k - 1) } else { &[][..] };
+    let above = if k + 1 < d.nz { near(k + 1) } else { &[][..] };
+    for j in 0..d.ny {
+        let inner = inner_row(d, j, k);
+        let row = j * nx;
+        let first = (colour + j + k) % 2;
+        let update = |own: &mut [f32], i: usize| {
+            let c = base + row + i;
+            if fluid[c] == 0 {
+                return;
+            }
+            let get = |n: usize| {
+                if n < base {
+                    below[n + ns - base]
+                } else if n >= base + ns {
+                    above[n - base - ns]
+                } else {
+                    own[n - base]
+                }
+            };
+            let v = match weights {
+                Some(w) => (b[c] + weighted_nb_sum(d, w, get, (i, j, k), c)) / w.diag[c],
+                None => (b[c] + nb_sum_by(d, get, (i, j, k), c, inner)) / f32::from(diag[c]),
+            };
+            own[row + i] = v;
+        };
+        if nx < 3 {
+            for i in (first..nx).step_by(2) {
+                update(own, i);
+            }
+            continue;
+        }
+        {
+            let c0 = base + row;
+            let dg = match weights {
+                Some(w) => RowDiag::Weighted(weight_rows(w, d, j, k), &w.diag[c0..c0 + nx]),
+                None => RowDiag::Plain(&diag[c0..c0 + nx]),
+            };
+            let (bb, t) = (&b[c0..c0 + nx], &mut tmp[..nx]);
+            if inner {
                 let rows = [
                     &own[row..row + nx],
                     &own[row - nx..row],
@@ -436,90 +721,106 @@ fn rb_pass(lv: &mut Level, colour: usize) {
                     &below[row..row + nx],
                     &above[row..row + nx],
                 ];
-                let c0 = base + row;
-                let (dg, bb) = (&diag[c0..c0 + nx], &b[c0..c0 + nx]);
-                let t = &mut tmp[..nx];
-                for i in 1..nx - 1 {
-                    t[i] = (bb[i] + row_nb(&rows, i)) / f32::from(dg[i]);
-                }
-            }
-            let fl = &fluid[base + row..base + row + nx];
-            let o = &mut own[row..row + nx];
-            for i in (first..nx).step_by(2) {
-                if i == 0 || i == nx - 1 {
-                    continue;
-                }
-                if fl[i] != 0 {
-                    o[i] = tmp[i];
-                }
-            }
-            if first == 0 {
-                update(own, 0);
-            }
-            if (nx - 1) % 2 == first {
-                update(own, nx - 1);
+                inner_nb(&rows, dg, t);
+                finish_smooth_row(bb, dg, t);
+            } else {
+                let present = [
+                    (j > 0).then(|| &own[row - nx..row]),
+                    (j + 1 < d.ny).then(|| &own[row + nx..row + 2 * nx]),
+                    (k > 0).then(|| &below[row..row + nx]),
+                    (k + 1 < d.nz).then(|| &above[row..row + nx]),
+                ];
+                edge_nb(&own[row..row + nx], present, dg, t);
+                finish_smooth_row(bb, dg, t);
             }
         }
-    };
-    if d.len() < SERIAL_BELOW {
-        let mut tmp = vec![0.0; nx];
-        for k in 0..d.nz {
-            slab_task(k, &mut tmp);
-        }
-        return;
-    }
-    for phase in 0..2 {
-        (0..(d.nz + 1 - phase) / 2)
-            .into_par_iter()
-            .for_each_init(|| vec![0.0; nx], |tmp, h| slab_task(2 * h + phase, tmp));
+        let fl = &fluid[base + row..base + row + nx];
+        store_colour(&mut own[row..row + nx], &tmp[..nx], fl, first);
     }
 }
 
-/// The first red pass from x = 0 in one write of x: every neighbour is zero, so a red
-/// fluid cell gets (b + 0)/d (the value `rb_pass` computes, sum of zeros included) and
-/// every other cell 0. Saves clearing x and reading the stencil.
-fn first_red_pass(lv: &mut Level) {
+/// t = (b + t)/d over a row whose neighbour sums are in t (every cell, its colour or
+/// not: a branch-free loop that vectorises).
+#[inline(always)]
+fn finish_smooth_row_body(bb: &[f32], dg: RowDiag, t: &mut [f32]) {
+    match dg {
+        RowDiag::Plain(dg) => {
+            for ((t, &b), &d) in t.iter_mut().zip(bb).zip(dg) {
+                *t = (b + *t) / f32::from(d);
+            }
+        }
+        RowDiag::Weighted(_, wd) => {
+            for ((t, &b), &d) in t.iter_mut().zip(bb).zip(wd) {
+                *t = (b + *t) / d;
+            }
+        }
+    }
+}
+
+/// Runs a sequence of smoothing passes over the level, fused into one sweep through
+/// memory (temporal blocking by z-slabs): pass p runs on slab k once pass p − 1 has
+/// run on slabs k − 1 … k + 1, so a wavefront (step t: pass p on slab t − p) keeps the
+/// few slabs in flight in cache instead of streaming the level once per pass.
+///
+/// Each pass on a slab is a fixed function of slabs that are final for it, so any order
+/// that respects those dependencies gives the same bits: the thread count and the block
+/// split do not change the result. In parallel the slabs are cut into one block per
+/// thread. Phase 1: each block runs the wavefront over the slabs it can reach without
+/// touching a neighbouring block's (pass p on slabs k0 + 1 + p … k1 − 1 − p, a
+/// trapezoid; the domain's ends do not shrink). Phase 2: the triangles left around each
+/// cut (pass p on k0 − p … k0 + p), in pass order, in parallel; blocks are at least two
+/// passes' worth of slabs long so that no two triangles touch each other's slabs.
+fn smooth(lv: &mut Level, passes: &[Pass]) {
     let d = lv.dims;
-    let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
-    let weights = lv.weights.as_ref();
-    let rows = |k: usize, slab: &mut [f32]| {
-        for (j, row) in slab.chunks_mut(d.nx).enumerate() {
-            let c0 = d.idx(0, j, k);
-            let first = (j + k) % 2;
-            let (fl, bb) = (&fluid[c0..c0 + d.nx], &b[c0..c0 + d.nx]);
-            match weights {
-                Some(w) => {
-                    let wd = &w.diag[c0..c0 + d.nx];
-                    for (i, x) in row.iter_mut().enumerate() {
-                        *x = if (i & 1) == first && fl[i] != 0 {
-                            (bb[i] + 0.0) / wd[i]
-                        } else {
-                            0.0
-                        };
-                    }
-                }
-                None => {
-                    let dg = &diag[c0..c0 + d.nx];
-                    for (i, x) in row.iter_mut().enumerate() {
-                        *x = if (i & 1) == first && fl[i] != 0 {
-                            (bb[i] + 0.0) / f32::from(dg[i])
-                        } else {
-                            0.0
-                        };
-                    }
+    let (nz, np) = (d.nz, passes.len());
+    let x = SharedMut(lv.x.as_mut_ptr());
+    let lv = &*lv;
+    // SAFETY (all calls below): the schedule above; a thread writes slab k only while
+    // no other thread reads or writes slabs k − 1 … k + 1.
+    let run =
+        |p: usize, k: usize, tmp: &mut [f32]| unsafe { smooth_slab(lv, x, passes[p], k, tmp) };
+    let wave = |lo: &dyn Fn(usize) -> usize, hi: &dyn Fn(usize) -> usize, tmp: &mut [f32]| {
+        // inclusive ranges lo(p) ..= hi(p) of slabs for pass p; empty when lo > hi
+        for t in lo(0)..=hi(0) + np - 1 {
+            for p in 0..np.min(t + 1) {
+                let k = t - p;
+                if k >= lo(p) && k <= hi(p) {
+                    run(p, k, tmp);
                 }
             }
         }
     };
-    if d.len() < SERIAL_BELOW {
-        for (k, slab) in lv.x.chunks_mut(d.slab()).enumerate() {
-            rows(k, slab);
-        }
+    let blocks = if d.len() < SERIAL_BELOW {
+        1
     } else {
-        lv.x.par_chunks_mut(d.slab())
-            .enumerate()
-            .for_each(|(k, slab)| rows(k, slab));
+        rayon::current_num_threads().min(nz / (2 * np + 2)).max(1)
+    };
+    if blocks == 1 {
+        let mut tmp = vec![0.0; d.nx];
+        wave(&|_| 0, &|_| nz - 1, &mut tmp);
+        return;
     }
+    let start = |b: usize| b * nz / blocks;
+    (0..blocks).into_par_iter().for_each_init(
+        || vec![0.0; d.nx],
+        |tmp, b| {
+            let (k0, k1) = (start(b), start(b + 1));
+            let lo = |p: usize| if b == 0 { 0 } else { k0 + 1 + p };
+            let hi = |p: usize| if b + 1 == blocks { nz - 1 } else { k1 - 1 - p };
+            wave(&lo, &hi, tmp);
+        },
+    );
+    (1..blocks).into_par_iter().for_each_init(
+        || vec![0.0; d.nx],
+        |tmp, b| {
+            let k0 = start(b);
+            for p in 0..np {
+                for k in k0 - p..=k0 + p {
+                    run(p, k, tmp);
+                }
+            }
+        },
+    );
 }
 
 /// 1-D prolongation weights: for each fine index, its two coarse parents (clamped).
@@ -587,9 +888,11 @@ impl Transfer {
 /// the whole coarse row, so every coarse cell sums its 64 terms in the order z, y, x, as
 /// a per-cell loop would.
 fn restrict(t: &Transfer, fd: Dims, cd: Dims, fr: &[f32], cfluid: &[u8], cb: &mut [f32]) {
-    cb.par_chunks_mut(cd.slab())
-        .enumerate()
-        .for_each(|(kc, slab)| {
+    let r = t.regular_x.clone();
+    let half = fd.nx.div_ceil(2);
+    cb.par_chunks_mut(cd.slab()).enumerate().for_each_init(
+        || (vec![0.0f32; half], vec![0.0f32; half]),
+        |(ev, od), (kc, slab)| {
             for jc in 0..cd.ny {
                 let acc = &mut slab[jc * cd.nx..(jc + 1) * cd.nx];
                 acc.fill(0.0);
@@ -598,23 +901,40 @@ fn restrict(t: &Transfer, fd: Dims, cd: Dims, fr: &[f32], cfluid: &[u8], cb: &mu
                         let wyz = wy * wz;
                         let base = fd.idx(0, jf, kf);
                         let row = &fr[base..base + fd.nx];
-                        let add = |a: &mut f32, ic: usize| {
-                            for &(iff, wx) in &t.chi[0][ic] {
-                                *a += wx * wyz * row[iff];
-                            }
-                        };
-                        let r = t.regular_x.clone();
                         for ic in (0..r.start).chain(r.end..cd.nx) {
-                            add(&mut acc[ic], ic);
+                            for &(iff, wx) in &t.chi[0][ic] {
+                                acc[ic] += wx * wyz * row[iff];
+                            }
                         }
-                        // ¼ ¾ ¾ ¼ from 2i−1 … 2i+2; (w·wyz)·r as `add` computes it
+                        if r.is_empty() {
+                            continue;
+                        }
+                        // ¼ ¾ ¾ ¼ from 2i−1 … 2i+2, (w·wyz)·r as above: the row split
+                        // into even and odd cells first, so that the loop reads
+                        // consecutive values and vectorises (same terms, same order)
+                        let pairs = fd.nx / 2;
+                        let (ev2, od2) = (&mut ev[..pairs], &mut od[..pairs]);
+                        let row2 = &row[..2 * pairs];
+                        for m in 0..pairs {
+                            ev2[m] = row2[2 * m];
+                            od2[m] = row2[2 * m + 1];
+                        }
+                        if fd.nx % 2 == 1 {
+                            ev[pairs] = row[fd.nx - 1];
+                        }
                         let (q, h) = (0.25 * wyz, 0.75 * wyz);
-                        for (ic, a) in acc[r.clone()].iter_mut().enumerate() {
-                            let f = 2 * (ic + r.start);
-                            *a += q * row[f - 1];
-                            *a += h * row[f];
-                            *a += h * row[f + 1];
-                            *a += q * row[f + 2];
+                        let n = r.len();
+                        let (o_lo, e_c, o_c, e_hi) = (
+                            &od[r.start - 1..r.start - 1 + n],
+                            &ev[r.start..r.start + n],
+                            &od[r.start..r.start + n],
+                            &ev[r.start + 1..r.start + 1 + n],
+                        );
+                        for (m, a) in acc[r.clone()].iter_mut().enumerate() {
+                            *a += q * o_lo[m];
+                            *a += h * e_c[m];
+                            *a += h * o_c[m];
+                            *a += q * e_hi[m];
                         }
                     }
                 }
@@ -623,43 +943,91 @@ fn restrict(t: &Transfer, fd: Dims, cd: Dims, fr: &[f32], cfluid: &[u8], cb: &mu
                     *a = if f == 0 { 0.0 } else { 0.5 * *a };
                 }
             }
-        });
+        },
+    );
 }
 
 /// Adds the trilinear prolongation of the coarse `cx` into the fine `fx` on fluid cells.
 /// Row by row over the four coarse rows a fine row reads; each cell sums its 8 terms in
 /// the order z, y, x. The weights are products of ¼ and ¾, exact in f32, so forming them
-/// per row instead of per term gives the same values.
+/// per row instead of per term gives the same values. Away from the ends of a row the
+/// even and odd fine cells are formed apart (consecutive coarse values each, so the loops
+/// vectorise) and then interleaved.
 fn prolong_add(t: &Transfer, fd: Dims, cd: Dims, cx: &[f32], ffluid: &[u8], fx: &mut [f32]) {
-    fx.par_chunks_mut(fd.slab())
-        .enumerate()
-        .for_each(|(k, slab)| {
+    // fine cells 2m and 2m + 1 for m in 1..hi have the unclamped parents m, m ∓ 1
+    let hi = (cd.nx.saturating_sub(1)).min(fd.nx / 2).max(1);
+    let n = hi - 1;
+    fx.par_chunks_mut(fd.slab()).enumerate().for_each_init(
+        || (vec![0.0f32; n], vec![0.0f32; n]),
+        |(se, so), (k, slab)| {
             for j in 0..fd.ny {
                 let mut rows = [(&cx[..0], 0.0f32); 4];
-                let mut n = 0;
+                let mut nr = 0;
                 for &(kc, wz) in &t.par[2][k] {
                     for &(jc, wy) in &t.par[1][j] {
                         let base = cd.idx(0, jc, kc);
-                        rows[n] = (&cx[base..base + cd.nx], wy * wz);
-                        n += 1;
+                        rows[nr] = (&cx[base..base + cd.nx], wy * wz);
+                        nr += 1;
                     }
                 }
                 let fl = &ffluid[fd.idx(0, j, k)..fd.idx(0, j, k) + fd.nx];
                 let out = &mut slab[j * fd.nx..(j + 1) * fd.nx];
-                for (i, (o, &f)) in out.iter_mut().zip(fl).enumerate() {
-                    if f == 0 {
-                        continue;
-                    }
+                let cell = |i: usize| {
                     let [(i0, w0), (i1, w1)] = t.par[0][i];
                     let mut s = 0.0f32;
                     for &(row, wyz) in &rows {
                         s += w0 * wyz * row[i0];
                         s += w1 * wyz * row[i1];
                     }
-                    *o += s;
+                    s
+                };
+                if n > 0 {
+                    prolong_row(&rows, se, so, &mut out[2..2 + 2 * n], &fl[2..2 + 2 * n]);
+                }
+                for i in (0..2.min(fd.nx)).chain((2 + 2 * n).max(2)..fd.nx) {
+                    if fl[i] != 0 {
+                        out[i] += cell(i);
+                    }
                 }
             }
-        });
+        },
+    );
+}
+
+/// The regular part of a fine row of `prolong_add`: fine cells 2m + 2 (even, parents
+/// m + 1 and m) and 2m + 3 (odd, parents m + 1 and m + 2) for m < n, formed apart in
+/// `se`/`so` (consecutive coarse values, so the loops vectorise) and interleaved into
+/// `out` on the fluid cells.
+#[inline(always)]
+fn prolong_row_body(
+    rows: &[(&[f32], f32); 4],
+    se: &mut [f32],
+    so: &mut [f32],
+    out: &mut [f32],
+    fl: &[u8],
+) {
+    let n = se.len();
+    se.fill(0.0);
+    so.fill(0.0);
+    for &(row, wyz) in rows {
+        let (a, b) = (0.75 * wyz, 0.25 * wyz);
+        let (lo, c, up) = (&row[0..n], &row[1..1 + n], &row[2..2 + n]);
+        for m in 0..n {
+            se[m] += a * c[m];
+            se[m] += b * lo[m];
+            so[m] += a * c[m];
+            so[m] += b * up[m];
+        }
+    }
+    for (((o, f), &e), &od) in out
+        .chunks_exact_mut(2)
+        .zip(fl.chunks_exact(2))
+        .zip(&*se)
+        .zip(&*so)
+    {
+        o[0] = select(f[0] != 0, o[0] + e, o[0]);
+        o[1] = select(f[1] != 0, o[1] + od, o[1]);
+    }
 }
 
 /// Settings of the solve.
@@ -764,31 +1132,32 @@ impl PoissonSolver {
     fn vcycle(&mut self, l: usize) {
         let last = self.levels.len() - 1;
         let lv = &mut self.levels[l];
-        // x starts at zero, so the first red pass is b/d on red cells (first_red_pass)
-        first_red_pass(lv);
+        // x starts at zero, so the first red pass is b/d on red cells (Pass::FirstRed)
+        let red_black = |first: usize, n: usize| (0..n).map(move |i| Pass::Colour((first + i) % 2));
         if l == last {
-            for sweep in 0..self.coarse_sweeps {
-                if sweep > 0 {
-                    rb_pass(lv, 0);
-                }
-                rb_pass(lv, 1);
-            }
-            for _ in 0..self.coarse_sweeps {
-                rb_pass(lv, 1);
-                rb_pass(lv, 0);
-            }
+            let pre: Vec<Pass> = std::iter::once(Pass::FirstRed)
+                .chain(red_black(1, 2 * self.coarse_sweeps - 1))
+                .collect();
+            smooth(lv, &pre);
+            smooth(
+                lv,
+                &red_black(1, 2 * self.coarse_sweeps).collect::<Vec<_>>(),
+            );
             return;
         }
-        for sweep in 0..self.sweeps {
-            if sweep > 0 {
-                rb_pass(lv, 0);
-            }
-            rb_pass(lv, 1);
-        }
-        match &lv.weights {
-            Some(w) => weighted_residual(lv.dims, w, &lv.fluid, &lv.x, &lv.b, &mut lv.r),
-            None => residual(lv.dims, &lv.diag, &lv.fluid, &lv.x, Some(&lv.b), &mut lv.r),
-        }
+        let pre: Vec<Pass> = std::iter::once(Pass::FirstRed)
+            .chain(red_black(1, 2 * self.sweeps - 1))
+            .collect();
+        smooth(lv, &pre);
+        residual(
+            lv.dims,
+            &lv.diag,
+            lv.weights.as_ref(),
+            &lv.fluid,
+            &lv.x,
+            Some(&lv.b),
+            &mut lv.r,
+        );
         // restrict r (fine) into b (coarse)
         {
             let (fine, coarse) = self.levels.split_at_mut(l + 1);
@@ -802,11 +1171,8 @@ impl PoissonSolver {
             let (f, c) = (&mut fine[l], &coarse[0]);
             prolong_add(&self.transfers[l], f.dims, c.dims, &c.x, &f.fluid, &mut f.x);
         }
-        let lv = &mut self.levels[l];
-        for _ in 0..self.sweeps {
-            rb_pass(lv, 1);
-            rb_pass(lv, 0);
-        }
+        let post: Vec<Pass> = red_black(1, 2 * self.sweeps).collect();
+        smooth(&mut self.levels[l], &post);
     }
 
     /// Solves `A p = b` starting from the given `p`. Entries of `b` outside the fluid are
@@ -842,7 +1208,7 @@ impl PoissonSolver {
         let mut it = 0;
         loop {
             let lv0 = &self.levels[0];
-            residual(d, &lv0.diag, &lv0.fluid, p, Some(b), &mut self.r);
+            residual(d, &lv0.diag, None, &lv0.fluid, p, Some(b), &mut self.r);
             let true_r = det_sum(n, |i| (self.r[i] as f64).powi(2)).sqrt() / bnorm;
             if true_r <= params.tolerance || it >= params.max_iterations {
                 return SolveStats {
@@ -873,7 +1239,7 @@ impl PoissonSolver {
         while it < max_iterations {
             it += 1;
             let lv0 = &self.levels[0];
-            residual(d, &lv0.diag, &lv0.fluid, &self.s, None, &mut self.q);
+            residual(d, &lv0.diag, None, &lv0.fluid, &self.s, None, &mut self.q);
             let sq = det_sum(n, |i| self.s[i] as f64 * self.q[i] as f64);
             if sq <= 0.0 {
                 break;
@@ -930,7 +1296,7 @@ impl PoissonSolver {
     /// `out = A x` on the finest level (for tests and diagnostics).
     pub fn apply(&self, x: &[f32], out: &mut [f32]) {
         let lv = &self.levels[0];
-        residual(lv.dims, &lv.diag, &lv.fluid, x, None, out);
+        residual(lv.dims, &lv.diag, None, &lv.fluid, x, None, out);
     }
 }
 
@@ -1035,6 +1401,139 @@ mod tests {
         assert!(st.iterations <= 15, "{st:?}");
         let plain = PoissonSolver::new(d, &vec![1u8; d.len()], open);
         assert!(plain.levels.iter().all(|l| l.weights.is_none()));
+    }
+
+    /// The level's smoothing passes and residual one cell at a time, straight from the
+    /// definitions (`nb_sum` / `weighted_nb_sum`): the reference of the row kernels.
+    fn reference_pass(lv: &mut Level, pass: Pass) {
+        let d = lv.dims;
+        for c in 0..d.len() {
+            let (i, j, k) = d.ijk(c);
+            let red = (i + j + k) % 2 == 0;
+            let diag = |c: usize| match &lv.weights {
+                Some(w) => w.diag[c],
+                None => f32::from(lv.diag[c]),
+            };
+            match pass {
+                Pass::FirstRed => {
+                    lv.x[c] = if red && lv.fluid[c] != 0 {
+                        (lv.b[c] + 0.0) / diag(c)
+                    } else {
+                        0.0
+                    };
+                }
+                Pass::Colour(col) if (i + j + k) % 2 == col && lv.fluid[c] != 0 => {
+                    let nb = match &lv.weights {
+                        Some(w) => weighted_nb_sum(d, w, |n| lv.x[n], (i, j, k), c),
+                        None => nb_sum(d, &lv.x, (i, j, k), c, inner_row(d, j, k)),
+                    };
+                    lv.x[c] = (lv.b[c] + nb) / diag(c);
+                }
+                Pass::Colour(_) => {}
+            }
+        }
+    }
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    #[test]
+    fn fused_smoothing_and_the_residual_equal_the_per_cell_definitions_bit_for_bit() {
+        // a plain level with scattered solids and a level with face fractions (the first
+        // coarse level of a 64³ box with a slit wall)
+        let d = Dims::new(41, 36, 48);
+        let mut fluid: Vec<u8> = random_rhs(d.len(), 9)
+            .iter()
+            .map(|&r| u8::from(r > -0.35))
+            .collect();
+        fluid[d.idx(5, 5, 5)] = 1;
+        let plain = PoissonSolver::new(d, &fluid, [true, false, false, true, false, true]);
+        let n = 64;
+        let sd = Dims::new(n, n, n);
+        let mut slit = vec![1u8; sd.len()];
+        for (c, f) in slit.iter_mut().enumerate() {
+            let (i, j, _) = sd.ijk(c);
+            if (n / 3..n / 3 + 3).contains(&j) && i != n / 2 + 1 {
+                *f = 0;
+            }
+        }
+        let weighted = PoissonSolver::new(sd, &slit, [false, false, false, true, false, false]);
+        let passes = [
+            Pass::FirstRed,
+            Pass::Colour(1),
+            Pass::Colour(0),
+            Pass::Colour(1),
+        ];
+        for mut lv in [plain.levels[0].clone(), weighted.levels[1].clone()] {
+            assert!(
+                lv.dims.len() >= SERIAL_BELOW,
+                "the parallel schedule is under test"
+            );
+            lv.b = random_rhs(lv.dims.len(), 11);
+            let mut want = lv.clone();
+            for &p in &passes {
+                reference_pass(&mut want, p);
+            }
+            for &p in &[Pass::Colour(0), Pass::Colour(1)] {
+                reference_pass(&mut want, p);
+            }
+            for threads in [1, 2, 3, 4] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let mut got = lv.clone();
+                pool.install(|| {
+                    smooth(&mut got, &passes);
+                    smooth(&mut got, &[Pass::Colour(0), Pass::Colour(1)]);
+                });
+                assert_eq!(
+                    bits(&got.x),
+                    bits(&want.x),
+                    "{threads} threads, weighted: {}",
+                    lv.weights.is_some()
+                );
+            }
+            // the residual against b − A x cell by cell
+            let x = want.x.clone();
+            let mut r = vec![0.0; x.len()];
+            residual(
+                lv.dims,
+                &lv.diag,
+                lv.weights.as_ref(),
+                &lv.fluid,
+                &x,
+                Some(&lv.b),
+                &mut r,
+            );
+            let dd = lv.dims;
+            for c in 0..dd.len() {
+                let (i, j, k) = dd.ijk(c);
+                let want_r = if lv.fluid[c] == 0 {
+                    0.0
+                } else {
+                    match &lv.weights {
+                        Some(w) => {
+                            lv.b[c]
+                                - (w.diag[c] * x[c]
+                                    - weighted_nb_sum(dd, w, |n| x[n], (i, j, k), c))
+                        }
+                        None => {
+                            lv.b[c]
+                                - (f32::from(lv.diag[c]) * x[c]
+                                    - nb_sum(dd, &x, (i, j, k), c, inner_row(dd, j, k)))
+                        }
+                    }
+                };
+                assert_eq!(
+                    r[c].to_bits(),
+                    want_r.to_bits(),
+                    "residual at {:?}",
+                    (i, j, k)
+                );
+            }
+        }
     }
 
     #[test]
