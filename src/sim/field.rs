@@ -116,6 +116,24 @@ pub const SUM_CHUNK: usize = 4096;
 /// and the loop vectorises; still a fixed order.
 #[inline(always)]
 pub fn chunk_sum(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if avx2() {
+        // SAFETY: the CPU has AVX2 (checked by `avx2`).
+        return unsafe { chunk_sum_avx2(lo, hi, f) };
+    }
+    chunk_sum_body(lo, hi, f)
+}
+
+/// `chunk_sum_body` compiled for AVX2 (four f64 lanes instead of two; the same adds and
+/// multiplies, no FMA, so the same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn chunk_sum_avx2(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
+    chunk_sum_body(lo, hi, f)
+}
+
+#[inline(always)]
+fn chunk_sum_body(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
     let mut acc = [0.0f64; 8];
     let mut i = lo;
     while i + 8 <= hi {

@@ -389,48 +389,101 @@ fn residual(
     b: Option<&[f32]>,
     out: &mut [f32],
 ) {
+    residual_then(d, diag, weights, fluid, x, b, out, |_, _| ());
+}
+
+/// `residual`, then `after(k, slab)` on each finished z-slab of `out` (while it is in
+/// cache); returns what `after` gave, slab by slab.
+#[allow(clippy::too_many_arguments)]
+fn residual_then<R: Send>(
+    d: Dims,
+    diag: &[u8],
+    weights: Option<&Weights>,
+    fluid: &[u8],
+    x: &[f32],
+    b: Option<&[f32]>,
+    out: &mut [f32],
+    after: impl Fn(usize, &[f32]) -> R + Sync,
+) -> Vec<R> {
     let nx = d.nx;
-    out.par_chunks_mut(d.slab()).enumerate().for_each_init(
-        || vec![0.0f32; nx],
-        |nb, (k, slab)| {
-            for j in 0..d.ny {
-                let row = d.idx(0, j, k);
-                let o = &mut slab[j * nx..(j + 1) * nx];
-                if nx < 3 {
-                    for (i, o) in o.iter_mut().enumerate() {
-                        let c = row + i;
-                        *o = if fluid[c] == 0 {
-                            0.0
-                        } else {
-                            let ax = match weights {
-                                Some(w) => {
-                                    w.diag[c] * x[c] - weighted_nb_sum(d, w, |n| x[n], (i, j, k), c)
-                                }
-                                None => {
-                                    f32::from(diag[c]) * x[c]
-                                        - nb_sum(d, x, (i, j, k), c, inner_row(d, j, k))
-                                }
+    out.par_chunks_mut(d.slab())
+        .enumerate()
+        .map_init(
+            || vec![0.0f32; nx],
+            |nb, (k, slab)| {
+                for j in 0..d.ny {
+                    let row = d.idx(0, j, k);
+                    let o = &mut slab[j * nx..(j + 1) * nx];
+                    if nx < 3 {
+                        for (i, o) in o.iter_mut().enumerate() {
+                            let c = row + i;
+                            *o = if fluid[c] == 0 {
+                                0.0
+                            } else {
+                                let ax = match weights {
+                                    Some(w) => {
+                                        w.diag[c] * x[c]
+                                            - weighted_nb_sum(d, w, |n| x[n], (i, j, k), c)
+                                    }
+                                    None => {
+                                        f32::from(diag[c]) * x[c]
+                                            - nb_sum(d, x, (i, j, k), c, inner_row(d, j, k))
+                                    }
+                                };
+                                b.map_or(ax, |b| b[c] - ax)
                             };
-                            b.map_or(ax, |b| b[c] - ax)
-                        };
+                        }
+                        continue;
                     }
-                    continue;
+                    let dg = row_diag(d, diag, weights, j, k);
+                    let nb = &mut nb[..nx];
+                    row_nb_sums(d, x, j, k, dg, nb);
+                    let fl = &fluid[row..row + nx];
+                    residual_row(
+                        o,
+                        &x[row..row + nx],
+                        nb,
+                        dg,
+                        b.map(|b| &b[row..row + nx]),
+                        fl,
+                    );
                 }
-                let dg = row_diag(d, diag, weights, j, k);
-                let nb = &mut nb[..nx];
-                row_nb_sums(d, x, j, k, dg, nb);
-                let fl = &fluid[row..row + nx];
-                residual_row(
-                    o,
-                    &x[row..row + nx],
-                    nb,
-                    dg,
-                    b.map(|b| &b[row..row + nx]),
-                    fl,
-                );
-            }
-        },
-    );
+                after(k, slab)
+            },
+        )
+        .collect()
+}
+
+/// The finest-level `residual` into `out` and Σ outᵢ·withᵢ (Σ outᵢ² without `with`) as
+/// `det_sum` forms it (same chunks, same order, so the same bits), each slab's chunks
+/// summed right after the slab is written when slabs are whole chunks.
+fn residual_dot(
+    d: Dims,
+    diag: &[u8],
+    fluid: &[u8],
+    x: &[f32],
+    b: Option<&[f32]>,
+    out: &mut [f32],
+    with: Option<&[f32]>,
+) -> f64 {
+    let ns = d.slab();
+    let term = |o: f32, i: usize| o as f64 * with.map_or(o, |w| w[i]) as f64;
+    if !ns.is_multiple_of(SUM_CHUNK) {
+        residual(d, diag, None, fluid, x, b, out);
+        let out = &*out;
+        return det_sum(d.len(), |i| term(out[i], i));
+    }
+    let parts = residual_then(d, diag, None, fluid, x, b, out, |k, slab| {
+        slab.chunks(SUM_CHUNK)
+            .enumerate()
+            .map(|(c, ch)| {
+                let lo = k * ns + c * SUM_CHUNK;
+                chunk_sum(0, ch.len(), |i| term(ch[i], lo + i))
+            })
+            .collect::<Vec<f64>>()
+    });
+    let partial: Vec<f64> = parts.into_iter().flatten().collect();
+    partial.iter().sum()
 }
 
 /// The diagonal of row (j, k): the plain operator's bytes, or the level's face-fraction
@@ -793,7 +846,9 @@ fn smooth(lv: &mut Level, passes: &[Pass]) {
     let blocks = if d.len() < SERIAL_BELOW {
         1
     } else {
-        rayon::current_num_threads().min(nz / (2 * np + 2)).max(1)
+        (2 * rayon::current_num_threads())
+            .min(nz / (2 * np + 2))
+            .max(1)
     };
     if blocks == 1 {
         let mut tmp = vec![0.0; d.nx];
@@ -1208,8 +1263,9 @@ impl PoissonSolver {
         let mut it = 0;
         loop {
             let lv0 = &self.levels[0];
-            residual(d, &lv0.diag, None, &lv0.fluid, p, Some(b), &mut self.r);
-            let true_r = det_sum(n, |i| (self.r[i] as f64).powi(2)).sqrt() / bnorm;
+            let true_r = residual_dot(d, &lv0.diag, &lv0.fluid, p, Some(b), &mut self.r, None)
+                .sqrt()
+                / bnorm;
             if true_r <= params.tolerance || it >= params.max_iterations {
                 return SolveStats {
                     iterations: it,
@@ -1239,8 +1295,15 @@ impl PoissonSolver {
         while it < max_iterations {
             it += 1;
             let lv0 = &self.levels[0];
-            residual(d, &lv0.diag, None, &lv0.fluid, &self.s, None, &mut self.q);
-            let sq = det_sum(n, |i| self.s[i] as f64 * self.q[i] as f64);
+            let sq = residual_dot(
+                d,
+                &lv0.diag,
+                &lv0.fluid,
+                &self.s,
+                None,
+                &mut self.q,
+                Some(&self.s),
+            );
             if sq <= 0.0 {
                 break;
             }
