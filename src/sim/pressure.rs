@@ -378,24 +378,11 @@ enum RowDiag<'a> {
     Weighted([&'a [f32]; 5], &'a [f32]),
 }
 
-/// out = b − A x (or A x when `b` is None), zero outside the fluid; `weights` for a
-/// level with face fractions (then `diag` is unused).
-fn residual(
-    d: Dims,
-    diag: &[u8],
-    weights: Option<&Weights>,
-    fluid: &[u8],
-    x: &[f32],
-    b: Option<&[f32]>,
-    out: &mut [f32],
-) {
-    residual_then(d, diag, weights, fluid, x, b, out, |_, _| ());
-}
-
-/// `residual`, then `after(k, slab)` on each finished z-slab of `out` (while it is in
-/// cache); returns what `after` gave, slab by slab.
+/// out = b − A x (or A x when `b` is None), zero outside the fluid (`weights` for a
+/// level with face fractions, then `diag` is unused); then `after(k, slab)` on each
+/// finished z-slab of `out` while it is in cache. Returns what `after` gave, by slab.
 #[allow(clippy::too_many_arguments)]
-fn residual_then<R: Send>(
+fn residual<R: Send>(
     d: Dims,
     diag: &[u8],
     weights: Option<&Weights>,
@@ -469,11 +456,11 @@ fn residual_dot(
     let ns = d.slab();
     let term = |o: f32, i: usize| o as f64 * with.map_or(o, |w| w[i]) as f64;
     if !ns.is_multiple_of(SUM_CHUNK) {
-        residual(d, diag, None, fluid, x, b, out);
+        residual(d, diag, None, fluid, x, b, out, |_, _| ());
         let out = &*out;
         return det_sum(d.len(), |i| term(out[i], i));
     }
-    let parts = residual_then(d, diag, None, fluid, x, b, out, |k, slab| {
+    let parts = residual(d, diag, None, fluid, x, b, out, |k, slab| {
         slab.chunks(SUM_CHUNK)
             .enumerate()
             .map(|(c, ch)| {
@@ -1212,6 +1199,7 @@ impl PoissonSolver {
             &lv.x,
             Some(&lv.b),
             &mut lv.r,
+            |_, _| (),
         );
         // restrict r (fine) into b (coarse)
         {
@@ -1359,7 +1347,7 @@ impl PoissonSolver {
     /// `out = A x` on the finest level (for tests and diagnostics).
     pub fn apply(&self, x: &[f32], out: &mut [f32]) {
         let lv = &self.levels[0];
-        residual(lv.dims, &lv.diag, None, &lv.fluid, x, None, out);
+        residual(lv.dims, &lv.diag, None, &lv.fluid, x, None, out, |_, _| ());
     }
 }
 
@@ -1569,6 +1557,7 @@ mod tests {
                 &x,
                 Some(&lv.b),
                 &mut r,
+                |_, _| (),
             );
             let dd = lv.dims;
             for c in 0..dd.len() {
