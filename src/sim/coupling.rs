@@ -6,6 +6,7 @@ use super::grid::{FaceImpulse, GridParams, GridState};
 use super::kernels::transfer_gaussian;
 use super::sph::Particles;
 use glam::Vec3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Drag coupling (eq 8).
@@ -196,25 +197,60 @@ pub fn transfer_weights(
     let home_idx = d.idx(home.0, home.1, home.2);
     let (ci, cj, ck) = (g.x.floor() as i64, g.y.floor() as i64, g.z.floor() as i64);
     let mut total = 0.0f64;
-    for k in ck - reach..=ck + reach {
-        for j in cj - reach..=cj + reach {
-            for i in ci - reach..=ci + reach {
-                if i < 0
-                    || j < 0
-                    || k < 0
-                    || i >= d.nx as i64
-                    || j >= d.ny as i64
-                    || k >= d.nz as i64
-                {
-                    continue;
-                }
+    // Only the cells of each row that can lie within r_t are visited: the row's chord
+    // of the ball (in cells, f64) widened by a relative slack far above the f32 rounding
+    // of the exact test below, plus one cell, so that every cell the test accepts is
+    // visited, in the same order as over the whole cube (same list, same bits). The
+    // home cell's row always reaches it (the 1e-30 case).
+    let rc2 = (rt / gp.dx) as f64 * (rt / gp.dx) as f64;
+    let slack = 1e-3 * (rc2 + 1.0);
+    let (gx, gy, gz) = (g.x as f64, g.y as f64, g.z as f64);
+    // The Gaussian is separable: exp(−4.5 d²/r²) = Πₐ exp(−4.5 dₐ²/r²), three short
+    // tables of factors per particle instead of an exp per cell.
+    let factors = |c0: i64, n: usize, a: usize| -> Vec<f32> {
+        (c0 - reach..=c0 + reach)
+            .map(|i| {
+                let centre = gp.origin[a] + (i as f32 + 0.5) * gp.dx;
+                let da = centre - x[a];
+                // zero past r_t along the axis, where no cell of the ball lies
+                transfer_gaussian(da * da, rt) * f32::from(u8::from(i >= 0 && i < n as i64))
+            })
+            .collect()
+    };
+    let (ex, ey, ez) = (
+        factors(ci, d.nx, 0),
+        factors(cj, d.ny, 1),
+        factors(ck, d.nz, 2),
+    );
+    for k in (ck - reach).max(0)..=(ck + reach).min(d.nz as i64 - 1) {
+        let dz = k as f64 + 0.5 - gz;
+        for j in (cj - reach).max(0)..=(cj + reach).min(d.ny as i64 - 1) {
+            let dy = j as f64 + 0.5 - gy;
+            let eyz = ez[(k - ck + reach) as usize] * ey[(j - cj + reach) as usize];
+            let rem = rc2 - dy * dy - dz * dz + slack;
+            let home_row = (j as usize, k as usize) == (home.1, home.2);
+            let (mut lo, mut hi) = if rem >= 0.0 {
+                let h = rem.sqrt() + 1.0;
+                ((gx - 0.5 - h).floor() as i64, (gx - 0.5 + h).ceil() as i64)
+            } else {
+                (i64::MAX, i64::MIN)
+            };
+            if home_row {
+                lo = lo.min(home.0 as i64);
+                hi = hi.max(home.0 as i64);
+            }
+            for i in lo.max(ci - reach).max(0)..=hi.min(ci + reach).min(d.nx as i64 - 1) {
                 let (iu, ju, ku) = (i as usize, j as usize, k as usize);
                 let c = d.idx(iu, ju, ku);
                 if grid.solid[c] != 0 {
                     continue;
                 }
                 let d2 = (gp.cell_center(iu, ju, ku) - x).length_squared();
-                let mut w = transfer_gaussian(d2, rt);
+                let mut w = if d2 > rt * rt {
+                    0.0
+                } else {
+                    eyz * ex[(i - ci + reach) as usize]
+                };
                 if c == home_idx && w == 0.0 {
                     w = 1e-30; // r_t smaller than the distance to the nearest centre
                 }
@@ -298,19 +334,44 @@ pub fn convert_particle(
 /// Splats the smoke of the particles still alive (α m each) into the render-only density,
 /// with normalised Gaussian weights over 1.5 times each particle's own radius (the paper
 /// gives no kernel; at the bare radius isolated fast particles render as specks).
+///
+/// In parallel with the bits of the serial loop: the weights of a batch of particles are
+/// formed in parallel (each particle's list is independent and comes out in ascending
+/// cell order), then each z-slab of the grid adds its part of every list of the batch
+/// in particle order, which is the order the serial loop adds them to each cell.
+/// `lists` is the batch's scratch, kept between calls.
 pub fn splat_render_density(
     ps: &Particles,
     grid: &mut GridState,
     gp: &GridParams,
     alpha: f32,
     mass: f32,
-    scratch: &mut Vec<Transfer>,
+    lists: &mut Vec<Vec<Transfer>>,
 ) {
-    for i in 0..ps.len() {
-        transfer_weights(grid, gp, ps.x[i], 1.5 * ps.radius[i], mass, scratch);
-        for t in scratch.iter() {
-            grid.render_density[t.cell] += alpha * t.mass;
-        }
+    const BATCH: usize = 64;
+    lists.resize_with(BATCH.min(ps.len()), Vec::new);
+    let ns = grid.dims.slab();
+    for start in (0..ps.len()).step_by(BATCH) {
+        let batch = &mut lists[..BATCH.min(ps.len() - start)];
+        let g = &*grid;
+        batch.par_iter_mut().enumerate().for_each(|(o, list)| {
+            let i = start + o;
+            transfer_weights(g, gp, ps.x[i], 1.5 * ps.radius[i], mass, list);
+        });
+        let batch = &*batch;
+        grid.render_density
+            .par_chunks_mut(ns)
+            .enumerate()
+            .for_each(|(k, slab)| {
+                let (lo, hi) = (k * ns, (k + 1) * ns);
+                for list in batch {
+                    let a = list.partition_point(|t| t.cell < lo);
+                    let b = list.partition_point(|t| t.cell < hi);
+                    for t in &list[a..b] {
+                        slab[t.cell - lo] += alpha * t.mass;
+                    }
+                }
+            });
     }
 }
 
@@ -349,6 +410,71 @@ mod tests {
             );
         }
         ps
+    }
+
+    #[test]
+    fn transfer_weights_match_the_gaussian_over_the_whole_cube() {
+        // the chord-limited, separable weights against exp(−4.5 d²/r²) cell by cell
+        let (mut g, gp) = setup();
+        g.solid[g.dims.idx(4, 8, 5)] = 1;
+        let mut list = Vec::new();
+        for (n, rt) in [0.004f32, 0.011, 0.023, 0.06].into_iter().enumerate() {
+            let x = Vec3::new(0.041 + 0.013 * n as f32, 0.077, 0.052 - 0.007 * n as f32);
+            transfer_weights(&g, &gp, x, rt, 2.0, &mut list);
+            let d = g.dims;
+            let mut want = Vec::new();
+            for c in 0..d.len() {
+                let (i, j, k) = d.ijk(c);
+                let d2 = (gp.cell_center(i, j, k) - x).length_squared();
+                let w = transfer_gaussian(d2, rt) as f64;
+                if g.solid[c] == 0 && w > 0.0 {
+                    want.push((c, w));
+                }
+            }
+            if want.is_empty() {
+                let (i, j, k) = cell_containing(&gp, x);
+                want.push((d.idx(i, j, k), 1.0));
+            }
+            let total: f64 = want.iter().map(|w| w.1).sum();
+            assert_eq!(list.len(), want.len(), "r_t {rt}: cells");
+            for (t, &(c, w)) in list.iter().zip(&want) {
+                assert_eq!(t.cell, c);
+                let m = 2.0 * w / total;
+                assert!(
+                    (t.mass as f64 - m).abs() <= 1e-5 * m,
+                    "r_t {rt}: {} vs {m}",
+                    t.mass
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn parallel_splat_equals_the_serial_loop_bit_for_bit() {
+        let (mut g, gp) = setup();
+        let mut ps = particles();
+        for (n, r) in ps.radius.iter_mut().enumerate() {
+            *r = 0.005 + 0.0007 * (n % 13) as f32;
+        }
+        let mut want = vec![0.0f32; g.dims.len()];
+        let mut list = Vec::new();
+        for i in 0..ps.len() {
+            transfer_weights(&g, &gp, ps.x[i], 1.5 * ps.radius[i], 0.3, &mut list);
+            for t in &list {
+                want[t.cell] += 0.7 * t.mass;
+            }
+        }
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            g.render_density.iter_mut().for_each(|x| *x = 0.0);
+            let mut lists = Vec::new();
+            pool.install(|| splat_render_density(&ps, &mut g, &gp, 0.7, 0.3, &mut lists));
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&g.render_density), bits(&want), "{threads} threads");
+        }
     }
 
     #[test]

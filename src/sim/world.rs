@@ -137,6 +137,8 @@ pub struct Simulation {
     neighbours: NeighbourGrid,
     acc: Vec<Vec3>,
     transfer: Vec<Transfer>,
+    /// Per-particle transfer lists of the render splat (one batch, reused).
+    splat_lists: Vec<Vec<Transfer>>,
     merged: Vec<f32>,
 }
 
@@ -157,6 +159,7 @@ impl Simulation {
             neighbours: NeighbourGrid::default(),
             acc: Vec::new(),
             transfer: Vec::new(),
+            splat_lists: Vec::new(),
             merged: Vec::new(),
             setup,
         }
@@ -214,7 +217,7 @@ impl Simulation {
                 &self.solver.params,
                 cp.alpha,
                 sp.mass,
-                &mut self.transfer,
+                &mut self.splat_lists,
             );
         }
         self.grid.merged_density(&mut self.merged);
@@ -344,7 +347,7 @@ impl Simulation {
                         gp,
                         cp.alpha,
                         sp.mass,
-                        &mut self.transfer,
+                        &mut self.splat_lists,
                     );
                 }
                 rep.sph_seconds += stages.add("splat", t);
