@@ -1245,9 +1245,11 @@ impl PoissonSolver {
             p.iter_mut().for_each(|v| *v = 0.0);
             return SolveStats::default();
         }
-        // CG's recurrence residual drifts from the true one in f32, so the recurrence aims
-        // at half the tolerance and the true residual b − A p decides; if it is still
-        // above, CG restarts from it (rarely more than once).
+        // CG stops when its recurrence residual (f64 dots) reaches the tolerance; that
+        // drifts from the true one in f32, so the true residual b − A p decides, and if
+        // it is still above, CG restarts from it (rarely: aiming the recurrence at half
+        // the tolerance instead cost the jet, arch and rocket up to one iteration a step
+        // for no restart saved).
         let mut it = 0;
         loop {
             let lv0 = &self.levels[0];
@@ -1260,7 +1262,7 @@ impl PoissonSolver {
                     relative_residual: true_r,
                 };
             }
-            let used = self.cg(p, bnorm, 0.5 * params.tolerance, params.max_iterations - it);
+            let used = self.cg(p, bnorm, params.tolerance, params.max_iterations - it);
             if used == 0 {
                 // breakdown (no descent direction): report what we have
                 return SolveStats {
