@@ -430,31 +430,36 @@ mod avx2 {
     #[inline]
     #[target_feature(enable = "avx2")]
     unsafe fn corners(f: &[f32], b: __m256i, offs: &[usize; 8]) -> [__m256; 8] {
+        let run = consecutive(b);
+        unsafe { offs.map(|o| corner_load(f, b, run, o)) }
+    }
+
+    /// The first base when the 8 bases are consecutive.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn consecutive(b: __m256i) -> Option<usize> {
         let b0 = _mm256_cvtsi256_si32(b);
         let seq = _mm256_add_epi32(
             _mm256_set1_epi32(b0),
             _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
         );
-        let consecutive = _mm256_movemask_epi8(_mm256_cmpeq_epi32(b, seq)) == -1;
+        (_mm256_movemask_epi8(_mm256_cmpeq_epi32(b, seq)) == -1).then_some(b0 as usize)
+    }
+
+    /// Corner `o` of 8 stencils with bases `b` (`run`: `consecutive(b)`).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn corner_load(f: &[f32], b: __m256i, run: Option<usize>, o: usize) -> __m256 {
         let p = f.as_ptr();
-        let g = |o: usize| unsafe {
-            if consecutive {
+        unsafe {
+            match run {
                 // SAFETY: lanes 0..8 of this corner are the valid indices b0+o .. b0+o+8
-                _mm256_loadu_ps(p.add(b0 as usize + o))
-            } else {
-                _mm256_i32gather_ps::<4>(p, _mm256_add_epi32(b, _mm256_set1_epi32(o as i32)))
+                Some(b0) => _mm256_loadu_ps(p.add(b0 + o)),
+                None => {
+                    _mm256_i32gather_ps::<4>(p, _mm256_add_epi32(b, _mm256_set1_epi32(o as i32)))
+                }
             }
-        };
-        [
-            g(offs[0]),
-            g(offs[1]),
-            g(offs[2]),
-            g(offs[3]),
-            g(offs[4]),
-            g(offs[5]),
-            g(offs[6]),
-            g(offs[7]),
-        ]
+        }
     }
 
     #[inline]
@@ -481,15 +486,62 @@ mod avx2 {
         }
     }
 
+    /// The velocity at 8 points: `Velocity::at`, or `Velocity::at_lattice` when
+    /// `LATTICE` (the first RK2 stage, which starts on lattice points).
     #[inline]
     #[target_feature(enable = "avx2")]
-    unsafe fn velocity(ctx: Ctx, g: V3) -> V3 {
+    unsafe fn velocity<const LATTICE: bool>(ctx: Ctx, g: V3) -> V3 {
         unsafe {
             let v = ctx.vel;
+            let at = |f: &[f32], a: usize| {
+                let l = Layout::face(v.dims, a);
+                if LATTICE {
+                    sample_lattice(f, l, g)
+                } else {
+                    sample(f, l, g)
+                }
+            };
             V3 {
-                x: sample(v.u, Layout::face(v.dims, 0), g),
-                y: sample(v.v, Layout::face(v.dims, 1), g),
-                z: sample(v.w, Layout::face(v.dims, 2), g),
+                x: at(v.u, 0),
+                y: at(v.v, 1),
+                z: at(v.w, 2),
+            }
+        }
+    }
+
+    /// `sample_sparse` for 8 points: along an axis where all 8 weights are zero the
+    /// corners are not loaded and the lerps are skipped, as `sample_sparse` does per
+    /// sample (the same values); where the lanes disagree, the full stencil (which
+    /// differs from it at most in the sign of a zero, see `sample_sparse`).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn sample_lattice(f: &[f32], l: Layout, g: V3) -> __m256 {
+        unsafe {
+            let (b, t) = stencil(l, g);
+            let d = l.dims;
+            let zero = _mm256_setzero_ps();
+            let nonzero =
+                |v: __m256| _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(v, zero)) != 0xff;
+            let (sx, sy, sz) = (1, d.nx, d.nx * d.ny);
+            let offs = corner_offsets([sx, sy, sz]);
+            let (nx, ny, nz) = (nonzero(t.x), nonzero(t.y), nonzero(t.z));
+            let run = consecutive(b);
+            let c = |o: usize| corner_load(f, b, run, o);
+            match (nx, ny, nz) {
+                (false, false, false) => c(0),
+                (true, false, false) => lerp(c(0), c(sx), t.x),
+                (false, true, false) => lerp(c(0), c(sy), t.y),
+                (false, false, true) => lerp(c(0), c(sz), t.z),
+                (true, true, false) => {
+                    lerp(lerp(c(0), c(sx), t.x), lerp(c(sy), c(sx + sy), t.x), t.y)
+                }
+                (true, false, true) => {
+                    lerp(lerp(c(0), c(sx), t.x), lerp(c(sz), c(sx + sz), t.x), t.z)
+                }
+                (false, true, true) => {
+                    lerp(lerp(c(0), c(sy), t.y), lerp(c(sz), c(sy + sz), t.y), t.z)
+                }
+                (true, true, true) => lerp8(&corners(f, b, &offs), t),
             }
         }
     }
@@ -499,14 +551,14 @@ mod avx2 {
     #[target_feature(enable = "avx2")]
     unsafe fn backtrace(ctx: Ctx, g: V3, dt_cells: f32) -> V3 {
         unsafe {
-            let v0 = velocity(ctx, g);
+            let v0 = velocity::<true>(ctx, g);
             let h = _mm256_set1_ps(0.5 * dt_cells);
             let mid = V3 {
                 x: _mm256_sub_ps(g.x, _mm256_mul_ps(v0.x, h)),
                 y: _mm256_sub_ps(g.y, _mm256_mul_ps(v0.y, h)),
                 z: _mm256_sub_ps(g.z, _mm256_mul_ps(v0.z, h)),
             };
-            let v1 = velocity(ctx, mid);
+            let v1 = velocity::<false>(ctx, mid);
             let dt = _mm256_set1_ps(dt_cells);
             V3 {
                 x: _mm256_sub_ps(g.x, _mm256_mul_ps(v1.x, dt)),

@@ -284,6 +284,12 @@ fn nb_sum(d: Dims, p: &[f32], ijk: (usize, usize, usize), c: usize, inner: bool)
 /// too short to pay for a parallel split (the result is the same either way).
 const SERIAL_BELOW: usize = 1 << 15;
 
+/// The fewest z-slabs of `d` a parallel task takes: a level under `SERIAL_BELOW` cells
+/// is one task, run on the calling thread without waking the others.
+fn serial_slabs(d: Dims) -> usize {
+    SERIAL_BELOW.div_ceil(d.slab())
+}
+
 /// The five rows of `x` around interior row (j, k) that the 7-point stencil reads: the
 /// row itself (for x−, x+), y−, y+, z−, z+ (each `nx` long).
 #[inline(always)]
@@ -394,6 +400,7 @@ fn residual<R: Send>(
 ) -> Vec<R> {
     let nx = d.nx;
     out.par_chunks_mut(d.slab())
+        .with_min_len(serial_slabs(d))
         .enumerate()
         .map_init(
             || vec![0.0f32; nx],
@@ -932,61 +939,64 @@ impl Transfer {
 fn restrict(t: &Transfer, fd: Dims, cd: Dims, fr: &[f32], cfluid: &[u8], cb: &mut [f32]) {
     let r = t.regular_x.clone();
     let half = fd.nx.div_ceil(2);
-    cb.par_chunks_mut(cd.slab()).enumerate().for_each_init(
-        || (vec![0.0f32; half], vec![0.0f32; half]),
-        |(ev, od), (kc, slab)| {
-            for jc in 0..cd.ny {
-                let acc = &mut slab[jc * cd.nx..(jc + 1) * cd.nx];
-                acc.fill(0.0);
-                for &(kf, wz) in &t.chi[2][kc] {
-                    for &(jf, wy) in &t.chi[1][jc] {
-                        let wyz = wy * wz;
-                        let base = fd.idx(0, jf, kf);
-                        let row = &fr[base..base + fd.nx];
-                        for ic in (0..r.start).chain(r.end..cd.nx) {
-                            for &(iff, wx) in &t.chi[0][ic] {
-                                acc[ic] += wx * wyz * row[iff];
+    cb.par_chunks_mut(cd.slab())
+        .with_min_len(serial_slabs(cd))
+        .enumerate()
+        .for_each_init(
+            || (vec![0.0f32; half], vec![0.0f32; half]),
+            |(ev, od), (kc, slab)| {
+                for jc in 0..cd.ny {
+                    let acc = &mut slab[jc * cd.nx..(jc + 1) * cd.nx];
+                    acc.fill(0.0);
+                    for &(kf, wz) in &t.chi[2][kc] {
+                        for &(jf, wy) in &t.chi[1][jc] {
+                            let wyz = wy * wz;
+                            let base = fd.idx(0, jf, kf);
+                            let row = &fr[base..base + fd.nx];
+                            for ic in (0..r.start).chain(r.end..cd.nx) {
+                                for &(iff, wx) in &t.chi[0][ic] {
+                                    acc[ic] += wx * wyz * row[iff];
+                                }
+                            }
+                            if r.is_empty() {
+                                continue;
+                            }
+                            // ¼ ¾ ¾ ¼ from 2i−1 … 2i+2, (w·wyz)·r as above: the row split
+                            // into even and odd cells first, so that the loop reads
+                            // consecutive values and vectorises (same terms, same order)
+                            let pairs = fd.nx / 2;
+                            let (ev2, od2) = (&mut ev[..pairs], &mut od[..pairs]);
+                            let row2 = &row[..2 * pairs];
+                            for m in 0..pairs {
+                                ev2[m] = row2[2 * m];
+                                od2[m] = row2[2 * m + 1];
+                            }
+                            if fd.nx % 2 == 1 {
+                                ev[pairs] = row[fd.nx - 1];
+                            }
+                            let (q, h) = (0.25 * wyz, 0.75 * wyz);
+                            let n = r.len();
+                            let (o_lo, e_c, o_c, e_hi) = (
+                                &od[r.start - 1..r.start - 1 + n],
+                                &ev[r.start..r.start + n],
+                                &od[r.start..r.start + n],
+                                &ev[r.start + 1..r.start + 1 + n],
+                            );
+                            for (m, a) in acc[r.clone()].iter_mut().enumerate() {
+                                *a += q * o_lo[m];
+                                *a += h * e_c[m];
+                                *a += h * o_c[m];
+                                *a += q * e_hi[m];
                             }
                         }
-                        if r.is_empty() {
-                            continue;
-                        }
-                        // ¼ ¾ ¾ ¼ from 2i−1 … 2i+2, (w·wyz)·r as above: the row split
-                        // into even and odd cells first, so that the loop reads
-                        // consecutive values and vectorises (same terms, same order)
-                        let pairs = fd.nx / 2;
-                        let (ev2, od2) = (&mut ev[..pairs], &mut od[..pairs]);
-                        let row2 = &row[..2 * pairs];
-                        for m in 0..pairs {
-                            ev2[m] = row2[2 * m];
-                            od2[m] = row2[2 * m + 1];
-                        }
-                        if fd.nx % 2 == 1 {
-                            ev[pairs] = row[fd.nx - 1];
-                        }
-                        let (q, h) = (0.25 * wyz, 0.75 * wyz);
-                        let n = r.len();
-                        let (o_lo, e_c, o_c, e_hi) = (
-                            &od[r.start - 1..r.start - 1 + n],
-                            &ev[r.start..r.start + n],
-                            &od[r.start..r.start + n],
-                            &ev[r.start + 1..r.start + 1 + n],
-                        );
-                        for (m, a) in acc[r.clone()].iter_mut().enumerate() {
-                            *a += q * o_lo[m];
-                            *a += h * e_c[m];
-                            *a += h * o_c[m];
-                            *a += q * e_hi[m];
-                        }
+                    }
+                    let cf = &cfluid[cd.idx(0, jc, kc)..cd.idx(0, jc, kc) + cd.nx];
+                    for (a, &f) in acc.iter_mut().zip(cf) {
+                        *a = if f == 0 { 0.0 } else { 0.5 * *a };
                     }
                 }
-                let cf = &cfluid[cd.idx(0, jc, kc)..cd.idx(0, jc, kc) + cd.nx];
-                for (a, &f) in acc.iter_mut().zip(cf) {
-                    *a = if f == 0 { 0.0 } else { 0.5 * *a };
-                }
-            }
-        },
-    );
+            },
+        );
 }
 
 /// Adds the trilinear prolongation of the coarse `cx` into the fine `fx` on fluid cells.
@@ -999,41 +1009,44 @@ fn prolong_add(t: &Transfer, fd: Dims, cd: Dims, cx: &[f32], ffluid: &[u8], fx: 
     // fine cells 2m and 2m + 1 for m in 1..hi have the unclamped parents m, m ∓ 1
     let hi = (cd.nx.saturating_sub(1)).min(fd.nx / 2).max(1);
     let n = hi - 1;
-    fx.par_chunks_mut(fd.slab()).enumerate().for_each_init(
-        || (vec![0.0f32; n], vec![0.0f32; n]),
-        |(se, so), (k, slab)| {
-            for j in 0..fd.ny {
-                let mut rows = [(&cx[..0], 0.0f32); 4];
-                let mut nr = 0;
-                for &(kc, wz) in &t.par[2][k] {
-                    for &(jc, wy) in &t.par[1][j] {
-                        let base = cd.idx(0, jc, kc);
-                        rows[nr] = (&cx[base..base + cd.nx], wy * wz);
-                        nr += 1;
+    fx.par_chunks_mut(fd.slab())
+        .with_min_len(serial_slabs(fd))
+        .enumerate()
+        .for_each_init(
+            || (vec![0.0f32; n], vec![0.0f32; n]),
+            |(se, so), (k, slab)| {
+                for j in 0..fd.ny {
+                    let mut rows = [(&cx[..0], 0.0f32); 4];
+                    let mut nr = 0;
+                    for &(kc, wz) in &t.par[2][k] {
+                        for &(jc, wy) in &t.par[1][j] {
+                            let base = cd.idx(0, jc, kc);
+                            rows[nr] = (&cx[base..base + cd.nx], wy * wz);
+                            nr += 1;
+                        }
+                    }
+                    let fl = &ffluid[fd.idx(0, j, k)..fd.idx(0, j, k) + fd.nx];
+                    let out = &mut slab[j * fd.nx..(j + 1) * fd.nx];
+                    let cell = |i: usize| {
+                        let [(i0, w0), (i1, w1)] = t.par[0][i];
+                        let mut s = 0.0f32;
+                        for &(row, wyz) in &rows {
+                            s += w0 * wyz * row[i0];
+                            s += w1 * wyz * row[i1];
+                        }
+                        s
+                    };
+                    if n > 0 {
+                        prolong_row(&rows, se, so, &mut out[2..2 + 2 * n], &fl[2..2 + 2 * n]);
+                    }
+                    for i in (0..2.min(fd.nx)).chain((2 + 2 * n).max(2)..fd.nx) {
+                        if fl[i] != 0 {
+                            out[i] += cell(i);
+                        }
                     }
                 }
-                let fl = &ffluid[fd.idx(0, j, k)..fd.idx(0, j, k) + fd.nx];
-                let out = &mut slab[j * fd.nx..(j + 1) * fd.nx];
-                let cell = |i: usize| {
-                    let [(i0, w0), (i1, w1)] = t.par[0][i];
-                    let mut s = 0.0f32;
-                    for &(row, wyz) in &rows {
-                        s += w0 * wyz * row[i0];
-                        s += w1 * wyz * row[i1];
-                    }
-                    s
-                };
-                if n > 0 {
-                    prolong_row(&rows, se, so, &mut out[2..2 + 2 * n], &fl[2..2 + 2 * n]);
-                }
-                for i in (0..2.min(fd.nx)).chain((2 + 2 * n).max(2)..fd.nx) {
-                    if fl[i] != 0 {
-                        out[i] += cell(i);
-                    }
-                }
-            }
-        },
-    );
+            },
+        );
 }
 
 /// The regular part of a fine row of `prolong_add`: fine cells 2m + 2 (even, parents
