@@ -686,6 +686,9 @@ enum Pass {
     /// writes cells of one colour and reads only cells of the other, so its result does
     /// not depend on the order of the cells.
     Colour(usize),
+    /// r = b − A x of the x the passes before left, into the level's r: the V-cycle's
+    /// residual as the last pass of the pre-smoothing sweep (x is still in cache).
+    Residual,
 }
 
 /// Runs pass `pass` on z-slab `k` of the level whose x is at `x`. Inside an interior
@@ -694,9 +697,9 @@ enum Pass {
 /// other cells are thrown away.
 ///
 /// # Safety
-/// `x` points at the level's x; while this runs no other thread may write slabs
-/// k − 1 … k + 1 or read slab k (`smooth`'s schedule guarantees it).
-unsafe fn smooth_slab(lv: &Level, x: SharedMut, pass: Pass, k: usize, tmp: &mut [f32]) {
+/// `x` and `r` point at the level's x and r; while this runs no other thread may write
+/// slabs k − 1 … k + 1 of x or read slab k of x or r (`smooth`'s schedule guarantees it).
+unsafe fn smooth_slab(lv: &Level, [x, r]: [SharedMut; 2], pass: Pass, k: usize, tmp: &mut [f32]) {
     let d = lv.dims;
     let (nx, ns) = (d.nx, d.slab());
     let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
@@ -718,29 +721,33 @@ unsafe fn smooth_slab(lv: &Level, x: SharedMut, pass: Pass, k: usize, tmp: &mut 
             }
             return;
         }
-        Pass::Colour(c) => c,
+        Pass::Colour(c) => Some(c),
+        Pass::Residual => None,
     };
+    // SAFETY: as for `own`; only a residual pass writes r.
+    let out = unsafe { std::slice::from_raw_parts_mut(r.at(k * ns), ns) };
     let near = |kk: usize| unsafe { std::slice::from_raw_parts(x.at(kk * ns), ns) };
     let below = if k > 0 { near(k - 1) } else { &[][..] };
     let above = if k + 1 < d.nz { near(k + 1) } else { &[][..] };
     for j in 0..d.ny {
         let inner = inner_row(d, j, k);
         let row = j * nx;
-        let first = (colour + j + k) % 2;
+        let first = (colour.unwrap_or(0) + j + k) % 2;
+        let get_at = |own: &[f32], n: usize| {
+            if n < base {
+                below[n + ns - base]
+            } else if n >= base + ns {
+                above[n - base - ns]
+            } else {
+                own[n - base]
+            }
+        };
         let update = |own: &mut [f32], i: usize| {
             let c = base + row + i;
             if fluid[c] == 0 {
                 return;
             }
-            let get = |n: usize| {
-                if n < base {
-                    below[n + ns - base]
-                } else if n >= base + ns {
-                    above[n - base - ns]
-                } else {
-                    own[n - base]
-                }
-            };
+            let get = |n: usize| get_at(own, n);
             let v = match weights {
                 Some(w) => (b[c] + weighted_nb_sum(d, w, get, (i, j, k), c)) / w.diag[c],
                 None => (b[c] + nb_sum_by(d, get, (i, j, k), c, inner)) / f32::from(diag[c]),
@@ -748,8 +755,32 @@ unsafe fn smooth_slab(lv: &Level, x: SharedMut, pass: Pass, k: usize, tmp: &mut 
             own[row + i] = v;
         };
         if nx < 3 {
-            for i in (first..nx).step_by(2) {
-                update(own, i);
+            match colour {
+                Some(_) => {
+                    for i in (first..nx).step_by(2) {
+                        update(own, i);
+                    }
+                }
+                None => {
+                    for i in 0..nx {
+                        let c = base + row + i;
+                        let get = |n: usize| get_at(own, n);
+                        out[row + i] = if fluid[c] == 0 {
+                            0.0
+                        } else {
+                            let ax = match weights {
+                                Some(w) => {
+                                    w.diag[c] * get(c) - weighted_nb_sum(d, w, get, (i, j, k), c)
+                                }
+                                None => {
+                                    f32::from(diag[c]) * get(c)
+                                        - nb_sum_by(d, get, (i, j, k), c, inner)
+                                }
+                            };
+                            b[c] - ax
+                        };
+                    }
+                }
             }
             continue;
         }
@@ -769,7 +800,6 @@ unsafe fn smooth_slab(lv: &Level, x: SharedMut, pass: Pass, k: usize, tmp: &mut 
                     &above[row..row + nx],
                 ];
                 inner_nb(&rows, dg, t);
-                finish_smooth_row(bb, dg, t);
             } else {
                 let present = [
                     (j > 0).then(|| &own[row - nx..row]),
@@ -778,11 +808,19 @@ unsafe fn smooth_slab(lv: &Level, x: SharedMut, pass: Pass, k: usize, tmp: &mut 
                     (k + 1 < d.nz).then(|| &above[row..row + nx]),
                 ];
                 edge_nb(&own[row..row + nx], present, dg, t);
-                finish_smooth_row(bb, dg, t);
+            }
+            let fl = &fluid[c0..c0 + nx];
+            match colour {
+                Some(_) => {
+                    finish_smooth_row(bb, dg, t);
+                    store_colour(&mut own[row..row + nx], t, fl, first);
+                }
+                None => {
+                    let o = &mut out[row..row + nx];
+                    residual_row(o, &own[row..row + nx], t, dg, Some(bb), fl);
+                }
             }
         }
-        let fl = &fluid[base + row..base + row + nx];
-        store_colour(&mut own[row..row + nx], &tmp[..nx], fl, first);
     }
 }
 
@@ -820,12 +858,12 @@ fn finish_smooth_row_body(bb: &[f32], dg: RowDiag, t: &mut [f32]) {
 fn smooth(lv: &mut Level, passes: &[Pass]) {
     let d = lv.dims;
     let (nz, np) = (d.nz, passes.len());
-    let x = SharedMut(lv.x.as_mut_ptr());
+    let ptrs = [SharedMut(lv.x.as_mut_ptr()), SharedMut(lv.r.as_mut_ptr())];
     let lv = &*lv;
     // SAFETY (all calls below): the schedule above; a thread writes slab k only while
     // no other thread reads or writes slabs k − 1 … k + 1.
     let run =
-        |p: usize, k: usize, tmp: &mut [f32]| unsafe { smooth_slab(lv, x, passes[p], k, tmp) };
+        |p: usize, k: usize, tmp: &mut [f32]| unsafe { smooth_slab(lv, ptrs, passes[p], k, tmp) };
     let wave = |lo: &dyn Fn(usize) -> usize, hi: &dyn Fn(usize) -> usize, tmp: &mut [f32]| {
         // inclusive ranges lo(p) ..= hi(p) of slabs for pass p; empty when lo > hi
         for t in lo(0)..=hi(0) + np - 1 {
@@ -1202,18 +1240,9 @@ impl PoissonSolver {
         }
         let pre: Vec<Pass> = std::iter::once(Pass::FirstRed)
             .chain(red_black(1, 2 * self.sweeps - 1))
+            .chain(std::iter::once(Pass::Residual))
             .collect();
         smooth(lv, &pre);
-        residual(
-            lv.dims,
-            &lv.diag,
-            lv.weights.as_ref(),
-            &lv.fluid,
-            &lv.x,
-            Some(&lv.b),
-            &mut lv.r,
-            |_, _| (),
-        );
         // restrict r (fine) into b (coarse)
         {
             let (fine, coarse) = self.levels.split_at_mut(l + 1);
@@ -1496,6 +1525,23 @@ mod tests {
                     lv.x[c] = (lv.b[c] + nb) / diag(c);
                 }
                 Pass::Colour(_) => {}
+                Pass::Residual => {
+                    lv.r[c] = if lv.fluid[c] == 0 {
+                        0.0
+                    } else {
+                        let ax = match &lv.weights {
+                            Some(w) => {
+                                w.diag[c] * lv.x[c]
+                                    - weighted_nb_sum(d, w, |n| lv.x[n], (i, j, k), c)
+                            }
+                            None => {
+                                f32::from(lv.diag[c]) * lv.x[c]
+                                    - nb_sum(d, &lv.x, (i, j, k), c, inner_row(d, j, k))
+                            }
+                        };
+                        lv.b[c] - ax
+                    };
+                }
             }
         }
     }
@@ -1530,6 +1576,7 @@ mod tests {
             Pass::Colour(1),
             Pass::Colour(0),
             Pass::Colour(1),
+            Pass::Residual,
         ];
         for mut lv in [plain.levels[0].clone(), weighted.levels[1].clone()] {
             assert!(
@@ -1559,6 +1606,11 @@ mod tests {
                     bits(&want.x),
                     "{threads} threads, weighted: {}",
                     lv.weights.is_some()
+                );
+                assert_eq!(
+                    bits(&got.r),
+                    bits(&want.r),
+                    "{threads} threads: residual pass"
                 );
             }
             // the residual against b − A x cell by cell
