@@ -676,8 +676,8 @@ fn first_red_row_body(row: &mut [f32], bb: &[f32], dg: RowDiag, fl: &[u8], first
 }
 
 /// One smoothing pass of a fused sequence (see `smooth`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Pass {
+#[derive(Clone, Copy)]
+enum Pass<'a> {
     /// The first red pass from x = 0: every neighbour is zero, so a red fluid cell gets
     /// (b + 0)/d (the value a red pass computes, sum of zeros included) and every other
     /// cell 0. Saves clearing x and reading the stencil.
@@ -689,6 +689,10 @@ enum Pass {
     /// r = b − A x of the x the passes before left, into the level's r: the V-cycle's
     /// residual as the last pass of the pre-smoothing sweep (x is still in cache).
     Residual,
+    /// x += the trilinear prolongation of the coarse level's x, on fluid cells: the
+    /// V-cycle's correction as the first pass of the post-smoothing sweep (it reads
+    /// nothing of this level but the slab it writes).
+    Prolong(Coarse<'a>),
 }
 
 /// Runs pass `pass` on z-slab `k` of the level whose x is at `x`. Inside an interior
@@ -719,6 +723,10 @@ unsafe fn smooth_slab(lv: &Level, [x, r]: [SharedMut; 2], pass: Pass, k: usize, 
                 };
                 first_red_row(row, bb, dg, fl, first);
             }
+            return;
+        }
+        Pass::Prolong(c) => {
+            prolong_slab(c, d, fluid, k, own, tmp);
             return;
         }
         Pass::Colour(c) => Some(c),
@@ -1043,48 +1051,52 @@ fn restrict(t: &Transfer, fd: Dims, cd: Dims, fr: &[f32], cfluid: &[u8], cb: &mu
 /// per row instead of per term gives the same values. Away from the ends of a row the
 /// even and odd fine cells are formed apart (consecutive coarse values each, so the loops
 /// vectorise) and then interleaved.
-fn prolong_add(t: &Transfer, fd: Dims, cd: Dims, cx: &[f32], ffluid: &[u8], fx: &mut [f32]) {
+/// The coarse level a `Pass::Prolong` reads: its x and dims, and the transfer tables.
+#[derive(Clone, Copy)]
+struct Coarse<'a> {
+    t: &'a Transfer,
+    dims: Dims,
+    x: &'a [f32],
+}
+
+/// Fine z-slab k of `prolong_add` (`slab`); `tmp` holds at least the fine row length.
+fn prolong_slab(c: Coarse, fd: Dims, ffluid: &[u8], k: usize, slab: &mut [f32], tmp: &mut [f32]) {
+    let (t, cd, cx) = (c.t, c.dims, c.x);
     // fine cells 2m and 2m + 1 for m in 1..hi have the unclamped parents m, m ∓ 1
     let hi = (cd.nx.saturating_sub(1)).min(fd.nx / 2).max(1);
     let n = hi - 1;
-    fx.par_chunks_mut(fd.slab())
-        .with_min_len(serial_slabs(fd))
-        .enumerate()
-        .for_each_init(
-            || (vec![0.0f32; n], vec![0.0f32; n]),
-            |(se, so), (k, slab)| {
-                for j in 0..fd.ny {
-                    let mut rows = [(&cx[..0], 0.0f32); 4];
-                    let mut nr = 0;
-                    for &(kc, wz) in &t.par[2][k] {
-                        for &(jc, wy) in &t.par[1][j] {
-                            let base = cd.idx(0, jc, kc);
-                            rows[nr] = (&cx[base..base + cd.nx], wy * wz);
-                            nr += 1;
-                        }
-                    }
-                    let fl = &ffluid[fd.idx(0, j, k)..fd.idx(0, j, k) + fd.nx];
-                    let out = &mut slab[j * fd.nx..(j + 1) * fd.nx];
-                    let cell = |i: usize| {
-                        let [(i0, w0), (i1, w1)] = t.par[0][i];
-                        let mut s = 0.0f32;
-                        for &(row, wyz) in &rows {
-                            s += w0 * wyz * row[i0];
-                            s += w1 * wyz * row[i1];
-                        }
-                        s
-                    };
-                    if n > 0 {
-                        prolong_row(&rows, se, so, &mut out[2..2 + 2 * n], &fl[2..2 + 2 * n]);
-                    }
-                    for i in (0..2.min(fd.nx)).chain((2 + 2 * n).max(2)..fd.nx) {
-                        if fl[i] != 0 {
-                            out[i] += cell(i);
-                        }
-                    }
-                }
-            },
-        );
+    let (se, rest) = tmp.split_at_mut(n);
+    let so = &mut rest[..n];
+    for j in 0..fd.ny {
+        let mut rows = [(&cx[..0], 0.0f32); 4];
+        let mut nr = 0;
+        for &(kc, wz) in &t.par[2][k] {
+            for &(jc, wy) in &t.par[1][j] {
+                let base = cd.idx(0, jc, kc);
+                rows[nr] = (&cx[base..base + cd.nx], wy * wz);
+                nr += 1;
+            }
+        }
+        let fl = &ffluid[fd.idx(0, j, k)..fd.idx(0, j, k) + fd.nx];
+        let out = &mut slab[j * fd.nx..(j + 1) * fd.nx];
+        let cell = |i: usize| {
+            let [(i0, w0), (i1, w1)] = t.par[0][i];
+            let mut s = 0.0f32;
+            for &(row, wyz) in &rows {
+                s += w0 * wyz * row[i0];
+                s += w1 * wyz * row[i1];
+            }
+            s
+        };
+        if n > 0 {
+            prolong_row(&rows, se, so, &mut out[2..2 + 2 * n], &fl[2..2 + 2 * n]);
+        }
+        for i in (0..2.min(fd.nx)).chain((2 + 2 * n).max(2)..fd.nx) {
+            if fl[i] != 0 {
+                out[i] += cell(i);
+            }
+        }
+    }
 }
 
 /// The regular part of a fine row of `prolong_add`: fine cells 2m + 2 (even, parents
@@ -1250,14 +1262,20 @@ impl PoissonSolver {
             restrict(&self.transfers[l], f.dims, c.dims, &f.r, &c.fluid, &mut c.b);
         }
         self.vcycle(l + 1);
-        // prolong coarse x and add into fine x
+        // post-smoothing, whose first pass adds the prolonged coarse x into the fine x
         {
             let (fine, coarse) = self.levels.split_at_mut(l + 1);
             let (f, c) = (&mut fine[l], &coarse[0]);
-            prolong_add(&self.transfers[l], f.dims, c.dims, &c.x, &f.fluid, &mut f.x);
+            let coarse = Coarse {
+                t: &self.transfers[l],
+                dims: c.dims,
+                x: &c.x,
+            };
+            let post: Vec<Pass> = std::iter::once(Pass::Prolong(coarse))
+                .chain(red_black(1, 2 * self.sweeps))
+                .collect();
+            smooth(f, &post);
         }
-        let post: Vec<Pass> = red_black(1, 2 * self.sweeps).collect();
-        smooth(&mut self.levels[l], &post);
     }
 
     /// Solves `A p = b` starting from the given `p`. Entries of `b` outside the fluid are
@@ -1525,6 +1543,7 @@ mod tests {
                     lv.x[c] = (lv.b[c] + nb) / diag(c);
                 }
                 Pass::Colour(_) => {}
+                Pass::Prolong(_) => unreachable!("the prolongation test forms it itself"),
                 Pass::Residual => {
                     lv.r[c] = if lv.fluid[c] == 0 {
                         0.0
@@ -1652,6 +1671,52 @@ mod tests {
                     (i, j, k)
                 );
             }
+        }
+    }
+
+    #[test]
+    fn the_fused_prolongation_pass_equals_prolongation_then_smoothing() {
+        let n = 48;
+        let d = Dims::new(n, n + 2, n - 3);
+        let mut fluid = vec![1u8; d.len()];
+        for (c, f) in fluid.iter_mut().enumerate() {
+            let (i, j, _) = d.ijk(c);
+            if j == n / 3 && i != 7 {
+                *f = 0;
+            }
+        }
+        let solver = PoissonSolver::new(d, &fluid, [false, false, false, true, false, false]);
+        let (fine, coarse) = (&solver.levels[0], &solver.levels[1]);
+        let cx = random_rhs(coarse.dims.len(), 21);
+        let c = Coarse {
+            t: &solver.transfers[0],
+            dims: coarse.dims,
+            x: &cx,
+        };
+        let mut lv = fine.clone();
+        lv.b = random_rhs(d.len(), 22);
+        lv.x = random_rhs(d.len(), 23);
+        let mut want = lv.clone();
+        let mut tmp = vec![0.0; d.nx];
+        for (k, slab) in want.x.chunks_mut(d.slab()).enumerate() {
+            prolong_slab(c, d, &fine.fluid, k, slab, &mut tmp);
+        }
+        for p in [Pass::Colour(1), Pass::Colour(0)] {
+            reference_pass(&mut want, p);
+        }
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut got = lv.clone();
+            pool.install(|| {
+                smooth(
+                    &mut got,
+                    &[Pass::Prolong(c), Pass::Colour(1), Pass::Colour(0)],
+                )
+            });
+            assert_eq!(bits(&got.x), bits(&want.x), "{threads} threads");
         }
     }
 
