@@ -1569,6 +1569,15 @@ mod tests {
         v.iter().map(|x| x.to_bits()).collect()
     }
 
+    /// `f` on a pool of `threads` threads.
+    fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(f)
+    }
+
     #[test]
     fn fused_smoothing_and_the_residual_equal_the_per_cell_definitions_bit_for_bit() {
         // a plain level with scattered solids and a level with face fractions (the first
@@ -1611,12 +1620,8 @@ mod tests {
                 reference_pass(&mut want, p);
             }
             for threads in [1, 2, 3, 4] {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .unwrap();
                 let mut got = lv.clone();
-                pool.install(|| {
+                on_threads(threads, || {
                     smooth(&mut got, &passes);
                     smooth(&mut got, &[Pass::Colour(0), Pass::Colour(1)]);
                 });
@@ -1705,12 +1710,8 @@ mod tests {
             reference_pass(&mut want, p);
         }
         for threads in [1, 2, 3] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
             let mut got = lv.clone();
-            pool.install(|| {
+            on_threads(threads, || {
                 smooth(
                     &mut got,
                     &[Pass::Prolong(c), Pass::Colour(1), Pass::Colour(0)],
