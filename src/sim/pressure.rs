@@ -1045,12 +1045,6 @@ fn restrict(t: &Transfer, fd: Dims, cd: Dims, fr: &[f32], cfluid: &[u8], cb: &mu
         );
 }
 
-/// Adds the trilinear prolongation of the coarse `cx` into the fine `fx` on fluid cells.
-/// Row by row over the four coarse rows a fine row reads; each cell sums its 8 terms in
-/// the order z, y, x. The weights are products of ¼ and ¾, exact in f32, so forming them
-/// per row instead of per term gives the same values. Away from the ends of a row the
-/// even and odd fine cells are formed apart (consecutive coarse values each, so the loops
-/// vectorise) and then interleaved.
 /// The coarse level a `Pass::Prolong` reads: its x and dims, and the transfer tables.
 #[derive(Clone, Copy)]
 struct Coarse<'a> {
@@ -1059,7 +1053,13 @@ struct Coarse<'a> {
     x: &'a [f32],
 }
 
-/// Fine z-slab k of `prolong_add` (`slab`); `tmp` holds at least the fine row length.
+/// Adds the trilinear prolongation of the coarse x into fine z-slab k (`slab`) on fluid
+/// cells; `tmp` holds at least a fine row.
+/// Row by row over the four coarse rows a fine row reads; each cell sums its 8 terms in
+/// the order z, y, x. The weights are products of ¼ and ¾, exact in f32, so forming them
+/// per row instead of per term gives the same values. Away from the ends of a row the
+/// even and odd fine cells are formed apart (consecutive coarse values each, so the loops
+/// vectorise) and then interleaved.
 fn prolong_slab(c: Coarse, fd: Dims, ffluid: &[u8], k: usize, slab: &mut [f32], tmp: &mut [f32]) {
     let (t, cd, cx) = (c.t, c.dims, c.x);
     // fine cells 2m and 2m + 1 for m in 1..hi have the unclamped parents m, m ∓ 1
@@ -1099,7 +1099,7 @@ fn prolong_slab(c: Coarse, fd: Dims, ffluid: &[u8], k: usize, slab: &mut [f32], 
     }
 }
 
-/// The regular part of a fine row of `prolong_add`: fine cells 2m + 2 (even, parents
+/// The regular part of a fine row of `prolong_slab`: fine cells 2m + 2 (even, parents
 /// m + 1 and m) and 2m + 3 (odd, parents m + 1 and m + 2) for m < n, formed apart in
 /// `se`/`so` (consecutive coarse values, so the loops vectorise) and interleaved into
 /// `out` on the fluid cells.
