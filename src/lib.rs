@@ -14,6 +14,7 @@ pub mod farm;
 pub mod graph;
 #[cfg(feature = "gui")]
 pub mod gui;
+pub mod hugepages;
 pub mod live;
 pub mod render;
 pub mod runtime;

@@ -10,6 +10,9 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
+#[global_allocator]
+static ALLOC: gasfx::hugepages::HugePages = gasfx::hugepages::HugePages;
+
 #[derive(Parser)]
 #[command(
     name = "gasfx",

@@ -1,0 +1,61 @@
+//! A global allocator that asks Linux for transparent huge pages on large buffers.
+//!
+//! The grid's fields are megabytes each and the advection gathers from several of them
+//! at scattered points: with 4 KiB pages every few gathers miss the TLB. Where the
+//! kernel's transparent huge pages are in "madvise" mode (the common default) a buffer
+//! gets 2 MiB pages only when asked, so allocations of 4 MiB and more are marked
+//! `MADV_HUGEPAGE` (the 2 MiB-aligned part of them) right after they are made, before
+//! their pages are touched. It changes no value, only where pages come from; where huge
+//! pages are off or unavailable the call is a no-op. Written by hand: it is one system
+//! call around the system allocator, which no crate wraps for this.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+
+/// The system allocator, with `MADV_HUGEPAGE` on allocations of 4 MiB and more.
+pub struct HugePages;
+
+const LARGE: usize = 4 << 20;
+const HUGE: usize = 2 << 20;
+
+fn advise(p: *mut u8, len: usize) {
+    #[cfg(target_os = "linux")]
+    if len >= LARGE && !p.is_null() {
+        let start = (p as usize).next_multiple_of(HUGE);
+        let end = (p as usize + len) / HUGE * HUGE;
+        if end > start {
+            // SAFETY: [start, end) lies inside the allocation just made; madvise only
+            // changes how its pages are backed (an error leaves them as they are).
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = (p, len);
+}
+
+// SAFETY: every call is forwarded to `System`; `advise` only adds a hint on the memory
+// `System` returned.
+unsafe impl GlobalAlloc for HugePages {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let p = unsafe { System.alloc(layout) };
+        advise(p, layout.size());
+        p
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        let p = unsafe { System.alloc_zeroed(layout) };
+        advise(p, layout.size());
+        p
+    }
+
+    unsafe fn dealloc(&self, p: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(p, layout) }
+    }
+
+    unsafe fn realloc(&self, p: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let q = unsafe { System.realloc(p, layout, new_size) };
+        advise(q, new_size);
+        q
+    }
+}
