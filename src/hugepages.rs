@@ -59,3 +59,31 @@ unsafe impl GlobalAlloc for HugePages {
         q
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn large_blocks_keep_their_contents_through_the_allocator() {
+        let a = HugePages;
+        let layout = Layout::from_size_align(6 << 20, 64).unwrap();
+        unsafe {
+            let p = a.alloc_zeroed(layout);
+            assert!(!p.is_null());
+            let s = std::slice::from_raw_parts_mut(p, layout.size());
+            assert!(s.iter().all(|&b| b == 0), "alloc_zeroed gives zeros");
+            for (i, b) in s.iter_mut().enumerate() {
+                *b = (i % 251) as u8;
+            }
+            let q = a.realloc(p, layout, 9 << 20);
+            assert!(!q.is_null());
+            let s = std::slice::from_raw_parts(q, layout.size());
+            assert!(
+                s.iter().enumerate().all(|(i, &b)| b == (i % 251) as u8),
+                "realloc keeps the data"
+            );
+            a.dealloc(q, Layout::from_size_align(9 << 20, 64).unwrap());
+        }
+    }
+}
