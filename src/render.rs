@@ -768,6 +768,7 @@ impl<'a> Scene<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::field::on_threads;
 
     /// An independent copy of the output transform, so the backdrop test checks the formula.
     fn expected_u8(c: Vec3) -> [u8; 3] {
@@ -994,13 +995,7 @@ mod tests {
         .framed(&v);
         let images: Vec<Vec<u8>> = [1, 2, 3]
             .iter()
-            .map(|&k| {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(k)
-                    .build()
-                    .unwrap();
-                pool.install(|| render(&v, &p).into_raw())
-            })
+            .map(|&k| on_threads(k, || render(&v, &p).into_raw()))
             .collect();
         assert!(images[0] == images[1] && images[0] == images[2]);
         // The scene must hold something, or the comparison proves little.

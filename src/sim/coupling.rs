@@ -207,21 +207,17 @@ pub fn transfer_weights(
     let (gx, gy, gz) = (g.x as f64, g.y as f64, g.z as f64);
     // The Gaussian is separable: exp(−4.5 d²/r²) = Πₐ exp(−4.5 dₐ²/r²), three short
     // tables of factors per particle instead of an exp per cell.
-    let factors = |c0: i64, n: usize, a: usize| -> Vec<f32> {
+    // (indexed from c − reach; entries outside the grid are never read)
+    let factors = |c0: i64, a: usize| -> Vec<f32> {
         (c0 - reach..=c0 + reach)
             .map(|i| {
-                let centre = gp.origin[a] + (i as f32 + 0.5) * gp.dx;
-                let da = centre - x[a];
+                let da = gp.origin[a] + (i as f32 + 0.5) * gp.dx - x[a];
                 // zero past r_t along the axis, where no cell of the ball lies
-                transfer_gaussian(da * da, rt) * f32::from(u8::from(i >= 0 && i < n as i64))
+                transfer_gaussian(da * da, rt)
             })
             .collect()
     };
-    let (ex, ey, ez) = (
-        factors(ci, d.nx, 0),
-        factors(cj, d.ny, 1),
-        factors(ck, d.nz, 2),
-    );
+    let (ex, ey, ez) = (factors(ci, 0), factors(cj, 1), factors(ck, 2));
     for k in (ck - reach).max(0)..=(ck + reach).min(d.nz as i64 - 1) {
         let dz = k as f64 + 0.5 - gz;
         for j in (cj - reach).max(0)..=(cj + reach).min(d.ny as i64 - 1) {
@@ -378,7 +374,7 @@ pub fn splat_render_density(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::field::Dims;
+    use crate::sim::field::{Dims, on_threads};
     use crate::sim::grid::GridSolver;
 
     fn setup() -> (GridState, GridParams) {
@@ -465,13 +461,11 @@ mod tests {
             }
         }
         for threads in [1, 3] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
             g.render_density.iter_mut().for_each(|x| *x = 0.0);
             let mut lists = Vec::new();
-            pool.install(|| splat_render_density(&ps, &mut g, &gp, 0.7, 0.3, &mut lists));
+            on_threads(threads, || {
+                splat_render_density(&ps, &mut g, &gp, 0.7, 0.3, &mut lists)
+            });
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&g.render_density), bits(&want), "{threads} threads");
         }

@@ -90,6 +90,17 @@ impl SharedMut {
 unsafe impl Send for SharedMut {}
 unsafe impl Sync for SharedMut {}
 
+/// `f` on a pool of `threads` threads (the tests' check that results do not depend on
+/// the thread count).
+#[cfg(test)]
+pub(crate) fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
 /// Sum of `f(index)` over `0..n` in f64, independent of the thread count: fixed-size
 /// chunks are summed in parallel and the chunk sums are added in order.
 pub fn det_sum<F>(n: usize, f: F) -> f64
@@ -179,13 +190,7 @@ mod tests {
         };
         let sums: Vec<f64> = [1, 2, 3]
             .iter()
-            .map(|&threads| {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .unwrap();
-                pool.install(|| det_sum(n, f))
-            })
+            .map(|&threads| on_threads(threads, || det_sum(n, f)))
             .collect();
         assert!(
             sums.iter().all(|s| s.to_bits() == sums[0].to_bits()),

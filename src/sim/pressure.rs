@@ -675,6 +675,31 @@ fn first_red_row_body(row: &mut [f32], bb: &[f32], dg: RowDiag, fl: &[u8], first
     }
 }
 
+/// Red-black sweeps (a black then a red pass each) before and after the coarse
+/// correction on each level, and on the coarsest level, which they solve.
+const SWEEPS: usize = 2;
+const COARSE_SWEEPS: usize = 24;
+
+/// A sequence of N smoothing passes on the stack (no allocation in the V-cycle): `first`
+/// and `last` where given, colour passes alternating from black in the slots between.
+fn passes<'a, const N: usize>(first: Option<Pass<'a>>, last: Option<Pass<'a>>) -> [Pass<'a>; N] {
+    let mut out = [Pass::Colour(1); N];
+    let (lo, hi) = (
+        usize::from(first.is_some()),
+        N - usize::from(last.is_some()),
+    );
+    for (n, p) in out[lo..hi].iter_mut().enumerate() {
+        *p = Pass::Colour((1 + n) % 2);
+    }
+    if let Some(f) = first {
+        out[0] = f;
+    }
+    if let Some(l) = last {
+        out[N - 1] = l;
+    }
+    out
+}
+
 /// One smoothing pass of a fused sequence (see `smooth`).
 #[derive(Clone, Copy)]
 enum Pass<'a> {
@@ -717,11 +742,7 @@ unsafe fn smooth_slab(lv: &Level, [x, r]: [SharedMut; 2], pass: Pass, k: usize, 
                 let c0 = base + j * nx;
                 let first = ((j + k) % 2) as u32;
                 let (fl, bb) = (&fluid[c0..c0 + nx], &b[c0..c0 + nx]);
-                let dg = match weights {
-                    Some(w) => RowDiag::Weighted([&[][..]; 5], &w.diag[c0..c0 + nx]),
-                    None => RowDiag::Plain(&diag[c0..c0 + nx]),
-                };
-                first_red_row(row, bb, dg, fl, first);
+                first_red_row(row, bb, row_diag(d, diag, weights, j, k), fl, first);
             }
             return;
         }
@@ -794,10 +815,7 @@ unsafe fn smooth_slab(lv: &Level, [x, r]: [SharedMut; 2], pass: Pass, k: usize, 
         }
         {
             let c0 = base + row;
-            let dg = match weights {
-                Some(w) => RowDiag::Weighted(weight_rows(w, d, j, k), &w.diag[c0..c0 + nx]),
-                None => RowDiag::Plain(&diag[c0..c0 + nx]),
-            };
+            let dg = row_diag(d, diag, weights, j, k);
             let (bb, t) = (&b[c0..c0 + nx], &mut tmp[..nx]);
             if inner {
                 let rows = [
@@ -1172,9 +1190,6 @@ pub struct PoissonSolver {
     z: Vec<f32>,
     s: Vec<f32>,
     q: Vec<f32>,
-    /// Pre/post smoothing sweeps per level.
-    sweeps: usize,
-    coarse_sweeps: usize,
 }
 
 impl PoissonSolver {
@@ -1213,8 +1228,6 @@ impl PoissonSolver {
             z: vec![0.0; n],
             s: vec![0.0; n],
             q: vec![0.0; n],
-            sweeps: 2,
-            coarse_sweeps: 24,
         }
     }
 
@@ -1238,23 +1251,18 @@ impl PoissonSolver {
         let last = self.levels.len() - 1;
         let lv = &mut self.levels[l];
         // x starts at zero, so the first red pass is b/d on red cells (Pass::FirstRed)
-        let red_black = |first: usize, n: usize| (0..n).map(move |i| Pass::Colour((first + i) % 2));
         if l == last {
-            let pre: Vec<Pass> = std::iter::once(Pass::FirstRed)
-                .chain(red_black(1, 2 * self.coarse_sweeps - 1))
-                .collect();
-            smooth(lv, &pre);
             smooth(
                 lv,
-                &red_black(1, 2 * self.coarse_sweeps).collect::<Vec<_>>(),
+                &passes::<{ 2 * COARSE_SWEEPS }>(Some(Pass::FirstRed), None),
             );
+            smooth(lv, &passes::<{ 2 * COARSE_SWEEPS }>(None, None));
             return;
         }
-        let pre: Vec<Pass> = std::iter::once(Pass::FirstRed)
-            .chain(red_black(1, 2 * self.sweeps - 1))
-            .chain(std::iter::once(Pass::Residual))
-            .collect();
-        smooth(lv, &pre);
+        smooth(
+            lv,
+            &passes::<{ 2 * SWEEPS + 1 }>(Some(Pass::FirstRed), Some(Pass::Residual)),
+        );
         // restrict r (fine) into b (coarse)
         {
             let (fine, coarse) = self.levels.split_at_mut(l + 1);
@@ -1271,10 +1279,10 @@ impl PoissonSolver {
                 dims: c.dims,
                 x: &c.x,
             };
-            let post: Vec<Pass> = std::iter::once(Pass::Prolong(coarse))
-                .chain(red_black(1, 2 * self.sweeps))
-                .collect();
-            smooth(f, &post);
+            smooth(
+                f,
+                &passes::<{ 2 * SWEEPS + 1 }>(Some(Pass::Prolong(coarse)), None),
+            );
         }
     }
 
@@ -1430,6 +1438,7 @@ fn remove_mean(v: &mut [f32], fluid: &[u8]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::field::on_threads;
 
     fn random_rhs(n: usize, seed: u64) -> Vec<f32> {
         let mut s = seed;
@@ -1567,15 +1576,6 @@ mod tests {
 
     fn bits(v: &[f32]) -> Vec<u32> {
         v.iter().map(|x| x.to_bits()).collect()
-    }
-
-    /// `f` on a pool of `threads` threads.
-    fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(f)
     }
 
     #[test]
