@@ -143,6 +143,67 @@ unsafe fn chunk_sum_avx2(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 
     chunk_sum_body(lo, hi, f)
 }
 
+/// Σ aᵢ·bᵢ over one chunk in f64, exactly as `chunk_sum(0, n, |i| a[i] as f64 * b[i] as f64)`
+/// forms it (the same eight running sums, the same final adds, so the same bits).
+/// `chunk_sum` with a closure stays scalar (the compiler does not turn its eight sums
+/// into two vectors of four); this is its dot product written with AVX2 by hand.
+pub fn chunk_dot(a: &[f32], b: &[f32]) -> f64 {
+    assert_eq!(a.len(), b.len(), "chunk_dot: slices of different lengths");
+    #[cfg(target_arch = "x86_64")]
+    if avx2() {
+        // SAFETY: the CPU has AVX2 (checked by `avx2`); the lengths are equal.
+        return unsafe { chunk_dot_avx2(a, b) };
+    }
+    chunk_sum_body(0, a.len(), |i| a[i] as f64 * b[i] as f64)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn chunk_dot_avx2(a: &[f32], b: &[f32]) -> f64 {
+    use std::arch::x86_64::*;
+    let n = a.len();
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    // lanes 0..4 and 4..8 of the eight running sums
+    let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let mut i = 0;
+    while i + 8 <= n {
+        // SAFETY: i + 8 <= n for both slices
+        let (x, y) = unsafe { (_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i))) };
+        let wide = |v: __m256| {
+            (
+                _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
+                _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)),
+            )
+        };
+        let ((xl, xh), (yl, yh)) = (wide(x), wide(y));
+        lo = _mm256_add_pd(lo, _mm256_mul_pd(xl, yl));
+        hi = _mm256_add_pd(hi, _mm256_mul_pd(xh, yh));
+        i += 8;
+    }
+    let mut acc = [0.0f64; 8];
+    // SAFETY: acc holds 8 f64
+    unsafe {
+        _mm256_storeu_pd(acc.as_mut_ptr(), lo);
+        _mm256_storeu_pd(acc.as_mut_ptr().add(4), hi);
+    }
+    let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    for i in i..n {
+        s += a[i] as f64 * b[i] as f64;
+    }
+    s
+}
+
+/// `det_sum(n, |i| a[i] as f64 * b[i] as f64)` with `chunk_dot` per chunk (same bits).
+pub fn det_dot(a: &[f32], b: &[f32]) -> f64 {
+    assert_eq!(a.len(), b.len(), "det_dot: slices of different lengths");
+    let partial: Vec<f64> = a
+        .par_chunks(SUM_CHUNK)
+        .zip(b.par_chunks(SUM_CHUNK))
+        .map(|(x, y)| chunk_dot(x, y))
+        .collect();
+    partial.iter().sum()
+}
+
 #[inline(always)]
 fn chunk_sum_body(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
     let mut acc = [0.0f64; 8];
@@ -201,5 +262,28 @@ mod tests {
             "{} vs {exact}",
             sums[0]
         );
+    }
+
+    #[test]
+    fn det_dot_equals_det_sum_of_the_products_bit_for_bit() {
+        // values of mixed sign and magnitude, a length with a partial chunk and a
+        // partial block of 8, so every path (blocks, tail, chunk order) is exercised
+        let n = 3 * SUM_CHUNK + 1005;
+        let a: Vec<f32> = (0..n).map(|i| ((i as f32) * 0.731).sin() * 3.0).collect();
+        let b: Vec<f32> = (0..n)
+            .map(|i| ((i as f32) * 0.137).cos() * 1e-3 + 1e-7)
+            .collect();
+        let want = det_sum(n, |i| a[i] as f64 * b[i] as f64);
+        for threads in [1, 3] {
+            let got = on_threads(threads, || det_dot(&a, &b));
+            assert_eq!(got.to_bits(), want.to_bits(), "{got} vs {want}");
+        }
+        let sq = det_sum(n, |i| (a[i] as f64).powi(2));
+        assert_eq!(det_dot(&a, &a).to_bits(), sq.to_bits());
+        // the vector path against the portable one, chunk by chunk
+        for (x, y) in a.chunks(SUM_CHUNK).zip(b.chunks(SUM_CHUNK)) {
+            let portable = chunk_sum_body(0, x.len(), |i| x[i] as f64 * y[i] as f64);
+            assert_eq!(chunk_dot(x, y).to_bits(), portable.to_bits());
+        }
     }
 }

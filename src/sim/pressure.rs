@@ -6,7 +6,7 @@
 //! `d_c` counts the neighbours that are fluid or an open domain side. Values in non-fluid
 //! cells are kept at zero so the stencil needs no branches on cell type.
 
-use super::field::{Dims, SUM_CHUNK, SharedMut, avx2, chunk_sum, det_sum};
+use super::field::{Dims, SUM_CHUNK, SharedMut, avx2, chunk_dot, det_dot, det_sum};
 use rayon::prelude::*;
 
 /// Side flags: `open[2*axis + (0 for −, 1 for +)]`.
@@ -461,18 +461,17 @@ fn residual_dot(
     with: Option<&[f32]>,
 ) -> f64 {
     let ns = d.slab();
-    let term = |o: f32, i: usize| o as f64 * with.map_or(o, |w| w[i]) as f64;
     if !ns.is_multiple_of(SUM_CHUNK) {
         residual(d, diag, None, fluid, x, b, out, |_, _| ());
         let out = &*out;
-        return det_sum(d.len(), |i| term(out[i], i));
+        return det_dot(out, with.unwrap_or(out));
     }
     let parts = residual(d, diag, None, fluid, x, b, out, |k, slab| {
         slab.chunks(SUM_CHUNK)
             .enumerate()
             .map(|(c, ch)| {
                 let lo = k * ns + c * SUM_CHUNK;
-                chunk_sum(0, ch.len(), |i| term(ch[i], lo + i))
+                chunk_dot(ch, with.map_or(ch, |w| &w[lo..lo + ch.len()]))
             })
             .collect::<Vec<f64>>()
     });
@@ -1292,7 +1291,6 @@ impl PoissonSolver {
     /// mean-free) in place, which saves a copy of the right-hand side per solve.
     pub fn solve(&mut self, b: &mut [f32], p: &mut [f32], params: SolveParams) -> SolveStats {
         let d = self.levels[0].dims;
-        let n = d.len();
         let fluid = &self.levels[0].fluid;
         b.par_iter_mut()
             .zip(p.par_iter_mut())
@@ -1308,7 +1306,7 @@ impl PoissonSolver {
             remove_mean(b, fluid);
         }
         let b = &*b;
-        let bnorm = det_sum(n, |i| (b[i] as f64) * (b[i] as f64)).sqrt();
+        let bnorm = det_dot(b, b).sqrt();
         if bnorm == 0.0 {
             p.iter_mut().for_each(|v| *v = 0.0);
             return SolveStats::default();
@@ -1345,11 +1343,10 @@ impl PoissonSolver {
     /// Preconditioned CG from the residual in `self.r`; returns the iterations used.
     fn cg(&mut self, p: &mut [f32], bnorm: f64, tolerance: f64, max_iterations: usize) -> usize {
         let d = self.levels[0].dims;
-        let n = d.len();
         let mut it = 0;
         self.precondition();
         self.s.copy_from_slice(&self.z);
-        let mut rz = det_sum(n, |i| self.r[i] as f64 * self.z[i] as f64);
+        let mut rz = det_dot(&self.r, &self.z);
         while it < max_iterations {
             it += 1;
             let lv0 = &self.levels[0];
@@ -1379,7 +1376,7 @@ impl PoissonSolver {
                         *pv += alpha * sv;
                         *rv -= alpha * qv;
                     }
-                    chunk_sum(0, rc.len(), |i| (rc[i] as f64).powi(2))
+                    chunk_dot(rc, rc)
                 })
                 .collect();
             let rnorm = partial.iter().sum::<f64>().sqrt();
@@ -1387,7 +1384,7 @@ impl PoissonSolver {
                 break;
             }
             self.precondition();
-            let rz_new = det_sum(n, |i| self.r[i] as f64 * self.z[i] as f64);
+            let rz_new = det_dot(&self.r, &self.z);
             let beta = (rz_new / rz) as f32;
             rz = rz_new;
             let z = &self.z;
