@@ -72,23 +72,29 @@ pub fn avx2() -> bool {
     })
 }
 
-/// A raw pointer to an f32 array shared by the tasks of a parallel pass that each write
+/// A raw pointer to an array (of f32 unless said) shared by the tasks of a parallel pass that each write
 /// disjoint elements (the callers state, at each use, why no two tasks touch the same
 /// element and nothing reads what another task writes).
-#[derive(Clone, Copy)]
-pub(crate) struct SharedMut(pub(crate) *mut f32);
-impl SharedMut {
+pub(crate) struct SharedMut<T = f32>(pub(crate) *mut T);
+impl<T> SharedMut<T> {
     /// Pointer to element `n` (a method, so closures capture the whole Sync wrapper).
     ///
     /// # Safety
     /// `n` must lie inside the array.
     #[inline(always)]
-    pub(crate) unsafe fn at(self, n: usize) -> *mut f32 {
+    pub(crate) unsafe fn at(self, n: usize) -> *mut T {
         unsafe { self.0.add(n) }
     }
 }
-unsafe impl Send for SharedMut {}
-unsafe impl Sync for SharedMut {}
+// by hand: derive would ask T: Clone / Copy, and the wrapper copies only the pointer
+impl<T> Clone for SharedMut<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for SharedMut<T> {}
+unsafe impl<T> Send for SharedMut<T> {}
+unsafe impl<T> Sync for SharedMut<T> {}
 
 /// `f` on a pool of `threads` threads (the tests' check that results do not depend on
 /// the thread count).

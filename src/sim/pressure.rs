@@ -881,14 +881,39 @@ fn finish_smooth_row_body(bb: &[f32], dg: RowDiag, t: &mut [f32]) {
 /// cut (pass p on k0 − p … k0 + p), in pass order, in parallel; blocks are at least two
 /// passes' worth of slabs long so that no two triangles touch each other's slabs.
 fn smooth(lv: &mut Level, passes: &[Pass]) {
+    smooth_dot(lv, passes, None);
+}
+
+/// `smooth`, and with `dots` Σ xᵢ·bᵢ of the result per `SUM_CHUNK` chunk (slab k's
+/// chunks at `k · slab/SUM_CHUNK …`), each slab's right after its last pass, while it is
+/// still in cache (the slab length must be a multiple of `SUM_CHUNK`). CG's r·z: adding
+/// the slots in order gives `det_dot(b, x)`'s bits.
+fn smooth_dot(lv: &mut Level, passes: &[Pass], dots: Option<&mut [f64]>) {
     let d = lv.dims;
-    let (nz, np) = (d.nz, passes.len());
+    let (nz, np, ns) = (d.nz, passes.len(), d.slab());
+    let per_slab = ns / SUM_CHUNK;
+    if let Some(dots) = &dots {
+        assert!(
+            ns.is_multiple_of(SUM_CHUNK) && dots.len() == nz * per_slab,
+            "smooth_dot: slabs must be whole chunks, one slot per chunk"
+        );
+    }
+    let dots = dots.map(|v| SharedMut(v.as_mut_ptr()));
     let ptrs = [SharedMut(lv.x.as_mut_ptr()), SharedMut(lv.r.as_mut_ptr())];
     let lv = &*lv;
     // SAFETY (all calls below): the schedule above; a thread writes slab k only while
-    // no other thread reads or writes slabs k − 1 … k + 1.
-    let run =
-        |p: usize, k: usize, tmp: &mut [f32]| unsafe { smooth_slab(lv, ptrs, passes[p], k, tmp) };
+    // no other thread reads or writes slabs k − 1 … k + 1. The last pass on slab k is
+    // the last write to it, so its dots read a final slab; each slot is written once.
+    let run = |p: usize, k: usize, tmp: &mut [f32]| unsafe {
+        smooth_slab(lv, ptrs, passes[p], k, tmp);
+        if let (Some(dots), true) = (dots, p + 1 == np) {
+            let x = std::slice::from_raw_parts(ptrs[0].at(k * ns), ns);
+            let b = &lv.b[k * ns..(k + 1) * ns];
+            for (c, (xc, bc)) in x.chunks(SUM_CHUNK).zip(b.chunks(SUM_CHUNK)).enumerate() {
+                *dots.at(k * per_slab + c) = chunk_dot(bc, xc);
+            }
+        }
+    };
     let wave = |lo: &dyn Fn(usize) -> usize, hi: &dyn Fn(usize) -> usize, tmp: &mut [f32]| {
         // inclusive ranges lo(p) ..= hi(p) of slabs for pass p; empty when lo > hi
         for t in lo(0)..=hi(0) + np - 1 {
@@ -1189,6 +1214,9 @@ pub struct PoissonSolver {
     z: Vec<f32>,
     s: Vec<f32>,
     q: Vec<f32>,
+    /// r·z per `SUM_CHUNK` chunk from the V-cycle's last pass (`smooth_dot`); empty where
+    /// the finest slab is not a whole number of chunks (then r·z is its own pass).
+    dots: Vec<f64>,
 }
 
 impl PoissonSolver {
@@ -1227,6 +1255,11 @@ impl PoissonSolver {
             z: vec![0.0; n],
             s: vec![0.0; n],
             q: vec![0.0; n],
+            dots: if dims.slab().is_multiple_of(SUM_CHUNK) {
+                vec![0.0; n / SUM_CHUNK]
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -1245,8 +1278,9 @@ impl PoissonSolver {
         !self.open.iter().any(|&o| o)
     }
 
-    /// Applies `x = M⁻¹ r` (one symmetric V-cycle) using the finest level's `b` as input.
-    fn vcycle(&mut self, l: usize) {
+    /// Applies `x = M⁻¹ r` (one symmetric V-cycle) using the finest level's `b` as input;
+    /// with `dots`, also b·x per chunk as `smooth_dot` forms it (finest level only).
+    fn vcycle(&mut self, l: usize, dots: Option<&mut [f64]>) {
         let last = self.levels.len() - 1;
         let lv = &mut self.levels[l];
         // x starts at zero, so the first red pass is b/d on red cells (Pass::FirstRed)
@@ -1255,7 +1289,7 @@ impl PoissonSolver {
                 lv,
                 &passes::<{ 2 * COARSE_SWEEPS }>(Some(Pass::FirstRed), None),
             );
-            smooth(lv, &passes::<{ 2 * COARSE_SWEEPS }>(None, None));
+            smooth_dot(lv, &passes::<{ 2 * COARSE_SWEEPS }>(None, None), dots);
             return;
         }
         smooth(
@@ -1268,7 +1302,7 @@ impl PoissonSolver {
             let (f, c) = (&fine[l], &mut coarse[0]);
             restrict(&self.transfers[l], f.dims, c.dims, &f.r, &c.fluid, &mut c.b);
         }
-        self.vcycle(l + 1);
+        self.vcycle(l + 1, None);
         // post-smoothing, whose first pass adds the prolonged coarse x into the fine x
         {
             let (fine, coarse) = self.levels.split_at_mut(l + 1);
@@ -1278,9 +1312,10 @@ impl PoissonSolver {
                 dims: c.dims,
                 x: &c.x,
             };
-            smooth(
+            smooth_dot(
                 f,
                 &passes::<{ 2 * SWEEPS + 1 }>(Some(Pass::Prolong(coarse)), None),
+                dots,
             );
         }
     }
@@ -1344,9 +1379,8 @@ impl PoissonSolver {
     fn cg(&mut self, p: &mut [f32], bnorm: f64, tolerance: f64, max_iterations: usize) -> usize {
         let d = self.levels[0].dims;
         let mut it = 0;
-        self.precondition();
+        let mut rz = self.precondition();
         self.s.copy_from_slice(&self.z);
-        let mut rz = det_dot(&self.r, &self.z);
         while it < max_iterations {
             it += 1;
             let lv0 = &self.levels[0];
@@ -1383,25 +1417,29 @@ impl PoissonSolver {
             if rnorm / bnorm <= tolerance {
                 break;
             }
-            self.precondition();
-            let rz_new = det_dot(&self.r, &self.z);
+            let rz_new = self.precondition();
             let beta = (rz_new / rz) as f32;
             rz = rz_new;
             let z = &self.z;
             self.s
                 .par_iter_mut()
-                .enumerate()
+                .zip(z.par_iter())
                 .with_min_len(4096)
-                .for_each(|(i, sv)| *sv = z[i] + beta * *sv);
+                .for_each(|(sv, &zv)| *sv = zv + beta * *sv);
         }
         it
     }
 
-    fn precondition(&mut self) {
+    /// z = M⁻¹ r; returns r·z (`det_dot(r, z)`'s bits).
+    fn precondition(&mut self) -> f64 {
         // the V-cycle reads the finest level's b and leaves its result in x: lend it r
         // and take x as z instead of copying (the V-cycle clears x first)
         std::mem::swap(&mut self.levels[0].b, &mut self.r);
-        self.vcycle(0);
+        // r·z summed by the V-cycle's last pass as it leaves each slab, where it can
+        // (z is final there: a closed box still removes z's mean afterwards)
+        let mut dots = std::mem::take(&mut self.dots);
+        let fused = !dots.is_empty() && !self.all_closed();
+        self.vcycle(0, fused.then_some(&mut dots[..]));
         std::mem::swap(&mut self.levels[0].b, &mut self.r);
         std::mem::swap(&mut self.z, &mut self.levels[0].x);
         if self.all_closed() {
@@ -1409,6 +1447,13 @@ impl PoissonSolver {
             remove_mean(&mut self.z, &fluid);
             self.levels[0].fluid = fluid;
         }
+        let rz = if fused {
+            dots.iter().sum()
+        } else {
+            det_dot(&self.r, &self.z)
+        };
+        self.dots = dots;
+        rz
     }
 
     /// `out = A x` on the finest level (for tests and diagnostics).
@@ -1674,6 +1719,53 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn r_dot_z_summed_by_the_last_pass_equals_its_own_pass_bit_for_bit() {
+        // slabs of 64 × 64 = one SUM_CHUNK; scattered solids, one open side
+        let d = Dims::new(64, 64, 40);
+        let fluid: Vec<u8> = random_rhs(d.len(), 31)
+            .iter()
+            .map(|&r| u8::from(r > -0.4))
+            .collect();
+        let open = [false, false, false, true, false, false];
+        let solver = PoissonSolver::new(d, &fluid, open);
+        assert_eq!(solver.dots.len(), d.len() / SUM_CHUNK);
+        let mut lv = solver.levels[0].clone();
+        lv.b = random_rhs(d.len(), 32);
+        let passes = [
+            Pass::FirstRed,
+            Pass::Colour(1),
+            Pass::Colour(0),
+            Pass::Colour(1),
+        ];
+        for threads in [1, 2, 3] {
+            let mut got = lv.clone();
+            let mut dots = vec![f64::NAN; d.len() / SUM_CHUNK];
+            on_threads(threads, || smooth_dot(&mut got, &passes, Some(&mut dots)));
+            let want = det_dot(&got.b, &got.x);
+            let sum: f64 = dots.iter().sum();
+            assert_eq!(sum.to_bits(), want.to_bits(), "{threads} threads");
+        }
+        // a whole solve: fused r·z against the separate pass (the solver without slots)
+        let b = random_rhs(d.len(), 33);
+        let params = SolveParams {
+            tolerance: 1e-6,
+            max_iterations: 40,
+        };
+        let run = |fused: bool| {
+            let mut s = solver.clone();
+            if !fused {
+                s.dots.clear();
+            }
+            let (mut bb, mut p) = (b.clone(), vec![0.0; d.len()]);
+            let stats = s.solve(&mut bb, &mut p, params);
+            (stats.iterations, bits(&p))
+        };
+        let (fused, separate) = (run(true), run(false));
+        assert!(fused.0 > 2, "{} iterations", fused.0);
+        assert_eq!(fused, separate);
     }
 
     #[test]
