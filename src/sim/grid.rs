@@ -195,26 +195,14 @@ impl GridState {
 
     /// Sets the velocity of faces touching a solid cell or a closed side to zero.
     pub fn zero_solid_faces(&mut self, params: &GridParams) {
-        let d = self.dims;
-        let solid = &self.solid;
-        let closed = params.boundary.map(|b| b == Boundary::Closed);
+        let (d, closed) = (self.dims, params.boundary.map(|b| b == Boundary::Closed));
         for axis in 0..3 {
             let arr = match axis {
                 0 => &mut self.u,
                 1 => &mut self.v,
                 _ => &mut self.w,
             };
-            for_each_face(d, axis, arr, |o, lo, up| {
-                let blocked = match (lo, up) {
-                    (None, Some(c)) => closed[2 * axis] || solid[c] != 0,
-                    (Some(c), None) => closed[2 * axis + 1] || solid[c] != 0,
-                    (Some(l), Some(u)) => solid[u] != 0 || solid[l] != 0,
-                    (None, None) => false,
-                };
-                if blocked {
-                    *o = 0.0;
-                }
-            });
+            zero_faces(d, axis, arr, &self.solid, closed);
         }
     }
 
@@ -264,44 +252,99 @@ impl GridState {
     }
 }
 
-/// Calls `f(face, lower, upper)` for every face of the `axis` array `arr` (dims
-/// `d.face(axis)`), with the indices of the cells below and above the face (None outside
-/// the domain), in parallel over z-slabs. Row by row, so the cell indices come from a
-/// running offset instead of a division per face.
-fn for_each_face<F>(d: Dims, axis: usize, arr: &mut [f32], f: F)
+/// Row by row over the face array `arr` of `axis` (dims `d.face(axis)`), in parallel
+/// over z-slabs: `inner(faces, lo, hi)` for each run of faces with a cell on both sides
+/// (`faces[i]` lies between cells `lo + i` below and `hi + i` above), `side(face, cell,
+/// upper)` for each face on the domain's boundary (`cell` its one cell, `upper` whether
+/// it is on the high side). The runs are whole rows (along x, the row less its two end
+/// faces), so the callers' loops over them are branch-free and vectorise.
+fn for_each_face_row<I, S>(d: Dims, axis: usize, arr: &mut [f32], inner: I, side: S)
 where
-    F: Fn(&mut f32, Option<usize>, Option<usize>) + Sync,
+    I: Fn(&mut [f32], usize, usize) + Sync,
+    S: Fn(&mut f32, usize, bool) + Sync,
 {
     let fd = d.face(axis);
     arr.par_chunks_mut(fd.slab())
         .enumerate()
         .for_each(|(k, slab)| {
             for (j, row) in slab.chunks_mut(fd.nx).enumerate() {
-                let a = [0, j, k][axis];
                 if axis == 0 {
-                    let c = d.idx(0, j, k);
-                    let last = d.nx;
-                    f(&mut row[0], None, Some(c));
-                    for (i, o) in row[1..last].iter_mut().enumerate() {
-                        f(o, Some(c + i), Some(c + i + 1));
-                    }
-                    f(&mut row[last], Some(c + last - 1), None);
+                    let (c, n) = (d.idx(0, j, k), d.nx);
+                    side(&mut row[0], c, false);
+                    inner(&mut row[1..n], c, c + 1);
+                    side(&mut row[n], c + n - 1, true);
+                    continue;
+                }
+                // a row of a y or z face array lines up with the cell rows on either
+                // side of it
+                let a = [0, j, k][axis];
+                let cell_row = |a: usize| {
+                    let mut ijk = [0, j, k];
+                    ijk[axis] = a;
+                    d.idx(ijk[0], ijk[1], ijk[2])
+                };
+                if a > 0 && a < d.axis_len(axis) {
+                    inner(row, cell_row(a - 1), cell_row(a));
                 } else {
-                    // a row of a y or z face array lines up with the cell rows on either
-                    // side of it
-                    let cell_row = |a: usize| {
-                        let mut ijk = [0, j, k];
-                        ijk[axis] = a;
-                        d.idx(ijk[0], ijk[1], ijk[2])
-                    };
-                    let up = (a < d.axis_len(axis)).then(|| cell_row(a));
-                    let lo = (a > 0).then(|| cell_row(a - 1));
+                    let upper = a > 0;
+                    let c = cell_row(if upper { a - 1 } else { 0 });
                     for (i, o) in row.iter_mut().enumerate() {
-                        f(o, lo.map(|c| c + i), up.map(|c| c + i));
+                        side(o, c + i, upper);
                     }
                 }
             }
         });
+}
+
+/// The faces `zero_solid_faces` sets to zero, as runs (first face, count) per axis:
+/// found once per solid mask and boundary, so the grid step's three calls write only
+/// those faces instead of reading the solid mask around every face.
+fn blocked_runs(d: Dims, axis: usize, solid: &[u8], closed: [bool; 6]) -> Vec<(u32, u32)> {
+    let fd = d.face(axis);
+    let mut mask = vec![1.0f32; fd.len()];
+    zero_faces(d, axis, &mut mask, solid, closed);
+    let mut runs: Vec<(u32, u32)> = Vec::new();
+    for (f, _) in mask.iter().enumerate().filter(|(_, m)| **m == 0.0) {
+        match runs.last_mut() {
+            Some((a, n)) if (*a + *n) as usize == f => *n += 1,
+            _ => runs.push((f as u32, 1)),
+        }
+    }
+    runs
+}
+
+/// `GridState::zero_solid_faces` from the solver's runs (`blocked_runs`: the same faces).
+fn zero_blocked(blocked: &[Vec<(u32, u32)>; 3], s: &mut GridState) {
+    for (axis, runs) in blocked.iter().enumerate() {
+        let arr = s.face_array_mut(axis);
+        for &(a, n) in runs {
+            arr[a as usize..(a + n) as usize].fill(0.0);
+        }
+    }
+}
+
+/// Sets the faces of the `axis` array that touch a solid cell or a closed side to zero.
+fn zero_faces(d: Dims, axis: usize, arr: &mut [f32], solid: &[u8], closed: [bool; 6]) {
+    for_each_face_row(
+        d,
+        axis,
+        arr,
+        |faces, lo, hi| {
+            let n = faces.len();
+            for ((o, &a), &b) in faces
+                .iter_mut()
+                .zip(&solid[lo..lo + n])
+                .zip(&solid[hi..hi + n])
+            {
+                *o = if (a | b) != 0 { 0.0 } else { *o };
+            }
+        },
+        |o, c, upper| {
+            if closed[2 * axis + usize::from(upper)] || solid[c] != 0 {
+                *o = 0.0;
+            }
+        },
+    );
 }
 
 /// What one grid step did.
@@ -331,6 +374,10 @@ pub struct GridSolver {
     bases: Vec<u32>,
     cell_tmp: [Vec<f32>; 5],
     rhs: Vec<f32>,
+    /// The faces `zero_solid_faces` zeroes, per axis (`blocked_runs`), for the solid mask
+    /// `built_for` and the closed sides `blocked_closed` (None: not yet found).
+    blocked: [Vec<(u32, u32)>; 3],
+    blocked_closed: Option<[bool; 6]>,
 }
 
 impl GridSolver {
@@ -347,7 +394,19 @@ impl GridSolver {
             bases: vec![0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
             cell_tmp: std::array::from_fn(|_| vec![0.0; d.len()]),
             rhs: vec![0.0; d.len()],
+            blocked: Default::default(),
+            blocked_closed: None,
             params,
+        }
+    }
+
+    /// Finds `blocked` where the solid mask or the closed sides changed.
+    fn refresh_blocked(&mut self) {
+        let closed = self.params.boundary.map(|b| b == Boundary::Closed);
+        if self.blocked_closed != Some(closed) {
+            let d = self.params.dims;
+            self.blocked = [0, 1, 2].map(|a| blocked_runs(d, a, &self.built_for, closed));
+            self.blocked_closed = Some(closed);
         }
     }
 
@@ -357,6 +416,7 @@ impl GridSolver {
         if s.solid != self.built_for {
             *self = GridSolver::new(self.params.clone(), s);
         }
+        self.refresh_blocked();
         let mut rep = GridStepReport::default();
         let mut stage =
             |name: &'static str, t: Instant| rep.stages.push((name, t.elapsed().as_secs_f64()));
@@ -368,7 +428,7 @@ impl GridSolver {
         check_finite("forces", "temperature", &s.temperature)?;
         check_finite("forces", "effective_pressure", &s.effective_pressure)?;
         self.body_forces(s);
-        s.zero_solid_faces(&self.params);
+        zero_blocked(&self.blocked, s);
         for (a, name) in ["u", "v", "w"].iter().enumerate() {
             check_finite("forces", name, s.face_array(a))?;
         }
@@ -376,7 +436,7 @@ impl GridSolver {
 
         let t = Instant::now();
         self.advect(s);
-        s.zero_solid_faces(&self.params);
+        zero_blocked(&self.blocked, s);
         for (a, name) in ["u", "v", "w"].iter().enumerate() {
             check_finite("advection", name, s.face_array(a))?;
         }
@@ -534,32 +594,42 @@ impl GridSolver {
                     let (wc, wym, wyp, wzm, wzp) =
                         (row(j, k), row(jm, k), row(jp, k), row(j, km), row(j, kp));
                     let sd = &solid[d.idx(0, j, k)..d.idx(0, j, k) + nx];
-                    for i in 0..nx {
-                        let n = j * nx + i;
-                        let f = if sd[i] != 0 {
-                            Vec3::ZERO
-                        } else {
-                            let gx = wc[(i + 1).min(nx - 1)] - wc[i.saturating_sub(1)];
-                            let nv = Vec3::new(gx, wyp[i] - wym[i], wzp[i] - wzm[i]);
-                            let len = nv.length();
-                            if len < 1e-12 {
-                                Vec3::ZERO
-                            } else {
-                                (nv / len).cross(Vec3::new(ox[n], oy[n], oz[n])) * (eps * dx)
-                            }
-                        };
-                        (ox[n], oy[n], oz[n]) = (f.x, f.y, f.z);
+                    let o = j * nx..(j + 1) * nx;
+                    let (ox, oy, oz) = (&mut ox[o.clone()], &mut oy[o.clone()], &mut oz[o]);
+                    // computed for every cell and then selected (no branch in the row
+                    // loop, which vectorises): zero in solids and where |∇|ω|| is tiny
+                    let mut force = |i: usize, gx: f32| {
+                        let nv = Vec3::new(gx, wyp[i] - wym[i], wzp[i] - wzm[i]);
+                        let len = nv.length();
+                        let f = (nv / len).cross(Vec3::new(ox[i], oy[i], oz[i])) * (eps * dx);
+                        let keep = sd[i] == 0 && (len >= 1e-12 || len.is_nan());
+                        let f = if keep { f } else { Vec3::ZERO };
+                        (ox[i], oy[i], oz[i]) = (f.x, f.y, f.z);
+                    };
+                    force(0, wc[1.min(nx - 1)] - wc[0]);
+                    for i in 1..nx - 1 {
+                        force(i, wc[i + 1] - wc[i - 1]);
+                    }
+                    if nx > 1 {
+                        force(nx - 1, wc[nx - 1] - wc[nx - 2]);
                     }
                 }
             });
         let comps = [&self.cell_tmp[0], &self.cell_tmp[1], &self.cell_tmp[2]];
         for (axis, fc) in comps.into_iter().enumerate() {
-            for_each_face(d, axis, s.face_array_mut(axis), |o, lo, up| {
-                if let (Some(l), Some(u)) = (lo, up) {
-                    let f = 0.5 * (fc[l] + fc[u]);
-                    *o += dt * f;
-                }
-            });
+            for_each_face_row(
+                d,
+                axis,
+                s.face_array_mut(axis),
+                |faces, lo, hi| {
+                    let n = faces.len();
+                    for ((o, &a), &b) in faces.iter_mut().zip(&fc[lo..lo + n]).zip(&fc[hi..hi + n])
+                    {
+                        *o += dt * (0.5 * (a + b));
+                    }
+                },
+                |_, _, _| (),
+            );
         }
     }
 
@@ -683,6 +753,7 @@ impl GridSolver {
     /// subtract `Δt/dx ∇(p + Δp)` from the face velocities. Returns the solve statistics
     /// and the largest remaining divergence over cells without effective pressure.
     pub fn project(&mut self, s: &mut GridState) -> (SolveStats, f64) {
+        self.refresh_blocked();
         let p = &self.params;
         let d = p.dims;
         let (dx, dt) = (p.dx, p.dt);
@@ -727,63 +798,93 @@ impl GridSolver {
         let scale = dt / dx;
         let open = p.open_sides();
         for axis in 0..3 {
-            for_each_face(d, axis, s.face_array_mut(axis), |o, lo, hi| {
-                match (lo, hi) {
-                    (None, Some(c)) => {
-                        if open[2 * axis] && fluid[c] != 0 {
+            for_each_face_row(
+                d,
+                axis,
+                s.face_array_mut(axis),
+                |faces, lo, hi| {
+                    let n = faces.len();
+                    let (fl, fh) = (&fluid[lo..lo + n], &fluid[hi..hi + n]);
+                    let (tl, th) = (&total[lo..lo + n], &total[hi..hi + n]);
+                    for (i, o) in faces.iter_mut().enumerate() {
+                        let g = *o - scale * (th[i] - tl[i]);
+                        // fluid on both sides: the gradient; fluid on one side: a face
+                        // against a solid, no flow through it; none: untouched
+                        *o = if (fl[i] & fh[i]) != 0 {
+                            g
+                        } else if (fl[i] | fh[i]) != 0 {
+                            0.0
+                        } else {
+                            *o
+                        };
+                    }
+                },
+                |o, c, upper| {
+                    if open[2 * axis + usize::from(upper)] && fluid[c] != 0 {
+                        if upper {
+                            *o += scale * total[c];
+                        } else {
                             *o -= scale * total[c];
                         }
                     }
-                    (Some(c), None) => {
-                        if open[2 * axis + 1] && fluid[c] != 0 {
-                            *o += scale * total[c];
-                        }
-                    }
-                    (Some(lo), Some(hi)) => {
-                        if fluid[lo] != 0 && fluid[hi] != 0 {
-                            *o -= scale * (total[hi] - total[lo]);
-                        } else if fluid[lo] != 0 || fluid[hi] != 0 {
-                            // a face between fluid and solid: no flow through it
-                            *o = 0.0;
-                        }
-                    }
-                    (None, None) => {}
-                }
-            });
+                },
+            );
         }
-        s.zero_solid_faces(p);
+        zero_blocked(&self.blocked, s);
         let (u, v, w) = (&s.u, &s.v, &s.w);
         let (eff, dtg) = (&s.effective_pressure, &*div_target);
         // Δp in a cell also changes the flux of its six neighbours (u −= Δt/dx ∇Δp), so a
         // cell is excluded when it or a face neighbour carries effective pressure or a
-        // divergence target.
-        let touched = |c: usize| eff[c] != 0.0 || dtg[c] != 0.0;
-        // by rows (max is order independent, so any split gives the same value)
+        // divergence target: the touched cells as 0/1 into the advection's base scratch,
+        // then per row their union with the neighbours' (row loops that vectorise)
+        let touched = &mut self.bases[..d.len()];
+        touched
+            .par_iter_mut()
+            .zip(eff.par_iter().zip(dtg.par_iter()))
+            .with_min_len(4096)
+            .for_each(|(t, (&e, &g))| *t = u32::from(e != 0.0 || g != 0.0));
+        let touched = &*touched;
+        let nx = d.nx;
+        // by rows (max is order independent, so any split gives the same value; the max
+        // of the f32 values is the max of their f64 conversions)
         let maxdiv = (0..d.nz)
             .into_par_iter()
-            .map(|k| {
-                let mut m = 0.0f64;
-                for j in 0..d.ny {
-                    let flux_out = flux_row(d, u, v, w, j, k);
-                    for i in 0..d.nx {
-                        let c = d.idx(i, j, k);
-                        if fluid[c] == 0 {
-                            continue;
+            .map_init(
+                || vec![0u32; nx],
+                |near, k| {
+                    let mut m = 0.0f32;
+                    for j in 0..d.ny {
+                        let c0 = d.idx(0, j, k);
+                        let t = &touched[c0..c0 + nx];
+                        near.copy_from_slice(t);
+                        for i in 1..nx {
+                            near[i] |= t[i - 1];
                         }
-                        let near = touched(c)
-                            || (i > 0 && touched(c - 1))
-                            || (i + 1 < d.nx && touched(c + 1))
-                            || (j > 0 && touched(c - d.nx))
-                            || (j + 1 < d.ny && touched(c + d.nx))
-                            || (k > 0 && touched(c - d.slab()))
-                            || (k + 1 < d.nz && touched(c + d.slab()));
-                        if !near {
-                            m = m.max((flux_out(i) / dx).abs() as f64);
+                        for i in 0..nx - 1 {
+                            near[i] |= t[i + 1];
+                        }
+                        let others = [
+                            (j > 0).then(|| c0 - nx),
+                            (j + 1 < d.ny).then(|| c0 + nx),
+                            (k > 0).then(|| c0 - d.slab()),
+                            (k + 1 < d.nz).then(|| c0 + d.slab()),
+                        ];
+                        for c in others.into_iter().flatten() {
+                            for (n, &o) in near.iter_mut().zip(&touched[c..c + nx]) {
+                                *n |= o;
+                            }
+                        }
+                        let flux_out = flux_row(d, u, v, w, j, k);
+                        let fl = &fluid[c0..c0 + nx];
+                        for i in 0..nx {
+                            if fl[i] != 0 && near[i] == 0 {
+                                m = m.max((flux_out(i) / dx).abs());
+                            }
                         }
                     }
-                }
-                m
-            })
+                    m as f64
+                },
+            )
             .reduce(|| 0.0, f64::max);
         (stats, maxdiv)
     }
@@ -816,5 +917,79 @@ fn vel_component<'a>(v: &Velocity<'a>, axis: usize) -> &'a [f32] {
         0 => v.u,
         1 => v.v,
         _ => v.w,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The faces to zero, face by face from their cells' (i, j, k) (no row logic).
+    fn blocked_reference(d: Dims, axis: usize, solid: &[u8], closed: [bool; 6]) -> Vec<bool> {
+        let fd = d.face(axis);
+        (0..fd.len())
+            .map(|f| {
+                let (i, j, k) = fd.ijk(f);
+                let a = [i, j, k][axis];
+                let cell = |a: usize| {
+                    let mut ijk = [i, j, k];
+                    ijk[axis] = a;
+                    solid[d.idx(ijk[0], ijk[1], ijk[2])] != 0
+                };
+                if a == 0 {
+                    closed[2 * axis] || cell(0)
+                } else if a == d.axis_len(axis) {
+                    closed[2 * axis + 1] || cell(a - 1)
+                } else {
+                    cell(a - 1) || cell(a)
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn blocked_runs_and_zero_solid_faces_zero_exactly_the_faces_touching_solids_or_walls() {
+        let d = Dims::new(9, 7, 6);
+        let mut params = GridParams::new(d, 0.1);
+        params.boundary = [
+            Boundary::Open,
+            Boundary::Closed,
+            Boundary::Closed,
+            Boundary::Open,
+            Boundary::Closed,
+            Boundary::Open,
+        ];
+        let closed = params.boundary.map(|b| b == Boundary::Closed);
+        let mut state = GridState::new(d);
+        // a block, a single cell and a cell on the domain's edge
+        for c in 0..d.len() {
+            let (i, j, k) = d.ijk(c);
+            let block = (2..5).contains(&i) && (1..3).contains(&j) && (2..4).contains(&k);
+            state.solid[c] = u8::from(block || (i, j, k) == (7, 5, 1) || (i, j, k) == (0, 3, 5));
+        }
+        let ones = |s: &mut GridState| {
+            for a in 0..3 {
+                s.face_array_mut(a).iter_mut().for_each(|v| *v = 1.0);
+            }
+        };
+        let mut by_rows = state.clone();
+        ones(&mut by_rows);
+        by_rows.zero_solid_faces(&params);
+        let mut by_runs = state.clone();
+        ones(&mut by_runs);
+        let solver = {
+            let mut s = GridSolver::new(params.clone(), &state);
+            s.refresh_blocked();
+            s
+        };
+        zero_blocked(&solver.blocked, &mut by_runs);
+        for axis in 0..3 {
+            let want = blocked_reference(d, axis, &state.solid, closed);
+            assert!(want.iter().any(|&b| b) && want.iter().any(|&b| !b));
+            for (name, got) in [("rows", &by_rows), ("runs", &by_runs)] {
+                let zeroed: Vec<bool> = got.face_array(axis).iter().map(|&v| v == 0.0).collect();
+                assert_eq!(zeroed, want, "{name}, axis {axis}");
+            }
+        }
     }
 }
