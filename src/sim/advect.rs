@@ -49,20 +49,65 @@ fn stencil(l: Layout, g: Vec3) -> (usize, [usize; 3], Vec3) {
     // max/min rather than clamp: a NaN coordinate becomes 0 instead of NaN, so the
     // unchecked conversion below always gets a finite value in [0, n-1] (a NaN velocity
     // is still caught in the fields by the step's NaN check).
-    let fx = p.x.max(0.0).min((d.nx - 1) as f32);
-    let fy = p.y.max(0.0).min((d.ny - 1) as f32);
-    let fz = p.z.max(0.0).min((d.nz - 1) as f32);
-    // SAFETY: fx, fy, fz are finite and in [0, n-1] (see above), so they fit in u32;
-    // this skips the saturating-cast checks of `as`, a tenth of the advection time.
-    let (i0, j0, k0) = unsafe {
-        (
-            (fx.to_int_unchecked::<u32>() as usize).min(d.nx - 2),
-            (fy.to_int_unchecked::<u32>() as usize).min(d.ny - 2),
-            (fz.to_int_unchecked::<u32>() as usize).min(d.nz - 2),
-        )
-    };
-    let t = Vec3::new(fx - i0 as f32, fy - j0 as f32, fz - k0 as f32);
-    (d.idx(i0, j0, k0), [1, d.nx, d.nx * d.ny], t)
+    let ((i0, tx), (j0, ty), (k0, tz)) = (axis(p.x, d.nx), axis(p.y, d.ny), axis(p.z, d.nz));
+    (
+        d.idx(i0, j0, k0),
+        [1, d.nx, d.nx * d.ny],
+        Vec3::new(tx, ty, tz),
+    )
+}
+
+/// One axis of `stencil`: coordinate `p` in samples of an axis of `n` → (lower index,
+/// weight).
+#[inline(always)]
+fn axis(p: f32, n: usize) -> (usize, f32) {
+    let f = p.max(0.0).min((n - 1) as f32);
+    // SAFETY: f is finite and in [0, n-1] (see `stencil`), so it fits in u32; this
+    // skips the saturating-cast checks of `as`, a tenth of the advection time.
+    let i = (unsafe { f.to_int_unchecked::<u32>() } as usize).min(n - 2);
+    (i, f - i as f32)
+}
+
+/// The 1-D stencils (`axis`) of the three velocity components at the lattice points of
+/// a layout, per axis: the first RK2 stage starts on lattice points, whose stencils are
+/// these products. `regular[i]`: the x-stencils of i … i+7 are one weight and
+/// consecutive indices, so 8 lanes share weights and load contiguous corners.
+struct LatticeAxes {
+    x: Vec<(u32, f32)>,
+    y: Vec<(u32, f32)>,
+    z: Vec<(u32, f32)>,
+    regular: Vec<bool>,
+}
+
+impl LatticeAxes {
+    /// For component `a` of a velocity of cell dims `vd`, at the lattice of `l`.
+    fn new(l: Layout, vd: Dims, a: usize) -> Self {
+        let c = Layout::face(vd, a);
+        let table = |n: usize, lo: f32, co: f32, cn: usize| -> Vec<(u32, f32)> {
+            (0..n)
+                .map(|i| {
+                    let (b, t) = axis((i as f32 + lo) - co, cn);
+                    (b as u32, t)
+                })
+                .collect()
+        };
+        let d = l.dims;
+        let x = table(d.nx, l.offset.x, c.offset.x, c.dims.nx);
+        let regular = (0..d.nx)
+            .map(|i| {
+                i + 8 <= d.nx
+                    && (1..8).all(|m| {
+                        x[i + m].0 == x[i].0 + m as u32 && x[i + m].1.to_bits() == x[i].1.to_bits()
+                    })
+            })
+            .collect();
+        Self {
+            y: table(d.ny, l.offset.y, c.offset.y, c.dims.ny),
+            z: table(d.nz, l.offset.z, c.offset.z, c.dims.nz),
+            x,
+            regular,
+        }
+    }
 }
 
 /// The min and max of the 8 corners of a stencil.
@@ -187,6 +232,8 @@ struct Ctx<'a> {
     l: Layout,
     vel: Velocity<'a>,
     dt_cells: f32,
+    /// The velocity components' stencils at this layout's lattice points.
+    lattice: &'a [LatticeAxes; 3],
 }
 
 /// Advects every field of layout `l` through `vel` into its `dst`; `dt_cells` is the
@@ -242,7 +289,13 @@ fn advect_with(
         "advect: arrays must have fewer than 2^31 samples"
     );
     let bases = &mut bases[..n];
-    let ctx = Ctx { l, vel, dt_cells };
+    let lattice = [0, 1, 2].map(|a| LatticeAxes::new(l, vel.dims, a));
+    let ctx = Ctx {
+        l,
+        vel,
+        dt_cells,
+        lattice: &lattice,
+    };
     // forward: φ̂ = φ at the backtraced point, every field from one stencil, in the same
     // pass as the backtrace
     {
@@ -372,7 +425,7 @@ fn backtrace(vel: Velocity, g: Vec3, dt_cells: f32) -> Vec3 {
 /// point (see `sample_sparse`). Written by hand: no crate vectorises gathers like these.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{Ctx, Layout, SharedMut, corner_offsets};
+    use super::{Ctx, Dims, LatticeAxes, Layout, SharedMut, corner_offsets};
     use std::arch::x86_64::*;
 
     #[derive(Clone, Copy)]
@@ -522,36 +575,101 @@ mod avx2 {
             let zero = _mm256_setzero_ps();
             let nonzero =
                 |v: __m256| _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(v, zero)) != 0xff;
-            let (sx, sy, sz) = (1, d.nx, d.nx * d.ny);
-            let offs = corner_offsets([sx, sy, sz]);
-            let (nx, ny, nz) = (nonzero(t.x), nonzero(t.y), nonzero(t.z));
             let run = consecutive(b);
-            let c = |o: usize| corner_load(f, b, run, o);
-            match (nx, ny, nz) {
-                (false, false, false) => c(0),
-                (true, false, false) => lerp(c(0), c(sx), t.x),
-                (false, true, false) => lerp(c(0), c(sy), t.y),
-                (false, false, true) => lerp(c(0), c(sz), t.z),
-                (true, true, false) => {
-                    lerp(lerp(c(0), c(sx), t.x), lerp(c(sy), c(sx + sy), t.x), t.y)
-                }
-                (true, false, true) => {
-                    lerp(lerp(c(0), c(sx), t.x), lerp(c(sz), c(sx + sz), t.x), t.z)
-                }
-                (false, true, true) => {
-                    lerp(lerp(c(0), c(sy), t.y), lerp(c(sz), c(sy + sz), t.y), t.z)
-                }
-                (true, true, true) => lerp8(&corners(f, b, &offs), t),
-            }
+            sparse_lerp(
+                |o| corner_load(f, b, run, o),
+                t,
+                [nonzero(t.x), nonzero(t.y), nonzero(t.z)],
+                [1, d.nx, d.nx * d.ny],
+            )
         }
     }
 
-    /// `backtrace` for 8 points.
+    /// The blend of `sample_lattice` with corner loader `c` (by offset from the base):
+    /// only the axes marked in `nz` are interpolated.
     #[inline]
     #[target_feature(enable = "avx2")]
-    unsafe fn backtrace(ctx: Ctx, g: V3, dt_cells: f32) -> V3 {
+    fn sparse_lerp(
+        c: impl Fn(usize) -> __m256,
+        t: V3,
+        nz: [bool; 3],
+        [sx, sy, sz]: [usize; 3],
+    ) -> __m256 {
+        match nz {
+            [false, false, false] => c(0),
+            [true, false, false] => lerp(c(0), c(sx), t.x),
+            [false, true, false] => lerp(c(0), c(sy), t.y),
+            [false, false, true] => lerp(c(0), c(sz), t.z),
+            [true, true, false] => lerp(lerp(c(0), c(sx), t.x), lerp(c(sy), c(sx + sy), t.x), t.y),
+            [true, false, true] => lerp(lerp(c(0), c(sx), t.x), lerp(c(sz), c(sx + sz), t.x), t.z),
+            [false, true, true] => lerp(lerp(c(0), c(sy), t.y), lerp(c(sz), c(sy + sz), t.y), t.z),
+            [true, true, true] => lerp8(&corner_offsets([sx, sy, sz]).map(c), t),
+        }
+    }
+
+    /// `velocity::<true>` at lattice points i … i+7 of row (j, k) where the x-stencils
+    /// of all three components are regular there (`LatticeAxes::regular`): the same
+    /// weights and corners from the tables (the stencil arithmetic done once per layout,
+    /// every corner a contiguous load). None where a component's block is not regular.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn lattice_velocity(ctx: Ctx, i: usize, j: usize, k: usize) -> Option<V3> {
+        let v = ctx.vel;
+        if !ctx.lattice.iter().all(|t| t.regular[i]) {
+            return None;
+        }
         unsafe {
-            let v0 = velocity::<true>(ctx, g);
+            Some(V3 {
+                x: lattice_component(v.u, &ctx.lattice[0], Layout::face(v.dims, 0).dims, i, j, k),
+                y: lattice_component(v.v, &ctx.lattice[1], Layout::face(v.dims, 1).dims, i, j, k),
+                z: lattice_component(v.w, &ctx.lattice[2], Layout::face(v.dims, 2).dims, i, j, k),
+            })
+        }
+    }
+
+    /// One component of `lattice_velocity`: array `f` of dims `d`, stencils `t`.
+    ///
+    /// # Safety
+    /// `t.regular[i]`, and `t` made for `f`'s layout.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn lattice_component(
+        f: &[f32],
+        t: &LatticeAxes,
+        d: Dims,
+        i: usize,
+        j: usize,
+        k: usize,
+    ) -> __m256 {
+        let ((bx, tx), (by, ty), (bz, tz)) = (t.x[i], t.y[j], t.z[k]);
+        let b = bx as usize + d.nx * (by as usize + d.ny * bz as usize);
+        let p = f.as_ptr();
+        // SAFETY: b + offset + 8 stays inside the component: the stencils of all 8
+        // lanes (bases b + lane) are the array's own clamped stencils
+        let c = |o: usize| unsafe { _mm256_loadu_ps(p.add(b + o)) };
+        let w = V3 {
+            x: _mm256_set1_ps(tx),
+            y: _mm256_set1_ps(ty),
+            z: _mm256_set1_ps(tz),
+        };
+        sparse_lerp(
+            c,
+            w,
+            [tx != 0.0, ty != 0.0, tz != 0.0],
+            [1, d.nx, d.nx * d.ny],
+        )
+    }
+
+    /// `backtrace` for 8 lattice points i … i+7 of row (j, k).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn backtrace(ctx: Ctx, i: usize, j: usize, k: usize, dt_cells: f32) -> V3 {
+        unsafe {
+            let g = lattice(ctx.l, i, j, k);
+            let v0 = match lattice_velocity(ctx, i, j, k) {
+                Some(v0) => v0,
+                None => velocity::<true>(ctx, g),
+            };
             let h = _mm256_set1_ps(0.5 * dt_cells);
             let mid = V3 {
                 x: _mm256_sub_ps(g.x, _mm256_mul_ps(v0.x, h)),
@@ -599,7 +717,7 @@ mod avx2 {
         let mut i = 0;
         while i + 8 <= d.nx {
             unsafe {
-                let p = backtrace(ctx, lattice(l, i, j, k), ctx.dt_cells);
+                let p = backtrace(ctx, i, j, k, ctx.dt_cells);
                 let (b, t) = stencil(l, p);
                 let c = d.idx(i, j, k);
                 for (src, out) in outs {
@@ -629,7 +747,7 @@ mod avx2 {
         while i + 8 <= d.nx {
             unsafe {
                 let c = d.idx(i, j, k);
-                let p = backtrace(ctx, lattice(l, i, j, k), -ctx.dt_cells);
+                let p = backtrace(ctx, i, j, k, -ctx.dt_cells);
                 let (fb, ft) = stencil(l, p);
                 let bb = _mm256_loadu_si256(bases.as_ptr().add(c) as *const __m256i);
                 for (src, dst, out) in views {
@@ -720,6 +838,47 @@ mod tests {
     /// The AVX2 row kernels give the scalar code's bits, for every layout, both schemes,
     /// rows with and without a scalar tail, velocities that leave the domain (clamped
     /// stencils) and fields with exact zeros.
+    #[test]
+    fn lattice_tables_are_the_stencils_of_the_lattice_points() {
+        let d = Dims::new(21, 9, 7);
+        let mut regular_blocks = 0;
+        for l in [
+            Layout::cells(d),
+            Layout::face(d, 0),
+            Layout::face(d, 1),
+            Layout::face(d, 2),
+        ] {
+            for a in 0..3 {
+                let t = LatticeAxes::new(l, d, a);
+                let c = Layout::face(d, a);
+                let ld = l.dims;
+                for cell in 0..ld.len() {
+                    let (i, j, k) = ld.ijk(cell);
+                    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
+                    let (b, _, w) = stencil(c, g);
+                    let (bx, tx) = t.x[i];
+                    let (by, ty) = t.y[j];
+                    let (bz, tz) = t.z[k];
+                    let cd = c.dims;
+                    assert_eq!(b, cd.idx(bx as usize, by as usize, bz as usize));
+                    assert_eq!(
+                        [w.x, w.y, w.z].map(f32::to_bits),
+                        [tx, ty, tz].map(f32::to_bits)
+                    );
+                    if t.regular[i] {
+                        regular_blocks += 1;
+                        for m in 0..8 {
+                            let gm = g + Vec3::new(m as f32, 0.0, 0.0);
+                            let (bm, _, wm) = stencil(c, gm);
+                            assert_eq!((bm, wm.x.to_bits()), (b + m, w.x.to_bits()));
+                        }
+                    }
+                }
+            }
+        }
+        assert!(regular_blocks > 0);
+    }
+
     #[test]
     fn simd_rows_equal_the_scalar_code_bit_for_bit() {
         if !crate::sim::field::avx2() {
