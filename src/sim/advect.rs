@@ -219,7 +219,9 @@ impl Velocity<'_> {
     }
 }
 
-/// One field to advect: source, destination and a scratch array of the same layout.
+/// One field to advect: source, destination and a scratch array of the same layout
+/// (MacCormack's forward values; the backward pass reads them at arbitrary points while
+/// it writes `dst`, so they need their own array).
 pub struct Field<'a> {
     pub src: &'a [f32],
     pub dst: &'a mut [f32],
@@ -297,11 +299,15 @@ fn advect_with(
         lattice: &lattice,
     };
     // forward: φ̂ = φ at the backtraced point, every field from one stencil, in the same
-    // pass as the backtrace
+    // pass as the backtrace; into dst when that is the result, else into scratch
+    let mac = scheme == Scheme::MacCormack;
     {
         let outs: Vec<(&[f32], SharedMut)> = fields
             .iter_mut()
-            .map(|f| (f.src, SharedMut(f.dst.as_mut_ptr())))
+            .map(|f| {
+                let out = if mac { &mut *f.scratch } else { &mut *f.dst };
+                (f.src, SharedMut(out.as_mut_ptr()))
+            })
             .collect();
         bases
             .par_chunks_mut(d.slab())
@@ -323,16 +329,16 @@ fn advect_with(
             });
     }
     let bases = &*bases;
-    if scheme == Scheme::SemiLagrangian {
+    if !mac {
         return;
     }
     // backward φ̃ = φ̂ traced forward, then φ̂ + (φ − φ̃)/2, clamped to the values the
-    // forward sample came from (Selle et al. 2008); written to scratch, then copied back
-    // because dst is still being read at arbitrary points.
+    // forward sample came from (Selle et al. 2008), into dst (φ̂ stays in scratch, which
+    // this pass reads at arbitrary points)
     {
         let views: Vec<(&[f32], &[f32], SharedMut)> = fields
             .iter_mut()
-            .map(|f| (f.src, &*f.dst, SharedMut(f.scratch.as_mut_ptr())))
+            .map(|f| (f.src, &*f.scratch, SharedMut(f.dst.as_mut_ptr())))
             .collect();
         (0..d.nz).into_par_iter().for_each(|k| {
             for j in 0..d.ny {
@@ -348,9 +354,6 @@ fn advect_with(
             }
         });
     }
-    for f in fields.iter_mut() {
-        f.dst.copy_from_slice(f.scratch);
-    }
 }
 
 /// Offsets of the 8 corners of a stencil from its base index.
@@ -360,7 +363,7 @@ fn corner_offsets([sx, sy, sz]: [usize; 3]) -> [usize; 8] {
 }
 
 /// The forward sample (i, j, k): backtrace, write every field's value at the traced
-/// point into its `dst`, return the stencil base for the MacCormack clamp.
+/// point into its output, return the stencil base for the MacCormack clamp.
 #[inline(always)]
 fn forward_sample(ctx: Ctx, outs: &[(&[f32], SharedMut)], i: usize, j: usize, k: usize) -> u32 {
     let l = ctx.l;
@@ -369,14 +372,15 @@ fn forward_sample(ctx: Ctx, outs: &[(&[f32], SharedMut)], i: usize, j: usize, k:
     let (b, s, t) = stencil(l, p);
     let c = l.dims.idx(i, j, k);
     for (src, out) in outs {
-        // SAFETY: sample c is written once, by the task of its row; `dst` is not read
-        // in this pass.
+        // SAFETY: sample c is written once, by the task of its row; the output is not
+        // read in this pass.
         unsafe { *out.at(c) = lerp8(&corners(src, b, s), t) };
     }
     b as u32
 }
 
-/// The MacCormack correction of sample (i, j, k) of every field, into its scratch.
+/// The MacCormack correction of sample (i, j, k) of every field (views: source, forward
+/// values, output).
 #[inline(always)]
 fn backward_sample(
     ctx: Ctx,

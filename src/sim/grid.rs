@@ -368,7 +368,7 @@ pub struct GridSolver {
     /// Unknowns of the pressure system (fluid cells), as the hierarchy sees them.
     fluid: Vec<u8>,
     face_tmp: [Vec<f32>; 3],
-    /// MacCormack's backward pass for a face component (sized for the largest).
+    /// MacCormack's forward values of a face component (sized for the largest).
     face_scratch: Vec<f32>,
     /// Stencil base of each backtraced point, one per sample of the largest layout.
     bases: Vec<u32>,
