@@ -456,22 +456,27 @@ mod avx2 {
     #[inline]
     #[target_feature(enable = "avx2")]
     fn stencil(l: Layout, g: V3) -> (__m256i, V3) {
-        {
-            let d = l.dims;
-            let (ix, tx) = axis(_mm256_sub_ps(g.x, _mm256_set1_ps(l.offset.x)), d.nx);
-            let (iy, ty) = axis(_mm256_sub_ps(g.y, _mm256_set1_ps(l.offset.y)), d.ny);
-            let (iz, tz) = axis(_mm256_sub_ps(g.z, _mm256_set1_ps(l.offset.z)), d.nz);
-            let yz = _mm256_add_epi32(iy, _mm256_mullo_epi32(iz, _mm256_set1_epi32(d.ny as i32)));
-            let b = _mm256_add_epi32(ix, _mm256_mullo_epi32(yz, _mm256_set1_epi32(d.nx as i32)));
-            (
-                b,
-                V3 {
-                    x: tx,
-                    y: ty,
-                    z: tz,
-                },
-            )
-        }
+        let d = l.dims;
+        let x = axis(_mm256_sub_ps(g.x, _mm256_set1_ps(l.offset.x)), d.nx);
+        let y = axis(_mm256_sub_ps(g.y, _mm256_set1_ps(l.offset.y)), d.ny);
+        let z = axis(_mm256_sub_ps(g.z, _mm256_set1_ps(l.offset.z)), d.nz);
+        combine(d, [x, y, z])
+    }
+
+    /// The stencil of array dims `d` from its three axes (`axis`).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn combine(d: Dims, [(ix, tx), (iy, ty), (iz, tz)]: [(__m256i, __m256); 3]) -> (__m256i, V3) {
+        let yz = _mm256_add_epi32(iy, _mm256_mullo_epi32(iz, _mm256_set1_epi32(d.ny as i32)));
+        let b = _mm256_add_epi32(ix, _mm256_mullo_epi32(yz, _mm256_set1_epi32(d.nx as i32)));
+        (
+            b,
+            V3 {
+                x: tx,
+                y: ty,
+                z: tz,
+            },
+        )
     }
 
     #[inline]
@@ -533,16 +538,6 @@ mod avx2 {
         }
     }
 
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    unsafe fn sample(f: &[f32], l: Layout, g: V3) -> __m256 {
-        unsafe {
-            let (b, t) = stencil(l, g);
-            let d = l.dims;
-            lerp8(&corners(f, b, &corner_offsets([1, d.nx, d.nx * d.ny])), t)
-        }
-    }
-
     /// The velocity at 8 points: `Velocity::at`, or `Velocity::at_lattice` when
     /// `LATTICE` (the first RK2 stage, which starts on lattice points).
     #[inline]
@@ -550,13 +545,38 @@ mod avx2 {
     unsafe fn velocity<const LATTICE: bool>(ctx: Ctx, g: V3) -> V3 {
         unsafe {
             let v = ctx.vel;
+            if LATTICE {
+                let at = |f: &[f32], a: usize| sample_lattice(f, Layout::face(v.dims, a), g);
+                return V3 {
+                    x: at(v.u, 0),
+                    y: at(v.v, 1),
+                    z: at(v.w, 2),
+                };
+            }
+            // Along each axis one component has its samples on the faces normal to it
+            // (offset 0, n + 1 samples) and two at cell centres (offset ½, n samples):
+            // the two share that axis of their stencils (the same values `stencil`
+            // computes per component), six axes instead of nine.
+            let d = v.dims;
+            let (zero, half) = (_mm256_setzero_ps(), _mm256_set1_ps(0.5));
+            let face = [
+                axis(_mm256_sub_ps(g.x, zero), d.nx + 1),
+                axis(_mm256_sub_ps(g.y, zero), d.ny + 1),
+                axis(_mm256_sub_ps(g.z, zero), d.nz + 1),
+            ];
+            let cell = [
+                axis(_mm256_sub_ps(g.x, half), d.nx),
+                axis(_mm256_sub_ps(g.y, half), d.ny),
+                axis(_mm256_sub_ps(g.z, half), d.nz),
+            ];
             let at = |f: &[f32], a: usize| {
-                let l = Layout::face(v.dims, a);
-                if LATTICE {
-                    sample_lattice(f, l, g)
-                } else {
-                    sample(f, l, g)
-                }
+                let axes = [0, 1, 2].map(|b| if b == a { face[b] } else { cell[b] });
+                let cd = d.face(a);
+                let (b, t) = combine(cd, axes);
+                lerp8(
+                    &corners(f, b, &corner_offsets([1, cd.nx, cd.nx * cd.ny])),
+                    t,
+                )
             };
             V3 {
                 x: at(v.u, 0),
