@@ -61,7 +61,7 @@ fn stencil(l: Layout, g: Vec3) -> (usize, [usize; 3], Vec3) {
 /// weight).
 #[inline(always)]
 fn axis(p: f32, n: usize) -> (usize, f32) {
-    let f = p.max(0.0).min((n - 1) as f32);
+    let f = p.max(0.0).min((n - 1) as i32 as f32);
     // SAFETY: f is finite and in [0, n-1] (see `stencil`), so it fits in u32; this
     // skips the saturating-cast checks of `as`, a tenth of the advection time.
     let i = (unsafe { f.to_int_unchecked::<u32>() } as usize).min(n - 2);
@@ -443,10 +443,11 @@ mod avx2 {
     #[inline]
     #[target_feature(enable = "avx2")]
     fn axis(p: __m256, n: usize) -> (__m256i, __m256) {
-        // max(p, 0) returns 0 for a NaN p, like f32::max
+        // max(p, 0) returns 0 for a NaN p, like f32::max; n − 1 through i32 (n < 2³¹,
+        // asserted by `advect`): the same value in one conversion, not the u64 sequence
         let f = _mm256_min_ps(
             _mm256_max_ps(p, _mm256_setzero_ps()),
-            _mm256_set1_ps((n - 1) as f32),
+            _mm256_set1_ps((n - 1) as i32 as f32),
         );
         let i = _mm256_min_epi32(_mm256_cvttps_epi32(f), _mm256_set1_epi32((n - 2) as i32));
         (i, _mm256_sub_ps(f, _mm256_cvtepi32_ps(i)))
@@ -720,8 +721,8 @@ mod avx2 {
         );
         V3 {
             x: _mm256_add_ps(_mm256_cvtepi32_ps(lanes), _mm256_set1_ps(l.offset.x)),
-            y: _mm256_set1_ps(j as f32 + l.offset.y),
-            z: _mm256_set1_ps(k as f32 + l.offset.z),
+            y: _mm256_set1_ps(j as i32 as f32 + l.offset.y),
+            z: _mm256_set1_ps(k as i32 as f32 + l.offset.z),
         }
     }
 
