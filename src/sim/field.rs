@@ -158,32 +158,49 @@ pub fn chunk_dot(a: &[f32], b: &[f32]) -> f64 {
     #[cfg(target_arch = "x86_64")]
     if avx2() {
         // SAFETY: the CPU has AVX2 (checked by `avx2`); the lengths are equal.
-        return unsafe { chunk_dot_avx2(a, b) };
+        return unsafe { chunk_avx2::<true>(a, b) };
     }
     chunk_sum_body(0, a.len(), |i| a[i] as f64 * b[i] as f64)
 }
 
+/// Σ aᵢ over one chunk in f64, as `chunk_sum(0, n, |i| a[i] as f64)` forms it (same bits).
+pub fn chunk_total(a: &[f32]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if avx2() {
+        // SAFETY: the CPU has AVX2 (checked by `avx2`); b is a (unread).
+        return unsafe { chunk_avx2::<false>(a, a) };
+    }
+    chunk_sum_body(0, a.len(), |i| a[i] as f64)
+}
+
+/// The eight running sums of `chunk_sum` in two f64 vectors: of aᵢ·bᵢ (`PRODUCT`) or of
+/// aᵢ. `b` is as long as `a`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn chunk_dot_avx2(a: &[f32], b: &[f32]) -> f64 {
+unsafe fn chunk_avx2<const PRODUCT: bool>(a: &[f32], b: &[f32]) -> f64 {
     use std::arch::x86_64::*;
     let n = a.len();
     let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    let wide = |v: __m256| {
+        (
+            _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
+            _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)),
+        )
+    };
     // lanes 0..4 and 4..8 of the eight running sums
     let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
     let mut i = 0;
     while i + 8 <= n {
         // SAFETY: i + 8 <= n for both slices
-        let (x, y) = unsafe { (_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i))) };
-        let wide = |v: __m256| {
-            (
-                _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
-                _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)),
-            )
-        };
-        let ((xl, xh), (yl, yh)) = (wide(x), wide(y));
-        lo = _mm256_add_pd(lo, _mm256_mul_pd(xl, yl));
-        hi = _mm256_add_pd(hi, _mm256_mul_pd(xh, yh));
+        let (xl, xh) = wide(unsafe { _mm256_loadu_ps(pa.add(i)) });
+        if PRODUCT {
+            let (yl, yh) = wide(unsafe { _mm256_loadu_ps(pb.add(i)) });
+            lo = _mm256_add_pd(lo, _mm256_mul_pd(xl, yl));
+            hi = _mm256_add_pd(hi, _mm256_mul_pd(xh, yh));
+        } else {
+            lo = _mm256_add_pd(lo, xl);
+            hi = _mm256_add_pd(hi, xh);
+        }
         i += 8;
     }
     let mut acc = [0.0f64; 8];
@@ -194,7 +211,11 @@ unsafe fn chunk_dot_avx2(a: &[f32], b: &[f32]) -> f64 {
     }
     let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
     for i in i..n {
-        s += a[i] as f64 * b[i] as f64;
+        s += if PRODUCT {
+            a[i] as f64 * b[i] as f64
+        } else {
+            a[i] as f64
+        };
     }
     s
 }
@@ -207,6 +228,12 @@ pub fn det_dot(a: &[f32], b: &[f32]) -> f64 {
         .zip(b.par_chunks(SUM_CHUNK))
         .map(|(x, y)| chunk_dot(x, y))
         .collect();
+    partial.iter().sum()
+}
+
+/// `det_sum(n, |i| a[i] as f64)` with `chunk_total` per chunk (same bits).
+pub fn det_total(a: &[f32]) -> f64 {
+    let partial: Vec<f64> = a.par_chunks(SUM_CHUNK).map(chunk_total).collect();
     partial.iter().sum()
 }
 
@@ -271,7 +298,7 @@ mod tests {
     }
 
     #[test]
-    fn det_dot_equals_det_sum_of_the_products_bit_for_bit() {
+    fn det_dot_and_det_total_equal_det_sum_bit_for_bit() {
         // values of mixed sign and magnitude, a length with a partial chunk and a
         // partial block of 8, so every path (blocks, tail, chunk order) is exercised
         let n = 3 * SUM_CHUNK + 1005;
@@ -286,6 +313,8 @@ mod tests {
         }
         let sq = det_sum(n, |i| (a[i] as f64).powi(2));
         assert_eq!(det_dot(&a, &a).to_bits(), sq.to_bits());
+        let total = det_sum(n, |i| a[i] as f64);
+        assert_eq!(det_total(&a).to_bits(), total.to_bits());
         // the vector path against the portable one, chunk by chunk
         for (x, y) in a.chunks(SUM_CHUNK).zip(b.chunks(SUM_CHUNK)) {
             let portable = chunk_sum_body(0, x.len(), |i| x[i] as f64 * y[i] as f64);

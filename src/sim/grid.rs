@@ -4,7 +4,7 @@
 
 use super::advect::{self, Layout, Scheme, Velocity};
 use super::error::{SimError, check_finite};
-use super::field::{Dims, det_sum};
+use super::field::{Dims, det_dot, det_total};
 use super::pressure::{PoissonSolver, SolveParams, SolveStats};
 use super::shapes::Shape;
 use glam::Vec3;
@@ -210,7 +210,7 @@ impl GridState {
     pub fn momentum(&self, cell_mass: f64) -> [f64; 3] {
         [0, 1, 2].map(|a| {
             let f = self.face_array(a);
-            det_sum(f.len(), |i| f[i] as f64) * cell_mass
+            det_total(f) * cell_mass
         })
     }
 
@@ -219,7 +219,7 @@ impl GridState {
         (0..3)
             .map(|a| {
                 let f = self.face_array(a);
-                det_sum(f.len(), |i| (f[i] as f64).powi(2))
+                det_dot(f, f)
             })
             .sum::<f64>()
             * 0.5

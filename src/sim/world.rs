@@ -5,7 +5,7 @@
 use super::coupling::{self, CouplingParams, Transfer};
 use super::emitter::Emitter;
 use super::error::SimError;
-use super::field::det_sum;
+use super::field::det_total;
 use super::grid::{Boundary, GridParams, GridSolver, GridState};
 use super::shapes::Shape;
 use super::sph::{self, NeighbourGrid, Particles, SphParams};
@@ -256,7 +256,7 @@ impl Simulation {
         self.frame += 1;
         let dx3 = (gp.dx as f64).powi(3);
         let m = &self.merged;
-        rep.smoke_total = det_sum(m.len(), |i| m[i] as f64) * dx3;
+        rep.smoke_total = det_total(m) * dx3;
         let mass = self.setup.sph.map_or(1.0, |s| s.mass);
         let mg = self.setup.coupling.cell_mass as f64;
         rep.kinetic_energy = self.grid.kinetic_energy(mg) + self.particles.kinetic_energy(mass);
