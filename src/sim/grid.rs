@@ -484,13 +484,17 @@ impl GridSolver {
             s.v.par_chunks_mut(fd.slab())
                 .enumerate()
                 .for_each(|(k, slab)| {
+                    let nx = d.nx;
                     for j in 1..d.ny {
-                        for i in 0..d.nx {
-                            let lo = d.idx(i, j - 1, k);
-                            let hi = d.idx(i, j, k);
-                            let sm = 0.5 * (smoke[lo] + smoke[hi]);
-                            let tm = 0.5 * (temp[lo] + temp[hi]);
-                            slab[j * fd.nx + i] += dt * (-a * sm + b * tm);
+                        // the face row j between cell rows j − 1 and j
+                        let (lo, hi) = (d.idx(0, j - 1, k), d.idx(0, j, k));
+                        let (sl, sh) = (&smoke[lo..lo + nx], &smoke[hi..hi + nx]);
+                        let (tl, th) = (&temp[lo..lo + nx], &temp[hi..hi + nx]);
+                        let out = &mut slab[j * fd.nx..j * fd.nx + nx];
+                        for (i, o) in out.iter_mut().enumerate() {
+                            let sm = 0.5 * (sl[i] + sh[i]);
+                            let tm = 0.5 * (tl[i] + th[i]);
+                            *o += dt * (-a * sm + b * tm);
                         }
                     }
                 });
@@ -526,8 +530,9 @@ impl GridSolver {
             };
             let lo = fd.idx(0, j, k);
             let hi = lo + [1, fd.nx, fd.slab()][a];
-            for (i, o) in out.iter_mut().enumerate() {
-                *o = 0.5 * (f[lo + i] + f[hi + i]);
+            let (fl, fh) = (&f[lo..lo + out.len()], &f[hi..hi + out.len()]);
+            for ((o, &x), &y) in out.iter_mut().zip(fl).zip(fh) {
+                *o = 0.5 * (x + y);
             }
         };
         wx.par_chunks_mut(ns)
@@ -566,13 +571,35 @@ impl GridSolver {
                             let (dzx, dzy) = ((cxp[i] - cxm[i]) / den_z, (cyp[i] - cym[i]) / den_z);
                             (dyz - dzy, dzx - dxz, dxy - dyx)
                         };
+                        if nx > 2 {
+                            // the interior as slices of one length, so the loop has no
+                            // bounds checks and vectorises (the same terms as `curl`)
+                            let n = nx - 2;
+                            let den_x = 2.0 * dx;
+                            let (aym, ayp, azm, azp) = (&ay[..n], &ay[2..], &az[..n], &az[2..]);
+                            let (bxm, bxp, bzm, bzp) =
+                                (&bxm[1..=n], &bxp[1..=n], &bzm[1..=n], &bzp[1..=n]);
+                            let (cxm, cxp, cym, cyp) =
+                                (&cxm[1..=n], &cxp[1..=n], &cym[1..=n], &cyp[1..=n]);
+                            let sd = &sd[1..=n];
+                            let (ox, oy, oz) = (&mut ox[1..=n], &mut oy[1..=n], &mut oz[1..=n]);
+                            for m in 0..n {
+                                let (dxy, dxz) =
+                                    ((ayp[m] - aym[m]) / den_x, (azp[m] - azm[m]) / den_x);
+                                let (dyx, dyz) =
+                                    ((bxp[m] - bxm[m]) / den_y, (bzp[m] - bzm[m]) / den_y);
+                                let (dzx, dzy) =
+                                    ((cxp[m] - cxm[m]) / den_z, (cyp[m] - cym[m]) / den_z);
+                                let c = (dyz - dzy, dzx - dxz, dxy - dyx);
+                                (ox[m], oy[m], oz[m]) =
+                                    if sd[m] != 0 { (0.0, 0.0, 0.0) } else { c };
+                            }
+                        }
+                        // the row's ends, one-sided along x
                         let mut put = |i: usize, c: (f32, f32, f32)| {
                             (ox[i], oy[i], oz[i]) = if sd[i] != 0 { (0.0, 0.0, 0.0) } else { c };
                         };
                         put(0, curl(0, 0, 1.min(nx - 1)));
-                        for i in 1..nx - 1 {
-                            put(i, curl(i, i - 1, i + 1));
-                        }
                         put(nx - 1, curl(nx - 1, nx.saturating_sub(2), nx - 1));
                     }
                 },
