@@ -493,8 +493,40 @@ mod avx2 {
     #[inline]
     #[target_feature(enable = "avx2")]
     unsafe fn corners(f: &[f32], b: __m256i, offs: &[usize; 8]) -> [__m256; 8] {
-        let run = consecutive(b);
-        unsafe { offs.map(|o| corner_load(f, b, run, o)) }
+        if let Some(b0) = consecutive(b) {
+            // SAFETY: lanes 0..8 of each corner are the valid indices b0+o .. b0+o+8
+            return offs.map(|o| unsafe { _mm256_loadu_ps(f.as_ptr().add(b0 + o)) });
+        }
+        // Otherwise the two corners of each x-pair (o, o + 1) sit next to each other:
+        // one 8-byte gather per lane fetches both (four gathers of 4 × 8 bytes per pair
+        // of corners instead of two of 8 × 4 bytes: half the loads), and two shuffles
+        // sort the pairs back into the two corners. The same values as per-corner
+        // gathers.
+        debug_assert!((0..4).all(|m| offs[2 * m + 1] == offs[2 * m] + 1));
+        let p = f.as_ptr() as *const f64;
+        let (lo, hi) = (_mm256_castsi256_si128(b), _mm256_extracti128_si256::<1>(b));
+        let mut out = [_mm256_setzero_ps(); 8];
+        for m in 0..4 {
+            let o = _mm_set1_epi32(offs[2 * m] as i32);
+            // SAFETY: for every lane, b + o and b + o + 1 are corners of its stencil,
+            // inside f (scale 4: the indices count f32s)
+            let (a, c) = unsafe {
+                (
+                    _mm256_castpd_ps(_mm256_i32gather_pd::<4>(p, _mm_add_epi32(lo, o))),
+                    _mm256_castpd_ps(_mm256_i32gather_pd::<4>(p, _mm_add_epi32(hi, o))),
+                )
+            };
+            // per 128-bit half: the even (first) / odd (second) floats of lanes 0,1 | 4,5
+            // (low half) and 2,3 | 6,7 (high half); the 64-bit permute restores lane order
+            let even = _mm256_shuffle_ps::<0b10_00_10_00>(a, c);
+            let odd = _mm256_shuffle_ps::<0b11_01_11_01>(a, c);
+            let order = |v: __m256| {
+                _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(v)))
+            };
+            out[2 * m] = order(even);
+            out[2 * m + 1] = order(odd);
+        }
+        out
     }
 
     /// The first base when the 8 bases are consecutive.
