@@ -201,6 +201,11 @@ struct Field<'a> {
 
 impl<'a> Field<'a> {
     fn new(dims: Dims, data: &'a [f32]) -> Self {
+        assert!(
+            data.len() >= dims.len() && !dims.is_empty(),
+            "render: a field of {} samples for {dims:?}",
+            data.len()
+        );
         let top = Vec3::new(dims.nx as f32, dims.ny as f32, dims.nz as f32) - 1.0;
         Self { dims, top, data }
     }
@@ -218,8 +223,14 @@ impl<'a> Field<'a> {
         let sj = if j + 1 < d.ny { d.nx } else { 0 };
         let sk = if k + 1 < d.nz { d.slab() } else { 0 };
         let b = d.idx(i, j, k);
-        let a = &self.data[b..=b + si + sj + sk];
-        let lx = |o: usize| a[o] + (a[o + si] - a[o]) * f.x;
+        let a = &self.data[b..];
+        // SAFETY: i ≤ nx − 1, j ≤ ny − 1, k ≤ nz − 1 after the clamp (a NaN goes to 0),
+        // and a step is taken along an axis only where a next sample exists, so every
+        // index b + o + si below is at most d.idx(nx − 1, ny − 1, nz − 1) < data.len()
+        // (asserted by `new`). Unchecked: this is the ray march's innermost load, eight
+        // bounds checks a sample.
+        let at = |o: usize| unsafe { *a.get_unchecked(o) };
+        let lx = |o: usize| at(o) + (at(o + si) - at(o)) * f.x;
         let y0 = lx(0) + (lx(sj) - lx(0)) * f.y;
         let y1 = lx(sk) + (lx(sk + sj) - lx(sk)) * f.y;
         y0 + (y1 - y0) * f.z
