@@ -217,14 +217,20 @@ impl<'a> Field<'a> {
         let d = self.dims;
         // max() before min() also sends a NaN coordinate to 0, keeping indices in range.
         let g = g.max(Vec3::ZERO).min(self.top);
-        let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
+        // the integer clamp too: `top` is rounded to f32, which past 2²⁴ samples an axis
+        // can exceed n − 1 (a no-op below that, so the same values)
+        let (i, j, k) = (
+            (g.x as usize).min(d.nx - 1),
+            (g.y as usize).min(d.ny - 1),
+            (g.z as usize).min(d.nz - 1),
+        );
         let f = g - Vec3::new(i as f32, j as f32, k as f32);
         let si = usize::from(i + 1 < d.nx);
         let sj = if j + 1 < d.ny { d.nx } else { 0 };
         let sk = if k + 1 < d.nz { d.slab() } else { 0 };
         let b = d.idx(i, j, k);
         let a = &self.data[b..];
-        // SAFETY: i ≤ nx − 1, j ≤ ny − 1, k ≤ nz − 1 after the clamp (a NaN goes to 0),
+        // SAFETY: i ≤ nx − 1, j ≤ ny − 1, k ≤ nz − 1 after the clamps (a NaN goes to 0),
         // and a step is taken along an axis only where a next sample exists, so every
         // index b + o + si below is at most d.idx(nx − 1, ny − 1, nz − 1) < data.len()
         // (asserted by `new`). Unchecked: this is the ray march's innermost load, eight

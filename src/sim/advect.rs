@@ -61,7 +61,7 @@ fn stencil(l: Layout, g: Vec3) -> (usize, [usize; 3], Vec3) {
 /// weight).
 #[inline(always)]
 fn axis(p: f32, n: usize) -> (usize, f32) {
-    let f = p.max(0.0).min((n - 1) as i32 as f32);
+    let f = p.max(0.0).min((n - 1) as f32);
     // SAFETY: f is finite and in [0, n-1] (see `stencil`), so it fits in u32; this
     // skips the saturating-cast checks of `as`, a tenth of the advection time.
     let i = (unsafe { f.to_int_unchecked::<u32>() } as usize).min(n - 2);
@@ -289,6 +289,16 @@ fn advect_with(
     assert!(
         (0..3).all(|a| vd.face(a).len() < i32::MAX as usize) && n < i32::MAX as usize,
         "advect: arrays must have fewer than 2^31 samples"
+    );
+    // the velocity's stencils (and the kernels' unchecked loads) assume its own layout
+    assert!(
+        vd.nx >= 2
+            && vd.ny >= 2
+            && vd.nz >= 2
+            && vel.u.len() == vd.face(0).len()
+            && vel.v.len() == vd.face(1).len()
+            && vel.w.len() == vd.face(2).len(),
+        "advect: the velocity must have at least 2 cells per axis and one sample per face"
     );
     let bases = &mut bases[..n];
     let lattice = [0, 1, 2].map(|a| LatticeAxes::new(l, vel.dims, a));
@@ -892,9 +902,8 @@ mod tests {
         }
     }
 
-    /// The AVX2 row kernels give the scalar code's bits, for every layout, both schemes,
-    /// rows with and without a scalar tail, velocities that leave the domain (clamped
-    /// stencils) and fields with exact zeros.
+    /// The lattice tables give, at every lattice point of every layout, the stencil the
+    /// scalar code computes, and regular blocks are what `regular` says.
     #[test]
     fn lattice_tables_are_the_stencils_of_the_lattice_points() {
         let d = Dims::new(21, 9, 7);
@@ -936,6 +945,9 @@ mod tests {
         assert!(regular_blocks > 0);
     }
 
+    /// The AVX2 row kernels give the scalar code's bits, for every layout, both schemes,
+    /// rows with and without a scalar tail, velocities that leave the domain (clamped
+    /// stencils) and fields with exact zeros.
     #[test]
     fn simd_rows_equal_the_scalar_code_bit_for_bit() {
         if !crate::sim::field::avx2() {

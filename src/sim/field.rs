@@ -93,8 +93,8 @@ impl<T> Clone for SharedMut<T> {
     }
 }
 impl<T> Copy for SharedMut<T> {}
-unsafe impl<T> Send for SharedMut<T> {}
-unsafe impl<T> Sync for SharedMut<T> {}
+unsafe impl<T: Send> Send for SharedMut<T> {}
+unsafe impl<T: Send + Sync> Sync for SharedMut<T> {}
 
 /// `f` on a pool of `threads` threads (the tests' check that results do not depend on
 /// the thread count).

@@ -400,6 +400,15 @@ impl GridSolver {
         }
     }
 
+    /// Rebuilds the solver for a changed solid mask, and the blocked-face runs for
+    /// changed closed sides.
+    fn ensure_built(&mut self, s: &GridState) {
+        if s.solid != self.built_for {
+            *self = GridSolver::new(self.params.clone(), s);
+        }
+        self.refresh_blocked();
+    }
+
     /// Finds `blocked` where the solid mask or the closed sides changed.
     fn refresh_blocked(&mut self) {
         let closed = self.params.boundary.map(|b| b == Boundary::Closed);
@@ -413,10 +422,7 @@ impl GridSolver {
     /// One grid step (§3.4 step 3): reaction drag and body forces, advection, temperature
     /// diffusion, projection with the effective pressure. Clears the frame accumulators.
     pub fn step(&mut self, s: &mut GridState) -> Result<GridStepReport, SimError> {
-        if s.solid != self.built_for {
-            *self = GridSolver::new(self.params.clone(), s);
-        }
-        self.refresh_blocked();
+        self.ensure_built(s);
         let mut rep = GridStepReport::default();
         let mut stage =
             |name: &'static str, t: Instant| rep.stages.push((name, t.elapsed().as_secs_f64()));
@@ -780,7 +786,7 @@ impl GridSolver {
     /// subtract `Δt/dx ∇(p + Δp)` from the face velocities. Returns the solve statistics
     /// and the largest remaining divergence over cells without effective pressure.
     pub fn project(&mut self, s: &mut GridState) -> (SolveStats, f64) {
-        self.refresh_blocked();
+        self.ensure_built(s);
         let p = &self.params;
         let d = p.dims;
         let (dx, dt) = (p.dx, p.dt);
@@ -1017,6 +1023,29 @@ mod tests {
                 let zeroed: Vec<bool> = got.face_array(axis).iter().map(|&v| v == 0.0).collect();
                 assert_eq!(zeroed, want, "{name}, axis {axis}");
             }
+        }
+    }
+
+    #[test]
+    fn project_after_a_solid_change_blocks_the_new_solid_faces() {
+        let d = Dims::new(8, 8, 8);
+        let params = GridParams::new(d, 0.1);
+        let mut state = GridState::new(d);
+        let mut solver = GridSolver::new(params.clone(), &state);
+        // a solid cell appears after the solver was built (no `step` in between)
+        let c = d.idx(4, 4, 4);
+        state.solid[c] = 1;
+        for a in 0..3 {
+            state.face_array_mut(a).iter_mut().for_each(|v| *v = 0.5);
+        }
+        solver.project(&mut state);
+        let (fu, fv, fw) = (d.face(0), d.face(1), d.face(2));
+        for (a, f) in [(0, fu.idx(4, 4, 4)), (0, fu.idx(5, 4, 4))]
+            .into_iter()
+            .chain([(1, fv.idx(4, 4, 4)), (1, fv.idx(4, 5, 4))])
+            .chain([(2, fw.idx(4, 4, 4)), (2, fw.idx(4, 4, 5))])
+        {
+            assert_eq!(state.face_array(a)[f], 0.0, "axis {a} face {f}");
         }
     }
 }

@@ -1326,6 +1326,11 @@ impl PoissonSolver {
     /// mean-free) in place, which saves a copy of the right-hand side per solve.
     pub fn solve(&mut self, b: &mut [f32], p: &mut [f32], params: SolveParams) -> SolveStats {
         let d = self.levels[0].dims;
+        assert!(
+            b.len() == d.len() && p.len() == d.len(),
+            "solve: b and p must have one value per cell ({})",
+            d.len()
+        );
         let fluid = &self.levels[0].fluid;
         b.par_iter_mut()
             .zip(p.par_iter_mut())
