@@ -581,52 +581,59 @@ mod avx2 {
         }
     }
 
-    /// The velocity at 8 points: `Velocity::at`, or `Velocity::at_lattice` when
-    /// `LATTICE` (the first RK2 stage, which starts on lattice points).
+    /// `Velocity::at_lattice` for 8 lattice points (the first RK2 stage's start).
     #[inline]
     #[target_feature(enable = "avx2")]
-    unsafe fn velocity<const LATTICE: bool>(ctx: Ctx, g: V3) -> V3 {
-        unsafe {
-            let v = ctx.vel;
-            if LATTICE {
-                let at = |f: &[f32], a: usize| sample_lattice(f, Layout::face(v.dims, a), g);
-                return V3 {
-                    x: at(v.u, 0),
-                    y: at(v.v, 1),
-                    z: at(v.w, 2),
-                };
-            }
-            // Along each axis one component has its samples on the faces normal to it
-            // (offset 0, n + 1 samples) and two at cell centres (offset ½, n samples):
-            // the two share that axis of their stencils (the same values `stencil`
-            // computes per component), six axes instead of nine.
-            let d = v.dims;
-            let (zero, half) = (_mm256_setzero_ps(), _mm256_set1_ps(0.5));
-            let face = [
-                axis(_mm256_sub_ps(g.x, zero), d.nx + 1),
-                axis(_mm256_sub_ps(g.y, zero), d.ny + 1),
-                axis(_mm256_sub_ps(g.z, zero), d.nz + 1),
-            ];
-            let cell = [
-                axis(_mm256_sub_ps(g.x, half), d.nx),
-                axis(_mm256_sub_ps(g.y, half), d.ny),
-                axis(_mm256_sub_ps(g.z, half), d.nz),
-            ];
-            let at = |f: &[f32], a: usize| {
-                let axes = [0, 1, 2].map(|b| if b == a { face[b] } else { cell[b] });
-                let cd = d.face(a);
-                let (b, t) = combine(cd, axes);
+    unsafe fn velocity_lattice(ctx: Ctx, g: V3) -> V3 {
+        let v = ctx.vel;
+        components(v, |f, a| unsafe {
+            sample_lattice(f, Layout::face(v.dims, a), g)
+        })
+    }
+
+    /// `at(component array, axis)` for the three velocity components.
+    #[inline(always)]
+    fn components(v: super::Velocity, at: impl Fn(&[f32], usize) -> __m256) -> V3 {
+        V3 {
+            x: at(v.u, 0),
+            y: at(v.v, 1),
+            z: at(v.w, 2),
+        }
+    }
+
+    /// `Velocity::at` for 8 points. Along each axis one component has its samples on the
+    /// faces normal to it (offset 0, n + 1 samples) and two at cell centres (offset ½, n
+    /// samples): the two share that axis of their stencils (the values `stencil`
+    /// computes per component; x − 0 is x), six axes instead of nine.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn velocity(ctx: Ctx, g: V3) -> V3 {
+        let v = ctx.vel;
+        let d = v.dims;
+        let half = _mm256_set1_ps(0.5);
+        let face = [
+            axis(g.x, d.nx + 1),
+            axis(g.y, d.ny + 1),
+            axis(g.z, d.nz + 1),
+        ];
+        let cell = [
+            axis(_mm256_sub_ps(g.x, half), d.nx),
+            axis(_mm256_sub_ps(g.y, half), d.ny),
+            axis(_mm256_sub_ps(g.z, half), d.nz),
+        ];
+        let at = |f: &[f32], a: usize| {
+            let axes = [0, 1, 2].map(|b| if b == a { face[b] } else { cell[b] });
+            let cd = d.face(a);
+            let (b, t) = combine(cd, axes);
+            // SAFETY: b holds the stencil bases of array a, whose corners lie in f
+            unsafe {
                 lerp8(
                     &corners(f, b, &corner_offsets([1, cd.nx, cd.nx * cd.ny])),
                     t,
                 )
-            };
-            V3 {
-                x: at(v.u, 0),
-                y: at(v.v, 1),
-                z: at(v.w, 2),
             }
-        }
+        };
+        components(v, at)
     }
 
     /// `sample_sparse` for 8 points: along an axis where all 8 weights are zero the
@@ -674,7 +681,7 @@ mod avx2 {
         }
     }
 
-    /// `velocity::<true>` at lattice points i … i+7 of row (j, k) where the x-stencils
+    /// `velocity_lattice` at lattice points i … i+7 of row (j, k) where the x-stencils
     /// of all three components are regular there (`LatticeAxes::regular`): the same
     /// weights and corners from the tables (the stencil arithmetic done once per layout,
     /// every corner a contiguous load). None where a component's block is not regular.
@@ -685,13 +692,11 @@ mod avx2 {
         if !ctx.lattice.iter().all(|t| t.regular[i]) {
             return None;
         }
-        unsafe {
-            Some(V3 {
-                x: lattice_component(v.u, &ctx.lattice[0], Layout::face(v.dims, 0).dims, i, j, k),
-                y: lattice_component(v.v, &ctx.lattice[1], Layout::face(v.dims, 1).dims, i, j, k),
-                z: lattice_component(v.w, &ctx.lattice[2], Layout::face(v.dims, 2).dims, i, j, k),
-            })
-        }
+        // SAFETY: every component's block is regular (checked above), its tables made
+        // for its own layout
+        Some(components(v, |f, a| unsafe {
+            lattice_component(f, &ctx.lattice[a], v.dims.face(a), i, j, k)
+        }))
     }
 
     /// One component of `lattice_velocity`: array `f` of dims `d`, stencils `t`.
@@ -735,7 +740,7 @@ mod avx2 {
             let g = lattice(ctx.l, i, j, k);
             let v0 = match lattice_velocity(ctx, i, j, k) {
                 Some(v0) => v0,
-                None => velocity::<true>(ctx, g),
+                None => velocity_lattice(ctx, g),
             };
             let h = _mm256_set1_ps(0.5 * dt_cells);
             let mid = V3 {
@@ -743,7 +748,7 @@ mod avx2 {
                 y: _mm256_sub_ps(g.y, _mm256_mul_ps(v0.y, h)),
                 z: _mm256_sub_ps(g.z, _mm256_mul_ps(v0.z, h)),
             };
-            let v1 = velocity::<false>(ctx, mid);
+            let v1 = velocity(ctx, mid);
             let dt = _mm256_set1_ps(dt_cells);
             V3 {
                 x: _mm256_sub_ps(g.x, _mm256_mul_ps(v1.x, dt)),

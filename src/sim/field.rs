@@ -125,28 +125,28 @@ where
 }
 
 /// The chunk length of `det_sum`: a pass that computes its own chunk partials with
-/// `chunk_sum` over these chunks, and adds them in order, gets `det_sum`'s bits.
+/// `chunk_sum` (or `chunk_dot`) over these chunks, and adds them in order, gets `det_sum`'s bits.
 pub const SUM_CHUNK: usize = 4096;
 
 /// The partial sum of `f(i)` over `lo..hi` as `det_sum` forms it for one chunk: eight
-/// running sums (i − lo mod 8) instead of one, so the adds no longer wait on each other
-/// and the loop vectorises; still a fixed order.
+/// running sums (i − lo mod 8) instead of one, so the adds no longer wait on each other;
+/// still a fixed order. With a closure this stays scalar code (an AVX2 build of it did
+/// not vectorise either); `chunk_dot` and `chunk_total` are its vector forms.
 #[inline(always)]
 pub fn chunk_sum(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU has AVX2 (checked by `avx2`).
-        return unsafe { chunk_sum_avx2(lo, hi, f) };
+    let mut acc = [0.0f64; 8];
+    let mut i = lo;
+    while i + 8 <= hi {
+        for (l, a) in acc.iter_mut().enumerate() {
+            *a += f(i + l);
+        }
+        i += 8;
     }
-    chunk_sum_body(lo, hi, f)
-}
-
-/// `chunk_sum_body` compiled for AVX2 (four f64 lanes instead of two; the same adds and
-/// multiplies, no FMA, so the same bits).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn chunk_sum_avx2(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
-    chunk_sum_body(lo, hi, f)
+    let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    for i in i..hi {
+        s += f(i);
+    }
+    s
 }
 
 /// Σ aᵢ·bᵢ over one chunk in f64, exactly as `chunk_sum(0, n, |i| a[i] as f64 * b[i] as f64)`
@@ -160,7 +160,7 @@ pub fn chunk_dot(a: &[f32], b: &[f32]) -> f64 {
         // SAFETY: the CPU has AVX2 (checked by `avx2`); the lengths are equal.
         return unsafe { chunk_avx2::<true>(a, b) };
     }
-    chunk_sum_body(0, a.len(), |i| a[i] as f64 * b[i] as f64)
+    chunk_sum(0, a.len(), |i| a[i] as f64 * b[i] as f64)
 }
 
 /// Σ aᵢ over one chunk in f64, as `chunk_sum(0, n, |i| a[i] as f64)` forms it (same bits).
@@ -170,7 +170,7 @@ pub fn chunk_total(a: &[f32]) -> f64 {
         // SAFETY: the CPU has AVX2 (checked by `avx2`); b is a (unread).
         return unsafe { chunk_avx2::<false>(a, a) };
     }
-    chunk_sum_body(0, a.len(), |i| a[i] as f64)
+    chunk_sum(0, a.len(), |i| a[i] as f64)
 }
 
 /// The eight running sums of `chunk_sum` in two f64 vectors: of aᵢ·bᵢ (`PRODUCT`) or of
@@ -237,23 +237,6 @@ pub fn det_total(a: &[f32]) -> f64 {
     partial.iter().sum()
 }
 
-#[inline(always)]
-fn chunk_sum_body(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
-    let mut acc = [0.0f64; 8];
-    let mut i = lo;
-    while i + 8 <= hi {
-        for (l, a) in acc.iter_mut().enumerate() {
-            *a += f(i + l);
-        }
-        i += 8;
-    }
-    let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
-    for i in i..hi {
-        s += f(i);
-    }
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -317,7 +300,7 @@ mod tests {
         assert_eq!(det_total(&a).to_bits(), total.to_bits());
         // the vector path against the portable one, chunk by chunk
         for (x, y) in a.chunks(SUM_CHUNK).zip(b.chunks(SUM_CHUNK)) {
-            let portable = chunk_sum_body(0, x.len(), |i| x[i] as f64 * y[i] as f64);
+            let portable = chunk_sum(0, x.len(), |i| x[i] as f64 * y[i] as f64);
             assert_eq!(chunk_dot(x, y).to_bits(), portable.to_bits());
         }
     }

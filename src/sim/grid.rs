@@ -457,7 +457,7 @@ impl GridSolver {
         stage("diffusion", t);
 
         let t = Instant::now();
-        let (solve, maxdiv) = self.project(s);
+        let (solve, maxdiv) = self.project_built(s);
         check_finite("projection", "pressure", &s.pressure)?;
         for (a, name) in ["u", "v", "w"].iter().enumerate() {
             check_finite("projection", name, s.face_array(a))?;
@@ -570,16 +570,26 @@ impl GridSolver {
                         let sd = &solid[k * ns + j * nx..k * ns + (j + 1) * nx];
                         let o = j * nx..(j + 1) * nx;
                         let (ox, oy, oz) = (&mut ox[o.clone()], &mut oy[o.clone()], &mut oz[o]);
-                        let curl = |i: usize, im: usize, ip: usize| {
-                            let den_x = (ip - im).max(1) as f32 * dx;
-                            let (dxy, dxz) = ((ay[ip] - ay[im]) / den_x, (az[ip] - az[im]) / den_x);
-                            let (dyx, dyz) = ((bxp[i] - bxm[i]) / den_y, (bzp[i] - bzm[i]) / den_y);
-                            let (dzx, dzy) = ((cxp[i] - cxm[i]) / den_z, (cyp[i] - cym[i]) / den_z);
-                            (dyz - dzy, dzx - dxz, dxy - dyx)
+                        // cell i from its neighbours im, ip along x (one-sided at the
+                        // row's ends)
+                        let at = |i: usize, im: usize, ip: usize| {
+                            curl_of(
+                                [ay[ip], ay[im], az[ip], az[im]],
+                                (ip - im).max(1) as f32 * dx,
+                                [bxp[i], bxm[i], bzp[i], bzm[i]],
+                                den_y,
+                                [cxp[i], cxm[i], cyp[i], cym[i]],
+                                den_z,
+                            )
                         };
+                        let solid_or = |s: u8, c| if s != 0 { (0.0, 0.0, 0.0) } else { c };
+                        let ends = [
+                            (0, at(0, 0, 1.min(nx - 1))),
+                            (nx - 1, at(nx - 1, nx.saturating_sub(2), nx - 1)),
+                        ];
                         if nx > 2 {
                             // the interior as slices of one length, so the loop has no
-                            // bounds checks and vectorises (the same terms as `curl`)
+                            // bounds checks and vectorises
                             let n = nx - 2;
                             let den_x = 2.0 * dx;
                             let (aym, ayp, azm, azp) = (&ay[..n], &ay[2..], &az[..n], &az[2..]);
@@ -590,23 +600,20 @@ impl GridSolver {
                             let sd = &sd[1..=n];
                             let (ox, oy, oz) = (&mut ox[1..=n], &mut oy[1..=n], &mut oz[1..=n]);
                             for m in 0..n {
-                                let (dxy, dxz) =
-                                    ((ayp[m] - aym[m]) / den_x, (azp[m] - azm[m]) / den_x);
-                                let (dyx, dyz) =
-                                    ((bxp[m] - bxm[m]) / den_y, (bzp[m] - bzm[m]) / den_y);
-                                let (dzx, dzy) =
-                                    ((cxp[m] - cxm[m]) / den_z, (cyp[m] - cym[m]) / den_z);
-                                let c = (dyz - dzy, dzx - dxz, dxy - dyx);
-                                (ox[m], oy[m], oz[m]) =
-                                    if sd[m] != 0 { (0.0, 0.0, 0.0) } else { c };
+                                let c = curl_of(
+                                    [ayp[m], aym[m], azp[m], azm[m]],
+                                    den_x,
+                                    [bxp[m], bxm[m], bzp[m], bzm[m]],
+                                    den_y,
+                                    [cxp[m], cxm[m], cyp[m], cym[m]],
+                                    den_z,
+                                );
+                                (ox[m], oy[m], oz[m]) = solid_or(sd[m], c);
                             }
                         }
-                        // the row's ends, one-sided along x
-                        let mut put = |i: usize, c: (f32, f32, f32)| {
-                            (ox[i], oy[i], oz[i]) = if sd[i] != 0 { (0.0, 0.0, 0.0) } else { c };
-                        };
-                        put(0, curl(0, 0, 1.min(nx - 1)));
-                        put(nx - 1, curl(nx - 1, nx.saturating_sub(2), nx - 1));
+                        for (i, c) in ends {
+                            (ox[i], oy[i], oz[i]) = solid_or(sd[i], c);
+                        }
                     }
                 },
             );
@@ -787,6 +794,11 @@ impl GridSolver {
     /// and the largest remaining divergence over cells without effective pressure.
     pub fn project(&mut self, s: &mut GridState) -> (SolveStats, f64) {
         self.ensure_built(s);
+        self.project_built(s)
+    }
+
+    /// `project` once the solver is built for `s`'s solids (`ensure_built`).
+    fn project_built(&mut self, s: &mut GridState) -> (SolveStats, f64) {
         let p = &self.params;
         let d = p.dims;
         let (dx, dt) = (p.dx, p.dt);
@@ -921,6 +933,25 @@ impl GridSolver {
             .reduce(|| 0.0, f64::max);
         (stats, maxdiv)
     }
+}
+
+/// ω = ∇ × u of one cell from central (or one-sided) differences of the cell-centred
+/// velocity: `x` = (v, v, w, w) at the x neighbours (+, −, +, −) over `den_x`, `y` = (u,
+/// u, w, w) at the y neighbours over `den_y`, `z` = (u, u, v, v) at the z neighbours
+/// over `den_z`.
+#[inline(always)]
+fn curl_of(
+    [vxp, vxm, wxp, wxm]: [f32; 4],
+    den_x: f32,
+    [uyp, uym, wyp, wym]: [f32; 4],
+    den_y: f32,
+    [uzp, uzm, vzp, vzm]: [f32; 4],
+    den_z: f32,
+) -> (f32, f32, f32) {
+    let (dxy, dxz) = ((vxp - vxm) / den_x, (wxp - wxm) / den_x);
+    let (dyx, dyz) = ((uyp - uym) / den_y, (wyp - wym) / den_y);
+    let (dzx, dzy) = ((uzp - uzm) / den_z, (vzp - vzm) / den_z);
+    (dyz - dzy, dzx - dxz, dxy - dyx)
 }
 
 /// Net outward face velocity of cell i of row (j, k), m/s (divergence × dx), as a
