@@ -4,8 +4,10 @@
 //! at scattered points: with 4 KiB pages every few gathers miss the TLB. Where the
 //! kernel's transparent huge pages are in "madvise" mode (the common default) a buffer
 //! gets 2 MiB pages only when asked, so allocations of 4 MiB and more are marked
-//! `MADV_HUGEPAGE` (the 2 MiB-aligned part of them) right after they are made, before
-//! their pages are touched. It changes no value, only where pages come from; where huge
+//! `MADV_HUGEPAGE` (the 2 MiB-aligned part of them) right after they are made — before
+//! their pages are touched for fresh allocations (the grid's buffers, made once); a
+//! reallocation is advised after the system allocator has copied into it, so its
+//! copied pages keep small pages until the kernel collapses them. It changes no value, only where pages come from; where huge
 //! pages are off or unavailable the call is a no-op. Written by hand: it is one system
 //! call around the system allocator, which no crate wraps for this.
 

@@ -345,7 +345,11 @@ pub fn splat_render_density(
     lists: &mut Vec<Vec<Transfer>>,
 ) {
     const BATCH: usize = 64;
-    lists.resize_with(BATCH.min(ps.len()), Vec::new);
+    // grown, never shrunk: a frame with fewer particles keeps the lists' buffers
+    let want = BATCH.min(ps.len());
+    if lists.len() < want {
+        lists.resize_with(want, Vec::new);
+    }
     let ns = grid.dims.slab();
     for start in (0..ps.len()).step_by(BATCH) {
         let batch = &mut lists[..BATCH.min(ps.len() - start)];

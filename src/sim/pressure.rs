@@ -872,10 +872,13 @@ fn finish_smooth_row_body(bb: &[f32], dg: RowDiag, t: &mut [f32]) {
 /// run on slabs k − 1 … k + 1, so a wavefront (step t: pass p on slab t − p) keeps the
 /// few slabs in flight in cache instead of streaming the level once per pass.
 ///
-/// Each pass on a slab is a fixed function of slabs that are final for it, so any order
+/// Each pass on a slab is a fixed function of values that are final for it, so any order
 /// that respects those dependencies gives the same bits: the thread count and the block
-/// split do not change the result. In parallel the slabs are cut into one block per
-/// thread. Phase 1: each block runs the wavefront over the slabs it can reach without
+/// split do not change the result. That holds because of what the passes read: a colour
+/// pass reads only the other colour of its neighbour slabs (which a neighbour one pass
+/// ahead has not changed: it wrote this colour), `FirstRed` and `Prolong` read no
+/// neighbour slab of x, and `Residual` writes no x. In parallel the slabs are cut into
+/// two blocks per thread. Phase 1: each block runs the wavefront over the slabs it can reach without
 /// touching a neighbouring block's (pass p on slabs k0 + 1 + p … k1 − 1 − p, a
 /// trapezoid; the domain's ends do not shrink). Phase 2: the triangles left around each
 /// cut (pass p on k0 − p … k0 + p), in pass order, in parallel; blocks are at least two
@@ -1289,7 +1292,13 @@ impl PoissonSolver {
                 lv,
                 &passes::<{ 2 * COARSE_SWEEPS }>(Some(Pass::FirstRed), None),
             );
-            smooth_dot(lv, &passes::<{ 2 * COARSE_SWEEPS }>(None, None), dots);
+            // the first sequence ended on black: go on from red (a second black pass
+            // in a row would recompute the same values)
+            smooth_dot(
+                lv,
+                &passes::<{ 2 * COARSE_SWEEPS - 1 }>(Some(Pass::Colour(0)), None),
+                dots,
+            );
             return;
         }
         smooth(
@@ -1653,6 +1662,10 @@ mod tests {
             Pass::Colour(1),
             Pass::Residual,
         ];
+        assert!(
+            plain.levels[0].weights.is_none() && weighted.levels[1].weights.is_some(),
+            "one plain level and one with face fractions are under test"
+        );
         for mut lv in [plain.levels[0].clone(), weighted.levels[1].clone()] {
             assert!(
                 lv.dims.len() >= SERIAL_BELOW,
