@@ -450,7 +450,9 @@ fn residual<R: Send>(
 
 /// The finest-level `residual` into `out` and Σ outᵢ·withᵢ (Σ outᵢ² without `with`) as
 /// `det_sum` forms it (same chunks, same order, so the same bits), each slab's chunks
-/// summed right after the slab is written when slabs are whole chunks.
+/// summed into `slots` (one per chunk, the solver's `dots`) right after the slab is
+/// written; with no slots (slabs not whole chunks) a separate pass.
+#[allow(clippy::too_many_arguments)]
 fn residual_dot(
     d: Dims,
     diag: &[u8],
@@ -459,24 +461,30 @@ fn residual_dot(
     b: Option<&[f32]>,
     out: &mut [f32],
     with: Option<&[f32]>,
+    slots: &mut [f64],
 ) -> f64 {
     let ns = d.slab();
-    if !ns.is_multiple_of(SUM_CHUNK) {
+    if slots.is_empty() {
         residual(d, diag, None, fluid, x, b, out, |_, _| ());
         let out = &*out;
         return det_dot(out, with.unwrap_or(out));
     }
-    let parts = residual(d, diag, None, fluid, x, b, out, |k, slab| {
-        slab.chunks(SUM_CHUNK)
-            .enumerate()
-            .map(|(c, ch)| {
-                let lo = k * ns + c * SUM_CHUNK;
-                chunk_dot(ch, with.map_or(ch, |w| &w[lo..lo + ch.len()]))
-            })
-            .collect::<Vec<f64>>()
+    let per_slab = ns / SUM_CHUNK;
+    assert!(
+        ns.is_multiple_of(SUM_CHUNK) && slots.len() == d.nz * per_slab,
+        "residual_dot: one slot per chunk of whole-chunk slabs"
+    );
+    let sp = SharedMut(slots.as_mut_ptr());
+    residual(d, diag, None, fluid, x, b, out, |k, slab| {
+        for (c, ch) in slab.chunks(SUM_CHUNK).enumerate() {
+            let lo = k * ns + c * SUM_CHUNK;
+            let v = chunk_dot(ch, with.map_or(ch, |w| &w[lo..lo + ch.len()]));
+            // SAFETY: slot k·per_slab + c (< slots.len(), asserted) belongs to slab k,
+            // which exactly one task finishes
+            unsafe { *sp.at(k * per_slab + c) = v };
+        }
     });
-    let partial: Vec<f64> = parts.into_iter().flatten().collect();
-    partial.iter().sum()
+    slots.iter().sum()
 }
 
 /// The diagonal of row (j, k): the plain operator's bytes, or the level's face-fraction
@@ -1368,8 +1376,17 @@ impl PoissonSolver {
         let mut it = 0;
         loop {
             let lv0 = &self.levels[0];
-            let true_r = residual_dot(d, &lv0.diag, &lv0.fluid, p, Some(b), &mut self.r, None)
-                .sqrt()
+            let true_r = residual_dot(
+                d,
+                &lv0.diag,
+                &lv0.fluid,
+                p,
+                Some(b),
+                &mut self.r,
+                None,
+                &mut self.dots,
+            )
+            .sqrt()
                 / bnorm;
             if true_r <= params.tolerance || it >= params.max_iterations {
                 return SolveStats {
@@ -1406,6 +1423,7 @@ impl PoissonSolver {
                 None,
                 &mut self.q,
                 Some(&self.s),
+                &mut self.dots,
             );
             if sq <= 0.0 {
                 break;
