@@ -16,6 +16,7 @@ pub mod graph;
 pub mod gui;
 pub mod hugepages;
 pub mod live;
+pub mod nodes;
 pub mod render;
 pub mod runtime;
 pub mod sim;

@@ -1,0 +1,66 @@
+//! `converter`: slow particles become grid velocity, smoke, temperature and effective
+//! pressure (eqs 11–15).
+
+use super::param::{input, output};
+use super::{Cx, LIVE, Value};
+use crate::graph::{ErrorKind, GraphError, Node, NodeSpec, PortType};
+use crate::sim::coupling::ConvertParams;
+
+pub const KIND: &str = "converter";
+
+params! {
+    pub struct Params {
+        threshold: f32 = f(5.0, 0.0, 1e3, "dx/Δt", LIVE, "particles slower than threshold·dx/Δt_grid are converted"),
+        rt: f32 = f(0.015, 1e-5, 10.0, "m", LIVE, "transfer radius r_t (Table 2)"),
+        alpha: f32 = f(0.6, 0.0, 1e6, "1/mass", LIVE, "smoke per unit mass α (eq 14)"),
+        beta: f32 = f(0.2, 0.0, 1e6, "m²/s² per mass", LIVE, "effective pressure per unit mass β (eq 13)"),
+        cell_mass: f32 = f(1.0, 1e-9, 1e9, "mass unit", LIVE, "constant cell fluid mass m_g (eqs 12, 15)"),
+        min_age: f32 = f(1.0 / 30.0, 0.0, 100.0, "s", LIVE, "particles younger than this are not converted"),
+    }
+}
+
+pub fn spec() -> NodeSpec {
+    NodeSpec {
+        kind: KIND,
+        category: "coupling",
+        description: "Converts slow particles into grid velocity, smoke, temperature and effective pressure (eqs 11–15).",
+        inputs: vec![input(
+            "particles",
+            PortType::Particles,
+            true,
+            false,
+            "particles to convert",
+        )],
+        outputs: vec![output(
+            "particles",
+            PortType::Particles,
+            "the particles still fast",
+        )],
+        params: Params::specs(),
+    }
+}
+
+pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
+    let p = Params::read(n);
+    let mut chain = cx.chain(n, "particles")?.ok_or_else(|| {
+        cx.err(
+            ErrorKind::UnconnectedInput,
+            &n.id,
+            "`converter.particles` is not connected",
+            "wire the sph or drag node into it",
+        )
+    })?;
+    if chain.convert.is_some() {
+        return Err(cx.misplaced(&n.id));
+    }
+    chain.convert = Some(ConvertParams {
+        threshold: p.threshold,
+        rt: p.rt,
+        alpha: p.alpha,
+        beta: p.beta,
+        min_age: p.min_age,
+    });
+    chain.cell_mass = p.cell_mass;
+    chain.ids.push(n.id.clone());
+    Ok(Value::Particles(chain))
+}

@@ -1,0 +1,55 @@
+//! `drag`: the drag between particles and grid (eq 8); its reaction goes to the grid.
+
+use super::param::{input, output};
+use super::{Cx, LIVE, Value};
+use crate::graph::{ErrorKind, GraphError, Node, NodeSpec, PortType};
+use crate::sim::coupling::DragParams;
+
+pub const KIND: &str = "drag";
+
+params! {
+    pub struct Params {
+        kd: f32 = f(3.2, 0.0, 1e4, "1/m", LIVE, "drag coefficient k_d (Table 2)"),
+    }
+}
+
+pub fn spec() -> NodeSpec {
+    NodeSpec {
+        kind: KIND,
+        category: "coupling",
+        description: "Drag between particles and grid (eq 8); the reaction goes to the grid cell holding the particle.",
+        inputs: vec![input(
+            "particles",
+            PortType::Particles,
+            true,
+            false,
+            "particles to couple",
+        )],
+        outputs: vec![output(
+            "particles",
+            PortType::Particles,
+            "the coupled particles",
+        )],
+        params: Params::specs(),
+    }
+}
+
+pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
+    let p = Params::read(n);
+    let mut chain = cx.chain(n, "particles")?.ok_or_else(|| {
+        cx.err(
+            ErrorKind::UnconnectedInput,
+            &n.id,
+            "`drag.particles` is not connected",
+            "wire the sph node into it",
+        )
+    })?;
+    // drag acts on the particles of the sph node; after a converter or a second drag
+    // it would stand out of the paper's order
+    if chain.drag.is_some() || chain.convert.is_some() {
+        return Err(cx.misplaced(&n.id));
+    }
+    chain.drag = Some(DragParams { kd: p.kd });
+    chain.ids.push(n.id.clone());
+    Ok(Value::Particles(chain))
+}

@@ -1,0 +1,86 @@
+//! `emitter`: SPH particles born each particle substep and/or in one burst, from a moving
+//! shape (§3.4 step 1).
+
+use super::param::{BIG, output};
+use super::{Cx, LIVE, RESET, Value};
+use crate::graph::{GraphError, Node, NodeSpec, PortType};
+use crate::sim::emitter::{EmitShape, EmitterParams};
+use glam::Vec3;
+
+pub const KIND: &str = "emitter";
+
+choice! {
+    /// Where particles are born around the emitter's position.
+    pub enum ShapeKind { Point = "point", Disc = "disc", Sphere = "sphere", Box = "box" }
+}
+
+params! {
+    pub struct Params {
+        shape: ShapeKind = choice(ShapeKind::Disc, RESET, "where particles are born around the position"),
+        radius: f32 = f(0.01, 0.0, 10.0, "m", LIVE, "radius of the disc or sphere shape"),
+        half_extent: Vec3 = v3([0.01, 0.01, 0.01], 0.0, 10.0, "m", LIVE, "half size of the box shape"),
+        position: Vec3 = v3([0.5, 0.1, 0.5], -BIG, BIG, "m", RESET, "position at time 0"),
+        velocity: Vec3 = v3([0.0, 0.0, 0.0], -BIG, BIG, "m/s", RESET, "emitter velocity (a moving source such as a rising rocket)"),
+        acceleration: Vec3 = v3([0.0, 0.0, 0.0], -BIG, BIG, "m/s²", RESET, "emitter acceleration"),
+        direction: Vec3 = v3([0.0, 1.0, 0.0], -1.0, 1.0, "", LIVE, "emission direction (normalised)"),
+        speed: f32 = f(3.5, 0.0, 1000.0, "m/s", RESET, "initial particle speed relative to the emitter; sets the substep count"),
+        spread: f32 = f(5.0, 0.0, 180.0, "deg", LIVE, "half-angle of the emission cone"),
+        rate: i64 = i(40, 0, 100_000, "1/substep", LIVE, "particles emitted per particle substep"),
+        burst: i64 = i(0, 0, 10_000_000, "", RESET, "particles emitted once at the start frame"),
+        temperature: f32 = f(10.0, -1e4, 1e5, "K", LIVE, "particle temperature above ambient"),
+        start_frame: i64 = i(1, 1, 1_000_000, "frame", RESET, "first frame of emission (frame 1 is the first step)"),
+        end_frame: i64 = i(-1, -1, 1_000_000, "frame", RESET, "last frame of emission (-1 = forever)"),
+        seed: i64 = i(1, 0, i64::MAX, "", RESET, "random seed of the emission pattern"),
+    }
+}
+
+pub fn spec() -> NodeSpec {
+    NodeSpec {
+        kind: KIND,
+        category: "particles",
+        description: "Emits SPH particles every particle substep and/or in one burst, from a moving shape.",
+        inputs: vec![],
+        outputs: vec![output(
+            "particles",
+            PortType::Particles,
+            "newly emitted particles",
+        )],
+        params: Params::specs(),
+    }
+}
+
+impl Params {
+    pub fn emitter(&self) -> EmitterParams {
+        let shape = match self.shape {
+            ShapeKind::Point => EmitShape::Point,
+            ShapeKind::Disc => EmitShape::Disc {
+                radius: self.radius,
+            },
+            ShapeKind::Sphere => EmitShape::Sphere {
+                radius: self.radius,
+            },
+            ShapeKind::Box => EmitShape::Box {
+                half: self.half_extent,
+            },
+        };
+        EmitterParams {
+            shape,
+            position: self.position,
+            velocity: self.velocity,
+            acceleration: self.acceleration,
+            direction: self.direction,
+            speed: self.speed,
+            spread_deg: self.spread,
+            rate: self.rate as u32,
+            burst: self.burst as u32,
+            temperature: self.temperature,
+            start_frame: self.start_frame,
+            end_frame: self.end_frame,
+            seed: self.seed as u64,
+        }
+    }
+}
+
+pub fn compile(_: &mut Cx, n: &Node) -> Result<Value, GraphError> {
+    Ok(Value::Emitter(Params::read(n).emitter()))
+}

@@ -1,0 +1,217 @@
+//! `grid`: the incompressible MAC grid of the slow gas (§3.2), and the root of the
+//! schedule: its inputs bring the particle chain, the solids and the sources.
+
+use super::param::{BIG, input, output};
+use super::{Cx, GridPart, LIVE, RESET, Source, Value};
+use crate::graph::{GraphError, Node, NodeSpec, PortType};
+use crate::sim::advect::Scheme;
+use crate::sim::coupling::CouplingParams;
+use crate::sim::grid::{Boundary, GridParams};
+use crate::sim::pressure::SolveParams;
+use crate::sim::world::substeps_for_speed;
+use crate::sim::{Dims, SimulationSetup};
+use glam::Vec3;
+
+pub const KIND: &str = "grid";
+
+choice! {
+    /// What a side of the domain does.
+    pub enum Side { Open = "open", Closed = "closed" }
+}
+
+choice! {
+    pub enum Advection { MacCormack = "maccormack", SemiLagrangian = "semi_lagrangian" }
+}
+
+params! {
+    pub struct Params {
+        resolution: [i64; 3] = int3([64, 64, 64], 4, 1024, "cells", RESET, "cells along x, y, z"),
+        dx: f32 = f(0.0156, 1e-5, 100.0, "m", RESET, "cell size (Table 2)"),
+        origin: Vec3 = v3([0.0, 0.0, 0.0], -BIG, BIG, "m", RESET, "world position of the domain's minimum corner"),
+        dt: f32 = f(1.0 / 30.0, 1e-5, 1.0, "s", RESET, "grid time step (the paper: one animation frame)"),
+        steps_per_frame: i64 = i(1, 1, 64, "", RESET, "grid steps per animation frame (3 with dt = 1/90 for 30 frames per second)"),
+        buoyancy_smoke: f32 = f(0.0, -1e3, 1e3, "m/s² per density", LIVE, "downward pull of smoke"),
+        buoyancy_temperature: f32 = f(0.02, -1e3, 1e3, "m/s²/K", LIVE, "upward push of temperature"),
+        vorticity: f32 = f(0.05, 0.0, 100.0, "", LIVE, "vorticity confinement ε (Table 2's τ, as we read it)"),
+        temperature_diffusion: f32 = f(0.0, 0.0, 10.0, "m²/s", LIVE, "k_T of eq 10"),
+        smoke_dissipation: f32 = f(0.0, 0.0, 100.0, "1/s", LIVE, "exponential smoke decay"),
+        cooling: f32 = f(0.0, 0.0, 100.0, "1/s", LIVE, "exponential cooling toward ambient"),
+        advection: Advection = choice(Advection::MacCormack, LIVE, "advection scheme"),
+        pressure_tolerance: f32 = f(1e-5, 1e-12, 1.0, "", LIVE, "relative residual at which the pressure solve stops"),
+        pressure_max_iterations: i64 = i(200, 1, 100_000, "", LIVE, "cap on pressure iterations"),
+        boundary_x_min: Side = choice(Side::Open, RESET, "the −x side"),
+        boundary_x_max: Side = choice(Side::Open, RESET, "the +x side"),
+        boundary_y_min: Side = choice(Side::Closed, RESET, "the −y side (the ground)"),
+        boundary_y_max: Side = choice(Side::Open, RESET, "the +y side"),
+        boundary_z_min: Side = choice(Side::Open, RESET, "the −z side"),
+        boundary_z_max: Side = choice(Side::Open, RESET, "the +z side"),
+    }
+}
+
+pub fn spec() -> NodeSpec {
+    NodeSpec {
+        kind: KIND,
+        category: "grid",
+        description: "Incompressible MAC grid for the slow gas (§3.2): forces, MacCormack advection, diffusion, MGPCG projection.",
+        inputs: vec![
+            input(
+                "particles",
+                PortType::Particles,
+                false,
+                false,
+                "coupled particles (drag reaction and conversion)",
+            ),
+            input(
+                "obstacles",
+                PortType::Obstacles,
+                false,
+                false,
+                "solid cells",
+            ),
+            input(
+                "sources",
+                PortType::Sources,
+                false,
+                true,
+                "grid sources and divergence sources",
+            ),
+        ],
+        outputs: vec![output(
+            "grid",
+            PortType::Grid,
+            "the grid state after the step",
+        )],
+        params: Params::specs(),
+    }
+}
+
+fn side(s: Side) -> Boundary {
+    match s {
+        Side::Open => Boundary::Open,
+        Side::Closed => Boundary::Closed,
+    }
+}
+
+impl Params {
+    /// Grid parameters with the resolution multiplied by `scale` and the domain kept (dx
+    /// grows as the resolution shrinks).
+    pub fn grid_params(&self, scale: f32) -> GridParams {
+        let res = self.resolution;
+        let scaled = res.map(|r| ((r as f32 * scale).round() as usize).max(4));
+        let dx = self.dx * res[0] as f32 / scaled[0] as f32;
+        let mut p = GridParams::new(Dims::new(scaled[0], scaled[1], scaled[2]), dx);
+        p.origin = self.origin;
+        p.dt = self.dt;
+        p.buoyancy_smoke = self.buoyancy_smoke;
+        p.buoyancy_temperature = self.buoyancy_temperature;
+        p.vorticity = self.vorticity;
+        p.temperature_diffusion = self.temperature_diffusion;
+        p.smoke_dissipation = self.smoke_dissipation;
+        p.cooling = self.cooling;
+        p.advection = match self.advection {
+            Advection::MacCormack => Scheme::MacCormack,
+            Advection::SemiLagrangian => Scheme::SemiLagrangian,
+        };
+        p.pressure = SolveParams {
+            tolerance: self.pressure_tolerance as f64,
+            max_iterations: self.pressure_max_iterations as usize,
+        };
+        p.boundary = [
+            side(self.boundary_x_min),
+            side(self.boundary_x_max),
+            side(self.boundary_y_min),
+            side(self.boundary_y_max),
+            side(self.boundary_z_min),
+            side(self.boundary_z_max),
+        ];
+        p
+    }
+}
+
+pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
+    let p = Params::read(n);
+    let gp = p.grid_params(cx.scale);
+    let obstacles = cx.shape(n, "obstacles")?;
+
+    let mut sources = Vec::new();
+    let mut divergence_sources = Vec::new();
+    for (id, v) in cx.inputs(n, "sources")? {
+        match v {
+            Value::Source(Source::Injection(s)) => sources.push(s),
+            Value::Source(Source::Divergence(s)) => divergence_sources.push(s),
+            other => {
+                return Err(cx.structure(
+                    &id,
+                    format!(
+                        "`{}.sources` takes grid sources, not {}",
+                        n.id,
+                        other.what()
+                    ),
+                    "connect grid_source or divergence_source nodes",
+                ));
+            }
+        }
+    }
+
+    let chain = cx.chain(n, "particles")?;
+    let substeps = match &chain {
+        Some(c) => {
+            let fastest = c
+                .emitters
+                .iter()
+                .map(|e| e.speed + e.velocity.length())
+                .fold(0.0f32, f32::max);
+            substeps_for_speed(
+                fastest,
+                gp.dt,
+                gp.dx,
+                c.substeps.cells_per_substep,
+                c.substeps.min,
+                c.substeps.max,
+            )
+        }
+        None => 1,
+    };
+    let (sph, coupling, emitters, particle_obstacles, ids, emitter_ids) = match chain {
+        Some(c) => (
+            Some(c.sph),
+            CouplingParams {
+                drag: c.drag,
+                convert: c.convert,
+                cell_mass: c.cell_mass,
+            },
+            c.emitters,
+            c.obstacles,
+            c.ids.into_iter().rev().collect(),
+            c.emitter_ids,
+        ),
+        None => (
+            None,
+            CouplingParams {
+                drag: None,
+                convert: None,
+                cell_mass: 1.0,
+            },
+            Vec::new(),
+            None,
+            Vec::new(),
+            Vec::new(),
+        ),
+    };
+    Ok(Value::Grid(Box::new(GridPart {
+        setup: SimulationSetup {
+            grid: gp,
+            sph,
+            coupling,
+            emitters,
+            substeps,
+            grid_steps_per_frame: p.steps_per_frame as usize,
+            obstacles,
+            particle_obstacles,
+            sources,
+            divergence_sources,
+        },
+        chain: ids,
+        emitters: emitter_ids,
+    })))
+}

@@ -1,0 +1,48 @@
+//! `grid_source`: smoke, temperature and/or velocity injected into the cells of a shape.
+
+use super::param::{BIG, input, output};
+use super::{Cx, LIVE, RESET, Source, Value};
+use crate::graph::{GraphError, Node, NodeSpec, PortType};
+use crate::sim::world::GridSource;
+use glam::Vec3;
+
+pub const KIND: &str = "grid_source";
+
+params! {
+    pub struct Params {
+        smoke_rate: f32 = f(1.0, 0.0, 1e6, "1/s", LIVE, "smoke density added per second"),
+        temperature: f32 = f(0.0, 0.0, 1e5, "K", LIVE, "temperature the cells are raised to"),
+        velocity: Vec3 = v3([0.0, 0.0, 0.0], -BIG, BIG, "m/s", LIVE, "velocity imposed inside (zero: none)"),
+        start: f32 = f(0.0, 0.0, 1e6, "s", RESET, "when the source switches on"),
+        end: f32 = f(-1.0, -1.0, 1e6, "s", RESET, "when it switches off (-1: never)"),
+    }
+}
+
+pub fn spec() -> NodeSpec {
+    NodeSpec {
+        kind: KIND,
+        category: "grid",
+        description: "Injects smoke, temperature and/or velocity into the grid cells inside a shape.",
+        inputs: vec![input(
+            "shape",
+            PortType::Obstacles,
+            true,
+            false,
+            "region of the source",
+        )],
+        outputs: vec![output("sources", PortType::Sources, "the source")],
+        params: Params::specs(),
+    }
+}
+
+pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
+    let p = Params::read(n);
+    Ok(Value::Source(Source::Injection(GridSource {
+        shape: cx.required_shape(n, "shape")?,
+        smoke_rate: p.smoke_rate,
+        temperature: p.temperature,
+        velocity: p.velocity,
+        start: p.start,
+        end: p.end,
+    })))
+}

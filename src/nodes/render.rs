@@ -1,0 +1,99 @@
+//! `render`: the CPU volume ray-marcher's look and camera.
+
+use super::param::{BIG, input, output};
+use super::{Cx, Image, LIVE, Value};
+use crate::graph::{ErrorKind, GraphError, Node, NodeSpec, PortType};
+use crate::render::RenderParams;
+use glam::Vec3;
+
+pub const KIND: &str = "render";
+
+params! {
+    pub struct Params {
+        width: i64 = i(480, 1, 16384, "px", LIVE, "image width"),
+        height: i64 = i(270, 1, 16384, "px", LIVE, "image height"),
+        camera_position: Vec3 = v3([0.5, 0.5, 2.0], -BIG, BIG, "m", LIVE, "camera position"),
+        camera_target: Vec3 = v3([0.5, 0.5, 0.5], -BIG, BIG, "m", LIVE, "point the camera looks at"),
+        fov: f32 = f(40.0, 1.0, 170.0, "deg", LIVE, "vertical field of view"),
+        light_direction: Vec3 = v3([-0.5, 1.0, 0.6], -1.0, 1.0, "", LIVE, "direction toward the light"),
+        light_intensity: f32 = f(1.5, 0.0, 1e4, "", LIVE, "light strength"),
+        light_color: Vec3 = v3([1.0, 0.96, 0.9], 0.0, 100.0, "", LIVE, "light colour (linear RGB)"),
+        ambient: f32 = f(0.3, 0.0, 10.0, "", LIVE, "sky light"),
+        density_scale: f32 = f(60.0, 0.0, 1e6, "1/m per density", LIVE, "extinction per unit density"),
+        albedo: f32 = f(0.9, 0.0, 1.0, "", LIVE, "scattering albedo"),
+        smoke_color: Vec3 = v3([0.92, 0.92, 0.95], 0.0, 10.0, "", LIVE, "smoke colour (linear RGB)"),
+        emission: f32 = f(0.0, 0.0, 1e4, "", LIVE, "emission strength from temperature (0: off)"),
+        emission_temperature: f32 = f(20.0, 1e-3, 1e5, "K", LIVE, "temperature drawn as the hottest colour"),
+        ground: bool = b(true, LIVE, "draw a ground plane at the domain floor"),
+        ground_color: Vec3 = v3([0.2, 0.19, 0.17], 0.0, 10.0, "", LIVE, "ground colour"),
+        background_top: Vec3 = v3([0.15, 0.3, 0.65], 0.0, 10.0, "", LIVE, "backdrop colour at the top"),
+        background_bottom: Vec3 = v3([0.55, 0.6, 0.7], 0.0, 10.0, "", LIVE, "backdrop colour at the horizon"),
+        step: f32 = f(0.75, 0.05, 4.0, "dx", LIVE, "ray-march step"),
+        exposure: f32 = f(1.0, 0.0, 100.0, "", LIVE, "brightness before tone mapping"),
+    }
+}
+
+pub fn spec() -> NodeSpec {
+    NodeSpec {
+        kind: KIND,
+        category: "output",
+        description: "CPU volume ray-marcher: Beer–Lambert absorption, volume shadows, temperature emission, ground plane.",
+        inputs: vec![input(
+            "density",
+            PortType::Density,
+            true,
+            false,
+            "the volume to draw",
+        )],
+        outputs: vec![output("image", PortType::Image, "the rendered frame")],
+        params: Params::specs(),
+    }
+}
+
+impl Params {
+    pub fn render(&self) -> RenderParams {
+        RenderParams {
+            width: self.width as u32,
+            height: self.height as u32,
+            camera_position: self.camera_position,
+            camera_target: self.camera_target,
+            fov_deg: self.fov,
+            light_direction: self.light_direction,
+            light_color: self.light_color,
+            light_intensity: self.light_intensity,
+            ambient: self.ambient,
+            density_scale: self.density_scale,
+            albedo: self.albedo,
+            smoke_color: self.smoke_color,
+            emission: self.emission,
+            emission_temperature: self.emission_temperature,
+            ground: self.ground,
+            ground_color: self.ground_color,
+            background_top: self.background_top,
+            background_bottom: self.background_bottom,
+            step: self.step,
+            exposure: self.exposure,
+        }
+    }
+}
+
+/// The look of a `render` node (the GUI's viewport uses it too).
+pub fn render_params(n: &Node) -> RenderParams {
+    Params::read(n).render()
+}
+
+pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
+    let render = Params::read(n).render();
+    match cx.required(n, "density")? {
+        (_, Value::Density(d)) => Ok(Value::Image(Image {
+            render,
+            include_particles: d.include_particles,
+        })),
+        (id, other) => Err(cx.err(
+            ErrorKind::PortTypeMismatch,
+            &id,
+            format!("`{}.density` needs a density, not {}", n.id, other.what()),
+            "connect a merge node",
+        )),
+    }
+}
