@@ -7,6 +7,7 @@ use crate::compile;
 use crate::graph;
 use crate::runtime::Executor;
 use crate::sim::Dims;
+use crate::sim::channels::Channel;
 use crate::sim::grid::{GridParams, GridSolver, GridState};
 use crate::sim::pressure::{PoissonSolver, SolveParams, SolveStats};
 use glam::Vec3;
@@ -45,8 +46,8 @@ pub fn smoke_state(d: Dims, dx: f32) -> (GridParams, GridState) {
             k as f32 / d.nz as f32 - 0.5,
         );
         let b = (-q.length_squared() * 40.0).exp();
-        s.smoke[c] = b;
-        s.temperature[c] = 20.0 * b;
+        s.scalars[Channel::Smoke][c] = b;
+        s.scalars[Channel::Temperature][c] = 20.0 * b;
     }
     for u in s.u.iter_mut().chain(s.v.iter_mut()).chain(s.w.iter_mut()) {
         *u = rand01(&mut seed) - 0.5;

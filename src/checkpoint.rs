@@ -9,6 +9,7 @@
 //! format is ours because it is only ever read back by the same gasfx build; volumes for
 //! other programs go through the VDB/Mitsuba writers.
 
+use crate::sim::channels::{CHANNELS, Channels};
 use crate::sim::emitter::Emitter;
 use crate::sim::{Simulation, SimulationSetup};
 use glam::Vec3;
@@ -38,6 +39,8 @@ struct Header {
     frame: i64,
     cells: usize,
     particles: usize,
+    /// The grid's channels, in the order their values follow the pressure.
+    channels: Vec<String>,
     rngs: Vec<Pcg64Mcg>,
 }
 
@@ -79,17 +82,25 @@ pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
         frame: sim.frame,
         cells: g.dims.len(),
         particles: ps.len(),
+        channels: CHANNELS.iter().map(|c| c.name.to_string()).collect(),
         rngs: sim.emitters.iter().map(|e| e.rng.clone()).collect(),
     };
     let head = serde_json::to_vec(&header).map_err(std::io::Error::other)?;
     let mut buf = Vec::with_capacity(
         16 + head.len()
-            + 4 * (g.u.len() + g.v.len() + g.w.len() + 3 * g.dims.len() + 13 * ps.len()),
+            + 4 * (g.u.len()
+                + g.v.len()
+                + g.w.len()
+                + (1 + CHANNELS.len()) * g.dims.len()
+                + 13 * ps.len()),
     );
     buf.extend_from_slice(MAGIC);
     buf.extend_from_slice(&(head.len() as u32).to_le_bytes());
     buf.extend_from_slice(&head);
-    for f in [&g.u, &g.v, &g.w, &g.pressure, &g.smoke, &g.temperature] {
+    for f in [&g.u, &g.v, &g.w, &g.pressure] {
+        push_f32(&mut buf, f);
+    }
+    for (_, f) in g.scalars.iter() {
         push_f32(&mut buf, f);
     }
     push_vec3(&mut buf, &ps.x);
@@ -134,6 +145,11 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
     if header.setup_hash != setup_hash(&sim.setup)
         || header.cells != sim.grid.dims.len()
         || header.rngs.len() != sim.emitters.len()
+        || !header
+            .channels
+            .iter()
+            .map(String::as_str)
+            .eq(CHANNELS.iter().map(|c| c.name))
     {
         return Err(CheckpointError::Mismatch {
             path: path.to_path_buf(),
@@ -160,14 +176,11 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
         g.dims.len(),
         header.particles,
     );
-    let fields = [
-        take(nu)?,
-        take(nv)?,
-        take(nw)?,
-        take(nc)?,
-        take(nc)?,
-        take(nc)?,
-    ];
+    let fields = [take(nu)?, take(nv)?, take(nw)?, take(nc)?];
+    let mut scalars = Channels::new(0);
+    for (_, f) in scalars.iter_mut() {
+        *f = take(nc)?;
+    }
     let to_vec3 = |v: Vec<f32>| {
         v.chunks_exact(3)
             .map(|c| Vec3::new(c[0], c[1], c[2]))
@@ -179,9 +192,9 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
     if !payload.is_empty() {
         return Err(bad("trailing bytes"));
     }
-    let [u, vv, w, pressure, smoke, temperature] = fields;
+    let [u, vv, w, pressure] = fields;
     let g = &mut sim.grid;
-    (g.u, g.v, g.w, g.pressure, g.smoke, g.temperature) = (u, vv, w, pressure, smoke, temperature);
+    (g.u, g.v, g.w, g.pressure, g.scalars) = (u, vv, w, pressure, scalars);
     g.effective_pressure.iter_mut().for_each(|x| *x = 0.0);
     g.render_density.iter_mut().for_each(|x| *x = 0.0);
     g.impulses.clear();

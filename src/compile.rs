@@ -6,6 +6,7 @@ use crate::graph::{ErrorKind, Graph, GraphError, Node, PortType};
 use crate::nodes::{self, Cx, Output, Value};
 use crate::render::RenderParams;
 use crate::sim::SimulationSetup;
+use crate::sim::channels::{CHANNELS, Channel};
 use std::fmt::Write as _;
 
 /// An image sequence to write each frame.
@@ -28,7 +29,8 @@ pub struct VolumeOutput {
     pub name: String,
     pub format: VolumeFormat,
     pub half: bool,
-    pub temperature: bool,
+    /// Grid channels written beside the density (each as its own grid or file).
+    pub channels: Vec<Channel>,
     pub velocity: bool,
     pub include_particles: bool,
 }
@@ -47,7 +49,11 @@ impl VolumeOutput {
             name: "volume".into(),
             format,
             half: false,
-            temperature: true,
+            channels: CHANNELS
+                .iter()
+                .filter(|c| c.exported)
+                .map(|c| c.channel)
+                .collect(),
             velocity: true,
             include_particles: true,
         }
@@ -293,7 +299,10 @@ impl Schedule {
                     "vol"
                 },
                 if v.half { "half, " } else { "" },
-                if v.temperature { ", temperature" } else { "" },
+                v.channels
+                    .iter()
+                    .map(|c| format!(", {}", c.name()))
+                    .collect::<String>(),
                 if v.velocity { ", vel" } else { "" }
             );
         }

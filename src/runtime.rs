@@ -5,6 +5,7 @@ use crate::checkpoint;
 use crate::compile::{ImageOutput, Schedule, VolumeFormat, VolumeOutput};
 use crate::export;
 use crate::render::{self, Volume};
+use crate::sim::channels::Channel;
 use crate::sim::{FrameReport, SimError, Simulation};
 use crate::volume;
 use std::path::{Path, PathBuf};
@@ -37,7 +38,7 @@ impl Executor {
         if include_particles {
             self.sim.merged_density()
         } else {
-            &self.sim.grid.smoke
+            &self.sim.grid.scalars[Channel::Smoke]
         }
     }
 
@@ -63,10 +64,10 @@ impl Executor {
                     name: "density",
                     data: volume::Channel::Scalar(density),
                 }];
-                if out.temperature {
+                for &c in &out.channels {
                     grids.push(volume::VdbGrid {
-                        name: "temperature",
-                        data: volume::Channel::Scalar(&self.sim.grid.temperature),
+                        name: c.name(),
+                        data: volume::Channel::Scalar(&self.sim.grid.scalars[c]),
                     });
                 }
                 if out.velocity {
@@ -85,10 +86,10 @@ impl Executor {
                     &vdir.join(format!("{}_density.{frame:04}.vol", out.name)),
                     &volume::vol_bytes(density, &place),
                 )?;
-                if out.temperature {
+                for &c in &out.channels {
                     export::atomic_write(
-                        &vdir.join(format!("{}_temperature.{frame:04}.vol", out.name)),
-                        &volume::vol_bytes(&self.sim.grid.temperature, &place),
+                        &vdir.join(format!("{}_{}.{frame:04}.vol", out.name, c.name())),
+                        &volume::vol_bytes(&self.sim.grid.scalars[c], &place),
                     )?;
                 }
                 Ok(())
@@ -117,7 +118,7 @@ impl Executor {
             dx: gp.dx,
             origin: gp.origin,
             density: self.density_for(out.include_particles),
-            temperature: Some(&self.sim.grid.temperature),
+            temperature: Some(&self.sim.grid.scalars[Channel::Temperature]),
             solid: Some(&self.sim.grid.solid),
         };
         render::render(&vol, &out.render)

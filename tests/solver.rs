@@ -1,5 +1,6 @@
 //! Physics properties of the solver core, through its public API.
 
+use gasfx::sim::channels::Channel;
 use gasfx::sim::coupling::{ConvertParams, CouplingParams, DragParams};
 use gasfx::sim::emitter::{EmitShape, EmitterParams};
 use gasfx::sim::grid::{Boundary, GridParams, GridSolver, GridState};
@@ -118,8 +119,8 @@ fn buoyant_hot_blob_rises() {
         let mut y = 0.0f64;
         for c in 0..d.len() {
             let (_, j, _) = d.ijk(c);
-            m += s.smoke[c] as f64;
-            y += s.smoke[c] as f64 * j as f64;
+            m += s.scalars[Channel::Smoke][c] as f64;
+            y += s.scalars[Channel::Smoke][c] as f64 * j as f64;
         }
         y / m
     };
@@ -128,8 +129,8 @@ fn buoyant_hot_blob_rises() {
         let r2 = ((i as f32 - 12.0).powi(2) + (j as f32 - 8.0).powi(2) + (k as f32 - 12.0).powi(2))
             / 9.0;
         let b = (-r2).exp();
-        s.smoke[c] = b;
-        s.temperature[c] = 10.0 * b;
+        s.scalars[Channel::Smoke][c] = b;
+        s.scalars[Channel::Temperature][c] = 10.0 * b;
     }
     let y0 = centroid_y(&s);
     let mut solver = GridSolver::new(p, &s);
@@ -147,16 +148,19 @@ fn temperature_diffuses_and_smoke_does_not() {
     p.temperature_diffusion = 1e-3;
     let mut s = GridState::new(d);
     let c = d.idx(8, 8, 8);
-    s.smoke[c] = 1.0;
-    s.temperature[c] = 1.0;
+    s.scalars[Channel::Smoke][c] = 1.0;
+    s.scalars[Channel::Temperature][c] = 1.0;
     let mut solver = GridSolver::new(p, &s);
     solver.step(&mut s).unwrap();
     // no flow: advection leaves both alone, diffusion spreads the temperature only
-    assert_eq!(s.smoke[c], 1.0);
-    assert_eq!(s.smoke[c + 1], 0.0);
-    assert!(s.temperature[c] < 0.9);
-    assert!(s.temperature[c + 1] > 0.01);
-    let total: f64 = s.temperature.iter().map(|&t| t as f64).sum();
+    assert_eq!(s.scalars[Channel::Smoke][c], 1.0);
+    assert_eq!(s.scalars[Channel::Smoke][c + 1], 0.0);
+    assert!(s.scalars[Channel::Temperature][c] < 0.9);
+    assert!(s.scalars[Channel::Temperature][c + 1] > 0.01);
+    let total: f64 = s.scalars[Channel::Temperature]
+        .iter()
+        .map(|&t| t as f64)
+        .sum();
     assert!(
         (total - 1.0).abs() < 1e-5,
         "diffusion conserves heat: {total}"
@@ -235,8 +239,14 @@ fn coupled_run_is_bit_identical_on_one_and_two_threads() {
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&g1.u), bits(&g2.u));
     assert_eq!(bits(&g1.v), bits(&g2.v));
-    assert_eq!(bits(&g1.smoke), bits(&g2.smoke));
-    assert_eq!(bits(&g1.temperature), bits(&g2.temperature));
+    assert_eq!(
+        bits(&g1.scalars[Channel::Smoke]),
+        bits(&g2.scalars[Channel::Smoke])
+    );
+    assert_eq!(
+        bits(&g1.scalars[Channel::Temperature]),
+        bits(&g2.scalars[Channel::Temperature])
+    );
     assert_eq!(p1, p2);
     for (a, b) in r1.iter().zip(&r2) {
         assert_eq!(a.smoke_total.to_bits(), b.smoke_total.to_bits());
@@ -264,7 +274,7 @@ fn nan_is_reported_with_stage_and_field() {
     let d = Dims::new(8, 8, 8);
     let p = GridParams::new(d, 0.01);
     let mut s = GridState::new(d);
-    s.smoke[10] = f32::NAN;
+    s.scalars[Channel::Smoke][10] = f32::NAN;
     let mut solver = GridSolver::new(p, &s);
     let e = solver.step(&mut s).unwrap_err();
     let msg = e.to_string();

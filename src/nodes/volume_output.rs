@@ -5,6 +5,7 @@ use super::param::input;
 use super::{Cx, Output, RESET, Value};
 use crate::compile::{VolumeFormat, VolumeOutput};
 use crate::graph::{ErrorKind, GraphError, Node, NodeSpec, PortType};
+use crate::sim::channels::Channel;
 
 pub const KIND: &str = "volume_output";
 
@@ -67,7 +68,11 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
             Precision::Full => false,
             Precision::Half => true,
         },
-        temperature: p.temperature,
+        channels: if p.temperature {
+            vec![Channel::Temperature]
+        } else {
+            Vec::new()
+        },
         velocity: p.velocity,
         include_particles,
     })))

@@ -2,6 +2,7 @@
 //! with its reaction on the grid, conversion of slow particles into grid quantities
 //! (§3.3, eqs 11–15), and the fast particles' smoke splat for rendering (§3.4 step 2).
 
+use super::channels::Channel;
 use super::grid::{FaceImpulse, GridParams, GridState};
 use super::kernels::transfer_gaussian;
 use super::sph::Particles;
@@ -304,9 +305,9 @@ pub fn convert_particle(
         let uj = cell_velocity(grid, c);
         let du = (vi - uj) * (mj / (cell_mass + mj)); // eq 12
         grid.effective_pressure[c] += cp.beta * mj; // eq 13
-        grid.smoke[c] += cp.alpha * mj; // eq 14
-        let tj = grid.temperature[c];
-        grid.temperature[c] += mj * (ti - tj) / (cell_mass + mj); // eq 15
+        grid.scalars[Channel::Smoke][c] += cp.alpha * mj; // eq 14
+        let t = &mut grid.scalars[Channel::Temperature][c];
+        *t += mj * (ti - *t) / (cell_mass + mj); // eq 15
         let (ci, cj, ck) = grid.dims.ijk(c);
         push_cell_impulse(
             grid,
@@ -539,7 +540,7 @@ mod tests {
         assert!(w.len() > 20);
         let total: f64 = w.iter().map(|t| t.mass as f64).sum();
         assert!((total - mass as f64).abs() < 1e-6);
-        let smoke0: f64 = g.smoke.iter().map(|&s| s as f64).sum();
+        let smoke0: f64 = g.scalars[Channel::Smoke].iter().map(|&s| s as f64).sum();
         let mut scratch = Vec::new();
         // eq 12 per cell: record the increments the converter computes and applies
         let u_before: Vec<Vec3> = w.iter().map(|t| cell_velocity(&g, t.cell)).collect();
@@ -568,7 +569,7 @@ mod tests {
                 "axis {a}"
             );
         }
-        let smoke1: f64 = g.smoke.iter().map(|&s| s as f64).sum();
+        let smoke1: f64 = g.scalars[Channel::Smoke].iter().map(|&s| s as f64).sum();
         assert!((smoke1 - smoke0 - (cp.alpha * mass) as f64).abs() < 1e-6);
         let eff: f64 = g.effective_pressure.iter().map(|&s| s as f64).sum();
         assert!((eff - (cp.beta * mass) as f64).abs() < 1e-6);

@@ -3,6 +3,7 @@
 //! the solver's scratch memory are separate types.
 
 use super::advect::{self, Layout, Scheme, Velocity};
+use super::channels::{self, Channel, Channels};
 use super::error::{SimError, check_finite};
 use super::field::{Dims, det_dot, det_total};
 use super::pressure::{PoissonSolver, SolveParams, SolveStats};
@@ -113,10 +114,8 @@ pub struct GridState {
     pub w: Vec<f32>,
     /// Solved (kinematic) pressure of the last step, m²/s²; the next solve starts from it.
     pub pressure: Vec<f32>,
-    /// Smoke density (render units).
-    pub smoke: Vec<f32>,
-    /// Temperature above ambient, kelvin.
-    pub temperature: Vec<f32>,
+    /// The cell-centred scalars (smoke, temperature…), one list for every pass.
+    pub scalars: Channels,
     /// 1 where a cell is solid.
     pub solid: Vec<u8>,
     /// Effective pressure of eq 13 accumulated this frame, m²/s².
@@ -138,8 +137,7 @@ impl GridState {
             v: vec![0.0; dims.face(1).len()],
             w: vec![0.0; dims.face(2).len()],
             pressure: vec![0.0; n],
-            smoke: vec![0.0; n],
-            temperature: vec![0.0; n],
+            scalars: Channels::new(n),
             solid: vec![0; n],
             effective_pressure: vec![0.0; n],
             render_density: vec![0.0; n],
@@ -156,10 +154,11 @@ impl GridState {
             *s = u8::from(shape.contains(params.cell_center(i, j, k)));
         });
         self.zero_solid_faces(params);
-        for c in 0..d.len() {
-            if self.solid[c] != 0 {
-                self.smoke[c] = 0.0;
-                self.temperature[c] = 0.0;
+        for (_, f) in self.scalars.iter_mut() {
+            for (x, &sd) in f.iter_mut().zip(&self.solid) {
+                if sd != 0 {
+                    *x = 0.0;
+                }
             }
         }
     }
@@ -247,7 +246,11 @@ impl GridState {
     pub fn merged_density(&self, out: &mut Vec<f32>) {
         out.resize(self.dims.len(), 0.0);
         out.par_iter_mut()
-            .zip(self.smoke.par_iter().zip(self.render_density.par_iter()))
+            .zip(
+                self.scalars[Channel::Smoke]
+                    .par_iter()
+                    .zip(self.render_density.par_iter()),
+            )
             .for_each(|(o, (s, r))| *o = s + r);
     }
 }
@@ -358,6 +361,13 @@ pub struct GridStepReport {
     pub stages: Vec<(&'static str, f64)>,
 }
 
+/// How many cell temporaries the solver keeps (at least five; two per channel).
+const CELL_TMP: usize = if 2 * channels::COUNT > 5 {
+    2 * channels::COUNT
+} else {
+    5
+};
+
 /// The grid solver: owns its parameters, the Poisson hierarchy and scratch arrays only.
 #[derive(Debug, Clone)]
 pub struct GridSolver {
@@ -372,7 +382,9 @@ pub struct GridSolver {
     face_scratch: Vec<f32>,
     /// Stencil base of each backtraced point, one per sample of the largest layout.
     bases: Vec<u32>,
-    cell_tmp: [Vec<f32>; 5],
+    /// Cell temporaries: two per channel for advection, the rest for the curl and
+    /// the projection's right-hand side.
+    cell_tmp: [Vec<f32>; CELL_TMP],
     rhs: Vec<f32>,
     /// The faces `zero_solid_faces` zeroes, per axis (`blocked_runs`), for the solid mask
     /// `built_for` and the closed sides `blocked_closed` (None: not yet found).
@@ -430,8 +442,9 @@ impl GridSolver {
         let t = Instant::now();
         self.apply_impulses(s);
         // sources and conversion wrote smoke and temperature: catch their NaN by name
-        check_finite("forces", "smoke", &s.smoke)?;
-        check_finite("forces", "temperature", &s.temperature)?;
+        for (c, f) in s.scalars.iter() {
+            check_finite("forces", c.name, f)?;
+        }
         check_finite("forces", "effective_pressure", &s.effective_pressure)?;
         self.body_forces(s);
         zero_blocked(&self.blocked, s);
@@ -446,14 +459,19 @@ impl GridSolver {
         for (a, name) in ["u", "v", "w"].iter().enumerate() {
             check_finite("advection", name, s.face_array(a))?;
         }
-        check_finite("advection", "smoke", &s.smoke)?;
-        check_finite("advection", "temperature", &s.temperature)?;
+        for (c, f) in s.scalars.iter() {
+            check_finite("advection", c.name, f)?;
+        }
         stage("advection", t);
 
         let t = Instant::now();
-        self.diffuse_temperature(s);
+        self.diffuse(s);
         self.decay(s);
-        check_finite("diffusion", "temperature", &s.temperature)?;
+        for (c, f) in s.scalars.iter() {
+            if (c.diffusion)(&self.params) > 0.0 || (c.decay)(&self.params) > 0.0 {
+                check_finite("diffusion", c.name, f)?;
+            }
+        }
         stage("diffusion", t);
 
         let t = Instant::now();
@@ -485,7 +503,7 @@ impl GridSolver {
         // buoyancy on interior v faces from the two adjacent cells
         if p.buoyancy_smoke != 0.0 || p.buoyancy_temperature != 0.0 {
             let fd = d.face(1);
-            let (smoke, temp) = (&s.smoke, &s.temperature);
+            let (smoke, temp) = (&s.scalars[Channel::Smoke], &s.scalars[Channel::Temperature]);
             let (a, b) = (p.buoyancy_smoke, p.buoyancy_temperature);
             s.v.par_chunks_mut(fd.slab())
                 .enumerate()
@@ -514,7 +532,7 @@ impl GridSolver {
         let p = &self.params;
         let d = p.dims;
         let (dx, dt, eps) = (p.dx, p.dt, p.vorticity);
-        let [wx, wy, wz, wm, _] = &mut self.cell_tmp;
+        let [wx, wy, wz, wm, ..] = &mut self.cell_tmp;
         let (u, v, w, solid) = (&s.u, &s.v, &s.w, &s.solid);
         let fu = d.face(0);
         let fv = d.face(1);
@@ -694,59 +712,65 @@ impl GridSolver {
                 advect::advect(scheme, &mut f, l, vel, dtc, bases);
             }
         }
-        // scalars through the old velocity too (before swapping in the new one), sharing
-        // one backtrace
+        // every channel through the old velocity too (before swapping in the new one),
+        // sharing one backtrace; each takes two cell temporaries (result, scratch)
         let l = Layout::cells(d);
-        let [c0, c1, c2, c3, _] = &mut self.cell_tmp;
+        let (pairs, _) = self.cell_tmp.split_at_mut(2 * channels::COUNT);
         {
             let vel = s.velocity();
-            let mut f = [
-                advect::Field {
-                    src: &s.smoke,
-                    dst: c0,
-                    scratch: c1,
-                },
-                advect::Field {
-                    src: &s.temperature,
-                    dst: c2,
-                    scratch: c3,
-                },
-            ];
+            let mut f: Vec<advect::Field> = s
+                .scalars
+                .iter()
+                .zip(pairs.chunks_exact_mut(2))
+                .map(|((_, src), pair)| {
+                    let (dst, scratch) = pair.split_at_mut(1);
+                    advect::Field {
+                        src,
+                        dst: &mut dst[0],
+                        scratch: &mut scratch[0],
+                    }
+                })
+                .collect();
             advect::advect(scheme, &mut f, l, vel, dtc, bases);
         }
-        std::mem::swap(&mut s.smoke, c0);
-        std::mem::swap(&mut s.temperature, c2);
+        for ((_, f), pair) in s.scalars.iter_mut().zip(pairs.chunks_exact_mut(2)) {
+            std::mem::swap(f, &mut pair[0]);
+        }
         std::mem::swap(&mut s.u, nu);
         std::mem::swap(&mut s.v, nv);
         std::mem::swap(&mut s.w, nw);
         let solid = &s.solid;
-        s.smoke
-            .par_iter_mut()
-            .zip(s.temperature.par_iter_mut())
-            .zip(solid.par_iter())
-            .for_each(|((sm, t), &sd)| {
+        for (_, f) in s.scalars.iter_mut() {
+            f.par_iter_mut().zip(solid.par_iter()).for_each(|(x, &sd)| {
                 if sd != 0 {
-                    *sm = 0.0;
-                    *t = 0.0;
+                    *x = 0.0;
                 }
             });
+        }
     }
 
-    /// Explicit diffusion of temperature only (eq 10), no flux through solids or sides,
-    /// substepped to stay stable (k_T Δt / dx² ≤ 1/6 per substep).
-    fn diffuse_temperature(&mut self, s: &mut GridState) {
-        let p = &self.params;
-        if p.temperature_diffusion <= 0.0 {
-            return;
+    /// Explicit diffusion of every channel with a coefficient (temperature's k_T, eq 10),
+    /// no flux through solids or sides, substepped to stay stable (k Δt / dx² ≤ 1/6 per
+    /// substep).
+    fn diffuse(&mut self, s: &mut GridState) {
+        for ch in channels::CHANNELS.iter() {
+            let k = (ch.diffusion)(&self.params);
+            if k > 0.0 {
+                self.diffuse_channel(s, ch.channel, k);
+            }
         }
+    }
+
+    fn diffuse_channel(&mut self, s: &mut GridState, ch: Channel, coefficient: f32) {
+        let p = &self.params;
         let d = p.dims;
-        let lam_total = p.temperature_diffusion * p.dt / (p.dx * p.dx);
+        let lam_total = coefficient * p.dt / (p.dx * p.dx);
         let n = (lam_total / 0.15).ceil().max(1.0) as usize;
         let lam = lam_total / n as f32;
         let solid = &s.solid;
         let tmp = &mut self.cell_tmp[0];
         for _ in 0..n {
-            let t = &s.temperature;
+            let t = &s.scalars[ch];
             tmp.par_chunks_mut(d.slab())
                 .enumerate()
                 .for_each(|(k, slab)| {
@@ -773,19 +797,19 @@ impl GridSolver {
                         }
                     }
                 });
-            std::mem::swap(&mut s.temperature, tmp);
+            std::mem::swap(&mut s.scalars[ch], tmp);
         }
     }
 
+    /// Exponential decay of every channel with a rate (smoke dissipation, cooling).
     fn decay(&self, s: &mut GridState) {
         let p = &self.params;
-        if p.smoke_dissipation > 0.0 {
-            let f = (-p.smoke_dissipation * p.dt).exp();
-            s.smoke.par_iter_mut().for_each(|x| *x *= f);
-        }
-        if p.cooling > 0.0 {
-            let f = (-p.cooling * p.dt).exp();
-            s.temperature.par_iter_mut().for_each(|x| *x *= f);
+        for (c, field) in s.scalars.iter_mut() {
+            let rate = (c.decay)(p);
+            if rate > 0.0 {
+                let f = (-rate * p.dt).exp();
+                field.par_iter_mut().for_each(|x| *x *= f);
+            }
         }
     }
 
@@ -803,7 +827,7 @@ impl GridSolver {
         let d = p.dims;
         let (dx, dt) = (p.dx, p.dt);
         let fluid = &self.fluid;
-        let [_, _, _, total, div_target] = &mut self.cell_tmp;
+        let [_, _, _, total, div_target, ..] = &mut self.cell_tmp;
         div_target.par_iter_mut().for_each(|x| *x = 0.0);
         for &(c, dv) in &s.divergence_target {
             div_target[c as usize] += dv;

@@ -2,6 +2,7 @@
 //! per-frame step that ties them together. Knows nothing of graphs, files or GUI.
 
 pub mod advect;
+pub mod channels;
 pub mod coupling;
 pub mod emitter;
 pub mod error;

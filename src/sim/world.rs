@@ -2,6 +2,7 @@
 //! SPH and drag forces, leap-frog, collisions, conversion), the fast particles' render
 //! splat, one grid step, and a report. Each stage is named and timed.
 
+use super::channels::Channel;
 use super::coupling::{self, CouplingParams, Transfer};
 use super::emitter::Emitter;
 use super::error::SimError;
@@ -392,8 +393,9 @@ impl Simulation {
                 if self.grid.solid[c] != 0 || !src.shape.contains(gp.cell_center(i, j, k)) {
                     continue;
                 }
-                self.grid.smoke[c] += src.smoke_rate * gp.dt;
-                self.grid.temperature[c] = self.grid.temperature[c].max(src.temperature);
+                self.grid.scalars[Channel::Smoke][c] += src.smoke_rate * gp.dt;
+                let t = &mut self.grid.scalars[Channel::Temperature][c];
+                *t = t.max(src.temperature);
                 if src.velocity != Vec3::ZERO {
                     for axis in 0..3 {
                         let fd = d.face(axis);
