@@ -1,0 +1,166 @@
+//! The inspector: the inspected node's inputs (wired from a list) and parameters, or the
+//! graph's own settings and comments when no node is inspected.
+
+use crate::edit;
+use crate::graph::PortRef;
+use crate::gui::{Action, App, params};
+use eframe::egui;
+
+impl App {
+    pub(in crate::gui) fn inspector(&mut self, ui: &mut egui::Ui) {
+        ui.heading("Inspector");
+        let Some(id) = self.inspected.clone() else {
+            ui.label("Click a node's title to inspect it.");
+            ui.separator();
+            self.graph_settings(ui);
+            return;
+        };
+        let Some(node) = self.doc.graph.node(&id).cloned() else {
+            self.inspected = None;
+            return;
+        };
+        let spec = node.spec();
+        ui.label(egui::RichText::new(format!("{id} · {}", spec.kind)).strong());
+        ui.label(egui::RichText::new(spec.description).weak());
+        if let Some(e) = self.errors.get(&id) {
+            ui.colored_label(egui::Color32::from_rgb(255, 120, 110), format!("⚠ {e}"));
+        }
+        ui.separator();
+        let mut actions = Vec::new();
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            if !spec.inputs.is_empty() {
+                ui.label(egui::RichText::new("Inputs").strong());
+            }
+            for p in &spec.inputs {
+                let to = PortRef {
+                    node: id.clone(),
+                    port: p.name.to_string(),
+                };
+                let wired: Vec<PortRef> = self
+                    .doc
+                    .graph
+                    .inputs(&id, p.name)
+                    .map(|l| l.from.clone())
+                    .collect();
+                ui.horizontal(|ui| {
+                    ui.label(format!("{} ({})", p.name, p.ty.name()))
+                        .on_hover_text(p.description);
+                    for w in &wired {
+                        if ui
+                            .small_button(format!("{w} ✖"))
+                            .on_hover_text("remove this wire")
+                            .clicked()
+                        {
+                            actions.push(Action::Disconnect(w.clone(), to.clone()));
+                        }
+                    }
+                    let offers: Vec<PortRef> = self
+                        .doc
+                        .graph
+                        .nodes
+                        .iter()
+                        .flat_map(|n| {
+                            n.spec().outputs.iter().map(|o| PortRef {
+                                node: n.id.clone(),
+                                port: o.name.to_string(),
+                            })
+                        })
+                        .filter(|o| edit::output_type(&self.doc.graph, o) == Some(p.ty))
+                        .filter(|o| !wired.contains(o) && o.node != id)
+                        .collect();
+                    egui::ComboBox::from_id_salt(("connect", &id, p.name))
+                        .selected_text("connect…")
+                        .show_ui(ui, |ui| {
+                            for o in offers {
+                                if ui.button(o.to_string()).clicked() {
+                                    actions.push(Action::Connect(o, to.clone()));
+                                }
+                            }
+                        });
+                });
+            }
+            ui.separator();
+            ui.label(egui::RichText::new("Parameters").strong());
+            for ps in &spec.params {
+                let Some(v) = node.get(ps.name) else { continue };
+                if let Some((value, continuous)) =
+                    params::widget(ui, ps, v, egui::Id::new(("inspector", &id, ps.name)))
+                {
+                    actions.push(Action::SetParam {
+                        node: id.clone(),
+                        name: ps.name.to_string(),
+                        value,
+                        continuous,
+                    });
+                }
+            }
+        });
+        for a in actions {
+            self.apply(a);
+        }
+    }
+
+    pub(in crate::gui) fn graph_settings(&mut self, ui: &mut egui::Ui) {
+        ui.label(egui::RichText::new("Graph").strong());
+        let mut name = self.doc.graph.name.clone();
+        ui.horizontal(|ui| {
+            ui.label("name");
+            ui.text_edit_singleline(&mut name);
+        });
+        let (mut a, mut b) = self.doc.graph.frames;
+        ui.horizontal(|ui| {
+            ui.label("frames");
+            ui.add(egui::DragValue::new(&mut a).range(1..=b));
+            ui.add(egui::DragValue::new(&mut b).range(a..=100_000));
+        });
+        if name != self.doc.graph.name || (a, b) != self.doc.graph.frames {
+            let before = self.doc.graph.clone();
+            let _ = self.doc.edit_continuous(|g| {
+                g.name = name;
+                g.frames = (a, b);
+                Ok(())
+            });
+            if before.frames != self.doc.graph.frames {
+                self.graph_changed();
+            }
+        }
+        if !self.doc.graph.comments.is_empty() {
+            ui.separator();
+            ui.label(egui::RichText::new("Comments").strong());
+            let mut titles: Vec<String> = self
+                .doc
+                .graph
+                .comments
+                .iter()
+                .map(|c| c.title.clone())
+                .collect();
+            let mut remove = None;
+            for (i, t) in titles.iter_mut().enumerate() {
+                ui.horizontal(|ui| {
+                    ui.text_edit_singleline(t);
+                    if ui.small_button("✖").clicked() {
+                        remove = Some(i);
+                    }
+                });
+            }
+            let changed = titles
+                .iter()
+                .zip(&self.doc.graph.comments)
+                .any(|(t, c)| *t != c.title);
+            if changed {
+                let _ = self.doc.edit_continuous(|g| {
+                    for (c, t) in g.comments.iter_mut().zip(titles) {
+                        c.title = t;
+                    }
+                    Ok(())
+                });
+            }
+            if let Some(i) = remove {
+                let _ = self.doc.edit(|g| {
+                    g.comments.remove(i);
+                    Ok(())
+                });
+            }
+        }
+    }
+}
