@@ -1,7 +1,10 @@
 //! The `gasfx` command line: run a graph headless, check it, list the nodes.
+//!
+//! One function per subcommand, each taking that subcommand's argument struct; the flags
+//! `run` and `render` share are one `JobArgs`, flattened into both.
 
 use anyhow::{Context, Result, bail};
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use gasfx::compile::{self, Schedule, VolumeFormat};
 use gasfx::graph::{self, Graph, document};
 use gasfx::runtime::{self, Executor, Job};
@@ -26,33 +29,211 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
+enum Cmd {
+    /// Open the node editor with a live viewport (the artist's GUI).
+    #[cfg(feature = "gui")]
+    Gui(GuiArgs),
+    /// Simulate a graph and write its frames and stats.
+    Run(RunArgs),
+    /// Render frames of an earlier run from its checkpoints, without simulating.
+    Render(RenderArgs),
+    /// Performance figures: the paper's scenes, hybrid vs grid, render, memory.
+    Bench(BenchArgs),
+    /// Job templates for render farms.
+    Farm {
+        #[command(subcommand)]
+        cmd: FarmCmd,
+    },
+    /// Validate a graph and print its step schedule.
+    Check(CheckArgs),
+    /// List node kinds (or print the full reference as Markdown).
+    Nodes {
+        #[arg(long)]
+        markdown: bool,
+    },
+}
+
+#[derive(Subcommand)]
 enum FarmCmd {
     /// Write an Open Job Description template: one resumable simulation task per wedge,
     /// then render tasks per frame chunk that depend on it.
-    Openjd {
-        graph: PathBuf,
-        /// Frames to simulate and render, e.g. 1-100.
-        #[arg(long)]
-        frames: String,
-        /// Frames per render task.
-        #[arg(long, default_value_t = 10)]
-        chunk: i64,
-        /// Output folder on the farm (default: out/<graph name>, made absolute).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
-        set: Vec<String>,
-        #[arg(long = "wedge", value_name = "NODE.PARAM=V1,V2,...")]
-        wedge: Vec<String>,
-        #[arg(long, default_value_t = 1.0)]
-        scale: f32,
-        /// The gasfx command on the workers (default: this executable).
-        #[arg(long)]
-        gasfx: Option<String>,
-        /// Where to write the template.
-        #[arg(short = 'o', long = "output")]
-        output: PathBuf,
-    },
+    Openjd(OpenjdArgs),
+}
+
+#[cfg(feature = "gui")]
+#[derive(Args)]
+struct GuiArgs {
+    /// Graph file to open (default: a new effect).
+    graph: Option<PathBuf>,
+    /// Start simulating at once.
+    #[arg(long)]
+    play: bool,
+    /// Preview resolution: the grid's resolution times this.
+    #[arg(long, default_value_t = 0.5)]
+    scale: f32,
+}
+
+/// The flags `run` and `render` share, in the order their help lists them. The help
+/// strings are `run`'s; `render` words them for itself (`RenderArgs`).
+#[derive(Args)]
+struct JobArgs {
+    graph: PathBuf,
+    /// Frames to write, e.g. 1-48 or 12 (default: the graph's `frames`).
+    #[arg(long)]
+    frames: Option<String>,
+    /// Output folder (default: out/<graph name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override a parameter: NODE.PARAM=VALUE (RON syntax, e.g. grid.vorticity=0.1).
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    set: Vec<String>,
+    /// Worker threads (default: all cores). Results are identical for any count.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Multiply the grid resolution, keeping the domain (proxy runs).
+    #[arg(long, default_value_t = 1.0)]
+    scale: f32,
+}
+
+impl JobArgs {
+    /// The graph compiled with the --set overrides followed by `extra` (a wedge's).
+    fn schedule(&self, extra: &[String]) -> Result<Schedule> {
+        let sets: Vec<String> = self.set.iter().chain(extra).cloned().collect();
+        load(&self.graph, &sets, self.scale)
+    }
+
+    /// --out, or out/<graph name>.
+    fn out_dir(&self, graph_name: &str) -> PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("out").join(graph_name))
+    }
+}
+
+/// Volume formats `run --volumes` adds: vdb is OpenVDB, vol Mitsuba's grid volume.
+#[derive(Clone, Copy, ValueEnum)]
+enum Volumes {
+    Vdb,
+    Vol,
+}
+
+impl From<Volumes> for VolumeFormat {
+    fn from(v: Volumes) -> Self {
+        match v {
+            Volumes::Vdb => VolumeFormat::Vdb,
+            Volumes::Vol => VolumeFormat::Vol,
+        }
+    }
+}
+
+#[derive(Args)]
+struct RunArgs {
+    #[command(flatten)]
+    job: JobArgs,
+    /// Skip image and volume outputs (stats are still written).
+    #[arg(long)]
+    no_render: bool,
+    /// Also write volumes per frame (volumes/volume.####.vdb or .vol), as if the graph
+    /// had a volume_output node of that format.
+    #[arg(long, value_name = "FORMAT")]
+    volumes: Option<Volumes>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Continue from the newest valid checkpoint in the output folder.
+    #[arg(long, conflicts_with = "from_frame")]
+    resume: bool,
+    /// Re-simulate from the checkpoint of frame N.
+    #[arg(long, value_name = "N")]
+    from_frame: Option<i64>,
+    /// Keep the checkpoint of every Nth frame besides the newest two (0: none).
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    keep_every: i64,
+    /// Write no checkpoints (a crashed run then cannot resume).
+    #[arg(long)]
+    no_checkpoints: bool,
+    #[command(flatten)]
+    wedges: WedgeArgs,
+}
+
+// render needs --frames (there is no graph default to fall back on: each frame needs its
+// checkpoint), and its folder and overrides mean the simulation run's
+#[derive(Args)]
+#[command(
+    mut_arg("frames", |a| a.required(true).help(
+        "Frames to render, e.g. 1-48 (each needs its checkpoint: run with --keep-every 1)"
+    )),
+    mut_arg("out", |a| a.help("The folder of the simulation run (default: out/<graph name>)")),
+    mut_arg("set", |a| a.help(
+        "Override a parameter (render settings may differ from the simulation run; \
+         solver settings may not)"
+    )),
+    mut_arg("threads", |a| a.help(None::<&str>)),
+    mut_arg("scale", |a| a.help(None::<&str>)),
+)]
+struct RenderArgs {
+    #[command(flatten)]
+    job: JobArgs,
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    wedges: WedgeArgs,
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// Folder holding the shipped graphs.
+    #[arg(long, default_value = "graphs")]
+    graphs: PathBuf,
+    /// Frames per scene (medians over frames 6..N).
+    #[arg(long, default_value_t = 20)]
+    frames: usize,
+    #[arg(long, default_value_t = 1.0)]
+    scale: f32,
+    /// Also run the scaling sweep.
+    #[arg(long)]
+    sweep: bool,
+    /// Only the solver figures: pressure solve and grid step at 64³ and 128³ (the
+    /// Taichi peer's cases), medians of this many runs.
+    #[arg(long, value_name = "REPS")]
+    solver: Option<usize>,
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+#[derive(Args)]
+struct OpenjdArgs {
+    graph: PathBuf,
+    /// Frames to simulate and render, e.g. 1-100.
+    #[arg(long)]
+    frames: String,
+    /// Frames per render task.
+    #[arg(long, default_value_t = 10)]
+    chunk: i64,
+    /// Output folder on the farm (default: out/<graph name>, made absolute).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    set: Vec<String>,
+    #[arg(long = "wedge", value_name = "NODE.PARAM=V1,V2,...")]
+    wedge: Vec<String>,
+    #[arg(long, default_value_t = 1.0)]
+    scale: f32,
+    /// The gasfx command on the workers (default: this executable).
+    #[arg(long)]
+    gasfx: Option<String>,
+    /// Where to write the template.
+    #[arg(short = 'o', long = "output")]
+    output: PathBuf,
+}
+
+#[derive(Args)]
+struct CheckArgs {
+    graph: PathBuf,
+    #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
+    set: Vec<String>,
+    #[arg(long, default_value_t = 1.0)]
+    scale: f32,
 }
 
 /// Parameter wedges: one simulation per combination, each in its own subfolder.
@@ -103,125 +284,6 @@ fn wedge_targets(w: &WedgeArgs, out: &Path) -> Result<Vec<(PathBuf, Vec<String>)
         .into_iter()
         .map(|c| (out.join(&c.name), c.sets.clone()))
         .collect())
-}
-
-#[derive(Subcommand)]
-enum Cmd {
-    /// Open the node editor with a live viewport (the artist's GUI).
-    #[cfg(feature = "gui")]
-    Gui {
-        /// Graph file to open (default: a new effect).
-        graph: Option<PathBuf>,
-        /// Start simulating at once.
-        #[arg(long)]
-        play: bool,
-        /// Preview resolution: the grid's resolution times this.
-        #[arg(long, default_value_t = 0.5)]
-        scale: f32,
-    },
-    /// Simulate a graph and write its frames and stats.
-    Run {
-        graph: PathBuf,
-        /// Frames to write, e.g. 1-48 or 12 (default: the graph's `frames`).
-        #[arg(long)]
-        frames: Option<String>,
-        /// Output folder (default: out/<graph name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override a parameter: NODE.PARAM=VALUE (RON syntax, e.g. grid.vorticity=0.1).
-        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
-        set: Vec<String>,
-        /// Worker threads (default: all cores). Results are identical for any count.
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Multiply the grid resolution, keeping the domain (proxy runs).
-        #[arg(long, default_value_t = 1.0)]
-        scale: f32,
-        /// Skip image and volume outputs (stats are still written).
-        #[arg(long)]
-        no_render: bool,
-        /// Also write volumes per frame (volumes/volume.####.vdb or .vol), as if the graph
-        /// had a volume_output node of that format.
-        #[arg(long, value_name = "vdb|vol")]
-        volumes: Option<String>,
-        /// No progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// Continue from the newest valid checkpoint in the output folder.
-        #[arg(long, conflicts_with = "from_frame")]
-        resume: bool,
-        /// Re-simulate from the checkpoint of frame N.
-        #[arg(long, value_name = "N")]
-        from_frame: Option<i64>,
-        /// Keep the checkpoint of every Nth frame besides the newest two (0: none).
-        #[arg(long, default_value_t = 10, value_name = "N")]
-        keep_every: i64,
-        /// Write no checkpoints (a crashed run then cannot resume).
-        #[arg(long)]
-        no_checkpoints: bool,
-        #[command(flatten)]
-        wedges: WedgeArgs,
-    },
-    /// Render frames of an earlier run from its checkpoints, without simulating.
-    Render {
-        graph: PathBuf,
-        /// Frames to render, e.g. 1-48 (each needs its checkpoint: run with --keep-every 1).
-        #[arg(long)]
-        frames: String,
-        /// The folder of the simulation run (default: out/<graph name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override a parameter (render settings may differ from the simulation run;
-        /// solver settings may not).
-        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
-        set: Vec<String>,
-        #[arg(long)]
-        threads: Option<usize>,
-        #[arg(long, default_value_t = 1.0)]
-        scale: f32,
-        #[arg(long)]
-        quiet: bool,
-        #[command(flatten)]
-        wedges: WedgeArgs,
-    },
-    /// Performance figures: the paper's scenes, hybrid vs grid, render, memory.
-    Bench {
-        /// Folder holding the shipped graphs.
-        #[arg(long, default_value = "graphs")]
-        graphs: PathBuf,
-        /// Frames per scene (medians over frames 6..N).
-        #[arg(long, default_value_t = 20)]
-        frames: usize,
-        #[arg(long, default_value_t = 1.0)]
-        scale: f32,
-        /// Also run the scaling sweep.
-        #[arg(long)]
-        sweep: bool,
-        /// Only the solver figures: pressure solve and grid step at 64³ and 128³ (the
-        /// Taichi peer's cases), medians of this many runs.
-        #[arg(long, value_name = "REPS")]
-        solver: Option<usize>,
-        #[arg(long)]
-        threads: Option<usize>,
-    },
-    /// Job templates for render farms.
-    Farm {
-        #[command(subcommand)]
-        cmd: FarmCmd,
-    },
-    /// Validate a graph and print its step schedule.
-    Check {
-        graph: PathBuf,
-        #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
-        set: Vec<String>,
-        #[arg(long, default_value_t = 1.0)]
-        scale: f32,
-    },
-    /// List node kinds (or print the full reference as Markdown).
-    Nodes {
-        #[arg(long)]
-        markdown: bool,
-    },
 }
 
 fn parse_frames(s: &str) -> Result<(i64, i64)> {
@@ -284,251 +346,256 @@ fn has_display() -> bool {
         .any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty()))
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .context("cannot start worker threads")
+}
+
+fn dispatch(cli: Cli) -> Result<()> {
     let Some(cmd) = cli.cmd else {
-        #[cfg(feature = "gui")]
-        if has_display() {
-            return gasfx::gui::run(gasfx::gui::Options {
-                scale: 0.5,
-                ..Default::default()
-            })
-            .map_err(anyhow::Error::msg);
-        }
-        use clap::CommandFactory;
-        Cli::command().print_help()?;
-        if !has_display() {
-            eprintln!("\n(no display: `gasfx` alone opens the GUI where there is one)");
-        }
-        std::process::exit(2);
+        return no_command();
     };
     match cmd {
         #[cfg(feature = "gui")]
-        Cmd::Gui { graph, play, scale } => {
-            if !(scale > 0.0 && scale <= 4.0) {
-                bail!("--scale {scale}: give a preview scale in (0, 4], e.g. 0.5");
-            }
-            if !has_display() {
-                bail!(
-                    "no display (DISPLAY / WAYLAND_DISPLAY unset): the GUI needs one; use `gasfx run` headless"
-                );
-            }
-            gasfx::gui::run(gasfx::gui::Options {
-                graph: graph.clone(),
-                play,
-                scale,
-            })
-            .map_err(anyhow::Error::msg)
-            .with_context(|| match &graph {
-                Some(g) => format!("gasfx gui {}", g.display()),
-                None => "gasfx gui".into(),
-            })?;
-        }
-        Cmd::Nodes { markdown } => {
-            print!(
-                "{}",
-                if markdown {
-                    graph::spec::markdown()
-                } else {
-                    graph::spec::listing()
-                }
-            );
-        }
-        Cmd::Render {
-            graph,
-            frames,
-            out,
-            set,
-            threads,
-            scale,
-            quiet,
-            wedges,
-        } => {
-            let frames = parse_frames(&frames)?;
-            let name = load(&graph, &set, scale)?.name;
-            let out = out.unwrap_or_else(|| PathBuf::from("out").join(name));
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads.unwrap_or(0))
-                .build()
-                .context("cannot start worker threads")?;
-            for (dir, extra) in wedge_targets(&wedges, &out)? {
-                let sets: Vec<String> = set.iter().cloned().chain(extra).collect();
-                let mut exec = Executor::new(load(&graph, &sets, scale)?);
-                pool.install(|| {
-                    runtime::render_from_cache(&mut exec, &dir, frames, |f| {
-                        if !quiet {
-                            eprintln!("gasfx: rendered {} frame {f}", dir.display());
-                        }
-                    })
-                })?;
-            }
-        }
+        Cmd::Gui(a) => gui(a),
+        Cmd::Run(a) => run(a),
+        Cmd::Render(a) => render(a),
+        Cmd::Bench(a) => bench(a),
         Cmd::Farm {
-            cmd:
-                FarmCmd::Openjd {
-                    graph,
-                    frames,
-                    chunk,
-                    out,
-                    set,
-                    wedge,
-                    scale,
-                    gasfx,
-                    output,
-                },
-        } => {
-            let frames = parse_frames(&frames)?;
-            if chunk < 1 {
-                bail!("--chunk {chunk}: give at least 1 frame per render task");
-            }
-            let schedule = load(&graph, &set, scale)?;
-            let wedges = wedge
-                .iter()
-                .map(|s| wedge::parse(s))
-                .collect::<Result<Vec<_>, _>>()?;
-            let combos = wedge::combinations(&wedges);
-            // every combination must compile here, not fail on the farm
-            for c in &combos {
-                let sets: Vec<String> = set.iter().cloned().chain(c.sets.iter().cloned()).collect();
-                load(&graph, &sets, scale).with_context(|| format!("wedge {}", c.name))?;
-            }
-            let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
-            let out = abs(&out.unwrap_or_else(|| PathBuf::from("out").join(&schedule.name)));
-            let graph_abs = abs(&graph);
-            let exe = match gasfx {
-                Some(g) => g,
-                None => std::env::current_exe()
-                    .map(|p| p.display().to_string())
-                    .unwrap_or_else(|_| "gasfx".into()),
-            };
-            let template_dir = abs(output
-                .parent()
-                .filter(|p| !p.as_os_str().is_empty())
-                .unwrap_or(Path::new(".")));
-            let graph_rel = gasfx::farm::relative_to(&graph_abs, &template_dir);
-            let out_rel = gasfx::farm::relative_to(&out, &template_dir);
-            let job = gasfx::farm::FarmJob {
-                graph_name: &schedule.name,
-                graph: &graph_rel,
-                out: &out_rel,
-                gasfx: &exe,
-                frames,
-                chunk,
-                scale,
-                sets: &set,
-                wedges: &wedge,
-                wedge_count: combos.len(),
-            };
-            let text = serde_json::to_string_pretty(&gasfx::farm::openjd_template(&job))? + "\n";
-            gasfx::export::atomic_write(&output, text.as_bytes())
-                .with_context(|| format!("cannot write {}", output.display()))?;
-            eprintln!(
-                "gasfx: wrote {} ({} simulation task(s), {} render task(s))",
-                output.display(),
-                combos.len(),
-                combos.len() * gasfx::farm::chunks(frames, chunk).len()
-            );
+            cmd: FarmCmd::Openjd(a),
+        } => openjd(a),
+        Cmd::Check(a) => check(a),
+        Cmd::Nodes { markdown } => {
+            nodes(markdown);
+            Ok(())
         }
-        Cmd::Bench {
-            graphs,
+    }
+}
+
+/// Bare `gasfx`: the GUI where there is a display, the help (exit status 2) otherwise.
+fn no_command() -> Result<()> {
+    #[cfg(feature = "gui")]
+    if has_display() {
+        return gasfx::gui::run(gasfx::gui::Options {
+            scale: 0.5,
+            ..Default::default()
+        })
+        .map_err(anyhow::Error::msg);
+    }
+    use clap::CommandFactory;
+    Cli::command().print_help()?;
+    if !has_display() {
+        eprintln!("\n(no display: `gasfx` alone opens the GUI where there is one)");
+    }
+    std::process::exit(2);
+}
+
+#[cfg(feature = "gui")]
+fn gui(a: GuiArgs) -> Result<()> {
+    let GuiArgs { graph, play, scale } = a;
+    if !(scale > 0.0 && scale <= 4.0) {
+        bail!("--scale {scale}: give a preview scale in (0, 4], e.g. 0.5");
+    }
+    if !has_display() {
+        bail!(
+            "no display (DISPLAY / WAYLAND_DISPLAY unset): the GUI needs one; use `gasfx run` headless"
+        );
+    }
+    gasfx::gui::run(gasfx::gui::Options {
+        graph: graph.clone(),
+        play,
+        scale,
+    })
+    .map_err(anyhow::Error::msg)
+    .with_context(|| match &graph {
+        Some(g) => format!("gasfx gui {}", g.display()),
+        None => "gasfx gui".into(),
+    })
+}
+
+fn nodes(markdown: bool) {
+    print!(
+        "{}",
+        if markdown {
+            graph::spec::markdown()
+        } else {
+            graph::spec::listing()
+        }
+    );
+}
+
+fn render(a: RenderArgs) -> Result<()> {
+    let RenderArgs { job, quiet, wedges } = a;
+    let frames = parse_frames(job.frames.as_deref().expect("clap requires --frames"))?;
+    let out = job.out_dir(&job.schedule(&[])?.name);
+    let pool = thread_pool(job.threads)?;
+    for (dir, extra) in wedge_targets(&wedges, &out)? {
+        let mut exec = Executor::new(job.schedule(&extra)?);
+        pool.install(|| {
+            runtime::render_from_cache(&mut exec, &dir, frames, |f| {
+                if !quiet {
+                    eprintln!("gasfx: rendered {} frame {f}", dir.display());
+                }
+            })
+        })?;
+    }
+    Ok(())
+}
+
+fn openjd(a: OpenjdArgs) -> Result<()> {
+    let OpenjdArgs {
+        graph,
+        frames,
+        chunk,
+        out,
+        set,
+        wedge,
+        scale,
+        gasfx,
+        output,
+    } = a;
+    let frames = parse_frames(&frames)?;
+    if chunk < 1 {
+        bail!("--chunk {chunk}: give at least 1 frame per render task");
+    }
+    let schedule = load(&graph, &set, scale)?;
+    let wedges = wedge
+        .iter()
+        .map(|s| wedge::parse(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let combos = wedge::combinations(&wedges);
+    // every combination must compile here, not fail on the farm
+    for c in &combos {
+        let sets: Vec<String> = set.iter().cloned().chain(c.sets.iter().cloned()).collect();
+        load(&graph, &sets, scale).with_context(|| format!("wedge {}", c.name))?;
+    }
+    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let out = abs(&out.unwrap_or_else(|| PathBuf::from("out").join(&schedule.name)));
+    let graph_abs = abs(&graph);
+    let exe = match gasfx {
+        Some(g) => g,
+        None => std::env::current_exe()
+            .map(|p| p.display().to_string())
+            .unwrap_or_else(|_| "gasfx".into()),
+    };
+    let template_dir = abs(output
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new(".")));
+    let graph_rel = gasfx::farm::relative_to(&graph_abs, &template_dir);
+    let out_rel = gasfx::farm::relative_to(&out, &template_dir);
+    let job = gasfx::farm::FarmJob {
+        graph_name: &schedule.name,
+        graph: &graph_rel,
+        out: &out_rel,
+        gasfx: &exe,
+        frames,
+        chunk,
+        scale,
+        sets: &set,
+        wedges: &wedge,
+        wedge_count: combos.len(),
+    };
+    let text = serde_json::to_string_pretty(&gasfx::farm::openjd_template(&job))? + "\n";
+    gasfx::export::atomic_write(&output, text.as_bytes())
+        .with_context(|| format!("cannot write {}", output.display()))?;
+    eprintln!(
+        "gasfx: wrote {} ({} simulation task(s), {} render task(s))",
+        output.display(),
+        combos.len(),
+        combos.len() * gasfx::farm::chunks(frames, chunk).len()
+    );
+    Ok(())
+}
+
+fn bench(a: BenchArgs) -> Result<()> {
+    let BenchArgs {
+        graphs,
+        frames,
+        scale,
+        sweep,
+        solver,
+        threads,
+    } = a;
+    if solver == Some(0) {
+        bail!("--solver needs at least 1 run");
+    }
+    if frames == 0 || !(scale > 0.0 && scale <= 8.0) {
+        bail!("--frames must be at least 1 and --scale in (0, 8]");
+    }
+    let pool = thread_pool(threads)?;
+    let opts = gasfx::bench::BenchOptions {
+        graphs_dir: &graphs,
+        frames,
+        scale,
+        sweep,
+    };
+    match solver {
+        Some(reps) => print!("{}", pool.install(|| gasfx::bench::solver_figures(reps))),
+        None => print!("{}", pool.install(|| gasfx::bench::run(&opts))?),
+    }
+    Ok(())
+}
+
+fn check(a: CheckArgs) -> Result<()> {
+    let s = load(&a.graph, &a.set, a.scale)?;
+    print!("{}", s.describe());
+    Ok(())
+}
+
+fn run(a: RunArgs) -> Result<()> {
+    let RunArgs {
+        job,
+        no_render,
+        volumes,
+        quiet,
+        resume,
+        from_frame,
+        keep_every,
+        no_checkpoints,
+        wedges,
+    } = a;
+    let schedule = job.schedule(&[])?;
+    let frames = match &job.frames {
+        Some(f) => parse_frames(f)?,
+        None => schedule.frames,
+    };
+    let volumes = volumes.map(VolumeFormat::from);
+    if keep_every < 0 {
+        bail!(
+            "--keep-every {keep_every}: give 0 (keep only the newest two) or a positive frame interval"
+        );
+    }
+    let resume = match (resume, from_frame) {
+        (_, Some(n)) => runtime::Resume::FromFrame(n),
+        (true, None) => runtime::Resume::Latest,
+        (false, None) => runtime::Resume::Fresh,
+    };
+    let checkpoints = (!no_checkpoints).then_some(gasfx::checkpoint::Retention {
+        keep_last: 2,
+        keep_every,
+    });
+    let out = job.out_dir(&schedule.name);
+    let pool = thread_pool(job.threads)?;
+    for (dir, extra) in wedge_targets(&wedges, &out)? {
+        let mut schedule = job.schedule(&extra)?;
+        if let Some(format) = volumes
+            && !schedule.volumes.iter().any(|o| o.format == format)
+        {
+            schedule
+                .volumes
+                .push(compile::VolumeOutput::shortcut(format));
+        }
+        let job = Job {
+            out_dir: dir,
             frames,
-            scale,
-            sweep,
-            solver,
-            threads,
-        } => {
-            if solver == Some(0) {
-                bail!("--solver needs at least 1 run");
-            }
-            if frames == 0 || !(scale > 0.0 && scale <= 8.0) {
-                bail!("--frames must be at least 1 and --scale in (0, 8]");
-            }
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads.unwrap_or(0))
-                .build()
-                .context("cannot start worker threads")?;
-            let opts = gasfx::bench::BenchOptions {
-                graphs_dir: &graphs,
-                frames,
-                scale,
-                sweep,
-            };
-            match solver {
-                Some(reps) => print!("{}", pool.install(|| gasfx::bench::solver_figures(reps))),
-                None => print!("{}", pool.install(|| gasfx::bench::run(&opts))?),
-            }
-        }
-        Cmd::Check { graph, set, scale } => {
-            let s = load(&graph, &set, scale)?;
-            print!("{}", s.describe());
-        }
-        Cmd::Run {
-            graph,
-            frames,
-            out,
-            set,
-            threads,
-            scale,
-            no_render,
-            volumes,
-            quiet,
+            render: !no_render,
+            checkpoints,
             resume,
-            from_frame,
-            keep_every,
-            no_checkpoints,
-            wedges,
-        } => {
-            let schedule = load(&graph, &set, scale)?;
-            let frames = match frames {
-                Some(f) => parse_frames(&f)?,
-                None => schedule.frames,
-            };
-            let volumes = match volumes.as_deref() {
-                None => None,
-                Some("vdb") => Some(VolumeFormat::Vdb),
-                Some("vol") => Some(VolumeFormat::Vol),
-                Some(other) => {
-                    bail!("--volumes {other}: give vdb (OpenVDB) or vol (Mitsuba grid volume)")
-                }
-            };
-            if keep_every < 0 {
-                bail!(
-                    "--keep-every {keep_every}: give 0 (keep only the newest two) or a positive frame interval"
-                );
-            }
-            let resume = match (resume, from_frame) {
-                (_, Some(n)) => runtime::Resume::FromFrame(n),
-                (true, None) => runtime::Resume::Latest,
-                (false, None) => runtime::Resume::Fresh,
-            };
-            let checkpoints = (!no_checkpoints).then_some(gasfx::checkpoint::Retention {
-                keep_last: 2,
-                keep_every,
-            });
-            let out = out.unwrap_or_else(|| PathBuf::from("out").join(&schedule.name));
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads.unwrap_or(0))
-                .build()
-                .context("cannot start worker threads")?;
-            for (dir, extra) in wedge_targets(&wedges, &out)? {
-                let sets: Vec<String> = set.iter().cloned().chain(extra).collect();
-                let mut schedule = load(&graph, &sets, scale)?;
-                if let Some(format) = volumes
-                    && !schedule.volumes.iter().any(|o| o.format == format)
-                {
-                    schedule
-                        .volumes
-                        .push(compile::VolumeOutput::shortcut(format));
-                }
-                let job = Job {
-                    out_dir: dir,
-                    frames,
-                    render: !no_render,
-                    checkpoints,
-                    resume,
-                };
-                run_one(schedule, &job, &pool, quiet)?;
-            }
-        }
+        };
+        run_one(schedule, &job, &pool, quiet)?;
     }
     Ok(())
 }
@@ -580,7 +647,7 @@ fn run_one(schedule: Schedule, job: &Job, pool: &rayon::ThreadPool, quiet: bool)
 
 fn main() {
     let cli = Cli::parse();
-    if let Err(e) = run(cli) {
+    if let Err(e) = dispatch(cli) {
         eprintln!("gasfx: error: {e:#}");
         std::process::exit(1);
     }
