@@ -1,36 +1,16 @@
 //! The command line as a farm uses it: exit codes, outputs, atomic files, determinism.
 
+mod common;
+
+use common::{assert_success, gasfx, graph, repo_path, run};
 use std::path::Path;
-use std::process::Command;
-
-fn gasfx() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_gasfx"))
-}
-
-fn graph(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("graphs")
-        .join(format!("{name}.ron"))
-        .display()
-        .to_string()
-}
 
 /// The `density_hash` of every line of DIR/stats.jsonl.
 fn hashes(dir: &Path) -> Vec<String> {
-    std::fs::read_to_string(dir.join("stats.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            serde_json::from_str::<serde_json::Value>(l).unwrap()["density_hash"]
-                .as_str()
-                .unwrap()
-                .to_string()
-        })
+    common::stats_lines(dir)
+        .iter()
+        .map(|v| v["density_hash"].as_str().unwrap().to_string())
         .collect()
-}
-
-fn run(args: &[&str]) -> std::process::Output {
-    gasfx().args(args).output().unwrap()
 }
 
 #[test]
@@ -51,7 +31,7 @@ fn thread_count_does_not_change_a_single_bit() {
             "--out",
             out.to_str().unwrap(),
         ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_success(&o);
     }
     for f in 1..=3 {
         let name = format!("frames/beauty.{f:04}.png");
@@ -80,12 +60,8 @@ fn stats_have_the_documented_fields_and_frames_their_names() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let stats = std::fs::read_to_string(out.join("stats.jsonl")).unwrap();
-    let lines: Vec<serde_json::Value> = stats
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    assert_success(&o);
+    let lines = common::stats_lines(&out);
     assert_eq!(lines.len(), 2);
     for field in [
         "frame",
@@ -158,7 +134,7 @@ fn an_existing_file_as_output_is_refused_and_left_untouched() {
 
 #[test]
 fn bad_input_exits_non_zero_with_a_fix_and_no_panic() {
-    let broken = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/broken/out_of_range.ron");
+    let broken = repo_path("tests/broken/out_of_range.ron");
     for args in [
         vec!["check", broken.to_str().unwrap()],
         vec!["run", broken.to_str().unwrap()],
@@ -268,7 +244,7 @@ fn wedges_run_the_product_into_named_folders_and_an_index_selects_one() {
 
 #[test]
 fn bench_prints_the_scene_table() {
-    let graphs = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs");
+    let graphs = repo_path("graphs");
     let o = run(&[
         "bench",
         "--graphs",
@@ -279,7 +255,7 @@ fn bench_prints_the_scene_table() {
         "0.125",
     ]);
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_success(&o);
     for row in [
         "| jet |",
         "| missile |",

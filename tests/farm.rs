@@ -3,28 +3,20 @@
 //! task counts it should, and a broken one is rejected. CI also runs it end to end with
 //! the reference `openjd` CLI.
 
+mod common;
+
+use common::{assert_success, graph, run};
 use openjd_model::template::parse;
 use openjd_model::{CallerLimits, DocumentType};
-use std::path::Path;
-use std::process::Command;
 
 fn template(args: &[&str]) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("job.yaml");
-    let graph = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/jet.ron");
-    let mut a = vec![
-        "farm",
-        "openjd",
-        graph.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ];
+    let graph = graph("jet");
+    let mut a = vec!["farm", "openjd", &graph, "-o", out.to_str().unwrap()];
     a.extend_from_slice(args);
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args(&a)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&a);
+    assert_success(&o);
     let text = std::fs::read_to_string(&out).unwrap();
     let limits = CallerLimits::default();
     let value =
@@ -96,21 +88,17 @@ fn the_validator_used_above_rejects_a_broken_template() {
 fn a_wedge_that_does_not_compile_is_refused_before_writing() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("job.yaml");
-    let graph = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/jet.ron");
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args([
-            "farm",
-            "openjd",
-            graph.to_str().unwrap(),
-            "--frames",
-            "1-4",
-            "--wedge",
-            "grid.vorticity=0.1,-5",
-            "-o",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run(&[
+        "farm",
+        "openjd",
+        &graph("jet"),
+        "--frames",
+        "1-4",
+        "--wedge",
+        "grid.vorticity=0.1,-5",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("out of range"));
     assert!(!out.exists());

@@ -1,11 +1,14 @@
 //! Graph documents: the broken-file corpus, save/load identity, the generated reference.
 
+mod common;
+
+use common::{graph_path, repo_path};
 use gasfx::compile::{self, ChangeCost, change_cost};
 use gasfx::graph::{self, spec::ParamValue};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 fn files(dir: &str) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(dir))
+    let mut v: Vec<PathBuf> = std::fs::read_dir(repo_path(dir))
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "ron"))
@@ -52,7 +55,7 @@ fn broken_graphs_give_the_expected_errors() {
 
 #[test]
 fn parameter_errors_point_at_the_parameter_line() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/broken/out_of_range.ron");
+    let path = repo_path("tests/broken/out_of_range.ron");
     let src = std::fs::read_to_string(&path).unwrap();
     let err = graph::load_str(&src, "f").unwrap_err();
     let (line, _) = err.pos.unwrap();
@@ -86,9 +89,7 @@ fn shipped_graphs_load_compile_and_round_trip() {
 
 #[test]
 fn node_reference_is_in_sync() {
-    let committed =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/nodes.md"))
-            .unwrap();
+    let committed = std::fs::read_to_string(repo_path("docs/nodes.md")).unwrap();
     assert_eq!(
         committed,
         graph::spec::markdown(),
@@ -111,7 +112,7 @@ fn every_default_is_valid_and_in_range() {
 
 #[test]
 fn live_edits_are_classified() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/jet.ron");
+    let path = graph_path("jet");
     let g = graph::load_file(&path).unwrap();
     let mut live = g.clone();
     live.node_mut("grid")
@@ -140,7 +141,7 @@ fn live_edits_are_classified() {
 
 #[test]
 fn substeps_follow_the_emitter_speed() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/jet.ron");
+    let path = graph_path("jet");
     let mut g = graph::load_file(&path).unwrap();
     // 450 cells/s at 5 cells per substep over 1/30 s: exactly 3 substeps
     assert_eq!(compile::compile(&g, "jet", 1.0).unwrap().setup.substeps, 3);

@@ -1,26 +1,14 @@
 //! Checkpoints and resume: a run killed with SIGKILL at any moment and resumed gives the
 //! same frames and stats as an uninterrupted run, bit for bit.
 
+mod common;
+
+use common::{assert_success, gasfx, graph, run};
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-fn graph(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("graphs")
-        .join(format!("{name}.ron"))
-        .display()
-        .to_string()
-}
-
 const FRAMES: &str = "1-16";
-
-fn gasfx(args: &[String]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 fn args(out: &Path) -> Vec<String> {
     [
@@ -43,11 +31,9 @@ fn args(out: &Path) -> Vec<String> {
 
 /// Stats without the wall-clock fields, which legitimately differ between runs.
 fn stats(out: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(out.join("stats.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+    common::stats_lines(out)
+        .into_iter()
+        .map(|mut v| {
             let o = v.as_object_mut().unwrap();
             for k in ["sph_seconds", "grid_seconds", "render_seconds", "stages"] {
                 o.remove(k);
@@ -74,11 +60,8 @@ fn frames(out: &Path) -> Vec<(String, Vec<u8>)> {
 
 fn reference(dir: &Path) -> std::path::PathBuf {
     let out = dir.join("reference");
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args(args(&out))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&args(&out));
+    assert_success(&o);
     out
 }
 
@@ -88,7 +71,7 @@ fn sigkill_then_resume_is_bit_identical() {
     let reference = reference(dir.path());
     for kill_after in [2usize, 7] {
         let out = dir.path().join(format!("killed{kill_after}"));
-        let mut child = Command::new(env!("CARGO_BIN_EXE_gasfx"))
+        let mut child = gasfx()
             .args(args(&out))
             .stderr(Stdio::null())
             .spawn()
@@ -108,8 +91,8 @@ fn sigkill_then_resume_is_bit_identical() {
         child.wait().unwrap();
         let mut a = args(&out);
         a.push("--resume".into());
-        let o = gasfx(&a);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let o = run(&a);
+        assert_success(&o);
         assert_eq!(
             stats(&out),
             stats(&reference),
@@ -158,7 +141,7 @@ fn corrupted_checkpoint_falls_back_and_other_graphs_are_refused() {
         .unwrap();
     let mut a = args(&out);
     a.push("--resume".into());
-    let o = gasfx(&a);
+    let o = run(&a);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("skipped") && err.contains("checksum"), "{err}");
@@ -171,7 +154,7 @@ fn corrupted_checkpoint_falls_back_and_other_graphs_are_refused() {
         "--set".into(),
         "grid.vorticity=0.2".into(),
     ]);
-    let o = gasfx(&a);
+    let o = run(&a);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("different graph"), "{err}");
@@ -179,12 +162,12 @@ fn corrupted_checkpoint_falls_back_and_other_graphs_are_refused() {
     // --from-frame re-simulates from frame 10 and lands on the same result
     let mut a = args(&out);
     a.extend(["--from-frame".into(), "10".into()]);
-    let o = gasfx(&a);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&a);
+    assert_success(&o);
     assert_eq!(stats(&out), expected);
     let mut a = args(&out);
     a.extend(["--from-frame".into(), "3".into()]);
-    let o = gasfx(&a);
+    let o = run(&a);
     assert!(String::from_utf8_lossy(&o.stderr).contains("no checkpoint for frame 3"));
 }
 
@@ -194,40 +177,34 @@ fn render_from_cache_reproduces_the_simulated_frames() {
     let out = dir.path().join("sim");
     let mut a = args(&out);
     a.extend(["--keep-every".into(), "1".into()]);
-    let o = gasfx(&a);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&a);
+    assert_success(&o);
     let simulated = frames(&out);
     std::fs::remove_dir_all(out.join("frames")).unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args([
-            "render",
-            &graph("jet"),
-            "--scale",
-            "0.25",
-            "--frames",
-            FRAMES,
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&[
+        "render",
+        &graph("jet"),
+        "--scale",
+        "0.25",
+        "--frames",
+        FRAMES,
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_success(&o);
     assert_eq!(frames(&out), simulated);
     // a frame whose checkpoint is missing is a clear error
-    let o = Command::new(env!("CARGO_BIN_EXE_gasfx"))
-        .args([
-            "render",
-            &graph("jet"),
-            "--scale",
-            "0.25",
-            "--frames",
-            "17",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run(&[
+        "render",
+        &graph("jet"),
+        "--scale",
+        "0.25",
+        "--frames",
+        "17",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no checkpoint for frame 17"));
 }

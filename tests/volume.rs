@@ -1,6 +1,9 @@
 //! Volume export read back by an independent reader (vdb-rs) and checked against the
 //! in-memory grid.
 
+mod common;
+
+use common::{assert_success, graph, run};
 use gasfx::sim::Dims;
 use gasfx::volume::{Channel, Placement, VdbGrid, vdb_bytes};
 use glam::Vec3;
@@ -193,35 +196,25 @@ fn openvdb_reads_our_files() {
 fn exported_density_sums_to_the_frames_smoke_total() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o");
-    let graph = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs/jet.ron");
+    let graph = graph("jet");
     for fmt in ["vdb", "vol"] {
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_gasfx"))
-            .args([
-                "run",
-                graph.to_str().unwrap(),
-                "--scale",
-                "0.25",
-                "--frames",
-                "3",
-                "--quiet",
-                "--no-checkpoints",
-                "--volumes",
-                fmt,
-                "--out",
-                out.to_str().unwrap(),
-            ])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let o = run(&[
+            "run",
+            &graph,
+            "--scale",
+            "0.25",
+            "--frames",
+            "3",
+            "--quiet",
+            "--no-checkpoints",
+            "--volumes",
+            fmt,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_success(&o);
     }
-    let stats: serde_json::Value = serde_json::from_str(
-        std::fs::read_to_string(out.join("stats.jsonl"))
-            .unwrap()
-            .lines()
-            .last()
-            .unwrap(),
-    )
-    .unwrap();
+    let stats = common::stats_lines(&out).pop().unwrap();
     let smoke_total = stats["smoke_total"].as_f64().unwrap();
     assert!(smoke_total > 0.0);
     let bytes = std::fs::read(out.join("volumes/volume.0003.vdb")).unwrap();

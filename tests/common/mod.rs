@@ -1,0 +1,49 @@
+//! Fixtures the integration tests share: files of this checkout (the shipped graphs by
+//! name), the `gasfx` binary built for the tests, and the stats.jsonl a run writes.
+
+// every test file compiles its own copy of this module and uses only part of it
+#![allow(dead_code)]
+
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// A path inside this checkout, e.g. `tests/broken/out_of_range.ron`.
+pub fn repo_path(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+/// The shipped graph `graphs/NAME.ron`.
+pub fn graph_path(name: &str) -> PathBuf {
+    repo_path("graphs").join(format!("{name}.ron"))
+}
+
+/// The shipped graph `graphs/NAME.ron`, as a command-line argument.
+pub fn graph(name: &str) -> String {
+    graph_path(name).display().to_string()
+}
+
+/// The `gasfx` binary, to be given arguments (and stdio) by the caller.
+pub fn gasfx() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gasfx"))
+}
+
+/// Runs `gasfx ARGS` to the end.
+pub fn run<S: AsRef<OsStr>>(args: &[S]) -> Output {
+    gasfx().args(args).output().unwrap()
+}
+
+/// Asserts that a run exited with status 0, showing its stderr where it did not.
+#[track_caller]
+pub fn assert_success(o: &Output) {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Every line of DIR/stats.jsonl, parsed.
+pub fn stats_lines(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("stats.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
