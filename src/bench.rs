@@ -139,7 +139,7 @@ pub fn solver_figures(reps: usize) -> String {
             let rep = solver.step(&mut s).expect("benchmark state is finite");
             if r > 0 {
                 t.push(t0.elapsed().as_secs_f64());
-                stages.push(rep.stages.clone());
+                stages.push(rep.stages.as_slice().to_vec());
                 it = rep.pressure.iterations;
             }
         }

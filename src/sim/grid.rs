@@ -8,6 +8,7 @@ use super::error::{SimError, check_finite};
 use super::field::{Dims, det_dot, det_total};
 use super::pressure::{PoissonSolver, SolveParams, SolveStats};
 use super::shapes::Shape;
+use super::stages::Stages;
 use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -358,7 +359,7 @@ pub struct GridStepReport {
     /// divergence targets (neither in the cell nor in a face neighbour).
     pub max_divergence: f64,
     /// Seconds per stage, in order.
-    pub stages: Vec<(&'static str, f64)>,
+    pub stages: Stages,
 }
 
 /// How many cell temporaries the solver keeps (at least five; two per channel).
@@ -436,8 +437,9 @@ impl GridSolver {
     pub fn step(&mut self, s: &mut GridState) -> Result<GridStepReport, SimError> {
         self.ensure_built(s);
         let mut rep = GridStepReport::default();
-        let mut stage =
-            |name: &'static str, t: Instant| rep.stages.push((name, t.elapsed().as_secs_f64()));
+        let mut stage = |name: &'static str, t: Instant| {
+            rep.stages.add(name, t);
+        };
 
         let t = Instant::now();
         self.apply_impulses(s);

@@ -12,6 +12,7 @@ pub mod kernels;
 pub mod pressure;
 pub mod shapes;
 pub mod sph;
+pub mod stages;
 pub mod world;
 
 pub use error::SimError;

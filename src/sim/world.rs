@@ -10,6 +10,7 @@ use super::field::det_total;
 use super::grid::{Boundary, GridParams, GridSolver, GridState};
 use super::shapes::Shape;
 use super::sph::{self, NeighbourGrid, Particles, SphParams};
+use super::stages::Stages;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -104,25 +105,6 @@ pub struct FrameReport {
     pub grid_seconds: f64,
     /// Seconds per named stage, in order.
     pub stages: Vec<(String, f64)>,
-}
-
-/// Accumulated seconds per named stage, in first-seen order.
-#[derive(Default)]
-struct Stages(Vec<(String, f64)>);
-
-impl Stages {
-    fn push(&mut self, name: &str, s: f64) {
-        match self.0.iter_mut().find(|(n, _)| n == name) {
-            Some(e) => e.1 += s,
-            None => self.0.push((name.to_string(), s)),
-        }
-    }
-    /// Adds the time since `t` to `name` and returns it.
-    fn add(&mut self, name: &str, t: Instant) -> f64 {
-        let s = t.elapsed().as_secs_f64();
-        self.push(name, s);
-        s
-    }
 }
 
 /// A running simulation: state plus the solvers' scratch.
@@ -266,7 +248,7 @@ impl Simulation {
         rep.momentum = [pg[0] + pp[0], pg[1] + pp[1], pg[2] + pp[2]];
         rep.particles = self.particles.len();
         rep.time = self.time();
-        rep.stages = stages.0;
+        rep.stages = stages.to_named();
         Ok(rep)
     }
 
@@ -369,9 +351,7 @@ impl Simulation {
         }
         let g = self.solver.step(&mut self.grid)?;
         rep.grid_seconds += t.elapsed().as_secs_f64();
-        for (name, s) in &g.stages {
-            stages.push(name, *s);
-        }
+        stages.merge(&g.stages);
         rep.pressure_iterations = rep.pressure_iterations.max(g.pressure.iterations);
         rep.pressure_residual = rep.pressure_residual.max(g.pressure.relative_residual);
         rep.max_divergence = rep.max_divergence.max(g.max_divergence);
