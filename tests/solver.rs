@@ -210,6 +210,7 @@ fn coupled_setup() -> SimulationSetup {
         particle_obstacles: Some(obstacle),
         sources: vec![],
         divergence_sources: vec![],
+        forces: vec![],
     }
 }
 

@@ -73,7 +73,7 @@ pub fn spec() -> NodeSpec {
                 PortType::Sources,
                 false,
                 true,
-                "grid sources and divergence sources",
+                "grid sources, divergence sources and force fields",
             ),
         ],
         outputs: vec![output(
@@ -135,10 +135,12 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
 
     let mut sources = Vec::new();
     let mut divergence_sources = Vec::new();
+    let mut forces = Vec::new();
     for (id, v) in cx.inputs(n, "sources")? {
         match v {
             Value::Source(Source::Injection(s)) => sources.push(s),
             Value::Source(Source::Divergence(s)) => divergence_sources.push(s),
+            Value::Source(Source::Force(f)) => forces.push(f),
             other => {
                 return Err(cx.structure(
                     &id,
@@ -147,7 +149,7 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
                         n.id,
                         other.what()
                     ),
-                    "connect grid_source or divergence_source nodes",
+                    "connect grid_source, divergence_source or force nodes (wind)",
                 ));
             }
         }
@@ -210,6 +212,7 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
             particle_obstacles,
             sources,
             divergence_sources,
+            forces,
         },
         chain: ids,
         emitters: emitter_ids,

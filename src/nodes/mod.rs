@@ -15,6 +15,7 @@ use crate::render::RenderParams;
 use crate::sim::SimulationSetup;
 use crate::sim::coupling::{ConvertParams, DragParams};
 use crate::sim::emitter::EmitterParams;
+use crate::sim::forces::Force;
 use crate::sim::shapes::Shape;
 use crate::sim::sph::SphParams;
 use crate::sim::world::{DivergenceSource, GridSource};
@@ -190,6 +191,8 @@ impl Value {
 pub enum Source {
     Injection(GridSource),
     Divergence(DivergenceSource),
+    /// A force field (wind…).
+    Force(Force),
 }
 
 /// How the particle substep count K is chosen (the sph node's parameters).
@@ -284,6 +287,7 @@ pub mod stats;
 pub mod subtract;
 pub mod union;
 pub mod volume_output;
+pub mod wind;
 
 /// Every node kind, in the order of the node reference and the editor's finder.
 pub static KINDS: &[NodeKind] = &[
@@ -294,6 +298,7 @@ pub static KINDS: &[NodeKind] = &[
     kind!(grid),
     kind!(grid_source),
     kind!(divergence_source),
+    kind!(wind),
     kind!(r#box),
     kind!(sphere),
     kind!(cylinder),

@@ -7,6 +7,7 @@ pub mod coupling;
 pub mod emitter;
 pub mod error;
 pub mod field;
+pub mod forces;
 pub mod grid;
 pub mod kernels;
 pub mod pressure;

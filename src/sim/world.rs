@@ -7,6 +7,7 @@ use super::coupling::{self, CouplingParams, Transfer};
 use super::emitter::Emitter;
 use super::error::SimError;
 use super::field::det_total;
+use super::forces::Force;
 use super::grid::{Boundary, GridParams, GridSolver, GridState};
 use super::shapes::Shape;
 use super::sph::{self, NeighbourGrid, Particles, SphParams};
@@ -63,6 +64,8 @@ pub struct SimulationSetup {
     pub particle_obstacles: Option<Shape>,
     pub sources: Vec<GridSource>,
     pub divergence_sources: Vec<DivergenceSource>,
+    /// Force fields (wind…) applied to the grid each step.
+    pub forces: Vec<Force>,
 }
 
 /// Substep count from the fastest emitter speed (§3.4: the particle step is 1/10 to 1/3
@@ -176,7 +179,8 @@ impl Simulation {
             && setup.sph.is_some() == self.setup.sph.is_some()
             && setup.obstacles == self.setup.obstacles
             && setup.sources.len() == self.setup.sources.len()
-            && setup.divergence_sources.len() == self.setup.divergence_sources.len();
+            && setup.divergence_sources.len() == self.setup.divergence_sources.len()
+            && setup.forces.len() == self.setup.forces.len();
         if !same {
             return Err("the new setup differs in structure; reset the simulation".into());
         }
@@ -264,6 +268,9 @@ impl Simulation {
     ) -> Result<(), SimError> {
         let t = Instant::now();
         self.apply_sources(gp, t0);
+        for f in &self.setup.forces {
+            f.apply(&mut self.grid, gp, t0);
+        }
         rep.grid_seconds += stages.add("sources", t);
 
         if let Some(sp) = self.setup.sph {
