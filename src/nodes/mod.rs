@@ -285,6 +285,7 @@ pub mod sph;
 pub mod sphere;
 pub mod stats;
 pub mod subtract;
+pub mod turbulence;
 pub mod union;
 pub mod volume_output;
 pub mod wind;
@@ -299,6 +300,7 @@ pub static KINDS: &[NodeKind] = &[
     kind!(grid_source),
     kind!(divergence_source),
     kind!(wind),
+    kind!(turbulence),
     kind!(r#box),
     kind!(sphere),
     kind!(cylinder),

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Force {
     Wind(Wind),
+    Turbulence(Turbulence),
 }
 
 impl Force {
@@ -19,6 +20,7 @@ impl Force {
     pub fn apply(&self, grid: &mut GridState, gp: &GridParams, t: f32) {
         match self {
             Force::Wind(w) => w.apply(grid, gp, t),
+            Force::Turbulence(n) => n.apply(grid, gp, t),
         }
     }
 }
@@ -67,6 +69,123 @@ impl Wind {
     }
 }
 
+/// Turbulence: a smooth, divergence-free random acceleration, the sum of random Fourier
+/// modes (Kraichnan 1970, "Diffusion by a random velocity field"). Each mode is a cosine
+/// wave whose amplitude is perpendicular to its wave vector, so every mode, and the sum,
+/// has zero divergence: the projection keeps the swirl instead of removing it. Each mode
+/// drifts at its own frequency, so the pattern changes over `period`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Turbulence {
+    /// Root-mean-square acceleration, m/s².
+    pub amplitude: f32,
+    /// Wavelength of the swirls, m (modes spread over 0.67–1.33× of it).
+    pub scale: f32,
+    /// Time over which the pattern changes, s.
+    pub period: f32,
+    /// Number of Fourier modes (more: less regular).
+    pub modes: u32,
+    pub seed: u64,
+    /// Acts while start ≤ t < end (seconds); end < 0 = forever.
+    pub start: f32,
+    pub end: f32,
+}
+
+/// One Fourier mode: acceleration `amp · cos(k·x + ω t + φ)`, with amp ⟂ k.
+#[derive(Debug, Clone, Copy)]
+struct Mode {
+    k: Vec3,
+    amp: Vec3,
+    omega: f32,
+    phase: f32,
+}
+
+impl Turbulence {
+    fn modes(&self) -> Vec<Mode> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(self.seed);
+        let n = self.modes.max(1);
+        // N independent unit cosines have a mean square of N/2
+        let each = self.amplitude * (2.0 / n as f32).sqrt();
+        let tau = std::f32::consts::TAU;
+        (0..n)
+            .map(|_| {
+                let mut unit = || loop {
+                    let v = Vec3::new(
+                        rng.random::<f32>() * 2.0 - 1.0,
+                        rng.random::<f32>() * 2.0 - 1.0,
+                        rng.random::<f32>() * 2.0 - 1.0,
+                    );
+                    let l = v.length();
+                    if l > 0.1 && l <= 1.0 {
+                        return v / l;
+                    }
+                };
+                let dir = unit();
+                let other = unit();
+                let k = dir * (tau / self.scale) * (0.75 + 0.75 * rng.random::<f32>());
+                // the amplitude direction: `other` with its component along k removed
+                let a = (other - dir * other.dot(dir)).normalize_or(dir.any_orthonormal_vector());
+                let speed = 0.5 + rng.random::<f32>();
+                let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                Mode {
+                    k,
+                    amp: a * each,
+                    omega: sign * speed * tau / self.period.max(1e-6),
+                    phase: tau * rng.random::<f32>(),
+                }
+            })
+            .collect()
+    }
+
+    fn apply(&self, grid: &mut GridState, gp: &GridParams, t: f32) {
+        if t < self.start || (self.end >= 0.0 && t >= self.end) || self.amplitude == 0.0 {
+            return;
+        }
+        let modes = self.modes();
+        let (dt, dx, o) = (gp.dt, gp.dx, gp.origin);
+        for axis in 0..3 {
+            let fd = gp.dims.face(axis);
+            let n = [fd.nx, fd.ny, fd.nz];
+            // per mode and axis, cos and sin of k_b · p_b at every position along b (faces
+            // of `axis` sit on cell boundaries along it, at cell centres across it); the
+            // time and phase ride on the x table
+            let tables: Vec<[(Vec<f32>, Vec<f32>); 3]> = modes
+                .iter()
+                .map(|m| {
+                    std::array::from_fn(|b| {
+                        let shift = if b == axis { 0.0 } else { 0.5 };
+                        let extra = if b == 0 { m.omega * t + m.phase } else { 0.0 };
+                        (0..n[b])
+                            .map(|i| {
+                                let x = o[b] + (i as f32 + shift) * dx;
+                                (m.k[b] * x + extra).sin_cos()
+                            })
+                            .map(|(s, c)| (c, s))
+                            .unzip()
+                    })
+                })
+                .collect();
+            let amps: Vec<f32> = modes.iter().map(|m| m.amp[axis] * dt).collect();
+            grid.face_array_mut(axis)
+                .par_chunks_mut(fd.nx * fd.ny)
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    for (j, row) in slab.chunks_exact_mut(fd.nx).enumerate() {
+                        for (tab, &a) in tables.iter().zip(&amps) {
+                            let [(cx, sx), (cy, sy), (cz, sz)] = tab;
+                            // cos(α + β + γ) with the y and z parts combined once a row
+                            let c_yz = cy[j] * cz[k] - sy[j] * sz[k];
+                            let s_yz = sy[j] * cz[k] + cy[j] * sz[k];
+                            for ((u, &c), &s) in row.iter_mut().zip(cx).zip(sx) {
+                                *u += a * (c * c_yz - s * s_yz);
+                            }
+                        }
+                    }
+                });
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -98,6 +217,77 @@ mod tests {
             Force::Wind(wind(3.0)).apply(&mut g, &gp, 0.0);
         }
         assert!(g.u.iter().all(|&u| u <= 2.0 && u > 1.999));
+    }
+
+    fn turbulence(seed: u64) -> Turbulence {
+        Turbulence {
+            amplitude: 2.0,
+            scale: 0.5,
+            period: 1.0,
+            modes: 16,
+            seed,
+            start: 0.0,
+            end: -1.0,
+        }
+    }
+
+    /// Largest |∇·u| · dx and the RMS face speed of a grid.
+    fn divergence_and_rms(g: &GridState, d: Dims) -> (f32, f32) {
+        let (fu, fv, fw) = (d.face(0), d.face(1), d.face(2));
+        let mut max_div = 0.0f32;
+        for k in 0..d.nz {
+            for j in 0..d.ny {
+                for i in 0..d.nx {
+                    let div = g.u[fu.idx(i + 1, j, k)] - g.u[fu.idx(i, j, k)]
+                        + g.v[fv.idx(i, j + 1, k)]
+                        - g.v[fv.idx(i, j, k)]
+                        + g.w[fw.idx(i, j, k + 1)]
+                        - g.w[fw.idx(i, j, k)];
+                    max_div = max_div.max(div.abs());
+                }
+            }
+        }
+        let all: Vec<f32> = g.u.iter().chain(&g.v).chain(&g.w).copied().collect();
+        let rms = (all.iter().map(|x| x * x).sum::<f32>() / all.len() as f32).sqrt();
+        (max_div, rms)
+    }
+
+    #[test]
+    fn turbulence_is_divergence_free_to_second_order_with_the_asked_strength() {
+        // swirls 16 cells across: the MAC divergence of a cosine is off by (k dx)²/24
+        let d = Dims::new(32, 32, 32);
+        let gp = GridParams::new(d, 1.0 / 32.0);
+        let mut g = GridState::new(d);
+        Force::Turbulence(turbulence(7)).apply(&mut g, &gp, 0.3);
+        let (div, rms) = divergence_and_rms(&g, d);
+        // one step adds amplitude·dt in RMS (random modes: within 40 %)
+        let want = 2.0 * gp.dt / 3f32.sqrt();
+        assert!(
+            (rms - want).abs() < 0.4 * want,
+            "rms {rms} vs {want} per axis"
+        );
+        // |∇·u| dx against |u|: a field of independent random faces would give ~2.4
+        assert!(div < 0.05 * rms, "divergence {div} vs rms {rms}");
+    }
+
+    #[test]
+    fn turbulence_depends_on_its_seed_and_time_only() {
+        let d = Dims::new(8, 8, 8);
+        let gp = GridParams::new(d, 0.125);
+        let run = |seed, t| {
+            let mut g = GridState::new(d);
+            Force::Turbulence(turbulence(seed)).apply(&mut g, &gp, t);
+            g.u
+        };
+        assert_eq!(run(1, 0.5), run(1, 0.5));
+        assert_ne!(run(1, 0.5), run(2, 0.5));
+        assert_ne!(run(1, 0.5), run(1, 0.6));
+        // thread count does not matter: every face is computed on its own
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        assert_eq!(one.install(|| run(3, 0.2)), run(3, 0.2));
     }
 
     #[test]
