@@ -235,11 +235,17 @@ impl Schedule {
             if s.grid_steps_per_frame == 1 { "" } else { "s" },
             gp.dt
         );
+        let forces: Vec<&str> = s.forces.iter().map(|f| f.name()).collect();
         let _ = writeln!(
             o,
-            "  1. grid sources: {} injection, {} divergence",
+            "  1. grid sources: {} injection, {} divergence{}",
             s.sources.len(),
-            s.divergence_sources.len()
+            s.divergence_sources.len(),
+            if forces.is_empty() {
+                String::new()
+            } else {
+                format!("; force fields: {}", forces.join(", "))
+            }
         );
         match &s.sph {
             Some(sp) => {

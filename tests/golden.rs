@@ -70,6 +70,7 @@ golden_test!(missile, 0.25, 5);
 golden_test!(arch, 0.5, 8);
 golden_test!(arch_divergence, 0.5, 4);
 golden_test!(rocket, 0.25, 5);
+golden_test!(smokestack, 0.5, 6);
 
 #[test]
 fn every_shipped_graph_has_a_golden_test() {

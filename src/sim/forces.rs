@@ -15,6 +15,14 @@ pub enum Force {
 }
 
 impl Force {
+    /// The field's name in printed schedules.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Force::Wind(_) => "wind",
+            Force::Turbulence(_) => "turbulence",
+        }
+    }
+
     /// Changes the face velocities over one grid step that starts at time `t` (s).
     /// Faces in solids or on closed sides are zeroed by the grid step afterwards.
     pub fn apply(&self, grid: &mut GridState, gp: &GridParams, t: f32) {
