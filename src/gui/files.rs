@@ -30,6 +30,10 @@ pub const SCENES: &[(&str, &str)] = &[
         "Jet, grid only Δt 1/90",
         include_str!("../../graphs/jet_grid_450_dt90.ron"),
     ),
+    (
+        "Smokestack in wind",
+        include_str!("../../graphs/smokestack.ron"),
+    ),
 ];
 
 /// Something that would drop unsaved changes, waiting for the artist's answer.
