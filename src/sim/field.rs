@@ -1,5 +1,6 @@
 //! Grid dimensions, index arithmetic and small deterministic reductions over fields.
 
+use super::simd::{chunk_dot, chunk_total};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -53,23 +54,6 @@ impl Dims {
     pub const fn slab(&self) -> usize {
         self.nx * self.ny
     }
-}
-
-/// Whether the AVX2 kernels of the advection run: on x86-64 CPUs
-/// that have it (every one since 2013–15), unless `GASFX_NO_SIMD` is set (to compare).
-/// Checked once. They give the same bits as the portable code, which the tests compare.
-pub fn avx2() -> bool {
-    static AVX2: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *AVX2.get_or_init(|| {
-        #[cfg(target_arch = "x86_64")]
-        {
-            std::is_x86_feature_detected!("avx2") && std::env::var_os("GASFX_NO_SIMD").is_none()
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            false
-        }
-    })
 }
 
 /// A raw pointer to an array (of f32 unless said) shared by the tasks of a parallel pass that each write
@@ -131,7 +115,7 @@ pub const SUM_CHUNK: usize = 4096;
 /// The partial sum of `f(i)` over `lo..hi` as `det_sum` forms it for one chunk: eight
 /// running sums (i − lo mod 8) instead of one, so the adds no longer wait on each other;
 /// still a fixed order. With a closure this stays scalar code (an AVX2 build of it did
-/// not vectorise either); `chunk_dot` and `chunk_total` are its vector forms.
+/// not vectorise either); `simd::chunk_dot` and `simd::chunk_total` are its vector forms.
 #[inline(always)]
 pub fn chunk_sum(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
     let mut acc = [0.0f64; 8];
@@ -145,77 +129,6 @@ pub fn chunk_sum(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
     let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
     for i in i..hi {
         s += f(i);
-    }
-    s
-}
-
-/// Σ aᵢ·bᵢ over one chunk in f64, exactly as `chunk_sum(0, n, |i| a[i] as f64 * b[i] as f64)`
-/// forms it (the same eight running sums, the same final adds, so the same bits).
-/// `chunk_sum` with a closure stays scalar (the compiler does not turn its eight sums
-/// into two vectors of four); this is its dot product written with AVX2 by hand.
-pub fn chunk_dot(a: &[f32], b: &[f32]) -> f64 {
-    assert_eq!(a.len(), b.len(), "chunk_dot: slices of different lengths");
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU has AVX2 (checked by `avx2`); the lengths are equal.
-        return unsafe { chunk_avx2::<true>(a, b) };
-    }
-    chunk_sum(0, a.len(), |i| a[i] as f64 * b[i] as f64)
-}
-
-/// Σ aᵢ over one chunk in f64, as `chunk_sum(0, n, |i| a[i] as f64)` forms it (same bits).
-pub fn chunk_total(a: &[f32]) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU has AVX2 (checked by `avx2`); b is a (unread).
-        return unsafe { chunk_avx2::<false>(a, a) };
-    }
-    chunk_sum(0, a.len(), |i| a[i] as f64)
-}
-
-/// The eight running sums of `chunk_sum` in two f64 vectors: of aᵢ·bᵢ (`PRODUCT`) or of
-/// aᵢ. `b` is as long as `a`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn chunk_avx2<const PRODUCT: bool>(a: &[f32], b: &[f32]) -> f64 {
-    use std::arch::x86_64::*;
-    let n = a.len();
-    let (pa, pb) = (a.as_ptr(), b.as_ptr());
-    let wide = |v: __m256| {
-        (
-            _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
-            _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)),
-        )
-    };
-    // lanes 0..4 and 4..8 of the eight running sums
-    let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
-    let mut i = 0;
-    while i + 8 <= n {
-        // SAFETY: i + 8 <= n for both slices
-        let (xl, xh) = wide(unsafe { _mm256_loadu_ps(pa.add(i)) });
-        if PRODUCT {
-            let (yl, yh) = wide(unsafe { _mm256_loadu_ps(pb.add(i)) });
-            lo = _mm256_add_pd(lo, _mm256_mul_pd(xl, yl));
-            hi = _mm256_add_pd(hi, _mm256_mul_pd(xh, yh));
-        } else {
-            lo = _mm256_add_pd(lo, xl);
-            hi = _mm256_add_pd(hi, xh);
-        }
-        i += 8;
-    }
-    let mut acc = [0.0f64; 8];
-    // SAFETY: acc holds 8 f64
-    unsafe {
-        _mm256_storeu_pd(acc.as_mut_ptr(), lo);
-        _mm256_storeu_pd(acc.as_mut_ptr().add(4), hi);
-    }
-    let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
-    for i in i..n {
-        s += if PRODUCT {
-            a[i] as f64 * b[i] as f64
-        } else {
-            a[i] as f64
-        };
     }
     s
 }
@@ -298,10 +211,5 @@ mod tests {
         assert_eq!(det_dot(&a, &a).to_bits(), sq.to_bits());
         let total = det_sum(n, |i| a[i] as f64);
         assert_eq!(det_total(&a).to_bits(), total.to_bits());
-        // the vector path against the portable one, chunk by chunk
-        for (x, y) in a.chunks(SUM_CHUNK).zip(b.chunks(SUM_CHUNK)) {
-            let portable = chunk_sum(0, x.len(), |i| x[i] as f64 * y[i] as f64);
-            assert_eq!(chunk_dot(x, y).to_bits(), portable.to_bits());
-        }
     }
 }

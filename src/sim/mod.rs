@@ -12,6 +12,7 @@ pub mod grid;
 pub mod kernels;
 pub mod pressure;
 pub mod shapes;
+pub mod simd;
 pub mod sph;
 pub mod stages;
 pub mod world;

@@ -1,0 +1,583 @@
+//! Advection of staggered and cell-centred fields: semi-Lagrangian with an RK2 backtrace
+//! (Stam 1999) and MacCormack with the extrema clamp (Selle et al. 2008).
+
+use super::field::{Dims, SharedMut};
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
+/// Which advection scheme the grid uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Scheme {
+    SemiLagrangian,
+    #[default]
+    MacCormack,
+}
+
+/// A sampled field: its array dims and where sample (0,0,0) sits, in cells.
+#[derive(Clone, Copy)]
+pub struct Layout {
+    pub dims: Dims,
+    /// Grid-space position of sample (0,0,0): 0.5 along an axis for cell centres, 0 for
+    /// the faces normal to that axis.
+    pub offset: Vec3,
+}
+
+impl Layout {
+    pub fn cells(dims: Dims) -> Self {
+        Self {
+            dims,
+            offset: Vec3::splat(0.5),
+        }
+    }
+    pub fn face(dims: Dims, axis: usize) -> Self {
+        let mut offset = Vec3::splat(0.5);
+        offset[axis] = 0.0;
+        Self {
+            dims: dims.face(axis),
+            offset,
+        }
+    }
+}
+
+/// Lower corner index and weights of the trilinear stencil at grid-space point `g`,
+/// clamped to the array (arrays have at least 2 samples per axis).
+#[inline(always)]
+fn stencil(l: Layout, g: Vec3) -> (usize, [usize; 3], Vec3) {
+    let d = l.dims;
+    let p = g - l.offset;
+    // max/min rather than clamp: a NaN coordinate becomes 0 instead of NaN, so the
+    // unchecked conversion below always gets a finite value in [0, n-1] (a NaN velocity
+    // is still caught in the fields by the step's NaN check).
+    let ((i0, tx), (j0, ty), (k0, tz)) = (axis(p.x, d.nx), axis(p.y, d.ny), axis(p.z, d.nz));
+    (
+        d.idx(i0, j0, k0),
+        [1, d.nx, d.nx * d.ny],
+        Vec3::new(tx, ty, tz),
+    )
+}
+
+/// One axis of `stencil`: coordinate `p` in samples of an axis of `n` → (lower index,
+/// weight).
+#[inline(always)]
+fn axis(p: f32, n: usize) -> (usize, f32) {
+    let f = p.max(0.0).min((n - 1) as f32);
+    // SAFETY: f is finite and in [0, n-1] (see `stencil`), so it fits in u32; this
+    // skips the saturating-cast checks of `as` in the innermost loop.
+    let i = (unsafe { f.to_int_unchecked::<u32>() } as usize).min(n - 2);
+    (i, f - i as f32)
+}
+
+/// The 1-D stencils (`axis`) of the three velocity components at the lattice points of
+/// a layout, per axis: the first RK2 stage starts on lattice points, whose stencils are
+/// these products. `regular[i]`: the x-stencils of i … i+7 are one weight and
+/// consecutive indices, so 8 lanes share weights and load contiguous corners.
+struct LatticeAxes {
+    x: Vec<(u32, f32)>,
+    y: Vec<(u32, f32)>,
+    z: Vec<(u32, f32)>,
+    regular: Vec<bool>,
+}
+
+impl LatticeAxes {
+    /// For component `a` of a velocity of cell dims `vd`, at the lattice of `l`.
+    fn new(l: Layout, vd: Dims, a: usize) -> Self {
+        let c = Layout::face(vd, a);
+        let table = |n: usize, lo: f32, co: f32, cn: usize| -> Vec<(u32, f32)> {
+            (0..n)
+                .map(|i| {
+                    let (b, t) = axis((i as f32 + lo) - co, cn);
+                    (b as u32, t)
+                })
+                .collect()
+        };
+        let d = l.dims;
+        let x = table(d.nx, l.offset.x, c.offset.x, c.dims.nx);
+        let regular = (0..d.nx)
+            .map(|i| {
+                i + 8 <= d.nx
+                    && (1..8).all(|m| {
+                        x[i + m].0 == x[i].0 + m as u32 && x[i + m].1.to_bits() == x[i].1.to_bits()
+                    })
+            })
+            .collect();
+        Self {
+            y: table(d.ny, l.offset.y, c.offset.y, c.dims.ny),
+            z: table(d.nz, l.offset.z, c.offset.z, c.dims.nz),
+            x,
+            regular,
+        }
+    }
+}
+
+/// The min and max of the 8 corners of a stencil.
+#[inline(always)]
+fn min_max(v: &[f32; 8]) -> (f32, f32) {
+    let mut lo = v[0];
+    let mut hi = v[0];
+    for &x in &v[1..] {
+        lo = lo.min(x);
+        hi = hi.max(x);
+    }
+    (lo, hi)
+}
+
+/// The 8 corner values of the stencil at base index `b` with strides `s`.
+#[inline(always)]
+fn corners(f: &[f32], b: usize, [sx, sy, sz]: [usize; 3]) -> [f32; 8] {
+    [
+        f[b],
+        f[b + sx],
+        f[b + sy],
+        f[b + sx + sy],
+        f[b + sz],
+        f[b + sx + sz],
+        f[b + sy + sz],
+        f[b + sx + sy + sz],
+    ]
+}
+
+#[inline(always)]
+fn lerp8(v: &[f32; 8], t: Vec3) -> f32 {
+    let x00 = v[0] + (v[1] - v[0]) * t.x;
+    let x10 = v[2] + (v[3] - v[2]) * t.x;
+    let x01 = v[4] + (v[5] - v[4]) * t.x;
+    let x11 = v[6] + (v[7] - v[6]) * t.x;
+    let y0 = x00 + (x10 - x00) * t.y;
+    let y1 = x01 + (x11 - x01) * t.y;
+    y0 + (y1 - y0) * t.z
+}
+
+/// Trilinear sample at grid-space point `g`, clamped to the array.
+#[inline(always)]
+pub fn sample(f: &[f32], l: Layout, g: Vec3) -> f32 {
+    let (b, s, t) = stencil(l, g);
+    lerp8(&corners(f, b, s), t)
+}
+
+/// Trilinear sample at a point whose weights are mostly 0 (a lattice point of another
+/// layout: the first RK2 stage of a backtrace starts on one). It loads only the corners
+/// with non-zero weight and gives the value `sample` gives, up to the sign of a zero
+/// (lerp8 with a zero weight adds ±0, which only a zero result can show, and a zero
+/// velocity moves a point by ±0 either way).
+#[inline(always)]
+fn sample_sparse(f: &[f32], l: Layout, g: Vec3) -> f32 {
+    let (b, [sx, sy, sz], t) = stencil(l, g);
+    let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+    match (t.x != 0.0, t.y != 0.0, t.z != 0.0) {
+        (false, false, false) => f[b],
+        (true, false, false) => lerp(f[b], f[b + sx], t.x),
+        (false, true, false) => lerp(f[b], f[b + sy], t.y),
+        (false, false, true) => lerp(f[b], f[b + sz], t.z),
+        (true, true, false) => lerp(
+            lerp(f[b], f[b + sx], t.x),
+            lerp(f[b + sy], f[b + sx + sy], t.x),
+            t.y,
+        ),
+        (true, false, true) => lerp(
+            lerp(f[b], f[b + sx], t.x),
+            lerp(f[b + sz], f[b + sx + sz], t.x),
+            t.z,
+        ),
+        (false, true, true) => lerp(
+            lerp(f[b], f[b + sy], t.y),
+            lerp(f[b + sz], f[b + sy + sz], t.y),
+            t.z,
+        ),
+        (true, true, true) => lerp8(&corners(f, b, [sx, sy, sz]), t),
+    }
+}
+
+/// The velocity field (three staggered components), in metres per second.
+#[derive(Clone, Copy)]
+pub struct Velocity<'a> {
+    pub dims: Dims,
+    pub u: &'a [f32],
+    pub v: &'a [f32],
+    pub w: &'a [f32],
+}
+
+impl Velocity<'_> {
+    /// Velocity at grid-space point `g`.
+    #[inline(always)]
+    pub fn at(&self, g: Vec3) -> Vec3 {
+        Vec3::new(
+            sample(self.u, Layout::face(self.dims, 0), g),
+            sample(self.v, Layout::face(self.dims, 1), g),
+            sample(self.w, Layout::face(self.dims, 2), g),
+        )
+    }
+
+    /// Velocity at a lattice point of some layout (see `sample_sparse`).
+    #[inline(always)]
+    fn at_lattice(&self, g: Vec3) -> Vec3 {
+        Vec3::new(
+            sample_sparse(self.u, Layout::face(self.dims, 0), g),
+            sample_sparse(self.v, Layout::face(self.dims, 1), g),
+            sample_sparse(self.w, Layout::face(self.dims, 2), g),
+        )
+    }
+}
+
+/// One field to advect: source, destination and a scratch array of the same layout
+/// (MacCormack's forward values; the backward pass reads them at arbitrary points while
+/// it writes `dst`, so they need their own array).
+pub struct Field<'a> {
+    pub src: &'a [f32],
+    pub dst: &'a mut [f32],
+    pub scratch: &'a mut [f32],
+}
+
+/// What every sample of a pass shares: the layout, the velocity and the step in cells.
+#[derive(Clone, Copy)]
+struct Ctx<'a> {
+    l: Layout,
+    vel: Velocity<'a>,
+    dt_cells: f32,
+    /// The velocity components' stencils at this layout's lattice points.
+    lattice: &'a [LatticeAxes; 3],
+}
+
+/// Advects every field of layout `l` through `vel` into its `dst`; `dt_cells` is the
+/// time step divided by dx (velocity × dt_cells is a displacement in cells). `bases` is
+/// scratch for one stencil base index per sample: the backtrace is computed once per
+/// sample and shared by all fields of the layout, and MacCormack's clamp reuses its
+/// stencil.
+pub fn advect(
+    scheme: Scheme,
+    fields: &mut [Field],
+    l: Layout,
+    vel: Velocity,
+    dt_cells: f32,
+    bases: &mut [u32],
+) {
+    advect_with(
+        scheme,
+        fields,
+        l,
+        vel,
+        dt_cells,
+        bases,
+        crate::sim::simd::avx2(),
+    );
+}
+
+fn advect_with(
+    scheme: Scheme,
+    fields: &mut [Field],
+    l: Layout,
+    vel: Velocity,
+    dt_cells: f32,
+    bases: &mut [u32],
+    simd: bool,
+) {
+    let d = l.dims;
+    let n = d.len();
+    // the raw writes below rely on these lengths; base indices and the SIMD gathers'
+    // offsets are 32-bit
+    assert!(
+        fields
+            .iter()
+            .all(|f| f.src.len() == n && f.dst.len() == n && f.scratch.len() == n),
+        "advect: every field must have {n} samples"
+    );
+    assert!(
+        d.nx >= 2 && d.ny >= 2 && d.nz >= 2,
+        "advect: at least 2 samples per axis"
+    );
+    let vd = vel.dims;
+    assert!(
+        (0..3).all(|a| vd.face(a).len() < i32::MAX as usize) && n < i32::MAX as usize,
+        "advect: arrays must have fewer than 2^31 samples"
+    );
+    // the velocity's stencils (and the kernels' unchecked loads) assume its own layout
+    assert!(
+        vd.nx >= 2
+            && vd.ny >= 2
+            && vd.nz >= 2
+            && vel.u.len() == vd.face(0).len()
+            && vel.v.len() == vd.face(1).len()
+            && vel.w.len() == vd.face(2).len(),
+        "advect: the velocity must have at least 2 cells per axis and one sample per face"
+    );
+    let bases = &mut bases[..n];
+    let lattice = [0, 1, 2].map(|a| LatticeAxes::new(l, vel.dims, a));
+    let ctx = Ctx {
+        l,
+        vel,
+        dt_cells,
+        lattice: &lattice,
+    };
+    // forward: φ̂ = φ at the backtraced point, every field from one stencil, in the same
+    // pass as the backtrace; into dst when that is the result, else into scratch
+    let mac = scheme == Scheme::MacCormack;
+    {
+        let outs: Vec<(&[f32], SharedMut)> = fields
+            .iter_mut()
+            .map(|f| {
+                let out = if mac { &mut *f.scratch } else { &mut *f.dst };
+                (f.src, SharedMut(out.as_mut_ptr()))
+            })
+            .collect();
+        bases
+            .par_chunks_mut(d.slab())
+            .enumerate()
+            .for_each(|(k, slab)| {
+                for j in 0..d.ny {
+                    let row = &mut slab[j * d.nx..(j + 1) * d.nx];
+                    let mut i = 0;
+                    #[cfg(target_arch = "x86_64")]
+                    if simd {
+                        // SAFETY: AVX2 is present (checked by the caller); the kernel
+                        // writes only samples of this row.
+                        i = unsafe { avx2::forward_row(ctx, &outs, row, j, k) };
+                    }
+                    for (i, b) in row.iter_mut().enumerate().skip(i) {
+                        *b = forward_sample(ctx, &outs, i, j, k);
+                    }
+                }
+            });
+    }
+    let bases = &*bases;
+    if !mac {
+        return;
+    }
+    // backward φ̃ = φ̂ traced forward, then φ̂ + (φ − φ̃)/2, clamped to the values the
+    // forward sample came from (Selle et al. 2008), into dst (φ̂ stays in scratch, which
+    // this pass reads at arbitrary points)
+    {
+        let views: Vec<(&[f32], &[f32], SharedMut)> = fields
+            .iter_mut()
+            .map(|f| (f.src, &*f.scratch, SharedMut(f.dst.as_mut_ptr())))
+            .collect();
+        (0..d.nz).into_par_iter().for_each(|k| {
+            for j in 0..d.ny {
+                let mut i = 0;
+                #[cfg(target_arch = "x86_64")]
+                if simd {
+                    // SAFETY: as for the forward row
+                    i = unsafe { avx2::backward_row(ctx, &views, bases, j, k) };
+                }
+                for i in i..d.nx {
+                    backward_sample(ctx, &views, bases, i, j, k);
+                }
+            }
+        });
+    }
+}
+
+/// Offsets of the 8 corners of a stencil from its base index.
+#[inline(always)]
+fn corner_offsets([sx, sy, sz]: [usize; 3]) -> [usize; 8] {
+    [0, sx, sy, sx + sy, sz, sx + sz, sy + sz, sx + sy + sz]
+}
+
+/// The forward sample (i, j, k): backtrace, write every field's value at the traced
+/// point into its output, return the stencil base for the MacCormack clamp.
+#[inline(always)]
+fn forward_sample(ctx: Ctx, outs: &[(&[f32], SharedMut)], i: usize, j: usize, k: usize) -> u32 {
+    let l = ctx.l;
+    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
+    let p = backtrace(ctx.vel, g, ctx.dt_cells);
+    let (b, s, t) = stencil(l, p);
+    let c = l.dims.idx(i, j, k);
+    for (src, out) in outs {
+        // SAFETY: sample c is written once, by the task of its row; the output is not
+        // read in this pass.
+        unsafe { *out.at(c) = lerp8(&corners(src, b, s), t) };
+    }
+    b as u32
+}
+
+/// The MacCormack correction of sample (i, j, k) of every field (views: source, forward
+/// values, output).
+#[inline(always)]
+fn backward_sample(
+    ctx: Ctx,
+    views: &[(&[f32], &[f32], SharedMut)],
+    bases: &[u32],
+    i: usize,
+    j: usize,
+    k: usize,
+) {
+    let l = ctx.l;
+    let d = l.dims;
+    let c = d.idx(i, j, k);
+    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
+    let fwd_pt = backtrace(ctx.vel, g, -ctx.dt_cells);
+    let (fb, fs, ft) = stencil(l, fwd_pt);
+    let bb = bases[c] as usize;
+    for (src, dst, out) in views {
+        let back = lerp8(&corners(dst, fb, fs), ft);
+        let (lo, hi) = min_max(&corners(src, bb, fs));
+        let fwd = dst[c];
+        let corrected = fwd + 0.5 * (src[c] - back);
+        let v = if corrected < lo || corrected > hi {
+            fwd
+        } else {
+            corrected
+        };
+        // SAFETY: each sample c is written by exactly one iteration and `out` is not
+        // read in this pass.
+        unsafe { *out.at(c) = v };
+    }
+}
+
+/// RK2 (midpoint) backtrace of a grid-space lattice point over `dt_cells` (seconds ×
+/// 1/dx).
+#[inline(always)]
+fn backtrace(vel: Velocity, g: Vec3, dt_cells: f32) -> Vec3 {
+    let v0 = vel.at_lattice(g);
+    let mid = g - v0 * (0.5 * dt_cells);
+    g - vel.at(mid) * dt_cells
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn uniform_velocity(d: Dims, v: Vec3) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        (
+            vec![v.x; d.face(0).len()],
+            vec![v.y; d.face(1).len()],
+            vec![v.z; d.face(2).len()],
+        )
+    }
+
+    fn blob(d: Dims, c: Vec3, r: f32) -> Vec<f32> {
+        (0..d.len())
+            .map(|n| {
+                let (i, j, k) = d.ijk(n);
+                let p = Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5);
+                (-(p - c).length_squared() / (r * r)).exp()
+            })
+            .collect()
+    }
+
+    fn centroid(d: Dims, f: &[f32]) -> Vec3 {
+        let mut s = Vec3::ZERO;
+        let mut m = 0.0;
+        for (n, &v) in f.iter().enumerate() {
+            let (i, j, k) = d.ijk(n);
+            s += Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5) * v;
+            m += v;
+        }
+        s / m
+    }
+
+    #[test]
+    fn sparse_sampling_at_lattice_points_equals_the_full_stencil() {
+        let d = Dims::new(7, 6, 5);
+        let f: Vec<f32> = (0..d.face(1).len())
+            .map(|n| ((n * 7919) % 113) as f32 * 0.37 - 20.0)
+            .collect();
+        let target = Layout::face(d, 1);
+        for from in [
+            Layout::cells(d),
+            Layout::face(d, 0),
+            Layout::face(d, 1),
+            Layout::face(d, 2),
+        ] {
+            for k in 0..from.dims.nz {
+                for j in 0..from.dims.ny {
+                    for i in 0..from.dims.nx {
+                        let g = Vec3::new(i as f32, j as f32, k as f32) + from.offset;
+                        let (a, b) = (sample(&f, target, g), sample_sparse(&f, target, g));
+                        assert!(a == b, "{g}: {a} vs {b}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The lattice tables give, at every lattice point of every layout, the stencil the
+    /// scalar code computes, and regular blocks are what `regular` says.
+    #[test]
+    fn lattice_tables_are_the_stencils_of_the_lattice_points() {
+        let d = Dims::new(21, 9, 7);
+        let mut regular_blocks = 0;
+        for l in [
+            Layout::cells(d),
+            Layout::face(d, 0),
+            Layout::face(d, 1),
+            Layout::face(d, 2),
+        ] {
+            for a in 0..3 {
+                let t = LatticeAxes::new(l, d, a);
+                let c = Layout::face(d, a);
+                let ld = l.dims;
+                for cell in 0..ld.len() {
+                    let (i, j, k) = ld.ijk(cell);
+                    let g = Vec3::new(i as f32, j as f32, k as f32) + l.offset;
+                    let (b, _, w) = stencil(c, g);
+                    let (bx, tx) = t.x[i];
+                    let (by, ty) = t.y[j];
+                    let (bz, tz) = t.z[k];
+                    let cd = c.dims;
+                    assert_eq!(b, cd.idx(bx as usize, by as usize, bz as usize));
+                    assert_eq!(
+                        [w.x, w.y, w.z].map(f32::to_bits),
+                        [tx, ty, tz].map(f32::to_bits)
+                    );
+                    if t.regular[i] {
+                        regular_blocks += 1;
+                        for m in 0..8 {
+                            let gm = g + Vec3::new(m as f32, 0.0, 0.0);
+                            let (bm, _, wm) = stencil(c, gm);
+                            assert_eq!((bm, wm.x.to_bits()), (b + m, w.x.to_bits()));
+                        }
+                    }
+                }
+            }
+        }
+        assert!(regular_blocks > 0);
+    }
+
+    #[test]
+    fn uniform_flow_translates_a_blob_and_maccormack_keeps_its_peak() {
+        let d = Dims::new(32, 32, 32);
+        let (u, v, w) = uniform_velocity(d, Vec3::new(1.0, 0.5, 0.0));
+        let vel = Velocity {
+            dims: d,
+            u: &u,
+            v: &v,
+            w: &w,
+        };
+        let l = Layout::cells(d);
+        let mut peaks = Vec::new();
+        for scheme in [Scheme::SemiLagrangian, Scheme::MacCormack] {
+            let mut f = blob(d, Vec3::new(10.0, 10.0, 16.0), 3.0);
+            let mut dst = vec![0.0; d.len()];
+            let mut scratch = vec![0.0; d.len()];
+            let mut points = vec![0u32; d.len()];
+            for _ in 0..10 {
+                // 0.7 cells per step along x
+                let mut fields = [Field {
+                    src: &f,
+                    dst: &mut dst,
+                    scratch: &mut scratch,
+                }];
+                advect(scheme, &mut fields, l, vel, 0.7, &mut points);
+                std::mem::swap(&mut f, &mut dst);
+            }
+            let c = centroid(d, &f);
+            assert!(
+                (c - Vec3::new(17.0, 13.5, 16.0)).length() < 0.1,
+                "{scheme:?}: {c}"
+            );
+            let peak = f.iter().cloned().fold(0.0, f32::max);
+            assert!(
+                peak <= 1.0 + 1e-6,
+                "clamp keeps values within the source range"
+            );
+            peaks.push(peak);
+        }
+        assert!(
+            peaks[1] > peaks[0] + 0.05,
+            "MacCormack is less diffusive: {peaks:?}"
+        );
+    }
+}

@@ -1,0 +1,381 @@
+//! The linear system of one multigrid level: which cells are unknowns, the diagonal of
+//! the 7-point operator (open-face counts, or face fractions on a coarse level whose
+//! faces are partly blocked), the stencil cell by cell (the definition the row kernels
+//! of `rows` reproduce), and the operator applied to a whole level (`residual`).
+
+use super::rows::{residual_row, row_diag, row_nb_sums};
+use super::{Sides, serial_slabs};
+use crate::sim::field::{Dims, SUM_CHUNK, SharedMut, det_dot};
+use crate::sim::simd::chunk_dot;
+use rayon::prelude::*;
+
+/// One multigrid level: its cells, which are fluid, and the stencil diagonal.
+#[derive(Debug, Clone)]
+pub(super) struct Level {
+    pub(super) dims: Dims,
+    /// 1 = fluid (an unknown), 0 = solid / not part of the system.
+    pub(super) fluid: Vec<u8>,
+    /// Diagonal of the plain operator (a count of open faces, 0..=6, so a byte holds it
+    /// exactly: a quarter of the memory and bandwidth of f32); 0 outside the fluid.
+    /// Empty on a level with `weights`, whose diagonal is `Weights::diag`.
+    pub(super) diag: Vec<u8>,
+    pub(super) x: Vec<f32>,
+    pub(super) b: Vec<f32>,
+    pub(super) r: Vec<f32>,
+    /// Face weights of a coarse level whose faces are partly blocked (see `Weights`);
+    /// None where the plain operator is exact (every face fully open or fully shut).
+    pub(super) weights: Option<Weights>,
+}
+
+/// The operator of a coarse level as face fractions: `w[a]` (laid out like the velocity
+/// component a, one more layer along a) holds for each coarse face the fraction of the
+/// fine faces under it that are open (fluid on both sides, or fluid against an open
+/// side), and `diag` their sum per cell. A thin channel of the fine grid then stays a
+/// thin connection on the coarse levels instead of a cell-wide one; where every fraction
+/// is 0 or 1 and matches the plain operator the level keeps the plain (fast) path.
+#[derive(Debug, Clone)]
+pub(super) struct Weights {
+    pub(super) w: [Vec<f32>; 3],
+    pub(super) diag: Vec<f32>,
+}
+
+/// Weight of face `fi` (an index triple of `d.face(a)`) in the plain operator on `fluid`:
+/// 1 between two fluid cells and between a fluid cell and an open side, else 0 (the
+/// counts `build_diag` adds up).
+fn plain_face_weight(d: Dims, fluid: &[u8], a: usize, fi: [usize; 3], open: &Sides) -> f32 {
+    // the cell `back` layers below the face along a
+    let cell = |back: usize| {
+        let mut c = fi;
+        c[a] -= back;
+        fluid[d.idx(c[0], c[1], c[2])] != 0
+    };
+    let open_face = if fi[a] == 0 {
+        open[2 * a] && cell(0)
+    } else if fi[a] == d.axis_len(a) {
+        open[2 * a + 1] && cell(1)
+    } else {
+        cell(0) && cell(1)
+    };
+    f32::from(u8::from(open_face))
+}
+
+impl Level {
+    /// Weight of face `fi` (an index triple of `dims.face(a)`) of this level.
+    fn face_weight(&self, a: usize, fi: [usize; 3], open: &Sides) -> f32 {
+        match &self.weights {
+            Some(w) => w.w[a][self.dims.face(a).idx(fi[0], fi[1], fi[2])],
+            None => plain_face_weight(self.dims, &self.fluid, a, fi, open),
+        }
+    }
+
+    /// Face fractions of the level of dims `cd` made from this one, or None when they
+    /// are all 0 or 1 and agree with the plain operator on `cfluid`.
+    pub(super) fn coarse_weights(&self, cd: Dims, cfluid: &[u8], open: &Sides) -> Option<Weights> {
+        let fd = self.dims;
+        let w: [Vec<f32>; 3] = std::array::from_fn(|a| {
+            let cf = cd.face(a);
+            let (b1, b2) = ((a + 1) % 3, (a + 2) % 3);
+            (0..cf.len())
+                .map(|f| {
+                    let (i, j, k) = cf.ijk(f);
+                    let ci = [i, j, k];
+                    let mut sum = 0.0f32;
+                    for o1 in 0..2 {
+                        for o2 in 0..2 {
+                            let mut fi = [0; 3];
+                            fi[a] = (2 * ci[a]).min(fd.axis_len(a));
+                            fi[b1] = 2 * ci[b1] + o1;
+                            fi[b2] = 2 * ci[b2] + o2;
+                            if fi[b1] < fd.axis_len(b1) && fi[b2] < fd.axis_len(b2) {
+                                sum += self.face_weight(a, fi, open);
+                            }
+                        }
+                    }
+                    sum / 4.0
+                })
+                .collect()
+        });
+        let diag: Vec<f32> = (0..cd.len())
+            .map(|c| {
+                if cfluid[c] == 0 {
+                    return 0.0;
+                }
+                let (i, j, k) = cd.ijk(c);
+                let mut s = 0.0;
+                for (a, wa) in w.iter().enumerate() {
+                    let f = cd.face(a);
+                    let mut hi = [i, j, k];
+                    hi[a] += 1;
+                    s += wa[f.idx(i, j, k)] + wa[f.idx(hi[0], hi[1], hi[2])];
+                }
+                s
+            })
+            .collect();
+        let exact = (0..3).all(|a| {
+            let cf = cd.face(a);
+            (0..cf.len()).all(|f| {
+                let (i, j, k) = cf.ijk(f);
+                w[a][f] == plain_face_weight(cd, cfluid, a, [i, j, k], open)
+            })
+        });
+        (!exact).then_some(Weights { w, diag })
+    }
+
+    pub(super) fn new(dims: Dims, fluid: Vec<u8>, open: &Sides) -> Self {
+        let diag = build_diag(dims, &fluid, open);
+        // A fluid cell whose every neighbour is solid or a closed side has no equation:
+        // drop it from the system so the operator stays non-singular on that cell.
+        let fluid: Vec<u8> = fluid
+            .iter()
+            .zip(&diag)
+            .map(|(&f, &d)| u8::from(f == 1 && d > 0))
+            .collect();
+        let n = dims.len();
+        Self {
+            dims,
+            fluid,
+            diag,
+            x: vec![0.0; n],
+            b: vec![0.0; n],
+            r: vec![0.0; n],
+            weights: None,
+        }
+    }
+
+    /// A coarse level with face fractions `w` (see `Weights`): cells without an open
+    /// face leave the system.
+    pub(super) fn weighted(dims: Dims, fluid: Vec<u8>, w: Weights) -> Self {
+        let fluid: Vec<u8> = fluid
+            .iter()
+            .zip(&w.diag)
+            .map(|(&f, &d)| u8::from(f == 1 && d > 0.0))
+            .collect();
+        let n = dims.len();
+        Self {
+            dims,
+            diag: Vec::new(),
+            fluid,
+            x: vec![0.0; n],
+            b: vec![0.0; n],
+            r: vec![0.0; n],
+            weights: Some(w),
+        }
+    }
+}
+
+/// Weighted neighbour sum of cell (i, j, k) of a level with face fractions, in
+/// `nb_sum_by`'s order.
+#[inline(always)]
+pub(super) fn weighted_nb_sum(
+    d: Dims,
+    w: &Weights,
+    p: impl Fn(usize) -> f32,
+    (i, j, k): (usize, usize, usize),
+    c: usize,
+) -> f32 {
+    let [wx, wy, wz] = &w.w;
+    let (fx, fy, fz) = (d.face(0), d.face(1), d.face(2));
+    let mut s = 0.0;
+    if i > 0 {
+        s += wx[fx.idx(i, j, k)] * p(c - 1);
+    }
+    if i + 1 < d.nx {
+        s += wx[fx.idx(i + 1, j, k)] * p(c + 1);
+    }
+    if j > 0 {
+        s += wy[fy.idx(i, j, k)] * p(c - d.nx);
+    }
+    if j + 1 < d.ny {
+        s += wy[fy.idx(i, j + 1, k)] * p(c + d.nx);
+    }
+    if k > 0 {
+        s += wz[fz.idx(i, j, k)] * p(c - d.slab());
+    }
+    if k + 1 < d.nz {
+        s += wz[fz.idx(i, j, k + 1)] * p(c + d.slab());
+    }
+    s
+}
+
+fn build_diag(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
+    let mut diag = vec![0u8; d.len()];
+    diag.par_chunks_mut(d.slab())
+        .enumerate()
+        .for_each(|(k, slab)| {
+            for j in 0..d.ny {
+                for i in 0..d.nx {
+                    let c = d.idx(i, j, k);
+                    if fluid[c] == 0 {
+                        continue;
+                    }
+                    let mut n = 0u8;
+                    let mut side = |inside: bool, nb: usize, open_side: bool| {
+                        if inside {
+                            n += fluid[nb];
+                        } else if open_side {
+                            n += 1;
+                        }
+                    };
+                    side(i > 0, c.wrapping_sub(1), open[0]);
+                    side(i + 1 < d.nx, c + 1, open[1]);
+                    side(j > 0, c.wrapping_sub(d.nx), open[2]);
+                    side(j + 1 < d.ny, c + d.nx, open[3]);
+                    side(k > 0, c.wrapping_sub(d.slab()), open[4]);
+                    side(k + 1 < d.nz, c + d.slab(), open[5]);
+                    slab[j * d.nx + i] = n;
+                }
+            }
+        });
+    diag
+}
+
+/// Whether row (j, k) is away from the y and z faces (callers hoist this out of their
+/// i loops, so that only i is tested per cell).
+#[inline(always)]
+pub(super) fn inner_row(d: Dims, j: usize, k: usize) -> bool {
+    j > 0 && j + 1 < d.ny && k > 0 && k + 1 < d.nz
+}
+
+/// Sum of the in-domain neighbour values of cell (i, j, k) (non-fluid cells hold zero),
+/// reading values through `p`; `inner` is `inner_row(d, j, k)`.
+#[inline(always)]
+pub(super) fn nb_sum_by(
+    d: Dims,
+    p: impl Fn(usize) -> f32,
+    (i, j, k): (usize, usize, usize),
+    c: usize,
+    inner: bool,
+) -> f32 {
+    if inner && i > 0 && i + 1 < d.nx {
+        // interior: no edge tests (the common case)
+        return p(c - 1) + p(c + 1) + p(c - d.nx) + p(c + d.nx) + p(c - d.slab()) + p(c + d.slab());
+    }
+    let mut s = 0.0;
+    if i > 0 {
+        s += p(c - 1);
+    }
+    if i + 1 < d.nx {
+        s += p(c + 1);
+    }
+    if j > 0 {
+        s += p(c - d.nx);
+    }
+    if j + 1 < d.ny {
+        s += p(c + d.nx);
+    }
+    if k > 0 {
+        s += p(c - d.slab());
+    }
+    if k + 1 < d.nz {
+        s += p(c + d.slab());
+    }
+    s
+}
+
+#[inline(always)]
+pub(super) fn nb_sum(d: Dims, p: &[f32], ijk: (usize, usize, usize), c: usize, inner: bool) -> f32 {
+    nb_sum_by(d, |n| p[n], ijk, c, inner)
+}
+
+/// out = b − A x (or A x when `b` is None), zero outside the fluid (`weights` for a
+/// level with face fractions, then `diag` is unused); then `after(k, slab)` on each
+/// finished z-slab of `out` while it is in cache. Returns what `after` gave, by slab.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn residual<R: Send>(
+    d: Dims,
+    diag: &[u8],
+    weights: Option<&Weights>,
+    fluid: &[u8],
+    x: &[f32],
+    b: Option<&[f32]>,
+    out: &mut [f32],
+    after: impl Fn(usize, &[f32]) -> R + Sync,
+) -> Vec<R> {
+    let nx = d.nx;
+    out.par_chunks_mut(d.slab())
+        .with_min_len(serial_slabs(d))
+        .enumerate()
+        .map_init(
+            || vec![0.0f32; nx],
+            |nb, (k, slab)| {
+                for j in 0..d.ny {
+                    let row = d.idx(0, j, k);
+                    let o = &mut slab[j * nx..(j + 1) * nx];
+                    if nx < 3 {
+                        for (i, o) in o.iter_mut().enumerate() {
+                            let c = row + i;
+                            *o = if fluid[c] == 0 {
+                                0.0
+                            } else {
+                                let ax = match weights {
+                                    Some(w) => {
+                                        w.diag[c] * x[c]
+                                            - weighted_nb_sum(d, w, |n| x[n], (i, j, k), c)
+                                    }
+                                    None => {
+                                        f32::from(diag[c]) * x[c]
+                                            - nb_sum(d, x, (i, j, k), c, inner_row(d, j, k))
+                                    }
+                                };
+                                b.map_or(ax, |b| b[c] - ax)
+                            };
+                        }
+                        continue;
+                    }
+                    let dg = row_diag(d, diag, weights, j, k);
+                    let nb = &mut nb[..nx];
+                    row_nb_sums(d, x, j, k, dg, nb);
+                    let fl = &fluid[row..row + nx];
+                    residual_row(
+                        o,
+                        &x[row..row + nx],
+                        nb,
+                        dg,
+                        b.map(|b| &b[row..row + nx]),
+                        fl,
+                    );
+                }
+                after(k, slab)
+            },
+        )
+        .collect()
+}
+
+/// The finest-level `residual` into `out` and Σ outᵢ·withᵢ (Σ outᵢ² without `with`) as
+/// `det_sum` forms it (same chunks, same order, so the same bits), each slab's chunks
+/// summed into `slots` (one per chunk, the solver's `dots`) right after the slab is
+/// written; with no slots (slabs not whole chunks) a separate pass.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn residual_dot(
+    d: Dims,
+    diag: &[u8],
+    fluid: &[u8],
+    x: &[f32],
+    b: Option<&[f32]>,
+    out: &mut [f32],
+    with: Option<&[f32]>,
+    slots: &mut [f64],
+) -> f64 {
+    let ns = d.slab();
+    if slots.is_empty() {
+        residual(d, diag, None, fluid, x, b, out, |_, _| ());
+        let out = &*out;
+        return det_dot(out, with.unwrap_or(out));
+    }
+    let per_slab = ns / SUM_CHUNK;
+    assert!(
+        ns.is_multiple_of(SUM_CHUNK) && slots.len() == d.nz * per_slab,
+        "residual_dot: one slot per chunk of whole-chunk slabs"
+    );
+    let sp = SharedMut(slots.as_mut_ptr());
+    residual(d, diag, None, fluid, x, b, out, |k, slab| {
+        for (c, ch) in slab.chunks(SUM_CHUNK).enumerate() {
+            let lo = k * ns + c * SUM_CHUNK;
+            let v = chunk_dot(ch, with.map_or(ch, |w| &w[lo..lo + ch.len()]));
+            // SAFETY: slot k·per_slab + c (< slots.len(), asserted) belongs to slab k,
+            // which exactly one task finishes
+            unsafe { *sp.at(k * per_slab + c) = v };
+        }
+    });
+    slots.iter().sum()
+}

@@ -1,0 +1,350 @@
+//! The solver's tests: convergence (flat iteration counts, thin channels, a closed box)
+//! and the fused passes against the per-cell definitions, bit for bit, on 1–4 threads.
+
+use super::smoother::{Pass, smooth, smooth_dot};
+use super::system::{Level, inner_row, nb_sum, residual, weighted_nb_sum};
+use super::transfer::{Coarse, prolong_slab};
+use super::*;
+use crate::sim::field::on_threads;
+
+fn random_rhs(n: usize, seed: u64) -> Vec<f32> {
+    let mut s = seed;
+    (0..n)
+        .map(|_| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 33) as f32 / (1u64 << 31) as f32) - 0.5
+        })
+        .collect()
+}
+
+fn iterations_for(n: usize) -> usize {
+    let d = Dims::new(n, n, n);
+    let mut fluid = vec![1u8; d.len()];
+    // a solid block in the middle, so the hierarchy has to cope with obstacles
+    for k in n / 3..n / 2 {
+        for j in n / 3..2 * n / 3 {
+            for i in n / 4..n / 2 {
+                fluid[d.idx(i, j, k)] = 0;
+            }
+        }
+    }
+    let mut open = [false; 6];
+    open[3] = true; // open top, like a smoke scene
+    let mut solver = PoissonSolver::new(d, &fluid, open);
+    let b = random_rhs(d.len(), 7);
+    let mut p = vec![0.0; d.len()];
+    let st = solver.solve(&mut b.clone(), &mut p, SolveParams::default());
+    assert!(st.relative_residual <= 1e-5, "{st:?}");
+    // Check the reported residual independently.
+    let mut ap = vec![0.0; d.len()];
+    solver.apply(&p, &mut ap);
+    let (mut rr, mut bb) = (0.0f64, 0.0f64);
+    for c in 0..d.len() {
+        if solver.fluid()[c] != 0 {
+            rr += ((b[c] - ap[c]) as f64).powi(2);
+            bb += (b[c] as f64).powi(2);
+        }
+    }
+    assert!((rr / bb).sqrt() <= 1.01e-5);
+    st.iterations
+}
+
+#[test]
+fn mgpcg_converges_with_flat_iteration_count() {
+    let small = iterations_for(32);
+    let large = iterations_for(64);
+    eprintln!("MGPCG iterations: 32³ {small}, 64³ {large}");
+    assert!(small <= 20, "32³ took {small} iterations");
+    assert!(large <= small + 3, "32³: {small}, 64³: {large}");
+}
+
+/// A wall across the box with a one-cell slit (the rocket's underground channel in
+/// miniature): the coarse levels carry the slit as face fractions, which keeps the
+/// iteration count within a bound the plain coarse operator exceeds. A box without
+/// solids keeps the plain operator on every level.
+#[test]
+fn a_thin_slit_keeps_the_iteration_count_low() {
+    let n = 64;
+    let d = Dims::new(n, n, n);
+    let mut fluid = vec![1u8; d.len()];
+    for k in 0..n {
+        for i in 0..n {
+            for j in n / 3..n / 3 + 3 {
+                if i != n / 2 + 1 {
+                    fluid[d.idx(i, j, k)] = 0;
+                }
+            }
+        }
+    }
+    let mut open = [false; 6];
+    open[3] = true;
+    let mut solver = PoissonSolver::new(d, &fluid, open);
+    let mut b = random_rhs(d.len(), 5);
+    let mut p = vec![0.0; d.len()];
+    let st = solver.solve(&mut b, &mut p, SolveParams::default());
+    eprintln!("slit 64³: {st:?}");
+    assert!(solver.levels[1..].iter().any(|l| l.weights.is_some()));
+    assert!(st.relative_residual <= 1e-5, "{st:?}");
+    assert!(st.iterations <= 15, "{st:?}");
+    let plain = PoissonSolver::new(d, &vec![1u8; d.len()], open);
+    assert!(plain.levels.iter().all(|l| l.weights.is_none()));
+}
+
+/// The level's smoothing passes and residual one cell at a time, straight from the
+/// definitions (`nb_sum` / `weighted_nb_sum`): the reference of the row kernels.
+fn reference_pass(lv: &mut Level, pass: Pass) {
+    let d = lv.dims;
+    for c in 0..d.len() {
+        let (i, j, k) = d.ijk(c);
+        let red = (i + j + k) % 2 == 0;
+        let diag = |c: usize| match &lv.weights {
+            Some(w) => w.diag[c],
+            None => f32::from(lv.diag[c]),
+        };
+        match pass {
+            Pass::FirstRed => {
+                lv.x[c] = if red && lv.fluid[c] != 0 {
+                    (lv.b[c] + 0.0) / diag(c)
+                } else {
+                    0.0
+                };
+            }
+            Pass::Colour(col) if (i + j + k) % 2 == col && lv.fluid[c] != 0 => {
+                let nb = match &lv.weights {
+                    Some(w) => weighted_nb_sum(d, w, |n| lv.x[n], (i, j, k), c),
+                    None => nb_sum(d, &lv.x, (i, j, k), c, inner_row(d, j, k)),
+                };
+                lv.x[c] = (lv.b[c] + nb) / diag(c);
+            }
+            Pass::Colour(_) => {}
+            Pass::Prolong(_) => unreachable!("the prolongation test forms it itself"),
+            Pass::Residual => {
+                lv.r[c] = if lv.fluid[c] == 0 {
+                    0.0
+                } else {
+                    let ax = match &lv.weights {
+                        Some(w) => {
+                            w.diag[c] * lv.x[c] - weighted_nb_sum(d, w, |n| lv.x[n], (i, j, k), c)
+                        }
+                        None => {
+                            f32::from(lv.diag[c]) * lv.x[c]
+                                - nb_sum(d, &lv.x, (i, j, k), c, inner_row(d, j, k))
+                        }
+                    };
+                    lv.b[c] - ax
+                };
+            }
+        }
+    }
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn fused_smoothing_and_the_residual_equal_the_per_cell_definitions_bit_for_bit() {
+    // a plain level with scattered solids and a level with face fractions (the first
+    // coarse level of a 64³ box with a slit wall)
+    let d = Dims::new(41, 36, 48);
+    let mut fluid: Vec<u8> = random_rhs(d.len(), 9)
+        .iter()
+        .map(|&r| u8::from(r > -0.35))
+        .collect();
+    fluid[d.idx(5, 5, 5)] = 1;
+    let plain = PoissonSolver::new(d, &fluid, [true, false, false, true, false, true]);
+    let n = 64;
+    let sd = Dims::new(n, n, n);
+    let mut slit = vec![1u8; sd.len()];
+    for (c, f) in slit.iter_mut().enumerate() {
+        let (i, j, _) = sd.ijk(c);
+        if (n / 3..n / 3 + 3).contains(&j) && i != n / 2 + 1 {
+            *f = 0;
+        }
+    }
+    let weighted = PoissonSolver::new(sd, &slit, [false, false, false, true, false, false]);
+    let passes = [
+        Pass::FirstRed,
+        Pass::Colour(1),
+        Pass::Colour(0),
+        Pass::Colour(1),
+        Pass::Residual,
+    ];
+    assert!(
+        plain.levels[0].weights.is_none() && weighted.levels[1].weights.is_some(),
+        "one plain level and one with face fractions are under test"
+    );
+    for mut lv in [plain.levels[0].clone(), weighted.levels[1].clone()] {
+        assert!(
+            lv.dims.len() >= SERIAL_BELOW,
+            "the parallel schedule is under test"
+        );
+        lv.b = random_rhs(lv.dims.len(), 11);
+        let mut want = lv.clone();
+        for &p in &passes {
+            reference_pass(&mut want, p);
+        }
+        for &p in &[Pass::Colour(0), Pass::Colour(1)] {
+            reference_pass(&mut want, p);
+        }
+        for threads in [1, 2, 3, 4] {
+            let mut got = lv.clone();
+            on_threads(threads, || {
+                smooth(&mut got, &passes);
+                smooth(&mut got, &[Pass::Colour(0), Pass::Colour(1)]);
+            });
+            assert_eq!(
+                bits(&got.x),
+                bits(&want.x),
+                "{threads} threads, weighted: {}",
+                lv.weights.is_some()
+            );
+            assert_eq!(
+                bits(&got.r),
+                bits(&want.r),
+                "{threads} threads: residual pass"
+            );
+        }
+        // the residual against b − A x cell by cell
+        let x = want.x.clone();
+        let mut r = vec![0.0; x.len()];
+        residual(
+            lv.dims,
+            &lv.diag,
+            lv.weights.as_ref(),
+            &lv.fluid,
+            &x,
+            Some(&lv.b),
+            &mut r,
+            |_, _| (),
+        );
+        let dd = lv.dims;
+        for c in 0..dd.len() {
+            let (i, j, k) = dd.ijk(c);
+            let want_r = if lv.fluid[c] == 0 {
+                0.0
+            } else {
+                match &lv.weights {
+                    Some(w) => {
+                        lv.b[c]
+                            - (w.diag[c] * x[c] - weighted_nb_sum(dd, w, |n| x[n], (i, j, k), c))
+                    }
+                    None => {
+                        lv.b[c]
+                            - (f32::from(lv.diag[c]) * x[c]
+                                - nb_sum(dd, &x, (i, j, k), c, inner_row(dd, j, k)))
+                    }
+                }
+            };
+            assert_eq!(
+                r[c].to_bits(),
+                want_r.to_bits(),
+                "residual at {:?}",
+                (i, j, k)
+            );
+        }
+    }
+}
+
+#[test]
+fn r_dot_z_summed_by_the_last_pass_equals_its_own_pass_bit_for_bit() {
+    // slabs of 64 × 64 = one SUM_CHUNK; scattered solids, one open side
+    let d = Dims::new(64, 64, 40);
+    let fluid: Vec<u8> = random_rhs(d.len(), 31)
+        .iter()
+        .map(|&r| u8::from(r > -0.4))
+        .collect();
+    let open = [false, false, false, true, false, false];
+    let solver = PoissonSolver::new(d, &fluid, open);
+    assert_eq!(solver.dots.len(), d.len() / SUM_CHUNK);
+    let mut lv = solver.levels[0].clone();
+    lv.b = random_rhs(d.len(), 32);
+    let passes = [
+        Pass::FirstRed,
+        Pass::Colour(1),
+        Pass::Colour(0),
+        Pass::Colour(1),
+    ];
+    for threads in [1, 2, 3] {
+        let mut got = lv.clone();
+        let mut dots = vec![f64::NAN; d.len() / SUM_CHUNK];
+        on_threads(threads, || smooth_dot(&mut got, &passes, Some(&mut dots)));
+        let want = det_dot(&got.b, &got.x);
+        let sum: f64 = dots.iter().sum();
+        assert_eq!(sum.to_bits(), want.to_bits(), "{threads} threads");
+    }
+    // a whole solve: fused r·z against the separate pass (the solver without slots)
+    let b = random_rhs(d.len(), 33);
+    let params = SolveParams {
+        tolerance: 1e-6,
+        max_iterations: 40,
+    };
+    let run = |fused: bool| {
+        let mut s = solver.clone();
+        if !fused {
+            s.dots.clear();
+        }
+        let (mut bb, mut p) = (b.clone(), vec![0.0; d.len()]);
+        let stats = s.solve(&mut bb, &mut p, params);
+        (stats.iterations, bits(&p))
+    };
+    let (fused, separate) = (run(true), run(false));
+    assert!(fused.0 > 2, "{} iterations", fused.0);
+    assert_eq!(fused, separate);
+}
+
+#[test]
+fn the_fused_prolongation_pass_equals_prolongation_then_smoothing() {
+    let n = 48;
+    let d = Dims::new(n, n + 2, n - 3);
+    let mut fluid = vec![1u8; d.len()];
+    for (c, f) in fluid.iter_mut().enumerate() {
+        let (i, j, _) = d.ijk(c);
+        if j == n / 3 && i != 7 {
+            *f = 0;
+        }
+    }
+    let solver = PoissonSolver::new(d, &fluid, [false, false, false, true, false, false]);
+    let (fine, coarse) = (&solver.levels[0], &solver.levels[1]);
+    let cx = random_rhs(coarse.dims.len(), 21);
+    let c = Coarse {
+        t: &solver.transfers[0],
+        dims: coarse.dims,
+        x: &cx,
+    };
+    let mut lv = fine.clone();
+    lv.b = random_rhs(d.len(), 22);
+    lv.x = random_rhs(d.len(), 23);
+    let mut want = lv.clone();
+    let mut tmp = vec![0.0; d.nx];
+    for (k, slab) in want.x.chunks_mut(d.slab()).enumerate() {
+        prolong_slab(c, d, &fine.fluid, k, slab, &mut tmp);
+    }
+    for p in [Pass::Colour(1), Pass::Colour(0)] {
+        reference_pass(&mut want, p);
+    }
+    for threads in [1, 2, 3] {
+        let mut got = lv.clone();
+        on_threads(threads, || {
+            smooth(
+                &mut got,
+                &[Pass::Prolong(c), Pass::Colour(1), Pass::Colour(0)],
+            )
+        });
+        assert_eq!(bits(&got.x), bits(&want.x), "{threads} threads");
+    }
+}
+
+#[test]
+fn closed_box_is_solved_up_to_a_constant() {
+    let d = Dims::new(16, 16, 16);
+    let fluid = vec![1u8; d.len()];
+    let mut solver = PoissonSolver::new(d, &fluid, [false; 6]);
+    let mut b = random_rhs(d.len(), 3);
+    remove_mean(&mut b, &fluid);
+    let mut p = vec![0.0; d.len()];
+    let st = solver.solve(&mut b, &mut p, SolveParams::default());
+    assert!(st.relative_residual <= 1e-5, "{st:?}");
+}
