@@ -92,7 +92,7 @@ pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
                 + g.v.len()
                 + g.w.len()
                 + (1 + CHANNELS.len()) * g.dims.len()
-                + 13 * ps.len()),
+                + 14 * ps.len()),
     );
     buf.extend_from_slice(MAGIC);
     buf.extend_from_slice(&(head.len() as u32).to_le_bytes());
@@ -111,6 +111,7 @@ pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
         &ps.radius,
         &ps.temperature,
         &ps.age,
+        &ps.ambient,
     ] {
         push_f32(&mut buf, f);
     }
@@ -188,7 +189,14 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
     };
     let x = to_vec3(take(3 * np)?);
     let v = to_vec3(take(3 * np)?);
-    let rest = [take(np)?, take(np)?, take(np)?, take(np)?, take(np)?];
+    let rest = [
+        take(np)?,
+        take(np)?,
+        take(np)?,
+        take(np)?,
+        take(np)?,
+        take(np)?,
+    ];
     if !payload.is_empty() {
         return Err(bad("trailing bytes"));
     }
@@ -199,7 +207,7 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
     g.render_density.iter_mut().for_each(|x| *x = 0.0);
     g.impulses.clear();
     g.divergence_target.clear();
-    let [density, ref_density, radius, temp, age] = rest;
+    let [density, ref_density, radius, temp, age, ambient] = rest;
     let ps = &mut sim.particles;
     (
         ps.x,
@@ -209,7 +217,8 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
         ps.radius,
         ps.temperature,
         ps.age,
-    ) = (x, v, density, ref_density, radius, temp, age);
+        ps.ambient,
+    ) = (x, v, density, ref_density, radius, temp, age, ambient);
     for (e, rng) in sim.emitters.iter_mut().zip(header.rngs) {
         *e = Emitter {
             params: e.params.clone(),

@@ -203,6 +203,7 @@ fn coupled_setup() -> SimulationSetup {
             start_frame: 0,
             end_frame: -1,
             seed: 9,
+            ambient: 1.0,
         }],
         substeps: 3,
         grid_steps_per_frame: 1,

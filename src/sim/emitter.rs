@@ -48,6 +48,9 @@ pub struct EmitterParams {
     pub start_frame: i64,
     pub end_frame: i64,
     pub seed: u64,
+    /// Rest density of the particles' pressure (eq 7) as a fraction of their density at
+    /// birth: 1 = the gas leaves at ambient pressure, 0 = compressed gas that expands.
+    pub ambient: f32,
 }
 
 /// Emitter state that persists between frames (for resume, it must be saved).
@@ -77,28 +80,42 @@ impl Emitter {
         frame >= p.start_frame && (p.end_frame < 0 || frame <= p.end_frame)
     }
 
-    /// Emits this substep's particles at time `t` of frame `frame`; returns how many.
+    /// Emits the particles of the substep [t, t + dt] of frame `frame`, placed where they
+    /// are at its end; returns how many. A burst is born at `t`; the `rate` particles of
+    /// a continuous emission are born at stratified moments t + τ dt (τ in the k-th of
+    /// `rate` equal slices), each from where the emitter was then, and fly ballistically
+    /// for the rest of the substep, (1 − τ) dt, which is also their age.
     pub fn emit(
         &mut self,
         ps: &mut Particles,
         frame: i64,
         first_substep: bool,
         t: f32,
+        dt: f32,
         r0: f32,
     ) -> usize {
-        let mut count = 0;
-        if first_substep && frame == self.params.start_frame {
-            count += self.params.burst as usize;
-        }
-        if self.active(frame) {
-            count += self.params.rate as usize;
-        }
-        let origin = self.position_at(t);
-        let carrier = self.velocity_at(t);
+        let burst = if first_substep && frame == self.params.start_frame {
+            self.params.burst as usize
+        } else {
+            0
+        };
+        let rate = if self.active(frame) {
+            self.params.rate as usize
+        } else {
+            0
+        };
         let dir = self.params.direction.normalize_or(Vec3::Y);
         let (t1, t2) = dir.any_orthonormal_pair();
         let cos_max = self.params.spread_deg.to_radians().cos();
-        for _ in 0..count {
+        for n in 0..burst + rate {
+            let tau = if n < burst {
+                0.0
+            } else {
+                ((n - burst) as f32 + self.rng.random::<f32>()) / rate as f32
+            };
+            let born = t + tau * dt;
+            let origin = self.position_at(born);
+            let carrier = self.velocity_at(born);
             let offset = match self.params.shape {
                 EmitShape::Point => Vec3::ZERO,
                 EmitShape::Disc { radius } => {
@@ -124,14 +141,13 @@ impl Emitter {
             let sz = (1.0 - cz * cz).max(0.0).sqrt();
             let phi = std::f32::consts::TAU * self.rng.random::<f32>();
             let d = dir * cz + (t1 * phi.cos() + t2 * phi.sin()) * sz;
-            ps.push(
-                origin + offset,
-                carrier + d * self.params.speed,
-                r0,
-                self.params.temperature,
-            );
+            let v = carrier + d * self.params.speed;
+            let flown = (1.0 - tau) * dt;
+            ps.push(origin + offset + v * flown, v, r0, self.params.temperature);
+            *ps.age.last_mut().expect("just pushed") = flown;
+            *ps.ambient.last_mut().expect("just pushed") = self.params.ambient;
         }
-        count
+        burst + rate
     }
 }
 
@@ -154,6 +170,7 @@ mod tests {
             start_frame: 0,
             end_frame: -1,
             seed: 1,
+            ambient: 1.0,
         }
     }
 
@@ -161,7 +178,7 @@ mod tests {
     fn emits_rate_in_the_cone_and_moves() {
         let mut e = Emitter::new(params());
         let mut ps = Particles::default();
-        assert_eq!(e.emit(&mut ps, 0, true, 1.0, 0.015), 40);
+        assert_eq!(e.emit(&mut ps, 0, true, 1.0, 0.0, 0.015), 40);
         let origin = Vec3::new(0.5, 1.1, 0.5);
         for (x, v) in ps.x.iter().zip(&ps.v) {
             assert!((*x - origin).length() <= 0.02 + 1e-5);
@@ -176,8 +193,34 @@ mod tests {
         b.rate = 0;
         let mut e = Emitter::new(b);
         let mut ps = Particles::default();
-        assert_eq!(e.emit(&mut ps, 0, true, 0.0, 0.015), 800);
-        assert_eq!(e.emit(&mut ps, 0, false, 0.0, 0.015), 0);
-        assert_eq!(e.emit(&mut ps, 1, true, 0.0, 0.015), 0);
+        assert_eq!(e.emit(&mut ps, 0, true, 0.0, 0.0, 0.015), 800);
+        assert_eq!(e.emit(&mut ps, 0, false, 0.0, 0.0, 0.015), 0);
+        assert_eq!(e.emit(&mut ps, 1, true, 0.0, 0.0, 0.015), 0);
+    }
+
+    #[test]
+    fn a_substep_emits_a_stream_one_particle_per_time_slice() {
+        // straight up at 3 m/s from an emitter rising at 2 m/s: a particle born at
+        // t + τ dt starts at the emitter's position then and flies (1 − τ) dt at 5 m/s
+        let mut p = params();
+        p.direction = Vec3::Y;
+        p.spread_deg = 0.0;
+        p.acceleration = Vec3::ZERO;
+        p.velocity = Vec3::new(0.0, 2.0, 0.0);
+        let mut e = Emitter::new(p);
+        let mut ps = Particles::default();
+        let (t, dt) = (0.5, 0.01);
+        assert_eq!(e.emit(&mut ps, 0, false, t, dt, 0.015), 40);
+        let mut taus: Vec<f32> = ps.age.iter().map(|&a| 1.0 - a / dt).collect();
+        for (i, &tau) in taus.iter().enumerate() {
+            let born_y = 0.1 + 2.0 * (t + tau * dt);
+            let want = born_y + 5.0 * (1.0 - tau) * dt;
+            assert!((ps.x[i].y - want).abs() < 1e-5, "{} vs {want}", ps.x[i].y);
+        }
+        taus.sort_by(f32::total_cmp);
+        for (k, tau) in taus.iter().enumerate() {
+            let slice = (tau * 40.0).floor() as usize;
+            assert_eq!(slice, k, "one birth in each fortieth of the substep");
+        }
     }
 }

@@ -66,6 +66,10 @@ pub struct Particles {
     pub temperature: Vec<f32>,
     /// Seconds since emission.
     pub age: Vec<f32>,
+    /// The particle's rest density in eq 7 as a fraction of its reference density ρ_i0
+    /// (its emitter's `ambient`): 1 for gas that left its nozzle at ambient pressure, 0
+    /// for compressed gas, which pushes at any density.
+    pub ambient: Vec<f32>,
 }
 
 impl Particles {
@@ -83,6 +87,7 @@ impl Particles {
         self.radius.push(radius);
         self.temperature.push(temperature);
         self.age.push(0.0);
+        self.ambient.push(0.0);
     }
     /// Keeps the particles for which `keep[i]` is true, in order.
     pub fn retain_mask(&mut self, keep: &[bool]) {
@@ -103,6 +108,7 @@ impl Particles {
         r(&mut self.radius, keep);
         r(&mut self.temperature, keep);
         r(&mut self.age, keep);
+        r(&mut self.ambient, keep);
     }
     /// Σ m v.
     pub fn momentum(&self, mass: f32) -> [f64; 3] {
@@ -239,12 +245,27 @@ pub fn density_and_radius(ps: &mut Particles, grid: &NeighbourGrid, p: &SphParam
     }
 }
 
+/// Eq 7's pressure of each particle, with the rest density ρ_0 + a_i ρ_i0: the paper's
+/// ρ_0 plus the particle's own ambient share of its reference density (a jet's gas leaves
+/// its nozzle at the surrounding pressure, so it pushes only where it is compressed
+/// beyond its birth density; a burst of compressed gas has a_i = 0). Never below zero:
+/// an ideal gas has no tension, and negative SPH pressure pulls particles into clumps
+/// (the tensile instability).
+pub fn pressures(ps: &Particles, p: &SphParams) -> Vec<f32> {
+    ps.density
+        .iter()
+        .zip(&ps.ref_density)
+        .zip(&ps.ambient)
+        .map(|((&d, &d0), &a)| p.kp * (d - p.rho0 - a * d0).max(0.0))
+        .collect()
+}
+
 /// Pressure (eq 4) and viscosity (eq 5) accelerations, `a_i = Σ_j f_ij / m`.
 pub fn sph_accelerations(ps: &Particles, grid: &NeighbourGrid, p: &SphParams, out: &mut Vec<Vec3>) {
     let n = ps.len();
     let (x, v, rho, r) = (&ps.x, &ps.v, &ps.density, &ps.radius);
     let m = p.mass;
-    let pressure: Vec<f32> = rho.iter().map(|&d| p.kp * (d - p.rho0)).collect();
+    let pressure = pressures(ps, p);
     *out = (0..n)
         .into_par_iter()
         .with_min_len(64)
@@ -272,6 +293,23 @@ pub fn sph_accelerations(ps: &Particles, grid: &NeighbourGrid, p: &SphParams, ou
             f / m
         })
         .collect();
+}
+
+/// The largest step the SPH forces allow (Monaghan 1992's force condition,
+/// 0.25 √(r_i / |a_i|) over all particles); infinite without particles or forces.
+pub fn stable_step(ps: &Particles, acc: &[Vec3]) -> f32 {
+    ps.radius
+        .iter()
+        .zip(acc)
+        .map(|(&r, a)| {
+            let a = a.length();
+            if a > 0.0 {
+                0.25 * (r / a).sqrt()
+            } else {
+                f32::INFINITY
+            }
+        })
+        .fold(f32::INFINITY, f32::min)
 }
 
 /// Moves particles out of `shape` along its normal and removes their inward normal
@@ -312,6 +350,39 @@ mod tests {
             }
         }
         ps
+    }
+
+    #[test]
+    fn pressure_rests_at_the_ambient_share_of_the_birth_density_and_never_pulls() {
+        let p = SphParams {
+            kp: 2.0,
+            ..SphParams::default()
+        };
+        let mut ps = Particles::default();
+        for (rho, rho_birth, ambient) in [
+            (3.0, 2.0, 1.0),
+            (1.5, 2.0, 1.0),
+            (3.0, 2.0, 0.0),
+            (3.0, 2.0, 0.5),
+        ] {
+            ps.push(Vec3::ZERO, Vec3::ZERO, 0.015, 0.0);
+            *ps.density.last_mut().unwrap() = rho;
+            *ps.ref_density.last_mut().unwrap() = rho_birth;
+            *ps.ambient.last_mut().unwrap() = ambient;
+        }
+        // compressed beyond birth: pushes; expanded below it: no tension; a burst (0)
+        // pushes at any density; half ambient rests at half the birth density
+        assert_eq!(pressures(&ps, &p), vec![2.0, 0.0, 6.0, 4.0]);
+    }
+
+    #[test]
+    fn the_stable_step_is_monaghans_force_condition_over_all_particles() {
+        let mut ps = Particles::default();
+        ps.push(Vec3::ZERO, Vec3::ZERO, 0.01, 0.0);
+        ps.push(Vec3::ONE, Vec3::ZERO, 0.04, 0.0);
+        let acc = [Vec3::new(0.0, 100.0, 0.0), Vec3::new(0.0, 0.0, 0.0)];
+        assert!((stable_step(&ps, &acc) - 0.25 * (0.01f32 / 100.0).sqrt()).abs() < 1e-7);
+        assert_eq!(stable_step(&ps, &[Vec3::ZERO; 2]), f32::INFINITY);
     }
 
     #[test]

@@ -84,6 +84,9 @@ pub fn substeps_for_speed(
     (k.max(0.0) as usize).clamp(min, max)
 }
 
+/// Most SPH iterations in one particle substep (the last takes what is left).
+const MAX_SPH_ITERATIONS: usize = 16;
+
 /// Per-frame figures (the `stats.jsonl` record).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FrameReport {
@@ -103,6 +106,8 @@ pub struct FrameReport {
     pub momentum: [f64; 3],
     pub max_divergence: f64,
     pub pressure_iterations: usize,
+    /// SPH iterations this frame (K substeps, more where the SPH's stability asks).
+    pub sph_iterations: usize,
     pub pressure_residual: f64,
     pub sph_seconds: f64,
     pub grid_seconds: f64,
@@ -278,6 +283,49 @@ impl Simulation {
             let dtp = gp.dt / k as f32;
             for s in 0..k {
                 let ts = t0 + s as f32 * dtp;
+                // The SPH's own stability inside the paper's substep (Monaghan 1992:
+                // Δt ≤ 0.25 √(r_i / |a_i|)): where pressure peaks, the substep is taken
+                // in several iterations; emission and conversion stay once a substep.
+                let mut left = dtp;
+                for iteration in 1.. {
+                    let t = Instant::now();
+                    self.neighbours
+                        .build(&self.particles.x, sph::max_radius(&sp));
+                    sph::density_and_radius(&mut self.particles, &self.neighbours, &sp);
+                    rep.sph_seconds += stages.add("density", t);
+                    let t = Instant::now();
+                    sph::sph_accelerations(&self.particles, &self.neighbours, &sp, &mut self.acc);
+                    let stable = sph::stable_step(&self.particles, &self.acc);
+                    let step = if iteration >= MAX_SPH_ITERATIONS || stable >= left {
+                        left
+                    } else {
+                        left / (left / stable).ceil()
+                    };
+                    if let Some(dp) = self.setup.coupling.drag {
+                        let masses = self.masses();
+                        coupling::drag(
+                            &self.particles,
+                            &mut self.grid,
+                            gp,
+                            &dp,
+                            masses,
+                            step,
+                            &mut self.acc,
+                        );
+                    }
+                    rep.sph_seconds += stages.add("forces", t);
+                    let t = Instant::now();
+                    self.integrate(gp, step, rep);
+                    rep.sph_seconds += stages.add("integrate", t);
+                    rep.sph_iterations += 1;
+                    left -= step;
+                    if left <= 1e-6 * dtp {
+                        break;
+                    }
+                }
+                // emission is continuous in time: each particle of this substep is born at
+                // its own moment inside it and has flown the rest of it when it appears,
+                // so a jet is a stream, not a stack of discs one substep apart
                 let t = Instant::now();
                 for e in &mut self.emitters {
                     rep.emitted += e.emit(
@@ -285,33 +333,11 @@ impl Simulation {
                         self.frame + 1,
                         first && s == 0,
                         ts,
+                        dtp,
                         sp.r0,
                     );
                 }
                 rep.sph_seconds += stages.add("emit", t);
-                let t = Instant::now();
-                self.neighbours
-                    .build(&self.particles.x, sph::max_radius(&sp));
-                sph::density_and_radius(&mut self.particles, &self.neighbours, &sp);
-                rep.sph_seconds += stages.add("density", t);
-                let t = Instant::now();
-                sph::sph_accelerations(&self.particles, &self.neighbours, &sp, &mut self.acc);
-                if let Some(dp) = self.setup.coupling.drag {
-                    let masses = self.masses();
-                    coupling::drag(
-                        &self.particles,
-                        &mut self.grid,
-                        gp,
-                        &dp,
-                        masses,
-                        dtp,
-                        &mut self.acc,
-                    );
-                }
-                rep.sph_seconds += stages.add("forces", t);
-                let t = Instant::now();
-                self.integrate(gp, dtp, rep);
-                rep.sph_seconds += stages.add("integrate", t);
                 let t = Instant::now();
                 if let Some(cp) = self.setup.coupling.convert {
                     rep.converted += self.convert(gp, &cp);
