@@ -1,9 +1,9 @@
 //! `converter`: slow particles become grid velocity, smoke, temperature and effective
 //! pressure (eqs 11–15).
 
-use super::param::{input, output};
+use super::param::chain_ports;
 use super::{Cx, LIVE, Value};
-use crate::graph::{ErrorKind, GraphError, Node, NodeSpec, PortType};
+use crate::graph::{GraphError, Node, NodeSpec};
 use crate::sim::coupling::ConvertParams;
 
 pub const KIND: &str = "converter";
@@ -20,36 +20,20 @@ params! {
 }
 
 pub fn spec() -> NodeSpec {
+    let (inputs, outputs) = chain_ports("particles to convert", "the particles still fast");
     NodeSpec {
         kind: KIND,
         category: "coupling",
         description: "Converts slow particles into grid velocity, smoke, temperature and effective pressure (eqs 11–15).",
-        inputs: vec![input(
-            "particles",
-            PortType::Particles,
-            true,
-            false,
-            "particles to convert",
-        )],
-        outputs: vec![output(
-            "particles",
-            PortType::Particles,
-            "the particles still fast",
-        )],
+        inputs,
+        outputs,
         params: Params::specs(),
     }
 }
 
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let p = Params::read(n);
-    let mut chain = cx.chain(n, "particles")?.ok_or_else(|| {
-        cx.err(
-            ErrorKind::UnconnectedInput,
-            &n.id,
-            "`converter.particles` is not connected",
-            "wire the sph or drag node into it",
-        )
-    })?;
+    let mut chain = cx.required_chain(n)?;
     if chain.convert.is_some() {
         return Err(cx.misplaced(&n.id));
     }

@@ -1,9 +1,9 @@
 //! `divergence_source`: Feldman et al. 2003's artificial divergence inside a shape, the
 //! paper's grid-only baseline for the Arch.
 
-use super::param::{input, output};
+use super::param::source_ports;
 use super::{Cx, LIVE, RESET, Source, Value};
-use crate::graph::{GraphError, Node, NodeSpec, PortType};
+use crate::graph::{GraphError, Node, NodeSpec};
 use crate::sim::world::DivergenceSource;
 
 pub const KIND: &str = "divergence_source";
@@ -17,18 +17,13 @@ params! {
 }
 
 pub fn spec() -> NodeSpec {
+    let (inputs, outputs) = source_ports();
     NodeSpec {
         kind: KIND,
         category: "grid",
         description: "Artificial divergence inside a shape (Feldman et al. 2003), the paper's grid-only baseline.",
-        inputs: vec![input(
-            "shape",
-            PortType::Obstacles,
-            true,
-            false,
-            "region of the source",
-        )],
-        outputs: vec![output("sources", PortType::Sources, "the source")],
+        inputs,
+        outputs,
         params: Params::specs(),
     }
 }

@@ -1,8 +1,8 @@
 //! `drag`: the drag between particles and grid (eq 8); its reaction goes to the grid.
 
-use super::param::{input, output};
+use super::param::chain_ports;
 use super::{Cx, LIVE, Value};
-use crate::graph::{ErrorKind, GraphError, Node, NodeSpec, PortType};
+use crate::graph::{GraphError, Node, NodeSpec};
 use crate::sim::coupling::DragParams;
 
 pub const KIND: &str = "drag";
@@ -14,36 +14,20 @@ params! {
 }
 
 pub fn spec() -> NodeSpec {
+    let (inputs, outputs) = chain_ports("particles to couple", "the coupled particles");
     NodeSpec {
         kind: KIND,
         category: "coupling",
         description: "Drag between particles and grid (eq 8); the reaction goes to the grid cell holding the particle.",
-        inputs: vec![input(
-            "particles",
-            PortType::Particles,
-            true,
-            false,
-            "particles to couple",
-        )],
-        outputs: vec![output(
-            "particles",
-            PortType::Particles,
-            "the coupled particles",
-        )],
+        inputs,
+        outputs,
         params: Params::specs(),
     }
 }
 
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let p = Params::read(n);
-    let mut chain = cx.chain(n, "particles")?.ok_or_else(|| {
-        cx.err(
-            ErrorKind::UnconnectedInput,
-            &n.id,
-            "`drag.particles` is not connected",
-            "wire the sph node into it",
-        )
-    })?;
+    let mut chain = cx.required_chain(n)?;
     // drag acts on the particles of the sph node; after a converter or a second drag
     // it would stand out of the paper's order
     if chain.drag.is_some() || chain.convert.is_some() {

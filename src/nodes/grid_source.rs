@@ -1,8 +1,8 @@
 //! `grid_source`: smoke, temperature and/or velocity injected into the cells of a shape.
 
-use super::param::{BIG, input, output};
+use super::param::{BIG, source_ports};
 use super::{Cx, LIVE, RESET, Source, Value};
-use crate::graph::{GraphError, Node, NodeSpec, PortType};
+use crate::graph::{GraphError, Node, NodeSpec};
 use crate::sim::world::GridSource;
 use glam::Vec3;
 
@@ -19,18 +19,13 @@ params! {
 }
 
 pub fn spec() -> NodeSpec {
+    let (inputs, outputs) = source_ports();
     NodeSpec {
         kind: KIND,
         category: "grid",
         description: "Injects smoke, temperature and/or velocity into the grid cells inside a shape.",
-        inputs: vec![input(
-            "shape",
-            PortType::Obstacles,
-            true,
-            false,
-            "region of the source",
-        )],
-        outputs: vec![output("sources", PortType::Sources, "the source")],
+        inputs,
+        outputs,
         params: Params::specs(),
     }
 }

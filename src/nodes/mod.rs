@@ -470,6 +470,18 @@ impl<'g> Cx<'g> {
         }
     }
 
+    /// The particle chain on the required input `particles` of a chain stage.
+    pub fn required_chain(&mut self, n: &Node) -> Result<ParticleChain, GraphError> {
+        self.chain(n, "particles")?.ok_or_else(|| {
+            self.err(
+                ErrorKind::UnconnectedInput,
+                &n.id,
+                format!("`{}.particles` is not connected", n.id),
+                "wire the sph node (or the stage after it) into it",
+            )
+        })
+    }
+
     /// `id` stands where the particle chain cannot have it.
     pub fn misplaced(&self, id: &str) -> GraphError {
         let kind = self.graph.node(id).map_or("?", |u| u.kind.as_str());

@@ -176,6 +176,37 @@ pub fn output(name: &'static str, ty: PortType, description: &'static str) -> Po
     }
 }
 
+/// The ports of a grid source: its region (a shape) in, the source out.
+pub fn source_ports() -> (Vec<PortSpec>, Vec<PortSpec>) {
+    (
+        vec![input(
+            "shape",
+            PortType::Obstacles,
+            true,
+            false,
+            "region of the source",
+        )],
+        vec![output("sources", PortType::Sources, "the source")],
+    )
+}
+
+/// The ports of a stage of the particle chain: particles in, particles out.
+pub fn chain_ports(
+    input_description: &'static str,
+    output_description: &'static str,
+) -> (Vec<PortSpec>, Vec<PortSpec>) {
+    (
+        vec![input(
+            "particles",
+            PortType::Particles,
+            true,
+            false,
+            input_description,
+        )],
+        vec![output("particles", PortType::Particles, output_description)],
+    )
+}
+
 /// The output of every shape node.
 pub fn shape_output() -> Vec<PortSpec> {
     vec![output(
