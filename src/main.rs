@@ -130,7 +130,8 @@ impl From<Volumes> for VolumeFormat {
 struct RunArgs {
     #[command(flatten)]
     job: JobArgs,
-    /// Skip image and volume outputs (stats are still written).
+    /// Skip image and volume outputs (stats are still written); with --volumes, the
+    /// volumes of that format are still written (a farm's simulation-only pass).
     #[arg(long)]
     no_render: bool,
     /// Also write volumes per frame (volumes/volume.####.vdb or .vol), as if the graph
@@ -588,10 +589,16 @@ fn run(a: RunArgs) -> Result<()> {
                 .volumes
                 .push(compile::VolumeOutput::shortcut(format));
         }
+        if no_render {
+            schedule.images.clear();
+            schedule
+                .volumes
+                .retain(|o| volumes.is_some_and(|f| o.format == f));
+        }
         let job = Job {
             out_dir: dir,
             frames,
-            render: !no_render,
+            render: !no_render || volumes.is_some(),
             checkpoints,
             resume,
         };

@@ -243,3 +243,32 @@ fn exported_density_sums_to_the_frames_smoke_total() {
         .sum();
     assert!((vsum - sum).abs() <= 1e-6 * sum);
 }
+
+/// `--no-render --volumes vol` is a simulation-only pass that still writes the volumes
+/// asked for, and no images (it used to write neither, silently).
+#[test]
+fn no_render_with_volumes_writes_the_volumes_and_no_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let o = run(&[
+        "run",
+        &graph("arch"),
+        "--scale",
+        "0.25",
+        "--frames",
+        "1-2",
+        "--quiet",
+        "--no-checkpoints",
+        "--no-render",
+        "--volumes",
+        "vol",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_success(&o);
+    assert!(out.join("volumes/volume_density.0002.vol").is_file());
+    assert!(out.join("volumes/volume_temperature.0002.vol").is_file());
+    let images = std::fs::read_dir(out.join("frames")).map_or(0, |d| d.count());
+    assert_eq!(images, 0, "no images with --no-render");
+    assert_eq!(common::stats_lines(&out).len(), 2);
+}

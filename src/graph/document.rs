@@ -365,6 +365,13 @@ pub fn locate(src: &str, id: &str, param: Option<&str>) -> Option<(usize, usize)
     Some(line_col(src, node_at))
 }
 
+/// Byte offset of the file's `layout:` key (not the word in a description or comment).
+fn layout_key(src: &str) -> Option<usize> {
+    src.match_indices("layout")
+        .find(|(at, _)| src[at + 6..].trim_start().starts_with(':'))
+        .map(|(at, _)| at)
+}
+
 fn locate_text(src: &str, text: &str) -> Option<(usize, usize)> {
     src.find(&format!("\"{text}\"")).map(|p| line_col(src, p))
 }
@@ -625,6 +632,28 @@ fn load(src: &str, file: &str, complete: bool) -> Result<Graph, GraphError> {
         )
         .at(locate_text(src, "frames").or(src.find("frames").map(|p| line_col(src, p))))
         .hint("write `frames: (first, last)` with 1 <= first <= last"));
+    }
+    // the editor draws nodes at these positions: a NaN or an infinity there crashed the
+    // node editor's wire drawing (egui-snarl), so it is refused like a bad parameter
+    if let Some((id, pos)) = fg
+        .layout
+        .iter()
+        .find(|(_, (x, y))| !x.is_finite() || !y.is_finite())
+    {
+        return Err(GraphError::new(
+            ErrorKind::BadValue,
+            file,
+            format!(
+                "layout position of `{id}` is not finite: ({}, {})",
+                pos.0, pos.1
+            ),
+        )
+        .at(layout_key(src).and_then(|at| {
+            let q = src[at..].find(&format!("\"{id}\""))?;
+            Some(line_col(src, at + q))
+        }))
+        .node(id)
+        .hint("give finite editor coordinates, e.g. (0.0, 0.0), or drop the entry"));
     }
     let g = Graph {
         version: fg.version,

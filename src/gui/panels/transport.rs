@@ -56,12 +56,16 @@ impl App {
             }
             // timings last on the row: their width changes, nothing after them moves
             ui.separator();
-            let step = shown.as_ref().map_or(0.0, |f| f.step_seconds);
-            ui.label(format!(
-                "{step:.2} s/step · sim {:.1} fps · UI {:.1} ms",
-                1.0 / step.max(1e-6),
-                self.ui_ms
-            ))
+            let step = shown.as_ref().map(|f| f.step_seconds);
+            ui.label(match step {
+                // before the first step there is no rate to show
+                Some(step) if step > 0.0 => format!(
+                    "{step:.2} s/step · sim {:.1} fps · UI {:.1} ms",
+                    1.0 / step,
+                    self.ui_ms
+                ),
+                _ => format!("– s/step · sim – fps · UI {:.1} ms", self.ui_ms),
+            })
             .on_hover_text(
                 "the worker's time for the shown frame, the frames it computes per second, \
                  and the time the last UI frame took (the UI never waits for the simulation)",
