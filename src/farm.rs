@@ -71,7 +71,8 @@ fn common_args(j: &FarmJob) -> Vec<Value> {
         json!("{{Param.OutputDir}}"),
         json!("--scale"),
         json!(j.scale.to_string()),
-        json!("--quiet"),
+        json!("--log-format"),
+        json!("openjd"),
     ];
     for s in j.sets {
         a.push(json!("--set"));

@@ -20,7 +20,11 @@ static ALLOC: gasfx::hugepages::HugePages = gasfx::hugepages::HugePages;
 #[command(
     name = "gasfx",
     version,
-    about = "Node-graph FX for gas at low and high speeds (Gao et al. 2009)"
+    about = "Node-graph FX for gas at low and high speeds (Gao et al. 2009)",
+    after_help = "Exit status: 0 done; 2 bad input (graph file, arguments, a checkpoint of \
+another graph): fix it, retrying cannot help; 3 the simulation failed (non-finite \
+values): change the graph; 4 input/output failed (disk full, unwritable or unreadable \
+folder): retrying may help; 1 anything else."
 )]
 struct Cli {
     /// Without a command: the GUI on a machine with a display, this help otherwise.
@@ -126,6 +130,28 @@ impl From<Volumes> for VolumeFormat {
     }
 }
 
+/// How a job reports its frames on stderr.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum LogFormat {
+    /// A progress bar on a terminal; otherwise one line per frame.
+    Text,
+    /// One JSON object per frame (frame, of, sim_seconds, wall_seconds, particles,
+    /// pressure_iterations), and {"error": …} on failure.
+    Json,
+    /// Open Job Description's `openjd_progress: <0-100>`, `openjd_status: <text>` and
+    /// `openjd_fail: <text>` lines (on stdout), for farm logs.
+    Openjd,
+}
+
+#[derive(Args)]
+struct LogArgs {
+    /// No progress bar and no per-frame lines (errors and the resume notice still show).
+    #[arg(long)]
+    quiet: bool,
+    #[arg(long, value_enum, default_value_t = LogFormat::Text, value_name = "FORMAT")]
+    log_format: LogFormat,
+}
+
 #[derive(Args)]
 struct RunArgs {
     #[command(flatten)]
@@ -138,9 +164,8 @@ struct RunArgs {
     /// had a volume_output node of that format.
     #[arg(long, value_name = "FORMAT")]
     volumes: Option<Volumes>,
-    /// No progress bar.
-    #[arg(long)]
-    quiet: bool,
+    #[command(flatten)]
+    log: LogArgs,
     /// Continue from the newest valid checkpoint in the output folder.
     #[arg(long, conflicts_with = "from_frame")]
     resume: bool,
@@ -175,8 +200,8 @@ struct RunArgs {
 struct RenderArgs {
     #[command(flatten)]
     job: JobArgs,
-    #[arg(long)]
-    quiet: bool,
+    #[command(flatten)]
+    log: LogArgs,
     #[command(flatten)]
     wedges: WedgeArgs,
 }
@@ -428,7 +453,7 @@ fn nodes(markdown: bool) {
 }
 
 fn render(a: RenderArgs) -> Result<()> {
-    let RenderArgs { job, quiet, wedges } = a;
+    let RenderArgs { job, log, wedges } = a;
     let frames = parse_frames(job.frames.as_deref().expect("clap requires --frames"))?;
     let out = job.out_dir(&job.schedule(&[])?.name);
     let pool = thread_pool(job.threads)?;
@@ -436,8 +461,26 @@ fn render(a: RenderArgs) -> Result<()> {
         let mut exec = Executor::new(job.schedule(&extra)?);
         pool.install(|| {
             runtime::render_from_cache(&mut exec, &dir, frames, |f| {
-                if !quiet {
-                    eprintln!("gasfx: rendered {} frame {f}", dir.display());
+                if log.quiet {
+                    return;
+                }
+                match log.log_format {
+                    LogFormat::Text => eprintln!("gasfx: rendered {} frame {f}", dir.display()),
+                    LogFormat::Json => eprintln!(
+                        "{}",
+                        serde_json::json!({"rendered": f, "of": frames.1, "dir": dir})
+                    ),
+                    LogFormat::Openjd => {
+                        let span = (frames.1 - frames.0 + 1).max(1) as f64;
+                        println!(
+                            "openjd_progress: {:.0}",
+                            100.0 * (f - frames.0 + 1) as f64 / span
+                        );
+                        println!(
+                            "openjd_status: rendered frame {f} of {}-{}",
+                            frames.0, frames.1
+                        );
+                    }
                 }
             })
         })?;
@@ -551,7 +594,7 @@ fn run(a: RunArgs) -> Result<()> {
         job,
         no_render,
         volumes,
-        quiet,
+        log,
         resume,
         from_frame,
         keep_every,
@@ -602,49 +645,83 @@ fn run(a: RunArgs) -> Result<()> {
             checkpoints,
             resume,
         };
-        run_one(schedule, &job, &pool, quiet)?;
+        run_one(schedule, &job, &pool, &log)?;
     }
     Ok(())
 }
 
-/// One simulation job with a progress bar on stderr.
-fn run_one(schedule: Schedule, job: &Job, pool: &rayon::ThreadPool, quiet: bool) -> Result<()> {
+/// One simulation job, reporting as `log` asks: a progress bar on a terminal, else one
+/// line per frame (text, JSON or OpenJD's progress lines).
+fn run_one(schedule: Schedule, job: &Job, pool: &rayon::ThreadPool, log: &LogArgs) -> Result<()> {
+    let bar_shown =
+        !log.quiet && log.log_format == LogFormat::Text && std::io::stderr().is_terminal();
     let bar = ProgressBar::new(job.frames.1 as u64);
-    if quiet || !std::io::stderr().is_terminal() {
-        bar.set_draw_target(ProgressDrawTarget::hidden());
-    } else {
+    if bar_shown {
         bar.set_style(
             ProgressStyle::with_template("{bar:30} frame {pos}/{len} {msg} ETA {eta}")
                 .expect("valid template"),
         );
+    } else {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
     }
     let frame_time = schedule.setup.grid.dt as f64 * schedule.setup.grid_steps_per_frame as f64;
     let mut exec = Executor::new(schedule);
     let started = std::time::Instant::now();
+    let (first, last) = job.frames;
     let summary = pool.install(|| {
         runtime::run_job(&mut exec, job, |p| {
-            bar.set_position(p.frame as u64);
             let spf = p.report.sph_seconds + p.report.grid_seconds + p.render_seconds;
-            bar.set_message(format!(
-                "sim {:.2} s, {:.2} s/frame, {} particles",
-                p.frame as f64 * frame_time,
-                spf,
-                p.report.particles
-            ));
+            let sim = p.frame as f64 * frame_time;
+            if bar_shown {
+                bar.set_position(p.frame as u64);
+                bar.set_message(format!(
+                    "sim {sim:.2} s, {spf:.2} s/frame, {} particles",
+                    p.report.particles
+                ));
+                return;
+            }
+            if log.quiet {
+                return;
+            }
+            match log.log_format {
+                LogFormat::Text => eprintln!(
+                    "gasfx: frame {}/{last}: simulated {sim:.3} s, {spf:.2} s wall, {} particles, {} pressure iterations",
+                    p.frame, p.report.particles, p.report.pressure_iterations
+                ),
+                LogFormat::Json => eprintln!(
+                    "{}",
+                    serde_json::json!({
+                        "frame": p.frame,
+                        "of": last,
+                        "sim_seconds": sim,
+                        "wall_seconds": spf,
+                        "particles": p.report.particles,
+                        "pressure_iterations": p.report.pressure_iterations,
+                    })
+                ),
+                LogFormat::Openjd => {
+                    let done = (p.frame - first + 1).max(0) as f64;
+                    let span = (last - first + 1).max(1) as f64;
+                    println!("openjd_progress: {:.0}", 100.0 * done / span);
+                    println!(
+                        "openjd_status: frame {} of {first}-{last}, {} particles",
+                        p.frame, p.report.particles
+                    );
+                }
+            }
         })
     })?;
     bar.finish_and_clear();
     for s in &summary.skipped {
         eprintln!("gasfx: warning: skipped {s}");
     }
-    if !quiet {
-        if let Some(f) = summary.resumed_from {
-            eprintln!("gasfx: resumed after frame {f}");
-        }
+    // a resumed run always says so: a farm log must show where the frames came from
+    if let Some(f) = summary.resumed_from {
+        eprintln!("gasfx: resumed after frame {f}");
+    }
+    if !log.quiet {
         eprintln!(
-            "gasfx: wrote frames {}-{} to {} in {:.1} s",
-            job.frames.0,
-            job.frames.1,
+            "gasfx: wrote frames {first}-{last} to {} in {:.1} s",
             job.out_dir.display(),
             started.elapsed().as_secs_f64()
         );
@@ -652,10 +729,113 @@ fn run_one(schedule: Schedule, job: &Job, pool: &rayon::ThreadPool, quiet: bool)
     Ok(())
 }
 
+/// Exit status 2: bad input (retrying cannot help).
+const EXIT_BAD_INPUT: i32 = 2;
+/// Exit status 3: the simulation failed.
+const EXIT_SIMULATION: i32 = 3;
+/// Exit status 4: reading or writing files failed (retrying may help).
+const EXIT_IO: i32 = 4;
+
+/// The exit status of an error, from the first cause that says what kind it is.
+fn exit_code(e: &anyhow::Error) -> i32 {
+    use gasfx::checkpoint::CheckpointError;
+    use runtime::JobError;
+    for cause in e.chain() {
+        if let Some(g) = cause.downcast_ref::<graph::GraphError>() {
+            // an unreadable graph file may be a share that is back on the next try
+            return if g.kind == graph::ErrorKind::Io {
+                EXIT_IO
+            } else {
+                EXIT_BAD_INPUT
+            };
+        }
+        if let Some(j) = cause.downcast_ref::<JobError>() {
+            return match j {
+                JobError::Sim { .. } => EXIT_SIMULATION,
+                JobError::Output { .. } => EXIT_IO,
+                JobError::NoCheckpoint { .. } | JobError::NotAFolder(_) => EXIT_BAD_INPUT,
+                JobError::Checkpoint(c) => match c {
+                    CheckpointError::Io(..) => EXIT_IO,
+                    CheckpointError::Invalid { .. } | CheckpointError::Mismatch { .. } => {
+                        EXIT_BAD_INPUT
+                    }
+                },
+            };
+        }
+        if let Some(c) = cause.downcast_ref::<CheckpointError>() {
+            return match c {
+                CheckpointError::Io(..) => EXIT_IO,
+                _ => EXIT_BAD_INPUT,
+            };
+        }
+        if cause.is::<gasfx::sim::SimError>() {
+            return EXIT_SIMULATION;
+        }
+        if cause.is::<std::io::Error>() {
+            return EXIT_IO;
+        }
+    }
+    // what is left are the argument checks of this file (`bail!`)
+    EXIT_BAD_INPUT
+}
+
 fn main() {
     let cli = Cli::parse();
+    let openjd = matches!(
+        &cli.cmd,
+        Some(Cmd::Run(RunArgs {
+            log: LogArgs {
+                log_format: LogFormat::Openjd,
+                ..
+            },
+            ..
+        })) | Some(Cmd::Render(RenderArgs {
+            log: LogArgs {
+                log_format: LogFormat::Openjd,
+                ..
+            },
+            ..
+        }))
+    );
     if let Err(e) = dispatch(cli) {
         eprintln!("gasfx: error: {e:#}");
-        std::process::exit(1);
+        if openjd {
+            println!("openjd_fail: {}", format!("{e:#}").replace('\n', " "));
+        }
+        std::process::exit(exit_code(&e));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_kind_of_failure_has_its_exit_status() {
+        let sim = runtime::JobError::Sim {
+            frame: 3,
+            source: gasfx::sim::SimError::NonFinite {
+                stage: "advection",
+                field: "smoke",
+                index: 7,
+            },
+        };
+        assert_eq!(exit_code(&anyhow::Error::new(sim)), EXIT_SIMULATION);
+        let io = runtime::JobError::Output {
+            path: "/full/disk".into(),
+            message: "No space left on device".into(),
+        };
+        assert_eq!(
+            exit_code(&anyhow::Error::new(io).context("frame 4")),
+            EXIT_IO
+        );
+        let graph = graph::GraphError::new(graph::ErrorKind::BadValue, "g.ron", "out of range");
+        assert_eq!(exit_code(&anyhow::Error::new(graph)), EXIT_BAD_INPUT);
+        let unreadable = graph::GraphError::new(graph::ErrorKind::Io, "g.ron", "cannot read");
+        assert_eq!(exit_code(&anyhow::Error::new(unreadable)), EXIT_IO);
+        assert_eq!(
+            exit_code(&anyhow::anyhow!("--keep-every -1")),
+            EXIT_BAD_INPUT
+        );
     }
 }

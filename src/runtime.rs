@@ -172,6 +172,10 @@ pub enum JobError {
     },
     #[error("output folder {path}: {message}")]
     Output { path: PathBuf, message: String },
+    #[error(
+        "output folder {0}: exists and is not a folder; it was left untouched (choose another --out)"
+    )]
+    NotAFolder(PathBuf),
     #[error("frame {frame}: {source}")]
     Sim { frame: i64, source: SimError },
 }
@@ -186,11 +190,7 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> JobError + '_ {
 /// Prepares DIR: refuses an existing file, creates DIR/frames.
 pub fn prepare_output(dir: &Path) -> Result<(), JobError> {
     if dir.exists() && !dir.is_dir() {
-        return Err(JobError::Output {
-            path: dir.to_path_buf(),
-            message: "exists and is not a folder; it was left untouched (choose another --out)"
-                .into(),
-        });
+        return Err(JobError::NotAFolder(dir.to_path_buf()));
     }
     std::fs::create_dir_all(dir.join("frames")).map_err(io(dir))?;
     // sweep temporaries of an earlier run killed in the middle of a write (only ours:

@@ -127,7 +127,7 @@ fn an_existing_file_as_output_is_refused_and_left_untouched() {
         "--out",
         f.to_str().unwrap(),
     ]);
-    assert!(!o.status.success());
+    assert_eq!(o.status.code(), Some(2), "a bad --out is bad input");
     assert!(String::from_utf8_lossy(&o.stderr).contains("not a folder"));
     assert_eq!(std::fs::read(&f).unwrap(), b"keep me");
 }
@@ -135,14 +135,15 @@ fn an_existing_file_as_output_is_refused_and_left_untouched() {
 #[test]
 fn bad_input_exits_non_zero_with_a_fix_and_no_panic() {
     let broken = repo_path("tests/broken/out_of_range.ron");
-    for args in [
-        vec!["check", broken.to_str().unwrap()],
-        vec!["run", broken.to_str().unwrap()],
-        vec!["run", "/nonexistent/graph.ron"],
+    for (args, code) in [
+        (vec!["check", broken.to_str().unwrap()], 2),
+        (vec!["run", broken.to_str().unwrap()], 2),
+        // unreadable: an I/O failure, which a retry may cure
+        (vec!["run", "/nonexistent/graph.ron"], 4),
     ] {
         let o = run(&args);
         let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
         assert!(err.contains("fix:") || err.contains("cannot read"), "{err}");
         assert!(!err.contains("panicked"), "{err}");
     }
@@ -155,7 +156,7 @@ fn bad_input_exits_non_zero_with_a_fix_and_no_panic() {
     ] {
         let o = run(&args);
         let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert_eq!(o.status.code(), Some(2), "{args:?}: bad input: {err}");
         assert!(err.starts_with("gasfx: error:"), "{err}");
     }
 }
@@ -284,11 +285,82 @@ fn without_a_display_bare_gasfx_prints_help_and_gui_explains() {
     assert!(text.contains("Usage") && text.contains("run"), "{text}");
     if cfg!(feature = "gui") {
         let out = headless(&["gui", "graphs/jet.ron"]);
-        assert_eq!(out.status.code(), Some(1));
+        assert_eq!(out.status.code(), Some(2));
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(
             err.contains("no display") && err.contains("gasfx run"),
             "{err}"
         );
     }
+}
+
+#[test]
+fn a_farm_log_has_a_line_per_frame_and_the_exit_status_says_what_failed() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let args = |fmt: &str| {
+        vec![
+            "run".to_string(),
+            graph("arch"),
+            "--scale".into(),
+            "0.25".into(),
+            "--frames".into(),
+            "1-3".into(),
+            "--no-checkpoints".into(),
+            "--log-format".into(),
+            fmt.into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+        ]
+    };
+    // stderr is a pipe here, not a terminal: one line per frame instead of a bar
+    let o = run(&args("text"));
+    assert_success(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    for f in 1..=3 {
+        assert!(
+            err.contains(&format!("gasfx: frame {f}/3: simulated")),
+            "{err}"
+        );
+    }
+    let o = run(&args("json"));
+    assert_success(&o);
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&o.stderr)
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    assert_eq!(lines[2]["frame"], 3);
+    assert!(lines[2]["particles"].is_u64());
+    let o = run(&args("openjd"));
+    assert_success(&o);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("openjd_progress: 33") && text.contains("openjd_progress: 100"),
+        "{text}"
+    );
+    assert!(text.contains("openjd_status: frame 3 of 1-3"), "{text}");
+    // a failure says openjd_fail and exits with the bad-input status
+    let mut bad = args("openjd");
+    bad[1] = repo_path("tests/broken/out_of_range.ron")
+        .display()
+        .to_string();
+    let o = run(&bad);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("openjd_fail: "));
+    // an output folder that cannot be written is an I/O failure (retryable)
+    let ro = dir.path().join("ro");
+    std::fs::create_dir(&ro).unwrap();
+    let blocked = ro.join("frames");
+    std::fs::write(&blocked, b"a file where the frames folder goes").unwrap();
+    let mut io = args("text");
+    let last = io.len() - 1;
+    io[last] = ro.to_str().unwrap().into();
+    let o = run(&io);
+    assert_eq!(
+        o.status.code(),
+        Some(4),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }

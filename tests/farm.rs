@@ -99,7 +99,7 @@ fn a_wedge_that_does_not_compile_is_refused_before_writing() {
         "-o",
         out.to_str().unwrap(),
     ]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2), "bad input");
     assert!(String::from_utf8_lossy(&o.stderr).contains("out of range"));
     assert!(!out.exists());
 }

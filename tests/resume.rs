@@ -156,7 +156,7 @@ fn corrupted_checkpoint_falls_back_and_other_graphs_are_refused() {
     ]);
     let o = run(&a);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(o.status.code(), Some(2), "bad input: {err}");
     assert!(err.contains("different graph"), "{err}");
 
     // --from-frame re-simulates from frame 10 and lands on the same result
@@ -205,6 +205,6 @@ fn render_from_cache_reproduces_the_simulated_frames() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2), "bad input");
     assert!(String::from_utf8_lossy(&o.stderr).contains("no checkpoint for frame 17"));
 }
