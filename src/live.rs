@@ -331,10 +331,16 @@ pub fn start_render(schedule: Schedule, out_dir: PathBuf) -> Receiver<RenderEven
                 resume: Resume::Fresh,
             };
             let r = run_job(&mut exec, &job, |p| {
-                let _ = tx.send(RenderEvent::Frame {
+                let sent = tx.send(RenderEvent::Frame {
                     frame: p.frame,
                     last: p.last,
                 });
+                // nobody listens any more (the app closed): stop after this frame
+                if sent.is_err() {
+                    std::ops::ControlFlow::Break(())
+                } else {
+                    std::ops::ControlFlow::Continue(())
+                }
             });
             let _ = tx.send(match r {
                 Ok(s) => RenderEvent::Done {

@@ -12,6 +12,8 @@ use gasfx::wedge;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 #[global_allocator]
 static ALLOC: gasfx::hugepages::HugePages = gasfx::hugepages::HugePages;
@@ -623,6 +625,7 @@ fn run(a: RunArgs) -> Result<()> {
     });
     let out = job.out_dir(&schedule.name);
     let pool = thread_pool(job.threads)?;
+    let signal = stop_on_signals()?;
     for (dir, extra) in wedge_targets(&wedges, &out)? {
         let mut schedule = job.schedule(&extra)?;
         if let Some(format) = volumes
@@ -645,14 +648,45 @@ fn run(a: RunArgs) -> Result<()> {
             checkpoints,
             resume,
         };
-        run_one(schedule, &job, &pool, &log)?;
+        if let Some(frame) = run_one(schedule, &job, &pool, &log, &signal)? {
+            let sig = signal.load(Ordering::SeqCst);
+            eprintln!(
+                "gasfx: stopped by signal {sig} after writing frame {frame} and its checkpoint; continue with --resume"
+            );
+            if log.log_format == LogFormat::Openjd {
+                println!("openjd_status: stopped after frame {frame} (signal {sig})");
+            }
+            std::process::exit(128 + sig as i32);
+        }
     }
     Ok(())
 }
 
+/// SIGTERM and SIGINT set the returned number (the signal's) and the job stops after the
+/// frame it is on, with that frame and its checkpoint written; a second signal ends the
+/// process at once, as the first would have without this.
+fn stop_on_signals() -> Result<Arc<AtomicUsize>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let got = Arc::new(AtomicUsize::new(0));
+    for sig in [SIGTERM, SIGINT] {
+        let armed = Arc::new(AtomicBool::new(false));
+        signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, Arc::clone(&armed))?;
+        signal_hook::flag::register(sig, armed)?;
+        signal_hook::flag::register_usize(sig, Arc::clone(&got), sig as usize)?;
+    }
+    Ok(got)
+}
+
 /// One simulation job, reporting as `log` asks: a progress bar on a terminal, else one
-/// line per frame (text, JSON or OpenJD's progress lines).
-fn run_one(schedule: Schedule, job: &Job, pool: &rayon::ThreadPool, log: &LogArgs) -> Result<()> {
+/// line per frame (text, JSON or OpenJD's progress lines). Returns the frame after which
+/// a signal stopped it, if one did.
+fn run_one(
+    schedule: Schedule,
+    job: &Job,
+    pool: &rayon::ThreadPool,
+    log: &LogArgs,
+    signal: &AtomicUsize,
+) -> Result<Option<i64>> {
     let bar_shown =
         !log.quiet && log.log_format == LogFormat::Text && std::io::stderr().is_terminal();
     let bar = ProgressBar::new(job.frames.1 as u64);
@@ -668,46 +702,54 @@ fn run_one(schedule: Schedule, job: &Job, pool: &rayon::ThreadPool, log: &LogArg
     let mut exec = Executor::new(schedule);
     let started = std::time::Instant::now();
     let (first, last) = job.frames;
+    let report_frame = |p: &runtime::Progress| {
+        let spf = p.report.sph_seconds + p.report.grid_seconds + p.render_seconds;
+        let sim = p.frame as f64 * frame_time;
+        if bar_shown {
+            bar.set_position(p.frame as u64);
+            bar.set_message(format!(
+                "sim {sim:.2} s, {spf:.2} s/frame, {} particles",
+                p.report.particles
+            ));
+            return;
+        }
+        if log.quiet {
+            return;
+        }
+        match log.log_format {
+            LogFormat::Text => eprintln!(
+                "gasfx: frame {}/{last}: simulated {sim:.3} s, {spf:.2} s wall, {} particles, {} pressure iterations",
+                p.frame, p.report.particles, p.report.pressure_iterations
+            ),
+            LogFormat::Json => eprintln!(
+                "{}",
+                serde_json::json!({
+                    "frame": p.frame,
+                    "of": last,
+                    "sim_seconds": sim,
+                    "wall_seconds": spf,
+                    "particles": p.report.particles,
+                    "pressure_iterations": p.report.pressure_iterations,
+                })
+            ),
+            LogFormat::Openjd => {
+                let done = (p.frame - first + 1).max(0) as f64;
+                let span = (last - first + 1).max(1) as f64;
+                println!("openjd_progress: {:.0}", 100.0 * done / span);
+                println!(
+                    "openjd_status: frame {} of {first}-{last}, {} particles",
+                    p.frame, p.report.particles
+                );
+            }
+        }
+    };
     let summary = pool.install(|| {
         runtime::run_job(&mut exec, job, |p| {
-            let spf = p.report.sph_seconds + p.report.grid_seconds + p.render_seconds;
-            let sim = p.frame as f64 * frame_time;
-            if bar_shown {
-                bar.set_position(p.frame as u64);
-                bar.set_message(format!(
-                    "sim {sim:.2} s, {spf:.2} s/frame, {} particles",
-                    p.report.particles
-                ));
-                return;
-            }
-            if log.quiet {
-                return;
-            }
-            match log.log_format {
-                LogFormat::Text => eprintln!(
-                    "gasfx: frame {}/{last}: simulated {sim:.3} s, {spf:.2} s wall, {} particles, {} pressure iterations",
-                    p.frame, p.report.particles, p.report.pressure_iterations
-                ),
-                LogFormat::Json => eprintln!(
-                    "{}",
-                    serde_json::json!({
-                        "frame": p.frame,
-                        "of": last,
-                        "sim_seconds": sim,
-                        "wall_seconds": spf,
-                        "particles": p.report.particles,
-                        "pressure_iterations": p.report.pressure_iterations,
-                    })
-                ),
-                LogFormat::Openjd => {
-                    let done = (p.frame - first + 1).max(0) as f64;
-                    let span = (last - first + 1).max(1) as f64;
-                    println!("openjd_progress: {:.0}", 100.0 * done / span);
-                    println!(
-                        "openjd_status: frame {} of {first}-{last}, {} particles",
-                        p.frame, p.report.particles
-                    );
-                }
+            report_frame(&p);
+            if signal.load(Ordering::SeqCst) != 0 {
+                std::ops::ControlFlow::Break(())
+            } else {
+                std::ops::ControlFlow::Continue(())
             }
         })
     })?;
@@ -719,14 +761,14 @@ fn run_one(schedule: Schedule, job: &Job, pool: &rayon::ThreadPool, log: &LogArg
     if let Some(f) = summary.resumed_from {
         eprintln!("gasfx: resumed after frame {f}");
     }
-    if !log.quiet {
+    if summary.stopped_after.is_none() && !log.quiet {
         eprintln!(
             "gasfx: wrote frames {first}-{last} to {} in {:.1} s",
             job.out_dir.display(),
             started.elapsed().as_secs_f64()
         );
     }
-    Ok(())
+    Ok(summary.stopped_after)
 }
 
 /// Exit status 2: bad input (retrying cannot help).

@@ -8,6 +8,7 @@ use crate::render::{self, Volume};
 use crate::sim::channels::Channel;
 use crate::sim::{FrameReport, SimError, Simulation};
 use crate::volume;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use thiserror::Error;
@@ -154,6 +155,8 @@ pub struct Summary {
     pub reports: Vec<FrameReport>,
     /// The checkpoint frame the job continued from.
     pub resumed_from: Option<i64>,
+    /// The frame after which the caller asked the job to stop, if it did before the end.
+    pub stopped_after: Option<i64>,
     /// Checkpoints skipped because they failed their checksum, with the reason.
     pub skipped: Vec<String>,
 }
@@ -275,7 +278,7 @@ fn earlier_stats(path: &Path, first: i64, last: i64) -> Vec<String> {
 pub fn run_job(
     exec: &mut Executor,
     job: &Job,
-    mut progress: impl FnMut(Progress),
+    mut progress: impl FnMut(Progress) -> ControlFlow<()>,
 ) -> Result<Summary, JobError> {
     prepare_output(&job.out_dir)?;
     let mut summary = Summary::default();
@@ -310,13 +313,18 @@ pub fn run_job(
             checkpoint::write(&job.out_dir, &exec.sim).map_err(io(&dir))?;
             checkpoint::prune(&job.out_dir, policy).map_err(io(&dir))?;
         }
-        progress(Progress {
+        let flow = progress(Progress {
             frame,
             last: job.frames.1,
             report: &report,
             render_seconds,
         });
         summary.reports.push(report);
+        // asked to stop (a signal): the frame, its stats and its checkpoint are written
+        if flow.is_break() && exec.frame() < job.frames.1 {
+            summary.stopped_after = Some(frame);
+            break;
+        }
     }
     Ok(summary)
 }

@@ -208,3 +208,59 @@ fn render_from_cache_reproduces_the_simulated_frames() {
     assert_eq!(o.status.code(), Some(2), "bad input");
     assert!(String::from_utf8_lossy(&o.stderr).contains("no checkpoint for frame 17"));
 }
+
+/// SIGTERM stops a run at the next frame boundary, after that frame's outputs and
+/// checkpoint, with status 143; `--resume` then finishes it with the bits of a run that
+/// was never stopped.
+#[test]
+fn sigterm_stops_at_a_frame_boundary_and_resume_finishes_with_the_same_bits() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = |out: &Path| -> Vec<String> {
+        [
+            "run",
+            &graph("jet"),
+            "--scale",
+            "0.5",
+            "--frames",
+            "1-40",
+            "--quiet",
+            "--keep-every",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let whole = dir.path().join("whole");
+    assert_success(&run(&args(&whole)));
+
+    let cut = dir.path().join("cut");
+    let mut child = gasfx().args(args(&cut)).spawn().unwrap();
+    let stats = cut.join("stats.jsonl");
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&stats).map_or(0, |s| s.lines().count()) < 2 {
+        assert!(
+            t0.elapsed().as_secs() < 60,
+            "the run never wrote two frames"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(143), "128 + SIGTERM");
+    let done = common::stats_lines(&cut);
+    let last = done.last().unwrap()["frame"].as_i64().unwrap();
+    assert!(last < 40, "stopped before the end (frame {last})");
+    assert!(
+        cut.join(format!("cache/state.{last:04}.gfxc")).is_file(),
+        "the last frame's checkpoint is there"
+    );
+    let mut again = args(&cut);
+    again.push("--resume".into());
+    assert_success(&run(&again));
+    let hash = |out: &Path| common::stats_lines(out).last().unwrap()["density_hash"].clone();
+    assert_eq!(hash(&cut), hash(&whole));
+    assert_eq!(common::stats_lines(&cut).len(), 40);
+}
