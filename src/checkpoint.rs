@@ -3,9 +3,12 @@
 //! under `DIR/cache/`, verified by checksum on load, and refused when they come from a
 //! different graph, resolution or program version.
 //!
-//! File layout (little endian): magic `GASFXCK1`, u32 header length, header JSON, the raw
-//! f32 payload (grid u, v, w, pressure, smoke, temperature; particle x, v, density,
-//! ref_density, radius, temperature, age), then the xxh3-64 of everything before it. The
+//! File layout (little endian): magic `GASFXCK2`, u32 header length, header JSON (with
+//! the grid's channel names), the raw f32 payload (grid u, v, w, pressure, then each
+//! channel of `sim::channels::CHANNELS` in order; particle x, v, density, ref_density,
+//! radius, temperature, age, ambient), then the xxh3-64 of everything before it. A file
+//! of the earlier layout (`GASFXCK1`) is refused as another version's, not skipped as
+//! corrupt. The
 //! format is ours because it is only ever read back by the same gasfx build; volumes for
 //! other programs go through the VDB/Mitsuba writers.
 
@@ -18,7 +21,9 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-const MAGIC: &[u8; 8] = b"GASFXCK1";
+const MAGIC: &[u8; 8] = b"GASFXCK2";
+/// The layout before the channel list and the particles' `ambient`.
+const OLD_MAGICS: [&[u8; 8]; 1] = [b"GASFXCK1"];
 
 #[derive(Debug, Error)]
 pub enum CheckpointError {
@@ -129,6 +134,12 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
         message: m.to_string(),
     };
     let buf = std::fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
+    if buf.len() >= 8 && OLD_MAGICS.iter().any(|m| &buf[..8] == *m) {
+        return Err(CheckpointError::Mismatch {
+            path: path.to_path_buf(),
+            cache: path.parent().unwrap_or(Path::new(".")).to_path_buf(),
+        });
+    }
     if buf.len() < 20 || &buf[..8] != MAGIC {
         return Err(bad("not a gasfx checkpoint"));
     }
@@ -276,4 +287,51 @@ pub fn prune(out: &Path, r: Retention) -> std::io::Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::coupling::CouplingParams;
+    use crate::sim::{Dims, GridParams, SimulationSetup};
+
+    fn sim() -> Simulation {
+        Simulation::new(SimulationSetup {
+            grid: GridParams::new(Dims::new(4, 4, 4), 0.1),
+            sph: None,
+            coupling: CouplingParams {
+                drag: None,
+                convert: None,
+                cell_mass: 1.0,
+            },
+            emitters: Vec::new(),
+            substeps: 1,
+            grid_steps_per_frame: 1,
+            obstacles: None,
+            particle_obstacles: None,
+            sources: Vec::new(),
+            divergence_sources: Vec::new(),
+            forces: Vec::new(),
+        })
+    }
+
+    #[test]
+    fn a_checkpoint_of_the_earlier_layout_is_refused_as_another_version() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = sim();
+        s.grid.scalars[crate::sim::channels::Channel::Temperature][5] = 2.5;
+        let path = write(dir.path(), &s).unwrap();
+        // round trip first
+        let mut back = sim();
+        restore(&path, &mut back).unwrap();
+        assert_eq!(back.grid.scalars, s.grid.scalars);
+        // the same bytes under the old magic: refused, not skipped as corrupt
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes[..8].copy_from_slice(b"GASFXCK1");
+        std::fs::write(&path, &bytes).unwrap();
+        match restore(&path, &mut sim()) {
+            Err(CheckpointError::Mismatch { .. }) => {}
+            other => panic!("{other:?}"),
+        }
+    }
 }

@@ -144,7 +144,21 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
                 // the first stats node names the file
                 stats_file.get_or_insert(f);
             }
-            other => unreachable!("sink `{}` gave {}", n.id, other.what()),
+            other => {
+                return Err(GraphError::new(
+                    ErrorKind::Structure,
+                    file,
+                    format!(
+                        "`{}` has no outputs but gives {}, not an output",
+                        n.id,
+                        other.what()
+                    ),
+                )
+                .node(&n.id)
+                .hint(
+                    "a node kind without outputs must compile to an image, volume or stats output",
+                ));
+            }
         }
     }
     let stats_file = stats_file.unwrap_or_else(|| "stats.jsonl".to_string());
@@ -258,7 +272,7 @@ impl Schedule {
                 );
                 let _ = writeln!(
                     o,
-                    "       emit -> density & radius (r0 {} m) -> SPH forces (kp {}, viscosity {}){} -> leap-frog -> collide{}{}",
+                    "       [density & radius (r0 {} m) -> SPH forces (kp {}, viscosity {}){} -> leap-frog -> collide{}] x stable iterations -> emit (continuous in time){}",
                     sp.r0,
                     sp.kp,
                     sp.viscosity,

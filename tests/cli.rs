@@ -14,6 +14,32 @@ fn hashes(dir: &Path) -> Vec<String> {
 }
 
 #[test]
+fn thread_count_does_not_change_a_single_bit_with_force_fields_either() {
+    // the smokestack's wind and turbulence on 1 and 2 threads
+    let dir = tempfile::tempdir().unwrap();
+    let hashes_of = |threads: &str| {
+        let out = dir.path().join(format!("stack{threads}"));
+        assert_success(&run(&[
+            "run",
+            &graph("smokestack"),
+            "--scale",
+            "0.25",
+            "--frames",
+            "1-4",
+            "--threads",
+            threads,
+            "--no-render",
+            "--no-checkpoints",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        hashes(&out)
+    };
+    assert_eq!(hashes_of("1"), hashes_of("2"));
+}
+
+#[test]
 fn thread_count_does_not_change_a_single_bit() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));

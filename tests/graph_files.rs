@@ -160,3 +160,22 @@ fn substeps_follow_the_emitter_speed() {
         "capped at max_substeps"
     );
 }
+
+/// Format version 1 (before the emitter's `ambient`) still loads: a continuous emitter
+/// is migrated to ambient 1 (the gas leaves its nozzle at the surrounding pressure), a
+/// burst-only one to 0 (compressed gas, the pressure version 1 always had); saving
+/// writes the current version, which loads back the same.
+#[test]
+fn version_1_files_load_migrated_and_save_as_the_current_version() {
+    for (file, ambient) in [("tests/v1/jet.ron", 1.0), ("tests/v1/arch.ron", 0.0)] {
+        let g = graph::load_file(&repo_path(file)).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(g.version, graph::document::FORMAT_VERSION);
+        let e = g.nodes.iter().find(|n| n.kind == "emitter").unwrap();
+        assert_eq!(e.f32("ambient"), ambient, "{file}");
+        let text = g.to_ron();
+        assert!(text.contains(&format!("version: {}", graph::document::FORMAT_VERSION)));
+        let again = graph::load_str(&text, file).unwrap();
+        assert_eq!(again, g);
+        compile::compile(&g, file, 0.25).unwrap();
+    }
+}

@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! (
-//!     version: 1,
+//!     version: 2,
 //!     name: "jet",
 //!     description: "…",
 //!     frames: (1, 120),
@@ -23,7 +23,27 @@ use serde::{Deserialize, Serialize, Serializer};
 use std::collections::BTreeMap;
 
 /// The newest file format this program reads and writes.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
+
+/// Brings a file of an older format version up to this one, in place. Version 2 added
+/// the emitter's `ambient` (the rest density of its particles' pressure): a version-1
+/// emitter that only bursts (compressed gas, like the Arch's) gets 0, the pressure that
+/// version 1 always had; a continuous one (a nozzle) gets 1, the gas leaving at the
+/// surrounding pressure, which is what its emission meant.
+fn migrate(fg: &mut FileGraph) {
+    if fg.version < 2 {
+        for n in fg.nodes.iter_mut().filter(|n| n.kind == "emitter") {
+            let int = |k: &str| n.params.get(k).and_then(integer);
+            let burst_only = int("rate") == Some(0) && int("burst").is_some_and(|b| b > 0);
+            n.params
+                .entry("ambient".to_string())
+                .or_insert(ron::Value::Number(
+                    if burst_only { 0.0 } else { 1.0 }.into(),
+                ));
+        }
+    }
+    fg.version = FORMAT_VERSION;
+}
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Node {
@@ -227,7 +247,8 @@ impl Graph {
         s.push('\n');
         s
     }
-    /// Checks the whole document; the same checks `load_str` applies.
+    /// Checks the document's nodes, parameters and links, as `load_str` does (the file's
+    /// own fields, frames and layout, are checked when it is read).
     pub fn validate(&self, file: &str, src: &str) -> Result<(), GraphError> {
         validate(self, file, src, true)
     }
@@ -368,7 +389,10 @@ pub fn locate(src: &str, id: &str, param: Option<&str>) -> Option<(usize, usize)
 /// Byte offset of the file's `layout:` key (not the word in a description or comment).
 fn layout_key(src: &str) -> Option<usize> {
     src.match_indices("layout")
-        .find(|(at, _)| src[at + 6..].trim_start().starts_with(':'))
+        .find(|&(at, _)| {
+            let line_start = src[..at].rfind('\n').map_or(0, |p| p + 1);
+            src[line_start..at].trim().is_empty() && src[at + 6..].trim_start().starts_with(':')
+        })
         .map(|(at, _)| at)
 }
 
@@ -521,9 +545,11 @@ fn load(src: &str, file: &str, complete: bool) -> Result<Graph, GraphError> {
             ),
         )
         .at(Some(line_col(src, at)))
-        .hint("open it with a newer gasfx, or save it from that version in format 1"));
+        .hint(format!(
+            "open it with a newer gasfx, or save it from that version in format {FORMAT_VERSION}"
+        )));
     }
-    let fg: FileGraph = ron::from_str(src).map_err(|e| {
+    let mut fg: FileGraph = ron::from_str(src).map_err(|e| {
         GraphError::new(ErrorKind::Syntax, file, e.code.to_string())
             .at(Some((e.span.start.line, e.span.start.col)))
             .hint("check the RON syntax near this position (brackets, commas, quotes); see docs/format.md")
@@ -536,6 +562,7 @@ fn load(src: &str, file: &str, complete: bool) -> Result<Graph, GraphError> {
         )
         .hint(format!("use `version: {FORMAT_VERSION}`")));
     }
+    migrate(&mut fg);
     let mut nodes = Vec::new();
     for n in &fg.nodes {
         let spec = find_spec(&n.kind).ok_or_else(|| {

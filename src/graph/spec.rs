@@ -18,7 +18,8 @@ pub enum PortType {
     Image,
     /// Solid shapes (also the region of a source).
     Obstacles,
-    /// Grid sources: smoke / temperature / velocity injection or artificial divergence.
+    /// Grid sources: smoke / temperature / velocity injection, artificial divergence, or a
+    /// force field (wind, turbulence).
     Sources,
 }
 

@@ -31,7 +31,7 @@ params! {
         start_frame: i64 = i(1, 1, 1_000_000, "frame", RESET, "first frame of emission (frame 1 is the first step)"),
         end_frame: i64 = i(-1, -1, 1_000_000, "frame", RESET, "last frame of emission (-1 = forever)"),
         seed: i64 = i(1, 0, i64::MAX, "", RESET, "random seed of the emission pattern"),
-        ambient: f32 = f(1.0, 0.0, 1.0, "", LIVE, "rest density of the particles' pressure (eq 7) as a fraction of their density at birth: 1 = the gas leaves at ambient pressure (an exhaust pushes only where it is compressed further), 0 = compressed gas that expands (a burst explodes)"),
+        ambient: f32 = f(1.0, 0.0, 1.0, "", RESET, "rest density of the particles' pressure (eq 7) as a fraction of their density at birth: 1 = the gas leaves at ambient pressure (an exhaust pushes only where it is compressed further), 0 = compressed gas that expands (a burst explodes)"),
     }
 }
 

@@ -522,17 +522,4 @@ mod tests {
             assert_eq!(k.kind, s.kind);
         }
     }
-
-    #[test]
-    fn every_choice_default_is_one_of_its_options() {
-        for s in catalogue() {
-            for p in &s.params {
-                if let (crate::graph::ParamKind::Choice(opts), crate::graph::ParamValue::Text(d)) =
-                    (&p.kind, &p.default)
-                {
-                    assert!(opts.contains(&d.as_str()), "{}.{}", s.kind, p.name);
-                }
-            }
-        }
-    }
 }

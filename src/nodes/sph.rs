@@ -13,7 +13,7 @@ params! {
         kr: f32 = f(1.0, 0.1, 10.0, "", RESET, "radius scale k_r of eq 6"),
         max_radius_factor: f32 = f(2.0, 1.0, 10.0, "", RESET, "cap on the radius as a multiple of r_0"),
         kp: f32 = f(1.0, 0.0, 1e6, "", LIVE, "pressure constant k_p of eq 7"),
-        rho0: f32 = f(0.0, 0.0, 1e12, "mass/m³", LIVE, "reference density ρ_0 of eq 7 (0: always repulsive)"),
+        rho0: f32 = f(0.0, 0.0, 1e12, "mass/m³", LIVE, "reference density ρ_0 of eq 7, added to each particle's ambient share of its birth density (the emitter's `ambient`)"),
         viscosity: f32 = f(80.0, 0.0, 1e6, "", LIVE, "viscosity μ of eq 5 (Table 2's ν)"),
         mass: f32 = f(1.0, 1e-9, 1e9, "mass unit", RESET, "particle mass m (the paper's unit)"),
         substep_cells: f32 = f(5.0, 0.1, 100.0, "cells", RESET, "substeps are chosen so the fastest emitted particle moves at most this many cells per substep"),

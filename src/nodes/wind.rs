@@ -23,7 +23,7 @@ pub fn spec() -> NodeSpec {
     NodeSpec {
         kind: KIND,
         category: "grid",
-        description: "Ambient wind: the grid's air relaxes toward a wind velocity (with optional gusts), bending plumes and smoke downwind.",
+        description: "Ambient wind: along each axis it blows along, the grid's air relaxes toward the wind velocity (with optional gusts), bending plumes and smoke downwind; other axes are left alone.",
         inputs: vec![],
         outputs: vec![output(
             "sources",

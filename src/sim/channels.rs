@@ -1,6 +1,7 @@
 //! The grid's cell-centred scalar channels (smoke, temperature): one named list that
-//! advection, solid clearing, decay, diffusion, finite checks, checkpoints, volume export
-//! and the renderer iterate. A new channel is one entry here plus its physics (jet's
+//! advection, solid clearing, decay, diffusion, finite checks, checkpoints and the
+//! `--volumes` outputs iterate; the renderer and the `volume_output` node look up the
+//! channels they use by name. A new channel is one entry here plus its physics (jet's
 //! named advectable scalars: `GridSystemData3::addAdvectableScalarData`).
 
 use super::grid::GridParams;
@@ -30,8 +31,8 @@ pub struct ChannelSpec {
     pub decay: fn(&GridParams) -> f32,
     /// Diffusion coefficient, m²/s, from the grid's parameters (eq 10 for temperature).
     pub diffusion: fn(&GridParams) -> f32,
-    /// Written by volume outputs as its own grid (smoke is not: outputs write the merged
-    /// density of grid smoke and particles as `density`).
+    /// Written by `--volumes` outputs as its own grid (smoke is not: outputs write the
+    /// merged density of grid smoke and particles as `density`).
     pub exported: bool,
 }
 

@@ -40,7 +40,8 @@ pub struct EmitterParams {
     pub spread_deg: f32,
     /// Particles per particle substep while active.
     pub rate: u32,
-    /// Particles emitted once, at the first substep of `start_frame`.
+    /// Particles emitted once, at the start of the first substep of `start_frame` (they
+    /// appear at its end, having flown it).
     pub burst: u32,
     /// Particle temperature t_i, kelvin above ambient.
     pub temperature: f32,

@@ -24,7 +24,7 @@ impl Force {
     }
 
     /// Changes the face velocities over one grid step that starts at time `t` (s).
-    /// Faces in solids or on closed sides are zeroed by the grid step afterwards.
+    /// The caller zeroes the faces in solids and on closed sides afterwards.
     pub fn apply(&self, grid: &mut GridState, gp: &GridParams, t: f32) {
         match self {
             Force::Wind(w) => w.apply(grid, gp, t),
@@ -33,9 +33,11 @@ impl Force {
     }
 }
 
-/// Ambient wind: the air relaxes toward the wind velocity at `strength` per second, the
-/// way a Pyro or EmberGen wind drags the gas (a relaxation, not a constant push, so the
-/// air never outruns the wind). Gusts modulate the wind's speed sinusoidally.
+/// Ambient wind: along each axis the wind blows along, the air relaxes toward the wind's
+/// component at `strength` per second, the way a Pyro or EmberGen wind drags the gas (a
+/// relaxation, not a constant push, so the air never outruns the wind). Axes the wind
+/// has no component along are left alone: a horizontal wind does not brake a plume's
+/// rise or the turbulence's swirls. Gusts modulate the wind's speed sinusoidally.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Wind {
     /// Wind velocity, m/s.
@@ -69,6 +71,9 @@ impl Wind {
         let target = self.velocity_at(t);
         let k = 1.0 - (-self.strength * gp.dt).exp();
         for axis in 0..3 {
+            if self.velocity[axis] == 0.0 {
+                continue;
+            }
             let goal = target[axis];
             grid.face_array_mut(axis)
                 .par_iter_mut()
@@ -220,6 +225,10 @@ mod tests {
         assert!(g.u.iter().all(|&u| (u - 2.0 * k).abs() < 1e-6));
         assert!(g.v.iter().all(|&v| v == 0.0));
         assert!(g.w.iter().all(|&w| (w + k).abs() < 1e-6));
+        // a vertical velocity is not the wind's business
+        g.v.iter_mut().for_each(|v| *v = 0.7);
+        Force::Wind(wind(3.0)).apply(&mut g, &gp, 0.0);
+        assert!(g.v.iter().all(|&v| v == 0.7));
         // many steps converge on the wind and never pass it
         for _ in 0..500 {
             Force::Wind(wind(3.0)).apply(&mut g, &gp, 0.0);

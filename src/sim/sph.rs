@@ -27,8 +27,8 @@ pub struct SphParams {
     pub max_radius_factor: f32,
     /// Pressure constant k_p of eq 7. Default 1.
     pub kp: f32,
-    /// Reference density ρ_0 of eq 7 (particle masses / m³). Default 0: pressure is
-    /// always repulsive, which is what an expanding gas needs.
+    /// Reference density ρ_0 of eq 7 (particle masses / m³), added to each particle's
+    /// ambient share of its birth density (see [`pressures`]). Default 0.
     pub rho0: f32,
     /// Viscosity μ of eq 5 (Table 2's ν, as we read it). Default 80.
     pub viscosity: f32,
@@ -313,10 +313,11 @@ pub fn stable_step(ps: &Particles, acc: &[Vec3]) -> f32 {
 }
 
 /// Moves particles out of `shape` along its normal and removes their inward normal
-/// velocity (§4, Arch). Returns how many were pushed.
-pub fn collide(ps: &mut Particles, shape: &Shape, skin: f32) -> usize {
+/// velocity (§4, Arch); only particles `from..` (the newly emitted ones, or all).
+/// Returns how many were pushed.
+pub fn collide(ps: &mut Particles, shape: &Shape, skin: f32, from: usize) -> usize {
     let mut n = 0;
-    for i in 0..ps.len() {
+    for i in from..ps.len() {
         let d = shape.sdf(ps.x[i]);
         if d < skin {
             let nrm = shape.normal(ps.x[i], 0.25 * skin.max(1e-4));
@@ -476,7 +477,7 @@ mod tests {
             center: Vec3::ZERO,
             radius: 1.0,
         };
-        assert_eq!(collide(&mut ps, &s, 0.0), 1);
+        assert_eq!(collide(&mut ps, &s, 0.0, 0), 1);
         assert!((ps.x[0].y - 1.0).abs() < 1e-4);
         assert!(ps.v[0].y.abs() < 1e-3 && (ps.v[0].x - 1.0).abs() < 1e-3);
     }

@@ -1,6 +1,8 @@
-//! The frame step of Gao et al. 2009 §3.4: emit, K particle substeps (density and radius,
-//! SPH and drag forces, leap-frog, collisions, conversion), the fast particles' render
-//! splat, one grid step, and a report. Each stage is named and timed.
+//! The frame step of Gao et al. 2009 §3.4: sources and force fields, K particle substeps
+//! (each in as many SPH iterations of density and radius, SPH and drag forces, leap-frog
+//! and collisions as the SPH's stability asks, then the substep's emission, continuous in
+//! time, and conversion), the fast particles' render splat, one grid step, and a report.
+//! Each stage is named and timed.
 
 use super::channels::Channel;
 use super::coupling::{self, CouplingParams, Transfer};
@@ -273,8 +275,12 @@ impl Simulation {
     ) -> Result<(), SimError> {
         let t = Instant::now();
         self.apply_sources(gp, t0);
-        for f in &self.setup.forces {
-            f.apply(&mut self.grid, gp, t0);
+        if !self.setup.forces.is_empty() {
+            for f in &self.setup.forces {
+                f.apply(&mut self.grid, gp, t0);
+            }
+            // the particles' drag and conversion read these faces before the grid step
+            self.grid.zero_solid_faces(gp);
         }
         rep.grid_seconds += stages.add("sources", t);
 
@@ -296,10 +302,13 @@ impl Simulation {
                     let t = Instant::now();
                     sph::sph_accelerations(&self.particles, &self.neighbours, &sp, &mut self.acc);
                     let stable = sph::stable_step(&self.particles, &self.acc);
-                    let step = if iteration >= MAX_SPH_ITERATIONS || stable >= left {
+                    // the iterations left share what is left of the substep, so a cap
+                    // reached never leaves one long step at the end
+                    let step = if stable >= left {
                         left
                     } else {
-                        left / (left / stable).ceil()
+                        let allowed = (MAX_SPH_ITERATIONS + 1 - iteration).max(1) as f32;
+                        left / (left / stable).ceil().min(allowed)
                     };
                     if let Some(dp) = self.setup.coupling.drag {
                         let masses = self.masses();
@@ -313,7 +322,7 @@ impl Simulation {
                             &mut self.acc,
                         );
                     }
-                    rep.sph_seconds += stages.add("forces", t);
+                    rep.sph_seconds += stages.add("sph_forces", t);
                     let t = Instant::now();
                     self.integrate(gp, step, rep);
                     rep.sph_seconds += stages.add("integrate", t);
@@ -327,6 +336,7 @@ impl Simulation {
                 // its own moment inside it and has flown the rest of it when it appears,
                 // so a jet is a stream, not a stack of discs one substep apart
                 let t = Instant::now();
+                let born = self.particles.len();
                 for e in &mut self.emitters {
                     rep.emitted += e.emit(
                         &mut self.particles,
@@ -337,6 +347,8 @@ impl Simulation {
                         sp.r0,
                     );
                 }
+                // they have flown part of the substep: out of solids and sides like the rest
+                self.confine(gp, born, rep);
                 rep.sph_seconds += stages.add("emit", t);
                 let t = Instant::now();
                 if let Some(cp) = self.setup.coupling.convert {
@@ -393,7 +405,8 @@ impl Simulation {
 
     fn apply_sources(&mut self, gp: &GridParams, t: f32) {
         let d = gp.dims;
-        // the projection already left solid faces at zero; only an injection can undo that
+        // the projection already left solid faces at zero; only an injection (or a force
+        // field, which zeroes them itself) can undo that
         if !self.setup.sources.iter().any(|s| active(t, s.start, s.end)) {
             return;
         }
@@ -432,14 +445,25 @@ impl Simulation {
             ps.x[i] += ps.v[i] * dt;
             ps.age[i] += dt;
         }
+        self.confine(gp, 0, rep);
+    }
+
+    /// Obstacle collisions and domain sides for particles `from..`: pushed out of solids,
+    /// stopped at closed sides, lost through open ones.
+    fn confine(&mut self, gp: &GridParams, from: usize, rep: &mut FrameReport) {
+        let ps = &mut self.particles;
         if let Some(shape) = &self.setup.particle_obstacles {
-            sph::collide(ps, shape, 0.25 * gp.dx);
+            sph::collide(ps, shape, 0.25 * gp.dx, from);
         }
         let lo = gp.origin;
         let hi = gp.origin + gp.extent();
         let mut keep = vec![true; ps.len()];
         let mut lost = 0;
-        for ((kept, x), v) in keep.iter_mut().zip(ps.x.iter_mut()).zip(ps.v.iter_mut()) {
+        for ((kept, x), v) in keep[from..]
+            .iter_mut()
+            .zip(ps.x[from..].iter_mut())
+            .zip(ps.v[from..].iter_mut())
+        {
             for a in 0..3 {
                 let (l, h) = (lo[a], hi[a]);
                 let side = if x[a] < l {
