@@ -604,6 +604,7 @@ fn run(a: RunArgs) -> Result<()> {
         wedges,
     } = a;
     let schedule = job.schedule(&[])?;
+    refuse_if_too_big(&schedule, job.scale)?;
     let frames = match &job.frames {
         Some(f) => parse_frames(f)?,
         None => schedule.frames,
@@ -660,6 +661,42 @@ fn run(a: RunArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Bytes a running simulation holds per grid cell (fields, the pressure hierarchy,
+/// scratch): 117.4 measured for the jet (BENCHMARKS.md), rounded up.
+const BYTES_PER_CELL: f64 = 120.0;
+
+/// Refuses a grid that cannot fit in the memory this machine has available, up front,
+/// instead of starting and running the machine out of memory.
+fn refuse_if_too_big(s: &Schedule, scale: f32) -> Result<()> {
+    let d = s.setup.grid.dims;
+    let need = d.len() as f64 * BYTES_PER_CELL;
+    let Some(available) = available_memory() else {
+        return Ok(());
+    };
+    if need > available {
+        let fits = scale as f64 * (0.9 * available / need).cbrt();
+        bail!(
+            "the {}x{}x{} grid needs about {:.1} GB and this machine has {:.1} GB available: \
+             lower grid.resolution, or preview with --scale {:.2}",
+            d.nx,
+            d.ny,
+            d.nz,
+            need / 1e9,
+            available / 1e9,
+            fits
+        );
+    }
+    Ok(())
+}
+
+/// MemAvailable of /proc/meminfo, in bytes (None where there is no such file).
+fn available_memory() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
 }
 
 /// SIGTERM and SIGINT set the returned number (the signal's) and the job stops after the

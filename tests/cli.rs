@@ -390,3 +390,30 @@ fn a_farm_log_has_a_line_per_frame_and_the_exit_status_says_what_failed() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+#[test]
+fn a_grid_larger_than_the_memory_is_refused_up_front_with_what_it_needs() {
+    // 1024³ cells need about 129 GB; where a machine has that much free, it may run
+    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap_or_default();
+    let available_kb: f64 = meminfo
+        .lines()
+        .find(|l| l.starts_with("MemAvailable:"))
+        .and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
+        .unwrap_or(f64::INFINITY);
+    if available_kb * 1024.0 > 129e9 {
+        return;
+    }
+    let o = run(&[
+        "run",
+        &graph("arch"),
+        "--set",
+        "grid.resolution=(1024, 1024, 1024)",
+        "--frames",
+        "1",
+        "--no-checkpoints",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("1024x1024x1024 grid needs about 12"), "{err}");
+    assert!(err.contains("--scale"), "{err}");
+}
