@@ -329,6 +329,7 @@ pub fn start_render(schedule: Schedule, out_dir: PathBuf) -> Receiver<RenderEven
                 render: true,
                 checkpoints: Some(Retention::default()),
                 resume: Resume::Fresh,
+                break_lock: false,
             };
             let r = run_job(&mut exec, &job, |p| {
                 let sent = tx.send(RenderEvent::Frame {

@@ -180,6 +180,10 @@ struct RunArgs {
     /// Write no checkpoints (a crashed run then cannot resume).
     #[arg(long)]
     no_checkpoints: bool,
+    /// Take over the output folder's lock (DIR/.gasfx.lock) although its owner, a run
+    /// on another host, cannot be checked from here.
+    #[arg(long)]
+    break_lock: bool,
     #[command(flatten)]
     wedges: WedgeArgs,
 }
@@ -601,6 +605,7 @@ fn run(a: RunArgs) -> Result<()> {
         from_frame,
         keep_every,
         no_checkpoints,
+        break_lock,
         wedges,
     } = a;
     let schedule = job.schedule(&[])?;
@@ -648,6 +653,7 @@ fn run(a: RunArgs) -> Result<()> {
             render: !no_render || volumes.is_some(),
             checkpoints,
             resume,
+            break_lock,
         };
         if let Some(frame) = run_one(schedule, &job, &pool, &log, &signal)? {
             let sig = signal.load(Ordering::SeqCst);
@@ -833,6 +839,8 @@ fn exit_code(e: &anyhow::Error) -> i32 {
                 JobError::Sim { .. } => EXIT_SIMULATION,
                 JobError::Output { .. } => EXIT_IO,
                 JobError::NoCheckpoint { .. } | JobError::NotAFolder(_) => EXIT_BAD_INPUT,
+                // the other run ends: a retry then succeeds
+                JobError::Locked { .. } => EXIT_IO,
                 JobError::Checkpoint(c) => match c {
                     CheckpointError::Io(..) => EXIT_IO,
                     CheckpointError::Invalid { .. } | CheckpointError::Mismatch { .. } => {

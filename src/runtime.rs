@@ -147,6 +147,102 @@ pub struct Job {
     /// Write a checkpoint after every frame, pruned by this policy (None: no cache).
     pub checkpoints: Option<checkpoint::Retention>,
     pub resume: Resume,
+    /// Take over the output folder's lock even where its owner cannot be checked (a run
+    /// on another host).
+    pub break_lock: bool,
+}
+
+/// The lock file that makes an output folder one run's at a time.
+pub const LOCK_FILE: &str = ".gasfx.lock";
+
+/// An output folder owned by this run until dropped: `DIR/.gasfx.lock` holds the owner's
+/// pid and host. A lock whose owner is a dead process on this host is reported and
+/// taken over (a run killed with SIGKILL must be resumable); one from another host is
+/// refused unless `break_lock`, since its owner cannot be checked from here.
+struct OutputLock(PathBuf);
+
+fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "unknown".into())
+}
+
+/// Whether process `pid` of this host is running.
+fn process_alive(pid: u32) -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: kill with signal 0 only checks that the process exists.
+        let r = unsafe { libc::kill(pid as libc::pid_t, 0) };
+        r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = pid;
+        true
+    }
+}
+
+impl OutputLock {
+    fn acquire(dir: &Path, break_lock: bool, notices: &mut Vec<String>) -> Result<Self, JobError> {
+        let path = dir.join(LOCK_FILE);
+        let me = format!("{} {}\n", std::process::id(), host_name());
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    f.write_all(me.as_bytes()).map_err(io(&path))?;
+                    return Ok(Self(path));
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let text = std::fs::read_to_string(&path).unwrap_or_default();
+                    let mut parts = text.split_whitespace();
+                    let pid: Option<u32> = parts.next().and_then(|p| p.parse().ok());
+                    let host = parts.next().unwrap_or("unknown").to_string();
+                    let here = host == host_name();
+                    let who =
+                        pid.map_or("an unknown process".to_string(), |p| format!("process {p}"));
+                    match pid {
+                        Some(pid) if here && process_alive(pid) => {
+                            return Err(JobError::Locked {
+                                dir: dir.to_path_buf(),
+                                owner: format!("process {pid} on this host"),
+                            });
+                        }
+                        Some(pid) if here => notices.push(format!(
+                            "the output folder's lock of process {pid}, which is not running (taken over)"
+                        )),
+                        _ if break_lock => notices.push(format!(
+                            "the output folder's lock of {who} on {host} (broken: --break-lock)"
+                        )),
+                        _ => {
+                            return Err(JobError::Locked {
+                                dir: dir.to_path_buf(),
+                                owner: format!(
+                                    "{who} on host {host}, which cannot be checked from here; if it is gone, rerun with --break-lock"
+                                ),
+                            });
+                        }
+                    }
+                    std::fs::remove_file(&path).map_err(io(&path))?;
+                }
+                Err(e) => return Err(io(&path)(e)),
+            }
+        }
+        Err(JobError::Locked {
+            dir: dir.to_path_buf(),
+            owner: "another run that took it at the same moment".into(),
+        })
+    }
+}
+
+impl Drop for OutputLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
 }
 
 /// What a job did.
@@ -179,6 +275,8 @@ pub enum JobError {
         "output folder {0}: exists and is not a folder; it was left untouched (choose another --out)"
     )]
     NotAFolder(PathBuf),
+    #[error("output folder {dir} is in use by {owner}; wait for it to end or choose another --out")]
+    Locked { dir: PathBuf, owner: String },
     #[error("frame {frame}: {source}")]
     Sim { frame: i64, source: SimError },
 }
@@ -282,6 +380,7 @@ pub fn run_job(
 ) -> Result<Summary, JobError> {
     prepare_output(&job.out_dir)?;
     let mut summary = Summary::default();
+    let _lock = OutputLock::acquire(&job.out_dir, job.break_lock, &mut summary.skipped)?;
     resume(exec, job, &mut summary)?;
     let stats_path = job.out_dir.join(&exec.schedule.stats_file);
     let mut lines = String::new();

@@ -417,3 +417,60 @@ fn a_grid_larger_than_the_memory_is_refused_up_front_with_what_it_needs() {
     assert!(err.contains("1024x1024x1024 grid needs about 12"), "{err}");
     assert!(err.contains("--scale"), "{err}");
 }
+
+#[test]
+fn an_output_folder_is_one_runs_at_a_time_and_a_dead_owners_lock_is_taken_over() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let args = |frames: &str, extra: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> = [
+            "run",
+            &graph("jet"),
+            "--scale",
+            "0.5",
+            "--frames",
+            frames,
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .map(String::from)
+        .to_vec();
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let mut first = gasfx().args(args("1-60", &[])).spawn().unwrap();
+    let t0 = std::time::Instant::now();
+    while common::stats_lines_if_any(&out) < 1 {
+        assert!(
+            t0.elapsed().as_secs() < 60,
+            "the first run never wrote a frame"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let second = run(&args("1-2", &[]));
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(4), "{err}");
+    assert!(err.contains("is in use by process"), "{err}");
+    // killed outright, the first run leaves its lock; on this host it is seen to be dead
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(out.join(".gasfx.lock").is_file());
+    let again = run(&args("1-2", &["--resume"]));
+    assert_success(&again);
+    assert!(String::from_utf8_lossy(&again.stderr).contains("not running (taken over)"));
+    assert!(
+        !out.join(".gasfx.lock").exists(),
+        "a finished run lets go of its folder"
+    );
+    // a lock from another host cannot be checked: refused unless --break-lock
+    std::fs::write(out.join(".gasfx.lock"), "4242 some-other-host\n").unwrap();
+    let o = run(&args("1-2", &[]));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains("some-other-host") && err.contains("--break-lock"),
+        "{err}"
+    );
+    assert_success(&run(&args("1-2", &["--break-lock"])));
+}

@@ -47,3 +47,8 @@ pub fn stats_lines(dir: &Path) -> Vec<serde_json::Value> {
         .map(|l| serde_json::from_str(l).unwrap())
         .collect()
 }
+
+/// How many frames a run into OUT has recorded so far (0 while there is no stats file).
+pub fn stats_lines_if_any(out: &Path) -> usize {
+    std::fs::read_to_string(out.join("stats.jsonl")).map_or(0, |s| s.lines().count())
+}
