@@ -477,11 +477,7 @@ fn render(a: RenderArgs) -> Result<()> {
                         serde_json::json!({"rendered": f, "of": frames.1, "dir": dir})
                     ),
                     LogFormat::Openjd => {
-                        let span = (frames.1 - frames.0 + 1).max(1) as f64;
-                        println!(
-                            "openjd_progress: {:.0}",
-                            100.0 * (f - frames.0 + 1) as f64 / span
-                        );
+                        println!("openjd_progress: {:.0}", percent_done(f, frames));
                         println!(
                             "openjd_status: rendered frame {f} of {}-{}",
                             frames.0, frames.1
@@ -776,9 +772,7 @@ fn run_one(
                 })
             ),
             LogFormat::Openjd => {
-                let done = (p.frame - first + 1).max(0) as f64;
-                let span = (last - first + 1).max(1) as f64;
-                println!("openjd_progress: {:.0}", 100.0 * done / span);
+                println!("openjd_progress: {:.0}", percent_done(p.frame, job.frames));
                 println!(
                     "openjd_status: frame {} of {first}-{last}, {} particles",
                     p.frame, p.report.particles
@@ -812,6 +806,12 @@ fn run_one(
         );
     }
     Ok(summary.stopped_after)
+}
+
+/// How far through `frames` (inclusive) a job is once `frame` is done, in percent.
+fn percent_done(frame: i64, (first, last): (i64, i64)) -> f64 {
+    let done = (frame - first + 1).max(0) as f64;
+    100.0 * done / (last - first + 1).max(1) as f64
 }
 
 /// Exit status 2: bad input (retrying cannot help).

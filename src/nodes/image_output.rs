@@ -3,7 +3,7 @@
 use super::param::input;
 use super::{Cx, Output, Value};
 use crate::compile::ImageOutput;
-use crate::graph::{ErrorKind, GraphError, Node, NodeSpec, PortType};
+use crate::graph::{GraphError, Node, NodeSpec, PortType};
 
 pub const KIND: &str = "image_output";
 
@@ -32,18 +32,11 @@ pub fn spec() -> NodeSpec {
 
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let p = Params::read(n);
-    match cx.required(n, "image")? {
-        (_, Value::Image(img)) => Ok(Value::Output(Output::Image(ImageOutput {
-            node: n.id.clone(),
-            name: p.name,
-            render: img.render,
-            include_particles: img.include_particles,
-        }))),
-        (id, other) => Err(cx.err(
-            ErrorKind::PortTypeMismatch,
-            &id,
-            format!("`{}.image` needs an image, not {}", n.id, other.what()),
-            "connect a render node",
-        )),
-    }
+    let img = cx.required_image(n)?;
+    Ok(Value::Output(Output::Image(ImageOutput {
+        node: n.id.clone(),
+        name: p.name,
+        render: img.render,
+        include_particles: img.include_particles,
+    })))
 }

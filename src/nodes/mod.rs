@@ -492,6 +492,37 @@ impl<'g> Cx<'g> {
         )
     }
 
+    /// The merged density on the required input `density` (render, volume outputs).
+    pub fn required_density(&mut self, n: &Node) -> Result<Density, GraphError> {
+        match self.required(n, "density")? {
+            (_, Value::Density(d)) => Ok(d),
+            (id, other) => Err(self.mismatch(n, "density", &id, &other, "a merge")),
+        }
+    }
+
+    /// The rendered image on the required input `image` (image outputs).
+    pub fn required_image(&mut self, n: &Node) -> Result<Image, GraphError> {
+        match self.required(n, "image")? {
+            (_, Value::Image(i)) => Ok(i),
+            (id, other) => Err(self.mismatch(n, "image", &id, &other, "a render")),
+        }
+    }
+
+    /// Input `port` of `n` got `got` from node `from`; `source` names the kind that fits.
+    fn mismatch(&self, n: &Node, port: &str, from: &str, got: &Value, source: &str) -> GraphError {
+        let want = if port == "image" {
+            "an image"
+        } else {
+            "a density"
+        };
+        self.err(
+            ErrorKind::PortTypeMismatch,
+            from,
+            format!("`{}.{port}` needs {want}, not {}", n.id, got.what()),
+            format!("connect {source} node"),
+        )
+    }
+
     /// The shape on a required input.
     pub fn required_shape(&mut self, n: &Node, port: &str) -> Result<Shape, GraphError> {
         let w = self.required(n, port)?;

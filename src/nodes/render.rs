@@ -2,7 +2,7 @@
 
 use super::param::{BIG, input, output};
 use super::{Cx, Image, LIVE, Value};
-use crate::graph::{ErrorKind, GraphError, Node, NodeSpec, PortType};
+use crate::graph::{GraphError, Node, NodeSpec, PortType};
 use crate::render::RenderParams;
 use glam::Vec3;
 
@@ -84,16 +84,9 @@ pub fn render_params(n: &Node) -> RenderParams {
 
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let render = Params::read(n).render();
-    match cx.required(n, "density")? {
-        (_, Value::Density(d)) => Ok(Value::Image(Image {
-            render,
-            include_particles: d.include_particles,
-        })),
-        (id, other) => Err(cx.err(
-            ErrorKind::PortTypeMismatch,
-            &id,
-            format!("`{}.density` needs a density, not {}", n.id, other.what()),
-            "connect a merge node",
-        )),
-    }
+    let d = cx.required_density(n)?;
+    Ok(Value::Image(Image {
+        render,
+        include_particles: d.include_particles,
+    }))
 }

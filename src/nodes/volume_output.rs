@@ -4,7 +4,7 @@
 use super::param::input;
 use super::{Cx, Output, RESET, Value};
 use crate::compile::{VolumeFormat, VolumeOutput};
-use crate::graph::{ErrorKind, GraphError, Node, NodeSpec, PortType};
+use crate::graph::{GraphError, Node, NodeSpec, PortType};
 use crate::sim::channels::Channel;
 
 pub const KIND: &str = "volume_output";
@@ -46,17 +46,7 @@ pub fn spec() -> NodeSpec {
 
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let p = Params::read(n);
-    let include_particles = match cx.required(n, "density")? {
-        (_, Value::Density(d)) => d.include_particles,
-        (id, other) => {
-            return Err(cx.err(
-                ErrorKind::PortTypeMismatch,
-                &id,
-                format!("`{}.density` needs a density, not {}", n.id, other.what()),
-                "connect a merge node",
-            ));
-        }
-    };
+    let include_particles = cx.required_density(n)?.include_particles;
     Ok(Value::Output(Output::Volume(VolumeOutput {
         node: n.id.clone(),
         name: p.name,

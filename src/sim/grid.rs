@@ -376,6 +376,8 @@ pub struct GridSolver {
     poisson: PoissonSolver,
     /// Solid mask the hierarchy was built for.
     built_for: Vec<u8>,
+    /// The solid cells of `built_for`, where advection's results are cleared.
+    solid_cells: Vec<u32>,
     /// Unknowns of the pressure system (fluid cells), as the hierarchy sees them.
     fluid: Vec<u8>,
     face_tmp: [Vec<f32>; 3],
@@ -402,6 +404,9 @@ impl GridSolver {
             fluid: poisson.fluid().to_vec(),
             poisson,
             built_for: state.solid.clone(),
+            solid_cells: (0..d.len() as u32)
+                .filter(|&c| state.solid[c as usize] != 0)
+                .collect(),
             face_tmp: [0, 1, 2].map(|a| vec![0.0; d.face(a).len()]),
             face_scratch: vec![0.0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
             bases: vec![0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
@@ -741,13 +746,11 @@ impl GridSolver {
         std::mem::swap(&mut s.u, nu);
         std::mem::swap(&mut s.v, nv);
         std::mem::swap(&mut s.w, nw);
-        let solid = &s.solid;
+        // a list built once per solid mask: no pass over every cell
         for (_, f) in s.scalars.iter_mut() {
-            f.par_iter_mut().zip(solid.par_iter()).for_each(|(x, &sd)| {
-                if sd != 0 {
-                    *x = 0.0;
-                }
-            });
+            for &c in &self.solid_cells {
+                f[c as usize] = 0.0;
+            }
         }
     }
 

@@ -18,6 +18,12 @@ pub mod stages;
 pub mod world;
 
 pub use error::SimError;
+
+/// Whether a source or force field that acts while start ≤ t < end (seconds; end < 0:
+/// forever) is on at time `t`.
+pub fn active(t: f32, start: f32, end: f32) -> bool {
+    t >= start && (end < 0.0 || t < end)
+}
 pub use field::Dims;
 pub use grid::{Boundary, GridParams, GridState};
 pub use world::{FrameReport, Simulation, SimulationSetup};

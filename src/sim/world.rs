@@ -4,6 +4,7 @@
 //! time, and conversion), the fast particles' render splat, one grid step, and a report.
 //! Each stage is named and timed.
 
+use super::active;
 use super::channels::Channel;
 use super::coupling::{self, CouplingParams, Transfer};
 use super::emitter::Emitter;
@@ -42,10 +43,6 @@ pub struct DivergenceSource {
     pub divergence: f32,
     pub start: f32,
     pub end: f32,
-}
-
-fn active(t: f32, start: f32, end: f32) -> bool {
-    t >= start && (end < 0.0 || t < end)
 }
 
 /// Everything needed to build a simulation: what the graph compiler produces.
