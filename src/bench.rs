@@ -4,12 +4,14 @@
 //! printed with them because these machines are shared.
 
 use crate::compile;
+use crate::compile::{VolumeFormat, VolumeOutput};
 use crate::graph;
 use crate::runtime::Executor;
 use crate::sim::Dims;
 use crate::sim::channels::Channel;
 use crate::sim::grid::{GridParams, GridSolver, GridState};
 use crate::sim::pressure::{PoissonSolver, SolveParams, SolveStats};
+use crate::volume::Clip;
 use glam::Vec3;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -277,6 +279,45 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<String> {
         jet_exec.schedule.setup.grid.dims.len(),
         t.elapsed().as_secs_f64()
     );
+    // the VDB export of that frame: as written before issue 15 (every non-zero voxel,
+    // 32-bit, raw) and as written now (clipped, half density, active-mask + zip)
+    for (label, mut v) in [
+        ("raw (full, every non-zero voxel, uncompressed)", {
+            let mut v = VolumeOutput::shortcut(VolumeFormat::Vdb);
+            v.half = false;
+            v.clip = Clip::Absolute(0.0);
+            v.storage.compress = false;
+            v
+        }),
+        (
+            "default (half, clip 1e-4 of max, zip)",
+            VolumeOutput::shortcut(VolumeFormat::Vdb),
+        ),
+    ] {
+        v.include_particles = true;
+        let gp = &jet_exec.schedule.setup.grid;
+        let place = crate::volume::Placement {
+            dims: gp.dims,
+            dx: gp.dx,
+            origin: gp.origin,
+        };
+        let density = jet_exec.density_for(true);
+        let mut times = Vec::new();
+        let mut bytes = 0;
+        for _ in 0..3 {
+            let t = Instant::now();
+            bytes = jet_exec.vdb_frame(&v, density, &place).len();
+            times.push(t.elapsed().as_secs_f64());
+        }
+        times.sort_by(f64::total_cmp);
+        let _ = writeln!(
+            out,
+            "VDB of the jet's frame {}, {label}: {:.2} MB in {:.3} s (median of 3)",
+            jet_exec.frame(),
+            bytes as f64 / 1e6,
+            times[1]
+        );
+    }
     if o.sweep {
         let _ = writeln!(
             out,

@@ -7,6 +7,7 @@ use crate::nodes::{self, Cx, Output, Value};
 use crate::render::RenderParams;
 use crate::sim::SimulationSetup;
 use crate::sim::channels::{CHANNELS, Channel};
+use crate::volume::{Clip, Storage};
 use std::fmt::Write as _;
 
 /// An image sequence to write each frame.
@@ -28,7 +29,12 @@ pub struct VolumeOutput {
     /// File stem: volumes/<name>.<frame:04>.vdb (or <name>_<channel>.<frame:04>.vol).
     pub name: String,
     pub format: VolumeFormat,
+    /// Density-like grids in half precision (VDB).
     pub half: bool,
+    /// Density-like voxels at or below this are inactive (VDB).
+    pub clip: Clip,
+    /// Compression and up axis (VDB).
+    pub storage: Storage,
     /// Grid channels written beside the density (each as its own grid or file).
     pub channels: Vec<Channel>,
     pub velocity: bool,
@@ -48,7 +54,9 @@ impl VolumeOutput {
             node: "--volumes".into(),
             name: "volume".into(),
             format,
-            half: false,
+            half: true,
+            clip: Clip::Relative(1e-4),
+            storage: Storage::default(),
             channels: CHANNELS
                 .iter()
                 .filter(|c| c.exported)

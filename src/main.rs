@@ -116,6 +116,13 @@ impl JobArgs {
     }
 }
 
+/// The up axis of `run --volumes` files.
+#[derive(Clone, Copy, ValueEnum)]
+enum UpArg {
+    Y,
+    Z,
+}
+
 /// Volume formats `run --volumes` adds: vdb is OpenVDB, vol Mitsuba's grid volume.
 #[derive(Clone, Copy, ValueEnum)]
 enum Volumes {
@@ -166,6 +173,10 @@ struct RunArgs {
     /// had a volume_output node of that format.
     #[arg(long, value_name = "FORMAT")]
     volumes: Option<Volumes>,
+    /// Up axis of the --volumes files: y (gasfx, Houdini, EmberGen) or z (Blender, where
+    /// the volume then imports standing).
+    #[arg(long, value_name = "AXIS", default_value = "y", requires = "volumes")]
+    volume_up: UpArg,
     #[command(flatten)]
     log: LogArgs,
     /// Continue from the newest valid checkpoint in the output folder.
@@ -596,6 +607,7 @@ fn run(a: RunArgs) -> Result<()> {
         job,
         no_render,
         volumes,
+        volume_up,
         log,
         resume,
         from_frame,
@@ -633,9 +645,12 @@ fn run(a: RunArgs) -> Result<()> {
         if let Some(format) = volumes
             && !schedule.volumes.iter().any(|o| o.format == format)
         {
-            schedule
-                .volumes
-                .push(compile::VolumeOutput::shortcut(format));
+            let mut v = compile::VolumeOutput::shortcut(format);
+            v.storage.up = match volume_up {
+                UpArg::Y => gasfx::volume::UpAxis::Y,
+                UpArg::Z => gasfx::volume::UpAxis::Z,
+            };
+            schedule.volumes.push(v);
         }
         if no_render {
             schedule.images.clear();

@@ -56,31 +56,8 @@ impl Executor {
         std::fs::create_dir_all(&vdir)?;
         match out.format {
             VolumeFormat::Vdb => {
-                let vel = if out.velocity {
-                    self.sim.grid.cell_velocities()
-                } else {
-                    Vec::new()
-                };
-                let mut grids = vec![volume::VdbGrid {
-                    name: "density",
-                    data: volume::Channel::Scalar(density),
-                }];
-                for &c in &out.channels {
-                    grids.push(volume::VdbGrid {
-                        name: c.name(),
-                        data: volume::Channel::Scalar(&self.sim.grid.scalars[c]),
-                    });
-                }
-                if out.velocity {
-                    grids.push(volume::VdbGrid {
-                        name: "vel",
-                        data: volume::Channel::Vector(&vel),
-                    });
-                }
-                export::atomic_write(
-                    &vdir.join(format!("{}.{frame:04}.vdb", out.name)),
-                    &volume::vdb_bytes(&grids, &place, out.half),
-                )
+                let bytes = self.vdb_frame(out, density, &place);
+                export::atomic_write(&vdir.join(format!("{}.{frame:04}.vdb", out.name)), &bytes)
             }
             VolumeFormat::Vol => {
                 export::atomic_write(
@@ -96,6 +73,72 @@ impl Executor {
                 Ok(())
             }
         }
+    }
+
+    /// One frame of a VDB output in memory: `density` and the output's channels, the
+    /// density-like ones (density, flame, fuel) clipped at the output's tolerance, the
+    /// others (temperature, vel) active where density or flame is.
+    pub fn vdb_frame(
+        &self,
+        out: &VolumeOutput,
+        density: &[f32],
+        place: &volume::Placement,
+    ) -> Vec<u8> {
+        use volume::{Active, VdbGrid};
+        let scalars = &self.sim.grid.scalars;
+        let clipped = |values: &[f32]| {
+            let t = out.clip.threshold(values);
+            if t > 0.0 {
+                Active::Above(t)
+            } else {
+                Active::NonZero
+            }
+        };
+        let on = |a: Active, v: f32| match a {
+            Active::Above(t) => v > t,
+            _ => v != 0.0,
+        };
+        let (d_active, flame) = (clipped(density), scalars.flame());
+        let f_active = flame.map(clipped);
+        let support: Vec<bool> = (0..density.len())
+            .map(|c| {
+                on(d_active, density[c]) || flame.zip(f_active).is_some_and(|(f, a)| on(a, f[c]))
+            })
+            .collect();
+        let mut grids = vec![VdbGrid {
+            name: "density",
+            data: volume::Channel::Scalar(density),
+            active: d_active,
+            half: out.half,
+        }];
+        for &c in &out.channels {
+            let values = &scalars[c];
+            let like = c.spec().density_like;
+            grids.push(VdbGrid {
+                name: c.name(),
+                data: volume::Channel::Scalar(values),
+                active: if like {
+                    clipped(values)
+                } else {
+                    Active::Mask(&support)
+                },
+                half: out.half && like,
+            });
+        }
+        let vel = if out.velocity {
+            self.sim.grid.cell_velocities()
+        } else {
+            Vec::new()
+        };
+        if out.velocity {
+            grids.push(VdbGrid {
+                name: "vel",
+                data: volume::Channel::Vector(&vel),
+                active: Active::Mask(&support),
+                half: false,
+            });
+        }
+        volume::vdb_bytes(&grids, place, out.storage)
     }
 
     /// Writes every image and volume output of the current frame.

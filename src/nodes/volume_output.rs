@@ -6,6 +6,7 @@ use super::{Cx, Output, RESET, Value};
 use crate::compile::{VolumeFormat, VolumeOutput};
 use crate::graph::{GraphError, Node, NodeSpec, PortType};
 use crate::sim::channels::Channel;
+use crate::volume::{Clip, Storage, UpAxis};
 
 pub const KIND: &str = "volume_output";
 
@@ -14,16 +15,32 @@ choice! {
 }
 
 choice! {
-    pub enum Precision { Full = "full", Half = "half" }
+    pub enum Precision { Half = "half", Full = "full" }
+}
+
+choice! {
+    pub enum ClipMode { Relative = "relative", Absolute = "absolute" }
+}
+
+choice! {
+    pub enum Up { Y = "y", Z = "z" }
+}
+
+choice! {
+    pub enum Compression { Zip = "zip", None = "none" }
 }
 
 params! {
     pub struct Params {
         name: String = text("gas", "file name stem"),
-        format: Format = choice(Format::Vdb, RESET, "OpenVDB (sparse; grids density, temperature, vel) or Mitsuba grid volume (dense; one file per channel)"),
-        precision: Precision = choice(Precision::Full, RESET, "32-bit or 16-bit floats (VDB only)"),
-        temperature: bool = b(true, RESET, "also write the temperature grid"),
-        velocity: bool = b(true, RESET, "also write the cell-centred velocity (VDB: vec3 grid `vel`)"),
+        format: Format = choice(Format::Vdb, RESET, "OpenVDB (sparse; grids density, temperature, flame, fuel, vel) or Mitsuba grid volume (dense; one file per channel)"),
+        precision: Precision = choice(Precision::Half, RESET, "16-bit floats for the density-like grids (density, flame, fuel), or 32-bit for all (VDB only; temperature and vel are always 32-bit)"),
+        clip: f32 = f(1e-4, 0.0, 1e6, "", RESET, "density-like voxels at or below this are left out (inactive, read back as 0): a fraction of the grid's largest value, or a value (clip_mode); 0 keeps every non-zero voxel (VDB only)"),
+        clip_mode: ClipMode = choice(ClipMode::Relative, RESET, "clip as a fraction of each grid's largest value, or as an absolute value"),
+        up_axis: Up = choice(Up::Y, RESET, "the file's up axis: y (gasfx, Houdini, EmberGen) or z (Blender: the volume imports standing)"),
+        compression: Compression = choice(Compression::Zip, RESET, "zip: OpenVDB's active-mask + zlib compression; none: every voxel of a leaf, raw (VDB only)"),
+        temperature: bool = b(true, RESET, "also write the temperature grid (active where density or flame is)"),
+        velocity: bool = b(true, RESET, "also write the cell-centred velocity (VDB: vec3 grid `vel`, active where density or flame is)"),
     }
 }
 
@@ -57,6 +74,17 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
         half: match p.precision {
             Precision::Full => false,
             Precision::Half => true,
+        },
+        clip: match p.clip_mode {
+            ClipMode::Relative => Clip::Relative(p.clip),
+            ClipMode::Absolute => Clip::Absolute(p.clip),
+        },
+        storage: Storage {
+            compress: matches!(p.compression, Compression::Zip),
+            up: match p.up_axis {
+                Up::Y => UpAxis::Y,
+                Up::Z => UpAxis::Z,
+            },
         },
         channels: if p.temperature {
             vec![Channel::Temperature]

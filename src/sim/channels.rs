@@ -34,6 +34,9 @@ pub struct ChannelSpec {
     /// Written by `--volumes` outputs as its own grid (smoke is not: outputs write the
     /// merged density of grid smoke and particles as `density`).
     pub exported: bool,
+    /// Density-like (a non-negative amount, mostly near 0): clipped and stored in half
+    /// precision by volume outputs; temperature is not.
+    pub density_like: bool,
 }
 
 /// Every channel, in storage order (the order of checkpoints and of one advection pass).
@@ -45,6 +48,7 @@ pub const CHANNELS: [ChannelSpec; 2] = [
         decay: |p| p.smoke_dissipation,
         diffusion: |_| 0.0,
         exported: false,
+        density_like: true,
     },
     ChannelSpec {
         channel: Channel::Temperature,
@@ -53,6 +57,7 @@ pub const CHANNELS: [ChannelSpec; 2] = [
         decay: |p| p.cooling,
         diffusion: |p| p.temperature_diffusion,
         exported: true,
+        density_like: false,
     },
 ];
 
@@ -91,6 +96,13 @@ impl Channels {
     }
     pub fn iter_mut(&mut self) -> impl Iterator<Item = (&'static ChannelSpec, &mut Vec<f32>)> {
         CHANNELS.iter().zip(self.0.iter_mut())
+    }
+}
+
+impl Channels {
+    /// The flame channel, where the grid has one.
+    pub fn flame(&self) -> Option<&[f32]> {
+        Channel::named("flame").map(|c| self[c].as_slice())
     }
 }
 
