@@ -3,16 +3,15 @@
 //! under `DIR/cache/`, verified by checksum on load, and refused when they come from a
 //! different graph, resolution or program version.
 //!
-//! File layout (little endian): magic `GASFXCK2`, u32 header length, header JSON (with
-//! the grid's channel names), the raw f32 payload (grid u, v, w, pressure, then each
-//! channel of `sim::channels::CHANNELS` in order; particle x, v, density, ref_density,
-//! radius, temperature, age, ambient), then the xxh3-64 of everything before it. A file
-//! of the earlier layout (`GASFXCK1`) is refused as another version's, not skipped as
-//! corrupt. The
+//! File layout (little endian): magic `GASFXCK3`, u32 header length, header JSON (with
+//! the names of the grid's channels present), the raw f32 payload (grid u, v, w,
+//! pressure, then each channel present in `sim::channels::CHANNELS` order; particle x, v,
+//! density, ref_density, radius, temperature, age, ambient, fuel, flame), then the
+//! xxh3-64 of everything before it. A file of an earlier layout (`GASFXCK1`, `GASFXCK2`)
+//! is refused as another version's, not skipped as corrupt. The
 //! format is ours because it is only ever read back by the same gasfx build; volumes for
 //! other programs go through the VDB/Mitsuba writers.
 
-use crate::sim::channels::{CHANNELS, Channels};
 use crate::sim::emitter::Emitter;
 use crate::sim::{Simulation, SimulationSetup};
 use glam::Vec3;
@@ -21,9 +20,10 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-const MAGIC: &[u8; 8] = b"GASFXCK2";
-/// The layout before the channel list and the particles' `ambient`.
-const OLD_MAGICS: [&[u8; 8]; 1] = [b"GASFXCK1"];
+const MAGIC: &[u8; 8] = b"GASFXCK3";
+/// The layouts before the channel list and the particles' `ambient` (1), and before
+/// the fire channels and the particles' fuel and flame (2).
+const OLD_MAGICS: [&[u8; 8]; 2] = [b"GASFXCK1", b"GASFXCK2"];
 
 #[derive(Debug, Error)]
 pub enum CheckpointError {
@@ -87,7 +87,7 @@ pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
         frame: sim.frame,
         cells: g.dims.len(),
         particles: ps.len(),
-        channels: CHANNELS.iter().map(|c| c.name.to_string()).collect(),
+        channels: g.scalars.iter().map(|(c, _)| c.name.to_string()).collect(),
         rngs: sim.emitters.iter().map(|e| e.rng.clone()).collect(),
     };
     let head = serde_json::to_vec(&header).map_err(std::io::Error::other)?;
@@ -96,8 +96,8 @@ pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
             + 4 * (g.u.len()
                 + g.v.len()
                 + g.w.len()
-                + (1 + CHANNELS.len()) * g.dims.len()
-                + 14 * ps.len()),
+                + (1 + g.scalars.count()) * g.dims.len()
+                + 16 * ps.len()),
     );
     buf.extend_from_slice(MAGIC);
     buf.extend_from_slice(&(head.len() as u32).to_le_bytes());
@@ -117,6 +117,8 @@ pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
         &ps.temperature,
         &ps.age,
         &ps.ambient,
+        &ps.fuel,
+        &ps.flame,
     ] {
         push_f32(&mut buf, f);
     }
@@ -157,11 +159,11 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
     if header.setup_hash != setup_hash(&sim.setup)
         || header.cells != sim.grid.dims.len()
         || header.rngs.len() != sim.emitters.len()
-        || !header
-            .channels
+        || !header.channels.iter().map(String::as_str).eq(sim
+            .grid
+            .scalars
             .iter()
-            .map(String::as_str)
-            .eq(CHANNELS.iter().map(|c| c.name))
+            .map(|(c, _)| c.name))
     {
         return Err(CheckpointError::Mismatch {
             path: path.to_path_buf(),
@@ -189,7 +191,7 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
         header.particles,
     );
     let fields = [take(nu)?, take(nv)?, take(nw)?, take(nc)?];
-    let mut scalars = Channels::new(0);
+    let mut scalars = sim.grid.scalars.clone();
     for (_, f) in scalars.iter_mut() {
         *f = take(nc)?;
     }
@@ -207,6 +209,8 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
         take(np)?,
         take(np)?,
         take(np)?,
+        take(np)?,
+        take(np)?,
     ];
     if !payload.is_empty() {
         return Err(bad("trailing bytes"));
@@ -215,10 +219,19 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
     let g = &mut sim.grid;
     (g.u, g.v, g.w, g.pressure, g.scalars) = (u, vv, w, pressure, scalars);
     g.effective_pressure.iter_mut().for_each(|x| *x = 0.0);
-    g.render_density.iter_mut().for_each(|x| *x = 0.0);
+    g.clear_render();
     g.impulses.clear();
     g.divergence_target.clear();
-    let [density, ref_density, radius, temp, age, ambient] = rest;
+    let [
+        density,
+        ref_density,
+        radius,
+        temp,
+        age,
+        ambient,
+        fuel,
+        flame,
+    ] = rest;
     let ps = &mut sim.particles;
     (
         ps.x,
@@ -229,7 +242,20 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
         ps.temperature,
         ps.age,
         ps.ambient,
-    ) = (x, v, density, ref_density, radius, temp, age, ambient);
+        ps.fuel,
+        ps.flame,
+    ) = (
+        x,
+        v,
+        density,
+        ref_density,
+        radius,
+        temp,
+        age,
+        ambient,
+        fuel,
+        flame,
+    );
     for (e, rng) in sim.emitters.iter_mut().zip(header.rngs) {
         *e = Emitter {
             params: e.params.clone(),

@@ -269,6 +269,13 @@ impl Schedule {
                 format!("; force fields: {}", forces.join(", "))
             }
         );
+        if let Some(c) = &s.grid.combustion {
+            let _ = writeln!(
+                o,
+                "     combustion on the grid and the particles: fuel burns at >= {} K (rate {}/s) into heat {} K, smoke {}, flame {} (lifetime {} s), expansion {} per fuel; channels fuel, flame",
+                c.ignition, c.burn_rate, c.heat, c.smoke, c.flame, c.flame_lifetime, c.expansion
+            );
+        }
         match &s.sph {
             Some(sp) => {
                 let _ = writeln!(

@@ -17,6 +17,8 @@ pub struct Volume<'a> {
     pub density: &'a [f32],
     /// Kelvin above ambient, for emission.
     pub temperature: Option<&'a [f32]>,
+    /// Flame (combustion), for emission in the blackbody colour of `temperature`.
+    pub flame: Option<&'a [f32]>,
     /// 1 = solid obstacle cell, drawn as a grey surface.
     pub solid: Option<&'a [u8]>,
 }
@@ -55,6 +57,12 @@ pub struct RenderParams {
     pub emission: f32,
     /// Temperature above ambient (K) of the hottest, yellow-white colour. Default 1000.
     pub emission_temperature: f32,
+    /// Radiance per metre per unit of flame, before `flame_exposure`, in the blackbody
+    /// colour of the gas's temperature (ambient 300 K plus the temperature above it; the
+    /// colour only: brightness is the flame's). Default 50.
+    pub flame_intensity: f32,
+    /// Flame brightness in stops (×2^flame_exposure). Default 0.
+    pub flame_exposure: f32,
     /// Draw a ground plane at y = origin.y that receives the volume's shadow. Default true.
     pub ground: bool,
     /// Diffuse albedo of the ground (alternate checker tiles are 18% darker).
@@ -87,6 +95,8 @@ impl Default for RenderParams {
             smoke_color: Vec3::new(0.92, 0.92, 0.95),
             emission: 0.0,
             emission_temperature: 1000.0,
+            flame_intensity: 50.0,
+            flame_exposure: 0.0,
             ground: true,
             ground_color: Vec3::new(0.2, 0.19, 0.17),
             background_top: Vec3::new(0.15, 0.3, 0.65),
@@ -464,6 +474,78 @@ fn blackbody(x: f32) -> Vec3 {
     Vec3::new(1.0, 0.05 + 0.8 * s(0.2, 1.0), 0.75 * s(0.6, 1.3)) * (x * x * x * x)
 }
 
+/// Ambient temperature the grid's "kelvin above ambient" are added to.
+pub const AMBIENT_K: f32 = 300.0;
+/// Entries of the blackbody colour table, 500 K apart from 0 K… (see `blackbody_rgb`).
+const BB_STEPS: usize = 64;
+const BB_MAX_K: f32 = 12_000.0;
+
+/// The colour of a blackbody at `kelvin`, in linear sRGB with its largest component 1:
+/// Planck's law integrated against the CIE 1931 observer (the multi-lobe Gaussian fit of
+/// Wyman, Sloan and Shirley 2013), XYZ to linear sRGB (D65), negatives clipped. Written
+/// here: no maintained crate gives it, and it is a dozen lines.
+pub fn blackbody_rgb(kelvin: f32) -> Vec3 {
+    let t = kelvin.max(100.0) as f64;
+    let g = |l: f64, mu: f64, s1: f64, s2: f64| {
+        let s = if l < mu { s1 } else { s2 };
+        (-0.5 * ((l - mu) / s).powi(2)).exp()
+    };
+    let (mut x, mut y, mut z) = (0.0f64, 0.0f64, 0.0f64);
+    for n in 0..95 {
+        let l = 360.0 + 5.0 * n as f64; // nm
+        let lm = l * 1e-9;
+        // Planck (constant factors drop out in the normalisation)
+        let b = 1.0 / (lm.powi(5) * ((1.438_776_9e-2 / (lm * t)).exp() - 1.0));
+        x += b
+            * (1.056 * g(l, 599.8, 37.9, 31.0) + 0.362 * g(l, 442.0, 16.0, 26.7)
+                - 0.065 * g(l, 501.1, 20.4, 26.2));
+        y += b * (0.821 * g(l, 568.8, 46.9, 40.5) + 0.286 * g(l, 530.9, 16.3, 31.1));
+        z += b * (1.217 * g(l, 437.0, 11.8, 36.0) + 0.681 * g(l, 459.0, 26.0, 13.8));
+    }
+    let rgb = Vec3::new(
+        (3.2406 * x - 1.5372 * y - 0.4986 * z) as f32,
+        (-0.9689 * x + 1.8758 * y + 0.0415 * z) as f32,
+        (0.0557 * x - 0.2040 * y + 1.0570 * z) as f32,
+    )
+    .max(Vec3::ZERO);
+    let m = rgb.max_element();
+    if m > 0.0 && m.is_finite() {
+        rgb / m
+    } else {
+        Vec3::X
+    }
+}
+
+/// Blackbody colours for the flame, a table over 0..BB_MAX_K kelvin.
+struct FlameColour {
+    table: Vec<Vec3>,
+    scale: f32,
+}
+
+impl FlameColour {
+    fn new(p: &RenderParams) -> Self {
+        let table = (0..=BB_STEPS)
+            .map(|n| blackbody_rgb((n as f32 * BB_MAX_K / BB_STEPS as f32).max(500.0)))
+            .collect();
+        Self {
+            table,
+            scale: p.flame_intensity.max(0.0) * 2f32.powf(p.flame_exposure),
+        }
+    }
+    /// Emitted radiance per metre of `flame` at `temperature` above ambient.
+    #[inline]
+    fn at(&self, flame: f32, temperature: f32) -> Vec3 {
+        if flame <= 0.0 {
+            return Vec3::ZERO;
+        }
+        let k = (AMBIENT_K + temperature).clamp(0.0, BB_MAX_K);
+        let x = k / BB_MAX_K * BB_STEPS as f32;
+        let i = (x as usize).min(BB_STEPS - 1);
+        let c = self.table[i].lerp(self.table[i + 1], x - i as f32);
+        c * (flame * self.scale)
+    }
+}
+
 /// Exposed linear radiance → 8-bit sRGB through the Narkowicz ACES filmic curve, which keeps
 /// lit smoke from clipping flat white.
 fn encode(c: Vec3) -> [u8; 3] {
@@ -488,6 +570,8 @@ struct Prepared<'a> {
     hi: Vec3,
     density: Field<'a>,
     temperature: Option<Field<'a>>,
+    flame: Option<Field<'a>>,
+    flame_colour: FlameColour,
     solid: Option<&'a [u8]>,
     /// Per BLOCK³ block: can a sample inside it see non-negligible gas?
     occ: Vec<bool>,
@@ -503,7 +587,14 @@ impl<'a> Prepared<'a> {
     fn new(vol: &Volume<'a>, p: &RenderParams) -> Self {
         let (d, dx, origin) = (vol.dims, vol.dx, vol.origin);
         let n = d.len();
-        let temperature = vol.temperature.filter(|t| t.len() >= n && p.emission > 0.0);
+        let flame_colour = FlameColour::new(p);
+        let flame = vol
+            .flame
+            .filter(|f| f.len() >= n && flame_colour.scale > 0.0)
+            .map(|f| Field::new(d, f));
+        let temperature = vol
+            .temperature
+            .filter(|t| t.len() >= n && (p.emission > 0.0 || flame.is_some()));
         let temperature = temperature.map(|t| Field::new(d, t));
         let solid = vol.solid.filter(|s| s.len() >= n);
         let bd = Dims::new(
@@ -522,7 +613,11 @@ impl<'a> Prepared<'a> {
             .map(|b| {
                 let (bi, bj, bk) = bd.ijk(b);
                 let hot = |c: usize| {
-                    temperature.is_some_and(|t| blackbody(t.data[c] * inv_te).x * emit_k > SKIP_EPS)
+                    let t = temperature.map_or(0.0, |t| t.data[c]);
+                    temperature.is_some_and(|_| blackbody(t * inv_te).x * emit_k > SKIP_EPS)
+                        || flame.is_some_and(|f| {
+                            flame_colour.at(f.data[c], t).max_element() * diag > SKIP_EPS
+                        })
                 };
                 reach(bk, d.nz).any(|k| {
                     reach(bj, d.ny).any(|j| {
@@ -550,6 +645,8 @@ impl<'a> Prepared<'a> {
             hi,
             density: Field::new(d, vol.density),
             temperature,
+            flame,
+            flame_colour,
             solid,
             occ,
             bdims: bd,
@@ -731,9 +828,15 @@ impl<'a> Scene<'a> {
             t += seg;
             let gc = g0 + gd * ts;
             let rho = v.density.sample(gc).max(0.0);
-            let emit = v.temperature.map_or(Vec3::ZERO, |tf| {
-                blackbody(tf.sample(gc) * inv_te) * p.emission
-            });
+            let temp = v.temperature.map_or(0.0, |tf| tf.sample(gc));
+            let mut emit = if p.emission > 0.0 {
+                blackbody(temp * inv_te) * p.emission
+            } else {
+                Vec3::ZERO
+            };
+            if let Some(ff) = v.flame {
+                emit += v.flame_colour.at(ff.sample(gc), temp);
+            }
             let sigma = sigma_k * rho;
             if sigma <= 0.0 && emit == Vec3::ZERO {
                 continue;
@@ -823,6 +926,7 @@ mod tests {
             origin: Vec3::ZERO,
             density,
             temperature: None,
+            flame: None,
             solid: None,
         }
     }
@@ -935,6 +1039,7 @@ mod tests {
         let temp = blob(n, Vec3::splat(0.5), 0.15, 1000.0, false);
         let hot = Volume {
             temperature: Some(&temp),
+            flame: None,
             ..vol(n, &d)
         };
         let off = px(&hot, &p, 10, 10);
@@ -1002,6 +1107,7 @@ mod tests {
         let (d, t, s) = busy_scene(n);
         let v = Volume {
             temperature: Some(&t),
+            flame: None,
             solid: Some(&s),
             ..vol(n, &d)
         };
@@ -1074,6 +1180,7 @@ mod tests {
         let (d, t, s) = busy_scene(n);
         let v = Volume {
             temperature: Some(&t),
+            flame: None,
             solid: Some(&s),
             ..vol(n, &d)
         };
@@ -1133,6 +1240,7 @@ mod tests {
         let short = Volume {
             density: &d[..10],
             temperature: Some(&t[..3]),
+            flame: None,
             solid: Some(&s[..1]),
             ..vol(4, &d)
         };
@@ -1142,6 +1250,7 @@ mod tests {
             dims: Dims::new(1, 1, 1),
             dx: 1.0,
             temperature: Some(&one),
+            flame: None,
             ..vol(1, &one)
         };
         let mut odd = hot.clone();

@@ -43,6 +43,17 @@ impl Executor {
         }
     }
 
+    /// Channel `c` as an output draws it: merged with the particles' splat, or the
+    /// grid's alone; None where the simulation has no such channel.
+    pub fn channel_for(&self, c: Channel, include_particles: bool) -> Option<&[f32]> {
+        if include_particles {
+            self.sim.merged().channel(c)
+        } else {
+            let v = &self.sim.grid.scalars[c];
+            self.sim.grid.scalars.has(c).then_some(v.as_slice())
+        }
+    }
+
     /// Writes one frame of a volume output under `dir/volumes/`.
     pub fn write_volume(&self, out: &VolumeOutput, dir: &Path, frame: i64) -> std::io::Result<()> {
         let gp = &self.schedule.setup.grid;
@@ -65,10 +76,12 @@ impl Executor {
                     &volume::vol_bytes(density, &place),
                 )?;
                 for &c in &out.channels {
-                    export::atomic_write(
-                        &vdir.join(format!("{}_{}.{frame:04}.vol", out.name, c.name())),
-                        &volume::vol_bytes(&self.sim.grid.scalars[c], &place),
-                    )?;
+                    if let Some(values) = self.channel_for(c, out.include_particles) {
+                        export::atomic_write(
+                            &vdir.join(format!("{}_{}.{frame:04}.vol", out.name, c.name())),
+                            &volume::vol_bytes(values, &place),
+                        )?;
+                    }
                 }
                 Ok(())
             }
@@ -85,7 +98,6 @@ impl Executor {
         place: &volume::Placement,
     ) -> Vec<u8> {
         use volume::{Active, VdbGrid};
-        let scalars = &self.sim.grid.scalars;
         let clipped = |values: &[f32]| {
             let t = out.clip.threshold(values);
             if t > 0.0 {
@@ -98,7 +110,10 @@ impl Executor {
             Active::Above(t) => v > t,
             _ => v != 0.0,
         };
-        let (d_active, flame) = (clipped(density), scalars.flame());
+        let (d_active, flame) = (
+            clipped(density),
+            self.channel_for(Channel::Flame, out.include_particles),
+        );
         let f_active = flame.map(clipped);
         let support: Vec<bool> = (0..density.len())
             .map(|c| {
@@ -112,7 +127,9 @@ impl Executor {
             half: out.half,
         }];
         for &c in &out.channels {
-            let values = &scalars[c];
+            let Some(values) = self.channel_for(c, out.include_particles) else {
+                continue;
+            };
             let like = c.spec().density_like;
             grids.push(VdbGrid {
                 name: c.name(),
@@ -162,7 +179,8 @@ impl Executor {
             dx: gp.dx,
             origin: gp.origin,
             density: self.density_for(out.include_particles),
-            temperature: Some(&self.sim.grid.scalars[Channel::Temperature]),
+            temperature: self.channel_for(Channel::Temperature, out.include_particles),
+            flame: self.channel_for(Channel::Flame, out.include_particles),
             solid: Some(&self.sim.grid.solid),
         };
         render::render(&vol, &out.render)

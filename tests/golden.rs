@@ -29,13 +29,16 @@ fn golden(name: &str, scale: f32, frames: usize) -> serde_json::Value {
         .join(format!("{name}.ron"));
     let g = graph::load_file(&path).unwrap();
     let s = compile::compile(&g, name, scale).unwrap();
+    let tolerance = s.setup.grid.pressure.tolerance;
+    assert!(tolerance <= 2e-5, "{name}: tolerance {tolerance}");
     let mut exec = Executor::new(s);
     let mut out = Vec::new();
     for _ in 0..frames {
         let r = exec.step().unwrap();
+        // the true residual reaches what the graph asks (1e-5 but for the explosion)
         assert!(
-            r.pressure_residual <= 1e-5,
-            "{name}: residual {}",
+            r.pressure_residual <= tolerance,
+            "{name}: residual {} above {tolerance}",
             r.pressure_residual
         );
         out.push(json!({
@@ -71,6 +74,7 @@ golden_test!(arch, 0.5, 8);
 golden_test!(arch_divergence, 0.5, 4);
 golden_test!(rocket, 0.25, 5);
 golden_test!(smokestack, 0.5, 6);
+golden_test!(explosion, 0.5, 6);
 
 #[test]
 fn every_shipped_graph_has_a_golden_test() {

@@ -204,6 +204,7 @@ fn coupled_setup() -> SimulationSetup {
             end_frame: -1,
             seed: 9,
             ambient: 1.0,
+            fuel: 0.0,
         }],
         substeps: 3,
         grid_steps_per_frame: 1,

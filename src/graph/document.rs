@@ -23,7 +23,40 @@ use serde::{Deserialize, Serialize, Serializer};
 use std::collections::BTreeMap;
 
 /// The newest file format this program reads and writes.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
+
+/// Parameters version 3 added (fire, EXR and sparse VDB): a file of an older version
+/// gets each one's default, which is what the older program did (no fuel, no flame
+/// light). The one default that changed for older files' meaning is none: every added
+/// default reproduces version 2's behaviour, except the VDB storage options, whose old
+/// behaviour (every voxel, raw) they keep too (clip 0, no compression).
+const ADDED_IN_3: &[(&str, &str)] = &[
+    ("emitter", "fuel"),
+    ("grid_source", "fuel_rate"),
+    ("render", "flame_intensity"),
+    ("render", "flame_exposure"),
+    ("image_output", "format"),
+    ("image_output", "backdrop"),
+    ("image_output", "passes"),
+    ("volume_output", "clip_mode"),
+    ("volume_output", "up_axis"),
+    ("volume_output", "fire"),
+];
+
+/// A parameter value as it stands in a file.
+fn to_ron(v: &ParamValue) -> ron::Value {
+    let num = |x: f64| ron::Value::Number(x.into());
+    match v {
+        ParamValue::Float(x) => num(*x),
+        ParamValue::Int(x) => ron::Value::Number((*x).into()),
+        ParamValue::Bool(b) => ron::Value::Bool(*b),
+        ParamValue::Vec3(a) => ron::Value::Seq(a.iter().map(|x| num(*x)).collect()),
+        ParamValue::Int3(a) => {
+            ron::Value::Seq(a.iter().map(|x| ron::Value::Number((*x).into())).collect())
+        }
+        ParamValue::Text(t) => ron::Value::String(t.clone()),
+    }
+}
 
 /// Brings a file of an older format version up to this one, in place. Version 2 added
 /// the emitter's `ambient` (the rest density of its particles' pressure): a version-1
@@ -40,6 +73,29 @@ fn migrate(fg: &mut FileGraph) {
                 .or_insert(ron::Value::Number(
                     if burst_only { 0.0 } else { 1.0 }.into(),
                 ));
+        }
+    }
+    if fg.version < 3 {
+        for n in fg.nodes.iter_mut() {
+            let Some(spec) = find_spec(&n.kind) else {
+                continue; // the loader reports the unknown kind
+            };
+            for (_, name) in ADDED_IN_3.iter().filter(|(k, _)| *k == n.kind) {
+                if let Some(p) = spec.params.iter().find(|p| p.name == *name) {
+                    n.params
+                        .entry(name.to_string())
+                        .or_insert_with(|| to_ron(&p.default));
+                }
+            }
+            if n.kind == "volume_output" {
+                // version 2 wrote every non-zero voxel, raw
+                n.params
+                    .entry("clip".into())
+                    .or_insert(ron::Value::Number(0.0.into()));
+                n.params
+                    .entry("compression".into())
+                    .or_insert(ron::Value::String("none".into()));
+            }
         }
     }
     fg.version = FORMAT_VERSION;

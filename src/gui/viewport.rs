@@ -673,6 +673,7 @@ impl Viewport {
                     origin: f.origin,
                     density: &f.density,
                     temperature: None,
+                    flame: None,
                     solid: Some(&f.solid),
                 };
                 let img = render::render(&vol, &p);

@@ -32,6 +32,7 @@ params! {
         end_frame: i64 = i(-1, -1, 1_000_000, "frame", RESET, "last frame of emission (-1 = forever)"),
         seed: i64 = i(1, 0, i64::MAX, "", RESET, "random seed of the emission pattern"),
         ambient: f32 = f(1.0, 0.0, 1.0, "", RESET, "rest density of the particles' pressure (eq 7) as a fraction of their density at birth: 1 = the gas leaves at ambient pressure (an exhaust pushes only where it is compressed further), 0 = compressed gas that expands (a burst explodes)"),
+        fuel: f32 = f(0.0, 0.0, 1e3, "per mass", LIVE, "fuel each particle carries, per unit of its mass (like the converter's alpha for smoke); it burns with a combustion node on the grid"),
     }
 }
 
@@ -79,6 +80,7 @@ impl Params {
             end_frame: self.end_frame,
             seed: self.seed as u64,
             ambient: self.ambient,
+            fuel: self.fuel,
         }
     }
 }

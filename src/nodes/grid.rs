@@ -130,7 +130,7 @@ impl Params {
 
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let p = Params::read(n);
-    let gp = p.grid_params(cx.scale);
+    let mut gp = p.grid_params(cx.scale);
     let obstacles = cx.shape(n, "obstacles")?;
 
     let mut sources = Vec::new();
@@ -141,6 +141,16 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
             Value::Source(Source::Injection(s)) => sources.push(s),
             Value::Source(Source::Divergence(s)) => divergence_sources.push(s),
             Value::Source(Source::Force(f)) => forces.push(f),
+            Value::Source(Source::Combustion(c)) => {
+                if gp.combustion.is_some() {
+                    return Err(cx.structure(
+                        &id,
+                        format!("`{}.sources` has two combustion nodes", n.id),
+                        "keep one combustion node per grid (its parameters apply to all fuel)",
+                    ));
+                }
+                gp.combustion = Some(c);
+            }
             other => {
                 return Err(cx.structure(
                     &id,
@@ -149,7 +159,7 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
                         n.id,
                         other.what()
                     ),
-                    "connect grid_source, divergence_source or force nodes (wind)",
+                    "connect grid_source, divergence_source, force (wind, turbulence) or combustion nodes",
                 ));
             }
         }

@@ -1,4 +1,4 @@
-//! `grid_source`: smoke, temperature and/or velocity injected into the cells of a shape.
+//! `grid_source`: smoke, temperature, fuel and/or velocity injected into the cells of a shape.
 
 use super::param::{BIG, source_ports};
 use super::{Cx, LIVE, RESET, Source, Value};
@@ -12,6 +12,7 @@ params! {
     pub struct Params {
         smoke_rate: f32 = f(1.0, 0.0, 1e6, "1/s", LIVE, "smoke density added per second"),
         temperature: f32 = f(0.0, 0.0, 1e5, "K", LIVE, "temperature the cells are raised to"),
+        fuel_rate: f32 = f(0.0, 0.0, 1e6, "1/s", LIVE, "fuel density added per second (burns with a combustion node)"),
         velocity: Vec3 = v3([0.0, 0.0, 0.0], -BIG, BIG, "m/s", LIVE, "velocity imposed inside (zero: none)"),
         start: f32 = f(0.0, 0.0, 1e6, "s", RESET, "when the source switches on"),
         end: f32 = f(-1.0, -1.0, 1e6, "s", RESET, "when it switches off (-1: never)"),
@@ -23,7 +24,7 @@ pub fn spec() -> NodeSpec {
     NodeSpec {
         kind: KIND,
         category: "grid",
-        description: "Injects smoke, temperature and/or velocity into the grid cells inside a shape.",
+        description: "Injects smoke, temperature, fuel and/or velocity into the grid cells inside a shape.",
         inputs,
         outputs,
         params: Params::specs(),
@@ -36,6 +37,7 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
         shape: cx.required_shape(n, "shape")?,
         smoke_rate: p.smoke_rate,
         temperature: p.temperature,
+        fuel_rate: p.fuel_rate,
         velocity: p.velocity,
         start: p.start,
         end: p.end,

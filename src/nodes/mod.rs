@@ -193,6 +193,8 @@ pub enum Source {
     Divergence(DivergenceSource),
     /// A force field (wind…).
     Force(Force),
+    /// Burning of fuel (at most one per grid).
+    Combustion(crate::sim::grid::Combustion),
 }
 
 /// How the particle substep count K is chosen (the sph node's parameters).
@@ -271,6 +273,7 @@ macro_rules! kind {
 }
 
 pub mod r#box;
+pub mod combustion;
 pub mod converter;
 pub mod cylinder;
 pub mod divergence_source;
@@ -301,6 +304,7 @@ pub static KINDS: &[NodeKind] = &[
     kind!(divergence_source),
     kind!(wind),
     kind!(turbulence),
+    kind!(combustion),
     kind!(r#box),
     kind!(sphere),
     kind!(cylinder),

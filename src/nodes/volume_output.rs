@@ -40,6 +40,7 @@ params! {
         up_axis: Up = choice(Up::Y, RESET, "the file's up axis: y (gasfx, Houdini, EmberGen) or z (Blender: the volume imports standing)"),
         compression: Compression = choice(Compression::Zip, RESET, "zip: OpenVDB's active-mask + zlib compression; none: every voxel of a leaf, raw (VDB only)"),
         temperature: bool = b(true, RESET, "also write the temperature grid (active where density or flame is)"),
+        fire: bool = b(true, RESET, "also write the flame and fuel grids (when the graph burns)"),
         velocity: bool = b(true, RESET, "also write the cell-centred velocity (VDB: vec3 grid `vel`, active where density or flame is)"),
     }
 }
@@ -86,11 +87,14 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
                 Up::Z => UpAxis::Z,
             },
         },
-        channels: if p.temperature {
-            vec![Channel::Temperature]
-        } else {
-            Vec::new()
-        },
+        channels: [
+            (Channel::Temperature, p.temperature),
+            (Channel::Fuel, p.fire),
+            (Channel::Flame, p.fire),
+        ]
+        .into_iter()
+        .filter_map(|(c, on)| on.then_some(c))
+        .collect(),
         velocity: p.velocity,
         include_particles,
     })))

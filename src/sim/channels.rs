@@ -1,7 +1,9 @@
-//! The grid's cell-centred scalar channels (smoke, temperature): one named list that
-//! advection, solid clearing, decay, diffusion, finite checks, checkpoints and the
-//! `--volumes` outputs iterate; the renderer and the `volume_output` node look up the
-//! channels they use by name. A new channel is one entry here plus its physics (jet's
+//! The grid's cell-centred scalar channels (smoke, temperature, and with combustion fuel
+//! and flame): one named list that advection, solid clearing, decay, diffusion, finite
+//! checks, checkpoints and the `--volumes` outputs iterate; the renderer and the
+//! `volume_output` node look up the channels they use by name. A channel only combustion
+//! uses is present (stored, advected) only in a simulation that burns, so smoke-only
+//! scenes pay nothing for it. A new channel is one entry here plus its physics (jet's
 //! named advectable scalars: `GridSystemData3::addAdvectableScalarData`).
 
 use super::grid::GridParams;
@@ -15,6 +17,10 @@ pub enum Channel {
     Smoke,
     /// Temperature above ambient, kelvin.
     Temperature,
+    /// Unburnt fuel (density units, like smoke).
+    Fuel,
+    /// Flame: the glowing product of burning, fading over the flame lifetime.
+    Flame,
 }
 
 /// How many channels there are.
@@ -37,10 +43,12 @@ pub struct ChannelSpec {
     /// Density-like (a non-negative amount, mostly near 0): clipped and stored in half
     /// precision by volume outputs; temperature is not.
     pub density_like: bool,
+    /// Present only in a simulation with combustion.
+    pub fire: bool,
 }
 
 /// Every channel, in storage order (the order of checkpoints and of one advection pass).
-pub const CHANNELS: [ChannelSpec; 2] = [
+pub const CHANNELS: [ChannelSpec; 4] = [
     ChannelSpec {
         channel: Channel::Smoke,
         name: "smoke",
@@ -49,6 +57,7 @@ pub const CHANNELS: [ChannelSpec; 2] = [
         diffusion: |_| 0.0,
         exported: false,
         density_like: true,
+        fire: false,
     },
     ChannelSpec {
         channel: Channel::Temperature,
@@ -58,6 +67,30 @@ pub const CHANNELS: [ChannelSpec; 2] = [
         diffusion: |p| p.temperature_diffusion,
         exported: true,
         density_like: false,
+        fire: false,
+    },
+    ChannelSpec {
+        channel: Channel::Fuel,
+        name: "fuel",
+        unit: "density",
+        decay: |_| 0.0,
+        diffusion: |_| 0.0,
+        exported: true,
+        density_like: true,
+        fire: true,
+    },
+    ChannelSpec {
+        channel: Channel::Flame,
+        name: "flame",
+        unit: "density",
+        decay: |p| {
+            p.combustion
+                .map_or(0.0, |c| 1.0 / c.flame_lifetime.max(1e-6))
+        },
+        diffusion: |_| 0.0,
+        exported: true,
+        density_like: true,
+        fire: true,
     },
 ];
 
@@ -67,6 +100,8 @@ impl Channel {
         match self {
             Channel::Smoke => 0,
             Channel::Temperature => 1,
+            Channel::Fuel => 2,
+            Channel::Flame => 3,
         }
     }
     pub fn spec(self) -> &'static ChannelSpec {
@@ -81,41 +116,68 @@ impl Channel {
     }
 }
 
-/// One value per cell for every channel, indexed by [`Channel`].
+/// One value per cell for every channel present, indexed by [`Channel`] (an absent
+/// channel indexes as an empty list).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Channels([Vec<f32>; COUNT]);
-
-impl Channels {
-    /// Every channel zero on `cells` cells.
-    pub fn new(cells: usize) -> Self {
-        Self(std::array::from_fn(|_| vec![0.0; cells]))
-    }
-    /// (spec, values) of every channel, in order.
-    pub fn iter(&self) -> impl Iterator<Item = (&'static ChannelSpec, &Vec<f32>)> {
-        CHANNELS.iter().zip(self.0.iter())
-    }
-    pub fn iter_mut(&mut self) -> impl Iterator<Item = (&'static ChannelSpec, &mut Vec<f32>)> {
-        CHANNELS.iter().zip(self.0.iter_mut())
-    }
+pub struct Channels {
+    values: [Vec<f32>; COUNT],
+    present: [bool; COUNT],
 }
 
 impl Channels {
-    /// The flame channel, where the grid has one.
-    pub fn flame(&self) -> Option<&[f32]> {
-        Channel::named("flame").map(|c| self[c].as_slice())
+    /// Every channel without combustion, zero on `cells` cells.
+    pub fn new(cells: usize) -> Self {
+        Self::with_fire(cells, false)
+    }
+    /// Every channel, the fire ones too if `fire`, zero on `cells` cells.
+    pub fn with_fire(cells: usize, fire: bool) -> Self {
+        let present = std::array::from_fn(|i| fire || !CHANNELS[i].fire);
+        Self {
+            values: std::array::from_fn(|i| {
+                if present[i] {
+                    vec![0.0; cells]
+                } else {
+                    Vec::new()
+                }
+            }),
+            present,
+        }
+    }
+    /// Whether channel `c` is stored.
+    pub fn has(&self, c: Channel) -> bool {
+        self.present[c.index()]
+    }
+    /// How many channels are stored.
+    pub fn count(&self) -> usize {
+        self.present.iter().filter(|&&p| p).count()
+    }
+    /// (spec, values) of every channel present, in order.
+    pub fn iter(&self) -> impl Iterator<Item = (&'static ChannelSpec, &Vec<f32>)> {
+        CHANNELS
+            .iter()
+            .zip(self.values.iter())
+            .zip(self.present)
+            .filter_map(|(cv, p)| p.then_some(cv))
+    }
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = (&'static ChannelSpec, &mut Vec<f32>)> {
+        CHANNELS
+            .iter()
+            .zip(self.values.iter_mut())
+            .zip(self.present)
+            .filter_map(|(cv, p)| p.then_some(cv))
     }
 }
 
 impl Index<Channel> for Channels {
     type Output = Vec<f32>;
     fn index(&self, c: Channel) -> &Vec<f32> {
-        &self.0[c.index()]
+        &self.values[c.index()]
     }
 }
 
 impl IndexMut<Channel> for Channels {
     fn index_mut(&mut self, c: Channel) -> &mut Vec<f32> {
-        &mut self.0[c.index()]
+        &mut self.values[c.index()]
     }
 }
 

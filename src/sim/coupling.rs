@@ -299,6 +299,7 @@ pub fn convert_particle(
     transfer_weights(grid, gp, ps.x[i], cp.rt, mass, scratch);
     let mut queue = std::mem::take(&mut grid.impulses);
     let (vi, ti) = (ps.v[i], ps.temperature[i]);
+    let (fuel, flame, fire) = (ps.fuel[i], ps.flame[i], grid.scalars.has(Channel::Fuel));
     for t in scratch.iter() {
         let c = t.cell;
         let mj = t.mass;
@@ -308,6 +309,11 @@ pub fn convert_particle(
         grid.scalars[Channel::Smoke][c] += cp.alpha * mj; // eq 14
         let t = &mut grid.scalars[Channel::Temperature][c];
         *t += mj * (ti - *t) / (cell_mass + mj); // eq 15
+        if fire {
+            // fuel and flame are carried like smoke (eq 14 with the particle's own values)
+            grid.scalars[Channel::Fuel][c] += fuel * mj;
+            grid.scalars[Channel::Flame][c] += flame * mj;
+        }
         let (ci, cj, ck) = grid.dims.ijk(c);
         push_cell_impulse(
             grid,
@@ -330,7 +336,9 @@ pub fn convert_particle(
 
 /// Splats the smoke of the particles still alive (α m each) into the render-only density,
 /// with normalised Gaussian weights over 1.5 times each particle's own radius (the paper
-/// gives no kernel; at the bare radius isolated fast particles render as specks).
+/// gives no kernel; at the bare radius isolated fast particles render as specks), and
+/// with the same weights their temperature (smoke-weighted: α m t_i, so the output
+/// temperature is the smoke's mean) and, with combustion, their fuel and flame.
 ///
 /// In parallel with the bits of the serial loop: the weights of a batch of particles are
 /// formed in parallel (each particle's list is independent and comes out in ascending
@@ -352,6 +360,7 @@ pub fn splat_render_density(
         lists.resize_with(want, Vec::new);
     }
     let ns = grid.dims.slab();
+    let fire = !grid.render_fire[0].is_empty();
     for start in (0..ps.len()).step_by(BATCH) {
         let batch = &mut lists[..BATCH.min(ps.len() - start)];
         let g = &*grid;
@@ -360,16 +369,35 @@ pub fn splat_render_density(
             transfer_weights(g, gp, ps.x[i], 1.5 * ps.radius[i], mass, list);
         });
         let batch = &*batch;
+        let [fuel, flame] = &mut grid.render_fire;
+        let fire_slabs: Vec<Option<(&mut [f32], &mut [f32])>> = if fire {
+            fuel.chunks_mut(ns)
+                .zip(flame.chunks_mut(ns))
+                .map(Some)
+                .collect()
+        } else {
+            (0..grid.dims.nz).map(|_| None).collect()
+        };
         grid.render_density
             .par_chunks_mut(ns)
+            .zip(grid.render_heat.par_chunks_mut(ns))
+            .zip(fire_slabs)
             .enumerate()
-            .for_each(|(k, slab)| {
+            .for_each(|(k, ((slab, heat), mut fire))| {
                 let (lo, hi) = (k * ns, (k + 1) * ns);
-                for list in batch {
+                for (o, list) in batch.iter().enumerate() {
+                    let i = start + o;
+                    let (t_i, fu_i, fl_i) = (ps.temperature[i], ps.fuel[i], ps.flame[i]);
                     let a = list.partition_point(|t| t.cell < lo);
                     let b = list.partition_point(|t| t.cell < hi);
                     for t in &list[a..b] {
-                        slab[t.cell - lo] += alpha * t.mass;
+                        let c = t.cell - lo;
+                        slab[c] += alpha * t.mass;
+                        heat[c] += alpha * t.mass * t_i;
+                        if let Some((fu, fl)) = fire.as_mut() {
+                            fu[c] += fu_i * t.mass;
+                            fl[c] += fl_i * t.mass;
+                        }
                     }
                 }
             });

@@ -52,6 +52,8 @@ pub struct EmitterParams {
     /// Rest density of the particles' pressure (eq 7) as a fraction of their density at
     /// birth: 1 = the gas leaves at ambient pressure, 0 = compressed gas that expands.
     pub ambient: f32,
+    /// Fuel each particle carries, per unit of its mass (0: none).
+    pub fuel: f32,
 }
 
 /// Emitter state that persists between frames (for resume, it must be saved).
@@ -147,6 +149,7 @@ impl Emitter {
             ps.push(origin + offset + v * flown, v, r0, self.params.temperature);
             *ps.age.last_mut().expect("just pushed") = flown;
             *ps.ambient.last_mut().expect("just pushed") = self.params.ambient;
+            *ps.fuel.last_mut().expect("just pushed") = self.params.fuel;
         }
         burst + rate
     }
@@ -171,6 +174,7 @@ mod tests {
             start_frame: 0,
             end_frame: -1,
             seed: 1,
+            fuel: 0.0,
             ambient: 1.0,
         }
     }

@@ -24,6 +24,29 @@ pub enum Boundary {
     Closed,
 }
 
+/// The frame's output fields (grid + particles' splat); fuel and flame empty without
+/// combustion.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Merged {
+    pub density: Vec<f32>,
+    pub temperature: Vec<f32>,
+    pub fuel: Vec<f32>,
+    pub flame: Vec<f32>,
+}
+
+impl Merged {
+    /// The merged values of channel `c` (smoke: the density), or None if absent.
+    pub fn channel(&self, c: Channel) -> Option<&[f32]> {
+        let v = match c {
+            Channel::Smoke => &self.density,
+            Channel::Temperature => &self.temperature,
+            Channel::Fuel => &self.fuel,
+            Channel::Flame => &self.flame,
+        };
+        (!v.is_empty()).then_some(v.as_slice())
+    }
+}
+
 /// Grid solver parameters. y is up.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GridParams {
@@ -51,6 +74,43 @@ pub struct GridParams {
     pub pressure: SolveParams,
     /// −x, +x, −y, +y, −z, +z.
     pub boundary: [Boundary; 6],
+    /// Burning of fuel (the fuel and flame channels exist only with it).
+    pub combustion: Option<Combustion>,
+}
+
+/// How fuel burns, on the grid and on the particles: where the temperature is at or above
+/// `ignition`, a fraction 1 − e^(−burn_rate·Δt) of the fuel burns each step, and each unit
+/// burnt adds `heat` kelvin, `smoke` of smoke density, `flame` of flame, and makes the gas
+/// expand: the projection is asked for a divergence of `expansion` per unit burnt per
+/// second. Flame fades as e^(−t / flame_lifetime).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Combustion {
+    /// Kelvin above ambient.
+    pub ignition: f32,
+    /// 1/s.
+    pub burn_rate: f32,
+    /// Kelvin per unit of fuel burnt.
+    pub heat: f32,
+    /// Smoke density per unit of fuel burnt.
+    pub smoke: f32,
+    /// Flame per unit of fuel burnt.
+    pub flame: f32,
+    /// Seconds.
+    pub flame_lifetime: f32,
+    /// Divergence (1/s) per unit of fuel burnt per second.
+    pub expansion: f32,
+}
+
+impl Combustion {
+    /// The fraction of the fuel at `temperature` that burns in `dt`.
+    #[inline]
+    pub fn burnt_fraction(&self, temperature: f32, dt: f32) -> f32 {
+        if temperature >= self.ignition {
+            1.0 - (-self.burn_rate * dt).exp()
+        } else {
+            0.0
+        }
+    }
 }
 
 impl GridParams {
@@ -71,6 +131,7 @@ impl GridParams {
             advection: Scheme::MacCormack,
             pressure: SolveParams::default(),
             boundary,
+            combustion: None,
         }
     }
     pub fn open_sides(&self) -> [bool; 6] {
@@ -123,14 +184,28 @@ pub struct GridState {
     pub effective_pressure: Vec<f32>,
     /// Smoke of fast particles splatted for rendering this frame (§3.4 step 2).
     pub render_density: Vec<f32>,
+    /// Their smoke-weighted temperature, Σ α m t_i per cell (the output temperature is
+    /// the smoke's mean: see [`GridState::merged_fields`]).
+    pub render_heat: Vec<f32>,
+    /// Their fuel and flame (combustion only; empty otherwise).
+    pub render_fire: [Vec<f32>; 2],
     /// Reaction drag queued by the particle substeps.
     pub impulses: Vec<FaceImpulse>,
     /// Divergence (1/s) imposed on cells this step by divergence sources.
     pub divergence_target: Vec<(u32, f32)>,
+    /// Fuel burnt this step per cell, by the particles and the grid (combustion only):
+    /// the expansion the projection is asked for.
+    pub burnt: Vec<f32>,
 }
 
 impl GridState {
+    /// A state without combustion channels.
     pub fn new(dims: Dims) -> Self {
+        Self::with_fire(dims, false)
+    }
+
+    /// A state with the fuel and flame channels if `fire`.
+    pub fn with_fire(dims: Dims, fire: bool) -> Self {
         let n = dims.len();
         Self {
             dims,
@@ -138,12 +213,15 @@ impl GridState {
             v: vec![0.0; dims.face(1).len()],
             w: vec![0.0; dims.face(2).len()],
             pressure: vec![0.0; n],
-            scalars: Channels::new(n),
+            scalars: Channels::with_fire(n, fire),
             solid: vec![0; n],
             effective_pressure: vec![0.0; n],
             render_density: vec![0.0; n],
+            render_heat: vec![0.0; n],
+            render_fire: [0, 1].map(|_| if fire { vec![0.0; n] } else { Vec::new() }),
             impulses: Vec::new(),
             divergence_target: Vec::new(),
+            burnt: if fire { vec![0.0; n] } else { Vec::new() },
         }
     }
 
@@ -243,16 +321,55 @@ impl GridState {
             .collect()
     }
 
-    /// The output density of §3.4 step 4: grid smoke plus the fast particles' splat.
-    pub fn merged_density(&self, out: &mut Vec<f32>) {
-        out.resize(self.dims.len(), 0.0);
-        out.par_iter_mut()
-            .zip(
-                self.scalars[Channel::Smoke]
-                    .par_iter()
-                    .zip(self.render_density.par_iter()),
-            )
+    /// Clears the particles' render splat.
+    pub fn clear_render(&mut self) {
+        for f in [&mut self.render_density, &mut self.render_heat]
+            .into_iter()
+            .chain(self.render_fire.iter_mut())
+        {
+            f.par_iter_mut().for_each(|x| *x = 0.0);
+        }
+    }
+
+    /// The output fields of §3.4 step 4, grid plus the fast particles' splat: density
+    /// (smoke + splat), temperature (the smoke-weighted mean of the grid's and the
+    /// particles'; the grid's where there is no smoke), and with combustion fuel and flame
+    /// (grid + splat).
+    pub fn merged_fields(&self, out: &mut Merged) {
+        let n = self.dims.len();
+        let smoke = &self.scalars[Channel::Smoke];
+        let temperature = &self.scalars[Channel::Temperature];
+        out.density.resize(n, 0.0);
+        out.density
+            .par_iter_mut()
+            .zip(smoke.par_iter().zip(self.render_density.par_iter()))
             .for_each(|(o, (s, r))| *o = s + r);
+        out.temperature.resize(n, 0.0);
+        out.temperature
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(c, o)| {
+                let (s, r) = (smoke[c], self.render_density[c]);
+                *o = if r > 0.0 && s + r > 0.0 {
+                    (s * temperature[c] + self.render_heat[c]) / (s + r)
+                } else {
+                    temperature[c]
+                };
+            });
+        for (o, (ch, r)) in [&mut out.fuel, &mut out.flame].into_iter().zip(
+            [Channel::Fuel, Channel::Flame]
+                .iter()
+                .zip(&self.render_fire),
+        ) {
+            if !self.scalars.has(*ch) {
+                o.clear();
+                continue;
+            }
+            o.resize(n, 0.0);
+            o.par_iter_mut()
+                .zip(self.scalars[*ch].par_iter().zip(r.par_iter()))
+                .for_each(|(o, (g, p))| *o = g + p);
+        }
     }
 }
 
@@ -410,7 +527,14 @@ impl GridSolver {
             face_tmp: [0, 1, 2].map(|a| vec![0.0; d.face(a).len()]),
             face_scratch: vec![0.0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
             bases: vec![0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
-            cell_tmp: std::array::from_fn(|_| vec![0.0; d.len()]),
+            // two per channel present (absent channels' pairs stay empty), at least five
+            cell_tmp: std::array::from_fn(|i| {
+                if i < (2 * state.scalars.count()).max(5) {
+                    vec![0.0; d.len()]
+                } else {
+                    Vec::new()
+                }
+            }),
             rhs: vec![0.0; d.len()],
             blocked: Default::default(),
             blocked_closed: None,
@@ -448,7 +572,10 @@ impl GridSolver {
 
         let t = Instant::now();
         self.apply_impulses(s);
-        // sources and conversion wrote smoke and temperature: catch their NaN by name
+        if self.params.combustion.is_some() {
+            self.burn(s);
+        }
+        // sources, conversion and burning wrote the channels: catch their NaN by name
         for (c, f) in s.scalars.iter() {
             check_finite("forces", c.name, f)?;
         }
@@ -493,6 +620,60 @@ impl GridSolver {
         s.effective_pressure.par_iter_mut().for_each(|p| *p = 0.0);
         s.divergence_target.clear();
         Ok(rep)
+    }
+
+    /// Burns the grid's fuel where it is hot enough (see [`Combustion`]) and turns this
+    /// step's burnt fuel, the particles' included, into the divergence the projection
+    /// honours.
+    fn burn(&self, s: &mut GridState) {
+        let Some(cb) = self.params.combustion else {
+            return;
+        };
+        let dt = self.params.dt;
+        let sc = &mut s.scalars;
+        let [smoke, temperature, fuel, flame] = [
+            Channel::Smoke,
+            Channel::Temperature,
+            Channel::Fuel,
+            Channel::Flame,
+        ]
+        .map(|c| std::mem::take(&mut sc[c]));
+        let (mut smoke, mut temperature, mut fuel, mut flame) = (smoke, temperature, fuel, flame);
+        let ns = self.params.dims.slab();
+        smoke
+            .par_chunks_mut(ns)
+            .zip(temperature.par_chunks_mut(ns))
+            .zip(fuel.par_chunks_mut(ns))
+            .zip(flame.par_chunks_mut(ns))
+            .zip(s.burnt.par_chunks_mut(ns))
+            .for_each(|((((sm, te), fu), fl), bu)| {
+                for c in 0..sm.len() {
+                    if fu[c] > 0.0 {
+                        let b = fu[c] * cb.burnt_fraction(te[c], dt);
+                        if b > 0.0 {
+                            fu[c] -= b;
+                            te[c] += cb.heat * b;
+                            sm[c] += cb.smoke * b;
+                            fl[c] += cb.flame * b;
+                            bu[c] += b;
+                        }
+                    }
+                }
+            });
+        (
+            sc[Channel::Smoke],
+            sc[Channel::Temperature],
+            sc[Channel::Fuel],
+            sc[Channel::Flame],
+        ) = (smoke, temperature, fuel, flame);
+        if cb.expansion != 0.0 {
+            for (c, b) in s.burnt.iter().enumerate() {
+                if *b > 0.0 && s.solid[c] == 0 {
+                    s.divergence_target.push((c as u32, cb.expansion * b / dt));
+                }
+            }
+        }
+        s.burnt.iter_mut().for_each(|b| *b = 0.0);
     }
 
     fn apply_impulses(&self, s: &mut GridState) {

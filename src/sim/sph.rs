@@ -70,6 +70,12 @@ pub struct Particles {
     /// (its emitter's `ambient`): 1 for gas that left its nozzle at ambient pressure, 0
     /// for compressed gas, which pushes at any density.
     pub ambient: Vec<f32>,
+    /// Unburnt fuel per unit of particle mass (like the converter's α for smoke): given
+    /// to the grid's fuel channel on conversion and splatted for output.
+    pub fuel: Vec<f32>,
+    /// Flame per unit of particle mass, from the fuel it burnt; fades with the flame
+    /// lifetime.
+    pub flame: Vec<f32>,
 }
 
 impl Particles {
@@ -88,6 +94,8 @@ impl Particles {
         self.temperature.push(temperature);
         self.age.push(0.0);
         self.ambient.push(0.0);
+        self.fuel.push(0.0);
+        self.flame.push(0.0);
     }
     /// Keeps the particles for which `keep[i]` is true, in order.
     pub fn retain_mask(&mut self, keep: &[bool]) {
@@ -109,6 +117,8 @@ impl Particles {
         r(&mut self.temperature, keep);
         r(&mut self.age, keep);
         r(&mut self.ambient, keep);
+        r(&mut self.fuel, keep);
+        r(&mut self.flame, keep);
     }
     /// Σ m v.
     pub fn momentum(&self, mass: f32) -> [f64; 3] {

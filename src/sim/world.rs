@@ -11,7 +11,7 @@ use super::emitter::Emitter;
 use super::error::SimError;
 use super::field::det_total;
 use super::forces::Force;
-use super::grid::{Boundary, GridParams, GridSolver, GridState};
+use super::grid::{Boundary, GridParams, GridSolver, GridState, Merged};
 use super::shapes::Shape;
 use super::sph::{self, NeighbourGrid, Particles, SphParams};
 use super::stages::Stages;
@@ -27,6 +27,8 @@ pub struct GridSource {
     pub smoke_rate: f32,
     /// Temperature (K above ambient) the cells are raised to (never lowered).
     pub temperature: f32,
+    /// Fuel density added per second (where the grid burns).
+    pub fuel_rate: f32,
     /// Velocity imposed on the faces inside the shape, m/s (zero = leave as is).
     pub velocity: Vec3,
     /// Active while start ≤ t < end (seconds); end < 0 = forever.
@@ -129,12 +131,12 @@ pub struct Simulation {
     transfer: Vec<Transfer>,
     /// Per-particle transfer lists of the render splat (one batch, reused).
     splat_lists: Vec<Vec<Transfer>>,
-    merged: Vec<f32>,
+    merged: Merged,
 }
 
 impl Simulation {
     pub fn new(setup: SimulationSetup) -> Self {
-        let mut grid = GridState::new(setup.grid.dims);
+        let mut grid = GridState::with_fire(setup.grid.dims, setup.grid.combustion.is_some());
         if let Some(shape) = &setup.obstacles {
             grid.rasterize_solids(&setup.grid, shape);
         }
@@ -150,7 +152,7 @@ impl Simulation {
             acc: Vec::new(),
             transfer: Vec::new(),
             splat_lists: Vec::new(),
-            merged: Vec::new(),
+            merged: Merged::default(),
             setup,
         }
     }
@@ -184,7 +186,8 @@ impl Simulation {
             && setup.obstacles == self.setup.obstacles
             && setup.sources.len() == self.setup.sources.len()
             && setup.divergence_sources.len() == self.setup.divergence_sources.len()
-            && setup.forces.len() == self.setup.forces.len();
+            && setup.forces.len() == self.setup.forces.len()
+            && setup.grid.combustion.is_some() == self.setup.grid.combustion.is_some();
         if !same {
             return Err("the new setup differs in structure; reset the simulation".into());
         }
@@ -200,7 +203,7 @@ impl Simulation {
     /// alive) from the state alone, e.g. after a checkpoint was restored. Gives the same
     /// bits the frame step produced.
     pub fn rebuild_output(&mut self) {
-        self.grid.render_density.iter_mut().for_each(|x| *x = 0.0);
+        self.grid.clear_render();
         if let (Some(sp), Some(cp)) = (self.setup.sph, self.setup.coupling.convert) {
             coupling::splat_render_density(
                 &self.particles,
@@ -211,11 +214,16 @@ impl Simulation {
                 &mut self.splat_lists,
             );
         }
-        self.grid.merged_density(&mut self.merged);
+        self.grid.merged_fields(&mut self.merged);
     }
 
     /// The merged output density of the last frame (grid smoke + render splat).
     pub fn merged_density(&self) -> &[f32] {
+        &self.merged.density
+    }
+
+    /// Every merged output field of the last frame (grid + render splat).
+    pub fn merged(&self) -> &Merged {
         &self.merged
     }
 
@@ -229,7 +237,7 @@ impl Simulation {
         let gp = self.solver.params.clone();
         let t0 = self.time() as f32;
         let mut stages = Stages::default();
-        self.grid.render_density.iter_mut().for_each(|x| *x = 0.0);
+        self.grid.clear_render();
         let cycles = self.setup.grid_steps_per_frame.max(1);
         for c in 0..cycles {
             self.cycle(
@@ -243,10 +251,10 @@ impl Simulation {
         }
 
         // (4) output
-        self.grid.merged_density(&mut self.merged);
+        self.grid.merged_fields(&mut self.merged);
         self.frame += 1;
         let dx3 = (gp.dx as f64).powi(3);
-        let m = &self.merged;
+        let m = &self.merged.density;
         rep.smoke_total = det_total(m) * dx3;
         let mass = self.setup.sph.map_or(1.0, |s| s.mass);
         let mg = self.setup.coupling.cell_mass as f64;
@@ -347,6 +355,11 @@ impl Simulation {
                 // they have flown part of the substep: out of solids and sides like the rest
                 self.confine(gp, born, rep);
                 rep.sph_seconds += stages.add("emit", t);
+                if let Some(cb) = gp.combustion {
+                    let t = Instant::now();
+                    self.burn_particles(gp, &cb, dtp, sp.mass);
+                    rep.sph_seconds += stages.add("burn", t);
+                }
                 let t = Instant::now();
                 if let Some(cp) = self.setup.coupling.convert {
                     rep.converted += self.convert(gp, &cp);
@@ -419,6 +432,9 @@ impl Simulation {
                 self.grid.scalars[Channel::Smoke][c] += src.smoke_rate * gp.dt;
                 let t = &mut self.grid.scalars[Channel::Temperature][c];
                 *t = t.max(src.temperature);
+                if src.fuel_rate != 0.0 && self.grid.scalars.has(Channel::Fuel) {
+                    self.grid.scalars[Channel::Fuel][c] += src.fuel_rate * gp.dt;
+                }
                 if src.velocity != Vec3::ZERO {
                     for axis in 0..3 {
                         let fd = d.face(axis);
@@ -487,6 +503,53 @@ impl Simulation {
             ps.retain_mask(&keep);
         }
         rep.lost += lost;
+    }
+
+    /// Burns the particles' fuel where they are hot enough, as the grid burns its own
+    /// ([`super::grid::Combustion`]): the burnt fuel heats the particle and becomes its
+    /// flame; its expansion is asked of the grid's next projection in the particle's
+    /// cell. The particles' smoke is their fixed α m (eq 14), so burning adds none here.
+    fn burn_particles(
+        &mut self,
+        gp: &GridParams,
+        cb: &super::grid::Combustion,
+        dt: f32,
+        mass: f32,
+    ) {
+        let ps = &mut self.particles;
+        let fade = (-dt / cb.flame_lifetime.max(1e-6)).exp();
+        let d = gp.dims;
+        for i in 0..ps.len() {
+            ps.flame[i] *= fade;
+            if ps.fuel[i] <= 0.0 {
+                continue;
+            }
+            let b = ps.fuel[i] * cb.burnt_fraction(ps.temperature[i], dt);
+            if b > 0.0 {
+                ps.fuel[i] -= b;
+                ps.temperature[i] += cb.heat * b;
+                ps.flame[i] += cb.flame * b;
+                // trilinear over the 8 cells around it: a smooth expansion source
+                let g = gp.to_grid(ps.x[i]) - 0.5;
+                let top = Vec3::new(d.nx as f32, d.ny as f32, d.nz as f32) - 1.0;
+                let g = g.clamp(Vec3::ZERO, top);
+                let base = g.floor().min((top - 1.0).max(Vec3::ZERO));
+                let f = g - base;
+                let (bi, bj, bk) = (base.x as usize, base.y as usize, base.z as usize);
+                for corner in 0..8 {
+                    let o = [corner & 1, (corner >> 1) & 1, corner >> 2];
+                    let (ci, cj, ck) = (
+                        (bi + o[0]).min(d.nx - 1),
+                        (bj + o[1]).min(d.ny - 1),
+                        (bk + o[2]).min(d.nz - 1),
+                    );
+                    let w = (0..3)
+                        .map(|a| if o[a] == 1 { f[a] } else { 1.0 - f[a] })
+                        .product::<f32>();
+                    self.grid.burnt[d.idx(ci, cj, ck)] += w * b * mass;
+                }
+            }
+        }
     }
 
     /// Converts every particle slower than the threshold (and old enough), in order.

@@ -1,0 +1,295 @@
+//! Combustion: what burns, what it gives, where it expands, on the grid and on the
+//! particles; and the explosion scene's frames are the same bits on 1 and 2 threads and
+//! after a resume.
+
+mod common;
+
+use common::{assert_success, graph, run};
+use gasfx::sim::channels::Channel;
+use gasfx::sim::grid::{Combustion, GridParams, GridSolver, GridState};
+use gasfx::sim::{Dims, Simulation, SimulationSetup};
+use glam::Vec3;
+
+fn combustion() -> Combustion {
+    Combustion {
+        ignition: 100.0,
+        burn_rate: 6.0,
+        heat: 800.0,
+        smoke: 0.5,
+        flame: 1.5,
+        flame_lifetime: 0.2,
+        expansion: 0.0,
+    }
+}
+
+/// A still grid with a block of fuel at `temperature`, no forces but burning.
+fn block(temperature: f32, cb: Combustion) -> (GridParams, GridState, Vec<usize>) {
+    let d = Dims::new(16, 16, 16);
+    let mut gp = GridParams::new(d, 0.02);
+    gp.buoyancy_temperature = 0.0;
+    gp.vorticity = 0.0;
+    gp.combustion = Some(cb);
+    let mut s = GridState::with_fire(d, true);
+    let mut cells = Vec::new();
+    for c in 0..d.len() {
+        let (i, j, k) = d.ijk(c);
+        if (6..10).contains(&i) && (6..10).contains(&j) && (6..10).contains(&k) {
+            s.scalars[Channel::Fuel][c] = 0.8;
+            s.scalars[Channel::Temperature][c] = temperature;
+            cells.push(c);
+        }
+    }
+    (gp, s, cells)
+}
+
+fn total(v: &[f32]) -> f64 {
+    v.iter().map(|&x| x as f64).sum()
+}
+
+#[test]
+fn burnt_fuel_becomes_heat_smoke_and_flame_in_the_stated_amounts() {
+    let cb = combustion();
+    let (gp, mut s, cells) = block(300.0, cb);
+    let fuel0 = total(&s.scalars[Channel::Fuel]);
+    let heat0 = total(&s.scalars[Channel::Temperature]);
+    let mut solver = GridSolver::new(gp.clone(), &s);
+    solver.step(&mut s).unwrap();
+    // nothing moves, so each cell burns 1 − e^(−rate·dt) of its fuel in place
+    let f = 1.0 - (-cb.burn_rate * gp.dt).exp() as f64;
+    let burnt = fuel0 - total(&s.scalars[Channel::Fuel]);
+    assert!(
+        (burnt - f * fuel0).abs() < 1e-5 * fuel0,
+        "{burnt} vs {}",
+        f * fuel0
+    );
+    for &c in &cells {
+        let left = s.scalars[Channel::Fuel][c] as f64;
+        assert!((left - 0.8 * (1.0 - f)).abs() < 1e-6, "{left}");
+    }
+    let heat = total(&s.scalars[Channel::Temperature]) - heat0;
+    assert!(
+        (heat - cb.heat as f64 * burnt).abs() < 1e-4 * heat,
+        "{heat}"
+    );
+    let smoke = total(&s.scalars[Channel::Smoke]);
+    assert!(
+        (smoke - cb.smoke as f64 * burnt).abs() < 1e-5 * smoke,
+        "{smoke}"
+    );
+    // flame is made, then fades over the step with its lifetime
+    let flame = total(&s.scalars[Channel::Flame]);
+    let fade = (-gp.dt / cb.flame_lifetime).exp() as f64;
+    let want = cb.flame as f64 * burnt * fade;
+    assert!((flame - want).abs() < 1e-4 * want, "{flame} vs {want}");
+}
+
+#[test]
+fn fuel_below_the_ignition_temperature_does_not_burn() {
+    let (gp, mut s, _) = block(99.0, combustion());
+    let fuel0 = s.scalars[Channel::Fuel].clone();
+    let mut solver = GridSolver::new(gp, &s);
+    solver.step(&mut s).unwrap();
+    assert_eq!(
+        s.scalars[Channel::Fuel],
+        fuel0,
+        "cold fuel stays, bit for bit"
+    );
+    assert_eq!(total(&s.scalars[Channel::Flame]), 0.0);
+    assert_eq!(total(&s.scalars[Channel::Smoke]), 0.0);
+}
+
+#[test]
+fn burning_gas_expands_at_the_stated_rate() {
+    let cb = Combustion {
+        expansion: 2.0,
+        ..combustion()
+    };
+    let (gp, mut s, cells) = block(300.0, cb);
+    let fuel0 = s.scalars[Channel::Fuel].clone();
+    let mut solver = GridSolver::new(gp.clone(), &s);
+    solver.step(&mut s).unwrap();
+    // the projection leaves ∇·u = expansion × burnt / dt in each burning cell
+    let d = gp.dims;
+    let div = |c: usize| {
+        let (i, j, k) = d.ijk(c);
+        let f = |a: usize, lo: [usize; 3]| {
+            let fd = d.face(a);
+            let mut hi = lo;
+            hi[a] += 1;
+            s.face_array(a)[fd.idx(hi[0], hi[1], hi[2])]
+                - s.face_array(a)[fd.idx(lo[0], lo[1], lo[2])]
+        };
+        (f(0, [i, j, k]) + f(1, [i, j, k]) + f(2, [i, j, k])) / gp.dx
+    };
+    let mut outward = 0.0;
+    for &c in &cells {
+        let burnt = fuel0[c] - s.scalars[Channel::Fuel][c];
+        let want = cb.expansion * burnt / gp.dt;
+        assert!(
+            (div(c) - want).abs() < 1e-3 * want,
+            "cell {c}: {} vs {want}",
+            div(c)
+        );
+        outward += div(c);
+    }
+    assert!(outward > 0.0);
+    // and nowhere else
+    for c in (0..d.len()).filter(|c| !cells.contains(c)) {
+        assert!(
+            div(c).abs() < 1e-3 * outward / cells.len() as f32,
+            "cell {c}: {}",
+            div(c)
+        );
+    }
+}
+
+/// The explosion's hot, fuel-laden particles (conversion threshold 0, so all stay particles):
+/// each burns, its temperature rising by exactly heat × the fuel it burnt, and carries
+/// flame; the merged output shows the particles' flame and heat.
+#[test]
+fn particles_burn_and_their_fire_reaches_the_output() {
+    let g = gasfx::graph::load_file(std::path::Path::new(&graph("explosion"))).unwrap();
+    let mut setup: SimulationSetup = gasfx::compile::compile(&g, "explosion", 0.5).unwrap().setup;
+    // convert nothing (the splat needs the converter's alpha)
+    setup.coupling.convert.as_mut().unwrap().threshold = 0.0;
+    let cb = setup.grid.combustion.expect("the explosion burns");
+    let (t0, fuel0) = (setup.emitters[0].temperature, setup.emitters[0].fuel);
+    let mut sim = Simulation::new(setup);
+    let r = sim.step_frame().unwrap();
+    assert_eq!(r.particles, 1500, "{r:?}");
+    let ps = &sim.particles;
+    for i in 0..ps.len() {
+        let burnt = fuel0 - ps.fuel[i];
+        assert!(burnt > 0.0, "particle {i} burnt nothing");
+        let rise = ps.temperature[i] - t0;
+        assert!(
+            (rise - cb.heat * burnt).abs() <= 1e-3 * rise,
+            "particle {i}: {rise} vs {}",
+            cb.heat * burnt
+        );
+        assert!(ps.flame[i] > 0.0 && ps.flame[i] <= cb.flame * burnt);
+    }
+    let m = sim.merged();
+    assert!(
+        total(&m.flame) > 0.0,
+        "the particles' flame is in the output"
+    );
+    assert_eq!(
+        total(&sim.grid.scalars[Channel::Flame]),
+        0.0,
+        "none of it on the grid"
+    );
+    let hottest = m.temperature.iter().cloned().fold(0.0f32, f32::max);
+    assert!(hottest > t0, "{hottest}");
+}
+
+/// A converted particle gives the grid all its fuel and flame (like its smoke, eq 14):
+/// Σ over the cells = its fuel (flame) × m.
+#[test]
+fn conversion_carries_the_particles_fuel_and_flame_into_the_grid() {
+    use gasfx::sim::coupling::{ConvertParams, Masses, convert_particle};
+    let d = Dims::new(12, 12, 12);
+    let mut gp = GridParams::new(d, 0.02);
+    gp.combustion = Some(combustion());
+    let mut g = GridState::with_fire(d, true);
+    let mut ps = gasfx::sim::sph::Particles::default();
+    ps.push(
+        Vec3::new(0.113, 0.121, 0.097),
+        Vec3::new(0.5, 0.2, 0.0),
+        0.02,
+        200.0,
+    );
+    ps.fuel[0] = 0.7;
+    ps.flame[0] = 0.3;
+    let cp = ConvertParams {
+        threshold: 5.0,
+        rt: 0.03,
+        alpha: 0.4,
+        beta: 0.1,
+        min_age: 0.0,
+    };
+    let m = Masses {
+        particle: 2.0,
+        cell: 1.0,
+    };
+    convert_particle(&ps, 0, &mut g, &gp, &cp, m, &mut Vec::new());
+    let fuel = total(&g.scalars[Channel::Fuel]);
+    let flame = total(&g.scalars[Channel::Flame]);
+    assert!((fuel - 1.4).abs() < 1e-6, "{fuel}");
+    assert!((flame - 0.6).abs() < 1e-6, "{flame}");
+    let smoke = total(&g.scalars[Channel::Smoke]);
+    assert!((smoke - 0.8).abs() < 1e-6, "{smoke}");
+}
+
+#[test]
+fn the_explosion_is_the_same_bits_on_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let hashes_of = |threads: &str| {
+        let out = dir.path().join(format!("ex{threads}"));
+        assert_success(&run(&[
+            "run",
+            &graph("explosion"),
+            "--scale",
+            "0.25",
+            "--frames",
+            "1-4",
+            "--threads",
+            threads,
+            "--quiet",
+            "--volumes",
+            "vdb",
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        let png = std::fs::read(out.join("frames/beauty.0004.png")).unwrap();
+        let vdb = std::fs::read(out.join("volumes/volume.0004.vdb")).unwrap();
+        (
+            common::stats_lines(&out)
+                .iter()
+                .map(|v| v["density_hash"].clone())
+                .collect::<Vec<_>>(),
+            png,
+            vdb,
+        )
+    };
+    assert_eq!(hashes_of("1"), hashes_of("2"));
+}
+
+/// Fuel and flame, on the grid and on the particles, are in the checkpoint: a run
+/// stopped after frame 2 and resumed gives frames 3-4 with the same bits as one run.
+#[test]
+fn a_resumed_explosion_is_the_same_bits() {
+    let dir = tempfile::tempdir().unwrap();
+    let go = |out: &std::path::Path, frames: &str, resume: bool| {
+        let mut a = vec![
+            "run".to_string(),
+            graph("explosion"),
+            "--scale".into(),
+            "0.25".into(),
+            "--frames".into(),
+            frames.into(),
+            "--quiet".into(),
+            "--no-render".into(),
+            "--volumes".into(),
+            "vdb".into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+        ];
+        if resume {
+            a.push("--resume".into());
+        }
+        assert_success(&run(&a));
+    };
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    go(&a, "1-4", false);
+    go(&b, "1-2", false);
+    go(&b, "1-4", true);
+    for f in 3..=4 {
+        let name = format!("volumes/volume.{f:04}.vdb");
+        assert_eq!(
+            std::fs::read(a.join(&name)).unwrap(),
+            std::fs::read(b.join(&name)).unwrap(),
+            "{name}"
+        );
+    }
+}
