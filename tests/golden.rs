@@ -75,6 +75,8 @@ golden_test!(arch_divergence, 0.5, 4);
 golden_test!(rocket, 0.25, 5);
 golden_test!(smokestack, 0.5, 6);
 golden_test!(explosion, 0.5, 6);
+golden_test!(missile_fire, 0.25, 5);
+golden_test!(rocket_fire, 0.25, 5);
 
 #[test]
 fn every_shipped_graph_has_a_golden_test() {

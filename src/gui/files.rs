@@ -34,6 +34,18 @@ pub const SCENES: &[(&str, &str)] = &[
         "Smokestack in wind",
         include_str!("../../graphs/smokestack.ron"),
     ),
+    (
+        "Explosion (fire)",
+        include_str!("../../graphs/explosion.ron"),
+    ),
+    (
+        "Missile, burning",
+        include_str!("../../graphs/missile_fire.ron"),
+    ),
+    (
+        "Rocket, burning",
+        include_str!("../../graphs/rocket_fire.ron"),
+    ),
 ];
 
 /// Something that would drop unsaved changes, waiting for the artist's answer.
