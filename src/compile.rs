@@ -15,11 +15,30 @@ use std::fmt::Write as _;
 pub struct ImageOutput {
     /// Id of the image_output node.
     pub node: String,
-    /// File stem: frames/<name>.<frame:04>.png.
+    /// File stem: frames/<name>.<frame:04>.png (or .exr).
     pub name: String,
+    pub format: ImageFormat,
     pub render: RenderParams,
     /// Add the fast particles' splat to the grid smoke (the merge node).
     pub include_particles: bool,
+}
+
+/// The file format of an image sequence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// 8-bit sRGB, tone-mapped, the backdrop in it.
+    Png,
+    /// Linear half float, premultiplied RGBA; the backdrop optional; passes optional.
+    Exr { backdrop: bool, passes: bool },
+}
+
+impl ImageFormat {
+    pub fn extension(self) -> &'static str {
+        match self {
+            ImageFormat::Png => "png",
+            ImageFormat::Exr { .. } => "exr",
+        }
+    }
 }
 
 /// A volume sequence to write each frame.

@@ -1,4 +1,4 @@
-//! Files a run leaves behind: PNG frames, the stats JSON lines, all written atomically
+//! Files a run leaves behind: PNG and EXR frames, the stats JSON lines, all written atomically
 //! (a temporary file in the same folder, then a rename), so a reader never sees half a
 //! file and a crash never damages an earlier complete one.
 
@@ -40,6 +40,59 @@ pub fn write_png(path: &Path, img: &image::RgbImage) -> std::io::Result<()> {
     img.write_to(&mut std::io::Cursor::new(&mut buf), image::ImageFormat::Png)
         .map_err(std::io::Error::other)?;
     atomic_write(path, &buf)
+}
+
+/// `frames/<name>.<frame:04>.<ext>`.
+pub fn frame_path_ext(out: &Path, name: &str, frame: i64, ext: &str) -> PathBuf {
+    out.join("frames").join(format!("{name}.{frame:04}.{ext}"))
+}
+
+/// An OpenEXR image in memory (the `exr` crate): linear half-float premultiplied RGBA
+/// and, with `passes`, the layers `emission.{R,G,B}` and `direct.{R,G,B}` (half) and
+/// the depth `Z` (32-bit float), in one part, zip-compressed.
+pub fn exr_bytes(p: &crate::render::Passes, passes: bool) -> std::io::Result<Vec<u8>> {
+    use exr::prelude::*;
+    let (w, h) = (p.width as usize, p.height as usize);
+    let half = |name: &str, v: Vec<f32>| {
+        AnyChannel::new(
+            name,
+            FlatSamples::F16(v.into_iter().map(f16::from_f32).collect()),
+        )
+    };
+    let comp = |i: usize| p.rgba.iter().map(|c| c[i]).collect::<Vec<f32>>();
+    let mut channels = vec![
+        half("R", comp(0)),
+        half("G", comp(1)),
+        half("B", comp(2)),
+        half("A", comp(3)),
+    ];
+    if passes {
+        for (layer, v) in [("emission", &p.emission), ("direct", &p.direct)] {
+            for (a, c) in ["R", "G", "B"].iter().enumerate() {
+                channels.push(half(
+                    &format!("{layer}.{c}"),
+                    v.iter().map(|x| x[a]).collect(),
+                ));
+            }
+        }
+        channels.push(AnyChannel::new("Z", FlatSamples::F32(p.depth.clone())));
+    }
+    let attributes = LayerAttributes {
+        software_name: Some(Text::from(concat!("gasfx ", env!("CARGO_PKG_VERSION")))),
+        ..Default::default()
+    };
+    let layer = Layer::new(
+        (w, h),
+        attributes,
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(SmallVec::from_vec(channels)),
+    );
+    let mut buf = std::io::Cursor::new(Vec::new());
+    Image::from_layer(layer)
+        .write()
+        .to_buffered(&mut buf)
+        .map_err(std::io::Error::other)?;
+    Ok(buf.into_inner())
 }
 
 /// 64-bit hash of the density's bits (xxh3), as 16 hex digits.

@@ -52,6 +52,9 @@ enum Cmd {
     },
     /// Validate a graph and print its step schedule.
     Check(CheckArgs),
+    /// Rewrite graph files in the current format (older versions are migrated), keeping
+    /// their leading `//` comment lines.
+    Upgrade(UpgradeArgs),
     /// List node kinds (or print the full reference as Markdown).
     Nodes {
         #[arg(long)]
@@ -271,6 +274,16 @@ struct OpenjdArgs {
 }
 
 #[derive(Args)]
+struct UpgradeArgs {
+    /// Graph files to rewrite in place.
+    #[arg(required = true)]
+    graphs: Vec<PathBuf>,
+    /// Change nothing: exit 2 (bad input) if any file is not in the current format.
+    #[arg(long)]
+    check: bool,
+}
+
+#[derive(Args)]
 struct CheckArgs {
     graph: PathBuf,
     #[arg(long = "set", value_name = "NODE.PARAM=VALUE")]
@@ -410,6 +423,7 @@ fn dispatch(cli: Cli) -> Result<()> {
             cmd: FarmCmd::Openjd(a),
         } => openjd(a),
         Cmd::Check(a) => check(a),
+        Cmd::Upgrade(a) => upgrade(a),
         Cmd::Nodes { markdown } => {
             nodes(markdown);
             Ok(())
@@ -592,6 +606,42 @@ fn bench(a: BenchArgs) -> Result<()> {
     match solver {
         Some(reps) => print!("{}", pool.install(|| gasfx::bench::solver_figures(reps))),
         None => print!("{}", pool.install(|| gasfx::bench::run(&opts))?),
+    }
+    Ok(())
+}
+
+fn upgrade(a: UpgradeArgs) -> Result<()> {
+    let mut stale = Vec::new();
+    for path in &a.graphs {
+        let g = graph::load_file(path)?;
+        let src = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let header: String = src
+            .lines()
+            .take_while(|l| l.trim_start().starts_with("//"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let text = header + &g.to_ron();
+        if text == src {
+            continue;
+        }
+        if a.check {
+            stale.push(path.display().to_string());
+        } else {
+            gasfx::export::atomic_write(path, text.as_bytes())
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            eprintln!(
+                "gasfx: {} rewritten in format {}",
+                path.display(),
+                graph::FORMAT_VERSION
+            );
+        }
+    }
+    if !stale.is_empty() {
+        bail!(
+            "not in the current format (run `gasfx upgrade` on them): {}",
+            stale.join(", ")
+        );
     }
     Ok(())
 }

@@ -150,11 +150,75 @@ pub fn render(vol: &Volume, p: &RenderParams) -> RgbImage {
         .enumerate()
         .for_each(|(y, row)| {
             for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                let c = scene.radiance(cam.pos, cam.ray(x, y), pixel_jitter(x, y));
+                let c = scene
+                    .shade(cam.pos, cam.ray(x, y), pixel_jitter(x, y), true)
+                    .beauty;
                 px.copy_from_slice(&encode(c * p.exposure));
             }
         });
     img
+}
+
+/// The linear passes of one frame for compositing, row-major, top row first, each
+/// multiplied by the exposure and not tone-mapped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Passes {
+    pub width: u32,
+    pub height: u32,
+    /// Premultiplied RGB and alpha: the gas over the solids (and over the backdrop,
+    /// sky and ground, if asked for; alpha is then 1).
+    pub rgba: Vec<[f32; 4]>,
+    /// Light the gas emits (flame, hot gas) as it reaches the camera.
+    pub emission: Vec<Vec3>,
+    /// Key light single-scattered by the gas toward the camera (shadowed).
+    pub direct: Vec<Vec3>,
+    /// Distance along the ray, metres: the opacity-weighted mean depth of the gas, else
+    /// the solid's (or with the backdrop the ground's); 1e10 where nothing is hit.
+    pub depth: Vec<f32>,
+}
+
+/// Depth of a pixel that hits nothing (Blender's convention for its Z pass).
+pub const FAR_DEPTH: f32 = 1e10;
+
+/// Renders the linear passes: `backdrop` false leaves sky and ground out (alpha 0 there),
+/// for compositing over a plate.
+pub fn render_passes(vol: &Volume, p: &RenderParams, backdrop: bool) -> Passes {
+    let (w, h) = (p.width as usize, p.height as usize);
+    let scene = Scene::new(vol, p);
+    let cam = Camera::new(p);
+    let px: Vec<Shade> = (0..w * h)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            scene.shade(cam.pos, cam.ray(x, y), pixel_jitter(x, y), backdrop)
+        })
+        .collect();
+    let e = p.exposure;
+    Passes {
+        width: p.width,
+        height: p.height,
+        rgba: px
+            .iter()
+            .map(|s| {
+                let c = s.beauty * e;
+                [c.x, c.y, c.z, s.alpha]
+            })
+            .collect(),
+        emission: px.iter().map(|s| s.emission * e).collect(),
+        direct: px.iter().map(|s| s.direct * e).collect(),
+        depth: px.iter().map(|s| s.depth).collect(),
+    }
+}
+
+/// What one camera ray sees.
+#[derive(Debug, Clone, Copy)]
+struct Shade {
+    /// Radiance of the whole ray, premultiplied (the backdrop in it if asked for).
+    beauty: Vec3,
+    alpha: f32,
+    emission: Vec3,
+    direct: Vec3,
+    depth: f32,
 }
 
 /// Light transmittance from each cell centre toward the light (a "shadow volume"), at
@@ -548,7 +612,7 @@ impl FlameColour {
 
 /// Exposed linear radiance → 8-bit sRGB through the Narkowicz ACES filmic curve, which keeps
 /// lit smoke from clipping flat white.
-fn encode(c: Vec3) -> [u8; 3] {
+pub fn encode(c: Vec3) -> [u8; 3] {
     let f = |x: f32| {
         let x = x.max(0.0);
         let y = ((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14)).clamp(0.0, 1.0);
@@ -724,6 +788,17 @@ impl<'a> Prepared<'a> {
     }
 }
 
+/// A camera ray's march through the gas.
+struct March {
+    radiance: Vec3,
+    trans: f32,
+    emission: Vec3,
+    direct: Vec3,
+    /// Σ (opacity added) × distance, and Σ opacity added.
+    depth_sum: f32,
+    opacity: f32,
+}
+
 struct Scene<'a> {
     p: &'a RenderParams,
     light: Vec3,
@@ -757,39 +832,60 @@ impl<'a> Scene<'a> {
         self.p.background_bottom.lerp(self.p.background_top, t)
     }
 
-    /// Linear radiance arriving at `ro` from direction `rd`.
-    fn radiance(&self, ro: Vec3, rd: Vec3, jitter: f32) -> Vec3 {
+    /// What arrives at `ro` from direction `rd`; without `backdrop`, sky and ground are
+    /// left out (transparent).
+    fn shade(&self, ro: Vec3, rd: Vec3, jitter: f32, backdrop: bool) -> Shade {
         let ground_y = self.vol.as_ref().map_or(0.0, |v| v.origin.y);
         let (mut far, mut t_far) = (self.background(rd), f32::INFINITY);
         if self.p.ground && rd.y < 0.0 && ro.y > ground_y {
             t_far = (ground_y - ro.y) / rd.y;
             far = self.ground(ro + rd * t_far, t_far, rd);
         }
-        let Some(v) = &self.vol else { return far };
+        let (mut far_alpha, mut far_depth) = if backdrop {
+            (1.0, if t_far.is_finite() { t_far } else { FAR_DEPTH })
+        } else {
+            far = Vec3::ZERO;
+            (0.0, FAR_DEPTH)
+        };
+        let empty = |far: Vec3, alpha: f32, depth: f32| Shade {
+            beauty: far,
+            alpha,
+            emission: Vec3::ZERO,
+            direct: Vec3::ZERO,
+            depth,
+        };
+        let Some(v) = &self.vol else {
+            return empty(far, far_alpha, far_depth);
+        };
         let Some((t0, t1, axis)) = ray_box(ro, rd, v.origin, v.hi) else {
-            return far;
+            return empty(far, far_alpha, far_depth);
         };
         let (t0, mut t1) = (t0.max(0.0), t1.min(t_far));
         if let Some((ts, n)) = v.first_solid(ro, rd, t0, t1, axis) {
             t1 = ts;
             far = self.solid(v, ro + rd * ts, n);
+            (far_alpha, far_depth) = (1.0, ts);
         }
         let Some((a, b, _)) = v.occ_bounds.and_then(|(lo, hi)| ray_box(ro, rd, lo, hi)) else {
-            return far;
+            return empty(far, far_alpha, far_depth);
         };
-        let (l, t) = self.march(v, ro, rd, (t0.max(a), t1.min(b)), jitter);
-        l + far * t
+        let m = self.march(v, ro, rd, (t0.max(a), t1.min(b)), jitter);
+        let gas_alpha = 1.0 - m.trans;
+        Shade {
+            beauty: m.radiance + far * m.trans,
+            alpha: gas_alpha + far_alpha * m.trans,
+            emission: m.emission,
+            direct: m.direct,
+            depth: if m.opacity > 1e-6 {
+                m.depth_sum / m.opacity
+            } else {
+                far_depth
+            },
+        }
     }
 
-    /// Single scattering plus emission over `span` of the ray: (radiance, transmittance).
-    fn march(
-        &self,
-        v: &Prepared,
-        ro: Vec3,
-        rd: Vec3,
-        span: (f32, f32),
-        jitter: f32,
-    ) -> (Vec3, f32) {
+    /// Single scattering plus emission over `span` of the ray.
+    fn march(&self, v: &Prepared, ro: Vec3, rd: Vec3, span: (f32, f32), jitter: f32) -> March {
         let p = self.p;
         let h = p.step.max(0.05) * v.dx;
         let sigma_k = p.density_scale.max(0.0);
@@ -807,6 +903,8 @@ impl<'a> Scene<'a> {
         let (bd, block_w) = (v.bdims, BLOCK as f32 * v.dx);
         let top = Vec3::new(bd.nx as f32, bd.ny as f32, bd.nz as f32) - 1.0;
         let (mut l, mut trans, mut t, t1) = (Vec3::ZERO, 1.0f32, span.0, span.1);
+        let (mut emission, mut direct) = (Vec3::ZERO, Vec3::ZERO);
+        let (mut depth_sum, mut opacity) = (0.0f32, 0.0f32);
         // Where the ray leaves the occupied block it is in; only then is the test redone.
         let mut block_end = f32::NEG_INFINITY;
         while t < t1 && trans > T_MIN {
@@ -856,9 +954,21 @@ impl<'a> Scene<'a> {
             // Exact integral of a constant source over the segment: (1 − e^{−σs}) / σ.
             let w = if x > 1e-5 { (1.0 - st) / sigma } else { seg };
             l += source * (trans * w);
+            emission += emit * (trans * w);
+            direct += scatter * rho * light * lt * (trans * w);
+            let absorbed = trans * (1.0 - st);
+            depth_sum += absorbed * ts;
+            opacity += absorbed;
             trans *= st;
         }
-        (l, trans)
+        March {
+            radiance: l,
+            trans,
+            emission,
+            direct,
+            depth_sum,
+            opacity,
+        }
     }
 
     fn ground(&self, pt: Vec3, dist: f32, rd: Vec3) -> Vec3 {

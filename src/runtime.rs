@@ -2,7 +2,7 @@
 //! (and the GUI's "Render frames…") drive: simulate, render, write frames and stats.
 
 use crate::checkpoint;
-use crate::compile::{ImageOutput, Schedule, VolumeFormat, VolumeOutput};
+use crate::compile::{ImageFormat, ImageOutput, Schedule, VolumeFormat, VolumeOutput};
 use crate::export;
 use crate::render::{self, Volume};
 use crate::sim::channels::Channel;
@@ -161,9 +161,18 @@ impl Executor {
     /// Writes every image and volume output of the current frame.
     fn write_outputs(&self, dir: &Path, frame: i64) -> Result<(), JobError> {
         for out in &self.schedule.images {
-            let img = self.render(out);
-            let p = export::frame_path(dir, &out.name, frame);
-            export::write_png(&p, &img).map_err(io(&p))?;
+            let p = export::frame_path_ext(dir, &out.name, frame, out.format.extension());
+            match out.format {
+                ImageFormat::Png => {
+                    let img = self.render(out);
+                    export::write_png(&p, &img).map_err(io(&p))?;
+                }
+                ImageFormat::Exr { backdrop, passes } => {
+                    let bytes = export::exr_bytes(&self.render_passes(out, backdrop), passes)
+                        .map_err(io(&p))?;
+                    export::atomic_write(&p, &bytes).map_err(io(&p))?;
+                }
+            }
         }
         for out in &self.schedule.volumes {
             let vdir = dir.join("volumes");
@@ -173,8 +182,18 @@ impl Executor {
     }
 
     pub fn render(&self, out: &ImageOutput) -> image::RgbImage {
+        render::render(&self.volume(out), &out.render)
+    }
+
+    /// The linear passes of an image output (EXR).
+    pub fn render_passes(&self, out: &ImageOutput, backdrop: bool) -> render::Passes {
+        render::render_passes(&self.volume(out), &out.render, backdrop)
+    }
+
+    /// The view of the current frame an image output draws.
+    fn volume(&self, out: &ImageOutput) -> Volume<'_> {
         let gp = &self.schedule.setup.grid;
-        let vol = Volume {
+        Volume {
             dims: gp.dims,
             dx: gp.dx,
             origin: gp.origin,
@@ -182,8 +201,7 @@ impl Executor {
             temperature: self.channel_for(Channel::Temperature, out.include_particles),
             flame: self.channel_for(Channel::Flame, out.include_particles),
             solid: Some(&self.sim.grid.solid),
-        };
-        render::render(&vol, &out.render)
+        }
     }
 }
 

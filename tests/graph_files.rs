@@ -179,3 +179,43 @@ fn version_1_files_load_migrated_and_save_as_the_current_version() {
         compile::compile(&g, file, 0.25).unwrap();
     }
 }
+
+/// Every shipped graph is saved in the current format (`gasfx upgrade` leaves it as it
+/// is), and `upgrade --check` says so by its exit status.
+#[test]
+fn shipped_graphs_are_in_the_current_format() {
+    let mut args = vec!["upgrade".to_string(), "--check".into()];
+    for e in std::fs::read_dir(common::repo_path("graphs")).unwrap() {
+        args.push(e.unwrap().path().to_str().unwrap().into());
+    }
+    let o = common::run(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // a version-2 file is not current: --check fails and names it, upgrade rewrites it
+    let dir = tempfile::tempdir().unwrap();
+    let old = dir.path().join("arch.ron");
+    let src = std::fs::read_to_string(common::repo_path("graphs/arch.ron")).unwrap();
+    std::fs::write(
+        &old,
+        src.replace("version: 3", "version: 2")
+            .replace("                \"fuel\": 0.0,\n", ""),
+    )
+    .unwrap();
+    let o = common::run(&["upgrade", "--check", old.to_str().unwrap()]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("arch.ron"));
+    assert!(
+        common::run(&["upgrade", old.to_str().unwrap()])
+            .status
+            .success()
+    );
+    assert_eq!(
+        std::fs::read_to_string(&old).unwrap(),
+        src,
+        "migrated and saved as the shipped file"
+    );
+}
