@@ -1,6 +1,9 @@
 //! EXR frames for compositing: read back by the `exr` crate and by OpenEXR's own
 //! `exrheader` (Debian's openexr), checked against the PNG preview of the same frame.
 
+// pixel loops read the same index of several channels
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use common::{assert_success, graph, run};
@@ -29,14 +32,15 @@ fn frame(out: &Path, set: &[&str]) {
     assert_success(&run(&a));
 }
 
-/// Every channel of the EXR as f32, by name, and the size.
-fn channels(
-    path: &Path,
-) -> (
+/// Channels by name (as f32), the size, and each channel's stored type.
+type Channels = (
     HashMap<String, Vec<f32>>,
     (usize, usize),
     HashMap<String, SampleType>,
-) {
+);
+
+/// Every channel of the EXR as f32, by name, and the size.
+fn channels(path: &Path) -> Channels {
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
