@@ -10,18 +10,22 @@ struct Uniforms {
     box_max: vec4<f32>,       // xyz: opposite corner
     dims: vec4<f32>,          // xyz: cells, w: march step in cells
     shading: vec4<f32>,       // x: density scale (1/m), y: show solids, z: light intensity, w: ambient
-    light_dir: vec4<f32>,     // xyz: toward the light (normalised)
+    light_dir: vec4<f32>,     // xyz: toward the light (normalised), w: exposure
     smoke_color: vec4<f32>,   // rgb, a: albedo
     light_color: vec4<f32>,
     sky_top: vec4<f32>,
     sky_bottom: vec4<f32>,
     rect: vec4<f32>,          // viewport in physical pixels: x, y, width, height
+    fire: vec4<f32>,          // x: flame radiance scale (0: no fire), y: last table entry, z: kelvin per entry, w: ambient K
+    blackbody: array<vec4<f32>, 25>, // blackbody colours (max component 1), fire.z kelvin apart
 };
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
 // density (r32float, unfilterable, so we interpolate by hand) and solid cells (0 or 1)
 @group(0) @binding(1) var density: texture_3d<f32>;
 @group(0) @binding(2) var solids: texture_3d<u32>;
+// temperature above ambient and flame (rg32float; one texel where the graph does not burn)
+@group(0) @binding(3) var fire: texture_3d<f32>;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
@@ -47,6 +51,36 @@ fn sample(p: vec3<f32>) -> vec2<f32> {
     let c01 = mix(cell(i + vec3<i32>(0, 0, 1)), cell(i + vec3<i32>(1, 0, 1)), f.x);
     let c11 = mix(cell(i + vec3<i32>(0, 1, 1)), cell(i + vec3<i32>(1, 1, 1)), f.x);
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+}
+
+fn fire_cell(i: vec3<i32>) -> vec2<f32> {
+    let n = vec3<i32>(u.dims.xyz) - vec3<i32>(1);
+    return textureLoad(fire, clamp(i, vec3<i32>(0), n), 0).rg;
+}
+
+// Trilinear (temperature, flame) at a world position.
+fn fire_sample(p: vec3<f32>) -> vec2<f32> {
+    let g = (p - u.box_min.xyz) / (u.box_max.xyz - u.box_min.xyz) * u.dims.xyz - vec3<f32>(0.5);
+    let b = floor(g);
+    let f = g - b;
+    let i = vec3<i32>(b);
+    let c00 = mix(fire_cell(i), fire_cell(i + vec3<i32>(1, 0, 0)), f.x);
+    let c10 = mix(fire_cell(i + vec3<i32>(0, 1, 0)), fire_cell(i + vec3<i32>(1, 1, 0)), f.x);
+    let c01 = mix(fire_cell(i + vec3<i32>(0, 0, 1)), fire_cell(i + vec3<i32>(1, 0, 1)), f.x);
+    let c11 = mix(fire_cell(i + vec3<i32>(0, 1, 1)), fire_cell(i + vec3<i32>(1, 1, 1)), f.x);
+    return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+}
+
+// Light the flame emits per metre: the blackbody colour of the gas's temperature (as the
+// CPU renderer's FlameColour) times the flame.
+fn flame_light(tf: vec2<f32>) -> vec3<f32> {
+    if tf.y <= 0.0 {
+        return vec3<f32>(0.0);
+    }
+    let x = clamp((u.fire.w + tf.x) / u.fire.z, 0.0, u.fire.y);
+    let i = min(u32(x), u32(u.fire.y) - 1u);
+    let c = mix(u.blackbody[i].rgb, u.blackbody[i + 1u].rgb, x - f32(i));
+    return c * tf.y * u.fire.x;
 }
 
 // Entry and exit distances of the ray through the box (t0 > t1: miss).
@@ -112,6 +146,10 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
             break;
         }
         let sigma = s.r * u.shading.x;
+        if u.fire.x > 0.0 {
+            // emitted light, attenuated by the gas in front
+            color = color + trans * flame_light(fire_sample(p)) * ds;
+        }
         if sigma > 1e-4 {
             let a = 1.0 - exp(-sigma * ds);
             let light = lit * shadow(p, dx) * albedo + vec3<f32>(u.shading.w);
@@ -123,8 +161,11 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     return vec4<f32>(encode(color + trans * bg), 1.0);
 }
 
+// Exposure and the Narkowicz ACES filmic curve, as the CPU renderer's `encode`, so
+// bright flame rolls off instead of clipping white.
 fn encode(c: vec3<f32>) -> vec3<f32> {
-    let x = clamp(c, vec3<f32>(0.0), vec3<f32>(1.0));
+    let e = max(c * u.light_dir.w, vec3<f32>(0.0));
+    let x = clamp((e * (2.51 * e + 0.03)) / (e * (2.43 * e + 0.59) + 0.14), vec3<f32>(0.0), vec3<f32>(1.0));
     if u.camera.w > 0.5 {
         return pow(x, vec3<f32>(1.0 / 2.2));
     }

@@ -28,6 +28,9 @@ pub struct FrameView {
     pub density: Vec<f32>,
     /// Solid cells (1) of the grid; shared by every frame of one reset.
     pub solid: Arc<Vec<u8>>,
+    /// Merged temperature and flame per cell, for the flame's light; empty unless the
+    /// graph burns.
+    pub fire: Vec<[f32; 2]>,
     /// SPH particles: position and speed.
     pub particles: Vec<[f32; 4]>,
     /// Wall seconds the worker spent on the step.
@@ -47,6 +50,18 @@ impl FrameView {
             origin: gp.origin,
             density: exec.sim.merged_density().to_vec(),
             solid: solid.clone(),
+            fire: {
+                let m = exec.sim.merged();
+                if m.flame.is_empty() {
+                    Vec::new()
+                } else {
+                    m.temperature
+                        .iter()
+                        .zip(&m.flame)
+                        .map(|(t, f)| [*t, *f])
+                        .collect()
+                }
+            },
             particles: p
                 .x
                 .iter()
@@ -59,7 +74,10 @@ impl FrameView {
 
     /// Memory the frame holds (the solid mask is shared and not counted).
     pub fn bytes(&self) -> usize {
-        self.density.len() * 4 + self.particles.len() * 16 + std::mem::size_of::<Self>()
+        self.density.len() * 4
+            + self.fire.len() * 8
+            + self.particles.len() * 16
+            + std::mem::size_of::<Self>()
     }
 
     /// World-space corners of the domain.

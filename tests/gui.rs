@@ -324,3 +324,47 @@ fn clicking_a_title_inspects_dragging_it_moves_the_node_and_keys_duplicate_and_d
     );
     assert!(h.state().doc.graph.node("sph_2").is_some());
 }
+
+/// The GPU viewport lights the explosion's fireball in flame colours: with the render
+/// node's flame_intensity at 0 the same frame is grey smoke under a blue sky.
+#[test]
+fn the_gpu_viewport_shows_the_flame() {
+    if !gpu_available() {
+        return;
+    }
+    let warmth = |intensity: f64| {
+        let mut doc = Document::open(Path::new("graphs/explosion.ron")).unwrap();
+        doc.graph
+            .node_mut("render")
+            .unwrap()
+            .set("flame_intensity", graph::ParamValue::Float(intensity))
+            .unwrap();
+        let opts = Options {
+            scale: 0.25,
+            ..options()
+        };
+        let mut h = Harness::builder()
+            .with_size(egui::Vec2::new(1280.0, 800.0))
+            .wgpu()
+            .build_eframe(move |cc| App::new(cc, doc, &opts));
+        h.run();
+        assert!(h.state().viewport.gpu.is_some());
+        for f in 1..=3 {
+            h.state_mut().step_frame();
+            wait_for_frame(&mut h, f);
+        }
+        h.run();
+        let img = h.render().expect("wgpu renders the window");
+        // warmth of the 3D view (the top left of the 1280x800 window): how much redder
+        // than blue it is (smoke is grey, the sky blue)
+        let view = image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image();
+        view.pixels()
+            .map(|p| (p.0[0] as i64 - p.0[2] as i64).max(0))
+            .sum::<i64>()
+    };
+    let (lit, dark) = (warmth(30.0), warmth(0.0));
+    assert!(
+        lit > 2 * dark,
+        "warmth {lit} with the flame, {dark} without"
+    );
+}

@@ -112,7 +112,15 @@ struct Uniforms {
     sky_top: [f32; 4],
     sky_bottom: [f32; 4],
     rect: [f32; 4],
+    /// x: flame radiance scale (0: no fire), y: BB_STEPS, z: kelvin per step, w: ambient K
+    fire: [f32; 4],
+    /// Blackbody colours, `render::blackbody_rgb` every `fire.z` kelvin from 0 K.
+    blackbody: [[f32; 4]; BB_ENTRIES],
 }
+
+/// Entries of the viewport's blackbody table (0..12000 K, 500 K apart).
+const BB_ENTRIES: usize = 25;
+const BB_STEP_K: f32 = 500.0;
 
 /// GPU objects kept in egui-wgpu's callback resources.
 struct Gpu {
@@ -134,6 +142,9 @@ struct Gpu {
 /// The shown frame on the GPU.
 struct VolumeTextures {
     density: wgpu::Texture,
+    /// Temperature and flame (Rg32Float), or one texel where the graph does not burn.
+    fire: wgpu::Texture,
+    has_fire: bool,
     solid: wgpu::Texture,
     size: [u32; 3],
     /// The frame key whose density is loaded.
@@ -219,6 +230,14 @@ pub fn init(cc: &eframe::CreationContext<'_>) -> Option<GpuInfo> {
                 2,
                 wgpu::BindingType::Texture {
                     sample_type: wgpu::TextureSampleType::Uint,
+                    view_dimension: wgpu::TextureViewDimension::D3,
+                    multisampled: false,
+                },
+            ),
+            fragment_entry(
+                3,
+                wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
                     view_dimension: wgpu::TextureViewDimension::D3,
                     multisampled: false,
                 },
@@ -329,6 +348,7 @@ impl Paint {
             height: size[1],
             depth_or_array_layers: size[2],
         };
+        let has_fire = !f.fire.is_empty();
         let write = |tex: &wgpu::Texture, bytes: &[u8], texel: u32| {
             queue.write_texture(
                 wgpu::TexelCopyTextureInfo {
@@ -346,11 +366,15 @@ impl Paint {
                 extent,
             );
         };
-        if gpu.volume.as_ref().is_none_or(|v| v.size != size) {
-            let make = |label, format| {
+        if gpu
+            .volume
+            .as_ref()
+            .is_none_or(|v| v.size != size || v.has_fire != has_fire)
+        {
+            let make_sized = |label, format, size| {
                 device.create_texture(&wgpu::TextureDescriptor {
                     label: Some(label),
-                    size: extent,
+                    size,
                     mip_level_count: 1,
                     sample_count: 1,
                     dimension: wgpu::TextureDimension::D3,
@@ -359,10 +383,22 @@ impl Paint {
                     view_formats: &[],
                 })
             };
+            let make = |label, format| make_sized(label, format, extent);
             let density = make("gasfx density", wgpu::TextureFormat::R32Float);
             let solid = make("gasfx solids", wgpu::TextureFormat::R8Uint);
+            let one = wgpu::Extent3d {
+                width: 1,
+                height: 1,
+                depth_or_array_layers: 1,
+            };
+            let fire = make_sized(
+                "gasfx fire",
+                wgpu::TextureFormat::Rg32Float,
+                if has_fire { extent } else { one },
+            );
             let dv = density.create_view(&wgpu::TextureViewDescriptor::default());
             let sv = solid.create_view(&wgpu::TextureViewDescriptor::default());
+            let fv = fire.create_view(&wgpu::TextureViewDescriptor::default());
             gpu.bind = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("gasfx viewport"),
                 layout: &gpu.layout,
@@ -379,10 +415,16 @@ impl Paint {
                         binding: 2,
                         resource: wgpu::BindingResource::TextureView(&sv),
                     },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: wgpu::BindingResource::TextureView(&fv),
+                    },
                 ],
             }));
             gpu.volume = Some(VolumeTextures {
                 density,
+                fire,
+                has_fire,
                 solid,
                 size,
                 key: None,
@@ -392,6 +434,9 @@ impl Paint {
         let v = gpu.volume.as_mut().expect("made above");
         if v.key != Some(self.key) {
             write(&v.density, bytemuck::cast_slice(&f.density), 4);
+            if has_fire {
+                write(&v.fire, bytemuck::cast_slice(&f.fire), 8);
+            }
             v.key = Some(self.key);
         }
         if v.solid_id != Some(solid_id) {
@@ -609,12 +654,26 @@ impl Viewport {
                     look.light_intensity,
                     look.ambient,
                 ],
-                light_dir: v4(ld, 0.0),
+                light_dir: v4(ld, look.exposure),
                 smoke_color: v4(look.smoke_color, look.albedo),
                 light_color: v4(look.light_color, 0.0),
                 sky_top: v4(look.background_top, 0.0),
                 sky_bottom: v4(look.background_bottom, 0.0),
                 rect: [0.0, 0.0, size[0] as f32, size[1] as f32],
+                fire: [
+                    if frame.fire.is_empty() {
+                        0.0
+                    } else {
+                        look.flame_intensity.max(0.0) * 2f32.powf(look.flame_exposure)
+                    },
+                    (BB_ENTRIES - 1) as f32,
+                    BB_STEP_K,
+                    crate::render::AMBIENT_K,
+                ],
+                blackbody: std::array::from_fn(|i| {
+                    let c = crate::render::blackbody_rgb((i as f32 * BB_STEP_K).max(500.0));
+                    [c.x, c.y, c.z, 0.0]
+                }),
             };
             painter.add(egui_wgpu::Callback::new_paint_callback(
                 rect,
@@ -667,13 +726,19 @@ impl Viewport {
             p.ground = false;
             let ctx = ui.ctx().clone();
             std::thread::spawn(move || {
+                let fire: Option<(Vec<f32>, Vec<f32>)> = (!f.fire.is_empty()).then(|| {
+                    (
+                        f.fire.iter().map(|c| c[0]).collect(),
+                        f.fire.iter().map(|c| c[1]).collect(),
+                    )
+                });
                 let vol = Volume {
                     dims: f.dims,
                     dx: f.dx,
                     origin: f.origin,
                     density: &f.density,
-                    temperature: None,
-                    flame: None,
+                    temperature: fire.as_ref().map(|(t, _)| t.as_slice()),
+                    flame: fire.as_ref().map(|(_, f)| f.as_slice()),
                     solid: Some(&f.solid),
                 };
                 let img = render::render(&vol, &p);
