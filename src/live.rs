@@ -496,6 +496,7 @@ mod tests {
                 origin: Vec3::ZERO,
                 density: vec![n as f32; d.len()],
                 solid: Arc::new(vec![0; d.len()]),
+                fire: Vec::new(),
                 particles: vec![[0.0; 4]; 3],
                 step_seconds: 0.0,
             })
