@@ -1,0 +1,119 @@
+"""Renders a gasfx OpenVDB frame in Blender (Cycles, CPU), lit and framed as gasfx's own
+render node frames it, for the README's side-by-side picture.
+
+    gasfx run graphs/explosion.ron --frames 1-12 --volumes vdb --volume-up z --out out/ex
+    blender -b --factory-startup --python docs/blender_render.py -- \
+        out/ex/volumes/volume.0012.vdb graphs/explosion.ron out/ex/blender.0012.png
+
+The VDB must be written z-up (`--volume-up z`): gasfx's (x, y, z) is Blender's
+(x, −z, y). The material follows gasfx's renderer: extinction `density_scale` per unit of
+density per metre, the smoke colour as the scattering colour, and the flame's light
+`flame × flame_intensity` in the blackbody colour of 300 K + the temperature."""
+import math
+import re
+import sys
+
+import bpy
+from mathutils import Vector
+
+vdb, graph, out = sys.argv[sys.argv.index("--") + 1 :][:3]
+src = open(graph).read()
+
+
+def render_param(name):
+    """A number or vector of the graph's render node (the first one)."""
+    block = src[src.index('kind: "render"') :]
+    m = re.search(r'"%s": \(?([-0-9.e, ]+)\)?,' % name, block)
+    vals = [float(x) for x in m.group(1).split(",")]
+    return vals if len(vals) > 1 else vals[0]
+
+
+def zup(v):
+    return Vector((v[0], -v[2], v[1]))
+
+
+bpy.ops.wm.read_factory_settings(use_empty=True)
+scene = bpy.context.scene
+scene.render.engine = "CYCLES"
+scene.cycles.device = "CPU"
+scene.cycles.samples = 48
+scene.cycles.use_denoising = False  # Debian builds Blender without OpenImageDenoise
+scene.cycles.volume_step_rate = 1.0
+scene.render.resolution_x = int(render_param("width"))
+scene.render.resolution_y = int(render_param("height"))
+scene.render.image_settings.file_format = "PNG"
+scene.render.filepath = out
+
+bpy.ops.object.volume_import(filepath=vdb, files=[])
+obj = bpy.context.selected_objects[0]
+mat = bpy.data.materials.new("gasfx")
+mat.use_nodes = True
+nt = mat.node_tree
+for n in list(nt.nodes):
+    nt.nodes.remove(n)
+pv = nt.nodes.new("ShaderNodeVolumePrincipled")
+outn = nt.nodes.new("ShaderNodeOutputMaterial")
+nt.links.new(pv.outputs["Volume"], outn.inputs["Volume"])
+
+
+def attribute(name):
+    a = nt.nodes.new("ShaderNodeAttribute")
+    a.attribute_name = name
+    return a.outputs["Fac"]
+
+
+def math_node(op, a, b):
+    m = nt.nodes.new("ShaderNodeMath")
+    m.operation = op
+    nt.links.new(a, m.inputs[0])
+    m.inputs[1].default_value = b
+    return m.outputs[0]
+
+
+nt.links.new(math_node("MULTIPLY", attribute("density"), render_param("density_scale")), pv.inputs["Density"])
+pv.inputs["Color"].default_value = (*render_param("smoke_color"), 1.0)
+pv.inputs["Anisotropy"].default_value = 0.25
+obj.data.grids.load()
+grids = [g.name for g in obj.data.grids]
+if "flame" in grids:
+    scale = render_param("flame_intensity") * 2 ** render_param("flame_exposure")
+    nt.links.new(math_node("MULTIPLY", attribute("flame"), scale), pv.inputs["Emission Strength"])
+    bb = nt.nodes.new("ShaderNodeBlackbody")
+    nt.links.new(math_node("ADD", attribute("temperature"), 300.0), bb.inputs["Temperature"])
+    nt.links.new(bb.outputs["Color"], pv.inputs["Emission Color"])
+obj.data.materials.append(mat)
+
+# camera where gasfx's render node puts it
+eye, target = zup(render_param("camera_position")), zup(render_param("camera_target"))
+cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+scene.collection.objects.link(cam)
+cam.location = eye
+cam.rotation_euler = (target - eye).to_track_quat("-Z", "Y").to_euler()
+cam.data.sensor_fit = "VERTICAL"
+cam.data.angle_y = math.radians(render_param("fov"))
+scene.camera = cam
+
+# the key light (a sun toward light_direction) and the sky
+sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
+scene.collection.objects.link(sun)
+toward = zup(render_param("light_direction")).normalized()
+sun.rotation_euler = (-toward).to_track_quat("-Z", "Y").to_euler()
+sun.data.energy = render_param("light_intensity") * 2.0
+sun.data.color = render_param("light_color")
+world = bpy.data.worlds.new("sky")
+world.use_nodes = True
+bg = world.node_tree.nodes["Background"]
+bg.inputs["Color"].default_value = (*render_param("background_bottom"), 1.0)
+bg.inputs["Strength"].default_value = 1.0
+scene.world = world
+
+# the ground at the domain floor, as gasfx draws it
+bpy.ops.mesh.primitive_plane_add(size=40.0, location=(0.0, 0.0, 0.0))
+ground = bpy.context.active_object
+gm = bpy.data.materials.new("ground")
+gm.use_nodes = True
+gm.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (*render_param("ground_color"), 1.0)
+ground.data.materials.append(gm)
+
+bpy.ops.render.render(write_still=True)
+print("GASFX_BLENDER_RENDER", out)
