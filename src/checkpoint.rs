@@ -6,13 +6,15 @@
 //! File layout (little endian): magic `GASFXCK3`, u32 header length, header JSON (with
 //! the names of the grid's channels present), the raw f32 payload (grid u, v, w,
 //! pressure, then each channel present in `sim::channels::CHANNELS` order; particle x, v,
-//! density, ref_density, radius, temperature, age, ambient, fuel, flame), then the
+//! density, ref_density, radius, temperature, age, ambient, fuel, flame: the order of
+//! `Particles::scalars`), then the
 //! xxh3-64 of everything before it. A file of an earlier layout (`GASFXCK1`, `GASFXCK2`)
 //! is refused as another version's, not skipped as corrupt. The
 //! format is ours because it is only ever read back by the same gasfx build; volumes for
 //! other programs go through the VDB/Mitsuba writers.
 
 use crate::sim::emitter::Emitter;
+use crate::sim::sph::{self, Particles};
 use crate::sim::{Simulation, SimulationSetup};
 use glam::Vec3;
 use rand_pcg::Pcg64Mcg;
@@ -97,7 +99,7 @@ pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
                 + g.v.len()
                 + g.w.len()
                 + (1 + g.scalars.count()) * g.dims.len()
-                + 16 * ps.len()),
+                + (6 + Particles::SCALARS) * ps.len()),
     );
     buf.extend_from_slice(MAGIC);
     buf.extend_from_slice(&(head.len() as u32).to_le_bytes());
@@ -110,16 +112,7 @@ pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
     }
     push_vec3(&mut buf, &ps.x);
     push_vec3(&mut buf, &ps.v);
-    for f in [
-        &ps.density,
-        &ps.ref_density,
-        &ps.radius,
-        &ps.temperature,
-        &ps.age,
-        &ps.ambient,
-        &ps.fuel,
-        &ps.flame,
-    ] {
+    for f in ps.scalars() {
         push_f32(&mut buf, f);
     }
     let sum = xxhash_rust::xxh3::xxh3_64(&buf);
@@ -131,11 +124,21 @@ pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
 
 /// Reads `path` into `sim` (built from the same setup). Nothing is changed on error.
 pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError> {
+    let buf = std::fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
+    restore_bytes(&buf, path, sim)
+}
+
+/// `restore` of a checkpoint already in memory (`path` names it in errors). Any input is
+/// either restored or refused with an error: the tests feed it millions of corrupted ones.
+pub fn restore_bytes(
+    buf: &[u8],
+    path: &Path,
+    sim: &mut Simulation,
+) -> Result<i64, CheckpointError> {
     let bad = |m: &str| CheckpointError::Invalid {
         path: path.to_path_buf(),
         message: m.to_string(),
     };
-    let buf = std::fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
     if buf.len() >= 8 && OLD_MAGICS.iter().any(|m| &buf[..8] == *m) {
         return Err(CheckpointError::Mismatch {
             path: path.to_path_buf(),
@@ -172,10 +175,11 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
     }
     let mut payload = &body[12 + hlen..];
     let mut take = |n: usize| -> Result<Vec<f32>, CheckpointError> {
-        let bytes = n * 4;
-        if payload.len() < bytes {
+        // a corrupted count must not overflow: anything above the payload is refused
+        let bytes = n.checked_mul(4).filter(|&b| b <= payload.len());
+        let Some(bytes) = bytes else {
             return Err(bad("payload cut short"));
-        }
+        };
         let (a, rest) = payload.split_at(bytes);
         payload = rest;
         Ok(a.chunks_exact(4)
@@ -200,20 +204,36 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
             .map(|c| Vec3::new(c[0], c[1], c[2]))
             .collect::<Vec<_>>()
     };
-    let x = to_vec3(take(3 * np)?);
-    let v = to_vec3(take(3 * np)?);
-    let rest = [
-        take(np)?,
-        take(np)?,
-        take(np)?,
-        take(np)?,
-        take(np)?,
-        take(np)?,
-        take(np)?,
-        take(np)?,
-    ];
+    let np3 = np
+        .checked_mul(3)
+        .ok_or_else(|| bad("particle count out of range"))?;
+    let x = to_vec3(take(np3)?);
+    let v = to_vec3(take(np3)?);
+    let mut rest = Vec::with_capacity(Particles::SCALARS);
+    for _ in 0..Particles::SCALARS {
+        rest.push(take(np)?);
+    }
     if !payload.is_empty() {
         return Err(bad("trailing bytes"));
+    }
+    // A checksum only says the bytes are the ones written; what a run could never have
+    // written (non-finite values, particles outside the domain or with an impossible
+    // radius) is refused too, so a forged or miscomputed file cannot crash a resume.
+    let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+    if !fields.iter().all(|f| finite(f)) || !scalars.iter().all(|(_, f)| finite(f)) {
+        return Err(bad("non-finite grid values"));
+    }
+    let gp = &sim.setup.grid;
+    let (lo, hi) = (gp.origin - gp.dx, gp.origin + gp.extent() + gp.dx);
+    let inside = |p: &Vec3| p.is_finite() && p.cmpge(lo).all() && p.cmple(hi).all();
+    let r_max = sim.setup.sph.map_or(0.0, |sp| sph::max_radius(&sp)) * 1.001;
+    if !x.iter().all(inside)
+        || !v.iter().all(|v| v.is_finite())
+        || !rest.iter().all(|f| finite(f))
+        // rest[2] is the radius (the order of `Particles::scalars`)
+        || !rest[2].iter().all(|&r| r > 0.0 && r <= r_max)
+    {
+        return Err(bad("particles with non-finite or out-of-range values"));
     }
     let [u, vv, w, pressure] = fields;
     let g = &mut sim.grid;
@@ -222,40 +242,11 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
     g.clear_render();
     g.impulses.clear();
     g.divergence_target.clear();
-    let [
-        density,
-        ref_density,
-        radius,
-        temp,
-        age,
-        ambient,
-        fuel,
-        flame,
-    ] = rest;
     let ps = &mut sim.particles;
-    (
-        ps.x,
-        ps.v,
-        ps.density,
-        ps.ref_density,
-        ps.radius,
-        ps.temperature,
-        ps.age,
-        ps.ambient,
-        ps.fuel,
-        ps.flame,
-    ) = (
-        x,
-        v,
-        density,
-        ref_density,
-        radius,
-        temp,
-        age,
-        ambient,
-        fuel,
-        flame,
-    );
+    (ps.x, ps.v) = (x, v);
+    for (f, values) in ps.scalars_mut().into_iter().zip(rest) {
+        *f = values;
+    }
     for (e, rng) in sim.emitters.iter_mut().zip(header.rngs) {
         *e = Emitter {
             params: e.params.clone(),

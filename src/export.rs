@@ -6,8 +6,32 @@ use crate::sim::FrameReport;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Writes `bytes` to `path` atomically.
+/// Fault injection for tests: with `GASFX_TEST_FAIL_WRITES=TEXT` in the environment,
+/// every atomic write of a file whose name contains TEXT fails halfway with "no space
+/// left on device", as a full disk would (the tests check what a full disk leaves
+/// behind). Read once.
+fn injected_failure(path: &Path) -> bool {
+    static PATTERN: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+    PATTERN
+        .get_or_init(|| {
+            std::env::var("GASFX_TEST_FAIL_WRITES")
+                .ok()
+                .filter(|p| !p.is_empty())
+        })
+        .as_ref()
+        .is_some_and(|p| {
+            path.file_name()
+                .is_some_and(|n| n.to_string_lossy().contains(p.as_str()))
+        })
+}
+
+/// Writes `bytes` to `path` atomically; an error names the file.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomically(path, bytes)
+        .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+}
+
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -16,6 +40,11 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         .prefix(".gasfx-")
         .suffix(".tmp")
         .tempfile_in(dir)?;
+    if injected_failure(path) {
+        tmp.write_all(&bytes[..bytes.len() / 2])?;
+        // the temporary file is removed when `tmp` drops, as after a real failure
+        return Err(std::io::Error::from_raw_os_error(28)); // ENOSPC
+    }
     tmp.write_all(bytes)?;
     // temporary files are created 0600; outputs are for the farm's other users too
     #[cfg(unix)]

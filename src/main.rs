@@ -6,7 +6,7 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use gasfx::compile::{self, Schedule, VolumeFormat};
-use gasfx::graph::{self, Graph, document};
+use gasfx::graph::{self, Graph};
 use gasfx::runtime::{self, Executor, Job};
 use gasfx::wedge;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -360,28 +360,7 @@ fn parse_frames(s: &str) -> Result<(i64, i64)> {
 
 fn apply_sets(g: &mut Graph, sets: &[String]) -> Result<()> {
     for s in sets {
-        let (lhs, value) = s
-            .split_once('=')
-            .with_context(|| format!("--set `{s}`: write NODE.PARAM=VALUE"))?;
-        let (node, param) = lhs
-            .split_once('.')
-            .with_context(|| format!("--set `{s}`: write NODE.PARAM=VALUE"))?;
-        let ids: Vec<String> = g.nodes.iter().map(|n| n.id.clone()).collect();
-        let n = g.node_mut(node).with_context(|| {
-            format!("--set `{s}`: no node `{node}` (nodes: {})", ids.join(", "))
-        })?;
-        let spec = n.spec().param(param).with_context(|| {
-            let names: Vec<&str> = n.spec().params.iter().map(|p| p.name).collect();
-            format!(
-                "--set `{s}`: node `{node}` ({}) has no parameter `{param}` (parameters: {})",
-                n.kind,
-                names.join(", ")
-            )
-        })?;
-        let v =
-            document::parse_value(spec, value).map_err(|e| anyhow::anyhow!("--set `{s}`: {e}"))?;
-        n.set(param, v)
-            .map_err(|e| anyhow::anyhow!("--set `{s}`: {e}"))?;
+        graph::apply_override(g, s).map_err(anyhow::Error::msg)?;
     }
     Ok(())
 }

@@ -162,15 +162,16 @@ impl Executor {
     fn write_outputs(&self, dir: &Path, frame: i64) -> Result<(), JobError> {
         for out in &self.schedule.images {
             let p = export::frame_path_ext(dir, &out.name, frame, out.format.extension());
+            let frames = dir.join("frames");
             match out.format {
                 ImageFormat::Png => {
                     let img = self.render(out);
-                    export::write_png(&p, &img).map_err(io(&p))?;
+                    export::write_png(&p, &img).map_err(io(&frames))?;
                 }
                 ImageFormat::Exr { backdrop, passes } => {
                     let bytes = export::exr_bytes(&self.render_passes(out, backdrop), passes)
-                        .map_err(io(&p))?;
-                    export::atomic_write(&p, &bytes).map_err(io(&p))?;
+                        .map_err(io(&frames))?;
+                    export::atomic_write(&p, &bytes).map_err(io(&frames))?;
                 }
             }
         }
@@ -348,7 +349,9 @@ pub enum JobError {
         dir: PathBuf,
         available: String,
     },
-    #[error("output folder {path}: {message}")]
+    #[error(
+        "{message} (writing into {path}); make room or fix the folder, then run again with --resume"
+    )]
     Output { path: PathBuf, message: String },
     #[error(
         "output folder {0}: exists and is not a folder; it was left untouched (choose another --out)"

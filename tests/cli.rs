@@ -474,3 +474,79 @@ fn an_output_folder_is_one_runs_at_a_time_and_a_dead_owners_lock_is_taken_over()
     );
     assert_success(&run(&args("1-2", &["--break-lock"])));
 }
+
+/// A full disk, injected (`GASFX_TEST_FAIL_WRITES`: the write of a file whose name holds
+/// the text fails halfway with ENOSPC), at frame 3's image and at frame 3's checkpoint:
+/// the run exits 4 (retryable) with a message naming the file, leaves nothing under the
+/// file's final name and no temporary file, keeps frames 1-2; `--resume` afterwards
+/// finishes with the bits of a run never interrupted.
+#[test]
+fn a_full_disk_fails_clearly_leaves_nothing_half_written_and_resume_finishes() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = |out: &Path| -> Vec<String> {
+        [
+            "run",
+            &graph("arch"),
+            "--scale",
+            "0.25",
+            "--frames",
+            "1-4",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let reference = dir.path().join("reference");
+    assert_success(&run(&args(&reference)));
+    for (name, failing) in [("image", "beauty.0003"), ("checkpoint", "state.0003")] {
+        let out = dir.path().join(name);
+        let o = gasfx()
+            .args(args(&out))
+            .env("GASFX_TEST_FAIL_WRITES", failing)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(4), "{name}: {err}");
+        assert!(
+            err.contains(failing) && err.contains("No space left"),
+            "{name}: {err}"
+        );
+        assert!(err.contains("--resume"), "{name}: says how to go on: {err}");
+        assert!(
+            !out.join("frames/beauty.0004.png").exists(),
+            "{name}: stopped at frame 3"
+        );
+        assert!(!out.join("cache/state.0003.gfxc").exists() || name == "image");
+        if name == "image" {
+            assert!(!out.join("frames/beauty.0003.png").exists());
+        }
+        for sub in ["frames", "cache"] {
+            for e in std::fs::read_dir(out.join(sub)).unwrap() {
+                let n = e.unwrap().file_name().to_string_lossy().to_string();
+                assert!(
+                    !n.starts_with(".gasfx-"),
+                    "{name}: temporary {n} left in {sub}"
+                );
+            }
+        }
+        assert_eq!(
+            std::fs::read(out.join("frames/beauty.0002.png")).unwrap(),
+            std::fs::read(reference.join("frames/beauty.0002.png")).unwrap()
+        );
+        let mut again = args(&out);
+        again.push("--resume".into());
+        assert_success(&run(&again));
+        for f in 1..=4 {
+            let png = format!("frames/beauty.{f:04}.png");
+            assert_eq!(
+                std::fs::read(out.join(&png)).unwrap(),
+                std::fs::read(reference.join(&png)).unwrap(),
+                "{name}: {png}"
+            );
+        }
+        assert_eq!(hashes(&out), hashes(&reference), "{name}");
+    }
+}

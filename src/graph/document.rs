@@ -557,6 +557,28 @@ pub fn check_value(spec: &ParamSpec, v: ParamValue) -> Result<ParamValue, String
 }
 
 /// Parses `text` (RON syntax, e.g. `0.5`, `(0, 1, 0)`, `"open"`) for parameter `spec`.
+/// Applies one `--set NODE.PARAM=VALUE` override (VALUE in RON syntax, checked against
+/// the parameter's type and range) to `g`; the error says what is wrong and what there is.
+pub fn apply_override(g: &mut Graph, s: &str) -> Result<(), String> {
+    let usage = || format!("--set `{s}`: write NODE.PARAM=VALUE");
+    let (lhs, value) = s.split_once('=').ok_or_else(usage)?;
+    let (node, param) = lhs.split_once('.').ok_or_else(usage)?;
+    let ids: Vec<String> = g.nodes.iter().map(|n| n.id.clone()).collect();
+    let n = g
+        .node_mut(node)
+        .ok_or_else(|| format!("--set `{s}`: no node `{node}` (nodes: {})", ids.join(", ")))?;
+    let spec = n.spec().param(param).ok_or_else(|| {
+        let names: Vec<&str> = n.spec().params.iter().map(|p| p.name).collect();
+        format!(
+            "--set `{s}`: node `{node}` ({}) has no parameter `{param}` (parameters: {})",
+            n.kind,
+            names.join(", ")
+        )
+    })?;
+    let v = parse_value(spec, value).map_err(|e| format!("--set `{s}`: {e}"))?;
+    n.set(param, v).map_err(|e| format!("--set `{s}`: {e}"))
+}
+
 pub fn parse_value(spec: &ParamSpec, text: &str) -> Result<ParamValue, String> {
     // a bare word is accepted for text and choices on the command line (`name=beauty`)
     if matches!(spec.kind, ParamKind::Text | ParamKind::Choice(_))

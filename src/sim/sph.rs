@@ -97,6 +97,36 @@ impl Particles {
         self.fuel.push(0.0);
         self.flame.push(0.0);
     }
+    /// How many per-particle scalars there are besides x and v.
+    pub const SCALARS: usize = 8;
+
+    /// Every per-particle scalar array, in one fixed order (checkpoints use it).
+    pub fn scalars(&self) -> [&Vec<f32>; Self::SCALARS] {
+        [
+            &self.density,
+            &self.ref_density,
+            &self.radius,
+            &self.temperature,
+            &self.age,
+            &self.ambient,
+            &self.fuel,
+            &self.flame,
+        ]
+    }
+
+    pub fn scalars_mut(&mut self) -> [&mut Vec<f32>; Self::SCALARS] {
+        [
+            &mut self.density,
+            &mut self.ref_density,
+            &mut self.radius,
+            &mut self.temperature,
+            &mut self.age,
+            &mut self.ambient,
+            &mut self.fuel,
+            &mut self.flame,
+        ]
+    }
+
     /// Keeps the particles for which `keep[i]` is true, in order.
     pub fn retain_mask(&mut self, keep: &[bool]) {
         fn r<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
@@ -111,14 +141,9 @@ impl Particles {
         }
         r(&mut self.x, keep);
         r(&mut self.v, keep);
-        r(&mut self.density, keep);
-        r(&mut self.ref_density, keep);
-        r(&mut self.radius, keep);
-        r(&mut self.temperature, keep);
-        r(&mut self.age, keep);
-        r(&mut self.ambient, keep);
-        r(&mut self.fuel, keep);
-        r(&mut self.flame, keep);
+        for f in self.scalars_mut() {
+            r(f, keep);
+        }
     }
     /// Σ m v.
     pub fn momentum(&self, mass: f32) -> [f64; 3] {
