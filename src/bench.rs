@@ -318,6 +318,35 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<String> {
             times[1]
         );
     }
+    // what a frame leaves in cache/: its full state (resume), that state lz4-compressed
+    // (not written: measured to see whether it would pay), and its render cache
+    let med3 = |f: &mut dyn FnMut() -> usize| {
+        let mut t = Vec::new();
+        let mut n = 0;
+        for _ in 0..3 {
+            let s = Instant::now();
+            n = f();
+            t.push(s.elapsed().as_secs_f64());
+        }
+        t.sort_by(f64::total_cmp);
+        (n, t[1])
+    };
+    let full = crate::checkpoint::bytes(&jet_exec.sim)?;
+    let (n_full, t_full) =
+        med3(&mut || crate::checkpoint::bytes(&jet_exec.sim).map_or(0, |b| b.len()));
+    let (n_lz4, t_lz4) = med3(&mut || lz4_flex::compress_prepend_size(&full).len());
+    let (n_cache, t_cache) = med3(&mut || crate::render_cache::bytes(&jet_exec).len());
+    let _ = writeln!(
+        out,
+        "cache of the jet's frame {}: full state {:.1} MB in {:.3} s (lz4 would make it {:.1} MB in {:.3} s more); render cache (lz4) {:.2} MB in {:.3} s (medians of 3)",
+        jet_exec.frame(),
+        n_full as f64 / 1e6,
+        t_full,
+        n_lz4 as f64 / 1e6,
+        t_lz4,
+        n_cache as f64 / 1e6,
+        t_cache
+    );
     if o.sweep {
         let _ = writeln!(
             out,

@@ -81,6 +81,14 @@ fn push_vec3(buf: &mut Vec<u8>, v: &[Vec3]) {
 /// Writes the state after the current frame; returns the file written.
 pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
     std::fs::create_dir_all(cache_dir(out))?;
+    let buf = bytes(sim)?;
+    let path = path_for(out, sim.frame);
+    crate::export::atomic_write(&path, &buf)?;
+    Ok(path)
+}
+
+/// The checkpoint of `sim`'s current frame, in memory.
+pub fn bytes(sim: &Simulation) -> std::io::Result<Vec<u8>> {
     let g = &sim.grid;
     let ps = &sim.particles;
     let header = Header {
@@ -117,9 +125,7 @@ pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
     }
     let sum = xxhash_rust::xxh3::xxh3_64(&buf);
     buf.extend_from_slice(&sum.to_le_bytes());
-    let path = path_for(out, sim.frame);
-    crate::export::atomic_write(&path, &buf)?;
-    Ok(path)
+    Ok(buf)
 }
 
 /// Reads `path` into `sim` (built from the same setup). Nothing is changed on error.

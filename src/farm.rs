@@ -108,8 +108,6 @@ pub fn openjd_template(j: &FarmJob) -> Value {
         json!("--frames"),
         json!(format!("{}-{}", j.frames.0, j.frames.1)),
         json!("--no-render"),
-        json!("--keep-every"),
-        json!("1"),
         json!("--resume"),
     ]);
     let mut render_args = vec![json!("render")];
@@ -117,7 +115,7 @@ pub fn openjd_template(j: &FarmJob) -> Value {
     render_args.extend([json!("--frames"), json!("{{Task.Param.Frames}}")]);
     let mut simulate = json!({
         "name": "Simulate",
-        "description": "Simulates every frame once, checkpointing each; a retried task resumes from the newest valid checkpoint.",
+        "description": "Simulates every frame once, writing each frame's render cache and keeping the newest full states (and every 10th); a retried task resumes from the newest valid one.",
         "script": {"actions": {"onRun": {"command": "{{Param.Gasfx}}", "args": sim_args}}},
     });
     let mut render_space = json!({"taskParameterDefinitions": [{"name": "Frames", "type": "STRING", "range": chunks(j.frames, j.chunk)}]});

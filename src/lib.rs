@@ -18,6 +18,7 @@ pub mod hugepages;
 pub mod live;
 pub mod nodes;
 pub mod render;
+pub mod render_cache;
 pub mod runtime;
 pub mod sim;
 pub mod volume;

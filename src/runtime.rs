@@ -5,6 +5,7 @@ use crate::checkpoint;
 use crate::compile::{ImageFormat, ImageOutput, Schedule, VolumeFormat, VolumeOutput};
 use crate::export;
 use crate::render::{self, Volume};
+use crate::render_cache;
 use crate::sim::channels::Channel;
 use crate::sim::{FrameReport, SimError, Simulation};
 use crate::volume;
@@ -342,7 +343,7 @@ pub enum JobError {
     #[error(transparent)]
     Checkpoint(#[from] checkpoint::CheckpointError),
     #[error(
-        "no checkpoint for frame {frame} in {dir} (available: {available}); run without --from-frame, or pick one of those"
+        "no checkpoint for frame {frame} in {dir} (available: {available}); simulate it first (`gasfx run`), or pick one of those"
     )]
     NoCheckpoint {
         frame: i64,
@@ -491,6 +492,10 @@ pub fn run_job(
         }
         if let Some(policy) = job.checkpoints {
             let dir = checkpoint::cache_dir(&job.out_dir);
+            // what `gasfx render` needs of every frame, then the full state resume needs
+            if frame >= job.frames.0 {
+                render_cache::write(&job.out_dir, exec).map_err(io(&dir))?;
+            }
             checkpoint::write(&job.out_dir, &exec.sim).map_err(io(&dir))?;
             checkpoint::prune(&job.out_dir, policy).map_err(io(&dir))?;
         }
@@ -510,9 +515,9 @@ pub fn run_job(
     Ok(summary)
 }
 
-/// Renders frames `frames` of an earlier run from its checkpoints, without simulating
-/// (farm renders in parallel while the simulation runs once). Needs the checkpoint of
-/// every frame in the range (`--keep-every 1` on the simulation run).
+/// Renders frames `frames` of an earlier run from its caches, without simulating (farm
+/// renders in parallel while the simulation runs once): each frame's render cache (a run
+/// with checkpoints writes one per frame), or where there is none its full checkpoint.
 pub fn render_from_cache(
     exec: &mut Executor,
     out_dir: &Path,
@@ -520,16 +525,23 @@ pub fn render_from_cache(
     mut progress: impl FnMut(i64),
 ) -> Result<(), JobError> {
     prepare_output(out_dir)?;
-    let on_disk = checkpoint::frames_on_disk(out_dir);
+    let caches = render_cache::frames_on_disk(out_dir);
+    let states = checkpoint::frames_on_disk(out_dir);
     for frame in frames.0..=frames.1 {
-        if !on_disk.contains(&frame) {
+        if caches.contains(&frame) {
+            render_cache::restore(&render_cache::path_for(out_dir, frame), exec)?;
+        } else if states.contains(&frame) {
+            checkpoint::restore(&checkpoint::path_for(out_dir, frame), &mut exec.sim)?;
+        } else {
+            let mut available: Vec<i64> = caches.iter().chain(&states).copied().collect();
+            available.sort_unstable();
+            available.dedup();
             return Err(JobError::NoCheckpoint {
                 frame,
                 dir: checkpoint::cache_dir(out_dir),
-                available: format!("{on_disk:?}"),
+                available: format!("{available:?}"),
             });
         }
-        checkpoint::restore(&checkpoint::path_for(out_dir, frame), &mut exec.sim)?;
         exec.write_outputs(out_dir, frame)?;
         progress(frame);
     }

@@ -368,3 +368,31 @@ fn the_gpu_viewport_shows_the_flame() {
         "warmth {lit} with the flame, {dark} without"
     );
 }
+
+/// Where the system's file dialog cannot open (no xdg-desktop-portal), the app asks for
+/// the path itself: the prompt takes a typed path and Enter saves the graph there, and
+/// Cancel closes it without doing anything.
+#[test]
+fn the_path_prompt_saves_where_the_system_dialog_cannot_open() {
+    let mut h = harness(with_source());
+    let dir = tempfile::tempdir().unwrap();
+    let target = dir.path().join("typed.ron");
+    h.state_mut().ask_path(gasfx::gui::PathPurpose::SaveAs);
+    h.run();
+    // the prompt offers a name; replace it with the typed path
+    h.state_mut().path_prompt.as_mut().unwrap().text.clear();
+    h.run();
+    h.get_by_role_and_label(Role::TextInput, "Path")
+        .type_text(target.to_str().unwrap());
+    h.run();
+    h.get_by_label("OK").click();
+    h.run();
+    assert!(h.state().path_prompt.is_none(), "the prompt closes");
+    let saved = graph::load_draft_file(&target).expect("saved where typed");
+    assert_eq!(saved.nodes.len(), h.state().doc.graph.nodes.len());
+    h.state_mut().ask_path(gasfx::gui::PathPurpose::Open);
+    h.run();
+    h.get_by_label("Cancel").click();
+    h.run();
+    assert!(h.state().path_prompt.is_none());
+}

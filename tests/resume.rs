@@ -175,10 +175,16 @@ fn corrupted_checkpoint_falls_back_and_other_graphs_are_refused() {
 fn render_from_cache_reproduces_the_simulated_frames() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sim");
-    let mut a = args(&out);
-    a.extend(["--keep-every".into(), "1".into()]);
-    let o = run(&a);
+    // the default retention: full states of the newest two frames and every 10th only;
+    // the render caches of every frame are what `render` reads
+    let o = run(&args(&out));
     assert_success(&o);
+    let states = gasfx::checkpoint::frames_on_disk(&out);
+    assert_eq!(states, [10, 15, 16], "full states pruned");
+    assert_eq!(
+        gasfx::render_cache::frames_on_disk(&out),
+        (1..=16).collect::<Vec<i64>>()
+    );
     let simulated = frames(&out);
     std::fs::remove_dir_all(out.join("frames")).unwrap();
     let o = run(&[
@@ -194,6 +200,39 @@ fn render_from_cache_reproduces_the_simulated_frames() {
     ]);
     assert_success(&o);
     assert_eq!(frames(&out), simulated);
+    // a render cache is much smaller than the full state of its frame
+    let size = |p: std::path::PathBuf| std::fs::metadata(p).unwrap().len();
+    let (cache, state) = (
+        size(gasfx::render_cache::path_for(&out, 16)),
+        size(gasfx::checkpoint::path_for(&out, 16)),
+    );
+    assert!(
+        cache * 4 < state,
+        "render cache {cache} B, full state {state} B"
+    );
+    // a corrupted render cache is refused with the reason, not drawn
+    let p = gasfx::render_cache::path_for(&out, 5);
+    let mut b = std::fs::read(&p).unwrap();
+    let at = b.len() / 2;
+    b[at] ^= 0x40;
+    std::fs::write(&p, b).unwrap();
+    let o = run(&[
+        "render",
+        &graph("jet"),
+        "--scale",
+        "0.25",
+        "--frames",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("checksum"));
     // a frame whose checkpoint is missing is a clear error
     let o = run(&[
         "render",

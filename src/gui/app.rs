@@ -17,6 +17,21 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// The application state.
+/// What a path typed into the app's own prompt is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PathPurpose {
+    Open,
+    SaveAs,
+    RenderFolder,
+}
+
+/// The app's own path prompt, shown where the system's file dialog did not open.
+#[derive(Debug, Clone)]
+pub struct PathPrompt {
+    pub purpose: PathPurpose,
+    pub text: String,
+}
+
 pub struct App {
     pub doc: Document,
     pub(super) view: GraphView,
@@ -40,6 +55,8 @@ pub struct App {
     pub scale: f32,
     pub(super) recent: Vec<PathBuf>,
     pub(super) confirm: Option<Discard>,
+    /// A file path asked for in the app, where the system's file dialog cannot open.
+    pub path_prompt: Option<PathPrompt>,
     pub(super) render_job: Option<RenderJob>,
     pub(super) last_title: String,
     /// Wall time of the last UI frame, milliseconds.
@@ -76,6 +93,7 @@ impl App {
             scale: if opts.scale > 0.0 { opts.scale } else { 0.5 },
             recent: load_recent(),
             confirm: None,
+            path_prompt: None,
             render_job: None,
             last_title: String::new(),
             ui_ms: 0.0,
@@ -268,6 +286,7 @@ impl App {
         }
         self.finder_window(&ctx);
         self.confirm_dialog(&ctx);
+        self.path_prompt_dialog(&ctx);
 
         // a drag ends when the pointer is released: make it one undo step
         if !ctx.input(|i| i.pointer.any_down()) && !ctx.egui_wants_keyboard_input() {

@@ -2,11 +2,16 @@
 //! list, and the question asked before unsaved changes would be dropped.
 
 use super::App;
+use super::app::{PathPrompt, PathPurpose};
 use super::graph_view::GraphView;
 use crate::edit::Document;
 use crate::graph;
 use eframe::egui;
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// A system dialog that returns no path sooner than this never opened.
+const NO_DIALOG: Duration = Duration::from_millis(250);
 
 /// The scenes shipped with gasfx, built in so the menu works from any folder.
 pub const SCENES: &[(&str, &str)] = &[
@@ -106,11 +111,94 @@ impl App {
     }
 
     pub(super) fn open_dialog(&mut self, ctx: &egui::Context) {
-        if let Some(p) = rfd::FileDialog::new()
+        let asked = Instant::now();
+        match rfd::FileDialog::new()
             .add_filter("gasfx graph", &["ron"])
             .pick_file()
         {
-            self.guarded(Discard::Open(p), ctx);
+            Some(p) => self.guarded(Discard::Open(p), ctx),
+            None => self.dialog_unavailable(asked, PathPurpose::Open),
+        }
+    }
+
+    /// The system file dialog gave no path. Faster than anyone can press Cancel means it
+    /// never opened (no xdg-desktop-portal, no display server dialog): say so and ask
+    /// for the path in the app instead of doing nothing.
+    fn dialog_unavailable(&mut self, asked: Instant, purpose: PathPurpose) {
+        if asked.elapsed() < NO_DIALOG {
+            self.status = Some(
+                "no system file dialog could open (is xdg-desktop-portal running?): type the path instead"
+                    .into(),
+            );
+            self.ask_path(purpose);
+        }
+    }
+
+    /// Opens the app's own path prompt.
+    pub fn ask_path(&mut self, purpose: PathPurpose) {
+        let text = match (purpose, &self.doc.path) {
+            (PathPurpose::SaveAs, Some(p)) => p.display().to_string(),
+            (PathPurpose::SaveAs, None) => format!("{}.ron", self.doc.graph.name),
+            (PathPurpose::RenderFolder, _) => format!("out/{}", self.doc.graph.name),
+            (PathPurpose::Open, _) => String::new(),
+        };
+        self.path_prompt = Some(PathPrompt { purpose, text });
+    }
+
+    /// Acts on a path from the prompt.
+    pub fn use_path(&mut self, purpose: PathPurpose, path: PathBuf, ctx: &egui::Context) {
+        match purpose {
+            PathPurpose::Open => self.guarded(Discard::Open(path), ctx),
+            PathPurpose::SaveAs => {
+                self.save_to(&path);
+            }
+            PathPurpose::RenderFolder => self.render_frames(path),
+        }
+    }
+
+    pub(super) fn path_prompt_dialog(&mut self, ctx: &egui::Context) {
+        let Some(prompt) = self.path_prompt.as_mut() else {
+            return;
+        };
+        let title = match prompt.purpose {
+            PathPurpose::Open => "Open graph file",
+            PathPurpose::SaveAs => "Save graph as",
+            PathPurpose::RenderFolder => "Render frames into folder",
+        };
+        let mut answer = None;
+        egui::Modal::new(egui::Id::new("gasfx-path")).show(ctx, |ui| {
+            ui.label(title);
+            let label = ui.label("Path");
+            let edit = ui
+                .add(
+                    egui::TextEdit::singleline(&mut prompt.text)
+                        .desired_width(420.0)
+                        .hint_text("path"),
+                )
+                .labelled_by(label.id);
+            edit.request_focus();
+            let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+            ui.horizontal(|ui| {
+                if ui.button("OK").clicked() || enter {
+                    answer = Some(true);
+                }
+                if ui.button("Cancel").clicked() {
+                    answer = Some(false);
+                }
+            });
+        });
+        match answer {
+            Some(true) => {
+                let p = self.path_prompt.take().expect("shown");
+                let text = p.text.trim();
+                if text.is_empty() {
+                    self.status = Some("no path given".into());
+                } else {
+                    self.use_path(p.purpose, PathBuf::from(text), ctx);
+                }
+            }
+            Some(false) => self.path_prompt = None,
+            None => {}
         }
     }
 
@@ -138,13 +226,25 @@ impl App {
 
     pub(super) fn save_as_dialog(&mut self) -> bool {
         let name = format!("{}.ron", self.doc.graph.name);
+        let asked = Instant::now();
         match rfd::FileDialog::new()
             .add_filter("gasfx graph", &["ron"])
             .set_file_name(name)
             .save_file()
         {
             Some(p) => self.save_to(&p),
-            None => false,
+            None => {
+                self.dialog_unavailable(asked, PathPurpose::SaveAs);
+                false
+            }
+        }
+    }
+
+    pub(super) fn render_folder_dialog(&mut self) {
+        let asked = Instant::now();
+        match rfd::FileDialog::new().pick_folder() {
+            Some(dir) => self.render_frames(dir),
+            None => self.dialog_unavailable(asked, PathPurpose::RenderFolder),
         }
     }
 

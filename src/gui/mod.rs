@@ -19,7 +19,7 @@ mod render_job;
 mod shortcuts;
 pub mod viewport;
 
-pub use app::{App, TIMELINE_BYTES};
+pub use app::{App, PathPrompt, PathPurpose, TIMELINE_BYTES};
 pub use files::SCENES;
 pub use graph_view::{Action, pin_position, title_position};
 

@@ -227,6 +227,12 @@ impl Simulation {
         &self.merged
     }
 
+    /// Takes output fields read from a render cache (`render_cache::restore`), for the
+    /// outputs to draw; the state behind them is not restored.
+    pub fn set_merged(&mut self, merged: Merged) {
+        self.merged = merged;
+    }
+
     /// Advances one animation frame: `grid_steps_per_frame` cycles of (particle phase,
     /// grid step), then the merged output.
     pub fn step_frame(&mut self) -> Result<FrameReport, SimError> {

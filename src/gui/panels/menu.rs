@@ -48,9 +48,8 @@ impl App {
                     )
                     .on_disabled_hover_text("a render is running (progress below)")
                     .clicked()
-                    && let Some(dir) = rfd::FileDialog::new().pick_folder()
                 {
-                    self.render_frames(dir);
+                    self.render_folder_dialog();
                 }
                 ui.separator();
                 if ui.button("Quit").clicked() {

@@ -1,0 +1,210 @@
+//! Render caches: per frame, only what the outputs draw, so that render tasks need no
+//! full simulation state. The merged density and temperature (and with combustion the
+//! flame and fuel), the solid cells, and only where an output asks for them the grid's
+//! own channels (an output that leaves the particles out) and the face velocities (a VDB
+//! with `vel`).
+//!
+//! File layout (little endian): magic `GASFXRC1`, u32 header length, header JSON (frame,
+//! setup hash, cells, the fields in order), the lz4 block (`lz4_flex`, size prepended) of
+//! the fields' raw values (f32; the solids as bytes), then the xxh3-64 of everything
+//! before it. Like checkpoints they are read only by the gasfx build that wrote them.
+
+use crate::checkpoint::{CheckpointError, cache_dir, setup_hash};
+use crate::compile::{Schedule, VolumeFormat};
+use crate::runtime::Executor;
+use crate::sim::channels::Channel;
+use crate::sim::grid::Merged;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+const MAGIC: &[u8; 8] = b"GASFXRC1";
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Header {
+    frame: i64,
+    setup_hash: String,
+    cells: usize,
+    /// Field names in payload order; `solid` (bytes) is always last.
+    fields: Vec<String>,
+}
+
+pub fn path_for(out: &Path, frame: i64) -> PathBuf {
+    cache_dir(out).join(format!("render.{frame:04}.gfxr"))
+}
+
+/// Frames that have a render cache in `out`, ascending.
+pub fn frames_on_disk(out: &Path) -> Vec<i64> {
+    let mut v: Vec<i64> = std::fs::read_dir(cache_dir(out))
+        .into_iter()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.ok()?.file_name().into_string().ok()?;
+            name.strip_prefix("render.")?
+                .strip_suffix(".gfxr")?
+                .parse()
+                .ok()
+        })
+        .collect();
+    v.sort_unstable();
+    v
+}
+
+/// The fields a schedule's outputs draw, in payload order (the solids follow).
+fn fields(s: &Schedule, fire: bool) -> Vec<String> {
+    let mut f: Vec<String> = vec!["density".into(), "temperature".into()];
+    if fire {
+        f.extend(["flame".into(), "fuel".into()]);
+    }
+    let grid_only = s.images.iter().any(|i| !i.include_particles)
+        || s.volumes.iter().any(|v| !v.include_particles);
+    if grid_only {
+        f.extend(["grid.smoke", "grid.temperature"].map(String::from));
+        if fire {
+            f.extend(["grid.flame", "grid.fuel"].map(String::from));
+        }
+    }
+    if s.volumes
+        .iter()
+        .any(|v| v.velocity && v.format == VolumeFormat::Vdb)
+    {
+        f.extend(["u", "v", "w"].map(String::from));
+    }
+    f
+}
+
+fn grid_channel(name: &str) -> Option<Channel> {
+    Channel::named(name.strip_prefix("grid.")?)
+}
+
+/// The cache of the executor's current frame, in memory.
+pub fn bytes(exec: &Executor) -> Vec<u8> {
+    let sim = &exec.sim;
+    let m = sim.merged();
+    let names = fields(&exec.schedule, !m.flame.is_empty());
+    let mut raw = Vec::new();
+    for n in &names {
+        let v: &[f32] = match n.as_str() {
+            "density" => &m.density,
+            "temperature" => &m.temperature,
+            "flame" => &m.flame,
+            "fuel" => &m.fuel,
+            "u" => &sim.grid.u,
+            "v" => &sim.grid.v,
+            "w" => &sim.grid.w,
+            other => &sim.grid.scalars[grid_channel(other).expect("fields() names channels")],
+        };
+        for x in v {
+            raw.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    raw.extend_from_slice(&sim.grid.solid);
+    let head = serde_json::to_vec(&Header {
+        frame: sim.frame,
+        setup_hash: setup_hash(&sim.setup),
+        cells: sim.grid.dims.len(),
+        fields: names,
+    })
+    .expect("header serialises");
+    let mut buf = Vec::with_capacity(raw.len() / 4);
+    buf.extend_from_slice(MAGIC);
+    buf.extend_from_slice(&(head.len() as u32).to_le_bytes());
+    buf.extend_from_slice(&head);
+    buf.extend_from_slice(&lz4_flex::compress_prepend_size(&raw));
+    let sum = xxhash_rust::xxh3::xxh3_64(&buf);
+    buf.extend_from_slice(&sum.to_le_bytes());
+    buf
+}
+
+/// Writes the current frame's cache atomically.
+pub fn write(out: &Path, exec: &Executor) -> std::io::Result<PathBuf> {
+    let path = path_for(out, exec.sim.frame);
+    std::fs::create_dir_all(cache_dir(out))?;
+    crate::export::atomic_write(&path, &bytes(exec))?;
+    Ok(path)
+}
+
+/// Loads a cache into the executor so that its outputs draw that frame; refuses one of
+/// another graph, resolution or version, and anything corrupted.
+pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError> {
+    let bad = |m: &str| CheckpointError::Invalid {
+        path: path.to_path_buf(),
+        message: m.to_string(),
+    };
+    let buf = std::fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
+    if buf.len() < 20 || &buf[..8] != MAGIC {
+        return Err(bad("not a gasfx render cache"));
+    }
+    let (body, tail) = buf.split_at(buf.len() - 8);
+    if xxhash_rust::xxh3::xxh3_64(body) != u64::from_le_bytes(tail.try_into().expect("8")) {
+        return Err(bad("checksum mismatch (truncated or corrupted)"));
+    }
+    let hlen = u32::from_le_bytes(body[8..12].try_into().expect("4 bytes")) as usize;
+    let header: Header = serde_json::from_slice(
+        body.get(12..12 + hlen)
+            .ok_or_else(|| bad("header cut short"))?,
+    )
+    .map_err(|e| bad(&format!("header: {e}")))?;
+    let sim = &exec.sim;
+    if header.setup_hash != setup_hash(&sim.setup)
+        || header.cells != sim.grid.dims.len()
+        || header.fields != fields(&exec.schedule, sim.grid.scalars.has(Channel::Flame))
+    {
+        return Err(CheckpointError::Mismatch {
+            path: path.to_path_buf(),
+            cache: cache_dir(
+                path.parent()
+                    .and_then(Path::parent)
+                    .unwrap_or(Path::new(".")),
+            ),
+        });
+    }
+    let raw = lz4_flex::decompress_size_prepended(&body[12 + hlen..])
+        .map_err(|e| bad(&format!("payload: {e}")))?;
+    let mut rest = raw.as_slice();
+    let mut take = |n: usize| -> Result<Vec<f32>, CheckpointError> {
+        let bytes = n.checked_mul(4).filter(|&b| b <= rest.len());
+        let Some(bytes) = bytes else {
+            return Err(bad("payload cut short"));
+        };
+        let (a, r) = rest.split_at(bytes);
+        rest = r;
+        Ok(a.chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect())
+    };
+    let g = &exec.sim.grid;
+    let n = g.dims.len();
+    let mut merged = Merged::default();
+    let mut grid = Vec::new();
+    let mut faces = Vec::new();
+    for name in &header.fields {
+        match name.as_str() {
+            "density" => merged.density = take(n)?,
+            "temperature" => merged.temperature = take(n)?,
+            "flame" => merged.flame = take(n)?,
+            "fuel" => merged.fuel = take(n)?,
+            "u" => faces.push(take(g.u.len())?),
+            "v" => faces.push(take(g.v.len())?),
+            "w" => faces.push(take(g.w.len())?),
+            other => grid.push((
+                grid_channel(other).ok_or_else(|| bad("unknown field"))?,
+                take(n)?,
+            )),
+        }
+    }
+    if rest.len() != n {
+        return Err(bad("solids missing or trailing bytes"));
+    }
+    let solid = rest.to_vec();
+    let sim = &mut exec.sim;
+    sim.grid.solid = solid;
+    for (c, v) in grid {
+        sim.grid.scalars[c] = v;
+    }
+    if let Ok([u, v, w]) = <[Vec<f32>; 3]>::try_from(faces) {
+        (sim.grid.u, sim.grid.v, sim.grid.w) = (u, v, w);
+    }
+    sim.frame = header.frame;
+    sim.set_merged(merged);
+    Ok(header.frame)
+}
