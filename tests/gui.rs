@@ -396,3 +396,26 @@ fn the_path_prompt_saves_where_the_system_dialog_cannot_open() {
     h.run();
     assert!(h.state().path_prompt.is_none());
 }
+
+/// A layout with NaN, infinite or absurd positions (the file loader refuses them, but an
+/// edit or a paste could make one) never reaches egui-snarl, which would panic drawing
+/// its wires: the nodes are drawn at their default places.
+#[test]
+fn non_finite_positions_never_reach_the_node_editor() {
+    let mut doc = with_source();
+    let ids: Vec<String> = doc.graph.nodes.iter().map(|n| n.id.clone()).collect();
+    for (id, p) in ids
+        .iter()
+        .zip([(f32::NAN, 0.0), (f32::INFINITY, 1.0), (0.0, -3e9)])
+    {
+        doc.graph.layout.insert(id.clone(), p);
+    }
+    let mut h = harness(doc);
+    for _ in 0..3 {
+        h.run();
+    }
+    for id in ids.iter().take(3) {
+        let p = title_position(&h.ctx, id).expect("the node is drawn");
+        assert!(p.x.is_finite() && p.y.is_finite(), "{id}: {p:?}");
+    }
+}

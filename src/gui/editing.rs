@@ -60,7 +60,9 @@ impl App {
                 .map(|_| ()),
             Action::Moved(moves) => self.doc.edit_continuous(|g| {
                 for (id, p) in moves {
-                    g.layout.insert(id, p);
+                    if p.0.is_finite() && p.1.is_finite() {
+                        g.layout.insert(id, p);
+                    }
                 }
                 Ok(())
             }),

@@ -93,6 +93,11 @@ fn pin_id(key: &str) -> egui::Id {
 }
 
 /// Where port `node.port` (an input when `input`) was last drawn, in screen points.
+/// A coordinate egui-snarl can draw at: finite and within ±1e7 editor units.
+fn usable(v: f32) -> bool {
+    v.is_finite() && v.abs() < 1e7
+}
+
 pub fn pin_position(ctx: &egui::Context, node: &str, port: &str, input: bool) -> Option<Pos2> {
     let key = format!("{node}.{port}.{}", if input { "in" } else { "out" });
     ctx.data(|d| d.get_temp(pin_id(&key)))
@@ -193,10 +198,13 @@ impl GraphView {
             .map(|(n, id)| (id.clone(), n))
             .collect();
         for (i, n) in g.nodes.iter().enumerate() {
+            // egui-snarl panics on a non-finite position (its wire drawing): whatever the
+            // layout holds (an edit, a paste, a file), it only ever gets finite ones
             let (x, y) = g
                 .layout
                 .get(&n.id)
                 .copied()
+                .filter(|(x, y)| usable(*x) && usable(*y))
                 .unwrap_or(edit::default_position(i));
             let pos = Pos2::new(x, y);
             match ids.get(&n.id) {
