@@ -138,6 +138,15 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
             .hint("merge the effects into one grid"));
         }
     };
+    if grid.bypass {
+        return Err(GraphError::new(
+            ErrorKind::Structure,
+            file,
+            "the grid node is bypassed, so nothing would be simulated",
+        )
+        .node(&grid.id)
+        .hint("turn its bypass off"));
+    }
     let mut cx = Cx::new(g, file, scale);
     let part = match cx.value(&grid.id)? {
         Value::Grid(p) => *p,
@@ -171,6 +180,8 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
                 // the first stats node names the file
                 stats_file.get_or_insert(f);
             }
+            // a bypassed output writes nothing
+            Value::Bypassed => {}
             other => {
                 return Err(GraphError::new(
                     ErrorKind::Structure,
@@ -395,7 +406,7 @@ pub fn change_cost(old: &Graph, new: &Graph) -> ChangeCost {
     }
     let mut cost = ChangeCost::Nothing;
     for (a, b) in old.nodes.iter().zip(&new.nodes) {
-        if a.id != b.id || a.kind != b.kind {
+        if a.id != b.id || a.kind != b.kind || a.bypass != b.bypass {
             return ChangeCost::Reset;
         }
         for ((name, va), (_, vb)) in a.params.iter().zip(&b.params) {

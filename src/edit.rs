@@ -157,6 +157,15 @@ pub fn set_param(g: &mut Graph, node: &str, name: &str, value: ParamValue) -> Re
     n.set(name, v).map_err(Refused)
 }
 
+/// Bypasses node `node` (or turns its bypass off).
+pub fn set_bypass(g: &mut Graph, node: &str, on: bool) -> Result<(), Refused> {
+    let Some(n) = g.node_mut(node) else {
+        return refuse(format!("no node `{node}`"));
+    };
+    n.bypass = on;
+    Ok(())
+}
+
 /// Nodes with their internal wires, as copied to the clipboard.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Clip {

@@ -419,3 +419,25 @@ fn non_finite_positions_never_reach_the_node_editor() {
         assert!(p.x.is_finite() && p.y.is_finite(), "{id}: {p:?}");
     }
 }
+
+/// The inspector's Bypass box bypasses the node (one undo step) and its title says so.
+#[test]
+fn the_bypass_box_bypasses_the_inspected_node_and_undo_restores_it() {
+    let doc = Document::open(Path::new("graphs/jet.ron")).unwrap();
+    let mut h = harness(doc);
+    h.state_mut().inspected = Some("drag".into());
+    h.run();
+    h.get_by_label("Bypass").click();
+    h.run();
+    assert!(h.state().doc.graph.node("drag").unwrap().bypass);
+    assert!(
+        h.query_by_label_contains("bypassed").is_some(),
+        "the node's title says so"
+    );
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert!(
+        !h.state().doc.graph.node("drag").unwrap().bypass,
+        "Ctrl+Z turns it off"
+    );
+}

@@ -107,6 +107,10 @@ pub struct Node {
     pub kind: String,
     /// In the order of the node's specification.
     pub params: Vec<(String, ParamValue)>,
+    /// Bypassed: the node passes its input through (a node whose first input has its
+    /// output's type: a drag or converter stage) or is left out (a source, a force
+    /// field, an output). Saved as `bypass: true`.
+    pub bypass: bool,
 }
 
 impl Node {
@@ -121,6 +125,7 @@ impl Node {
                 .iter()
                 .map(|p| (p.name.to_string(), p.default.clone()))
                 .collect(),
+            bypass: false,
         })
     }
     pub fn spec(&self) -> &'static NodeSpec {
@@ -283,6 +288,7 @@ impl Graph {
                     id: &n.id,
                     kind: &n.kind,
                     params: ParamsOut(&n.params),
+                    bypass: n.bypass,
                 })
                 .collect(),
             links: self
@@ -328,6 +334,12 @@ struct FileNodeOut<'a> {
     id: &'a str,
     kind: &'a str,
     params: ParamsOut<'a>,
+    #[serde(skip_serializing_if = "is_false")]
+    bypass: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 struct ParamsOut<'a>(&'a [(String, ParamValue)]);
@@ -394,6 +406,8 @@ struct FileNode {
     kind: String,
     #[serde(default)]
     params: BTreeMap<String, ron::Value>,
+    #[serde(default)]
+    bypass: bool,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -706,6 +720,7 @@ fn load(src: &str, file: &str, complete: bool) -> Result<Graph, GraphError> {
             id: n.id.clone(),
             kind: n.kind.clone(),
             params,
+            bypass: n.bypass,
         });
     }
     let mut links = Vec::new();

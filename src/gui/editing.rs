@@ -66,6 +66,7 @@ impl App {
                 }
                 Ok(())
             }),
+            Action::Bypass(node, on) => self.doc.edit(|g| edit::set_bypass(g, &node, on)),
             Action::SetParam {
                 node,
                 name,

@@ -38,6 +38,8 @@ pub enum Action {
         value: ParamValue,
         continuous: bool,
     },
+    /// Turn a node's bypass on or off.
+    Bypass(String, bool),
     Inspect(String),
 }
 
@@ -401,9 +403,17 @@ impl SnarlViewer<String> for Viewer<'_> {
         let id = snarl[node].clone();
         let Some(spec) = self.spec(&id) else { return };
         let err = self.errors.get(&id);
-        let text = egui::RichText::new(format!("{id}  ·  {}", spec.kind)).strong();
+        let bypassed = self.graph.node(&id).is_some_and(|n| n.bypass);
+        let label = if bypassed {
+            format!("{id}  ·  {}  ·  bypassed", spec.kind)
+        } else {
+            format!("{id}  ·  {}", spec.kind)
+        };
+        let text = egui::RichText::new(label).strong();
         let text = if err.is_some() {
             text.color(Color32::from_rgb(255, 110, 100))
+        } else if bypassed {
+            text.color(Color32::from_rgb(225, 190, 60)).italics()
         } else {
             text
         };

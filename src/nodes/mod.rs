@@ -168,6 +168,8 @@ pub enum Value {
     Image(Image),
     /// A sink: something written each frame.
     Output(Output),
+    /// A bypassed node that passes nothing through.
+    Bypassed,
 }
 
 impl Value {
@@ -182,6 +184,7 @@ impl Value {
             Value::Density(_) => "a density",
             Value::Image(_) => "an image",
             Value::Output(_) => "an output",
+            Value::Bypassed => "a bypassed node",
         }
     }
 }
@@ -412,23 +415,47 @@ impl<'g> Cx<'g> {
             ));
         }
         self.depth += 1;
-        let v = (kind.compile)(self, n);
+        let v = if n.bypass {
+            self.bypassed(n)
+        } else {
+            (kind.compile)(self, n)
+        };
         self.depth -= 1;
         let v = v?;
         self.memo.insert(id.to_string(), v.clone());
         Ok(v)
     }
 
-    /// The values on input `port` of `n`, one per wire, with the upstream node's id.
+    /// What a bypassed node gives: the value on its first input of its output's type
+    /// (passed through), or nothing (`Value::Bypassed`, which `inputs` leaves out).
+    fn bypassed(&mut self, n: &Node) -> Result<Value, GraphError> {
+        let spec = n.spec();
+        let through = spec
+            .outputs
+            .first()
+            .and_then(|o| spec.inputs.iter().find(|i| i.ty == o.ty).map(|i| i.name));
+        match through {
+            Some(port) => Ok(self.input(n, port)?.map_or(Value::Bypassed, |(_, v)| v)),
+            None => Ok(Value::Bypassed),
+        }
+    }
+
+    /// The values on input `port` of `n`, one per wire, with the upstream node's id;
+    /// bypassed nodes that pass nothing through are left out.
     pub fn inputs(&mut self, n: &Node, port: &str) -> Result<Vec<(String, Value)>, GraphError> {
         let ids: Vec<String> = self
             .graph
             .inputs(&n.id, port)
             .map(|l| l.from.node.clone())
             .collect();
-        ids.into_iter()
-            .map(|id| self.value(&id).map(|v| (id, v)))
-            .collect()
+        let mut out = Vec::new();
+        for id in ids {
+            match self.value(&id)? {
+                Value::Bypassed => {}
+                v => out.push((id, v)),
+            }
+        }
+        Ok(out)
     }
 
     /// The value on input `port` of `n` (its first wire), if wired.

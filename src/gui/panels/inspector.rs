@@ -80,6 +80,15 @@ impl App {
                 });
             }
             ui.separator();
+            let mut bypass = node.bypass;
+            if ui
+                .checkbox(&mut bypass, "Bypass")
+                .on_hover_text("pass the input through (a drag or converter stage) or leave the node out (a source, force field or output); saved in the file")
+                .changed()
+            {
+                actions.push(Action::Bypass(id.clone(), bypass));
+            }
+            ui.separator();
             ui.label(egui::RichText::new("Parameters").strong());
             for ps in &spec.params {
                 let Some(v) = node.get(ps.name) else { continue };
