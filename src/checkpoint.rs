@@ -134,6 +134,48 @@ pub fn restore(path: &Path, sim: &mut Simulation) -> Result<i64, CheckpointError
     restore_bytes(&buf, path, sim)
 }
 
+/// The header and payload of a file of ours laid out as magic, u32 header length,
+/// header JSON, payload, xxh3-64 of all before it (checkpoints and render caches);
+/// refuses a wrong magic, a failed checksum and a bad header with the reason.
+pub(crate) fn open<'b, H: serde::de::DeserializeOwned>(
+    buf: &'b [u8],
+    magic: &[u8; 8],
+    what: &str,
+    path: &Path,
+) -> Result<(H, &'b [u8]), CheckpointError> {
+    let bad = |m: &str| CheckpointError::Invalid {
+        path: path.to_path_buf(),
+        message: m.to_string(),
+    };
+    if buf.len() < 20 || &buf[..8] != magic {
+        return Err(bad(&format!("not a gasfx {what}")));
+    }
+    let (body, tail) = buf.split_at(buf.len() - 8);
+    let sum = u64::from_le_bytes(tail.try_into().expect("8 bytes"));
+    if xxhash_rust::xxh3::xxh3_64(body) != sum {
+        return Err(bad("checksum mismatch (truncated or corrupted)"));
+    }
+    let hlen = u32::from_le_bytes(body[8..12].try_into().expect("4 bytes")) as usize;
+    let head = body
+        .get(12..12usize.saturating_add(hlen))
+        .ok_or_else(|| bad("header cut short"))?;
+    let header = serde_json::from_slice(head).map_err(|e| bad(&format!("header: {e}")))?;
+    Ok((header, &body[12 + hlen..]))
+}
+
+/// The next `n` little-endian f32 of `payload`, advancing it; None if there are fewer
+/// (a corrupted count never overflows: anything beyond the payload is refused).
+pub(crate) fn take_f32(payload: &mut &[u8], n: usize) -> Option<Vec<f32>> {
+    let bytes = n.checked_mul(4).filter(|&b| b <= payload.len())?;
+    let (a, rest) = payload.split_at(bytes);
+    *payload = rest;
+    Some(
+        a.chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect(),
+    )
+}
+
 /// `restore` of a checkpoint already in memory (`path` names it in errors). Any input is
 /// either restored or refused with an error: the tests feed it millions of corrupted ones.
 pub fn restore_bytes(
@@ -151,20 +193,7 @@ pub fn restore_bytes(
             cache: path.parent().unwrap_or(Path::new(".")).to_path_buf(),
         });
     }
-    if buf.len() < 20 || &buf[..8] != MAGIC {
-        return Err(bad("not a gasfx checkpoint"));
-    }
-    let (body, tail) = buf.split_at(buf.len() - 8);
-    let sum = u64::from_le_bytes(tail.try_into().expect("8 bytes"));
-    if xxhash_rust::xxh3::xxh3_64(body) != sum {
-        return Err(bad("checksum mismatch (truncated or corrupted)"));
-    }
-    let hlen = u32::from_le_bytes(body[8..12].try_into().expect("4 bytes")) as usize;
-    let header: Header = serde_json::from_slice(
-        body.get(12..12 + hlen)
-            .ok_or_else(|| bad("header cut short"))?,
-    )
-    .map_err(|e| bad(&format!("header: {e}")))?;
+    let (header, payload): (Header, &[u8]) = open(buf, MAGIC, "checkpoint", path)?;
     if header.setup_hash != setup_hash(&sim.setup)
         || header.cells != sim.grid.dims.len()
         || header.rngs.len() != sim.emitters.len()
@@ -179,19 +208,8 @@ pub fn restore_bytes(
             cache: path.parent().unwrap_or(Path::new(".")).to_path_buf(),
         });
     }
-    let mut payload = &body[12 + hlen..];
-    let mut take = |n: usize| -> Result<Vec<f32>, CheckpointError> {
-        // a corrupted count must not overflow: anything above the payload is refused
-        let bytes = n.checked_mul(4).filter(|&b| b <= payload.len());
-        let Some(bytes) = bytes else {
-            return Err(bad("payload cut short"));
-        };
-        let (a, rest) = payload.split_at(bytes);
-        payload = rest;
-        Ok(a.chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-            .collect())
-    };
+    let mut payload = payload;
+    let mut take = |n: usize| take_f32(&mut payload, n).ok_or_else(|| bad("payload cut short"));
     let g = &sim.grid;
     let (nu, nv, nw, nc, np) = (
         g.u.len(),

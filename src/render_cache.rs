@@ -9,7 +9,7 @@
 //! the fields' raw values (f32; the solids as bytes), then the xxh3-64 of everything
 //! before it. Like checkpoints they are read only by the gasfx build that wrote them.
 
-use crate::checkpoint::{CheckpointError, cache_dir, setup_hash};
+use crate::checkpoint::{CheckpointError, cache_dir, open, setup_hash, take_f32};
 use crate::compile::{Schedule, VolumeFormat};
 use crate::runtime::Executor;
 use crate::sim::channels::Channel;
@@ -131,19 +131,7 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
         message: m.to_string(),
     };
     let buf = std::fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
-    if buf.len() < 20 || &buf[..8] != MAGIC {
-        return Err(bad("not a gasfx render cache"));
-    }
-    let (body, tail) = buf.split_at(buf.len() - 8);
-    if xxhash_rust::xxh3::xxh3_64(body) != u64::from_le_bytes(tail.try_into().expect("8")) {
-        return Err(bad("checksum mismatch (truncated or corrupted)"));
-    }
-    let hlen = u32::from_le_bytes(body[8..12].try_into().expect("4 bytes")) as usize;
-    let header: Header = serde_json::from_slice(
-        body.get(12..12 + hlen)
-            .ok_or_else(|| bad("header cut short"))?,
-    )
-    .map_err(|e| bad(&format!("header: {e}")))?;
+    let (header, packed): (Header, &[u8]) = open(&buf, MAGIC, "render cache", path)?;
     let sim = &exec.sim;
     if header.setup_hash != setup_hash(&sim.setup)
         || header.cells != sim.grid.dims.len()
@@ -158,20 +146,10 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
             ),
         });
     }
-    let raw = lz4_flex::decompress_size_prepended(&body[12 + hlen..])
-        .map_err(|e| bad(&format!("payload: {e}")))?;
+    let raw =
+        lz4_flex::decompress_size_prepended(packed).map_err(|e| bad(&format!("payload: {e}")))?;
     let mut rest = raw.as_slice();
-    let mut take = |n: usize| -> Result<Vec<f32>, CheckpointError> {
-        let bytes = n.checked_mul(4).filter(|&b| b <= rest.len());
-        let Some(bytes) = bytes else {
-            return Err(bad("payload cut short"));
-        };
-        let (a, r) = rest.split_at(bytes);
-        rest = r;
-        Ok(a.chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-            .collect())
-    };
+    let mut take = |n: usize| take_f32(&mut rest, n).ok_or_else(|| bad("payload cut short"));
     let g = &exec.sim.grid;
     let n = g.dims.len();
     let mut merged = Merged::default();
