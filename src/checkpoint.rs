@@ -93,7 +93,7 @@ pub fn bytes(sim: &Simulation) -> std::io::Result<Vec<u8>> {
     let ps = &sim.particles;
     let header = Header {
         program: env!("CARGO_PKG_VERSION").into(),
-        setup_hash: setup_hash(&sim.setup),
+        setup_hash: setup_hash(sim.identity()),
         frame: sim.frame,
         cells: g.dims.len(),
         particles: ps.len(),
@@ -194,7 +194,7 @@ pub fn restore_bytes(
         });
     }
     let (header, payload): (Header, &[u8]) = open(buf, MAGIC, "checkpoint", path)?;
-    if header.setup_hash != setup_hash(&sim.setup)
+    if header.setup_hash != setup_hash(sim.identity())
         || header.cells != sim.grid.dims.len()
         || header.rngs.len() != sim.emitters.len()
         || !header.channels.iter().map(String::as_str).eq(sim

@@ -87,9 +87,19 @@ impl VolumeOutput {
     }
 }
 
+/// A graph with keyed parameters, recompiled at each frame (`Executor::step`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Animation {
+    pub graph: Graph,
+    pub file: String,
+    pub scale: f32,
+}
+
 /// The compiled graph.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Schedule {
+    /// Set where parameters are keyed: the graph to evaluate at each frame.
+    pub animation: Option<std::sync::Arc<Animation>>,
     pub name: String,
     pub setup: SimulationSetup,
     pub images: Vec<ImageOutput>,
@@ -245,6 +255,13 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
     }
 
     Ok(Schedule {
+        animation: g.animated().then(|| {
+            std::sync::Arc::new(Animation {
+                graph: g.clone(),
+                file: file.to_string(),
+                scale,
+            })
+        }),
         name: g.name.clone(),
         setup: part.setup,
         images,

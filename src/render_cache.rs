@@ -100,7 +100,7 @@ pub fn bytes(exec: &Executor) -> Vec<u8> {
     raw.extend_from_slice(&sim.grid.solid);
     let head = serde_json::to_vec(&Header {
         frame: sim.frame,
-        setup_hash: setup_hash(&sim.setup),
+        setup_hash: setup_hash(sim.identity()),
         cells: sim.grid.dims.len(),
         fields: names,
     })
@@ -133,7 +133,7 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
     let buf = std::fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
     let (header, packed): (Header, &[u8]) = open(&buf, MAGIC, "render cache", path)?;
     let sim = &exec.sim;
-    if header.setup_hash != setup_hash(&sim.setup)
+    if header.setup_hash != setup_hash(sim.identity())
         || header.cells != sim.grid.dims.len()
         || header.fields != fields(&exec.schedule, sim.grid.scalars.has(Channel::Flame))
     {

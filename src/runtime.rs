@@ -31,8 +31,48 @@ impl Executor {
         self.sim.frame
     }
 
+    /// Simulates the next frame, the keyed parameters set to their values at it first.
     pub fn step(&mut self) -> Result<FrameReport, SimError> {
+        let next = self.sim.frame + 1;
+        if let Some(s) = self.at_frame(next)? {
+            self.sim
+                .apply_live(s.setup.clone())
+                .map_err(|message| SimError::Animation {
+                    frame: next,
+                    message,
+                })?;
+            self.take_outputs(s);
+        }
         self.sim.step_frame()
+    }
+
+    /// The schedule with the keyed parameters at `frame` (None: nothing is keyed).
+    fn at_frame(&self, frame: i64) -> Result<Option<Schedule>, SimError> {
+        let Some(a) = self.schedule.animation.clone() else {
+            return Ok(None);
+        };
+        crate::compile::compile(&a.graph.at_frame(frame as f64), &a.file, a.scale)
+            .map(Some)
+            .map_err(|e| SimError::Animation {
+                frame,
+                message: e.to_string(),
+            })
+    }
+
+    fn take_outputs(&mut self, s: Schedule) {
+        self.schedule.setup = s.setup;
+        self.schedule.images = s.images;
+        self.schedule.volumes = s.volumes;
+    }
+
+    /// Sets the outputs' keyed parameters (a camera, an exposure) to `frame`, for
+    /// rendering a cached frame.
+    pub fn animate_outputs(&mut self, frame: i64) -> Result<(), SimError> {
+        if let Some(s) = self.at_frame(frame)? {
+            self.schedule.images = s.images;
+            self.schedule.volumes = s.volumes;
+        }
+        Ok(())
     }
 
     /// The density an output draws: merged (the merge node's default), or grid smoke only.
@@ -542,6 +582,8 @@ pub fn render_from_cache(
                 available: format!("{available:?}"),
             });
         }
+        exec.animate_outputs(frame)
+            .map_err(|source| JobError::Sim { frame, source })?;
         exec.write_outputs(out_dir, frame)?;
         progress(frame);
     }

@@ -441,3 +441,23 @@ fn the_bypass_box_bypasses_the_inspected_node_and_undo_restores_it() {
         "Ctrl+Z turns it off"
     );
 }
+
+/// A keyed parameter shows in the inspector as keyed (its value comes from the curve at
+/// each frame), not as a constant widget that would not change it.
+#[test]
+fn the_inspector_shows_a_keyed_parameter_as_keyed() {
+    let mut doc = Document::open(Path::new("graphs/jet.ron")).unwrap();
+    graph::apply_override(
+        &mut doc.graph,
+        r#"grid.vorticity={"keys": [(1, 0.0), (20, 0.2, "smooth"), (40, 0.1)]}"#,
+    )
+    .unwrap();
+    let mut h = harness(doc);
+    h.state_mut().inspected = Some("grid".into());
+    h.run();
+    assert!(
+        h.query_by_label_contains("vorticity: keyed, 3 keys over frames 1–40")
+            .is_some(),
+        "the keyed label"
+    );
+}

@@ -17,6 +17,7 @@
 //! (optional) are the editor's titled frames around groups of nodes.
 
 use super::error::{ErrorKind, GraphError};
+use super::keys::{Curve, is_curve};
 use super::spec::{NodeSpec, ParamKind, ParamSpec, ParamValue, find_spec};
 use serde::ser::{SerializeMap, SerializeTuple};
 use serde::{Deserialize, Serialize, Serializer};
@@ -111,6 +112,9 @@ pub struct Node {
     /// output's type: a drag or converter stage) or is left out (a source, a force
     /// field, an output). Saved as `bypass: true`.
     pub bypass: bool,
+    /// Keyed parameters: their curves over the frames (the constant in `params` is the
+    /// first key's value). In the order of the node's specification.
+    pub keys: Vec<(String, Curve)>,
 }
 
 impl Node {
@@ -126,7 +130,25 @@ impl Node {
                 .map(|p| (p.name.to_string(), p.default.clone()))
                 .collect(),
             bypass: false,
+            keys: Vec::new(),
         })
+    }
+    /// The curve of parameter `name`, if it is keyed.
+    pub fn curve(&self, name: &str) -> Option<&Curve> {
+        self.keys.iter().find(|(n, _)| n == name).map(|(_, c)| c)
+    }
+    /// Keys parameter `name` with `curve` (None: back to its constant, the first key's
+    /// value). The curve must be checked (`Curve::parse`).
+    pub fn set_curve(&mut self, name: &str, curve: Option<Curve>) -> Result<(), String> {
+        self.keys.retain(|(n, _)| n != name);
+        if let Some(c) = curve {
+            self.set(name, c.keys[0].value.clone())?;
+            let spec = self.spec();
+            self.keys.push((name.to_string(), c));
+            self.keys
+                .sort_by_key(|(n, _)| spec.params.iter().position(|p| p.name == n));
+        }
+        Ok(())
     }
     pub fn spec(&self) -> &'static NodeSpec {
         find_spec(&self.kind).expect("nodes are validated on creation")
@@ -274,6 +296,22 @@ impl Graph {
             .iter()
             .filter(move |l| l.to.node == id && l.to.port == port)
     }
+    /// Whether any parameter is keyed.
+    pub fn animated(&self) -> bool {
+        self.nodes.iter().any(|n| !n.keys.is_empty())
+    }
+    /// This graph with every keyed parameter set to its value at `frame`.
+    pub fn at_frame(&self, frame: f64) -> Graph {
+        let mut g = self.clone();
+        for n in &mut g.nodes {
+            for (name, curve) in n.keys.clone() {
+                let spec = n.spec().param(&name).expect("keys name parameters");
+                let v = curve.at(spec, frame);
+                n.set(&name, v).expect("a curve's values are in range");
+            }
+        }
+        g
+    }
     /// Saves as RON text (the exact format `load_str` reads).
     pub fn to_ron(&self) -> String {
         let file = FileGraphOut {
@@ -287,7 +325,7 @@ impl Graph {
                 .map(|n| FileNodeOut {
                     id: &n.id,
                     kind: &n.kind,
-                    params: ParamsOut(&n.params),
+                    params: ParamsOut(&n.params, &n.keys),
                     bypass: n.bypass,
                 })
                 .collect(),
@@ -342,13 +380,16 @@ fn is_false(b: &bool) -> bool {
     !*b
 }
 
-struct ParamsOut<'a>(&'a [(String, ParamValue)]);
+struct ParamsOut<'a>(&'a [(String, ParamValue)], &'a [(String, Curve)]);
 
 impl Serialize for ParamsOut<'_> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let mut m = s.serialize_map(Some(self.0.len()))?;
         for (k, v) in self.0 {
-            m.serialize_entry(k, &ValueOut(v))?;
+            match self.1.iter().find(|(n, _)| n == k) {
+                Some((_, c)) => m.serialize_entry(k, &c.to_ron(to_ron))?,
+                None => m.serialize_entry(k, &ValueOut(v))?,
+            }
         }
         m.end()
     }
@@ -589,8 +630,22 @@ pub fn apply_override(g: &mut Graph, s: &str) -> Result<(), String> {
             names.join(", ")
         )
     })?;
+    if let Ok(raw) = ron::from_str::<ron::Value>(value)
+        && is_curve(&raw)
+    {
+        let curve = Curve::parse(spec, &raw, |v| {
+            convert_value(spec, v).and_then(|v| check_value(spec, v))
+        })
+        .map_err(|e| format!("--set `{s}`: {e}"))?;
+        return n
+            .set_curve(param, Some(curve))
+            .map_err(|e| format!("--set `{s}`: {e}"));
+    }
     let v = parse_value(spec, value).map_err(|e| format!("--set `{s}`: {e}"))?;
-    n.set(param, v).map_err(|e| format!("--set `{s}`: {e}"))
+    n.set(param, v).map_err(|e| format!("--set `{s}`: {e}"))?;
+    // a constant replaces the parameter's keys
+    n.set_curve(param, None)
+        .map_err(|e| format!("--set `{s}`: {e}"))
 }
 
 pub fn parse_value(spec: &ParamSpec, text: &str) -> Result<ParamValue, String> {
@@ -687,6 +742,7 @@ fn load(src: &str, file: &str, complete: bool) -> Result<Graph, GraphError> {
             }
         }
         let mut params = Vec::new();
+        let mut keys = Vec::new();
         for ps in &spec.params {
             let raw = n.params.get(ps.name).ok_or_else(|| {
                 GraphError::new(
@@ -705,15 +761,26 @@ fn load(src: &str, file: &str, complete: bool) -> Result<Graph, GraphError> {
                     ps.description
                 ))
             })?;
-            let value = convert_value(ps, raw)
-                .and_then(|v| check_value(ps, v))
-                .map_err(|m| {
-                    GraphError::new(ErrorKind::BadValue, file, m)
-                        .node(&n.id)
-                        .param(ps.name)
-                        .at(locate(src, &n.id, Some(ps.name)))
-                        .hint(format!("{}: {}", ps.description, kind_hint(ps)))
-                })?;
+            let bad = |m: String| {
+                GraphError::new(ErrorKind::BadValue, file, m)
+                    .node(&n.id)
+                    .param(ps.name)
+                    .at(locate(src, &n.id, Some(ps.name)))
+                    .hint(format!("{}: {}", ps.description, kind_hint(ps)))
+            };
+            let value = if is_curve(raw) {
+                let curve = Curve::parse(ps, raw, |v| {
+                    convert_value(ps, v).and_then(|v| check_value(ps, v))
+                })
+                .map_err(bad)?;
+                let first = curve.keys[0].value.clone();
+                keys.push((ps.name.to_string(), curve));
+                first
+            } else {
+                convert_value(ps, raw)
+                    .and_then(|v| check_value(ps, v))
+                    .map_err(bad)?
+            };
             params.push((ps.name.to_string(), value));
         }
         nodes.push(Node {
@@ -721,6 +788,7 @@ fn load(src: &str, file: &str, complete: bool) -> Result<Graph, GraphError> {
             kind: n.kind.clone(),
             params,
             bypass: n.bypass,
+            keys,
         });
     }
     let mut links = Vec::new();

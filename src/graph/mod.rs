@@ -3,6 +3,7 @@
 
 pub mod document;
 pub mod error;
+pub mod keys;
 pub mod spec;
 
 pub use document::{

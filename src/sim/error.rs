@@ -14,6 +14,9 @@ pub enum SimError {
         field: &'static str,
         index: usize,
     },
+    /// The graph's keyed parameters could not be applied at a frame.
+    #[error("keyed parameters at frame {frame}: {message}")]
+    Animation { frame: i64, message: String },
 }
 
 /// Returns an error naming `stage` and `field` if any value is NaN or infinite.

@@ -120,6 +120,9 @@ pub struct FrameReport {
 #[derive(Debug, Clone)]
 pub struct Simulation {
     pub setup: SimulationSetup,
+    /// The setup it was built with: what identifies its checkpoints (keyed parameters
+    /// and live edits change `setup` as it runs, not this).
+    base: SimulationSetup,
     pub grid: GridState,
     pub particles: Particles,
     pub emitters: Vec<Emitter>,
@@ -153,8 +156,14 @@ impl Simulation {
             transfer: Vec::new(),
             splat_lists: Vec::new(),
             merged: Merged::default(),
+            base: setup.clone(),
             setup,
         }
+    }
+
+    /// The setup the simulation was built with (checkpoints are identified by it).
+    pub fn identity(&self) -> &SimulationSetup {
+        &self.base
     }
 
     /// Simulated seconds at the end of the last frame.

@@ -92,6 +92,30 @@ impl App {
             ui.label(egui::RichText::new("Parameters").strong());
             for ps in &spec.params {
                 let Some(v) = node.get(ps.name) else { continue };
+                if let Some(c) = node.curve(ps.name) {
+                    // keyed in the file (or by --set): its value comes from the curve at
+                    // each frame; the constant widget would not change it
+                    let (a, b) = (c.keys[0].frame, c.keys[c.keys.len() - 1].frame);
+                    let unit = if ps.unit.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" ({})", ps.unit)
+                    };
+                    ui.label(format!(
+                        "{}{unit}: keyed, {} key{} over frames {a}–{b}",
+                        ps.name,
+                        c.keys.len(),
+                        if c.keys.len() == 1 { "" } else { "s" }
+                    ))
+                    .on_hover_text(
+                        c.keys
+                            .iter()
+                            .map(|k| format!("frame {}: {} ({})", k.frame, k.value.display(), k.interp.name()))
+                            .collect::<Vec<_>>()
+                            .join("\n"),
+                    );
+                    continue;
+                }
                 if let Some((value, continuous)) =
                     params::widget(ui, ps, v, egui::Id::new(("inspector", &id, ps.name)))
                 {

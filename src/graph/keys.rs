@@ -1,0 +1,243 @@
+//! Keyframed parameters: a float, integer or vector parameter may be a curve over the
+//! animation frames instead of a constant. In a graph file:
+//!
+//! ```text
+//! "rate": {"keys": [(1, 40), (10, 80, "constant"), (30, 20)]},
+//! ```
+//!
+//! each key `(frame, value)` or `(frame, value, interpolation)`, the interpolation
+//! ("linear" by default, "constant", "smooth": a cubic Hermite with Catmull-Rom tangents)
+//! shaping the segment that starts at the key. Before the first key the curve holds its
+//! first value, after the last its last. Frames strictly increase; values are checked
+//! against the parameter's type and range like constants.
+
+use super::spec::{ParamKind, ParamSpec, ParamValue};
+
+/// How a segment between two keys is filled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Interp {
+    Constant,
+    Linear,
+    Smooth,
+}
+
+impl Interp {
+    pub fn name(self) -> &'static str {
+        match self {
+            Interp::Constant => "constant",
+            Interp::Linear => "linear",
+            Interp::Smooth => "smooth",
+        }
+    }
+    fn parse(s: &str) -> Option<Self> {
+        [Interp::Constant, Interp::Linear, Interp::Smooth]
+            .into_iter()
+            .find(|i| i.name() == s)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Key {
+    pub frame: f64,
+    pub value: ParamValue,
+    /// The segment from this key to the next.
+    pub interp: Interp,
+}
+
+/// A keyed parameter (at least one key).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    pub keys: Vec<Key>,
+}
+
+/// Whether a parameter of this kind can be keyed.
+pub fn keyable(spec: &ParamSpec) -> bool {
+    matches!(
+        spec.kind,
+        ParamKind::Float { .. } | ParamKind::Int { .. } | ParamKind::Vec3 { .. }
+    )
+}
+
+/// Whether a RON value is a keyed-parameter map (`{"keys": [...]}`).
+pub fn is_curve(v: &ron::Value) -> bool {
+    matches!(v, ron::Value::Map(m) if m.iter().any(|(k, _)| matches!(k, ron::Value::String(s) if s == "keys")))
+}
+
+fn components(v: &ParamValue) -> Vec<f64> {
+    match v {
+        ParamValue::Float(x) => vec![*x],
+        ParamValue::Int(x) => vec![*x as f64],
+        ParamValue::Vec3(a) => a.to_vec(),
+        _ => Vec::new(),
+    }
+}
+
+impl Curve {
+    /// Reads `{"keys": [...]}` for a parameter; `convert` turns one RON value into a
+    /// checked value of the parameter (the loader's own conversion and range check).
+    pub fn parse(
+        spec: &ParamSpec,
+        v: &ron::Value,
+        convert: impl Fn(&ron::Value) -> Result<ParamValue, String>,
+    ) -> Result<Self, String> {
+        if !keyable(spec) {
+            return Err(format!(
+                "`{}` cannot be keyed: only float, integer and vector parameters can",
+                spec.name
+            ));
+        }
+        if !spec.live {
+            return Err(format!(
+                "`{}` cannot be keyed: changing it resets the simulation (only live parameters can be animated)",
+                spec.name
+            ));
+        }
+        let ron::Value::Map(m) = v else {
+            return Err("expected {\"keys\": [(frame, value), ...]}".into());
+        };
+        let mut keys_v = None;
+        for (k, val) in m.iter() {
+            match k {
+                ron::Value::String(s) if s == "keys" => keys_v = Some(val),
+                other => {
+                    return Err(format!(
+                        "unknown entry {other:?} in a keyed parameter (it takes \"keys\")"
+                    ));
+                }
+            }
+        }
+        let Some(ron::Value::Seq(list)) = keys_v else {
+            return Err(
+                "\"keys\" must be a list of (frame, value) or (frame, value, interpolation)".into(),
+            );
+        };
+        if list.is_empty() {
+            return Err("a keyed parameter needs at least one key".into());
+        }
+        let mut keys: Vec<Key> = Vec::new();
+        for (i, item) in list.iter().enumerate() {
+            let ron::Value::Seq(t) = item else {
+                return Err(format!(
+                    "key {}: expected (frame, value[, interpolation])",
+                    i + 1
+                ));
+            };
+            if !(2..=3).contains(&t.len()) {
+                return Err(format!(
+                    "key {}: expected (frame, value[, interpolation])",
+                    i + 1
+                ));
+            }
+            let frame = match &t[0] {
+                ron::Value::Number(n) => n.into_f64(),
+                _ => return Err(format!("key {}: the frame must be a number", i + 1)),
+            };
+            if !frame.is_finite() {
+                return Err(format!("key {}: frame {frame} is not finite", i + 1));
+            }
+            let value =
+                convert(&t[1]).map_err(|e| format!("key {} (frame {frame}): {e}", i + 1))?;
+            let interp = match t.get(2) {
+                None => Interp::Linear,
+                Some(ron::Value::String(s)) => Interp::parse(s).ok_or_else(|| {
+                    format!(
+                        "key {}: interpolation `{s}`: use \"constant\", \"linear\" or \"smooth\"",
+                        i + 1
+                    )
+                })?,
+                Some(_) => {
+                    return Err(format!(
+                        "key {}: the interpolation must be a quoted name",
+                        i + 1
+                    ));
+                }
+            };
+            if let Some(prev) = keys.last() {
+                if frame == prev.frame {
+                    return Err(format!("key {}: frame {frame} is keyed twice", i + 1));
+                }
+                if frame < prev.frame {
+                    return Err(format!(
+                        "key {}: frame {frame} comes after frame {}; keys must be in frame order",
+                        i + 1,
+                        prev.frame
+                    ));
+                }
+            }
+            keys.push(Key {
+                frame,
+                value,
+                interp,
+            });
+        }
+        Ok(Self { keys })
+    }
+
+    /// The value at `frame` (`spec` says the type and range; smooth overshoot is clamped).
+    pub fn at(&self, spec: &ParamSpec, frame: f64) -> ParamValue {
+        let k = &self.keys;
+        let first = &k[0];
+        if frame <= first.frame || k.len() == 1 {
+            return first.value.clone();
+        }
+        let last = k.last().expect("at least one key");
+        if frame >= last.frame {
+            return last.value.clone();
+        }
+        let i = k.partition_point(|key| key.frame <= frame) - 1;
+        let (a, b) = (&k[i], &k[i + 1]);
+        let t = (frame - a.frame) / (b.frame - a.frame);
+        let (va, vb) = (components(&a.value), components(&b.value));
+        let out: Vec<f64> = match a.interp {
+            Interp::Constant => va.clone(),
+            Interp::Linear => va.iter().zip(&vb).map(|(x, y)| x + (y - x) * t).collect(),
+            Interp::Smooth => {
+                // Catmull-Rom tangents (one-sided at the ends), per unit frame
+                let slope = |j: usize, c: usize| -> f64 {
+                    let (lo, hi) = (j.saturating_sub(1), (j + 1).min(k.len() - 1));
+                    let (pl, ph) = (components(&k[lo].value)[c], components(&k[hi].value)[c]);
+                    (ph - pl) / (k[hi].frame - k[lo].frame)
+                };
+                let h = b.frame - a.frame;
+                let (t2, t3) = (t * t, t * t * t);
+                (0..va.len())
+                    .map(|c| {
+                        (2.0 * t3 - 3.0 * t2 + 1.0) * va[c]
+                            + (t3 - 2.0 * t2 + t) * h * slope(i, c)
+                            + (-2.0 * t3 + 3.0 * t2) * vb[c]
+                            + (t3 - t2) * h * slope(i + 1, c)
+                    })
+                    .collect()
+            }
+        };
+        let clamp = |x: f64| match &spec.kind {
+            ParamKind::Float { min, max } | ParamKind::Vec3 { min, max } => x.clamp(*min, *max),
+            ParamKind::Int { min, max } => x.round().clamp(*min as f64, *max as f64),
+            _ => x,
+        };
+        match &a.value {
+            ParamValue::Float(_) => ParamValue::Float(clamp(out[0])),
+            ParamValue::Int(_) => ParamValue::Int(clamp(out[0]) as i64),
+            ParamValue::Vec3(_) => ParamValue::Vec3([clamp(out[0]), clamp(out[1]), clamp(out[2])]),
+            other => other.clone(),
+        }
+    }
+
+    /// The curve as a RON value, as the file holds it.
+    pub fn to_ron(&self, value: impl Fn(&ParamValue) -> ron::Value) -> ron::Value {
+        let keys = self
+            .keys
+            .iter()
+            .map(|k| {
+                let mut t = vec![ron::Value::Number(k.frame.into()), value(&k.value)];
+                if k.interp != Interp::Linear {
+                    t.push(ron::Value::String(k.interp.name().into()));
+                }
+                ron::Value::Seq(t)
+            })
+            .collect();
+        let mut m = ron::Map::new();
+        m.insert(ron::Value::String("keys".into()), ron::Value::Seq(keys));
+        ron::Value::Map(m)
+    }
+}

@@ -1,0 +1,197 @@
+//! Keyframed parameters: curves read strictly from the file and from --set, evaluated at
+//! each frame, saved back as written; a keyed parameter changes the output exactly at
+//! its keys; runs stay bit-identical on any thread count and after a resume.
+
+mod common;
+
+use common::{assert_success, graph, run};
+use gasfx::graph::keys::{Curve, Interp};
+use gasfx::graph::{self, ParamValue};
+use gasfx::runtime::Executor;
+
+fn rate_spec() -> &'static gasfx::graph::ParamSpec {
+    graph::find_spec("emitter").unwrap().param("rate").unwrap()
+}
+
+fn curve(text: &str) -> Result<Curve, String> {
+    let spec = graph::find_spec("grid")
+        .unwrap()
+        .param("vorticity")
+        .unwrap();
+    let v: ron::Value = ron::from_str(text).unwrap();
+    Curve::parse(spec, &v, |v| match v {
+        ron::Value::Number(n) => Ok(ParamValue::Float(n.into_f64())),
+        _ => Err("expected a number".into()),
+    })
+}
+
+#[test]
+fn curves_hold_interpolate_and_pass_through_their_keys() {
+    let spec = graph::find_spec("grid")
+        .unwrap()
+        .param("vorticity")
+        .unwrap();
+    let c = curve(r#"{"keys": [(1, 0.1), (5, 0.5, "constant"), (9, 0.9, "smooth"), (13, 0.1)]}"#)
+        .unwrap();
+    assert_eq!(c.keys[1].interp, Interp::Constant);
+    let at = |f: f64| match c.at(spec, f) {
+        ParamValue::Float(x) => x,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(at(-3.0), 0.1, "before the first key: its value");
+    assert!((at(3.0) - 0.3).abs() < 1e-12, "linear halfway");
+    assert_eq!(at(7.0), 0.5, "constant holds to the next key");
+    assert_eq!(at(9.0), 0.9);
+    assert_eq!(at(13.0), 0.1);
+    assert_eq!(at(40.0), 0.1, "after the last key: its value");
+    // smooth: through the keys, and continuous in slope at the key it leaves
+    let d = 1e-4;
+    let slope_out = (at(9.0 + d) - at(9.0)) / d;
+    let (k_lo, k_hi) = ((0.5, 5.0), (0.1, 13.0));
+    let catmull = (k_hi.0 - k_lo.0) / (k_hi.1 - k_lo.1);
+    assert!(
+        (slope_out - catmull).abs() < 1e-3,
+        "{slope_out} vs {catmull}"
+    );
+    // a smooth segment that would dip below the range is clamped to it (vorticity ≥ 0)
+    let dip = curve(r#"{"keys": [(1, 0.0, "smooth"), (2, 0.0, "smooth"), (3, 1.0)]}"#).unwrap();
+    let raw = {
+        // the Hermite value itself: 0 + 0 + (t³ − t²)·h·slope, slope 0.5 at the 2nd key
+        let t: f64 = 0.5;
+        (t * t * t - t * t) * 0.5
+    };
+    assert!(raw < 0.0);
+    assert_eq!(dip.at(spec, 1.5), ParamValue::Float(0.0));
+    // an integer curve rounds
+    let rate: ron::Value = ron::from_str(r#"{"keys": [(1, 10), (4, 20)]}"#).unwrap();
+    let c = Curve::parse(rate_spec(), &rate, |v| match v {
+        ron::Value::Number(n) => Ok(ParamValue::Int(n.into_f64() as i64)),
+        _ => Err("expected an integer".into()),
+    })
+    .unwrap();
+    assert_eq!(c.at(rate_spec(), 2.0), ParamValue::Int(13));
+}
+
+#[test]
+fn bad_keys_are_refused_with_the_place_and_the_reason() {
+    let src = std::fs::read_to_string(common::graph_path("jet")).unwrap();
+    let keyed =
+        |value: &str| src.replace("\"vorticity\": 0.05,", &format!("\"vorticity\": {value},"));
+    assert!(
+        src.contains("\"vorticity\": 0.05,"),
+        "the jet's vorticity line"
+    );
+    for (value, want) in [
+        (r#"{"keys": [(5, 0.1), (2, 0.2)]}"#, "frame order"),
+        (r#"{"keys": [(5, 0.1), (5, 0.2)]}"#, "keyed twice"),
+        (r#"{"keys": [(1, 0.1), (9, 500.0)]}"#, "key 2"),
+        (
+            r#"{"keys": [(1, 0.1), (9, 0.2, "bouncy")]}"#,
+            "interpolation",
+        ),
+        (r#"{"keys": []}"#, "at least one key"),
+        (r#"{"keys": [(1, 0.1)], "speed": 2}"#, "unknown entry"),
+        (r#"{"keys": [(1, "a")]}"#, "key 1"),
+    ] {
+        let e = graph::load_str(&keyed(value), "jet.ron").unwrap_err();
+        let text = e.to_string();
+        assert!(text.contains(want), "{value}: {text}");
+        assert!(
+            text.contains("jet.ron:") && e.param.as_deref() == Some("vorticity"),
+            "{text}"
+        );
+    }
+    // a parameter that resets the simulation cannot be keyed
+    let reset = src.replace(
+        "\"speed\": 3.51,",
+        r#""speed": {"keys": [(1, 3.5), (9, 2.0)]},"#,
+    );
+    assert_ne!(reset, src);
+    let e = graph::load_str(&reset, "jet.ron").unwrap_err().to_string();
+    assert!(e.contains("cannot be keyed") && e.contains("live"), "{e}");
+}
+
+#[test]
+fn a_keyed_rate_changes_the_emission_exactly_at_its_key_and_saves_as_written() {
+    let mut g = graph::load_file(&common::graph_path("jet")).unwrap();
+    graph::apply_override(
+        &mut g,
+        r#"emitter.rate={"keys": [(1, 20, "constant"), (3, 60)]}"#,
+    )
+    .unwrap();
+    assert!(g.animated());
+    // saved and loaded back unchanged
+    let text = g.to_ron();
+    assert!(text.contains(r#""keys""#), "{text}");
+    assert_eq!(graph::load_str(&text, "jet.ron").unwrap(), g);
+    let s = gasfx::compile::compile(&g, "jet", 0.25).unwrap();
+    let k = s.setup.substeps as usize;
+    let mut e = Executor::new(s);
+    let emitted: Vec<usize> = (0..5).map(|_| e.step().unwrap().emitted).collect();
+    assert_eq!(emitted, [20 * k, 20 * k, 60 * k, 60 * k, 60 * k], "K = {k}");
+    // a constant --set replaces the keys
+    graph::apply_override(&mut g, "emitter.rate=30").unwrap();
+    assert!(!g.animated());
+}
+
+#[test]
+fn animated_runs_are_the_same_bits_on_any_thread_count_and_after_a_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = |out: &std::path::Path, frames: &str, threads: &str| -> Vec<String> {
+        [
+            "run",
+            &graph("jet"),
+            "--scale",
+            "0.25",
+            "--frames",
+            frames,
+            "--threads",
+            threads,
+            "--quiet",
+            "--no-render",
+            "--set",
+            r#"grid.vorticity={"keys": [(1, 0.0), (6, 0.4, "smooth"), (8, 0.1)]}"#,
+            "--set",
+            r#"emitter.rate={"keys": [(1, 10), (5, 70)]}"#,
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let hashes = |out: &std::path::Path| -> Vec<String> {
+        common::stats_lines(out)
+            .iter()
+            .map(|v| v["density_hash"].as_str().unwrap().to_string())
+            .collect()
+    };
+    let (a, b, c) = (
+        dir.path().join("a"),
+        dir.path().join("b"),
+        dir.path().join("c"),
+    );
+    assert_success(&run(&args(&a, "1-8", "1")));
+    assert_success(&run(&args(&b, "1-8", "2")));
+    assert_eq!(hashes(&a), hashes(&b), "1 and 2 threads");
+    assert_success(&run(&args(&c, "1-4", "2")));
+    let mut again = args(&c, "1-8", "2");
+    again.push("--resume".into());
+    assert_success(&run(&again));
+    assert_eq!(hashes(&c), hashes(&a), "resumed after frame 4");
+    // and the keys did something: not the run without them
+    let plain = dir.path().join("plain");
+    assert_success(&run(&[
+        "run",
+        &graph("jet"),
+        "--scale",
+        "0.25",
+        "--frames",
+        "1-8",
+        "--quiet",
+        "--no-render",
+        "--out",
+        plain.to_str().unwrap(),
+    ]));
+    assert_ne!(hashes(&plain), hashes(&a));
+}
