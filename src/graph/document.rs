@@ -306,8 +306,9 @@ impl Graph {
         for n in &mut g.nodes {
             for (name, curve) in n.keys.clone() {
                 let spec = n.spec().param(&name).expect("keys name parameters");
-                let v = curve.at(spec, frame);
-                n.set(&name, v).expect("a curve's values are in range");
+                // values are clamped to the range, so this cannot fail for finite keys; a
+                // value it refused would leave the constant (the first key's value)
+                let _ = n.set(&name, curve.at(spec, frame));
             }
         }
         g
