@@ -100,6 +100,8 @@ pub struct Animation {
 pub struct Schedule {
     /// Set where parameters are keyed: the graph to evaluate at each frame.
     pub animation: Option<std::sync::Arc<Animation>>,
+    /// Ids of the bypassed nodes.
+    pub bypassed: Vec<String>,
     pub name: String,
     pub setup: SimulationSetup,
     pub images: Vec<ImageOutput>,
@@ -262,6 +264,12 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
                 scale,
             })
         }),
+        bypassed: g
+            .nodes
+            .iter()
+            .filter(|n| n.bypass)
+            .map(|n| n.id.clone())
+            .collect(),
         name: g.name.clone(),
         setup: part.setup,
         images,
@@ -285,6 +293,21 @@ impl Schedule {
             "schedule for `{}`: frames {}-{}",
             self.name, self.frames.0, self.frames.1
         );
+        if !self.bypassed.is_empty() {
+            let _ = writeln!(o, "bypassed: {}", self.bypassed.join(", "));
+        }
+        if let Some(a) = &self.animation {
+            for n in &a.graph.nodes {
+                for (name, c) in &n.keys {
+                    let keys: Vec<String> = c
+                        .keys
+                        .iter()
+                        .map(|k| format!("{}: {} {}", k.frame, k.value.display(), k.interp.name()))
+                        .collect();
+                    let _ = writeln!(o, "keyed {}.{name}: {}", n.id, keys.join(", "));
+                }
+            }
+        }
         let _ = writeln!(
             o,
             "grid {}x{}x{} cells ({} total), dx {} m, domain {:?} m from {:?}, dt {:.5} s",

@@ -25,6 +25,10 @@ fn a_bypassed_stage_passes_its_input_through() {
     let s = compile::compile(&bypassed(g.clone(), "drag"), "jet", 0.25).unwrap();
     assert!(s.setup.coupling.drag.is_none(), "no drag");
     assert!(
+        s.describe().contains("bypassed: drag"),
+        "gasfx check says so"
+    );
+    assert!(
         s.setup.coupling.convert.is_some(),
         "the converter still converts"
     );

@@ -129,6 +129,12 @@ fn a_keyed_rate_changes_the_emission_exactly_at_its_key_and_saves_as_written() {
     let mut e = Executor::new(s);
     let emitted: Vec<usize> = (0..5).map(|_| e.step().unwrap().emitted).collect();
     assert_eq!(emitted, [20 * k, 20 * k, 60 * k, 60 * k, 60 * k], "K = {k}");
+    // `gasfx check` lists the keys
+    let text = gasfx::compile::compile(&g, "jet", 0.25).unwrap().describe();
+    assert!(
+        text.contains("keyed emitter.rate: 1: 20 constant, 3: 60 linear"),
+        "{text}"
+    );
     // a constant --set replaces the keys
     graph::apply_override(&mut g, "emitter.rate=30").unwrap();
     assert!(!g.animated());
