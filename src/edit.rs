@@ -157,6 +157,68 @@ pub fn set_param(g: &mut Graph, node: &str, name: &str, value: ParamValue) -> Re
     n.set(name, v).map_err(Refused)
 }
 
+/// Keys parameter `name` of `node` at `frame` with `value` (replacing a key there; the
+/// first key of an unkeyed parameter makes it keyed). Only live float, integer and
+/// vector parameters can be keyed.
+pub fn set_key(
+    g: &mut Graph,
+    node: &str,
+    name: &str,
+    frame: f64,
+    value: ParamValue,
+) -> Result<(), Refused> {
+    use crate::graph::keys::{Curve, Interp, Key, keyable};
+    let Some(n) = g.node_mut(node) else {
+        return refuse(format!("no node `{node}`"));
+    };
+    let Some(spec) = n.spec().param(name) else {
+        return refuse(format!("node `{node}` has no parameter `{name}`"));
+    };
+    if !keyable(spec) || !spec.live {
+        return refuse(format!(
+            "{node}.{name} cannot be keyed (only live numbers and vectors)"
+        ));
+    }
+    let value = check_value(spec, value).map_err(|e| Refused(format!("{node}.{name}: {e}")))?;
+    let mut curve = n.curve(name).cloned().unwrap_or(Curve { keys: Vec::new() });
+    match curve.keys.iter_mut().find(|k| k.frame == frame) {
+        Some(k) => k.value = value,
+        None => {
+            let at = curve.keys.partition_point(|k| k.frame < frame);
+            curve.keys.insert(
+                at,
+                Key {
+                    frame,
+                    value,
+                    interp: Interp::Linear,
+                },
+            );
+        }
+    }
+    n.set_curve(name, Some(curve)).map_err(Refused)
+}
+
+/// Removes the key of `node.name` at `frame`; the last key removed leaves the
+/// parameter a constant (that key's value).
+pub fn remove_key(g: &mut Graph, node: &str, name: &str, frame: f64) -> Result<(), Refused> {
+    let Some(n) = g.node_mut(node) else {
+        return refuse(format!("no node `{node}`"));
+    };
+    let Some(mut curve) = n.curve(name).cloned() else {
+        return refuse(format!("{node}.{name} is not keyed"));
+    };
+    let Some(i) = curve.keys.iter().position(|k| k.frame == frame) else {
+        return refuse(format!("{node}.{name} has no key at frame {frame}"));
+    };
+    let removed = curve.keys.remove(i);
+    if curve.keys.is_empty() {
+        n.set_curve(name, None).map_err(Refused)?;
+        n.set(name, removed.value).map_err(Refused)
+    } else {
+        n.set_curve(name, Some(curve)).map_err(Refused)
+    }
+}
+
 /// Bypasses node `node` (or turns its bypass off).
 pub fn set_bypass(g: &mut Graph, node: &str, on: bool) -> Result<(), Refused> {
     let Some(n) = g.node_mut(node) else {

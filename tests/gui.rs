@@ -461,3 +461,36 @@ fn the_inspector_shows_a_keyed_parameter_as_keyed() {
         "the keyed label"
     );
 }
+
+/// The inspector's key button keys a parameter at the shown frame, and unkey takes the
+/// key back out (each one undo step).
+#[test]
+fn the_key_button_keys_a_parameter_and_unkey_removes_it() {
+    let doc = Document::open(Path::new("graphs/jet.ron")).unwrap();
+    let mut h = harness(doc);
+    h.state_mut().inspected = Some("grid".into());
+    h.run();
+    // the grid's live numbers in order: buoyancy_smoke, buoyancy_temperature, vorticity
+    h.get_all_by_label("key")
+        .nth(2)
+        .expect("a key button per live number")
+        .click();
+    h.run();
+    let c = h
+        .state()
+        .doc
+        .graph
+        .node("grid")
+        .unwrap()
+        .curve("vorticity")
+        .cloned();
+    let c = c.expect("vorticity is keyed");
+    assert_eq!(c.keys.len(), 1);
+    assert_eq!(
+        c.keys[0].frame, 1.0,
+        "at the shown frame (nothing simulated: 1)"
+    );
+    h.get_by_label("unkey").click();
+    h.run();
+    assert!(!h.state().doc.graph.animated(), "unkey leaves a constant");
+}

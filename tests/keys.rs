@@ -201,3 +201,37 @@ fn animated_runs_are_the_same_bits_on_any_thread_count_and_after_a_resume() {
     ]));
     assert_ne!(hashes(&plain), hashes(&a));
 }
+
+/// The editor's keying: a key at a frame makes a parameter keyed, another key at another
+/// frame is inserted in order, one at the same frame replaces it; removing keys takes the
+/// parameter back to a constant; a parameter that resets the simulation is refused.
+#[test]
+fn keys_set_from_the_editor_insert_replace_and_remove() {
+    use gasfx::edit::{remove_key, set_key};
+    let mut g = graph::load_file(&common::graph_path("jet")).unwrap();
+    set_key(&mut g, "grid", "vorticity", 10.0, ParamValue::Float(0.2)).unwrap();
+    set_key(&mut g, "grid", "vorticity", 1.0, ParamValue::Float(0.0)).unwrap();
+    set_key(&mut g, "grid", "vorticity", 10.0, ParamValue::Float(0.3)).unwrap();
+    let c = g.node("grid").unwrap().curve("vorticity").unwrap().clone();
+    let frames: Vec<f64> = c.keys.iter().map(|k| k.frame).collect();
+    assert_eq!(frames, [1.0, 10.0]);
+    assert_eq!(c.keys[1].value, ParamValue::Float(0.3), "replaced");
+    // it loads back as saved
+    assert_eq!(graph::load_str(&g.to_ron(), "jet.ron").unwrap(), g);
+    assert!(
+        set_key(&mut g, "grid", "vorticity", 5.0, ParamValue::Float(500.0)).is_err(),
+        "range"
+    );
+    assert!(
+        set_key(&mut g, "emitter", "speed", 5.0, ParamValue::Float(2.0)).is_err(),
+        "reset-only"
+    );
+    remove_key(&mut g, "grid", "vorticity", 1.0).unwrap();
+    remove_key(&mut g, "grid", "vorticity", 10.0).unwrap();
+    assert!(!g.animated());
+    assert_eq!(
+        g.node("grid").unwrap().get("vorticity"),
+        Some(&ParamValue::Float(0.3))
+    );
+    assert!(remove_key(&mut g, "grid", "vorticity", 10.0).is_err());
+}

@@ -67,6 +67,17 @@ impl App {
                 Ok(())
             }),
             Action::Bypass(node, on) => self.doc.edit(|g| edit::set_bypass(g, &node, on)),
+            Action::Key {
+                node,
+                name,
+                frame,
+                value,
+            } => self
+                .doc
+                .edit(|g| edit::set_key(g, &node, &name, frame, value)),
+            Action::Unkey { node, name, frame } => {
+                self.doc.edit(|g| edit::remove_key(g, &node, &name, frame))
+            }
             Action::SetParam {
                 node,
                 name,

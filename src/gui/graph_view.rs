@@ -40,6 +40,19 @@ pub enum Action {
     },
     /// Turn a node's bypass on or off.
     Bypass(String, bool),
+    /// Key a parameter at a frame (set or replace the key).
+    Key {
+        node: String,
+        name: String,
+        frame: f64,
+        value: ParamValue,
+    },
+    /// Remove a parameter's key at a frame.
+    Unkey {
+        node: String,
+        name: String,
+        frame: f64,
+    },
     Inspect(String),
 }
 

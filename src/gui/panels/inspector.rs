@@ -20,6 +20,12 @@ impl App {
             return;
         };
         let spec = node.spec();
+        // the frame keys are set at: the one shown (the newest while simulating)
+        let frame = self
+            .shown
+            .or(self.timeline.latest().map(|f| f.frame))
+            .unwrap_or(1)
+            .max(1);
         ui.label(egui::RichText::new(format!("{id} · {}", spec.kind)).strong());
         ui.label(egui::RichText::new(spec.description).weak());
         if let Some(e) = self.errors.get(&id) {
@@ -92,33 +98,71 @@ impl App {
             ui.label(egui::RichText::new("Parameters").strong());
             for ps in &spec.params {
                 let Some(v) = node.get(ps.name) else { continue };
+                let keyable = ps.live && crate::graph::keys::keyable(ps);
                 if let Some(c) = node.curve(ps.name) {
-                    // keyed in the file (or by --set): its value comes from the curve at
-                    // each frame; the constant widget would not change it
-                    let (a, b) = (c.keys[0].frame, c.keys[c.keys.len() - 1].frame);
-                    let unit = if ps.unit.is_empty() {
-                        String::new()
-                    } else {
-                        format!(" ({})", ps.unit)
-                    };
-                    ui.label(format!(
-                        "{}{unit}: keyed, {} key{} over frames {a}–{b}",
-                        ps.name,
-                        c.keys.len(),
-                        if c.keys.len() == 1 { "" } else { "s" }
-                    ))
-                    .on_hover_text(
-                        c.keys
-                            .iter()
-                            .map(|k| format!("frame {}: {} ({})", k.frame, k.value.display(), k.interp.name()))
-                            .collect::<Vec<_>>()
-                            .join("\n"),
-                    );
+                    // keyed: the widget shows and edits the value at the current frame
+                    // (an edit sets the key there); unkey removes that key
+                    let here = c.at(ps, frame as f64);
+                    let key_here = c.keys.iter().any(|k| k.frame == frame as f64);
+                    let tip = c
+                        .keys
+                        .iter()
+                        .map(|k| format!("frame {}: {} ({})", k.frame, k.value.display(), k.interp.name()))
+                        .collect::<Vec<_>>()
+                        .join("\n");
+                    ui.horizontal(|ui| {
+                        let (a, b) = (c.keys[0].frame, c.keys[c.keys.len() - 1].frame);
+                        ui.label(format!(
+                            "{}: keyed, {} key{} over frames {a}–{b}",
+                            ps.name,
+                            c.keys.len(),
+                            if c.keys.len() == 1 { "" } else { "s" }
+                        ))
+                        .on_hover_text(tip);
+                        if key_here
+                            && ui
+                                .small_button("unkey")
+                                .on_hover_text(format!("remove the key at frame {frame}"))
+                                .clicked()
+                        {
+                            actions.push(Action::Unkey {
+                                node: id.clone(),
+                                name: ps.name.to_string(),
+                                frame: frame as f64,
+                            });
+                        }
+                    });
+                    if let Some((value, _)) =
+                        params::widget(ui, ps, &here, egui::Id::new(("inspector-key", &id, ps.name)))
+                    {
+                        actions.push(Action::Key {
+                            node: id.clone(),
+                            name: ps.name.to_string(),
+                            frame: frame as f64,
+                            value,
+                        });
+                    }
                     continue;
                 }
-                if let Some((value, continuous)) =
-                    params::widget(ui, ps, v, egui::Id::new(("inspector", &id, ps.name)))
-                {
+                let edited = ui
+                    .horizontal(|ui| {
+                        if keyable
+                            && ui
+                                .small_button("key")
+                                .on_hover_text(format!("key {} at frame {frame}", ps.name))
+                                .clicked()
+                        {
+                            actions.push(Action::Key {
+                                node: id.clone(),
+                                name: ps.name.to_string(),
+                                frame: frame as f64,
+                                value: v.clone(),
+                            });
+                        }
+                        params::widget(ui, ps, v, egui::Id::new(("inspector", &id, ps.name)))
+                    })
+                    .inner;
+                if let Some((value, continuous)) = edited {
                     actions.push(Action::SetParam {
                         node: id.clone(),
                         name: ps.name.to_string(),
