@@ -284,13 +284,18 @@ pub fn restore_bytes(
 
 /// Frames that have a checkpoint file in `out`, ascending.
 pub fn frames_on_disk(out: &Path) -> Vec<i64> {
+    frames_named(out, "state.", ".gfxc")
+}
+
+/// Frames of the files `<prefix><frame><suffix>` in `out`'s cache, ascending.
+pub(crate) fn frames_named(out: &Path, prefix: &str, suffix: &str) -> Vec<i64> {
     let mut v: Vec<i64> = std::fs::read_dir(cache_dir(out))
         .into_iter()
         .flatten()
         .filter_map(|e| {
             let name = e.ok()?.file_name().into_string().ok()?;
-            name.strip_prefix("state.")?
-                .strip_suffix(".gfxc")?
+            name.strip_prefix(prefix)?
+                .strip_suffix(suffix)?
                 .parse()
                 .ok()
         })

@@ -58,11 +58,6 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     Ok(())
 }
 
-/// `frames/<name>.<frame:04>.png`, the naming farm tools expect.
-pub fn frame_path(out: &Path, name: &str, frame: i64) -> PathBuf {
-    out.join("frames").join(format!("{name}.{frame:04}.png"))
-}
-
 /// Encodes an RGB image as PNG in memory and writes it atomically.
 pub fn write_png(path: &Path, img: &image::RgbImage) -> std::io::Result<()> {
     let mut buf = Vec::new();
@@ -71,8 +66,8 @@ pub fn write_png(path: &Path, img: &image::RgbImage) -> std::io::Result<()> {
     atomic_write(path, &buf)
 }
 
-/// `frames/<name>.<frame:04>.<ext>`.
-pub fn frame_path_ext(out: &Path, name: &str, frame: i64, ext: &str) -> PathBuf {
+/// `frames/<name>.<frame:04>.<ext>`, the naming farm tools expect.
+pub fn frame_path(out: &Path, name: &str, frame: i64, ext: &str) -> PathBuf {
     out.join("frames").join(format!("{name}.{frame:04}.{ext}"))
 }
 
@@ -188,7 +183,7 @@ mod tests {
         assert_ne!(density_hash(&a), density_hash(&b));
         assert_eq!(density_hash(&a), density_hash(&a.clone()));
         assert_eq!(
-            frame_path(Path::new("o"), "beauty", 7),
+            frame_path(Path::new("o"), "beauty", 7, "png"),
             Path::new("o/frames/beauty.0007.png")
         );
     }

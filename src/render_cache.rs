@@ -9,7 +9,7 @@
 //! the fields' raw values (f32; the solids as bytes), then the xxh3-64 of everything
 //! before it. Like checkpoints they are read only by the gasfx build that wrote them.
 
-use crate::checkpoint::{CheckpointError, cache_dir, open, setup_hash, take_f32};
+use crate::checkpoint::{CheckpointError, cache_dir, frames_named, open, setup_hash, take_f32};
 use crate::compile::{Schedule, VolumeFormat};
 use crate::runtime::Executor;
 use crate::sim::channels::Channel;
@@ -34,19 +34,7 @@ pub fn path_for(out: &Path, frame: i64) -> PathBuf {
 
 /// Frames that have a render cache in `out`, ascending.
 pub fn frames_on_disk(out: &Path) -> Vec<i64> {
-    let mut v: Vec<i64> = std::fs::read_dir(cache_dir(out))
-        .into_iter()
-        .flatten()
-        .filter_map(|e| {
-            let name = e.ok()?.file_name().into_string().ok()?;
-            name.strip_prefix("render.")?
-                .strip_suffix(".gfxr")?
-                .parse()
-                .ok()
-        })
-        .collect();
-    v.sort_unstable();
-    v
+    frames_named(out, "render.", ".gfxr")
 }
 
 /// The fields a schedule's outputs draw, in payload order (the solids follow).

@@ -202,7 +202,7 @@ impl Executor {
     /// Writes every image and volume output of the current frame.
     fn write_outputs(&self, dir: &Path, frame: i64) -> Result<(), JobError> {
         for out in &self.schedule.images {
-            let p = export::frame_path_ext(dir, &out.name, frame, out.format.extension());
+            let p = export::frame_path(dir, &out.name, frame, out.format.extension());
             let frames = dir.join("frames");
             match out.format {
                 ImageFormat::Png => {

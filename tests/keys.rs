@@ -55,12 +55,7 @@ fn curves_hold_interpolate_and_pass_through_their_keys() {
     );
     // a smooth segment that would dip below the range is clamped to it (vorticity ≥ 0)
     let dip = curve(r#"{"keys": [(1, 0.0, "smooth"), (2, 0.0, "smooth"), (3, 1.0)]}"#).unwrap();
-    let raw = {
-        // the Hermite value itself: 0 + 0 + (t³ − t²)·h·slope, slope 0.5 at the 2nd key
-        let t: f64 = 0.5;
-        (t * t * t - t * t) * 0.5
-    };
-    assert!(raw < 0.0);
+    // (unclamped, the Hermite there is (t³ − t²)·h·0.5 = −0.0625 at t = ½)
     assert_eq!(dip.at(spec, 1.5), ParamValue::Float(0.0));
     // an integer curve rounds
     let rate: ron::Value = ron::from_str(r#"{"keys": [(1, 10), (4, 20)]}"#).unwrap();
