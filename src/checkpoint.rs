@@ -278,6 +278,7 @@ pub fn restore_bytes(
         };
     }
     sim.frame = header.frame;
+    sim.place_moving_solids();
     sim.rebuild_output();
     Ok(header.frame)
 }

@@ -102,6 +102,8 @@ pub struct Schedule {
     pub animation: Option<std::sync::Arc<Animation>>,
     /// Ids of the bypassed nodes.
     pub bypassed: Vec<String>,
+    /// Every keyed parameter with its keys, as `gasfx check` lists them.
+    pub keyed: Vec<String>,
     pub name: String,
     pub setup: SimulationSetup,
     pub images: Vec<ImageOutput>,
@@ -270,6 +272,20 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
             .filter(|n| n.bypass)
             .map(|n| n.id.clone())
             .collect(),
+        keyed: g
+            .nodes
+            .iter()
+            .flat_map(|n| {
+                n.keys.iter().map(|(name, c)| {
+                    let keys: Vec<String> = c
+                        .keys
+                        .iter()
+                        .map(|k| format!("{}: {} {}", k.frame, k.value.display(), k.interp.name()))
+                        .collect();
+                    format!("{}.{name}: {}", n.id, keys.join(", "))
+                })
+            })
+            .collect(),
         name: g.name.clone(),
         setup: part.setup,
         images,
@@ -296,17 +312,8 @@ impl Schedule {
         if !self.bypassed.is_empty() {
             let _ = writeln!(o, "bypassed: {}", self.bypassed.join(", "));
         }
-        if let Some(a) = &self.animation {
-            for n in &a.graph.nodes {
-                for (name, c) in &n.keys {
-                    let keys: Vec<String> = c
-                        .keys
-                        .iter()
-                        .map(|k| format!("{}: {} {}", k.frame, k.value.display(), k.interp.name()))
-                        .collect();
-                    let _ = writeln!(o, "keyed {}.{name}: {}", n.id, keys.join(", "));
-                }
-            }
+        for k in &self.keyed {
+            let _ = writeln!(o, "keyed {k}");
         }
         let _ = writeln!(
             o,
@@ -448,6 +455,16 @@ pub fn change_cost(old: &Graph, new: &Graph) -> ChangeCost {
     for (a, b) in old.nodes.iter().zip(&new.nodes) {
         if a.id != b.id || a.kind != b.kind || a.bypass != b.bypass {
             return ChangeCost::Reset;
+        }
+        if a.keys != b.keys {
+            // a motion track's keys are part of the setup: they reset; a live curve is live
+            let names = a.keys.iter().chain(&b.keys).map(|(n, _)| n);
+            let live = names.map(|n| a.spec().param(n).is_some_and(|p| p.live));
+            if live.clone().all(|l| l) {
+                cost = ChangeCost::Live;
+            } else {
+                return ChangeCost::Reset;
+            }
         }
         for ((name, va), (_, vb)) in a.params.iter().zip(&b.params) {
             if va != vb {

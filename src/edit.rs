@@ -174,9 +174,9 @@ pub fn set_key(
     let Some(spec) = n.spec().param(name) else {
         return refuse(format!("node `{node}` has no parameter `{name}`"));
     };
-    if !keyable(spec) || !spec.live {
+    if !keyable(spec) || !(spec.live || spec.track) {
         return refuse(format!(
-            "{node}.{name} cannot be keyed (only live numbers and vectors)"
+            "{node}.{name} cannot be keyed (only live numbers and vectors, and motion tracks)"
         ));
     }
     let value = check_value(spec, value).map_err(|e| Refused(format!("{node}.{name}: {e}")))?;

@@ -77,6 +77,9 @@ golden_test!(smokestack, 0.5, 6);
 golden_test!(explosion, 0.5, 6);
 golden_test!(missile_fire, 0.25, 5);
 golden_test!(rocket_fire, 0.25, 5);
+golden_test!(rocket_body, 0.25, 5);
+golden_test!(flyby, 0.25, 8);
+golden_test!(missile_tube, 0.5, 5);
 
 #[test]
 fn every_shipped_graph_has_a_golden_test() {

@@ -205,6 +205,8 @@ fn coupled_setup() -> SimulationSetup {
             seed: 9,
             ambient: 1.0,
             fuel: 0.0,
+            path: None,
+            parent: None,
         }],
         substeps: 3,
         grid_steps_per_frame: 1,

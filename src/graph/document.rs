@@ -296,9 +296,14 @@ impl Graph {
             .iter()
             .filter(move |l| l.to.node == id && l.to.port == port)
     }
-    /// Whether any parameter is keyed.
+    /// Whether any live parameter is keyed (the graph is then recompiled at each frame;
+    /// keyed motion tracks are evaluated by the solver itself).
     pub fn animated(&self) -> bool {
-        self.nodes.iter().any(|n| !n.keys.is_empty())
+        self.nodes.iter().any(|n| {
+            n.keys
+                .iter()
+                .any(|(name, _)| n.spec().param(name).is_some_and(|p| p.live))
+        })
     }
     /// This graph with every keyed parameter set to its value at `frame`.
     pub fn at_frame(&self, frame: f64) -> Graph {

@@ -13,28 +13,7 @@
 
 use super::spec::{ParamKind, ParamSpec, ParamValue};
 
-/// How a segment between two keys is filled.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Interp {
-    Constant,
-    Linear,
-    Smooth,
-}
-
-impl Interp {
-    pub fn name(self) -> &'static str {
-        match self {
-            Interp::Constant => "constant",
-            Interp::Linear => "linear",
-            Interp::Smooth => "smooth",
-        }
-    }
-    fn parse(s: &str) -> Option<Self> {
-        [Interp::Constant, Interp::Linear, Interp::Smooth]
-            .into_iter()
-            .find(|i| i.name() == s)
-    }
-}
+pub use crate::sim::motion::Interp;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Key {
@@ -50,7 +29,7 @@ pub struct Curve {
     pub keys: Vec<Key>,
 }
 
-/// Whether a parameter of this kind can be keyed.
+/// Whether a parameter of this kind can be keyed (it must be live or a motion track too).
 pub fn keyable(spec: &ParamSpec) -> bool {
     matches!(
         spec.kind,
@@ -86,7 +65,7 @@ impl Curve {
                 spec.name
             ));
         }
-        if !spec.live {
+        if !spec.live && !spec.track {
             return Err(format!(
                 "`{}` cannot be keyed: changing it resets the simulation (only live parameters can be animated)",
                 spec.name
@@ -184,32 +163,20 @@ impl Curve {
         if frame >= last.frame {
             return last.value.clone();
         }
-        let i = k.partition_point(|key| key.frame <= frame) - 1;
-        let (a, b) = (&k[i], &k[i + 1]);
-        let t = (frame - a.frame) / (b.frame - a.frame);
-        let (va, vb) = (components(&a.value), components(&b.value));
-        let out: Vec<f64> = match a.interp {
-            Interp::Constant => va.clone(),
-            Interp::Linear => va.iter().zip(&vb).map(|(x, y)| x + (y - x) * t).collect(),
-            Interp::Smooth => {
-                // Catmull-Rom tangents (one-sided at the ends), per unit frame
-                let slope = |j: usize, c: usize| -> f64 {
-                    let (lo, hi) = (j.saturating_sub(1), (j + 1).min(k.len() - 1));
-                    let (pl, ph) = (components(&k[lo].value)[c], components(&k[hi].value)[c]);
-                    (ph - pl) / (k[hi].frame - k[lo].frame)
-                };
-                let h = b.frame - a.frame;
-                let (t2, t3) = (t * t, t * t * t);
-                (0..va.len())
-                    .map(|c| {
-                        (2.0 * t3 - 3.0 * t2 + 1.0) * va[c]
-                            + (t3 - 2.0 * t2 + t) * h * slope(i, c)
-                            + (-2.0 * t3 + 3.0 * t2) * vb[c]
-                            + (t3 - t2) * h * slope(i + 1, c)
-                    })
-                    .collect()
-            }
+        let three = |v: &ParamValue| {
+            let c = components(v);
+            [
+                c.first().copied().unwrap_or(0.0),
+                c.get(1).copied().unwrap_or(0.0),
+                c.get(2).copied().unwrap_or(0.0),
+            ]
         };
+        let out = crate::sim::motion::interpolate(
+            k.len(),
+            |i| (k[i].frame, three(&k[i].value), k[i].interp),
+            frame,
+        );
+        let a = &k[k.partition_point(|key| key.frame <= frame) - 1];
         let clamp = |x: f64| match &spec.kind {
             ParamKind::Float { min, max } | ParamKind::Vec3 { min, max } => x.clamp(*min, *max),
             ParamKind::Int { min, max } => x.round().clamp(*min as f64, *max as f64),
@@ -221,6 +188,24 @@ impl Curve {
             ParamValue::Vec3(_) => ParamValue::Vec3([clamp(out[0]), clamp(out[1]), clamp(out[2])]),
             other => other.clone(),
         }
+    }
+
+    /// The curve of a vector parameter as a track the solver evaluates in time (None for a
+    /// curve of another type).
+    pub fn track(&self) -> Option<crate::sim::motion::Track> {
+        let keys = self
+            .keys
+            .iter()
+            .map(|k| match k.value {
+                ParamValue::Vec3(a) => Some(crate::sim::motion::TrackKey {
+                    frame: k.frame,
+                    value: glam::Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32),
+                    interp: k.interp,
+                }),
+                _ => None,
+            })
+            .collect::<Option<Vec<_>>>()?;
+        Some(crate::sim::motion::Track { keys })
     }
 
     /// The curve as a RON value, as the file holds it.

@@ -109,6 +109,17 @@ pub struct ParamSpec {
     /// Changes take effect at the next frame of a running simulation; otherwise the
     /// simulation is reset.
     pub live: bool,
+    /// A motion parameter: changing its constant resets, but it may be keyed, and the
+    /// solver evaluates the curve in continuous time (`sim::motion::Track`).
+    pub track: bool,
+}
+
+/// When a parameter's change takes effect (the parameter constructors' argument).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Update {
+    Live,
+    Reset,
+    Track,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -206,7 +217,13 @@ pub fn markdown() -> String {
                     kind_text(&p.kind),
                     p.default.display(),
                     p.unit,
-                    if p.live { "yes" } else { "reset" },
+                    if p.live {
+                        "yes"
+                    } else if p.track {
+                        "reset; keys run in time"
+                    } else {
+                        "reset"
+                    },
                     p.description
                 );
             }

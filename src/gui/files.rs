@@ -51,6 +51,18 @@ pub const SCENES: &[(&str, &str)] = &[
         "Rocket, burning",
         include_str!("../../graphs/rocket_fire.ron"),
     ),
+    (
+        "Rocket with its rising body",
+        include_str!("../../graphs/rocket_body.ron"),
+    ),
+    (
+        "Missile from a launch tube (mesh)",
+        include_str!("../../graphs/missile_tube.ron"),
+    ),
+    (
+        "Fly-by (keyed path)",
+        include_str!("../../graphs/flyby.ron"),
+    ),
 ];
 
 /// Something that would drop unsaved changes, waiting for the artist's answer.

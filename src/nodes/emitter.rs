@@ -1,8 +1,8 @@
 //! `emitter`: SPH particles born each particle substep and/or in one burst, from a moving
 //! shape (§3.4 step 1).
 
-use super::param::{BIG, output};
-use super::{Cx, LIVE, RESET, Value};
+use super::param::{BIG, input, output};
+use super::{Choice, Cx, LIVE, RESET, TRACK, Value};
 use crate::graph::{GraphError, Node, NodeSpec, PortType};
 use crate::sim::emitter::{EmitShape, EmitterParams};
 use glam::Vec3;
@@ -11,15 +11,15 @@ pub const KIND: &str = "emitter";
 
 choice! {
     /// Where particles are born around the emitter's position.
-    pub enum ShapeKind { Point = "point", Disc = "disc", Sphere = "sphere", Box = "box" }
+    pub enum ShapeKind { Point = "point", Disc = "disc", Sphere = "sphere", Box = "box", MeshSurface = "mesh_surface", MeshVolume = "mesh_volume" }
 }
 
 params! {
     pub struct Params {
-        shape: ShapeKind = choice(ShapeKind::Disc, RESET, "where particles are born around the position"),
+        shape: ShapeKind = choice(ShapeKind::Disc, RESET, "where particles are born around the position; mesh_surface / mesh_volume: on or in the mesh wired into `mesh` (surface particles leave along its normal)"),
         radius: f32 = f(0.01, 0.0, 10.0, "m", LIVE, "radius of the disc or sphere shape"),
         half_extent: Vec3 = v3([0.01, 0.01, 0.01], 0.0, 10.0, "m", LIVE, "half size of the box shape"),
-        position: Vec3 = v3([0.5, 0.1, 0.5], -BIG, BIG, "m", RESET, "position at time 0"),
+        position: Vec3 = v3([0.5, 0.1, 0.5], -BIG, BIG, "m", TRACK, "position at time 0; key it for a path (evaluated at every particle substep); with `follow`, in the followed shape's frame"),
         velocity: Vec3 = v3([0.0, 0.0, 0.0], -BIG, BIG, "m/s", RESET, "emitter velocity (a moving source such as a rising rocket)"),
         acceleration: Vec3 = v3([0.0, 0.0, 0.0], -BIG, BIG, "m/s²", RESET, "emitter acceleration"),
         direction: Vec3 = v3([0.0, 1.0, 0.0], -1.0, 1.0, "", LIVE, "emission direction (normalised)"),
@@ -41,7 +41,22 @@ pub fn spec() -> NodeSpec {
         kind: KIND,
         category: "particles",
         description: "Emits SPH particles every particle substep and/or in one burst, from a moving shape.",
-        inputs: vec![],
+        inputs: vec![
+            input(
+                "follow",
+                PortType::Obstacles,
+                false,
+                false,
+                "a moving shape (a transform) the emitter moves and turns with: a rocket's nozzle on its body",
+            ),
+            input(
+                "mesh",
+                PortType::Obstacles,
+                false,
+                false,
+                "the mesh node to emit from (shape mesh_surface or mesh_volume)",
+            ),
+        ],
         outputs: vec![output(
             "particles",
             PortType::Particles,
@@ -64,6 +79,8 @@ impl Params {
             ShapeKind::Box => EmitShape::Box {
                 half: self.half_extent,
             },
+            // the mesh comes from the `mesh` input (`compile`)
+            ShapeKind::MeshSurface | ShapeKind::MeshVolume => EmitShape::Point,
         };
         EmitterParams {
             shape,
@@ -81,10 +98,62 @@ impl Params {
             seed: self.seed as u64,
             ambient: self.ambient,
             fuel: self.fuel,
+            path: None,
+            parent: None,
         }
     }
 }
 
-pub fn compile(_: &mut Cx, n: &Node) -> Result<Value, GraphError> {
-    Ok(Value::Emitter(Params::read(n).emitter()))
+pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
+    let p = Params::read(n);
+    let mut e = p.emitter();
+    let wants_mesh = matches!(p.shape, ShapeKind::MeshSurface | ShapeKind::MeshVolume);
+    match (cx.shape(n, "mesh")?, wants_mesh) {
+        (Some(s), true) => {
+            let Some(mesh) = s.mesh().filter(|_| s.motion().is_none()) else {
+                return Err(cx.structure(
+                    &n.id,
+                    "the emitter's `mesh` input is not a mesh node",
+                    "wire a mesh node's output into `mesh` (to move it, wire a transform into `follow`)",
+                ));
+            };
+            e.shape = EmitShape::Mesh {
+                mesh: mesh.clone(),
+                volume: p.shape == ShapeKind::MeshVolume,
+            };
+        }
+        (None, true) => {
+            return Err(cx
+                .structure(
+                    &n.id,
+                    format!("shape {} needs a mesh", p.shape.name()),
+                    "wire a mesh node's output into the emitter's `mesh` input",
+                )
+                .param("shape"));
+        }
+        (Some(_), false) => {
+            return Err(cx
+                .structure(
+                    &n.id,
+                    "a mesh is wired into `mesh` but the shape is not mesh_surface or mesh_volume",
+                    "set shape to \"mesh_surface\" or \"mesh_volume\", or remove the link",
+                )
+                .param("shape"));
+        }
+        (None, false) => {}
+    }
+    if n.curve("position").is_some() {
+        e.path = Some(cx.track(n, "position"));
+    }
+    if let Some(shape) = cx.shape(n, "follow")? {
+        let Some(motion) = shape.motion() else {
+            return Err(cx.structure(
+                &n.id,
+                "the emitter follows a shape that does not move",
+                "wire the output of a transform node into `follow`",
+            ));
+        };
+        e.parent = Some(motion.clone());
+    }
+    Ok(Value::Emitter(e))
 }

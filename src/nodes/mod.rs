@@ -99,10 +99,15 @@ macro_rules! choice {
     };
 }
 
+pub use crate::graph::spec::Update;
 /// A parameter that changes a running simulation at its next frame.
-pub const LIVE: bool = true;
+pub const LIVE: Update = Update::Live;
 /// A parameter whose change restarts the simulation.
-pub const RESET: bool = false;
+pub const RESET: Update = Update::Reset;
+/// A motion parameter (a position, a translation, a rotation): it restarts the
+/// simulation when changed, and may be keyed: the solver evaluates its curve at every
+/// grid step and particle substep, not once per frame.
+pub const TRACK: Update = Update::Track;
 
 /// The options of a choice parameter.
 pub trait Choice: Sized + Copy {
@@ -286,11 +291,13 @@ pub mod grid;
 pub mod grid_source;
 pub mod image_output;
 pub mod merge;
+pub mod mesh;
 pub mod render;
 pub mod sph;
 pub mod sphere;
 pub mod stats;
 pub mod subtract;
+pub mod transform;
 pub mod turbulence;
 pub mod union;
 pub mod volume_output;
@@ -313,6 +320,8 @@ pub static KINDS: &[NodeKind] = &[
     kind!(cylinder),
     kind!(union),
     kind!(subtract),
+    kind!(mesh),
+    kind!(transform),
     kind!(merge),
     kind!(render),
     kind!(image_output),
@@ -362,6 +371,26 @@ impl<'g> Cx<'g> {
             memo: HashMap::new(),
             depth: 0,
         }
+    }
+
+    /// Seconds per animation frame: the grid node's dt × steps per frame (1/30 s without
+    /// a grid node). Motions map their keyed frames onto time with it.
+    pub fn frame_time(&self) -> f32 {
+        self.graph
+            .nodes
+            .iter()
+            .find(|n| n.kind == grid::KIND)
+            .map_or(1.0 / 30.0, |g| {
+                let p = grid::Params::read(g);
+                p.dt * p.steps_per_frame.max(1) as f32
+            })
+    }
+
+    /// The track of a motion parameter: its keys, or its constant.
+    pub fn track(&self, n: &Node, name: &str) -> crate::sim::motion::Track {
+        n.curve(name)
+            .and_then(|c| c.track())
+            .unwrap_or_else(|| crate::sim::motion::Track::constant(n.vec3(name)))
     }
 
     /// Ids of the nodes evaluated so far.

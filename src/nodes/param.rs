@@ -3,6 +3,7 @@
 
 use super::Choice;
 use crate::graph::spec::PortSpec;
+use crate::graph::spec::Update;
 use crate::graph::{ParamKind, ParamSpec, ParamValue, PortType};
 
 /// Bound of positions and velocities that have no natural range.
@@ -13,7 +14,7 @@ fn spec(
     kind: ParamKind,
     default: ParamValue,
     unit: &'static str,
-    live: bool,
+    live: Update,
     description: &'static str,
 ) -> ParamSpec {
     ParamSpec {
@@ -22,7 +23,8 @@ fn spec(
         default,
         unit,
         description,
-        live,
+        live: live == Update::Live,
+        track: live == Update::Track,
     }
 }
 
@@ -33,7 +35,7 @@ pub fn f(
     min: f64,
     max: f64,
     unit: &'static str,
-    live: bool,
+    live: Update,
     description: &'static str,
 ) -> ParamSpec {
     let kind = ParamKind::Float { min, max };
@@ -54,7 +56,7 @@ pub fn i(
     min: i64,
     max: i64,
     unit: &'static str,
-    live: bool,
+    live: Update,
     description: &'static str,
 ) -> ParamSpec {
     let kind = ParamKind::Int { min, max };
@@ -75,7 +77,7 @@ pub fn v3(
     min: f64,
     max: f64,
     unit: &'static str,
-    live: bool,
+    live: Update,
     description: &'static str,
 ) -> ParamSpec {
     let kind = ParamKind::Vec3 { min, max };
@@ -96,7 +98,7 @@ pub fn int3(
     min: i64,
     max: i64,
     unit: &'static str,
-    live: bool,
+    live: Update,
     description: &'static str,
 ) -> ParamSpec {
     let kind = ParamKind::Int3 { min, max };
@@ -110,7 +112,7 @@ pub fn int3(
     )
 }
 
-pub fn b(name: &'static str, default: bool, live: bool, description: &'static str) -> ParamSpec {
+pub fn b(name: &'static str, default: bool, live: Update, description: &'static str) -> ParamSpec {
     spec(
         name,
         ParamKind::Bool,
@@ -125,7 +127,7 @@ pub fn b(name: &'static str, default: bool, live: bool, description: &'static st
 pub fn choice<C: Choice>(
     name: &'static str,
     default: C,
-    live: bool,
+    live: Update,
     description: &'static str,
 ) -> ParamSpec {
     spec(
@@ -145,7 +147,7 @@ pub fn text(name: &'static str, default: &'static str, description: &'static str
         ParamKind::Text,
         ParamValue::Text(default.into()),
         "",
-        false,
+        Update::Reset,
         description,
     )
 }

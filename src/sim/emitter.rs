@@ -1,15 +1,27 @@
 //! Particle sources: shapes that emit SPH particles every substep or in one burst, and
 //! can move (position, velocity, acceleration over time — the rising rocket).
 
+use super::motion::{Motion, Track};
+use super::shapes::MeshSdf;
 use super::sph::Particles;
-use glam::Vec3;
+use glam::{Mat3, Vec3};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Where particles are born, relative to the emitter's current position.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum EmitShape {
+    /// On a mesh's surface (evenly by area, leaving along the surface's normal, within
+    /// the spread) or in its volume (evenly, along the emitter's direction). The mesh is
+    /// where its node placed it; the emitter's path, velocity and parent move it on from
+    /// there (its `position` is then the point the mesh's placement is relative to).
+    #[serde(skip)]
+    Mesh {
+        mesh: Arc<MeshSdf>,
+        volume: bool,
+    },
     Point,
     /// A disc of `radius` facing the emission direction.
     Disc {
@@ -54,6 +66,12 @@ pub struct EmitterParams {
     pub ambient: f32,
     /// Fuel each particle carries, per unit of its mass (0: none).
     pub fuel: f32,
+    /// The keyed position (a track over the frames), in place of `position` when set;
+    /// `velocity` and `acceleration` still add to it.
+    pub path: Option<Track>,
+    /// The motion of the obstacle the emitter follows: position, velocity and direction
+    /// are then in that obstacle's frame and move, turn and carry with it.
+    pub parent: Option<Motion>,
 }
 
 /// Emitter state that persists between frames (for resume, it must be saved).
@@ -69,13 +87,91 @@ impl Emitter {
         Self { params, rng }
     }
 
-    pub fn position_at(&self, t: f32) -> Vec3 {
+    /// Where the emitter is at `t` seconds (`frame_time`: seconds per frame, which maps
+    /// time onto the keyed path and the parent's motion).
+    pub fn position_at(&self, t: f32, frame_time: f32) -> Vec3 {
         let p = &self.params;
-        p.position + p.velocity * t + 0.5 * p.acceleration * t * t
+        let frame = f64::from(t / frame_time.max(1e-9));
+        let base = p.path.as_ref().map_or(p.position, |tr| tr.at(frame));
+        let local = base + p.velocity * t + 0.5 * p.acceleration * t * t;
+        match &p.parent {
+            Some(m) => m.pose(frame).apply(local),
+            None => local,
+        }
     }
 
-    pub fn velocity_at(&self, t: f32) -> Vec3 {
-        self.params.velocity + self.params.acceleration * t
+    /// The emitter's velocity at `t` (m/s): its own, its path's, and its parent's.
+    pub fn velocity_at(&self, t: f32, frame_time: f32) -> Vec3 {
+        let p = &self.params;
+        let ft = frame_time.max(1e-9);
+        let frame = f64::from(t / ft);
+        let mut own = p.velocity + p.acceleration * t;
+        if let Some(tr) = &p.path {
+            own += tr.rate(frame) / ft;
+        }
+        match &p.parent {
+            Some(m) => {
+                m.velocity_at(self.position_at(t, frame_time), frame) + m.pose(frame).rotation * own
+            }
+            None => own,
+        }
+    }
+
+    /// Where a point `offset` from the emitter's position (in its own frame) is at `t`.
+    fn place(&self, offset: Vec3, t: f32, frame_time: f32) -> Vec3 {
+        let p = &self.params;
+        let frame = f64::from(t / frame_time.max(1e-9));
+        let base = p.path.as_ref().map_or(p.position, |tr| tr.at(frame));
+        let local = base + offset + p.velocity * t + 0.5 * p.acceleration * t * t;
+        match &p.parent {
+            Some(m) => m.pose(frame).apply(local),
+            None => local,
+        }
+    }
+
+    /// A uniform point of the mesh's volume (rejection in its box; the surface after 64
+    /// misses, a mesh with next to no inside).
+    fn volume_point(&mut self, mesh: &MeshSdf) -> Vec3 {
+        let (lo, hi) = mesh.bounds();
+        for _ in 0..64 {
+            let q =
+                lo + Vec3::new(self.rng.random(), self.rng.random(), self.rng.random()) * (hi - lo);
+            if mesh.sdf(q) < 0.0 {
+                return q;
+            }
+        }
+        let (u, a, b) = (self.rng.random(), self.rng.random(), self.rng.random());
+        mesh.surface_point(u, a, b).0
+    }
+
+    /// A random point of a primitive shape around the emitter (`t1`, `t2`: the plane of
+    /// a disc).
+    fn offset(&mut self, shape: &EmitShape, t1: Vec3, t2: Vec3) -> Vec3 {
+        match shape {
+            EmitShape::Point | EmitShape::Mesh { .. } => Vec3::ZERO,
+            EmitShape::Disc { radius } => {
+                let r = *radius * self.rng.random::<f32>().sqrt();
+                let a = std::f32::consts::TAU * self.rng.random::<f32>();
+                (t1 * a.cos() + t2 * a.sin()) * r
+            }
+            EmitShape::Sphere { radius } => loop {
+                let q =
+                    Vec3::new(self.rng.random(), self.rng.random(), self.rng.random()) * 2.0 - 1.0;
+                if q.length_squared() <= 1.0 {
+                    break q * *radius;
+                }
+            },
+            EmitShape::Box { half } => {
+                (Vec3::new(self.rng.random(), self.rng.random(), self.rng.random()) * 2.0 - 1.0)
+                    * *half
+            }
+        }
+    }
+
+    /// The parent's rotation at `t` (identity without a parent).
+    fn turn_at(&self, t: f32, frame_time: f32) -> Option<Mat3> {
+        let m = self.params.parent.as_ref()?;
+        Some(m.pose(f64::from(t / frame_time.max(1e-9))).rotation)
     }
 
     fn active(&self, frame: i64) -> bool {
@@ -87,7 +183,9 @@ impl Emitter {
     /// are at its end; returns how many. A burst is born at `t`; the `rate` particles of
     /// a continuous emission are born at stratified moments t + τ dt (τ in the k-th of
     /// `rate` equal slices), each from where the emitter was then, and fly ballistically
-    /// for the rest of the substep, (1 − τ) dt, which is also their age.
+    /// for the rest of the substep, (1 − τ) dt, which is also their age. `frame_time` is
+    /// the seconds per frame (for a keyed path or a parent's motion).
+    #[allow(clippy::too_many_arguments)]
     pub fn emit(
         &mut self,
         ps: &mut Particles,
@@ -96,6 +194,7 @@ impl Emitter {
         t: f32,
         dt: f32,
         r0: f32,
+        frame_time: f32,
     ) -> usize {
         let burst = if first_substep && frame == self.params.start_frame {
             self.params.burst as usize
@@ -117,36 +216,48 @@ impl Emitter {
                 ((n - burst) as f32 + self.rng.random::<f32>()) / rate as f32
             };
             let born = t + tau * dt;
-            let origin = self.position_at(born);
-            let carrier = self.velocity_at(born);
-            let offset = match self.params.shape {
-                EmitShape::Point => Vec3::ZERO,
-                EmitShape::Disc { radius } => {
-                    let r = radius * self.rng.random::<f32>().sqrt();
-                    let a = std::f32::consts::TAU * self.rng.random::<f32>();
-                    (t1 * a.cos() + t2 * a.sin()) * r
+            // where it starts and the axis of its cone
+            let (start, carrier, axis, t1, t2) = match &self.params.shape {
+                EmitShape::Mesh { mesh, volume } => {
+                    let mesh = mesh.clone();
+                    let (at, normal) = if *volume {
+                        (self.volume_point(&mesh), dir)
+                    } else {
+                        let (u, a, b) = (self.rng.random(), self.rng.random(), self.rng.random());
+                        mesh.surface_point(u, a, b)
+                    };
+                    let origin = self.place(at - self.params.position, born, frame_time);
+                    let turn = self.turn_at(born, frame_time);
+                    let axis = turn.map_or(normal, |r| r * normal).normalize_or(Vec3::Y);
+                    let (a1, a2) = axis.any_orthonormal_pair();
+                    (origin, self.velocity_at(born, frame_time), axis, a1, a2)
                 }
-                EmitShape::Sphere { radius } => loop {
-                    let q = Vec3::new(self.rng.random(), self.rng.random(), self.rng.random())
-                        * 2.0
-                        - 1.0;
-                    if q.length_squared() <= 1.0 {
-                        break q * radius;
-                    }
-                },
-                EmitShape::Box { half } => {
-                    (Vec3::new(self.rng.random(), self.rng.random(), self.rng.random()) * 2.0 - 1.0)
-                        * half
+                shape => {
+                    let shape = shape.clone();
+                    let origin = self.position_at(born, frame_time);
+                    let carrier = self.velocity_at(born, frame_time);
+                    let turn = self.turn_at(born, frame_time);
+                    let (dir, t1, t2) = match turn {
+                        Some(r) => {
+                            let d = (r * dir).normalize_or(Vec3::Y);
+                            let (a, b) = d.any_orthonormal_pair();
+                            (d, a, b)
+                        }
+                        None => (dir, t1, t2),
+                    };
+                    let offset = self.offset(&shape, t1, t2);
+                    let offset = turn.map_or(offset, |r| r * offset);
+                    (origin + offset, carrier, dir, t1, t2)
                 }
             };
-            // uniform direction in the cone around `dir`
+            // uniform direction in the cone around `axis`
             let cz = 1.0 - self.rng.random::<f32>() * (1.0 - cos_max);
             let sz = (1.0 - cz * cz).max(0.0).sqrt();
             let phi = std::f32::consts::TAU * self.rng.random::<f32>();
-            let d = dir * cz + (t1 * phi.cos() + t2 * phi.sin()) * sz;
+            let d = axis * cz + (t1 * phi.cos() + t2 * phi.sin()) * sz;
             let v = carrier + d * self.params.speed;
             let flown = (1.0 - tau) * dt;
-            ps.push(origin + offset + v * flown, v, r0, self.params.temperature);
+            ps.push(start + v * flown, v, r0, self.params.temperature);
             *ps.age.last_mut().expect("just pushed") = flown;
             *ps.ambient.last_mut().expect("just pushed") = self.params.ambient;
             *ps.fuel.last_mut().expect("just pushed") = self.params.fuel;
@@ -176,6 +287,8 @@ mod tests {
             seed: 1,
             fuel: 0.0,
             ambient: 1.0,
+            path: None,
+            parent: None,
         }
     }
 
@@ -183,7 +296,7 @@ mod tests {
     fn emits_rate_in_the_cone_and_moves() {
         let mut e = Emitter::new(params());
         let mut ps = Particles::default();
-        assert_eq!(e.emit(&mut ps, 0, true, 1.0, 0.0, 0.015), 40);
+        assert_eq!(e.emit(&mut ps, 0, true, 1.0, 0.0, 0.015, 1.0), 40);
         let origin = Vec3::new(0.5, 1.1, 0.5);
         for (x, v) in ps.x.iter().zip(&ps.v) {
             assert!((*x - origin).length() <= 0.02 + 1e-5);
@@ -198,9 +311,9 @@ mod tests {
         b.rate = 0;
         let mut e = Emitter::new(b);
         let mut ps = Particles::default();
-        assert_eq!(e.emit(&mut ps, 0, true, 0.0, 0.0, 0.015), 800);
-        assert_eq!(e.emit(&mut ps, 0, false, 0.0, 0.0, 0.015), 0);
-        assert_eq!(e.emit(&mut ps, 1, true, 0.0, 0.0, 0.015), 0);
+        assert_eq!(e.emit(&mut ps, 0, true, 0.0, 0.0, 0.015, 1.0), 800);
+        assert_eq!(e.emit(&mut ps, 0, false, 0.0, 0.0, 0.015, 1.0), 0);
+        assert_eq!(e.emit(&mut ps, 1, true, 0.0, 0.0, 0.015, 1.0), 0);
     }
 
     #[test]
@@ -215,7 +328,7 @@ mod tests {
         let mut e = Emitter::new(p);
         let mut ps = Particles::default();
         let (t, dt) = (0.5, 0.01);
-        assert_eq!(e.emit(&mut ps, 0, false, t, dt, 0.015), 40);
+        assert_eq!(e.emit(&mut ps, 0, false, t, dt, 0.015, 1.0), 40);
         let mut taus: Vec<f32> = ps.age.iter().map(|&a| 1.0 - a / dt).collect();
         for (i, &tau) in taus.iter().enumerate() {
             let born_y = 0.1 + 2.0 * (t + tau * dt);

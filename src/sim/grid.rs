@@ -196,6 +196,30 @@ pub struct GridState {
     /// Fuel burnt this step per cell, by the particles and the grid (combustion only):
     /// the expansion the projection is asked for.
     pub burnt: Vec<f32>,
+    /// The normal velocity of the faces touching a moving solid, per axis (face, m/s):
+    /// written wherever the solid faces are otherwise zeroed, so the projection sees the
+    /// solid's motion as the boundary flux (empty while nothing moves).
+    pub solid_faces: [Vec<(u32, f32)>; 3],
+}
+
+/// 1 for the cells whose centre lies inside `shape`.
+pub fn solid_mask(params: &GridParams, shape: &Shape) -> Vec<u8> {
+    let d = params.dims;
+    let mut m = vec![0u8; d.len()];
+    m.par_iter_mut().enumerate().for_each(|(c, s)| {
+        let (i, j, k) = d.ijk(c);
+        *s = u8::from(shape.contains(params.cell_center(i, j, k)));
+    });
+    m
+}
+
+/// What [`GridState::move_solids`] did with the gas the solid swept over.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SolidMove {
+    /// Cells that became solid and whose gas was pushed out of them.
+    pub covered: usize,
+    /// Of those, cells with no fluid cell near enough to take the gas (it is lost).
+    pub stranded: usize,
 }
 
 impl GridState {
@@ -222,16 +246,146 @@ impl GridState {
             impulses: Vec::new(),
             divergence_target: Vec::new(),
             burnt: if fire { vec![0.0; n] } else { Vec::new() },
+            solid_faces: [Vec::new(), Vec::new(), Vec::new()],
+        }
+    }
+
+    /// Moves the solids: `fixed` (the still obstacles' cells) and `moving` (the moving
+    /// ones, posed at the end of the step), with the velocity `velocity(p)` of the moving
+    /// solid at p. The cells it now covers hand their gas (every channel) to the nearest
+    /// fluid cell out along its surface normal, so a solid sweeping through smoke pushes
+    /// it rather than deleting it; the faces between its cells and the air get its normal
+    /// velocity at the face centre (closed sides stay at rest). Σ gas is kept unless a
+    /// covered cell has no fluid cell within three cells of it along the normal or next to
+    /// it (`SolidMove::stranded`). Without `push` the solids are only placed (a restored
+    /// state, whose gas is already where it was).
+    pub fn move_solids(
+        &mut self,
+        params: &GridParams,
+        fixed: &[u8],
+        moving: &Shape,
+        velocity: impl Fn(Vec3) -> Vec3 + Sync,
+        push: bool,
+    ) -> SolidMove {
+        let d = self.dims;
+        let mover = solid_mask(params, moving);
+        let before = std::mem::take(&mut self.solid);
+        self.solid = fixed.iter().zip(&mover).map(|(a, b)| a | b).collect();
+        let mut rep = SolidMove::default();
+        // gas of the newly covered cells, in cell order: to a fluid cell out along the normal
+        let covered: Vec<usize> = (0..d.len())
+            .filter(|&c| push && self.solid[c] != 0 && before[c] == 0)
+            .collect();
+        let dims = [d.nx, d.ny, d.nz];
+        for &c in &covered {
+            let (i, j, k) = d.ijk(c);
+            let p = params.cell_center(i, j, k);
+            let n = moving.normal(p, 0.25 * params.dx);
+            let fluid = |q: [i64; 3]| -> Option<usize> {
+                let inside = (0..3).all(|a| q[a] >= 0 && (q[a] as usize) < dims[a]);
+                inside
+                    .then(|| d.idx(q[0] as usize, q[1] as usize, q[2] as usize))
+                    .filter(|&t| self.solid[t] == 0)
+            };
+            let g = params.to_grid(p);
+            let along = (1..=6).find_map(|h| {
+                let q = (g + n * (0.5 * h as f32)).floor();
+                fluid([q.x as i64, q.y as i64, q.z as i64])
+            });
+            let (ii, jj, kk) = (i as i64, j as i64, k as i64);
+            let beside = || {
+                [
+                    [1, 0, 0],
+                    [-1, 0, 0],
+                    [0, 1, 0],
+                    [0, -1, 0],
+                    [0, 0, 1],
+                    [0, 0, -1],
+                ]
+                .iter()
+                .find_map(|o| fluid([ii + o[0], jj + o[1], kk + o[2]]))
+            };
+            rep.covered += 1;
+            match along.or_else(beside) {
+                Some(t) => {
+                    for (_, f) in self.scalars.iter_mut() {
+                        let v = std::mem::take(&mut f[c]);
+                        f[t] += v;
+                    }
+                }
+                None => rep.stranded += 1,
+            }
+        }
+        for c in covered {
+            for (_, f) in self.scalars.iter_mut() {
+                f[c] = 0.0;
+            }
+        }
+        // the faces between a moving solid's cell and the air, with its velocity there
+        let closed = params.boundary.map(|b| b == Boundary::Closed);
+        let movers: Vec<usize> = (0..d.len()).filter(|&c| mover[c] != 0).collect();
+        for axis in 0..3 {
+            let fd = d.face(axis);
+            let mut faces: Vec<u32> = Vec::new();
+            for &c in &movers {
+                let (i, j, k) = d.ijk(c);
+                let ijk = [i, j, k];
+                for upper in [false, true] {
+                    let mut nb = ijk;
+                    let side = if upper {
+                        nb[axis] += 1;
+                        nb[axis] == dims[axis]
+                    } else if nb[axis] == 0 {
+                        true
+                    } else {
+                        nb[axis] -= 1;
+                        false
+                    };
+                    let open = if side {
+                        !closed[2 * axis + usize::from(upper)]
+                    } else {
+                        self.solid[d.idx(nb[0], nb[1], nb[2])] == 0
+                    };
+                    if open {
+                        let mut f = ijk;
+                        f[axis] += usize::from(upper);
+                        faces.push(fd.idx(f[0], f[1], f[2]) as u32);
+                    }
+                }
+            }
+            faces.sort_unstable();
+            faces.dedup();
+            let list: Vec<(u32, f32)> = faces
+                .par_iter()
+                .filter_map(|&f| {
+                    let (i, j, k) = fd.ijk(f as usize);
+                    let mut centre = params.cell_center(i, j, k);
+                    centre[axis] -= 0.5 * params.dx;
+                    let v = velocity(centre)[axis];
+                    (v != 0.0).then_some((f, v))
+                })
+                .collect();
+            self.solid_faces[axis] = list;
+        }
+        self.zero_solid_faces(params);
+        rep
+    }
+
+    /// Writes the moving solids' face velocities (after the solid faces were zeroed).
+    fn apply_solid_faces(&mut self) {
+        for axis in 0..3 {
+            let list = std::mem::take(&mut self.solid_faces[axis]);
+            let arr = self.face_array_mut(axis);
+            for &(f, v) in &list {
+                arr[f as usize] = v;
+            }
+            self.solid_faces[axis] = list;
         }
     }
 
     /// Marks cells whose centre lies inside `shape` as solid.
     pub fn rasterize_solids(&mut self, params: &GridParams, shape: &Shape) {
-        let d = self.dims;
-        self.solid.par_iter_mut().enumerate().for_each(|(c, s)| {
-            let (i, j, k) = d.ijk(c);
-            *s = u8::from(shape.contains(params.cell_center(i, j, k)));
-        });
+        self.solid = solid_mask(params, shape);
         self.zero_solid_faces(params);
         for (_, f) in self.scalars.iter_mut() {
             for (x, &sd) in f.iter_mut().zip(&self.solid) {
@@ -282,6 +436,7 @@ impl GridState {
             };
             zero_faces(d, axis, arr, &self.solid, closed);
         }
+        self.apply_solid_faces();
     }
 
     /// Σ m_g u over all faces, per axis: the grid's momentum for a cell mass `m_g`.
@@ -434,7 +589,8 @@ fn blocked_runs(d: Dims, axis: usize, solid: &[u8], closed: [bool; 6]) -> Vec<(u
     runs
 }
 
-/// `GridState::zero_solid_faces` from the solver's runs (`blocked_runs`: the same faces).
+/// `GridState::zero_solid_faces` from the solver's runs (`blocked_runs`: the same faces),
+/// the moving solids' faces then set to their velocity.
 fn zero_blocked(blocked: &[Vec<(u32, u32)>; 3], s: &mut GridState) {
     for (axis, runs) in blocked.iter().enumerate() {
         let arr = s.face_array_mut(axis);
@@ -442,6 +598,7 @@ fn zero_blocked(blocked: &[Vec<(u32, u32)>; 3], s: &mut GridState) {
             arr[a as usize..(a + n) as usize].fill(0.0);
         }
     }
+    s.apply_solid_faces();
 }
 
 /// Sets the faces of the `axis` array that touch a solid cell or a closed side to zero.

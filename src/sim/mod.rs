@@ -10,6 +10,7 @@ pub mod field;
 pub mod forces;
 pub mod grid;
 pub mod kernels;
+pub mod motion;
 pub mod pressure;
 pub mod shapes;
 pub mod simd;

@@ -347,17 +347,24 @@ pub fn stable_step(ps: &Particles, acc: &[Vec3]) -> f32 {
         .fold(f32::INFINITY, f32::min)
 }
 
-/// Moves particles out of `shape` along its normal and removes their inward normal
-/// velocity (§4, Arch); only particles `from..` (the newly emitted ones, or all).
-/// Returns how many were pushed.
-pub fn collide(ps: &mut Particles, shape: &Shape, skin: f32, from: usize) -> usize {
+/// Moves particles out of `shape` along its normal and removes their normal velocity
+/// into it relative to the solid's own (`velocity(p)`: zero for a still obstacle) (§4,
+/// Arch); only particles `from..` (the newly emitted ones, or all). Returns how many were
+/// pushed.
+pub fn collide(
+    ps: &mut Particles,
+    shape: &Shape,
+    skin: f32,
+    from: usize,
+    velocity: impl Fn(Vec3) -> Vec3,
+) -> usize {
     let mut n = 0;
     for i in from..ps.len() {
         let d = shape.sdf(ps.x[i]);
         if d < skin {
             let nrm = shape.normal(ps.x[i], 0.25 * skin.max(1e-4));
             ps.x[i] += nrm * (skin - d);
-            let vn = ps.v[i].dot(nrm);
+            let vn = (ps.v[i] - velocity(ps.x[i])).dot(nrm);
             if vn < 0.0 {
                 ps.v[i] -= nrm * vn;
             }
@@ -512,7 +519,7 @@ mod tests {
             center: Vec3::ZERO,
             radius: 1.0,
         };
-        assert_eq!(collide(&mut ps, &s, 0.0, 0), 1);
+        assert_eq!(collide(&mut ps, &s, 0.0, 0, |_| Vec3::ZERO), 1);
         assert!((ps.x[0].y - 1.0).abs() < 1e-4);
         assert!(ps.v[0].y.abs() < 1e-3 && (ps.v[0].x - 1.0).abs() < 1e-3);
     }

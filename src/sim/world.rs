@@ -135,6 +135,9 @@ pub struct Simulation {
     /// Per-particle transfer lists of the render splat (one batch, reused).
     splat_lists: Vec<Vec<Transfer>>,
     merged: Merged,
+    /// With moving obstacles: the still obstacles' cells and the moving part.
+    fixed_solid: Vec<u8>,
+    mover: Option<Shape>,
 }
 
 impl Simulation {
@@ -143,9 +146,18 @@ impl Simulation {
         if let Some(shape) = &setup.obstacles {
             grid.rasterize_solids(&setup.grid, shape);
         }
+        let (still, mover) = match &setup.obstacles {
+            Some(s) if s.moves() => s.split_moving(),
+            _ => (None, None),
+        };
+        let fixed_solid = match (&mover, still) {
+            (Some(_), Some(s)) => super::grid::solid_mask(&setup.grid, &s),
+            (Some(_), None) => vec![0; setup.grid.dims.len()],
+            _ => Vec::new(),
+        };
         let solver = GridSolver::new(setup.grid.clone(), &grid);
         let emitters = setup.emitters.iter().cloned().map(Emitter::new).collect();
-        Self {
+        let mut sim = Self {
             grid,
             particles: Particles::default(),
             emitters,
@@ -156,14 +168,52 @@ impl Simulation {
             transfer: Vec::new(),
             splat_lists: Vec::new(),
             merged: Merged::default(),
+            fixed_solid,
+            mover,
             base: setup.clone(),
             setup,
-        }
+        };
+        sim.place_moving_solids();
+        sim
     }
 
     /// The setup the simulation was built with (checkpoints are identified by it).
     pub fn identity(&self) -> &SimulationSetup {
         &self.base
+    }
+
+    /// Seconds per animation frame.
+    pub fn frame_time(&self) -> f32 {
+        self.setup.grid.dt * self.setup.grid_steps_per_frame.max(1) as f32
+    }
+
+    /// Moves the grid's solids to where they are at `t` (the end of a grid step), their
+    /// faces given the solid's velocity in the middle of the next step, which advects and
+    /// projects with them (`push`: the gas they now cover is pushed out; the step has
+    /// already carried the gas in front of them along).
+    fn move_solids(&mut self, gp: &GridParams, t: f32, push: bool) {
+        let Some(shape) = &self.mover else {
+            return;
+        };
+        let ft = f64::from(self.frame_time().max(1e-9));
+        let at = f64::from(t) / ft;
+        let next = f64::from(t + 0.5 * gp.dt) / ft;
+        let posed = shape.at(at);
+        self.grid.move_solids(
+            gp,
+            &self.fixed_solid,
+            &posed,
+            |p| shape.velocity(p, next),
+            push,
+        );
+    }
+
+    /// Places moving solids where the last step left them (a new or a restored state).
+    pub fn place_moving_solids(&mut self) {
+        if self.mover.is_some() {
+            let gp = self.solver.params.clone();
+            self.move_solids(&gp, self.time() as f32, false);
+        }
     }
 
     /// Simulated seconds at the end of the last frame.
@@ -344,7 +394,8 @@ impl Simulation {
                     }
                     rep.sph_seconds += stages.add("sph_forces", t);
                     let t = Instant::now();
-                    self.integrate(gp, step, rep);
+                    let now = ts + (dtp - left) + step;
+                    self.integrate(gp, step, now, rep);
                     rep.sph_seconds += stages.add("integrate", t);
                     rep.sph_iterations += 1;
                     left -= step;
@@ -357,6 +408,7 @@ impl Simulation {
                 // so a jet is a stream, not a stack of discs one substep apart
                 let t = Instant::now();
                 let born = self.particles.len();
+                let frame_time = self.frame_time();
                 for e in &mut self.emitters {
                     rep.emitted += e.emit(
                         &mut self.particles,
@@ -365,10 +417,11 @@ impl Simulation {
                         ts,
                         dtp,
                         sp.r0,
+                        frame_time,
                     );
                 }
                 // they have flown part of the substep: out of solids and sides like the rest
-                self.confine(gp, born, rep);
+                self.confine(gp, born, ts + dtp, rep);
                 rep.sph_seconds += stages.add("emit", t);
                 if let Some(cb) = gp.combustion {
                     let t = Instant::now();
@@ -422,6 +475,11 @@ impl Simulation {
         let g = self.solver.step(&mut self.grid)?;
         rep.grid_seconds += t.elapsed().as_secs_f64();
         stages.merge(&g.stages);
+        if self.mover.is_some() {
+            let t = Instant::now();
+            self.move_solids(gp, t0 + gp.dt, true);
+            rep.grid_seconds += stages.add("solids", t);
+        }
         rep.pressure_iterations = rep.pressure_iterations.max(g.pressure.iterations);
         rep.pressure_residual = rep.pressure_residual.max(g.pressure.relative_residual);
         rep.max_divergence = rep.max_divergence.max(g.max_divergence);
@@ -466,22 +524,31 @@ impl Simulation {
     }
 
     /// Leap-frog (kick then drift), obstacle collisions, domain sides.
-    fn integrate(&mut self, gp: &GridParams, dt: f32, rep: &mut FrameReport) {
+    /// `now`: the time the step ends at (where moving obstacles are then).
+    fn integrate(&mut self, gp: &GridParams, dt: f32, now: f32, rep: &mut FrameReport) {
         let ps = &mut self.particles;
         for i in 0..ps.len() {
             ps.v[i] += self.acc[i] * dt;
             ps.x[i] += ps.v[i] * dt;
             ps.age[i] += dt;
         }
-        self.confine(gp, 0, rep);
+        self.confine(gp, 0, now, rep);
     }
 
-    /// Obstacle collisions and domain sides for particles `from..`: pushed out of solids,
-    /// stopped at closed sides, lost through open ones.
-    fn confine(&mut self, gp: &GridParams, from: usize, rep: &mut FrameReport) {
+    /// Obstacle collisions and domain sides for particles `from..` at time `now`: pushed
+    /// out of solids (where a moving solid is then, and given at least its normal
+    /// velocity), stopped at closed sides, lost through open ones.
+    fn confine(&mut self, gp: &GridParams, from: usize, now: f32, rep: &mut FrameReport) {
+        let frame = f64::from(now / self.frame_time().max(1e-9));
         let ps = &mut self.particles;
         if let Some(shape) = &self.setup.particle_obstacles {
-            sph::collide(ps, shape, 0.25 * gp.dx, from);
+            let skin = 0.25 * gp.dx;
+            if shape.moves() {
+                let posed = shape.at(frame);
+                sph::collide(ps, &posed, skin, from, |p| shape.velocity(p, frame));
+            } else {
+                sph::collide(ps, shape, skin, from, |_| Vec3::ZERO);
+            }
         }
         let lo = gp.origin;
         let hi = gp.origin + gp.extent();

@@ -98,7 +98,7 @@ impl App {
             ui.label(egui::RichText::new("Parameters").strong());
             for ps in &spec.params {
                 let Some(v) = node.get(ps.name) else { continue };
-                let keyable = ps.live && crate::graph::keys::keyable(ps);
+                let keyable = (ps.live || ps.track) && crate::graph::keys::keyable(ps);
                 if let Some(c) = node.curve(ps.name) {
                     // keyed: the widget shows and edits the value at the current frame
                     // (an edit sets the key there); unkey removes that key
