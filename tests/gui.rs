@@ -109,11 +109,11 @@ fn with_source() -> Document {
     for (i, id) in ids.iter().enumerate() {
         g.layout.insert(
             id.to_string(),
-            ((i % 4) as f32 * 330.0, (i / 4) as f32 * 260.0),
+            ((i % 4) as f32 * 330.0, (i / 4) as f32 * 340.0),
         );
     }
-    edit::add_node(&mut g, "sphere", (0.0, 560.0)).unwrap();
-    edit::add_node(&mut g, "grid_source", (420.0, 560.0)).unwrap();
+    edit::add_node(&mut g, "sphere", (0.0, 700.0)).unwrap();
+    edit::add_node(&mut g, "grid_source", (420.0, 700.0)).unwrap();
     Document::new(g, None)
 }
 
@@ -493,4 +493,32 @@ fn the_key_button_keys_a_parameter_and_unkey_removes_it() {
     h.get_by_label("unkey").click();
     h.run();
     assert!(!h.state().doc.graph.animated(), "unkey leaves a constant");
+}
+
+/// A keyed parameter's previous/next key buttons go to the key's frame where it has been
+/// simulated, and say how to get there where not.
+#[test]
+fn previous_and_next_key_go_to_the_keys_frames() {
+    let mut doc = Document::open(Path::new("graphs/jet.ron")).unwrap();
+    graph::apply_override(
+        &mut doc.graph,
+        r#"grid.vorticity={"keys": [(1, 0.0), (3, 0.2, "smooth"), (6, 0.1)]}"#,
+    )
+    .unwrap();
+    let mut h = harness(doc);
+    h.state_mut().inspected = Some("grid".into());
+    for f in 1..=4 {
+        h.state_mut().step_frame();
+        wait_for_frame(&mut h, f);
+    }
+    h.run();
+    assert_eq!(h.state().shown, None, "the newest frame (4) is shown");
+    h.get_by_label("◀ key").click();
+    h.run();
+    assert_eq!(h.state().shown, Some(3), "the previous key is at frame 3");
+    h.get_by_label("key ▶").click();
+    h.run();
+    let status = h.state().status.clone().unwrap_or_default();
+    assert!(status.contains("frame 6 is not simulated yet"), "{status}");
+    assert_eq!(h.state().shown, Some(3), "it stays where it was");
 }

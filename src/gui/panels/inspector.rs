@@ -33,6 +33,8 @@ impl App {
         }
         ui.separator();
         let mut actions = Vec::new();
+        let mut goto: Option<i64> = None;
+        let frames = self.doc.graph.frames;
         egui::ScrollArea::vertical().show(ui, |ui| {
             if !spec.inputs.is_empty() {
                 ui.label(egui::RichText::new("Inputs").strong());
@@ -119,6 +121,23 @@ impl App {
                             if c.keys.len() == 1 { "" } else { "s" }
                         ))
                         .on_hover_text(tip);
+                        let (before, after) = super::keys::neighbour_keys(c, frame as f64);
+                        if let Some(f) = before
+                            && ui
+                                .small_button("◀ key")
+                                .on_hover_text(format!("go to the previous key (frame {f})"))
+                                .clicked()
+                        {
+                            goto = Some(f.round() as i64);
+                        }
+                        if let Some(f) = after
+                            && ui
+                                .small_button("key ▶")
+                                .on_hover_text(format!("go to the next key (frame {f})"))
+                                .clicked()
+                        {
+                            goto = Some(f.round() as i64);
+                        }
                         if key_here
                             && ui
                                 .small_button("unkey")
@@ -141,6 +160,9 @@ impl App {
                             frame: frame as f64,
                             value,
                         });
+                    }
+                    if let Some(f) = super::keys::curve_view(ui, ps, c, frames, frame) {
+                        goto = Some(f);
                     }
                     continue;
                 }
@@ -174,6 +196,9 @@ impl App {
         });
         for a in actions {
             self.apply(a);
+        }
+        if let Some(f) = goto {
+            self.go_to_frame(f);
         }
     }
 

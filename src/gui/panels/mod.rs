@@ -3,5 +3,6 @@
 
 mod finder;
 mod inspector;
+mod keys;
 mod menu;
 mod transport;

@@ -71,6 +71,7 @@ impl App {
                  and the time the last UI frame took (the UI never waits for the simulation)",
             );
         });
+        self.key_strip(ui);
         if let Some(job) = &self.render_job {
             let n = (job.last - job.frame.min(job.last)).max(0);
             let p = if job.last > 0 {
