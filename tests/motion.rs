@@ -480,3 +480,74 @@ fn a_mesh_emitter_emits_on_the_surface_along_its_normal_or_inside_it() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("needs a mesh"), "{err}");
 }
+
+/// A glTF file (JSON + a binary buffer) of a unit cube under a node that scales it by 0.1
+/// and moves it: read with its node transform, watertight, and usable as the tube.
+#[test]
+fn a_gltf_cube_is_read_with_its_node_transform() {
+    let dir = tempfile::tempdir().unwrap();
+    let corners: Vec<[f32; 3]> = (0..8)
+        .map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, (i >> 2) as f32])
+        .collect();
+    // two triangles per face, wound outwards
+    let faces: [[u16; 4]; 6] = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let indices: Vec<u16> = faces
+        .iter()
+        .flat_map(|q| [q[0], q[1], q[2], q[0], q[2], q[3]])
+        .collect();
+    let mut bin = Vec::new();
+    for c in &corners {
+        for x in c {
+            bin.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    for i in &indices {
+        bin.extend_from_slice(&i.to_le_bytes());
+    }
+    std::fs::write(dir.path().join("cube.bin"), &bin).unwrap();
+    let json = format!(
+        r#"{{"asset": {{"version": "2.0"}}, "scene": 0, "scenes": [{{"nodes": [0]}}],
+        "nodes": [{{"mesh": 0, "scale": [0.1, 0.1, 0.1], "translation": [0.4, 0.2, 0.3]}}],
+        "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0}}, "indices": 1}}]}}],
+        "buffers": [{{"uri": "cube.bin", "byteLength": {}}}],
+        "bufferViews": [{{"buffer": 0, "byteOffset": 0, "byteLength": 96}},
+                        {{"buffer": 0, "byteOffset": 96, "byteLength": 72}}],
+        "accessors": [
+          {{"bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3",
+            "min": [0, 0, 0], "max": [1, 1, 1]}},
+          {{"bufferView": 1, "componentType": 5123, "count": 36, "type": "SCALAR"}}]}}"#,
+        bin.len()
+    );
+    let path = dir.path().join("cube.gltf");
+    std::fs::write(&path, json).unwrap();
+    let tris = gasfx::nodes::mesh::read_triangles(&path, &std::fs::read(&path).unwrap()).unwrap();
+    assert_eq!(tris.len(), 12);
+    assert!(gasfx::sim::shapes::is_closed(&tris));
+    let lo = tris
+        .iter()
+        .flatten()
+        .fold(Vec3::splat(9.0), |a, b| a.min(*b));
+    let hi = tris
+        .iter()
+        .flatten()
+        .fold(Vec3::splat(-9.0), |a, b| a.max(*b));
+    assert!((lo - Vec3::new(0.4, 0.2, 0.3)).length() < 1e-6, "{lo}");
+    assert!((hi - Vec3::new(0.5, 0.3, 0.4)).length() < 1e-6, "{hi}");
+    let cube = gasfx::sim::shapes::MeshSdf::build("cube".into(), 3, tris, 0.005, 0.01);
+    assert!(cube.sdf(Vec3::new(0.45, 0.25, 0.35)) < -0.04);
+    assert!((cube.sdf(Vec3::new(0.6, 0.25, 0.35)) - 0.1).abs() < 0.01);
+    let o = run(&[
+        "check",
+        &graph("missile_tube"),
+        "--set",
+        &format!("tube.file={}", path.display()),
+    ]);
+    assert_success(&o);
+}

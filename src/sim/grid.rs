@@ -703,7 +703,17 @@ impl GridSolver {
     /// changed closed sides.
     fn ensure_built(&mut self, s: &GridState) {
         if s.solid != self.built_for {
-            *self = GridSolver::new(self.params.clone(), s);
+            // what depends on the mask; the scratch buffers are kept (each pass writes
+            // them before reading), so a moving solid does not reallocate them each step
+            let d = self.params.dims;
+            let fluid: Vec<u8> = s.solid.iter().map(|&c| u8::from(c == 0)).collect();
+            self.poisson = PoissonSolver::new(d, &fluid, self.params.open_sides());
+            self.fluid = self.poisson.fluid().to_vec();
+            self.built_for.clone_from(&s.solid);
+            self.solid_cells = (0..d.len() as u32)
+                .filter(|&c| s.solid[c as usize] != 0)
+                .collect();
+            self.blocked_closed = None;
         }
         self.refresh_blocked();
     }
@@ -721,8 +731,14 @@ impl GridSolver {
     /// One grid step (§3.4 step 3): reaction drag and body forces, advection, temperature
     /// diffusion, projection with the effective pressure. Clears the frame accumulators.
     pub fn step(&mut self, s: &mut GridState) -> Result<GridStepReport, SimError> {
+        let t = Instant::now();
+        let rebuilt = s.solid != self.built_for;
         self.ensure_built(s);
         let mut rep = GridStepReport::default();
+        if rebuilt {
+            // a moving solid changes the mask each step: the solver is rebuilt for it
+            rep.stages.add("rebuild", t);
+        }
         let mut stage = |name: &'static str, t: Instant| {
             rep.stages.add(name, t);
         };
