@@ -189,9 +189,9 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
             .map(|&x| x as f64)
             .product::<f64>()
     };
-    if samples > 64e6 {
+    if samples > 16e6 {
         return Err(fail(format!(
-            "mesh `{}` at voxel {} m needs {samples:.0} distance samples (at most 64 million)",
+            "mesh `{}` at voxel {} m needs {samples:.0} distance samples (at most 16 million: use a larger voxel)",
             path.display(),
             p.voxel
         ))
