@@ -32,18 +32,21 @@ impl Executor {
     }
 
     /// Simulates the next frame, the keyed parameters set to their values at it first.
+    /// The simulation takes them at every substep and grid step (between keys the values
+    /// move within the frame); the outputs take them once, at the frame.
     pub fn step(&mut self) -> Result<FrameReport, SimError> {
-        let next = self.sim.frame + 1;
-        if let Some(s) = self.at_frame(next)? {
-            self.sim
-                .apply_live(s.setup.clone())
-                .map_err(|message| SimError::Animation {
-                    frame: next,
-                    message,
-                })?;
+        let Some(a) = self.schedule.animation.clone() else {
+            return self.sim.step_frame();
+        };
+        if let Some(s) = self.at_frame(self.sim.frame + 1)? {
             self.take_outputs(s);
         }
-        self.sim.step_frame()
+        let mut at = |f: f64| {
+            crate::compile::compile(&a.graph.at_frame(f), &a.file, a.scale)
+                .map(|s| Some(s.setup))
+                .map_err(|e| e.to_string())
+        };
+        self.sim.step_frame_with(Some(&mut at))
     }
 
     /// The schedule with the keyed parameters at `frame` (None: nothing is keyed).

@@ -135,6 +135,25 @@ fn a_keyed_rate_changes_the_emission_exactly_at_its_key_and_saves_as_written() {
     assert!(!g.animated());
 }
 
+/// Between keys a live value moves at every particle substep, not once a frame: a rate
+/// keyed linearly from 0 at frame 1 to 30 at frame 2 gives substep s of frame 1 (which
+/// starts at frame 1 + s/K) round(30 s / K) particles.
+#[test]
+fn a_keyed_rate_moves_within_a_frame_at_every_substep() {
+    let mut g = graph::load_file(&common::graph_path("jet")).unwrap();
+    graph::apply_override(&mut g, r#"emitter.rate={"keys": [(1, 0), (2, 30)]}"#).unwrap();
+    let s = gasfx::compile::compile(&g, "jet", 0.25).unwrap();
+    let k = s.setup.substeps;
+    assert!(k >= 2, "K = {k}");
+    let mut e = Executor::new(s);
+    let want: usize = (0..k)
+        .map(|s| (30.0 * s as f64 / k as f64).round() as usize)
+        .sum();
+    assert!(want > 0);
+    assert_eq!(e.step().unwrap().emitted, want, "K = {k}");
+    assert_eq!(e.step().unwrap().emitted, 30 * k, "from frame 2 on: 30");
+}
+
 #[test]
 fn animated_runs_are_the_same_bits_on_any_thread_count_and_after_a_resume() {
     let dir = tempfile::tempdir().unwrap();

@@ -69,6 +69,10 @@ pub struct SimulationSetup {
     pub forces: Vec<Force>,
 }
 
+/// Gives the setup at a fractional frame (keyed parameters), or None where nothing
+/// changes; an error stops the run ([`Simulation::step_frame_with`]).
+pub type Animate<'a> = dyn FnMut(f64) -> Result<Option<SimulationSetup>, String> + 'a;
+
 /// Substep count from the fastest emitter speed (§3.4: the particle step is 1/10 to 1/3
 /// of the grid step "depending on initial particle velocity"): enough substeps that a
 /// particle at that speed moves at most `cells_per_substep` cells, clamped to [min, max].
@@ -295,6 +299,18 @@ impl Simulation {
     /// Advances one animation frame: `grid_steps_per_frame` cycles of (particle phase,
     /// grid step), then the merged output.
     pub fn step_frame(&mut self) -> Result<FrameReport, SimError> {
+        self.step_frame_with(None)
+    }
+
+    /// [`Simulation::step_frame`] with the keyed live parameters evaluated in time:
+    /// `animate(f)` gives the setup at the fractional frame `f` (None: unchanged), asked
+    /// at the start of every particle substep and grid step. A step that starts at time t
+    /// sees frame f = t / frame duration + 1, so the step computing frame F starts with
+    /// the values keyed at F, and between keys the values move at every substep.
+    pub fn step_frame_with(
+        &mut self,
+        mut animate: Option<&mut Animate<'_>>,
+    ) -> Result<FrameReport, SimError> {
         let mut rep = FrameReport {
             frame: self.frame + 1,
             ..Default::default()
@@ -306,12 +322,12 @@ impl Simulation {
         let cycles = self.setup.grid_steps_per_frame.max(1);
         for c in 0..cycles {
             self.cycle(
-                &gp,
                 t0 + c as f32 * gp.dt,
                 c == 0,
                 c + 1 == cycles,
                 &mut rep,
                 &mut stages,
+                &mut animate,
             )?;
         }
 
@@ -333,16 +349,36 @@ impl Simulation {
         Ok(rep)
     }
 
+    /// Takes the setup `animate` gives for the step that starts at `t`.
+    fn animate_at(
+        &mut self,
+        animate: &mut Option<&mut Animate<'_>>,
+        t: f32,
+        frame: i64,
+    ) -> Result<(), SimError> {
+        let Some(a) = animate else {
+            return Ok(());
+        };
+        let f = f64::from(t) / f64::from(self.frame_time().max(1e-9)) + 1.0;
+        let fail = |message| SimError::Animation { frame, message };
+        if let Some(setup) = a(f).map_err(fail)? {
+            self.apply_live(setup).map_err(fail)?;
+        }
+        Ok(())
+    }
+
     /// One grid step with its particle substeps (§3.4 steps 1–3).
     fn cycle(
         &mut self,
-        gp: &GridParams,
         t0: f32,
         first: bool,
         last: bool,
         rep: &mut FrameReport,
         stages: &mut Stages,
+        animate: &mut Option<&mut Animate<'_>>,
     ) -> Result<(), SimError> {
+        self.animate_at(animate, t0, rep.frame)?;
+        let gp = &self.solver.params.clone();
         let t = Instant::now();
         self.apply_sources(gp, t0);
         if !self.setup.forces.is_empty() {
@@ -354,11 +390,21 @@ impl Simulation {
         }
         rep.grid_seconds += stages.add("sources", t);
 
-        if let Some(sp) = self.setup.sph {
+        if let Some(mut sp) = self.setup.sph {
             let k = self.setup.substeps.max(1);
             let dtp = gp.dt / k as f32;
             for s in 0..k {
                 let ts = t0 + s as f32 * dtp;
+                // keyed values move at every substep (the first took the step's)
+                let keyed;
+                let gp = if s > 0 && animate.is_some() {
+                    self.animate_at(animate, ts, rep.frame)?;
+                    sp = self.setup.sph.unwrap_or(sp);
+                    keyed = self.solver.params.clone();
+                    &keyed
+                } else {
+                    gp
+                };
                 // The SPH's own stability inside the paper's substep (Monaghan 1992:
                 // Δt ≤ 0.25 √(r_i / |a_i|)): where pressure peaks, the substep is taken
                 // in several iterations; emission and conversion stay once a substep.
