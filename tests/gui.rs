@@ -39,8 +39,27 @@ fn port(s: &str) -> PortRef {
 /// Presses on the pin `from`, moves to the pin `to` and releases, frame by frame.
 fn drag_wire(h: &mut Harness<'static, App>, from: (&str, &str), to: (&str, &str)) {
     let ctx = h.ctx.clone();
-    let a = pin_position(&ctx, from.0, from.1, false).expect("output pin drawn");
-    let b = pin_position(&ctx, to.0, to.1, true).expect("input pin drawn");
+    let pins = |ctx: &egui::Context| {
+        (
+            pin_position(ctx, from.0, from.1, false).expect("output pin drawn"),
+            pin_position(ctx, to.0, to.1, true).expect("input pin drawn"),
+        )
+    };
+    // the worker's first reports (errors shown on nodes) can still resize nodes: wait
+    // until the pins stay where they are
+    let mut last = pins(&ctx);
+    let mut still = 0;
+    for _ in 0..200 {
+        std::thread::sleep(Duration::from_millis(10));
+        h.run();
+        let now = pins(&ctx);
+        still = if now == last { still + 1 } else { 0 };
+        last = now;
+        if still >= 5 {
+            break;
+        }
+    }
+    let (a, b) = last;
     h.hover_at(a);
     h.run();
     h.drag_at(a);
@@ -109,7 +128,7 @@ fn with_source() -> Document {
     for (i, id) in ids.iter().enumerate() {
         g.layout.insert(
             id.to_string(),
-            ((i % 4) as f32 * 330.0, (i / 4) as f32 * 340.0),
+            ((i % 4) as f32 * 420.0, (i / 4) as f32 * 340.0),
         );
     }
     edit::add_node(&mut g, "sphere", (0.0, 700.0)).unwrap();
@@ -521,4 +540,57 @@ fn previous_and_next_key_go_to_the_keys_frames() {
     let status = h.state().status.clone().unwrap_or_default();
     assert!(status.contains("frame 6 is not simulated yet"), "{status}");
     assert_eq!(h.state().shown, Some(3), "it stays where it was");
+}
+
+/// Dragging a keyed parameter's widget sets its key at the shown frame as one undo step.
+#[test]
+fn a_keyed_widget_drag_is_one_undo_step() {
+    let mut doc = Document::open(Path::new("graphs/jet.ron")).unwrap();
+    graph::apply_override(
+        &mut doc.graph,
+        r#"grid.vorticity={"keys": [(1, 0.05), (20, 0.1)]}"#,
+    )
+    .unwrap();
+    let mut h = harness(doc);
+    h.state_mut().inspected = Some("grid".into());
+    h.run();
+    let before = h.state().doc.graph.clone();
+    let c = h
+        .get_by_role_and_label(Role::SpinButton, "vorticity")
+        .rect()
+        .center();
+    h.hover_at(c);
+    h.run();
+    h.drag_at(c);
+    h.run();
+    for k in 1..=5 {
+        h.hover_at(c + egui::vec2(8.0 * k as f32, 0.0));
+        h.run();
+    }
+    h.drop_at(c + egui::vec2(40.0, 0.0));
+    h.run();
+    let curve = |h: &Harness<'static, App>| {
+        h.state()
+            .doc
+            .graph
+            .node("grid")
+            .unwrap()
+            .curve("vorticity")
+            .cloned()
+            .unwrap()
+    };
+    let k = curve(&h);
+    assert_eq!(k.keys.len(), 2, "the key at the shown frame (1) moved");
+    assert!(
+        matches!(k.keys[0].value, graph::ParamValue::Float(v) if v > 0.05),
+        "{:?}",
+        k.keys[0]
+    );
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run();
+    assert_eq!(
+        h.state().doc.graph,
+        before,
+        "one undo takes the whole drag back"
+    );
 }

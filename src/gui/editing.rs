@@ -72,9 +72,15 @@ impl App {
                 name,
                 frame,
                 value,
-            } => self
-                .doc
-                .edit(|g| edit::set_key(g, &node, &name, frame, value)),
+                continuous,
+            } => {
+                let f = |g: &mut Graph| edit::set_key(g, &node, &name, frame, value);
+                if continuous {
+                    self.doc.edit_continuous(f)
+                } else {
+                    self.doc.edit(f)
+                }
+            }
             Action::Unkey { node, name, frame } => {
                 self.doc.edit(|g| edit::remove_key(g, &node, &name, frame))
             }

@@ -46,6 +46,8 @@ pub enum Action {
         name: String,
         frame: f64,
         value: ParamValue,
+        /// Part of a drag: merged with the previous step into one undo step.
+        continuous: bool,
     },
     /// Remove a parameter's key at a frame.
     Unkey {

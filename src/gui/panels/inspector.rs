@@ -151,7 +151,7 @@ impl App {
                             });
                         }
                     });
-                    if let Some((value, _)) =
+                    if let Some((value, continuous)) =
                         params::widget(ui, ps, &here, egui::Id::new(("inspector-key", &id, ps.name)))
                     {
                         actions.push(Action::Key {
@@ -159,6 +159,7 @@ impl App {
                             name: ps.name.to_string(),
                             frame: frame as f64,
                             value,
+                            continuous,
                         });
                     }
                     if let Some(f) = super::keys::curve_view(ui, ps, c, frames, frame) {
@@ -179,6 +180,7 @@ impl App {
                                 name: ps.name.to_string(),
                                 frame: frame as f64,
                                 value: v.clone(),
+                                continuous: false,
                             });
                         }
                         params::widget(ui, ps, v, egui::Id::new(("inspector", &id, ps.name)))
