@@ -123,7 +123,9 @@ fn a_keyed_rate_changes_the_emission_exactly_at_its_key_and_saves_as_written() {
     let k = s.setup.substeps as usize;
     let mut e = Executor::new(s);
     let emitted: Vec<usize> = (0..5).map(|_| e.step().unwrap().emitted).collect();
-    assert_eq!(emitted, [20 * k, 20 * k, 60 * k, 60 * k, 60 * k], "K = {k}");
+    // the key at frame 3 holds from frame 3's moment (the end of its step) on, so frame
+    // 4's step is the first to emit 60 per substep
+    assert_eq!(emitted, [20 * k, 20 * k, 20 * k, 60 * k, 60 * k], "K = {k}");
     // `gasfx check` lists the keys
     let text = gasfx::compile::compile(&g, "jet", 0.25).unwrap().describe();
     assert!(
@@ -136,7 +138,7 @@ fn a_keyed_rate_changes_the_emission_exactly_at_its_key_and_saves_as_written() {
 }
 
 /// Between keys a live value moves at every particle substep, not once a frame: a rate
-/// keyed linearly from 0 at frame 1 to 30 at frame 2 gives substep s of frame 1 (which
+/// keyed linearly from 0 at frame 1 to 30 at frame 2 gives substep s of frame 2 (which
 /// starts at frame 1 + s/K) round(30 s / K) particles.
 #[test]
 fn a_keyed_rate_moves_within_a_frame_at_every_substep() {
@@ -150,8 +152,17 @@ fn a_keyed_rate_moves_within_a_frame_at_every_substep() {
         .map(|s| (30.0 * s as f64 / k as f64).round() as usize)
         .sum();
     assert!(want > 0);
+    assert_eq!(
+        e.step().unwrap().emitted,
+        0,
+        "frame 1's step is before the first key's 0"
+    );
     assert_eq!(e.step().unwrap().emitted, want, "K = {k}");
-    assert_eq!(e.step().unwrap().emitted, 30 * k, "from frame 2 on: 30");
+    assert_eq!(
+        e.step().unwrap().emitted,
+        30 * k,
+        "from frame 2's moment on: 30"
+    );
 }
 
 #[test]

@@ -146,7 +146,7 @@ fn a_solid_moving_through_still_air_gives_its_faces_its_normal_velocity() {
                     // a face between the solid and the air: the solid's normal velocity
                     let want = v[axis];
                     assert!(
-                        (value - want).abs() <= 1e-3 * v.length(),
+                        (value - want).abs() <= 1e-6 * v.length(),
                         "frame {frame}, axis {axis}, face {:?} at {}: {} vs {want}",
                         (i, j, k),
                         face_centre(&gp, axis, (i, j, k)),
@@ -550,4 +550,50 @@ fn a_gltf_cube_is_read_with_its_node_transform() {
         &format!("tube.file={}", path.display()),
     ]);
     assert_success(&o);
+}
+
+/// A disc emitter on a turned parent lies across its turned direction (turned once).
+#[test]
+fn a_disc_on_a_turned_parent_faces_its_turned_direction() {
+    let turned = Motion {
+        rotation: Track::constant(Vec3::new(0.0, 0.0, 90.0)),
+        pivot: Vec3::ZERO,
+        ..moving(Vec3::ZERO, Track::constant(Vec3::ZERO))
+    };
+    let mut e = Emitter::new(EmitterParams {
+        shape: EmitShape::Disc { radius: 0.05 },
+        rate: 200,
+        parent: Some(turned),
+        ..point_emitter(Vec3::ZERO)
+    });
+    let mut ps = Particles::default();
+    e.emit(&mut ps, 1, false, 0.0, 0.0, 0.01, 1.0 / 30.0);
+    // +y turned 90 degrees about z is −x: the disc is the plane x = 0
+    for (x, v) in ps.x.iter().zip(&ps.v) {
+        assert!(x.x.abs() < 1e-5, "{x} off the disc's plane");
+        assert!((v.normalize() - Vec3::NEG_X).length() < 1e-4, "{v}");
+    }
+    assert!(
+        ps.x.iter().any(|x| x.length() > 0.02),
+        "a disc, not a point"
+    );
+}
+
+/// A mesh is identified by its content: the same file named two ways gives the same
+/// setup (checkpoints of one are valid for the other).
+#[test]
+fn a_mesh_is_identified_by_its_content_not_its_path() {
+    let g = gasfx::graph::load_file(&common::graph_path("missile_tube")).unwrap();
+    let mut h = g.clone();
+    let abs = common::repo_path("assets/launch_tube.obj");
+    gasfx::graph::apply_override(&mut h, &format!("tube.file={}", abs.display())).unwrap();
+    let file = common::graph("missile_tube");
+    let a = gasfx::compile::compile(&g, &file, 0.25).unwrap().setup;
+    let b = gasfx::compile::compile(&h, "elsewhere.ron", 0.25)
+        .unwrap()
+        .setup;
+    assert_eq!(
+        gasfx::checkpoint::setup_hash(&a),
+        gasfx::checkpoint::setup_hash(&b)
+    );
 }

@@ -305,12 +305,18 @@ impl Graph {
                 .any(|(name, _)| n.spec().param(name).is_some_and(|p| p.live))
         })
     }
-    /// This graph with every keyed parameter set to its value at `frame`.
+    /// This graph with every keyed live parameter set to its value at `frame` (motion
+    /// tracks keep their curves and constants: the solver evaluates them in time).
     pub fn at_frame(&self, frame: f64) -> Graph {
         let mut g = self.clone();
         for n in &mut g.nodes {
             for (name, curve) in n.keys.clone() {
                 let spec = n.spec().param(&name).expect("keys name parameters");
+                if spec.track {
+                    // a motion track: the solver evaluates its curve itself; the constant
+                    // stays the first key's value (where the motion starts)
+                    continue;
+                }
                 // values are clamped to the range, so this cannot fail for finite keys; a
                 // value it refused would leave the constant (the first key's value)
                 let _ = n.set(&name, curve.at(spec, frame));

@@ -39,9 +39,13 @@ pub fn spec() -> NodeSpec {
     }
 }
 
-type Key = (PathBuf, u64, [u32; 9]);
-/// Meshes already sampled, by file, content hash and parameters.
+type Key = (u64, [u32; 9]);
+/// Meshes already sampled, by content hash and parameters.
 static CACHE: LazyLock<Mutex<HashMap<Key, Arc<MeshSdf>>>> =
+    LazyLock::new(|| Mutex::new(HashMap::new()));
+type Seen = (PathBuf, (u64, std::time::SystemTime), [u32; 9]);
+/// The same, by file, size, modification time and parameters (no read at all).
+static SEEN: LazyLock<Mutex<HashMap<Seen, Arc<MeshSdf>>>> =
     LazyLock::new(|| Mutex::new(HashMap::new()));
 
 /// The file as the graph names it: relative to the graph's folder, else to the working
@@ -68,6 +72,13 @@ fn resolve(graph_file: &str, name: &str) -> PathBuf {
 /// The triangles of every mesh in the file, in the file's own units (glTF: each mesh
 /// placed by its node's transform in the default scene).
 pub fn read_triangles(path: &Path, bytes: &[u8]) -> Result<Vec<[Vec3; 3]>, String> {
+    read_mesh(path, bytes).map(|(t, _)| t)
+}
+
+/// [`read_triangles`], with the hash of the data the file refers to (a glTF file's
+/// buffers; 0 for an OBJ), which identifies the mesh together with the file's own bytes.
+pub fn read_mesh(path: &Path, bytes: &[u8]) -> Result<(Vec<[Vec3; 3]>, u64), String> {
+    let mut extra = 0u64;
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -99,6 +110,9 @@ pub fn read_triangles(path: &Path, bytes: &[u8]) -> Result<Vec<[Vec3; 3]>, Strin
         Some("gltf" | "glb") => {
             let (doc, buffers, _) =
                 gltf::import(path).map_err(|e| format!("not a readable glTF file: {e}"))?;
+            for b in &buffers {
+                extra = extra.rotate_left(7) ^ xxhash_rust::xxh3::xxh3_64(&b.0);
+            }
             let scene = doc
                 .default_scene()
                 .or_else(|| doc.scenes().next())
@@ -142,7 +156,7 @@ pub fn read_triangles(path: &Path, bytes: &[u8]) -> Result<Vec<[Vec3; 3]>, Strin
     if tris.iter().flatten().any(|v| !v.is_finite()) {
         return Err("the file has vertices that are not finite numbers".into());
     }
-    Ok(tris)
+    Ok((tris, extra))
 }
 
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
@@ -154,9 +168,6 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
             .param("file")
             .hint("give an .obj, .gltf or .glb file, relative to the graph file's folder")
     };
-    let bytes = std::fs::read(&path)
-        .map_err(|e| fail(format!("cannot read mesh `{}`: {e}", path.display())))?;
-    let hash = xxhash_rust::xxh3::xxh3_64(&bytes);
     let bits = [
         p.scale,
         p.rotation.x,
@@ -169,38 +180,59 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
         p.thickness,
     ]
     .map(f32::to_bits);
-    let key = (path.clone(), hash, bits);
-    if let Some(m) = CACHE.lock().ok().and_then(|c| c.get(&key).cloned()) {
+    // a graph with keys is recompiled at every substep: an unchanged file (same path,
+    // size and time) is not read again
+    let stamp = std::fs::metadata(&path)
+        .and_then(|m| Ok((m.len(), m.modified()?)))
+        .map_err(|e| fail(format!("cannot read mesh `{}`: {e}", path.display())))?;
+    let seen = (path.clone(), stamp, bits);
+    if let Some(m) = SEEN.lock().ok().and_then(|c| c.get(&seen).cloned()) {
         return Ok(Value::Shape(Shape::Mesh(m)));
     }
-    let tris = read_triangles(&path, &bytes)
-        .map_err(|e| fail(format!("mesh `{}`: {e}", path.display())))?;
-    let r = euler_deg(p.rotation);
-    let place = |v: Vec3| r * (v * p.scale) + p.translate;
-    let tris: Vec<[Vec3; 3]> = tris.into_iter().map(|t| t.map(place)).collect();
-    let samples = {
-        let (lo, hi) = tris.iter().flatten().fold(
-            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
-            |(l, h), v| (l.min(*v), h.max(*v)),
-        );
-        ((hi - lo) / p.voxel + 10.0)
-            .to_array()
-            .iter()
-            .map(|&x| x as f64)
-            .product::<f64>()
+    let bytes = std::fs::read(&path)
+        .map_err(|e| fail(format!("cannot read mesh `{}`: {e}", path.display())))?;
+    let (tris, extra) =
+        read_mesh(&path, &bytes).map_err(|e| fail(format!("mesh `{}`: {e}", path.display())))?;
+    // identified by content, not by where it was read from (checkpoints stay valid when
+    // the graph is run from another folder)
+    let hash = xxhash_rust::xxh3::xxh3_64(&bytes) ^ extra.rotate_left(1);
+    let key = (hash, bits);
+    let cached = CACHE.lock().ok().and_then(|c| c.get(&key).cloned());
+    let m = match cached {
+        Some(m) => m,
+        None => {
+            let r = euler_deg(p.rotation);
+            let place = |v: Vec3| r * (v * p.scale) + p.translate;
+            let tris: Vec<[Vec3; 3]> = tris.into_iter().map(|t| t.map(place)).collect();
+            if tris.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(fail(format!(
+                    "mesh `{}` placed by scale {} is too large to represent",
+                    path.display(),
+                    p.scale
+                ))
+                .param("scale"));
+            }
+            let samples = MeshSdf::sample_count(&tris, p.voxel, p.thickness);
+            if samples.is_nan() || samples > 16e6 {
+                return Err(fail(format!(
+                    "mesh `{}` at voxel {} m needs {samples:.0} distance samples (at most 16 million: use a larger voxel or a smaller thickness)",
+                    path.display(),
+                    p.voxel
+                ))
+                .param("voxel"));
+            }
+            let name = path
+                .file_name()
+                .map_or_else(|| p.file.clone(), |f| f.to_string_lossy().into_owned());
+            let m = Arc::new(MeshSdf::build(name, hash, tris, p.voxel, p.thickness));
+            if let Ok(mut c) = CACHE.lock() {
+                c.insert(key, m.clone());
+            }
+            m
+        }
     };
-    if samples > 16e6 {
-        return Err(fail(format!(
-            "mesh `{}` at voxel {} m needs {samples:.0} distance samples (at most 16 million: use a larger voxel)",
-            path.display(),
-            p.voxel
-        ))
-        .param("voxel"));
-    }
-    let name = path.display().to_string();
-    let m = Arc::new(MeshSdf::build(name, hash, tris, p.voxel, p.thickness));
-    if let Ok(mut c) = CACHE.lock() {
-        c.insert(key, m.clone());
+    if let Ok(mut c) = SEEN.lock() {
+        c.insert(seen, m.clone());
     }
     Ok(Value::Shape(Shape::Mesh(m)))
 }

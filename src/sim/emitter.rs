@@ -102,6 +102,12 @@ impl Emitter {
 
     /// The emitter's velocity at `t` (m/s): its own, its path's, and its parent's.
     pub fn velocity_at(&self, t: f32, frame_time: f32) -> Vec3 {
+        self.velocity_of(self.position_at(t, frame_time), t, frame_time)
+    }
+
+    /// The velocity (m/s) at `t` of the emitter's material point that is at `world`
+    /// then: its own and its path's velocity, turned, plus its parent's there (ω × r).
+    fn velocity_of(&self, world: Vec3, t: f32, frame_time: f32) -> Vec3 {
         let p = &self.params;
         let ft = frame_time.max(1e-9);
         let frame = f64::from(t / ft);
@@ -110,9 +116,7 @@ impl Emitter {
             own += tr.rate(frame) / ft;
         }
         match &p.parent {
-            Some(m) => {
-                m.velocity_at(self.position_at(t, frame_time), frame) + m.pose(frame).rotation * own
-            }
+            Some(m) => m.velocity_at(world, frame) + m.pose(frame).rotation * own,
             None => own,
         }
     }
@@ -226,17 +230,32 @@ impl Emitter {
                         let (u, a, b) = (self.rng.random(), self.rng.random(), self.rng.random());
                         mesh.surface_point(u, a, b)
                     };
-                    let origin = self.place(at - self.params.position, born, frame_time);
+                    // the mesh is placed where its node put it, relative to where the
+                    // emitter starts (its path's first key, or its position)
+                    let start = match &self.params.path {
+                        Some(tr) => tr.keys.first().map_or(self.params.position, |k| k.value),
+                        None => self.params.position,
+                    };
+                    let origin = self.place(at - start, born, frame_time);
                     let turn = self.turn_at(born, frame_time);
                     let axis = turn.map_or(normal, |r| r * normal).normalize_or(Vec3::Y);
                     let (a1, a2) = axis.any_orthonormal_pair();
-                    (origin, self.velocity_at(born, frame_time), axis, a1, a2)
+                    (
+                        origin,
+                        self.velocity_of(origin, born, frame_time),
+                        axis,
+                        a1,
+                        a2,
+                    )
                 }
                 shape => {
                     let shape = shape.clone();
                     let origin = self.position_at(born, frame_time);
                     let carrier = self.velocity_at(born, frame_time);
                     let turn = self.turn_at(born, frame_time);
+                    // the shape in the emitter's own frame, then turned with the parent once
+                    let offset = self.offset(&shape, t1, t2);
+                    let offset = turn.map_or(offset, |r| r * offset);
                     let (dir, t1, t2) = match turn {
                         Some(r) => {
                             let d = (r * dir).normalize_or(Vec3::Y);
@@ -245,8 +264,6 @@ impl Emitter {
                         }
                         None => (dir, t1, t2),
                     };
-                    let offset = self.offset(&shape, t1, t2);
-                    let offset = turn.map_or(offset, |r| r * offset);
                     (origin + offset, carrier, dir, t1, t2)
                 }
             };

@@ -254,7 +254,8 @@ impl GridState {
     /// ones, posed at the end of the step), with the velocity `velocity(p)` of the moving
     /// solid at p. The cells it now covers hand their gas (every channel) to the nearest
     /// fluid cell out along its surface normal, so a solid sweeping through smoke pushes
-    /// it rather than deleting it; the faces between its cells and the air get its normal
+    /// it rather than deleting it (amounts add up; the temperature there becomes the
+    /// hotter of the two); the faces between its cells and the air get its normal
     /// velocity at the face centre (closed sides stay at rest). Σ gas is kept unless a
     /// covered cell has no fluid cell within three cells of it along the normal or next to
     /// it (`SolidMove::stranded`). Without `push` the solids are only placed (a restored
@@ -280,7 +281,10 @@ impl GridState {
         for &c in &covered {
             let (i, j, k) = d.ijk(c);
             let p = params.cell_center(i, j, k);
+            // out through the face the solid moves forward through: a solid thinner than
+            // its step has its nearest face behind, whose normal points back
             let n = moving.normal(p, 0.25 * params.dx);
+            let n = if n.dot(velocity(p)) < 0.0 { -n } else { n };
             let fluid = |q: [i64; 3]| -> Option<usize> {
                 let inside = (0..3).all(|a| q[a] >= 0 && (q[a] as usize) < dims[a]);
                 inside
@@ -308,9 +312,15 @@ impl GridState {
             rep.covered += 1;
             match along.or_else(beside) {
                 Some(t) => {
-                    for (_, f) in self.scalars.iter_mut() {
+                    // amounts (smoke, fuel, flame) add up; a temperature is not an amount:
+                    // the air it moves into is as hot as the hotter of the two
+                    for (spec, f) in self.scalars.iter_mut() {
                         let v = std::mem::take(&mut f[c]);
-                        f[t] += v;
+                        if spec.density_like {
+                            f[t] += v;
+                        } else {
+                            f[t] = f[t].max(v);
+                        }
                     }
                 }
                 None => rep.stranded += 1,

@@ -7,7 +7,7 @@
 //! `f`'s step, so a solid keyed at (10, p) is at p in the picture of frame 10. Callers turn
 //! seconds into frames with the frame's duration.
 
-use glam::{Mat3, Vec3};
+use glam::{DMat3, DVec3, Mat3, Vec3};
 use serde::{Deserialize, Serialize};
 
 /// How a segment between two keys is filled.
@@ -43,15 +43,40 @@ pub fn interpolate<const N: usize>(
     key: impl Fn(usize) -> (f64, [f64; N], Interp),
     frame: f64,
 ) -> [f64; N] {
+    match segment(len, &key, frame) {
+        Ok(i) => on_segment(len, &key, i, frame, false),
+        Err(v) => v,
+    }
+}
+
+/// The rate of change per frame of [`interpolate`] at `frame`: exact, zero on a constant
+/// segment and outside the keys; at a key, the rate of the segment that starts there.
+pub fn interpolate_rate<const N: usize>(
+    len: usize,
+    key: impl Fn(usize) -> (f64, [f64; N], Interp),
+    frame: f64,
+) -> [f64; N] {
+    match segment(len, &key, frame) {
+        Ok(i) => on_segment(len, &key, i, frame, true),
+        Err(_) => [0.0; N],
+    }
+}
+
+/// The segment [i, i + 1] holding `frame` (binary search over the frames), or the value
+/// held before the first or after the last key.
+fn segment<const N: usize>(
+    len: usize,
+    key: &impl Fn(usize) -> (f64, [f64; N], Interp),
+    frame: f64,
+) -> Result<usize, [f64; N]> {
     let (f0, v0, _) = key(0);
-    if frame <= f0 || len == 1 {
-        return v0;
+    if frame < f0 || len == 1 {
+        return Err(v0);
     }
     let (fl, vl, _) = key(len - 1);
     if frame >= fl {
-        return vl;
+        return Err(vl);
     }
-    // the segment [i, i + 1] holding `frame` (binary search over the frames)
     let (mut lo, mut hi) = (0, len - 1);
     while hi - lo > 1 {
         let mid = (lo + hi) / 2;
@@ -61,25 +86,46 @@ pub fn interpolate<const N: usize>(
             hi = mid;
         }
     }
-    let i = lo;
+    Ok(lo)
+}
+
+/// Segment i's value (or, with `rate`, its derivative per frame) at `frame`.
+fn on_segment<const N: usize>(
+    len: usize,
+    key: &impl Fn(usize) -> (f64, [f64; N], Interp),
+    i: usize,
+    frame: f64,
+    rate: bool,
+) -> [f64; N] {
     let ((fa, va, interp), (fb, vb, _)) = (key(i), key(i + 1));
-    let t = (frame - fa) / (fb - fa);
-    match interp {
-        Interp::Constant => va,
-        Interp::Linear => std::array::from_fn(|c| va[c] + (vb[c] - va[c]) * t),
-        Interp::Smooth => {
+    let h = fb - fa;
+    let t = (frame - fa) / h;
+    match (interp, rate) {
+        (Interp::Constant, false) => va,
+        (Interp::Constant, true) => [0.0; N],
+        (Interp::Linear, false) => std::array::from_fn(|c| va[c] + (vb[c] - va[c]) * t),
+        (Interp::Linear, true) => std::array::from_fn(|c| (vb[c] - va[c]) / h),
+        (Interp::Smooth, _) => {
             let slope = |j: usize, c: usize| -> f64 {
-                let (l, h) = (j.saturating_sub(1), (j + 1).min(len - 1));
-                let ((fl, vl, _), (fh, vh, _)) = (key(l), key(h));
+                let (l, hh) = (j.saturating_sub(1), (j + 1).min(len - 1));
+                let ((fl, vl, _), (fh, vh, _)) = (key(l), key(hh));
                 (vh[c] - vl[c]) / (fh - fl)
             };
-            let h = fb - fa;
             let (t2, t3) = (t * t, t * t * t);
             std::array::from_fn(|c| {
-                (2.0 * t3 - 3.0 * t2 + 1.0) * va[c]
-                    + (t3 - 2.0 * t2 + t) * h * slope(i, c)
-                    + (-2.0 * t3 + 3.0 * t2) * vb[c]
-                    + (t3 - t2) * h * slope(i + 1, c)
+                let (ma, mb) = (h * slope(i, c), h * slope(i + 1, c));
+                if rate {
+                    ((6.0 * t2 - 6.0 * t) * va[c]
+                        + (3.0 * t2 - 4.0 * t + 1.0) * ma
+                        + (-6.0 * t2 + 6.0 * t) * vb[c]
+                        + (3.0 * t2 - 2.0 * t) * mb)
+                        / h
+                } else {
+                    (2.0 * t3 - 3.0 * t2 + 1.0) * va[c]
+                        + (t3 - 2.0 * t2 + t) * ma
+                        + (-2.0 * t3 + 3.0 * t2) * vb[c]
+                        + (t3 - t2) * mb
+                }
             })
         }
     }
@@ -116,32 +162,31 @@ impl Track {
         self.keys.windows(2).any(|w| w[0].value != w[1].value)
     }
 
-    pub fn at(&self, frame: f64) -> Vec3 {
-        let k = &self.keys;
-        let v = interpolate(
-            k.len(),
-            |i| {
-                let v = k[i].value;
-                (
-                    k[i].frame,
-                    [v.x as f64, v.y as f64, v.z as f64],
-                    k[i].interp,
-                )
-            },
-            frame,
-        );
-        Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32)
+    fn key(&self, i: usize) -> (f64, [f64; 3], Interp) {
+        let k = &self.keys[i];
+        let v = k.value.as_dvec3();
+        (k.frame, [v.x, v.y, v.z], k.interp)
     }
 
-    /// The rate of change per frame (a central difference; exact inside a linear segment).
+    pub fn at(&self, frame: f64) -> Vec3 {
+        self.at64(frame).as_vec3()
+    }
+
+    /// The value in f64 (what velocities are computed from).
+    pub fn at64(&self, frame: f64) -> DVec3 {
+        DVec3::from(interpolate(self.keys.len(), |i| self.key(i), frame))
+    }
+
+    /// The exact rate of change per frame (zero on a constant segment and outside the
+    /// keys; at a key, that of the segment starting there).
     pub fn rate(&self, frame: f64) -> Vec3 {
-        let h = RATE_STEP;
-        (self.at(frame + h) - self.at(frame - h)) / (2.0 * h) as f32
+        self.rate64(frame).as_vec3()
+    }
+
+    pub fn rate64(&self, frame: f64) -> DVec3 {
+        DVec3::from(interpolate_rate(self.keys.len(), |i| self.key(i), frame))
     }
 }
-
-/// Half-width of the central differences, in frames.
-const RATE_STEP: f64 = 1e-3;
 
 /// A rigid motion: p ↦ R(rotation(f)) (p − pivot) + pivot + translation(f) + v t + ½ a t²,
 /// with t = f × the frame's duration (seconds). Rotation is Euler angles in degrees,
@@ -183,6 +228,12 @@ impl Pose {
     }
 }
 
+/// [`euler_deg`] in f64.
+fn euler_deg64(deg: DVec3) -> DMat3 {
+    let r = deg * (std::f64::consts::PI / 180.0);
+    DMat3::from_rotation_z(r.z) * DMat3::from_rotation_y(r.y) * DMat3::from_rotation_x(r.x)
+}
+
 /// The rotation of Euler angles in degrees, X then Y then Z.
 pub fn euler_deg(deg: Vec3) -> Mat3 {
     let r = deg * (std::f32::consts::PI / 180.0);
@@ -210,13 +261,42 @@ impl Motion {
         }
     }
 
-    /// The velocity (m/s) of the material point that is at `world` at `frame`.
+    /// The velocity (m/s) of the material point that is at `world` at `frame`:
+    /// dR/dt (p − pivot) + d(pivot's place)/dt, in f64 from the tracks' exact rates (the
+    /// rotation's derivative through the Euler angles' rates, by the chain rule).
     pub fn velocity_at(&self, world: Vec3, frame: f64) -> Vec3 {
-        let local = self.pose(frame).inverse(world);
-        let h = RATE_STEP;
-        let ahead = self.pose(frame + h).apply(local);
-        let behind = self.pose(frame - h).apply(local);
-        (ahead - behind) / (2.0 * h as f32 * self.frame_time.max(1e-9))
+        let ft = f64::from(self.frame_time.max(1e-9));
+        let t = frame * ft;
+        let deg = self.rotation.at64(frame);
+        let rate = self.rotation.rate64(frame) / ft; // degrees per second
+        let rot = euler_deg64(deg);
+        let lever = rot.transpose() * (world.as_dvec3() - self.pose64(frame)); // local − pivot
+        let k = std::f64::consts::PI / 180.0;
+        let r = deg * k;
+        let (rx, ry, rz) = (
+            DMat3::from_rotation_x(r.x),
+            DMat3::from_rotation_y(r.y),
+            DMat3::from_rotation_z(r.z),
+        );
+        // d/dθ of a rotation about a unit axis a is [a]× R
+        let cross =
+            |a: DVec3| DMat3::from_cols(a.cross(DVec3::X), a.cross(DVec3::Y), a.cross(DVec3::Z));
+        let d_rot = rz * ry * (cross(DVec3::X) * rx) * (rate.x * k)
+            + rz * (cross(DVec3::Y) * ry) * rx * (rate.y * k)
+            + (cross(DVec3::Z) * rz) * ry * rx * (rate.z * k);
+        let carried = self.translation.rate64(frame) / ft
+            + self.velocity.as_dvec3()
+            + self.acceleration.as_dvec3() * t;
+        (d_rot * lever + carried).as_vec3()
+    }
+
+    /// Where the pivot is at `frame`, in f64.
+    fn pose64(&self, frame: f64) -> DVec3 {
+        let t = frame * f64::from(self.frame_time);
+        self.pivot.as_dvec3()
+            + self.translation.at64(frame)
+            + self.velocity.as_dvec3() * t
+            + 0.5 * self.acceleration.as_dvec3() * t * t
     }
 }
 
@@ -250,7 +330,21 @@ mod tests {
         assert_eq!(t.at(15.0).x, 1.0, "constant segment holds");
         assert_eq!(t.at(20.0).x, 3.0);
         assert_eq!(t.at(99.0).x, 3.0);
-        assert!((t.rate(5.0).x - 0.1).abs() < 1e-4, "{}", t.rate(5.0).x);
+        assert_eq!(t.rate(5.0).x, 0.1, "exact on a linear segment");
+        assert_eq!(
+            t.rate(10.0).x,
+            0.0,
+            "at a constant key: that segment's rate"
+        );
+        assert_eq!(t.rate(9.9995).x, 0.1, "no spike next to a jump");
+        assert_eq!(t.rate(40.0).x, 0.0);
+        // smooth: the rate is the slope of the values
+        let d = (t.at64(25.0 + 1e-6) - t.at64(25.0 - 1e-6)).x / 2e-6;
+        assert!(
+            (t.rate64(25.0).x - d).abs() < 1e-6,
+            "{} vs {d}",
+            t.rate64(25.0).x
+        );
         assert!(!track(&[(0.0, 2.0, Interp::Linear)]).varies());
     }
 
@@ -286,7 +380,7 @@ mod tests {
         // the pivot itself has moved up by 0.5 m/s × 0.05 s
         let r = p - (Vec3::X + Vec3::new(0.0, 0.025, 0.0));
         let want = omega.cross(r) + Vec3::new(0.0, 0.5, 0.0);
-        assert!((v - want).length() < 1e-2 * want.length(), "{v} vs {want}");
+        assert!((v - want).length() < 1e-4 * want.length(), "{v} vs {want}");
         let pose = m.pose(2.5);
         assert!((pose.inverse(pose.apply(p)) - p).length() < 1e-5);
     }

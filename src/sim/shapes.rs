@@ -112,22 +112,7 @@ impl MeshSdf {
         voxel: f32,
         thickness: f32,
     ) -> MeshSdf {
-        let mut lo = Vec3::splat(f32::INFINITY);
-        let mut hi = Vec3::splat(f32::NEG_INFINITY);
-        for t in &triangles {
-            for v in t {
-                lo = lo.min(*v);
-                hi = hi.max(*v);
-            }
-        }
-        let pad = 4.0 * voxel + thickness;
-        let origin = lo - pad;
-        let cells = ((hi + pad - origin) / voxel).ceil();
-        let dims = [
-            cells.x as usize + 1,
-            cells.y as usize + 1,
-            cells.z as usize + 1,
-        ];
+        let (lo, hi, origin, dims) = Self::sampling(&triangles, voxel, thickness);
         let vertices: Vec<[f32; 3]> = triangles
             .iter()
             .flat_map(|t| t.iter().map(|v| v.to_array()))
@@ -197,6 +182,45 @@ impl MeshSdf {
     /// The corners of the triangles' bounding box.
     pub fn bounds(&self) -> (Vec3, Vec3) {
         (self.extent[0], self.extent[1])
+    }
+
+    /// The triangles' bounds, and the origin and sample counts `build` uses: the bounds
+    /// padded by four samples and the thickness.
+    fn sampling(
+        triangles: &[[Vec3; 3]],
+        voxel: f32,
+        thickness: f32,
+    ) -> (Vec3, Vec3, Vec3, [usize; 3]) {
+        let mut lo = Vec3::splat(f32::INFINITY);
+        let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        for t in triangles {
+            for v in t {
+                lo = lo.min(*v);
+                hi = hi.max(*v);
+            }
+        }
+        let pad = 4.0 * voxel + thickness;
+        let origin = lo - pad;
+        let cells = ((hi + pad - origin) / voxel).ceil();
+        let count = |c: f32| {
+            if c.is_finite() && c >= 0.0 {
+                c as usize + 1
+            } else {
+                usize::MAX
+            }
+        };
+        (
+            lo,
+            hi,
+            origin,
+            [count(cells.x), count(cells.y), count(cells.z)],
+        )
+    }
+
+    /// How many distance samples `build` would take (check it before building).
+    pub fn sample_count(triangles: &[[Vec3; 3]], voxel: f32, thickness: f32) -> f64 {
+        let (.., dims) = Self::sampling(triangles, voxel, thickness);
+        dims.iter().map(|&d| d as f64).product()
     }
 
     pub fn sdf(&self, p: Vec3) -> f32 {
@@ -365,7 +389,14 @@ impl Shape {
                     .min_by(|a, b| a.sdf_at(p, frame).total_cmp(&b.sdf_at(p, frame)));
                 nearest.map_or(Vec3::ZERO, |s| s.velocity(p, frame))
             }
-            Shape::Subtract { base, .. } => base.velocity(p, frame),
+            // the surface there is the cut's where the cut is the nearer boundary
+            Shape::Subtract { base, cut } => {
+                if -cut.sdf_at(p, frame) > base.sdf_at(p, frame) {
+                    cut.velocity(p, frame)
+                } else {
+                    base.velocity(p, frame)
+                }
+            }
             Shape::Transform { shape, motion } => {
                 let pose = motion.pose(frame);
                 motion.velocity_at(p, frame)

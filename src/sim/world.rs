@@ -191,17 +191,19 @@ impl Simulation {
         self.setup.grid.dt * self.setup.grid_steps_per_frame.max(1) as f32
     }
 
-    /// Moves the grid's solids to where they are at `t` (the end of a grid step), their
-    /// faces given the solid's velocity in the middle of the next step, which advects and
-    /// projects with them (`push`: the gas they now cover is pushed out; the step has
-    /// already carried the gas in front of them along).
-    fn move_solids(&mut self, gp: &GridParams, t: f32, push: bool) {
+    /// Moves the grid's solids to where they are at the end of grid step `step` (counted
+    /// from 0 over the whole run), their faces given the solid's velocity in the middle of
+    /// the next step, which advects and projects with them (`push`: the gas they now cover
+    /// is pushed out; the step has already carried the gas in front of them along). The
+    /// moment is computed from the step count in f64, the same way for a run and for a
+    /// restored state, so a resume places them on the same bits.
+    fn move_solids(&mut self, gp: &GridParams, step: u64, push: bool) {
         let Some(shape) = &self.mover else {
             return;
         };
-        let ft = f64::from(self.frame_time().max(1e-9));
-        let at = f64::from(t) / ft;
-        let next = f64::from(t + 0.5 * gp.dt) / ft;
+        let spf = self.setup.grid_steps_per_frame.max(1) as f64;
+        let at = step as f64 / spf;
+        let next = (step as f64 + 0.5) / spf;
         let posed = shape.at(at);
         self.grid.move_solids(
             gp,
@@ -216,7 +218,8 @@ impl Simulation {
     pub fn place_moving_solids(&mut self) {
         if self.mover.is_some() {
             let gp = self.solver.params.clone();
-            self.move_solids(&gp, self.time() as f32, false);
+            let steps = self.frame.max(0) as u64 * self.setup.grid_steps_per_frame.max(1) as u64;
+            self.move_solids(&gp, steps, false);
         }
     }
 
@@ -305,8 +308,9 @@ impl Simulation {
     /// [`Simulation::step_frame`] with the keyed live parameters evaluated in time:
     /// `animate(f)` gives the setup at the fractional frame `f` (None: unchanged), asked
     /// at the start of every particle substep and grid step. A step that starts at time t
-    /// sees frame f = t / frame duration + 1, so the step computing frame F starts with
-    /// the values keyed at F, and between keys the values move at every substep.
+    /// sees frame f = t / frame duration, the clock that motions and the pictures use too
+    /// (frame F is shown at time F × the frame duration): a value keyed at F holds from
+    /// that moment on, and between keys the values move at every substep.
     pub fn step_frame_with(
         &mut self,
         mut animate: Option<&mut Animate<'_>>,
@@ -322,6 +326,7 @@ impl Simulation {
         let cycles = self.setup.grid_steps_per_frame.max(1);
         for c in 0..cycles {
             self.cycle(
+                self.frame.max(0) as u64 * cycles as u64 + c as u64,
                 t0 + c as f32 * gp.dt,
                 c == 0,
                 c + 1 == cycles,
@@ -359,7 +364,7 @@ impl Simulation {
         let Some(a) = animate else {
             return Ok(());
         };
-        let f = f64::from(t) / f64::from(self.frame_time().max(1e-9)) + 1.0;
+        let f = f64::from(t) / f64::from(self.frame_time().max(1e-9));
         let fail = |message| SimError::Animation { frame, message };
         if let Some(setup) = a(f).map_err(fail)? {
             self.apply_live(setup).map_err(fail)?;
@@ -368,8 +373,11 @@ impl Simulation {
     }
 
     /// One grid step with its particle substeps (§3.4 steps 1–3).
+    /// `step`: the grid step's number over the run (from 0), `t0` its start time.
+    #[allow(clippy::too_many_arguments)]
     fn cycle(
         &mut self,
+        step: u64,
         t0: f32,
         first: bool,
         last: bool,
@@ -523,7 +531,7 @@ impl Simulation {
         stages.merge(&g.stages);
         if self.mover.is_some() {
             let t = Instant::now();
-            self.move_solids(gp, t0 + gp.dt, true);
+            self.move_solids(gp, step + 1, true);
             rep.grid_seconds += stages.add("solids", t);
         }
         rep.pressure_iterations = rep.pressure_iterations.max(g.pressure.iterations);
