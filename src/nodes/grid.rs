@@ -171,7 +171,14 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
             let fastest = c
                 .emitters
                 .iter()
-                .map(|e| e.speed + e.velocity.length())
+                .map(|e| {
+                    // the emitter's own motion adds to its particles' speed: its velocity,
+                    // its keyed path and the shape it follows
+                    let ft = cx.frame_time().max(1e-9);
+                    let path = e.path.as_ref().map_or(0.0, |t| t.max_rate() / ft);
+                    let parent = e.parent.as_ref().map_or(0.0, |m| m.max_speed());
+                    e.speed + e.velocity.length() + path + parent
+                })
                 .fold(0.0f32, f32::max);
             substeps_for_speed(
                 fastest,

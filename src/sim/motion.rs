@@ -183,6 +183,22 @@ impl Track {
         self.rate64(frame).as_vec3()
     }
 
+    /// A bound of |rate| per frame over the whole track (a smooth segment's Hermite
+    /// overshoots its chord's slope by at most half as much again).
+    pub fn max_rate(&self) -> f32 {
+        self.keys
+            .windows(2)
+            .map(|w| {
+                let slope = (w[1].value - w[0].value).length() / (w[1].frame - w[0].frame) as f32;
+                match w[0].interp {
+                    Interp::Constant => 0.0,
+                    Interp::Linear => slope,
+                    Interp::Smooth => 1.5 * slope,
+                }
+            })
+            .fold(0.0, f32::max)
+    }
+
     pub fn rate64(&self, frame: f64) -> DVec3 {
         DVec3::from(interpolate_rate(self.keys.len(), |i| self.key(i), frame))
     }
@@ -247,6 +263,12 @@ impl Motion {
             || self.rotation.varies()
             || self.velocity != Vec3::ZERO
             || self.acceleration != Vec3::ZERO
+    }
+
+    /// A bound of the pivot's speed (m/s) from the keyed translation and the velocity
+    /// (the acceleration's share grows with time and is left to the substep cap).
+    pub fn max_speed(&self) -> f32 {
+        self.translation.max_rate() / self.frame_time.max(1e-9) + self.velocity.length()
     }
 
     pub fn pose(&self, frame: f64) -> Pose {
