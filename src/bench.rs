@@ -184,21 +184,103 @@ fn stats(mut v: Vec<f64>) -> Times {
     }
 }
 
-/// Simulates `name` for `frames` frames; returns the per-frame sim seconds of frames 6.. and
-/// the executor (for rendering its last frame).
+/// Simulates `name` for `frames` frames; returns the per-frame sim seconds of frames 6..
+/// and the executor (for rendering its last frame).
 fn scene(o: &BenchOptions, name: &str, scale: f32) -> anyhow::Result<(Times, Executor)> {
+    let (t, _, exec) = scene_with_activity(o, name, scale, false)?;
+    Ok((t, exec))
+}
+
+/// Per frame: the active cells counting moving air, those of gas, particles and sources
+/// only, and the seconds.
+type FrameActivity = (usize, usize, f64);
+
+/// [`scene`], and (with `activity`) each frame's active cells and seconds
+/// (`sim::tiles`): what a tiled sparse grid would simulate.
+fn scene_with_activity(
+    o: &BenchOptions,
+    name: &str,
+    scale: f32,
+    activity: bool,
+) -> anyhow::Result<(Times, Vec<FrameActivity>, Executor)> {
     let path = o.graphs_dir.join(format!("{name}.ron"));
     let g = graph::load_file(&path)?;
     let s = compile::compile(&g, &path.display().to_string(), scale)?;
     let mut exec = Executor::new(s);
     let mut t = Vec::new();
+    let mut act = Vec::new();
     for f in 1..=o.frames {
         let r = exec.step()?;
+        let secs = r.sph_seconds + r.grid_seconds;
         if f >= 6.min(o.frames) {
-            t.push(r.sph_seconds + r.grid_seconds);
+            t.push(secs);
+        }
+        if activity {
+            use crate::sim::tiles::Activity;
+            let with_air = Activity::of(&exec.sim, true).active_cells();
+            let gas = Activity::of(&exec.sim, false).active_cells();
+            act.push((with_air, gas, secs));
         }
     }
-    Ok((stats(t), exec))
+    Ok((stats(t), act, exec))
+}
+
+/// The active-cell table of issue 18: per scene, the share of the box a tiled grid would
+/// simulate, the dense state's bytes per box cell and per active cell, and per frame the
+/// active cells against the seconds (written to `csv` where given).
+pub fn activity(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result<String> {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "active cells: 8³ tiles with gas above {} of a channel's max, air faster than {} of the fastest, a particle or a source, grown by a tile (medians over frames 1-{})\n",
+        crate::sim::tiles::GAS_TOLERANCE,
+        crate::sim::tiles::SPEED_TOLERANCE,
+        o.frames
+    );
+    let _ = writeln!(
+        out,
+        "| scene | box cells | active with moving air (median) | share | gas, particles, sources only (median) | share | last frame | state B/box cell | state B/active cell (gas) | s/frame |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
+    let mut rows =
+        String::from("scene,frame,active_cells_with_air,active_cells_gas,box_cells,seconds\n");
+    for name in [
+        "jet",
+        "missile",
+        "arch",
+        "rocket",
+        "smokestack",
+        "explosion",
+    ] {
+        let (t, act, exec) = scene_with_activity(o, name, o.scale, true)?;
+        let cells = exec.schedule.setup.grid.dims.len();
+        let median = |pick: fn(&FrameActivity) -> usize| {
+            let mut a: Vec<usize> = act.iter().map(pick).collect();
+            a.sort_unstable();
+            a.get(a.len() / 2).copied().unwrap_or(0)
+        };
+        let (air, gas) = (median(|x| x.0), median(|x| x.1));
+        let last = act.last().map_or(0, |x| x.1);
+        let bytes = exec.sim.grid.bytes() as f64;
+        let share = |n: usize| 100.0 * n as f64 / cells as f64;
+        let _ = writeln!(
+            out,
+            "| {name} | {cells} | {air} | {:.1} % | {gas} | {:.1} % | {:.1} % | {:.0} | {:.0} | {:.3} |",
+            share(air),
+            share(gas),
+            share(last),
+            bytes / cells as f64,
+            bytes / gas.max(1) as f64,
+            t.median
+        );
+        for (f, (a, g, s)) in act.iter().enumerate() {
+            let _ = writeln!(rows, "{name},{},{a},{g},{cells},{s:.4}", f + 1);
+        }
+    }
+    if let Some(p) = csv {
+        crate::export::atomic_write(p, rows.as_bytes())?;
+        let _ = writeln!(out, "\nper-frame figures: {}", p.display());
+    }
+    Ok(out)
 }
 
 fn peak_rss_mb() -> Option<f64> {

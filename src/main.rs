@@ -243,6 +243,10 @@ struct BenchArgs {
     /// Taichi peer's cases), medians of this many runs.
     #[arg(long, value_name = "REPS")]
     solver: Option<usize>,
+    /// Only the active-cell table (issue 18): per scene the share of the box a tiled
+    /// sparse grid would simulate, and its per-frame figures written to this CSV file.
+    #[arg(long, value_name = "CSV")]
+    activity: Option<PathBuf>,
     #[arg(long)]
     threads: Option<usize>,
 }
@@ -567,6 +571,7 @@ fn bench(a: BenchArgs) -> Result<()> {
         scale,
         sweep,
         solver,
+        activity,
         threads,
     } = a;
     if solver == Some(0) {
@@ -582,9 +587,13 @@ fn bench(a: BenchArgs) -> Result<()> {
         scale,
         sweep,
     };
-    match solver {
-        Some(reps) => print!("{}", pool.install(|| gasfx::bench::solver_figures(reps))),
-        None => print!("{}", pool.install(|| gasfx::bench::run(&opts))?),
+    match (solver, activity) {
+        (Some(reps), _) => print!("{}", pool.install(|| gasfx::bench::solver_figures(reps))),
+        (None, Some(csv)) => print!(
+            "{}",
+            pool.install(|| gasfx::bench::activity(&opts, Some(&csv)))?
+        ),
+        (None, None) => print!("{}", pool.install(|| gasfx::bench::run(&opts))?),
     }
     Ok(())
 }

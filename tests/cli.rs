@@ -295,6 +295,46 @@ fn bench_prints_the_scene_table() {
     }
 }
 
+/// `bench --activity` prints the active-cell table and writes its per-frame CSV, whose
+/// counts are whole tiles within the box.
+#[test]
+fn bench_activity_counts_active_cells_within_the_box() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("activity.csv");
+    let o = run(&[
+        "bench",
+        "--graphs",
+        repo_path("graphs").to_str().unwrap(),
+        "--frames",
+        "3",
+        "--scale",
+        "0.25",
+        "--activity",
+        csv.to_str().unwrap(),
+    ]);
+    assert_success(&o);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("| explosion |"), "{text}");
+    let body = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = body.lines();
+    assert_eq!(
+        lines.next(),
+        Some("scene,frame,active_cells_with_air,active_cells_gas,box_cells,seconds")
+    );
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    assert_eq!(rows.len(), 6 * 3, "six scenes, three frames");
+    for r in &rows {
+        let (air, gas, cells): (usize, usize, usize) = (
+            r[2].parse().unwrap(),
+            r[3].parse().unwrap(),
+            r[4].parse().unwrap(),
+        );
+        assert!(gas <= air && air <= cells && gas > 0, "{r:?}");
+    }
+}
+
 #[test]
 fn without_a_display_bare_gasfx_prints_help_and_gui_explains() {
     let headless = |args: &[&str]| {

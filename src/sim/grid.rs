@@ -250,6 +250,23 @@ impl GridState {
         }
     }
 
+    /// Bytes held by the state's fields (faces, pressure, channels, masks and the
+    /// frame's accumulators; not the solver's scratch).
+    pub fn bytes(&self) -> usize {
+        let f = |v: &Vec<f32>| v.len() * 4;
+        f(&self.u)
+            + f(&self.v)
+            + f(&self.w)
+            + f(&self.pressure)
+            + self.scalars.iter().map(|(_, v)| v.len() * 4).sum::<usize>()
+            + self.solid.len()
+            + f(&self.effective_pressure)
+            + f(&self.render_density)
+            + f(&self.render_heat)
+            + self.render_fire.iter().map(f).sum::<usize>()
+            + f(&self.burnt)
+    }
+
     /// Moves the solids: `fixed` (the still obstacles' cells) and `moving` (the moving
     /// ones, posed at the end of the step), with the velocity `velocity(p)` of the moving
     /// solid at p. The cells it now covers hand their gas (every channel) to the nearest

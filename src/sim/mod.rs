@@ -16,6 +16,7 @@ pub mod shapes;
 pub mod simd;
 pub mod sph;
 pub mod stages;
+pub mod tiles;
 pub mod world;
 
 pub use error::SimError;
