@@ -339,27 +339,13 @@ pub fn prune(out: &Path, r: Retention) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::coupling::CouplingParams;
     use crate::sim::{Dims, GridParams, SimulationSetup};
 
     fn sim() -> Simulation {
-        Simulation::new(SimulationSetup {
-            grid: GridParams::new(Dims::new(4, 4, 4), 0.1),
-            sph: None,
-            coupling: CouplingParams {
-                drag: None,
-                convert: None,
-                cell_mass: 1.0,
-            },
-            emitters: Vec::new(),
-            substeps: 1,
-            grid_steps_per_frame: 1,
-            obstacles: None,
-            particle_obstacles: None,
-            sources: Vec::new(),
-            divergence_sources: Vec::new(),
-            forces: Vec::new(),
-        })
+        Simulation::new(SimulationSetup::grid_only(GridParams::new(
+            Dims::new(4, 4, 4),
+            0.1,
+        )))
     }
 
     #[test]

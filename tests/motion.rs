@@ -4,7 +4,6 @@
 //! emitter that follows a moving shape moves, turns and carries with it.
 
 use gasfx::sim::channels::Channel;
-use gasfx::sim::coupling::CouplingParams;
 use gasfx::sim::emitter::{EmitShape, Emitter, EmitterParams};
 use gasfx::sim::grid::{Boundary, GridParams};
 use gasfx::sim::motion::{Interp, Motion, Track, TrackKey};
@@ -62,21 +61,9 @@ fn setup(obstacle: Shape) -> SimulationSetup {
     gp.vorticity = 0.0;
     gp.boundary = [Boundary::Open; 6];
     SimulationSetup {
-        grid: gp,
-        sph: None,
-        coupling: CouplingParams {
-            drag: None,
-            convert: None,
-            cell_mass: 1.0,
-        },
-        emitters: Vec::new(),
-        substeps: 1,
-        grid_steps_per_frame: 1,
         obstacles: Some(obstacle.clone()),
         particle_obstacles: Some(obstacle),
-        sources: Vec::new(),
-        divergence_sources: Vec::new(),
-        forces: Vec::new(),
+        ..SimulationSetup::grid_only(gp)
     }
 }
 

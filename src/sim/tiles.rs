@@ -132,23 +132,7 @@ mod tests {
     #[test]
     fn a_blob_activates_its_tile_and_its_neighbours_and_nothing_else() {
         let d = Dims::new(40, 32, 24);
-        let setup = SimulationSetup {
-            grid: GridParams::new(d, 0.01),
-            sph: None,
-            coupling: crate::sim::coupling::CouplingParams {
-                drag: None,
-                convert: None,
-                cell_mass: 1.0,
-            },
-            emitters: Vec::new(),
-            substeps: 1,
-            grid_steps_per_frame: 1,
-            obstacles: None,
-            particle_obstacles: None,
-            sources: Vec::new(),
-            divergence_sources: Vec::new(),
-            forces: Vec::new(),
-        };
+        let setup = SimulationSetup::grid_only(GridParams::new(d, 0.01));
         let mut sim = Simulation::new(setup);
         assert_eq!(
             Activity::of(&sim, true).active_cells(),

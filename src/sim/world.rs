@@ -73,6 +73,29 @@ pub struct SimulationSetup {
 /// changes; an error stops the run ([`Simulation::step_frame_with`]).
 pub type Animate<'a> = dyn FnMut(f64) -> Result<Option<SimulationSetup>, String> + 'a;
 
+impl SimulationSetup {
+    /// A grid-only setup: no particles, obstacles, sources or forces (tests, benches).
+    pub fn grid_only(grid: GridParams) -> Self {
+        Self {
+            grid,
+            sph: None,
+            coupling: CouplingParams {
+                drag: None,
+                convert: None,
+                cell_mass: 1.0,
+            },
+            emitters: Vec::new(),
+            substeps: 1,
+            grid_steps_per_frame: 1,
+            obstacles: None,
+            particle_obstacles: None,
+            sources: Vec::new(),
+            divergence_sources: Vec::new(),
+            forces: Vec::new(),
+        }
+    }
+}
+
 /// Substep count from the fastest emitter speed (§3.4: the particle step is 1/10 to 1/3
 /// of the grid step "depending on initial particle velocity"): enough substeps that a
 /// particle at that speed moves at most `cells_per_substep` cells, clamped to [min, max].
