@@ -272,7 +272,7 @@ impl GridState {
     /// solid at p. The cells it now covers hand their gas (every channel) to the nearest
     /// fluid cell out along its surface normal, so a solid sweeping through smoke pushes
     /// it rather than deleting it (amounts add up; the temperature there becomes the
-    /// hotter of the two); the faces between its cells and the air get its normal
+    /// hotter of the two); the faces of its cells (to the air and within it) get its normal
     /// velocity at the face centre (closed sides stay at rest). Σ gas is kept unless a
     /// covered cell has no fluid cell within three cells of it along the normal or next to
     /// it (`SolidMove::stranded`). Without `push` the solids are only placed (a restored
@@ -301,7 +301,9 @@ impl GridState {
             // out through the face the solid moves forward through: a solid thinner than
             // its step has its nearest face behind, whose normal points back
             let n = moving.normal(p, 0.25 * params.dx);
-            let n = if n.dot(velocity(p)) < 0.0 { -n } else { n };
+            // (only a normal clearly against the motion: a side face's is across it)
+            let v = velocity(p);
+            let n = if n.dot(v) < -0.5 * v.length() { -n } else { n };
             let fluid = |q: [i64; 3]| -> Option<usize> {
                 let inside = (0..3).all(|a| q[a] >= 0 && (q[a] as usize) < dims[a]);
                 inside
@@ -348,7 +350,8 @@ impl GridState {
                 f[c] = 0.0;
             }
         }
-        // the faces between a moving solid's cell and the air, with its velocity there
+        // the faces of a moving solid's cells (to the air and within it), with its
+        // velocity there
         let closed = params.boundary.map(|b| b == Boundary::Closed);
         let movers: Vec<usize> = (0..d.len()).filter(|&c| mover[c] != 0).collect();
         for axis in 0..3 {
@@ -368,10 +371,13 @@ impl GridState {
                         nb[axis] -= 1;
                         false
                     };
+                    // faces to the air and inside the moving solid (advection next to
+                    // it samples those), not to a still obstacle or a closed side
                     let open = if side {
                         !closed[2 * axis + usize::from(upper)]
                     } else {
-                        self.solid[d.idx(nb[0], nb[1], nb[2])] == 0
+                        let nb = d.idx(nb[0], nb[1], nb[2]);
+                        self.solid[nb] == 0 || mover[nb] != 0
                     };
                     if open {
                         let mut f = ijk;
