@@ -72,6 +72,20 @@ fn drag_wire(h: &mut Harness<'static, App>, from: (&str, &str), to: (&str, &str)
     h.run();
 }
 
+/// Drags from `c` 40 points to the right in five moves (a number widget's drag).
+fn drag_right(h: &mut Harness<'static, App>, c: egui::Pos2) {
+    h.hover_at(c);
+    h.run();
+    h.drag_at(c);
+    h.run();
+    for k in 1..=5 {
+        h.hover_at(c + egui::vec2(8.0 * k as f32, 0.0));
+        h.run();
+    }
+    h.drop_at(c + egui::vec2(40.0, 0.0));
+    h.run();
+}
+
 #[test]
 fn finder_adds_a_node_and_undo_redo_take_it_back() {
     let mut h = harness(Document::untitled());
@@ -183,16 +197,7 @@ fn a_parameter_drag_is_one_undo_step_and_save_writes_what_run_reads() {
         .get_by_role_and_label(Role::SpinButton, "vorticity")
         .rect();
     let c = r.center();
-    h.hover_at(c);
-    h.run();
-    h.drag_at(c);
-    h.run();
-    for k in 1..=5 {
-        h.hover_at(c + egui::vec2(8.0 * k as f32, 0.0));
-        h.run();
-    }
-    h.drop_at(c + egui::vec2(40.0, 0.0));
-    h.run();
+    drag_right(&mut h, c);
     let v1 = h.state().doc.graph.node("grid").unwrap().f32("vorticity");
     assert!(v1 > v0, "dragging right raised vorticity: {v0} -> {v1}");
     assert!(
@@ -559,16 +564,7 @@ fn a_keyed_widget_drag_is_one_undo_step() {
         .get_by_role_and_label(Role::SpinButton, "vorticity")
         .rect()
         .center();
-    h.hover_at(c);
-    h.run();
-    h.drag_at(c);
-    h.run();
-    for k in 1..=5 {
-        h.hover_at(c + egui::vec2(8.0 * k as f32, 0.0));
-        h.run();
-    }
-    h.drop_at(c + egui::vec2(40.0, 0.0));
-    h.run();
+    drag_right(&mut h, c);
     let curve = |h: &Harness<'static, App>| {
         h.state()
             .doc

@@ -42,7 +42,8 @@ pub fn is_curve(v: &ron::Value) -> bool {
     matches!(v, ron::Value::Map(m) if m.iter().any(|(k, _)| matches!(k, ron::Value::String(s) if s == "keys")))
 }
 
-fn components(v: &ParamValue) -> Vec<f64> {
+/// A keyable value's numbers (one for a float or integer, three for a vector).
+pub fn components(v: &ParamValue) -> Vec<f64> {
     match v {
         ParamValue::Float(x) => vec![*x],
         ParamValue::Int(x) => vec![*x as f64],
@@ -176,13 +177,13 @@ impl Curve {
             |i| (k[i].frame, three(&k[i].value), k[i].interp),
             frame,
         );
-        let a = &k[k.partition_point(|key| key.frame <= frame) - 1];
         let clamp = |x: f64| match &spec.kind {
             ParamKind::Float { min, max } | ParamKind::Vec3 { min, max } => x.clamp(*min, *max),
             ParamKind::Int { min, max } => x.round().clamp(*min as f64, *max as f64),
             _ => x,
         };
-        match &a.value {
+        // every key has the parameter's type
+        match &first.value {
             ParamValue::Float(_) => ParamValue::Float(clamp(out[0])),
             ParamValue::Int(_) => ParamValue::Int(clamp(out[0]) as i64),
             ParamValue::Vec3(_) => ParamValue::Vec3([clamp(out[0]), clamp(out[1]), clamp(out[2])]),

@@ -90,14 +90,7 @@ impl Emitter {
     /// Where the emitter is at `t` seconds (`frame_time`: seconds per frame, which maps
     /// time onto the keyed path and the parent's motion).
     pub fn position_at(&self, t: f32, frame_time: f32) -> Vec3 {
-        let p = &self.params;
-        let frame = f64::from(t / frame_time.max(1e-9));
-        let base = p.path.as_ref().map_or(p.position, |tr| tr.at(frame));
-        let local = base + p.velocity * t + 0.5 * p.acceleration * t * t;
-        match &p.parent {
-            Some(m) => m.pose(frame).apply(local),
-            None => local,
-        }
+        self.place(Vec3::ZERO, t, frame_time)
     }
 
     /// The emitter's velocity at `t` (m/s): its own, its path's, and its parent's.

@@ -734,8 +734,10 @@ impl GridSolver {
 
     /// Rebuilds the solver for a changed solid mask, and the blocked-face runs for
     /// changed closed sides.
-    fn ensure_built(&mut self, s: &GridState) {
-        if s.solid != self.built_for {
+    /// Whether it rebuilt.
+    fn ensure_built(&mut self, s: &GridState) -> bool {
+        let rebuild = s.solid != self.built_for;
+        if rebuild {
             // what depends on the mask; the scratch buffers are kept (each pass writes
             // them before reading), so a moving solid does not reallocate them each step
             let d = self.params.dims;
@@ -749,6 +751,7 @@ impl GridSolver {
             self.blocked_closed = None;
         }
         self.refresh_blocked();
+        rebuild
     }
 
     /// Finds `blocked` where the solid mask or the closed sides changed.
@@ -765,8 +768,7 @@ impl GridSolver {
     /// diffusion, projection with the effective pressure. Clears the frame accumulators.
     pub fn step(&mut self, s: &mut GridState) -> Result<GridStepReport, SimError> {
         let t = Instant::now();
-        let rebuilt = s.solid != self.built_for;
-        self.ensure_built(s);
+        let rebuilt = self.ensure_built(s);
         let mut rep = GridStepReport::default();
         if rebuilt {
             // a moving solid changes the mask each step: the solver is rebuilt for it

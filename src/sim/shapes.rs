@@ -2,7 +2,7 @@
 //! for particles (push-out along the normal), and the regions of grid sources.
 
 use super::motion::{Motion, Pose, euler_deg};
-use glam::{Mat3, Vec3};
+use glam::Vec3;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -269,10 +269,6 @@ pub fn is_closed(triangles: &[[Vec3; 3]]) -> bool {
     !edges.is_empty() && edges.values().all(|&n| n == 2)
 }
 
-fn rotation(deg: Vec3) -> Mat3 {
-    euler_deg(deg)
-}
-
 impl Shape {
     pub fn sdf(&self, p: Vec3) -> f32 {
         match self {
@@ -282,7 +278,7 @@ impl Shape {
                 rotation_deg,
             } => {
                 // Into the box frame: inverse rotation is the transpose.
-                let local = rotation(*rotation_deg).transpose() * (p - *center);
+                let local = euler_deg(*rotation_deg).transpose() * (p - *center);
                 let q = local.abs() - *half;
                 q.max(Vec3::ZERO).length() + q.max_element().min(0.0)
             }

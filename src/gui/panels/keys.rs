@@ -2,7 +2,7 @@
 //! (the previous or next key), and the small curve view of a keyed parameter.
 
 use crate::graph::ParamSpec;
-use crate::graph::keys::Curve;
+use crate::graph::keys::{Curve, components};
 use crate::gui::App;
 use eframe::egui;
 
@@ -176,14 +176,4 @@ pub fn curve_view(
         return Some(f.round() as i64);
     }
     None
-}
-
-fn components(v: &crate::graph::ParamValue) -> Vec<f64> {
-    use crate::graph::ParamValue;
-    match v {
-        ParamValue::Float(x) => vec![*x],
-        ParamValue::Int(x) => vec![*x as f64],
-        ParamValue::Vec3(a) => a.to_vec(),
-        _ => Vec::new(),
-    }
 }
