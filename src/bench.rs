@@ -283,6 +283,83 @@ pub fn activity(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Resu
     Ok(out)
 }
 
+/// Bytes a Jet grid step streams per cell (BENCHMARKS.md, "Memory-bandwidth floor,
+/// recounted for the fused passes": forces, advection, right-hand side, gradient and
+/// seven MGPCG iterations).
+const STEP_BYTES_PER_CELL: f64 = 920.0;
+
+/// The sparse grid's figures (issue 18): the dense 128³ Jet, then `jet_sparse` (the Jet
+/// on a sparse grid) with boxes of 128³, 192³ and 256³ cells (scales 0.5, 0.75, 1). Per
+/// run: the median seconds per frame (frames 6..), the ratio to the dense Jet, the
+/// simulated cells (the window; median and last), the state's bytes per simulated cell,
+/// and the bandwidth floor of those cells. Per frame, cells and seconds go to `csv`.
+pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result<String> {
+    let mut out = String::new();
+    let bw = triad_bandwidth();
+    let _ = writeln!(
+        out,
+        "sparse grid: {} frames per run (medians of frames 6-{}), triad {bw:.1} GB/s, floor = {STEP_BYTES_PER_CELL} B per simulated cell / triad\n",
+        o.frames, o.frames
+    );
+    let _ = writeln!(
+        out,
+        "| graph | box cells | simulated cells (median) | share | last frame | state B/cell | median s/frame | vs dense 128³ jet | floor s/frame |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    let mut rows = String::from("graph,scale,box_cells,frame,cells,seconds\n");
+    let mut dense = None;
+    for (name, scale) in [
+        ("jet", 1.0f32),
+        ("jet_sparse", 0.5),
+        ("jet_sparse", 0.75),
+        ("jet_sparse", 1.0),
+    ] {
+        let path = o.graphs_dir.join(format!("{name}.ron"));
+        let g = graph::load_file(&path)?;
+        let s = compile::compile(&g, &path.display().to_string(), scale * o.scale)?;
+        let box_cells = s.setup.grid.dims.len();
+        let mut exec = Executor::new(s);
+        let (mut t, mut cells) = (Vec::new(), Vec::new());
+        for f in 1..=o.frames {
+            let r = exec.step()?;
+            let secs = r.sph_seconds + r.grid_seconds;
+            if f >= 6.min(o.frames) {
+                t.push(secs);
+                cells.push(r.cells as f64);
+            }
+            let _ = writeln!(rows, "{name},{scale},{box_cells},{f},{},{secs:.4}", r.cells);
+        }
+        let (t, c) = (stats(t), stats(cells));
+        let last = exec.sim.grid.dims.len();
+        let ratio = match dense {
+            None => {
+                dense = Some(t.median);
+                1.0
+            }
+            Some(d) => t.median / d,
+        };
+        let _ = writeln!(
+            out,
+            "| {name} ×{scale} | {box_cells} | {:.0} | {:.1} % | {last} | {:.0} | {:.3} | {ratio:.2}× | {:.3} |",
+            c.median,
+            100.0 * c.median / box_cells as f64,
+            exec.sim.grid.bytes() as f64 / last as f64,
+            t.median,
+            STEP_BYTES_PER_CELL * c.median / (bw * 1e9),
+        );
+    }
+    if let Some(p) = csv {
+        crate::export::atomic_write(p, rows.as_bytes())?;
+        let _ = writeln!(out, "\nper-frame figures: {}", p.display());
+    }
+    if let Some(mb) = peak_rss_mb() {
+        let _ = writeln!(
+            out,
+            "peak RSS of this process: {mb:.0} MB (the triad's 768 MB and every run; `/usr/bin/time -v gasfx run` measures one run)"
+        );
+    }
+    Ok(out)
+}
+
 fn peak_rss_mb() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let kb: f64 = s
@@ -377,7 +454,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<String> {
         ),
     ] {
         v.include_particles = true;
-        let gp = &jet_exec.schedule.setup.grid;
+        let gp = jet_exec.sim.grid_params();
         let place = crate::volume::Placement {
             dims: gp.dims,
             dx: gp.dx,

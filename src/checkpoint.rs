@@ -3,18 +3,19 @@
 //! under `DIR/cache/`, verified by checksum on load, and refused when they come from a
 //! different graph, resolution or program version.
 //!
-//! File layout (little endian): magic `GASFXCK3`, u32 header length, header JSON (with
-//! the names of the grid's channels present), the raw f32 payload (grid u, v, w,
+//! File layout (little endian): magic `GASFXCK4`, u32 header length, header JSON (with
+//! the names of the grid's channels present and the window the state covers), the raw f32 payload (grid u, v, w,
 //! pressure, then each channel present in `sim::channels::CHANNELS` order; particle x, v,
 //! density, ref_density, radius, temperature, age, ambient, fuel, flame: the order of
 //! `Particles::scalars`), then the
-//! xxh3-64 of everything before it. A file of an earlier layout (`GASFXCK1`, `GASFXCK2`)
+//! xxh3-64 of everything before it. A file of an earlier layout (`GASFXCK1` to `GASFXCK3`)
 //! is refused as another version's, not skipped as corrupt. The
 //! format is ours because it is only ever read back by the same gasfx build; volumes for
 //! other programs go through the VDB/Mitsuba writers.
 
 use crate::sim::emitter::Emitter;
 use crate::sim::sph::{self, Particles};
+use crate::sim::window::Window;
 use crate::sim::{Simulation, SimulationSetup};
 use glam::Vec3;
 use rand_pcg::Pcg64Mcg;
@@ -22,10 +23,10 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-const MAGIC: &[u8; 8] = b"GASFXCK3";
+const MAGIC: &[u8; 8] = b"GASFXCK4";
 /// The layouts before the channel list and the particles' `ambient` (1), and before
-/// the fire channels and the particles' fuel and flame (2).
-const OLD_MAGICS: [&[u8; 8]; 2] = [b"GASFXCK1", b"GASFXCK2"];
+/// the fire channels and the particles' fuel and flame (2), and before the window (3).
+const OLD_MAGICS: [&[u8; 8]; 3] = [b"GASFXCK1", b"GASFXCK2", b"GASFXCK3"];
 
 #[derive(Debug, Error)]
 pub enum CheckpointError {
@@ -49,6 +50,9 @@ struct Header {
     /// The grid's channels, in the order their values follow the pressure.
     channels: Vec<String>,
     rngs: Vec<Pcg64Mcg>,
+    /// The part of the box the state covers (a sparse simulation's window; the whole
+    /// box otherwise).
+    window: Window,
 }
 
 /// Identifies the simulation a checkpoint belongs to: every solver parameter, the
@@ -99,6 +103,7 @@ pub fn bytes(sim: &Simulation) -> std::io::Result<Vec<u8>> {
         particles: ps.len(),
         channels: g.scalars.iter().map(|(c, _)| c.name.to_string()).collect(),
         rngs: sim.emitters.iter().map(|e| e.rng.clone()).collect(),
+        window: *sim.window(),
     };
     let head = serde_json::to_vec(&header).map_err(std::io::Error::other)?;
     let mut buf = Vec::with_capacity(
@@ -194,8 +199,11 @@ pub fn restore_bytes(
         });
     }
     let (header, payload): (Header, &[u8]) = open(buf, MAGIC, "checkpoint", path)?;
+    let window = header.window;
     if header.setup_hash != setup_hash(sim.identity())
-        || header.cells != sim.grid.dims.len()
+        || !window.fits(sim.setup.grid.dims)
+        || (sim.setup.grid.sparse.is_none() && window != Window::full(sim.setup.grid.dims))
+        || header.cells != window.dims.len()
         || header.rngs.len() != sim.emitters.len()
         || !header.channels.iter().map(String::as_str).eq(sim
             .grid
@@ -210,12 +218,12 @@ pub fn restore_bytes(
     }
     let mut payload = payload;
     let mut take = |n: usize| take_f32(&mut payload, n).ok_or_else(|| bad("payload cut short"));
-    let g = &sim.grid;
+    let wd = window.dims;
     let (nu, nv, nw, nc, np) = (
-        g.u.len(),
-        g.v.len(),
-        g.w.len(),
-        g.dims.len(),
+        wd.face(0).len(),
+        wd.face(1).len(),
+        wd.face(2).len(),
+        wd.len(),
         header.particles,
     );
     let fields = [take(nu)?, take(nv)?, take(nw)?, take(nc)?];
@@ -260,6 +268,10 @@ pub fn restore_bytes(
         return Err(bad("particles with non-finite or out-of-range values"));
     }
     let [u, vv, w, pressure] = fields;
+    if window != *sim.window() {
+        let step = header.frame.max(0) as u64 * sim.setup.grid_steps_per_frame.max(1) as u64;
+        sim.set_window(window, step);
+    }
     let g = &mut sim.grid;
     (g.u, g.v, g.w, g.pressure, g.scalars) = (u, vv, w, pressure, scalars);
     g.effective_pressure.iter_mut().for_each(|x| *x = 0.0);

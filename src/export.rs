@@ -142,6 +142,7 @@ pub fn stats_record(r: &FrameReport, render_seconds: f64, hash: &str) -> serde_j
         "emitted": r.emitted,
         "converted": r.converted,
         "lost": r.lost,
+        "cells": r.cells,
         "smoke_total": r.smoke_total,
         "kinetic_energy": r.kinetic_energy,
         "momentum": r.momentum,

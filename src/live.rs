@@ -21,9 +21,12 @@ pub struct FrameView {
     /// Simulated seconds at the end of the frame.
     pub time: f64,
     pub report: FrameReport,
+    /// The cells of the fields below (a sparse simulation's window; else the box).
     pub dims: Dims,
     pub dx: f32,
     pub origin: Vec3,
+    /// The box simulated (min and max corners), which the camera frames.
+    pub domain: (Vec3, Vec3),
     /// The merged output density (grid smoke + particle splat), x fastest.
     pub density: Vec<f32>,
     /// Solid cells (1) of the grid; shared by every frame of one reset.
@@ -39,7 +42,7 @@ pub struct FrameView {
 
 impl FrameView {
     fn capture(exec: &Executor, solid: &Arc<Vec<u8>>, report: FrameReport, secs: f64) -> Self {
-        let gp = &exec.schedule.setup.grid;
+        let gp = exec.sim.grid_params();
         let p = &exec.sim.particles;
         Self {
             frame: exec.frame(),
@@ -48,6 +51,10 @@ impl FrameView {
             dims: gp.dims,
             dx: gp.dx,
             origin: gp.origin,
+            domain: {
+                let bx = &exec.schedule.setup.grid;
+                (bx.origin, bx.origin + bx.extent())
+            },
             density: exec.sim.merged_density().to_vec(),
             solid: solid.clone(),
             fire: {
@@ -82,12 +89,7 @@ impl FrameView {
 
     /// World-space corners of the domain.
     pub fn bounds(&self) -> (Vec3, Vec3) {
-        let size = Vec3::new(
-            self.dims.nx as f32,
-            self.dims.ny as f32,
-            self.dims.nz as f32,
-        ) * self.dx;
-        (self.origin, self.origin + size)
+        self.domain
     }
 }
 
@@ -237,12 +239,13 @@ fn worker(schedule: Schedule, commands: Receiver<Command>, sink: SyncSender<Even
         step_once = false;
         let t = std::time::Instant::now();
         let ev = match exec.step() {
-            Ok(rep) => Event::Frame(Arc::new(FrameView::capture(
-                &exec,
-                &solid,
-                rep,
-                t.elapsed().as_secs_f64(),
-            ))),
+            Ok(rep) => Event::Frame(Arc::new({
+                // a sparse simulation's window moved: its solid cells are new
+                if solid.len() != exec.sim.grid.solid.len() {
+                    solid = solid_of(&exec);
+                }
+                FrameView::capture(&exec, &solid, rep, t.elapsed().as_secs_f64())
+            })),
             Err(e) => {
                 playing = false;
                 Event::Failed(format!("frame {}: {e}", exec.frame() + 1))
@@ -494,6 +497,7 @@ mod tests {
                 dims: d,
                 dx: 0.25,
                 origin: Vec3::ZERO,
+                domain: (Vec3::ZERO, Vec3::ONE),
                 density: vec![n as f32; d.len()],
                 solid: Arc::new(vec![0; d.len()]),
                 fire: Vec::new(),

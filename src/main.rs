@@ -247,6 +247,10 @@ struct BenchArgs {
     /// sparse grid would simulate, and its per-frame figures written to this CSV file.
     #[arg(long, value_name = "CSV")]
     activity: Option<PathBuf>,
+    /// Only the sparse-grid table (issue 18): the dense 128³ Jet against the sparse Jet
+    /// in boxes of 128³, 192³ and 256³, per-frame cells and seconds written to this CSV.
+    #[arg(long, value_name = "CSV")]
+    sparse: Option<PathBuf>,
     #[arg(long)]
     threads: Option<usize>,
 }
@@ -572,6 +576,7 @@ fn bench(a: BenchArgs) -> Result<()> {
         sweep,
         solver,
         activity,
+        sparse,
         threads,
     } = a;
     if solver == Some(0) {
@@ -587,13 +592,17 @@ fn bench(a: BenchArgs) -> Result<()> {
         scale,
         sweep,
     };
-    match (solver, activity) {
-        (Some(reps), _) => print!("{}", pool.install(|| gasfx::bench::solver_figures(reps))),
-        (None, Some(csv)) => print!(
+    match (solver, activity, sparse) {
+        (Some(reps), _, _) => print!("{}", pool.install(|| gasfx::bench::solver_figures(reps))),
+        (None, Some(csv), _) => print!(
             "{}",
             pool.install(|| gasfx::bench::activity(&opts, Some(&csv)))?
         ),
-        (None, None) => print!("{}", pool.install(|| gasfx::bench::run(&opts))?),
+        (None, None, Some(csv)) => print!(
+            "{}",
+            pool.install(|| gasfx::bench::sparse(&opts, Some(&csv)))?
+        ),
+        (None, None, None) => print!("{}", pool.install(|| gasfx::bench::run(&opts))?),
     }
     Ok(())
 }
@@ -725,6 +734,10 @@ const BYTES_PER_CELL: f64 = 120.0;
 /// Refuses a grid that cannot fit in the memory this machine has available, up front,
 /// instead of starting and running the machine out of memory.
 fn refuse_if_too_big(s: &Schedule, scale: f32) -> Result<()> {
+    if s.setup.grid.sparse.is_some() {
+        // what it holds follows the gas, which only running it tells
+        return Ok(());
+    }
     let d = s.setup.grid.dims;
     let need = d.len() as f64 * BYTES_PER_CELL;
     let Some(available) = available_memory() else {

@@ -11,8 +11,11 @@ pub struct Volume<'a> {
     pub dims: Dims,
     /// Cell size, metres.
     pub dx: f32,
-    /// World position of the domain's min corner.
+    /// World position of the min corner of the cells below.
     pub origin: Vec3,
+    /// World height of the ground plane (the simulated box's floor, which a sparse
+    /// simulation's window need not reach).
+    pub ground: f32,
     /// Merged smoke density, len = dims.len().
     pub density: &'a [f32],
     /// Kelvin above ambient, for emission.
@@ -632,6 +635,7 @@ struct Prepared<'a> {
     dx: f32,
     origin: Vec3,
     hi: Vec3,
+    ground: f32,
     density: Field<'a>,
     temperature: Option<Field<'a>>,
     flame: Option<Field<'a>>,
@@ -701,12 +705,13 @@ impl<'a> Prepared<'a> {
         let shadow = coarse.transmittance(light_dir(p));
         let ground_shadow = p
             .ground
-            .then(|| GroundShadow::new(&coarse, light_dir(p), origin.y));
+            .then(|| GroundShadow::new(&coarse, light_dir(p), vol.ground));
         Self {
             dims: d,
             dx,
             origin,
             hi,
+            ground: vol.ground,
             density: Field::new(d, vol.density),
             temperature,
             flame,
@@ -835,7 +840,7 @@ impl<'a> Scene<'a> {
     /// What arrives at `ro` from direction `rd`; without `backdrop`, sky and ground are
     /// left out (transparent).
     fn shade(&self, ro: Vec3, rd: Vec3, jitter: f32, backdrop: bool) -> Shade {
-        let ground_y = self.vol.as_ref().map_or(0.0, |v| v.origin.y);
+        let ground_y = self.vol.as_ref().map_or(0.0, |v| v.ground);
         let (mut far, mut t_far) = (self.background(rd), f32::INFINITY);
         if self.p.ground && rd.y < 0.0 && ro.y > ground_y {
             t_far = (ground_y - ro.y) / rd.y;
@@ -1034,6 +1039,7 @@ mod tests {
             dims,
             dx,
             origin: Vec3::ZERO,
+            ground: 0.0,
             density,
             temperature: None,
             flame: None,

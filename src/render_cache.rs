@@ -4,8 +4,8 @@
 //! own channels (an output that leaves the particles out) and the face velocities (a VDB
 //! with `vel`).
 //!
-//! File layout (little endian): magic `GASFXRC1`, u32 header length, header JSON (frame,
-//! setup hash, cells, the fields in order), the lz4 block (`lz4_flex`, size prepended) of
+//! File layout (little endian): magic `GASFXRC2`, u32 header length, header JSON (frame,
+//! setup hash, cells, the window they cover, the fields in order), the lz4 block (`lz4_flex`, size prepended) of
 //! the fields' raw values (f32; the solids as bytes), then the xxh3-64 of everything
 //! before it. Like checkpoints they are read only by the gasfx build that wrote them.
 
@@ -14,16 +14,19 @@ use crate::compile::{Schedule, VolumeFormat};
 use crate::runtime::Executor;
 use crate::sim::channels::Channel;
 use crate::sim::grid::Merged;
+use crate::sim::window::Window;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-const MAGIC: &[u8; 8] = b"GASFXRC1";
+const MAGIC: &[u8; 8] = b"GASFXRC2";
 
 #[derive(Debug, Serialize, Deserialize)]
 struct Header {
     frame: i64,
     setup_hash: String,
     cells: usize,
+    /// The part of the box the fields cover (a sparse simulation's window).
+    window: Window,
     /// Field names in payload order; `solid` (bytes) is always last.
     fields: Vec<String>,
 }
@@ -90,6 +93,7 @@ pub fn bytes(exec: &Executor) -> Vec<u8> {
         frame: sim.frame,
         setup_hash: setup_hash(sim.identity()),
         cells: sim.grid.dims.len(),
+        window: *sim.window(),
         fields: names,
     })
     .expect("header serialises");
@@ -121,8 +125,11 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
     let buf = std::fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
     let (header, packed): (Header, &[u8]) = open(&buf, MAGIC, "render cache", path)?;
     let sim = &exec.sim;
+    let window = header.window;
     if header.setup_hash != setup_hash(sim.identity())
-        || header.cells != sim.grid.dims.len()
+        || !window.fits(sim.setup.grid.dims)
+        || (sim.setup.grid.sparse.is_none() && window != Window::full(sim.setup.grid.dims))
+        || header.cells != window.dims.len()
         || header.fields != fields(&exec.schedule, sim.grid.scalars.has(Channel::Flame))
     {
         return Err(CheckpointError::Mismatch {
@@ -138,8 +145,8 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
         lz4_flex::decompress_size_prepended(packed).map_err(|e| bad(&format!("payload: {e}")))?;
     let mut rest = raw.as_slice();
     let mut take = |n: usize| take_f32(&mut rest, n).ok_or_else(|| bad("payload cut short"));
-    let g = &exec.sim.grid;
-    let n = g.dims.len();
+    let wd = window.dims;
+    let n = wd.len();
     let mut merged = Merged::default();
     let mut grid = Vec::new();
     let mut faces = Vec::new();
@@ -149,9 +156,9 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
             "temperature" => merged.temperature = take(n)?,
             "flame" => merged.flame = take(n)?,
             "fuel" => merged.fuel = take(n)?,
-            "u" => faces.push(take(g.u.len())?),
-            "v" => faces.push(take(g.v.len())?),
-            "w" => faces.push(take(g.w.len())?),
+            "u" => faces.push(take(wd.face(0).len())?),
+            "v" => faces.push(take(wd.face(1).len())?),
+            "w" => faces.push(take(wd.face(2).len())?),
             other => grid.push((
                 grid_channel(other).ok_or_else(|| bad("unknown field"))?,
                 take(n)?,
@@ -163,6 +170,10 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
     }
     let solid = rest.to_vec();
     let sim = &mut exec.sim;
+    if window != *sim.window() {
+        let step = header.frame.max(0) as u64 * sim.setup.grid_steps_per_frame.max(1) as u64;
+        sim.set_window(window, step);
+    }
     sim.grid.solid = solid;
     for (c, v) in grid {
         sim.grid.scalars[c] = v;

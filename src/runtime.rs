@@ -100,7 +100,7 @@ impl Executor {
 
     /// Writes one frame of a volume output under `dir/volumes/`.
     pub fn write_volume(&self, out: &VolumeOutput, dir: &Path, frame: i64) -> std::io::Result<()> {
-        let gp = &self.schedule.setup.grid;
+        let gp = self.sim.grid_params();
         let place = volume::Placement {
             dims: gp.dims,
             dx: gp.dx,
@@ -237,11 +237,12 @@ impl Executor {
 
     /// The view of the current frame an image output draws.
     fn volume(&self, out: &ImageOutput) -> Volume<'_> {
-        let gp = &self.schedule.setup.grid;
+        let gp = self.sim.grid_params();
         Volume {
             dims: gp.dims,
             dx: gp.dx,
             origin: gp.origin,
+            ground: self.schedule.setup.grid.origin.y,
             density: self.density_for(out.include_particles),
             temperature: self.channel_for(Channel::Temperature, out.include_particles),
             flame: self.channel_for(Channel::Flame, out.include_particles),

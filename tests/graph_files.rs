@@ -196,7 +196,7 @@ fn shipped_graphs_are_in_the_current_format() {
     let src = std::fs::read_to_string(common::repo_path("graphs/arch.ron")).unwrap();
     std::fs::write(
         &old,
-        src.replace("version: 3", "version: 2")
+        src.replace("version: 4", "version: 2")
             .replace("                \"fuel\": 0.0,\n", ""),
     )
     .unwrap();

@@ -301,24 +301,7 @@ use common::{assert_success, graph, run};
 fn a_moving_body_is_the_same_bits_on_any_thread_count_and_after_a_resume() {
     let dir = tempfile::tempdir().unwrap();
     let go = |out: &std::path::Path, frames: &str, threads: &str, resume: bool| {
-        let mut a = vec![
-            "run".to_string(),
-            graph("rocket_body"),
-            "--scale".into(),
-            "0.25".into(),
-            "--frames".into(),
-            frames.into(),
-            "--threads".into(),
-            threads.into(),
-            "--quiet".into(),
-            "--out".into(),
-            out.to_str().unwrap().into(),
-        ];
-        if resume {
-            a.push("--resume".into());
-        }
-        assert_success(&run(&a));
-        common::stats_lines(out)
+        common::run_scaled("rocket_body", "0.25", frames, threads, out, resume)
             .iter()
             .map(|v| v["density_hash"].clone())
             .collect::<Vec<_>>()

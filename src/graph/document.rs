@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize, Serializer};
 use std::collections::BTreeMap;
 
 /// The newest file format this program reads and writes.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 
 /// Parameters version 3 added (fire, EXR and sparse VDB): a file of an older version
 /// gets each one's default, which is what the older program did (no fuel, no flame
@@ -43,6 +43,10 @@ const ADDED_IN_3: &[(&str, &str)] = &[
     ("volume_output", "up_axis"),
     ("volume_output", "fire"),
 ];
+
+/// Parameters version 4 added (sparse grids): their defaults keep the dense grid that
+/// older files had.
+const ADDED_IN_4: &[(&str, &str)] = &[("grid", "sparse"), ("grid", "sparse_tolerance")];
 
 /// A parameter value as it stands in a file.
 fn to_ron(v: &ParamValue) -> ron::Value {
@@ -76,18 +80,24 @@ fn migrate(fg: &mut FileGraph) {
                 ));
         }
     }
+    for n in fg.nodes.iter_mut() {
+        let Some(spec) = find_spec(&n.kind) else {
+            continue; // the loader reports the unknown kind
+        };
+        let added = [(3, ADDED_IN_3), (4, ADDED_IN_4)]
+            .into_iter()
+            .filter(|(v, _)| fg.version < *v)
+            .flat_map(|(_, list)| list.iter());
+        for (_, name) in added.filter(|(k, _)| *k == n.kind) {
+            if let Some(p) = spec.params.iter().find(|p| p.name == *name) {
+                n.params
+                    .entry(name.to_string())
+                    .or_insert_with(|| to_ron(&p.default));
+            }
+        }
+    }
     if fg.version < 3 {
         for n in fg.nodes.iter_mut() {
-            let Some(spec) = find_spec(&n.kind) else {
-                continue; // the loader reports the unknown kind
-            };
-            for (_, name) in ADDED_IN_3.iter().filter(|(k, _)| *k == n.kind) {
-                if let Some(p) = spec.params.iter().find(|p| p.name == *name) {
-                    n.params
-                        .entry(name.to_string())
-                        .or_insert_with(|| to_ron(&p.default));
-                }
-            }
             if n.kind == "volume_output" {
                 // version 2 wrote every non-zero voxel, raw
                 n.params

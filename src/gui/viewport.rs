@@ -736,6 +736,7 @@ impl Viewport {
                     dims: f.dims,
                     dx: f.dx,
                     origin: f.origin,
+                    ground: f.domain.0.y,
                     density: &f.density,
                     temperature: fire.as_ref().map(|(t, _)| t.as_slice()),
                     flame: fire.as_ref().map(|(_, f)| f.as_slice()),

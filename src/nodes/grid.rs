@@ -8,6 +8,7 @@ use crate::sim::advect::Scheme;
 use crate::sim::coupling::CouplingParams;
 use crate::sim::grid::{Boundary, GridParams};
 use crate::sim::pressure::SolveParams;
+use crate::sim::window::Sparse;
 use crate::sim::world::substeps_for_speed;
 use crate::sim::{Dims, SimulationSetup};
 use glam::Vec3;
@@ -45,6 +46,8 @@ params! {
         boundary_y_max: Side = choice(Side::Open, RESET, "the +y side"),
         boundary_z_min: Side = choice(Side::Open, RESET, "the −z side"),
         boundary_z_max: Side = choice(Side::Open, RESET, "the +z side"),
+        sparse: bool = b(false, RESET, "simulate only the part of the box that holds gas: a window of 8³ tiles that follows the gas, particles, sources and emitters; the box may then be far larger (up to 1024³) and costs what the window holds; outside it the air is still at ambient pressure"),
+        sparse_tolerance: f32 = f(1e-5, 1e-9, 0.1, "", RESET, "with sparse: a cell holds gas where a channel exceeds this fraction of its maximum"),
     }
 }
 
@@ -124,6 +127,9 @@ impl Params {
             side(self.boundary_z_min),
             side(self.boundary_z_max),
         ];
+        p.sparse = self.sparse.then_some(Sparse {
+            tolerance: self.sparse_tolerance,
+        });
         p
     }
 }

@@ -171,7 +171,52 @@ impl Emitter {
         Some(m.pose(f64::from(t / frame_time.max(1e-9))).rotation)
     }
 
-    fn active(&self, frame: i64) -> bool {
+    /// A box that holds every particle this emitter births in [t, t + dt], where it is
+    /// at the end of that time: the emitter's shape around its positions at both ends,
+    /// carried by its own velocity, and the cone its particles fly along (every way for
+    /// a spread of 90° or more, or a mesh surface's normals).
+    pub fn bounds(&self, t: f32, dt: f32, frame_time: f32) -> (Vec3, Vec3) {
+        let p = &self.params;
+        let (size, along_direction) = match &p.shape {
+            EmitShape::Point => (0.0, true),
+            EmitShape::Disc { radius } | EmitShape::Sphere { radius } => (*radius, true),
+            EmitShape::Box { half } => (half.length(), true),
+            EmitShape::Mesh { mesh, volume } => {
+                // placed relative to where the emitter starts (as `emit` places it)
+                let start = match &p.path {
+                    Some(tr) => tr.keys.first().map_or(p.position, |k| k.value),
+                    None => p.position,
+                };
+                let (lo, hi) = mesh.bounds();
+                let reach = (lo - start).abs().max((hi - start).abs()).length();
+                (reach, *volume)
+            }
+        };
+        let (a, b) = (
+            self.position_at(t, frame_time),
+            self.position_at(t + dt, frame_time),
+        );
+        let carried = self
+            .velocity_at(t, frame_time)
+            .length()
+            .max(self.velocity_at(t + dt, frame_time).length());
+        let grow = size + carried * dt;
+        let fly = p.speed.abs() * dt;
+        let (lo, hi) = (a.min(b), a.max(b));
+        let spread = p.spread_deg.clamp(0.0, 180.0);
+        if along_direction && spread < 90.0 {
+            let dir = p.direction.normalize_or(Vec3::Y);
+            let dir = self.turn_at(t, frame_time).map_or(dir, |r| r * dir);
+            let d = dir * fly;
+            let side = grow + fly * spread.to_radians().sin();
+            (lo.min(lo + d) - side, hi.max(hi + d) + side)
+        } else {
+            (lo - grow - fly, hi + grow + fly)
+        }
+    }
+
+    /// Whether it emits in frame `frame`.
+    pub fn active(&self, frame: i64) -> bool {
         let p = &self.params;
         frame >= p.start_frame && (p.end_frame < 0 || frame <= p.end_frame)
     }

@@ -76,6 +76,9 @@ pub struct GridParams {
     pub boundary: [Boundary; 6],
     /// Burning of fuel (the fuel and flame channels exist only with it).
     pub combustion: Option<Combustion>,
+    /// Simulate only a window of the box that follows the gas (`sim::window`); None:
+    /// the whole box.
+    pub sparse: Option<super::window::Sparse>,
 }
 
 /// How fuel burns, on the grid and on the particles: where the temperature is at or above
@@ -132,6 +135,7 @@ impl GridParams {
             pressure: SolveParams::default(),
             boundary,
             combustion: None,
+            sparse: None,
         }
     }
     pub fn open_sides(&self) -> [bool; 6] {

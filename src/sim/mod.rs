@@ -17,6 +17,7 @@ pub mod simd;
 pub mod sph;
 pub mod stages;
 pub mod tiles;
+pub mod window;
 pub mod world;
 
 pub use error::SimError;

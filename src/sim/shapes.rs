@@ -321,6 +321,60 @@ impl Shape {
         }
     }
 
+    /// An axis-aligned box (min, max corners) that holds the shape at `frame`: exact for
+    /// spheres and unturned boxes, conservative for the rest (a turned box's corners, a
+    /// cylinder's bounding sphere, a difference's base). What a sparse grid's window must
+    /// cover for a source of this shape.
+    pub fn bounds_at(&self, frame: f64) -> (Vec3, Vec3) {
+        let of_corners = |lo: Vec3, hi: Vec3, map: &dyn Fn(Vec3) -> Vec3| {
+            (0..8).fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(a, b), c| {
+                let q = map(Vec3::new(
+                    if c & 1 == 0 { lo.x } else { hi.x },
+                    if c & 2 == 0 { lo.y } else { hi.y },
+                    if c & 4 == 0 { lo.z } else { hi.z },
+                ));
+                (a.min(q), b.max(q))
+            })
+        };
+        match self {
+            Shape::Box {
+                center,
+                half,
+                rotation_deg,
+            } => {
+                let r = euler_deg(*rotation_deg);
+                of_corners(-*half, *half, &|q| r * q + *center)
+            }
+            Shape::Sphere { center, radius } => (*center - *radius, *center + *radius),
+            Shape::Cylinder {
+                center,
+                radius,
+                half_height,
+                ..
+            } => {
+                let r = radius.hypot(*half_height);
+                (*center - r, *center + r)
+            }
+            Shape::Union(parts) => parts
+                .iter()
+                .map(|s| s.bounds_at(frame))
+                .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(a, b), (lo, hi)| {
+                    (a.min(lo), b.max(hi))
+                }),
+            Shape::Subtract { base, .. } => base.bounds_at(frame),
+            Shape::Transform { shape, motion } => {
+                let (lo, hi) = shape.bounds_at(frame);
+                let pose = motion.pose(frame);
+                of_corners(lo, hi, &|q| pose.apply(q))
+            }
+            Shape::Placed { shape, pose } => {
+                let (lo, hi) = shape.bounds_at(frame);
+                of_corners(lo, hi, &|q| pose.apply(q))
+            }
+            Shape::Mesh(m) => m.bounds(),
+        }
+    }
+
     /// This shape at `frame`: every motion replaced by its pose then.
     pub fn at(&self, frame: f64) -> Shape {
         match self {

@@ -60,7 +60,7 @@ impl Activity {
                 }
             }
         }
-        let gp = &sim.setup.grid;
+        let gp = sim.grid_params();
         for x in &sim.particles.x {
             let q = gp.to_grid(*x).floor();
             let at = |v: f32, n: usize| (v.max(0.0) as usize).min(n - 1);

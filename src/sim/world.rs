@@ -4,6 +4,7 @@
 //! time, and conversion), the fast particles' render splat, one grid step, and a report.
 //! Each stage is named and timed.
 
+use super::Dims;
 use super::active;
 use super::channels::Channel;
 use super::coupling::{self, CouplingParams, Transfer};
@@ -15,7 +16,10 @@ use super::grid::{Boundary, GridParams, GridSolver, GridState, Merged};
 use super::shapes::Shape;
 use super::sph::{self, NeighbourGrid, Particles, SphParams};
 use super::stages::Stages;
+use super::tiles::TILE;
+use super::window::{self, Need, Window};
 use glam::Vec3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -126,6 +130,9 @@ pub struct FrameReport {
     pub converted: usize,
     /// Particles that left through an open side this frame.
     pub lost: usize,
+    /// Grid cells simulated at the end of the frame: the box's, or a sparse
+    /// simulation's window (`sim::window`).
+    pub cells: usize,
     /// Σ merged density · dx³.
     pub smoke_total: f64,
     /// Grid (½ m_g Σ u²) plus particle (½ m Σ v²) kinetic energy.
@@ -165,24 +172,38 @@ pub struct Simulation {
     /// With moving obstacles: the still obstacles' cells and the moving part.
     fixed_solid: Vec<u8>,
     mover: Option<Shape>,
+    /// The part of the box that is simulated: all of it, or with `GridParams::sparse` a
+    /// window that follows the gas (`sim::window`).
+    window: Window,
 }
 
 impl Simulation {
     pub fn new(setup: SimulationSetup) -> Self {
-        let mut grid = GridState::with_fire(setup.grid.dims, setup.grid.combustion.is_some());
+        let bx = setup.grid.dims;
+        // a sparse simulation starts on one tile and fits its window below, before it
+        // allocates anything the size of the box
+        let window = match setup.grid.sparse {
+            None => Window::full(bx),
+            Some(_) => Window {
+                offset: [0; 3],
+                dims: Dims::new(bx.nx.min(TILE), bx.ny.min(TILE), bx.nz.min(TILE)),
+            },
+        };
+        let wp = window.params(&setup.grid);
+        let mut grid = GridState::with_fire(wp.dims, setup.grid.combustion.is_some());
         if let Some(shape) = &setup.obstacles {
-            grid.rasterize_solids(&setup.grid, shape);
+            grid.rasterize_solids(&wp, shape);
         }
         let (still, mover) = match &setup.obstacles {
             Some(s) if s.moves() => s.split_moving(),
             _ => (None, None),
         };
         let fixed_solid = match (&mover, still) {
-            (Some(_), Some(s)) => super::grid::solid_mask(&setup.grid, &s),
-            (Some(_), None) => vec![0; setup.grid.dims.len()],
+            (Some(_), Some(s)) => super::grid::solid_mask(&wp, &s),
+            (Some(_), None) => vec![0; wp.dims.len()],
             _ => Vec::new(),
         };
-        let solver = GridSolver::new(setup.grid.clone(), &grid);
+        let solver = GridSolver::new(wp, &grid);
         let emitters = setup.emitters.iter().cloned().map(Emitter::new).collect();
         let mut sim = Self {
             grid,
@@ -197,11 +218,120 @@ impl Simulation {
             merged: Merged::default(),
             fixed_solid,
             mover,
+            window,
             base: setup.clone(),
             setup,
         };
         sim.place_moving_solids();
+        sim.fit_window(0, 0.0);
         sim
+    }
+
+    /// The part of the box being simulated (the whole box unless the grid is sparse).
+    pub fn window(&self) -> &Window {
+        &self.window
+    }
+
+    /// The parameters of the grid being simulated: the box's, or the window's (its
+    /// cells, corner and sides) in a sparse simulation. The state's fields, the merged
+    /// output and the solid mask are laid out on these.
+    pub fn grid_params(&self) -> &GridParams {
+        &self.solver.params
+    }
+
+    /// What a sparse simulation must cover for the grid step that starts at `t0`: the
+    /// gas, the particles and where they fly in the step, and the active sources and
+    /// emitters (in the box's cells).
+    fn sparse_need(&self, tolerance: f32, t0: f32) -> Need {
+        let bx = &self.setup.grid;
+        let dt = bx.dt;
+        let mut need = Need::EMPTY;
+        need.add_gas(&self.grid, &self.window, tolerance);
+        let rt = self.setup.coupling.convert.map_or(0.0, |c| c.rt);
+        let reach = self.setup.sph.map_or(0.0, |s| sph::max_radius(&s)).max(rt) + bx.dx;
+        need.add_particles(bx, &self.particles.x, &self.particles.v, dt, reach);
+        let on = |start: f32, end: f32| active(t0, start, end) || active(t0 + dt, start, end);
+        for shape in self
+            .setup
+            .sources
+            .iter()
+            .filter(|s| on(s.start, s.end))
+            .map(|s| &s.shape)
+            .chain(
+                self.setup
+                    .divergence_sources
+                    .iter()
+                    .filter(|s| on(s.start, s.end))
+                    .map(|s| &s.shape),
+            )
+        {
+            let (lo, hi) = shape.bounds_at(0.0);
+            need.add_world(bx, lo, hi);
+        }
+        let frame_time = self.frame_time();
+        let frame = (f64::from(t0) / f64::from(frame_time.max(1e-9))).floor() as i64 + 1;
+        for e in self
+            .emitters
+            .iter()
+            .filter(|e| e.active(frame) || e.active(frame + 1))
+        {
+            let (lo, hi) = e.bounds(t0, dt, frame_time);
+            need.add_world(bx, lo - reach, hi + reach);
+        }
+        need
+    }
+
+    /// Moves a sparse simulation's window to cover what grid step `step` (starting at
+    /// `t0`) must simulate (`window::Window::fit`); nothing for a dense one.
+    fn fit_window(&mut self, step: u64, t0: f32) {
+        let Some(sp) = self.setup.grid.sparse else {
+            return;
+        };
+        let need = self.sparse_need(sp.tolerance, t0);
+        // gas must not cross the margin in one step: at least a tile, more for fast air
+        let fastest = (0..3)
+            .map(|a| {
+                self.grid
+                    .face_array(a)
+                    .par_chunks(1 << 16)
+                    .map(|c| c.iter().fold(0.0f32, |m, x| m.max(x.abs())))
+                    .reduce(|| 0.0, f32::max)
+            })
+            .fold(0.0f32, f32::max);
+        let bx = &self.setup.grid;
+        let travel = (fastest * bx.dt / bx.dx).ceil().min(1e6) as usize + 1;
+        let to = self.window.fit(&need, bx.dims, window::MARGIN.max(travel));
+        if to != self.window {
+            self.set_window(to, step);
+        }
+    }
+
+    /// Moves the state onto window `to` (`window::resize`) and builds what depends on
+    /// the cells for it: solids, the solver and its hierarchy. The live parameters in
+    /// force are kept. `step`: the grid step about to run, where moving solids are put.
+    pub fn set_window(&mut self, to: Window, step: u64) {
+        let mut base = self.solver.params.clone();
+        let bx = &self.setup.grid;
+        (base.dims, base.origin, base.boundary) = (bx.dims, bx.origin, bx.boundary);
+        let wp = to.params(&base);
+        self.grid = window::resize(&self.grid, &self.window, &to);
+        match &self.setup.obstacles {
+            Some(shape) if self.mover.is_some() => {
+                // the still part; the moving one is placed where it is now below
+                self.fixed_solid = match shape.split_moving().0 {
+                    Some(s) => super::grid::solid_mask(&wp, &s),
+                    None => vec![0; wp.dims.len()],
+                };
+                self.grid.solid.clone_from(&self.fixed_solid);
+            }
+            Some(shape) => self.grid.rasterize_solids(&wp, shape),
+            None => {}
+        }
+        self.solver = GridSolver::new(wp.clone(), &self.grid);
+        self.window = to;
+        if self.mover.is_some() {
+            self.move_solids(&wp, step, false);
+        }
     }
 
     /// The setup the simulation was built with (checkpoints are identified by it).
@@ -280,7 +410,7 @@ impl Simulation {
         if !same {
             return Err("the new setup differs in structure; reset the simulation".into());
         }
-        self.solver.params = setup.grid.clone();
+        self.solver.params = self.window.params(&setup.grid);
         for (e, p) in self.emitters.iter_mut().zip(&setup.emitters) {
             e.params = p.clone();
         }
@@ -372,6 +502,7 @@ impl Simulation {
         let pp = self.particles.momentum(mass);
         rep.momentum = [pg[0] + pp[0], pg[1] + pp[1], pg[2] + pp[2]];
         rep.particles = self.particles.len();
+        rep.cells = self.grid.dims.len();
         rep.time = self.time();
         rep.stages = stages.to_named();
         Ok(rep)
@@ -409,6 +540,11 @@ impl Simulation {
         animate: &mut Option<&mut Animate<'_>>,
     ) -> Result<(), SimError> {
         self.animate_at(animate, t0, rep.frame)?;
+        let t = Instant::now();
+        self.fit_window(step, t0);
+        if self.setup.grid.sparse.is_some() {
+            rep.grid_seconds += stages.add("window", t);
+        }
         let gp = &self.solver.params.clone();
         let t = Instant::now();
         self.apply_sources(gp, t0);
@@ -627,8 +763,10 @@ impl Simulation {
                 sph::collide(ps, shape, skin, from, |_| Vec3::ZERO);
             }
         }
-        let lo = gp.origin;
-        let hi = gp.origin + gp.extent();
+        // the box's sides: a sparse window's own sides inside it are passed freely
+        let bx = &self.setup.grid;
+        let lo = bx.origin;
+        let hi = bx.origin + bx.extent();
         let mut keep = vec![true; ps.len()];
         let mut lost = 0;
         for ((kept, x), v) in keep[from..]
@@ -646,7 +784,7 @@ impl Simulation {
                     None
                 };
                 if let Some(s) = side {
-                    if gp.boundary[2 * a + s] == Boundary::Open {
+                    if bx.boundary[2 * a + s] == Boundary::Open {
                         *kept = false;
                     } else {
                         x[a] = x[a].clamp(l, h);

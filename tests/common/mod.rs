@@ -52,3 +52,33 @@ pub fn stats_lines(dir: &Path) -> Vec<serde_json::Value> {
 pub fn stats_lines_if_any(out: &Path) -> usize {
     std::fs::read_to_string(out.join("stats.jsonl")).map_or(0, |s| s.lines().count())
 }
+
+/// Runs the shipped graph NAME at `--scale SCALE` for FRAMES on THREADS threads into
+/// OUT (resuming where `resume`), quietly, and returns its stats.jsonl lines.
+pub fn run_scaled(
+    name: &str,
+    scale: &str,
+    frames: &str,
+    threads: &str,
+    out: &Path,
+    resume: bool,
+) -> Vec<serde_json::Value> {
+    let mut a = vec![
+        "run".to_string(),
+        graph(name),
+        "--scale".into(),
+        scale.into(),
+        "--frames".into(),
+        frames.into(),
+        "--threads".into(),
+        threads.into(),
+        "--quiet".into(),
+        "--out".into(),
+        out.to_str().unwrap().into(),
+    ];
+    if resume {
+        a.push("--resume".into());
+    }
+    assert_success(&run(&a));
+    stats_lines(out)
+}

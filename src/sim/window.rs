@@ -1,0 +1,416 @@
+//! Sparse simulation, first form (issue 18): an adaptive window. With `GridParams::sparse`
+//! the graph's box is a virtual domain (up to 1024³ cells) of which the simulation stores
+//! and steps only a window of whole 8³ tiles: the tiles holding gas above a tolerance of
+//! each channel's maximum, every particle with the distance it flies in a grid step and
+//! its reach, and the active sources and emitters, grown by a margin. The window grows
+//! ahead of moving gas and shrinks behind it, with a slack on each side so that it is
+//! rebuilt every few steps, not every step (Houdini's *Gas Resize Fluid Dynamic* follows
+//! the same idea). Outside it the air is still and at ambient pressure: the window's sides
+//! inside the box are open (p = 0, and particles pass them), as the box's open sides are;
+//! its sides on the box keep the box's boundary. Every solver pass runs unchanged on the
+//! window, so it costs what the window holds, not the box; what a single box leaves
+//! (plumes far apart, a diagonal plume's empty corners) is for the tile pool of
+//! docs/sparse.md.
+
+use super::field::Dims;
+use super::grid::{Boundary, GridParams, GridState};
+use super::tiles::TILE;
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// How a sparse simulation follows its gas.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sparse {
+    /// A cell holds gas where a channel's magnitude exceeds this fraction of the
+    /// channel's maximum over the window.
+    pub tolerance: f32,
+}
+
+impl Default for Sparse {
+    fn default() -> Self {
+        Self { tolerance: 1e-5 }
+    }
+}
+
+/// Cells kept beyond what must be simulated, on every side, at the least: the activation
+/// margin of docs/sparse.md. A simulation whose air moves faster keeps the cells its
+/// fastest face crosses in a step, plus one (`Simulation` passes that to [`Window::fit`]).
+pub const MARGIN: usize = TILE;
+/// Further cells a grown side takes at once, and the excess a side may hold before it
+/// shrinks by that much: the hysteresis that keeps the window from resizing every step.
+pub const SLACK: usize = 2 * TILE;
+
+/// The simulated part of the box: `dims` cells from cell `offset` of the box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Window {
+    pub offset: [usize; 3],
+    pub dims: Dims,
+}
+
+impl Window {
+    /// The whole box (a dense simulation).
+    pub fn full(d: Dims) -> Self {
+        Self {
+            offset: [0; 3],
+            dims: d,
+        }
+    }
+
+    /// Whether the window lies inside a box of `d` cells and holds at least a cell.
+    pub fn fits(&self, d: Dims) -> bool {
+        (0..3).all(|a| {
+            let n = self.dims.axis_len(a);
+            n > 0 && self.offset[a] + n <= d.axis_len(a)
+        })
+    }
+
+    /// Parameters of the window's grid from those of the box: its cells, its corner, and
+    /// open sides where it ends inside the box.
+    pub fn params(&self, box_: &GridParams) -> GridParams {
+        let mut p = box_.clone();
+        p.dims = self.dims;
+        p.origin = box_.origin
+            + Vec3::new(
+                self.offset[0] as f32,
+                self.offset[1] as f32,
+                self.offset[2] as f32,
+            ) * box_.dx;
+        for a in 0..3 {
+            if self.offset[a] > 0 {
+                p.boundary[2 * a] = Boundary::Open;
+            }
+            if self.offset[a] + self.dims.axis_len(a) < box_.dims.axis_len(a) {
+                p.boundary[2 * a + 1] = Boundary::Open;
+            }
+        }
+        p
+    }
+
+    /// The window for `need` in a box of `d` cells, moving from this one: a side grows
+    /// when what must be simulated (plus `margin` cells) passes it, to [`SLACK`] beyond, and
+    /// shrinks when it lies more than twice the slack beyond, to the slack; sides fall on
+    /// tile edges (or the box's sides). An empty need keeps the window.
+    pub fn fit(&self, need: &Need, d: Dims, margin: usize) -> Window {
+        if need.is_empty() {
+            return *self;
+        }
+        let mut offset = [0; 3];
+        let mut n = [0; 3];
+        for a in 0..3 {
+            let len = d.axis_len(a) as i64;
+            let (m, s) = (margin as i64, SLACK as i64);
+            let (lo, hi) = (
+                self.offset[a] as i64,
+                (self.offset[a] + self.dims.axis_len(a)) as i64,
+            );
+            let want_lo = (need.lo[a] - m).clamp(0, len);
+            let want_hi = (need.hi[a] + m).clamp(0, len);
+            let t = TILE as i64;
+            let new_lo = if want_lo < lo || want_lo - lo > 2 * s {
+                ((want_lo - s).max(0) / t) * t
+            } else {
+                lo
+            };
+            let new_hi = if want_hi > hi || hi - want_hi > 2 * s {
+                (((want_hi + s) + t - 1) / t * t).min(len)
+            } else {
+                hi
+            };
+            // at least one tile (or the whole axis of a smaller box)
+            let new_hi = new_hi.max((new_lo + t).min(len));
+            let new_lo = new_lo.min(new_hi - 1);
+            offset[a] = new_lo as usize;
+            n[a] = (new_hi - new_lo) as usize;
+        }
+        Window {
+            offset,
+            dims: Dims::new(n[0], n[1], n[2]),
+        }
+    }
+}
+
+/// A box of the box's cells, [lo, hi) per axis, that must be simulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Need {
+    pub lo: [i64; 3],
+    pub hi: [i64; 3],
+}
+
+impl Default for Need {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+impl Need {
+    pub const EMPTY: Need = Need {
+        lo: [i64::MAX; 3],
+        hi: [i64::MIN; 3],
+    };
+
+    pub fn is_empty(&self) -> bool {
+        (0..3).any(|a| self.lo[a] >= self.hi[a])
+    }
+
+    /// Adds the cells [lo, hi).
+    pub fn add_cells(&mut self, lo: [i64; 3], hi: [i64; 3]) {
+        for a in 0..3 {
+            if lo[a] < hi[a] {
+                self.lo[a] = self.lo[a].min(lo[a]);
+                self.hi[a] = self.hi[a].max(hi[a]);
+            }
+        }
+    }
+
+    /// Adds the cells that the world box [lo, hi] touches in the box `gp` (non-finite
+    /// corners are ignored).
+    pub fn add_world(&mut self, gp: &GridParams, lo: Vec3, hi: Vec3) {
+        if !lo.is_finite() || !hi.is_finite() {
+            return;
+        }
+        let (a, b) = (gp.to_grid(lo).floor(), gp.to_grid(hi).floor());
+        let cap = |x: f32| x.clamp(-1e9, 1e9) as i64;
+        self.add_cells(
+            [cap(a.x), cap(a.y), cap(a.z)],
+            [cap(b.x) + 1, cap(b.y) + 1, cap(b.z) + 1],
+        );
+    }
+
+    /// Adds the cells of `window` (coordinates of its grid) where some channel of
+    /// `state` exceeds `tolerance` of its maximum. Independent of the thread count: the
+    /// maxima and the per-slab extents are exact reductions.
+    pub fn add_gas(&mut self, state: &GridState, window: &Window, tolerance: f32) {
+        let d = state.dims;
+        for (_, f) in state.scalars.iter() {
+            let max = f
+                .par_chunks(1 << 16)
+                .map(|c| c.iter().fold(0.0f32, |m, x| m.max(x.abs())))
+                .reduce(|| 0.0, f32::max);
+            if max.is_nan() || max <= 0.0 {
+                continue;
+            }
+            let th = tolerance * max;
+            let slabs: Vec<Option<[usize; 4]>> = f
+                .par_chunks(d.slab())
+                .map(|slab| {
+                    let mut e: Option<[usize; 4]> = None;
+                    for (j, row) in slab.chunks(d.nx).enumerate() {
+                        let Some(i0) = row.iter().position(|x| x.abs() > th) else {
+                            continue;
+                        };
+                        let i1 = row.iter().rposition(|x| x.abs() > th).unwrap_or(i0);
+                        e = Some(match e {
+                            None => [i0, i1, j, j],
+                            Some([a, b, c, _]) => [a.min(i0), b.max(i1), c, j],
+                        });
+                    }
+                    e
+                })
+                .collect();
+            let o = window.offset.map(|x| x as i64);
+            for (k, e) in slabs.iter().enumerate() {
+                if let Some([i0, i1, j0, j1]) = *e {
+                    let k = k as i64;
+                    self.add_cells(
+                        [o[0] + i0 as i64, o[1] + j0 as i64, o[2] + k],
+                        [o[0] + i1 as i64 + 1, o[1] + j1 as i64 + 1, o[2] + k + 1],
+                    );
+                }
+            }
+        }
+    }
+
+    /// Adds what particles at `x` moving at `v` cover over `dt` in the box `gp`, each
+    /// grown by `reach` metres (their kernel and transfer radius).
+    pub fn add_particles(&mut self, gp: &GridParams, x: &[Vec3], v: &[Vec3], dt: f32, reach: f32) {
+        if x.is_empty() {
+            return;
+        }
+        let (lo, hi) = x
+            .par_iter()
+            .zip(v.par_iter())
+            .map(|(x, v)| {
+                let y = *x + *v * dt;
+                (x.min(y), x.max(y))
+            })
+            .reduce(
+                || (Vec3::INFINITY, Vec3::NEG_INFINITY),
+                |(a, b), (c, e)| (a.min(c), b.max(e)),
+            );
+        self.add_world(gp, lo - reach, hi + reach);
+    }
+}
+
+/// Copies the cells [lo, hi) (box coordinates) of an array laid out as `sd` from box cell
+/// `so` into one laid out as `dd` from `doff`.
+#[allow(clippy::too_many_arguments)]
+fn copy_region(
+    src: &[f32],
+    sd: Dims,
+    so: [usize; 3],
+    dst: &mut [f32],
+    dd: Dims,
+    doff: [usize; 3],
+    lo: [usize; 3],
+    hi: [usize; 3],
+) {
+    if (0..3).any(|a| lo[a] >= hi[a]) {
+        return;
+    }
+    let run = hi[0] - lo[0];
+    dst.par_chunks_mut(dd.slab())
+        .enumerate()
+        .for_each(|(kd, slab)| {
+            let k = kd + doff[2];
+            if k < lo[2] || k >= hi[2] {
+                return;
+            }
+            for j in lo[1]..hi[1] {
+                let s = sd.idx(lo[0] - so[0], j - so[1], k - so[2]);
+                let t = (j - doff[1]) * dd.nx + (lo[0] - doff[0]);
+                slab[t..t + run].copy_from_slice(&src[s..s + run]);
+            }
+        });
+}
+
+/// The state `s` (on window `from`) moved onto window `to`: the velocities, pressure,
+/// channels and the frame's effective pressure where the two overlap; zero (still air,
+/// no gas) where `to` is new. Solids, the frame's splat and the queues are left empty for
+/// the caller to build for the new window.
+pub fn resize(s: &GridState, from: &Window, to: &Window) -> GridState {
+    let fire = !s.burnt.is_empty();
+    let mut n = GridState::with_fire(to.dims, fire);
+    let end = |w: &Window, a: usize| w.offset[a] + w.dims.axis_len(a);
+    let lo: [usize; 3] = std::array::from_fn(|a| from.offset[a].max(to.offset[a]));
+    let hi: [usize; 3] = std::array::from_fn(|a| end(from, a).min(end(to, a)));
+    let cells = |src: &[f32], dst: &mut [f32]| {
+        copy_region(src, from.dims, from.offset, dst, to.dims, to.offset, lo, hi);
+    };
+    cells(&s.pressure, &mut n.pressure);
+    cells(&s.effective_pressure, &mut n.effective_pressure);
+    for ((_, a), (_, b)) in s.scalars.iter().zip(n.scalars.iter_mut()) {
+        cells(a, b);
+    }
+    for axis in 0..3 {
+        let mut fhi = hi;
+        if hi[axis] > lo[axis] {
+            fhi[axis] += 1; // the upper face of the last cell
+        }
+        copy_region(
+            s.face_array(axis),
+            from.dims.face(axis),
+            from.offset,
+            n.face_array_mut(axis),
+            to.dims.face(axis),
+            to.offset,
+            lo,
+            fhi,
+        );
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::channels::Channel;
+
+    #[test]
+    fn a_window_grows_past_its_need_by_the_slack_and_shrinks_only_past_twice_it() {
+        let d = Dims::new(256, 256, 256);
+        let w = Window {
+            offset: [64, 0, 64],
+            dims: Dims::new(64, 64, 64),
+        };
+        // need inside the window, margin included: unchanged
+        let mut need = Need::EMPTY;
+        need.add_cells([80, 8, 80], [100, 40, 100]);
+        assert_eq!(w.fit(&need, d, MARGIN), w);
+        // the need passes +y: that side grows to need + margin + slack, on a tile edge
+        need.add_cells([80, 8, 80], [100, 60, 100]);
+        let g = w.fit(&need, d, MARGIN);
+        assert_eq!(
+            (g.offset, g.dims.ny),
+            ([64, 0, 64], (60 + MARGIN + SLACK).div_ceil(TILE) * TILE)
+        );
+        // far from +x and -x: both shrink, to the slack
+        let mut small = Need::EMPTY;
+        small.add_cells([100, 8, 80], [101, 40, 100]);
+        let wide = Window {
+            offset: [32, 0, 64],
+            dims: Dims::new(96, 64, 64),
+        };
+        let s = wide.fit(&small, d, MARGIN);
+        assert_eq!(s.offset[0], (100 - MARGIN - SLACK) / TILE * TILE);
+        assert_eq!(
+            s.offset[0] + s.dims.nx,
+            128,
+            "the +x side stays within 2 slacks"
+        );
+        // clamped to the box, and never empty
+        let mut edge = Need::EMPTY;
+        edge.add_cells([-50, 250, 0], [3, 300, 1]);
+        let e = w.fit(&edge, d, MARGIN);
+        assert!(e.fits(d));
+        assert_eq!((e.offset[0], e.offset[1] + e.dims.ny), (0, 256));
+        assert_eq!(w.fit(&Need::EMPTY, d, MARGIN), w);
+    }
+
+    #[test]
+    fn resizing_keeps_the_overlap_bit_for_bit_and_starts_new_cells_still_and_empty() {
+        let from = Window {
+            offset: [8, 0, 16],
+            dims: Dims::new(16, 8, 8),
+        };
+        let to = Window {
+            offset: [16, 0, 8],
+            dims: Dims::new(16, 16, 16),
+        };
+        let mut s = GridState::new(from.dims);
+        let val = |i: usize, j: usize, k: usize| (i * 10_000 + j * 100 + k) as f32;
+        let fd = from.dims;
+        for c in 0..fd.len() {
+            let (i, j, k) = fd.ijk(c);
+            s.scalars[Channel::Smoke][c] = val(i + 8, j, k + 16);
+        }
+        for axis in 0..3 {
+            let d = fd.face(axis);
+            for c in 0..d.len() {
+                let (i, j, k) = d.ijk(c);
+                s.face_array_mut(axis)[c] = val(i + 8, j, k + 16) + axis as f32 * 0.25;
+            }
+        }
+        let n = resize(&s, &from, &to);
+        let td = to.dims;
+        for c in 0..td.len() {
+            let (i, j, k) = td.ijk(c);
+            let (bi, bj, bk) = (i + 16, j, k + 8);
+            let inside = bi < 24 && bj < 8 && (16..24).contains(&bk);
+            let want = if inside { val(bi, bj, bk) } else { 0.0 };
+            assert_eq!(n.scalars[Channel::Smoke][c], want, "cell {i} {j} {k}");
+        }
+        // a u face on the old window's +x side (box face 24) is kept; one past it is new
+        let u = |i: usize, j: usize, k: usize| n.u[td.face(0).idx(i, j, k)];
+        assert_eq!(u(8, 3, 9), val(24, 3, 17));
+        assert_eq!(u(9, 3, 9), 0.0);
+        // a w face on the old window's -z side (box face 16)
+        assert_eq!(n.w[td.face(2).idx(2, 1, 8)], val(18, 1, 16) + 0.5);
+        assert_eq!(n.w[td.face(2).idx(2, 1, 7)], 0.0);
+    }
+
+    #[test]
+    fn window_sides_inside_the_box_are_open_and_the_box_sides_keep_theirs() {
+        let mut gp = GridParams::new(Dims::new(64, 64, 64), 0.1);
+        gp.boundary = [Boundary::Closed; 6];
+        let w = Window {
+            offset: [0, 8, 32],
+            dims: Dims::new(64, 16, 32),
+        };
+        let p = w.params(&gp);
+        use Boundary::{Closed, Open};
+        assert_eq!(p.boundary, [Closed, Closed, Open, Open, Open, Closed]);
+        assert_eq!(p.origin, Vec3::new(0.0, 0.8, 3.2));
+        assert_eq!(p.dims, w.dims);
+    }
+}

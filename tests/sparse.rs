@@ -1,0 +1,258 @@
+//! Sparse simulation (`grid.sparse`, `sim::window`): the window follows the gas without
+//! losing any at its edges, matches the dense solver on the Jet, gives the same bits on
+//! any thread count and after a resume, and lets a 1024³ box cost what its gas holds.
+
+mod common;
+
+use gasfx::compile;
+use gasfx::graph as doc;
+use gasfx::runtime::Executor;
+use gasfx::sim::advect::Scheme;
+use gasfx::sim::channels::Channel;
+use gasfx::sim::forces::{Force, Wind};
+use gasfx::sim::grid::{Boundary, GridParams};
+use gasfx::sim::shapes::Shape;
+use gasfx::sim::window::{Sparse, Window};
+use gasfx::sim::world::GridSource;
+use gasfx::sim::{Dims, Simulation, SimulationSetup};
+use glam::Vec3;
+
+/// A grid that only carries: no buoyancy, confinement or dissipation.
+fn carrier(d: Dims, dx: f32) -> GridParams {
+    let mut p = GridParams::new(d, dx);
+    p.buoyancy_temperature = 0.0;
+    p.vorticity = 0.0;
+    p.advection = Scheme::SemiLagrangian;
+    p.sparse = Some(Sparse::default());
+    p
+}
+
+/// A wind that holds the air at `v` (relaxation complete each step).
+fn gale(v: Vec3) -> Force {
+    Force::Wind(Wind {
+        velocity: v,
+        strength: 1e4,
+        gust: 0.0,
+        gust_period: 0.0,
+        start: 0.0,
+        end: -1.0,
+    })
+}
+
+/// A smoke ball of radius `r` cells at box cell `c`, written into the window's cells.
+fn ball(sim: &mut Simulation, c: [f32; 3], r: f32) {
+    let w = *sim.window();
+    let d = sim.grid.dims;
+    for n in 0..d.len() {
+        let (i, j, k) = d.ijk(n);
+        let q = Vec3::new(
+            (i + w.offset[0]) as f32 + 0.5 - c[0],
+            (j + w.offset[1]) as f32 + 0.5 - c[1],
+            (k + w.offset[2]) as f32 + 0.5 - c[2],
+        );
+        // a smooth bump, so that interpolation sees gradients, not a step
+        let s = (1.0 - q.length_squared() / (r * r)).max(0.0);
+        sim.grid.scalars[Channel::Smoke][n] = s * s;
+    }
+}
+
+fn total(sim: &Simulation) -> f64 {
+    sim.grid.scalars[Channel::Smoke]
+        .iter()
+        .map(|&x| x as f64)
+        .sum()
+}
+
+/// A blob blown 168 cells (21 tiles) along a 256-cell box at 1.4 cells a step:
+/// the window moves with it, growing ahead and retiring behind, and the blob's
+/// Σ smoke·dx³ stays what it was to 1e-4 (a uniform wind's linear advection is exactly
+/// conservative, so all a loss could come from is the window's edges).
+#[test]
+fn a_blob_carried_across_many_tiles_keeps_its_smoke() {
+    let (d, dx) = (Dims::new(256, 32, 32), 0.01);
+    let mut setup = SimulationSetup::grid_only(carrier(d, dx));
+    let dt = setup.grid.dt;
+    setup.forces = vec![gale(Vec3::new(1.4 * dx / dt, 0.0, 0.0))];
+    let mut sim = Simulation::new(setup);
+    sim.set_window(
+        Window {
+            offset: [0, 0, 0],
+            dims: Dims::new(40, 32, 32),
+        },
+        0,
+    );
+    ball(&mut sim, [16.0, 16.0, 16.0], 6.0);
+    let start = total(&sim);
+    let mut offsets = Vec::new();
+    let mut largest = 0;
+    let mut held = 0;
+    for _ in 0..120 {
+        sim.step_frame().unwrap();
+        held += sim.grid.dims.len();
+        offsets.push(sim.window().offset[0]);
+        largest = largest.max(sim.grid.dims.len());
+        let now = total(&sim);
+        assert!(
+            ((now - start) / start).abs() < 1e-4,
+            "frame {}: {now} against {start} (window {:?})",
+            sim.frame,
+            sim.window()
+        );
+    }
+    assert!(
+        offsets.last().unwrap() >= &100,
+        "the window followed the blob: {offsets:?}"
+    );
+    let moves = offsets.windows(2).filter(|w| w[0] != w[1]).count();
+    assert!(moves >= 3, "it retired tiles behind the blob {moves} times");
+    let mean = held as f64 / 120.0 / d.len() as f64;
+    eprintln!("largest {largest}, mean share {mean}");
+    assert!(
+        largest * 2 < d.len(),
+        "it never held half the box: {largest} of {}",
+        d.len()
+    );
+    assert!(mean < 0.4, "on average it held {mean} of the box");
+    // the blob's centre went where the wind took it: 16 + 168 cells
+    let w = *sim.window();
+    let s = &sim.grid.scalars[Channel::Smoke];
+    let cx: f64 = s
+        .iter()
+        .enumerate()
+        .map(|(n, &x)| x as f64 * (sim.grid.dims.ijk(n).0 + w.offset[0]) as f64)
+        .sum::<f64>()
+        / total(&sim);
+    assert!((cx + 0.5 - 184.0).abs() < 0.5, "centre at {cx}");
+}
+
+/// The merged density of `exec`'s last frame on the whole box (zero outside the window).
+fn on_box(exec: &Executor) -> Vec<f32> {
+    let bx = exec.schedule.setup.grid.dims;
+    let w = *exec.sim.window();
+    let d = exec.sim.grid.dims;
+    let mut out = vec![0.0; bx.len()];
+    for (n, &x) in exec.sim.merged_density().iter().enumerate() {
+        let (i, j, k) = d.ijk(n);
+        out[bx.idx(i + w.offset[0], j + w.offset[1], k + w.offset[2])] = x;
+    }
+    out
+}
+
+fn jet(sparse: bool, scale: f32) -> Executor {
+    let mut g = doc::load_file(&common::graph_path("jet")).unwrap();
+    let grid = g.nodes.iter_mut().find(|n| n.kind == "grid").unwrap();
+    for (name, v) in grid.params.iter_mut() {
+        if name == "sparse" {
+            *v = doc::ParamValue::Bool(sparse);
+        }
+    }
+    Executor::new(compile::compile(&g, "jet", scale).unwrap())
+}
+
+/// The Jet on a sparse grid against the dense one, at its full 128³ for 30 frames.
+/// Measured (session 9, largest over the frames): smoke total 2.2e-3 apart, upward
+/// momentum 15 % (the dense box's still air takes part in the projection and carries
+/// some of the jet's push back down; the window's open sides are at ambient pressure
+/// instead), and at frame 30 the density's L1 difference is 6.2 % of its norm (the
+/// plume's eddies drift apart; the frame-40 pictures are 57.7 dB PSNR apart).
+/// Tolerances: about twice those.
+#[test]
+fn the_sparse_jet_matches_the_dense_one() {
+    const SMOKE: f64 = 5e-3;
+    const MOMENTUM: f64 = 0.3;
+    const DENSITY: f64 = 0.12;
+    let (mut dense, mut sparse) = (jet(false, 1.0), jet(true, 1.0));
+    let rel = |x: f64, y: f64| (x - y).abs() / x.abs().max(1e-30);
+    let (mut smoke, mut momentum) = (0.0f64, 0.0f64);
+    for _ in 0..30 {
+        let a = dense.step().unwrap();
+        let b = sparse.step().unwrap();
+        assert_eq!(a.emitted, b.emitted);
+        smoke = smoke.max(rel(a.smoke_total, b.smoke_total));
+        momentum = momentum.max(rel(a.momentum[1], b.momentum[1]));
+        assert!(b.cells < a.cells, "frame {}: {} cells", b.frame, b.cells);
+    }
+    eprintln!("smoke {smoke:e}, momentum {momentum:e}");
+    assert!(smoke < SMOKE, "smoke total differs by {smoke:e}");
+    assert!(
+        momentum < MOMENTUM,
+        "upward momentum differs by {momentum:e}"
+    );
+    let (x, y) = (on_box(&dense), on_box(&sparse));
+    let diff: f64 = x.iter().zip(&y).map(|(a, b)| (a - b).abs() as f64).sum();
+    let norm: f64 = x.iter().map(|a| a.abs() as f64).sum();
+    eprintln!("L1 {:e}", diff / norm);
+    assert!(diff / norm < DENSITY, "L1 difference {}", diff / norm);
+}
+
+/// The sparse Jet (its window grows within the first frames): the same bits on one and
+/// two threads, and after a resume from frame 3, which restores the window too.
+#[test]
+fn a_sparse_run_is_the_same_bits_on_any_thread_count_and_after_a_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let go = |out: &std::path::Path, frames: &str, threads: &str, resume: bool| {
+        common::run_scaled("jet_sparse", "0.25", frames, threads, out, resume)
+            .iter()
+            .map(|v| (v["density_hash"].clone(), v["cells"].clone()))
+            .collect::<Vec<_>>()
+    };
+    let (a, b, c) = (
+        dir.path().join("a"),
+        dir.path().join("b"),
+        dir.path().join("c"),
+    );
+    let one = go(&a, "1-8", "1", false);
+    let cells: Vec<_> = one.iter().map(|(_, c)| c.clone()).collect();
+    assert!(
+        cells.windows(2).any(|w| w[0] != w[1]),
+        "the window changed: {cells:?}"
+    );
+    assert_eq!(one, go(&b, "1-8", "2", false));
+    go(&c, "1-3", "2", false);
+    let resumed = go(&c, "1-8", "1", true);
+    assert_eq!(one[3..], resumed[resumed.len() - 5..]);
+}
+
+/// A hot smoke source near the floor of a 1024³ box: the simulation holds a window
+/// around the plume, not the box (which would be 1.07 G cells and over 100 GB).
+#[test]
+fn a_1024_box_costs_what_its_gas_holds() {
+    let d = Dims::new(1024, 1024, 1024);
+    let dx = 0.01;
+    let mut gp = GridParams::new(d, dx);
+    gp.boundary = [Boundary::Open; 6];
+    gp.boundary[2] = Boundary::Closed;
+    gp.sparse = Some(Sparse::default());
+    let mut setup = SimulationSetup::grid_only(gp);
+    setup.sources = vec![GridSource {
+        shape: Shape::Sphere {
+            center: Vec3::new(5.12, 0.2, 5.12),
+            radius: 0.06,
+        },
+        smoke_rate: 1.0,
+        temperature: 20.0,
+        fuel_rate: 0.0,
+        velocity: Vec3::new(0.0, 0.3, 0.0),
+        start: 0.0,
+        end: -1.0,
+    }];
+    let mut sim = Simulation::new(setup);
+    let mut smoke = Vec::new();
+    for _ in 0..12 {
+        smoke.push(sim.step_frame().unwrap().smoke_total);
+    }
+    let w = *sim.window();
+    assert!(
+        w.dims.len() < 1_000_000,
+        "window {w:?}: {} cells",
+        w.dims.len()
+    );
+    assert!(sim.grid.bytes() < 100 << 20, "{} bytes", sim.grid.bytes());
+    // the plume is where the source is: the window holds the source's cell
+    let c = [512usize, 20, 512];
+    assert!((0..3).all(|a| w.offset[a] <= c[a] && c[a] < w.offset[a] + w.dims.axis_len(a)));
+    assert!(
+        smoke.windows(2).all(|s| s[1] > s[0]),
+        "smoke grows: {smoke:?}"
+    );
+}
