@@ -291,7 +291,8 @@ const STEP_BYTES_PER_CELL: f64 = 920.0;
 /// The sparse grid's figures (issue 18): the dense 128³ Jet, then `jet_sparse` (the Jet
 /// on a sparse grid) with boxes of 128³, 192³ and 256³ cells (scales 0.5, 0.75, 1). Per
 /// run: the median seconds per frame (frames 6..), the ratio to the dense Jet, the
-/// simulated cells (the window; median and last), the state's bytes per simulated cell,
+/// simulated cells (the window; median and last), the grid's bytes per simulated cell
+/// (`Simulation::grid_bytes`),
 /// and the bandwidth floor of those cells. Per frame, cells and seconds go to `csv`.
 pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result<String> {
     let mut out = String::new();
@@ -303,7 +304,7 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
     );
     let _ = writeln!(
         out,
-        "| graph | box cells | simulated cells (median) | share | last frame | state B/cell | median s/frame | vs dense 128³ jet | floor s/frame |\n|---|---|---|---|---|---|---|---|---|"
+        "| graph | box cells | simulated cells (median) | share | last frame | grid B/cell (state, solver, output) | median s/frame | vs dense 128³ jet | floor s/frame |\n|---|---|---|---|---|---|---|---|---|"
     );
     let mut rows = String::from("graph,scale,box_cells,frame,cells,seconds\n");
     let mut dense = None;
@@ -342,7 +343,7 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
             "| {name} ×{scale} | {box_cells} | {:.0} | {:.1} % | {last} | {:.0} | {:.3} | {ratio:.2}× | {:.3} |",
             c.median,
             100.0 * c.median / box_cells as f64,
-            exec.sim.grid.bytes() as f64 / last as f64,
+            exec.sim.grid_bytes() as f64 / last as f64,
             t.median,
             STEP_BYTES_PER_CELL * c.median / (bw * 1e9),
         );

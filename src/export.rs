@@ -143,6 +143,7 @@ pub fn stats_record(r: &FrameReport, render_seconds: f64, hash: &str) -> serde_j
         "converted": r.converted,
         "lost": r.lost,
         "cells": r.cells,
+        "window": r.window,
         "smoke_total": r.smoke_total,
         "kinetic_energy": r.kinetic_energy,
         "momentum": r.momentum,

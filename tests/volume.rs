@@ -367,7 +367,7 @@ fn compressed_clipped_z_up_grids_read_back_where_blender_expects_them() {
     std::fs::write(&path, &bytes).unwrap();
     let (i, j, k) = (10, 14, 7);
     let probe = format!("{},{},{}", i, -1 - k as i32, j);
-    if let Some(o) = openvdb_grids(&path, &[&probe]) {
+    if let Some(o) = common::openvdb_grids(&path, &[&probe]) {
         let vel = &o["grids"][1];
         assert_eq!(vel["name"], "vel");
         assert_eq!(vel["active"].as_u64(), Some(kept as u64));
@@ -390,39 +390,6 @@ fn compressed_clipped_z_up_grids_read_back_where_blender_expects_them() {
         bytes.len(),
         raw.len()
     );
-}
-
-/// What OpenVDB's own Python module (Debian python3-openvdb, for /usr/bin/python3) reads
-/// of a file: tests/clients/openvdb_grids.py's JSON. None where the module is missing,
-/// unless GASFX_REQUIRE_OPENVDB_PY is set (CI), where that fails.
-fn openvdb_grids(path: &std::path::Path, probes: &[&str]) -> Option<serde_json::Value> {
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/clients/openvdb_grids.py"
-    );
-    let o = std::process::Command::new("/usr/bin/python3")
-        .arg(script)
-        .arg(path)
-        .args(probes)
-        .output();
-    match o {
-        Ok(o) if o.status.success() => Some(serde_json::from_slice(&o.stdout).unwrap()),
-        Ok(o) if !String::from_utf8_lossy(&o.stderr).contains("No module named 'pyopenvdb'") => {
-            panic!(
-                "OpenVDB could not read {}: {}",
-                path.display(),
-                String::from_utf8_lossy(&o.stderr)
-            )
-        }
-        _ => {
-            assert!(
-                std::env::var("GASFX_REQUIRE_OPENVDB_PY").is_err(),
-                "python3-openvdb is required but not installed"
-            );
-            eprintln!("python3-openvdb not installed: skipped (apt-get install python3-openvdb)");
-            None
-        }
-    }
 }
 
 /// Blender itself (Debian's `blender`, run headless) imports our default VDB as a volume

@@ -736,6 +736,21 @@ impl GridSolver {
         }
     }
 
+    /// Bytes of the solver's hierarchy and scratch.
+    pub fn bytes(&self) -> usize {
+        let f = |v: &Vec<f32>| v.len() * 4;
+        self.poisson.bytes()
+            + self.built_for.len()
+            + self.solid_cells.len() * 4
+            + self.fluid.len()
+            + self.face_tmp.iter().map(f).sum::<usize>()
+            + f(&self.face_scratch)
+            + self.bases.len() * 4
+            + self.cell_tmp.iter().map(f).sum::<usize>()
+            + f(&self.rhs)
+            + self.blocked.iter().map(|b| b.len() * 8).sum::<usize>()
+    }
+
     /// Rebuilds the solver for a changed solid mask, and the blocked-face runs for
     /// changed closed sides.
     /// Whether it rebuilt.

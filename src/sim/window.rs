@@ -34,12 +34,13 @@ impl Default for Sparse {
 }
 
 /// Cells kept beyond what must be simulated, on every side, at the least: the activation
-/// margin of docs/sparse.md. A simulation whose air moves faster keeps the cells its
-/// fastest face crosses in a step, plus one (`Simulation` passes that to [`Window::fit`]).
+/// margin of docs/sparse.md. A side the air moves toward faster keeps the cells its
+/// fastest face that way crosses in a step, plus one (`Simulation` passes the margins
+/// to [`Window::fit`]).
 pub const MARGIN: usize = TILE;
 /// Further cells a grown side takes at once, and the excess a side may hold before it
 /// shrinks by that much: the hysteresis that keeps the window from resizing every step.
-pub const SLACK: usize = 2 * TILE;
+pub const SLACK: usize = TILE;
 
 /// The simulated part of the box: `dims` cells from cell `offset` of the box.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -88,10 +89,11 @@ impl Window {
     }
 
     /// The window for `need` in a box of `d` cells, moving from this one: a side grows
-    /// when what must be simulated (plus `margin` cells) passes it, to [`SLACK`] beyond, and
+    /// when what must be simulated (plus `margin` cells: −x, +x, −y, +y, −z, +z) passes
+    /// it, to [`SLACK`] beyond, and
     /// shrinks when it lies more than twice the slack beyond, to the slack; sides fall on
     /// tile edges (or the box's sides). An empty need keeps the window.
-    pub fn fit(&self, need: &Need, d: Dims, margin: usize) -> Window {
+    pub fn fit(&self, need: &Need, d: Dims, margin: [usize; 6]) -> Window {
         if need.is_empty() {
             return *self;
         }
@@ -99,13 +101,13 @@ impl Window {
         let mut n = [0; 3];
         for a in 0..3 {
             let len = d.axis_len(a) as i64;
-            let (m, s) = (margin as i64, SLACK as i64);
+            let (m_lo, m_hi, s) = (margin[2 * a] as i64, margin[2 * a + 1] as i64, SLACK as i64);
             let (lo, hi) = (
                 self.offset[a] as i64,
                 (self.offset[a] + self.dims.axis_len(a)) as i64,
             );
-            let want_lo = (need.lo[a] - m).clamp(0, len);
-            let want_hi = (need.hi[a] + m).clamp(0, len);
+            let want_lo = (need.lo[a] - m_lo).clamp(0, len);
+            let want_hi = (need.hi[a] + m_hi).clamp(0, len);
             let t = TILE as i64;
             let new_lo = if want_lo < lo || want_lo - lo > 2 * s {
                 ((want_lo - s).max(0) / t) * t
@@ -325,23 +327,23 @@ mod tests {
         };
         // need inside the window, margin included: unchanged
         let mut need = Need::EMPTY;
-        need.add_cells([80, 8, 80], [100, 40, 100]);
-        assert_eq!(w.fit(&need, d, MARGIN), w);
+        need.add_cells([72, 8, 72], [112, 40, 112]);
+        assert_eq!(w.fit(&need, d, [MARGIN; 6]), w);
         // the need passes +y: that side grows to need + margin + slack, on a tile edge
-        need.add_cells([80, 8, 80], [100, 60, 100]);
-        let g = w.fit(&need, d, MARGIN);
+        need.add_cells([72, 8, 72], [112, 60, 112]);
+        let g = w.fit(&need, d, [MARGIN; 6]);
         assert_eq!(
             (g.offset, g.dims.ny),
             ([64, 0, 64], (60 + MARGIN + SLACK).div_ceil(TILE) * TILE)
         );
         // far from +x and -x: both shrink, to the slack
         let mut small = Need::EMPTY;
-        small.add_cells([100, 8, 80], [101, 40, 100]);
+        small.add_cells([100, 8, 80], [106, 40, 100]);
         let wide = Window {
             offset: [32, 0, 64],
             dims: Dims::new(96, 64, 64),
         };
-        let s = wide.fit(&small, d, MARGIN);
+        let s = wide.fit(&small, d, [MARGIN; 6]);
         assert_eq!(s.offset[0], (100 - MARGIN - SLACK) / TILE * TILE);
         assert_eq!(
             s.offset[0] + s.dims.nx,
@@ -351,10 +353,10 @@ mod tests {
         // clamped to the box, and never empty
         let mut edge = Need::EMPTY;
         edge.add_cells([-50, 250, 0], [3, 300, 1]);
-        let e = w.fit(&edge, d, MARGIN);
+        let e = w.fit(&edge, d, [MARGIN; 6]);
         assert!(e.fits(d));
         assert_eq!((e.offset[0], e.offset[1] + e.dims.ny), (0, 256));
-        assert_eq!(w.fit(&Need::EMPTY, d, MARGIN), w);
+        assert_eq!(w.fit(&Need::EMPTY, d, [MARGIN; 6]), w);
     }
 
     #[test]

@@ -133,6 +133,9 @@ pub struct FrameReport {
     /// Grid cells simulated at the end of the frame: the box's, or a sparse
     /// simulation's window (`sim::window`).
     pub cells: usize,
+    /// A sparse simulation's window at the end of the frame: its first cell in the box
+    /// and its cells along x, y, z (None for a dense one).
+    pub window: Option<[usize; 6]>,
     /// Σ merged density · dx³.
     pub smoke_total: f64,
     /// Grid (½ m_g Σ u²) plus particle (½ m Σ v²) kinetic energy.
@@ -227,6 +230,16 @@ impl Simulation {
         sim
     }
 
+    /// Bytes the grid side holds: the state, the solver's hierarchy and scratch, and the
+    /// merged output fields (not the particles, a few MB at most in the shipped scenes).
+    pub fn grid_bytes(&self) -> usize {
+        let m = &self.merged;
+        self.grid.bytes()
+            + self.solver.bytes()
+            + 4 * (m.density.len() + m.temperature.len() + m.fuel.len() + m.flame.len())
+            + self.fixed_solid.len()
+    }
+
     /// The part of the box being simulated (the whole box unless the grid is sparse).
     pub fn window(&self) -> &Window {
         &self.window
@@ -288,19 +301,26 @@ impl Simulation {
             return;
         };
         let need = self.sparse_need(sp.tolerance, t0);
-        // gas must not cross the margin in one step: at least a tile, more for fast air
-        let fastest = (0..3)
-            .map(|a| {
-                self.grid
-                    .face_array(a)
-                    .par_chunks(1 << 16)
-                    .map(|c| c.iter().fold(0.0f32, |m, x| m.max(x.abs())))
-                    .reduce(|| 0.0, f32::max)
-            })
-            .fold(0.0f32, f32::max);
+        // gas must not cross the margin in one step: at least a tile on every side, and
+        // on each side what the air fastest toward it crosses in a step (a jet's core
+        // widens the margin it points at, not the others)
         let bx = &self.setup.grid;
-        let travel = (fastest * bx.dt / bx.dx).ceil().min(1e6) as usize + 1;
-        let to = self.window.fit(&need, bx.dims, window::MARGIN.max(travel));
+        let mut margin = [window::MARGIN; 6];
+        for a in 0..3 {
+            let (up, down) = self
+                .grid
+                .face_array(a)
+                .par_chunks(1 << 16)
+                .map(|c| {
+                    c.iter()
+                        .fold((0.0f32, 0.0f32), |(p, n), &x| (p.max(x), n.max(-x)))
+                })
+                .reduce(|| (0.0, 0.0), |x, y| (x.0.max(y.0), x.1.max(y.1)));
+            let cells = |v: f32| (v * bx.dt / bx.dx).ceil().min(1e6) as usize + 1;
+            margin[2 * a] = margin[2 * a].max(cells(down));
+            margin[2 * a + 1] = margin[2 * a + 1].max(cells(up));
+        }
+        let to = self.window.fit(&need, bx.dims, margin);
         if to != self.window {
             self.set_window(to, step);
         }
@@ -314,6 +334,14 @@ impl Simulation {
         let bx = &self.setup.grid;
         (base.dims, base.origin, base.boundary) = (bx.dims, bx.origin, bx.boundary);
         let wp = to.params(&base);
+        // the old solver's scratch and hierarchy go before the new state and solver are
+        // built, so a resize never holds both (a tile's solver stands in meanwhile)
+        let b = base.dims;
+        let tile = Window {
+            offset: [0; 3],
+            dims: Dims::new(b.nx.min(TILE), b.ny.min(TILE), b.nz.min(TILE)),
+        };
+        self.solver = GridSolver::new(tile.params(&base), &GridState::new(tile.dims));
         self.grid = window::resize(&self.grid, &self.window, &to);
         match &self.setup.obstacles {
             Some(shape) if self.mover.is_some() => {
@@ -503,6 +531,10 @@ impl Simulation {
         rep.momentum = [pg[0] + pp[0], pg[1] + pp[1], pg[2] + pp[2]];
         rep.particles = self.particles.len();
         rep.cells = self.grid.dims.len();
+        rep.window = self.setup.grid.sparse.map(|_| {
+            let (o, d) = (self.window.offset, self.window.dims);
+            [o[0], o[1], o[2], d.nx, d.ny, d.nz]
+        });
         rep.time = self.time();
         rep.stages = stages.to_named();
         Ok(rep)

@@ -82,3 +82,36 @@ pub fn run_scaled(
     assert_success(&run(&a));
     stats_lines(out)
 }
+
+/// What OpenVDB's own Python module (Debian python3-openvdb, for /usr/bin/python3) reads
+/// of a file: tests/clients/openvdb_grids.py's JSON. None where the module is missing,
+/// unless GASFX_REQUIRE_OPENVDB_PY is set (CI), where that fails.
+pub fn openvdb_grids(path: &std::path::Path, probes: &[&str]) -> Option<serde_json::Value> {
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/clients/openvdb_grids.py"
+    );
+    let o = std::process::Command::new("/usr/bin/python3")
+        .arg(script)
+        .arg(path)
+        .args(probes)
+        .output();
+    match o {
+        Ok(o) if o.status.success() => Some(serde_json::from_slice(&o.stdout).unwrap()),
+        Ok(o) if !String::from_utf8_lossy(&o.stderr).contains("No module named 'pyopenvdb'") => {
+            panic!(
+                "OpenVDB could not read {}: {}",
+                path.display(),
+                String::from_utf8_lossy(&o.stderr)
+            )
+        }
+        _ => {
+            assert!(
+                std::env::var("GASFX_REQUIRE_OPENVDB_PY").is_err(),
+                "python3-openvdb is required but not installed"
+            );
+            eprintln!("python3-openvdb not installed: skipped (apt-get install python3-openvdb)");
+            None
+        }
+    }
+}

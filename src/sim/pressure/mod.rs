@@ -102,6 +102,30 @@ impl PoissonSolver {
         }
     }
 
+    /// Bytes of the hierarchy and the CG vectors (not the transfer tables, which are per
+    /// row of a level, not per cell).
+    pub fn bytes(&self) -> usize {
+        let f = |v: &Vec<f32>| v.len() * 4;
+        self.levels
+            .iter()
+            .map(|l| {
+                l.fluid.len()
+                    + l.diag.len()
+                    + f(&l.x)
+                    + f(&l.b)
+                    + f(&l.r)
+                    + l.weights
+                        .as_ref()
+                        .map_or(0, |w| w.w.iter().map(f).sum::<usize>() + f(&w.diag))
+            })
+            .sum::<usize>()
+            + f(&self.r)
+            + f(&self.z)
+            + f(&self.s)
+            + f(&self.q)
+            + self.dots.len() * 8
+    }
+
     pub fn level_count(&self) -> usize {
         self.levels.len()
     }
