@@ -279,19 +279,24 @@ fn copy_region(
 /// The state `s` (on window `from`) moved onto window `to`: the velocities, pressure,
 /// channels and the frame's effective pressure where the two overlap; zero (still air,
 /// no gas) where `to` is new. Solids, the frame's splat and the queues are left empty for
-/// the caller to build for the new window.
-pub fn resize(s: &GridState, from: &Window, to: &Window) -> GridState {
+/// the caller to build for the new window. Each old field is freed once copied (the new
+/// ones are zeroed allocations, physical only where written), so a resize holds one
+/// field twice at a time, not the whole state.
+pub fn resize(mut s: GridState, from: &Window, to: &Window) -> GridState {
     let fire = !s.burnt.is_empty();
+    (s.solid, s.render_density, s.render_heat, s.burnt) = Default::default();
+    s.render_fire = Default::default();
     let mut n = GridState::with_fire(to.dims, fire);
     let end = |w: &Window, a: usize| w.offset[a] + w.dims.axis_len(a);
     let lo: [usize; 3] = std::array::from_fn(|a| from.offset[a].max(to.offset[a]));
     let hi: [usize; 3] = std::array::from_fn(|a| end(from, a).min(end(to, a)));
-    let cells = |src: &[f32], dst: &mut [f32]| {
+    let cells = |src: &mut Vec<f32>, dst: &mut [f32]| {
         copy_region(src, from.dims, from.offset, dst, to.dims, to.offset, lo, hi);
+        *src = Vec::new();
     };
-    cells(&s.pressure, &mut n.pressure);
-    cells(&s.effective_pressure, &mut n.effective_pressure);
-    for ((_, a), (_, b)) in s.scalars.iter().zip(n.scalars.iter_mut()) {
+    cells(&mut s.pressure, &mut n.pressure);
+    cells(&mut s.effective_pressure, &mut n.effective_pressure);
+    for ((_, a), (_, b)) in s.scalars.iter_mut().zip(n.scalars.iter_mut()) {
         cells(a, b);
     }
     for axis in 0..3 {
@@ -309,6 +314,7 @@ pub fn resize(s: &GridState, from: &Window, to: &Window) -> GridState {
             lo,
             fhi,
         );
+        *s.face_array_mut(axis) = Vec::new();
     }
     n
 }
@@ -383,7 +389,7 @@ mod tests {
                 s.face_array_mut(axis)[c] = val(i + 8, j, k + 16) + axis as f32 * 0.25;
             }
         }
-        let n = resize(&s, &from, &to);
+        let n = resize(s, &from, &to);
         let td = to.dims;
         for c in 0..td.len() {
             let (i, j, k) = td.ijk(c);

@@ -342,7 +342,8 @@ impl Simulation {
             dims: Dims::new(b.nx.min(TILE), b.ny.min(TILE), b.nz.min(TILE)),
         };
         self.solver = GridSolver::new(tile.params(&base), &GridState::new(tile.dims));
-        self.grid = window::resize(&self.grid, &self.window, &to);
+        let old = std::mem::replace(&mut self.grid, GridState::new(Dims::new(0, 0, 0)));
+        self.grid = window::resize(old, &self.window, &to);
         match &self.setup.obstacles {
             Some(shape) if self.mover.is_some() => {
                 // the still part; the moving one is placed where it is now below

@@ -74,15 +74,17 @@ impl PoissonSolver {
     /// z = M⁻¹ r; returns r·z (`det_dot(r, z)`'s bits).
     fn precondition(&mut self) -> f64 {
         // the V-cycle reads the finest level's b and leaves its result in x: lend it r
-        // and take x as z instead of copying (the V-cycle clears x first)
+        // as b and z as x (the V-cycle clears x first), so the finest level owns no b
+        // or x of its own (8 bytes a cell less)
         std::mem::swap(&mut self.levels[0].b, &mut self.r);
+        std::mem::swap(&mut self.levels[0].x, &mut self.z);
         // r·z summed by the V-cycle's last pass as it leaves each slab, where it can
         // (z is final there: a closed box still removes z's mean afterwards)
         let mut dots = std::mem::take(&mut self.dots);
         let fused = !dots.is_empty() && !self.all_closed();
         self.vcycle(0, fused.then_some(&mut dots[..]));
         std::mem::swap(&mut self.levels[0].b, &mut self.r);
-        std::mem::swap(&mut self.z, &mut self.levels[0].x);
+        std::mem::swap(&mut self.levels[0].x, &mut self.z);
         if self.all_closed() {
             let fluid = std::mem::take(&mut self.levels[0].fluid);
             remove_mean(&mut self.z, &fluid);

@@ -84,7 +84,12 @@ pub struct PoissonSolver {
 impl PoissonSolver {
     /// `fluid[c] = 1` for cells that are unknowns (not solid).
     pub fn new(dims: Dims, fluid: &[u8], open: Sides) -> Self {
-        let (levels, transfers) = hierarchy(dims, fluid, &open);
+        let (mut levels, transfers) = hierarchy(dims, fluid, &open);
+        // the finest level's b and x are the CG's r and z, lent for each V-cycle
+        // (`precondition`)
+        if let Some(l0) = levels.first_mut() {
+            (l0.b, l0.x) = (Vec::new(), Vec::new());
+        }
         let n = dims.len();
         Self {
             levels,

@@ -182,6 +182,8 @@ fn fused_smoothing_and_the_residual_equal_the_per_cell_definitions_bit_for_bit()
             "the parallel schedule is under test"
         );
         lv.b = random_rhs(lv.dims.len(), 11);
+        // the finest level borrows its x from the CG; standing alone it needs its own
+        lv.x.resize(lv.dims.len(), 0.0);
         let mut want = lv.clone();
         for &p in &passes {
             reference_pass(&mut want, p);
@@ -261,6 +263,7 @@ fn r_dot_z_summed_by_the_last_pass_equals_its_own_pass_bit_for_bit() {
     assert_eq!(solver.dots.len(), d.len() / SUM_CHUNK);
     let mut lv = solver.levels[0].clone();
     lv.b = random_rhs(d.len(), 32);
+    lv.x.resize(d.len(), 0.0);
     let passes = [
         Pass::FirstRed,
         Pass::Colour(1),
