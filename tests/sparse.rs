@@ -138,15 +138,52 @@ fn on_box(exec: &Executor) -> Vec<f32> {
     out
 }
 
-fn jet(sparse: bool, scale: f32) -> Executor {
-    let mut g = doc::load_file(&common::graph_path("jet")).unwrap();
+/// The shipped graph `name` with the grid's `sparse` and `sparse_padding` set.
+fn scene(name: &str, sparse: bool, padding: i64, scale: f32) -> Executor {
+    let mut g = doc::load_file(&common::graph_path(name)).unwrap();
     let grid = g.nodes.iter_mut().find(|n| n.kind == "grid").unwrap();
-    for (name, v) in grid.params.iter_mut() {
-        if name == "sparse" {
-            *v = doc::ParamValue::Bool(sparse);
+    for (param, v) in grid.params.iter_mut() {
+        match param.as_str() {
+            "sparse" => *v = doc::ParamValue::Bool(sparse),
+            "sparse_padding" => *v = doc::ParamValue::Int(padding),
+            _ => {}
         }
     }
-    Executor::new(compile::compile(&g, "jet", scale).unwrap())
+    Executor::new(compile::compile(&g, name, scale).unwrap())
+}
+
+fn jet(sparse: bool, scale: f32) -> Executor {
+    scene("jet", sparse, 8, scale)
+}
+
+/// With padding enough for the window to hold the whole box from the first step, a
+/// sparse run is the dense run, bit for bit: the window machinery (its sides, the
+/// particles' confinement, the outputs' placement) adds nothing of its own. The Rocket at
+/// a quarter (a moving emitter over a solid channel) for 6 frames.
+#[test]
+fn a_window_as_large_as_the_box_gives_the_dense_bits() {
+    let (mut dense, mut sparse) = (
+        scene("rocket", false, 8, 0.25),
+        scene("rocket", true, 256, 0.25),
+    );
+    for _ in 0..6 {
+        let (a, b) = (dense.step().unwrap(), sparse.step().unwrap());
+        assert_eq!(b.window, Some([0, 0, 0, 32, 32, 32]), "frame {}", b.frame);
+        assert_eq!(
+            a.smoke_total.to_bits(),
+            b.smoke_total.to_bits(),
+            "frame {}",
+            a.frame
+        );
+        let bits = |e: &Executor| {
+            e.sim
+                .merged_density()
+                .iter()
+                .map(|x| x.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&dense), bits(&sparse), "frame {}", a.frame);
+    }
 }
 
 /// The Jet on a sparse grid against the dense one, at its full 128³ for 30 frames.

@@ -46,7 +46,11 @@ const ADDED_IN_3: &[(&str, &str)] = &[
 
 /// Parameters version 4 added (sparse grids): their defaults keep the dense grid that
 /// older files had.
-const ADDED_IN_4: &[(&str, &str)] = &[("grid", "sparse"), ("grid", "sparse_tolerance")];
+const ADDED_IN_4: &[(&str, &str)] = &[
+    ("grid", "sparse"),
+    ("grid", "sparse_tolerance"),
+    ("grid", "sparse_padding"),
+];
 
 /// A parameter value as it stands in a file.
 fn to_ron(v: &ParamValue) -> ron::Value {

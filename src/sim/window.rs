@@ -25,11 +25,19 @@ pub struct Sparse {
     /// A cell holds gas where a channel's magnitude exceeds this fraction of the
     /// channel's maximum over the window.
     pub tolerance: f32,
+    /// Cells of air kept beyond the margin on every side: the slack a grown side takes
+    /// at once (and half the excess a side may hold before it shrinks). More padding
+    /// keeps the window's open sides farther from the gas, closer to what a dense box
+    /// gives, for more cells.
+    pub padding: usize,
 }
 
 impl Default for Sparse {
     fn default() -> Self {
-        Self { tolerance: 1e-5 }
+        Self {
+            tolerance: 1e-5,
+            padding: PADDING,
+        }
     }
 }
 
@@ -38,9 +46,9 @@ impl Default for Sparse {
 /// fastest face that way crosses in a step, plus one (`Simulation` passes the margins
 /// to [`Window::fit`]).
 pub const MARGIN: usize = TILE;
-/// Further cells a grown side takes at once, and the excess a side may hold before it
-/// shrinks by that much: the hysteresis that keeps the window from resizing every step.
-pub const SLACK: usize = TILE;
+/// The default [`Sparse::padding`]: a tile. The hysteresis keeps the window from
+/// resizing every step.
+pub const PADDING: usize = TILE;
 
 /// The simulated part of the box: `dims` cells from cell `offset` of the box.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -90,10 +98,10 @@ impl Window {
 
     /// The window for `need` in a box of `d` cells, moving from this one: a side grows
     /// when what must be simulated (plus `margin` cells: −x, +x, −y, +y, −z, +z) passes
-    /// it, to [`SLACK`] beyond, and
+    /// it, to `padding` cells beyond, and
     /// shrinks when it lies more than twice the slack beyond, to the slack; sides fall on
     /// tile edges (or the box's sides). An empty need keeps the window.
-    pub fn fit(&self, need: &Need, d: Dims, margin: [usize; 6]) -> Window {
+    pub fn fit(&self, need: &Need, d: Dims, margin: [usize; 6], padding: usize) -> Window {
         if need.is_empty() {
             return *self;
         }
@@ -101,7 +109,11 @@ impl Window {
         let mut n = [0; 3];
         for a in 0..3 {
             let len = d.axis_len(a) as i64;
-            let (m_lo, m_hi, s) = (margin[2 * a] as i64, margin[2 * a + 1] as i64, SLACK as i64);
+            let (m_lo, m_hi, s) = (
+                margin[2 * a] as i64,
+                margin[2 * a + 1] as i64,
+                padding as i64,
+            );
             let (lo, hi) = (
                 self.offset[a] as i64,
                 (self.offset[a] + self.dims.axis_len(a)) as i64,
@@ -334,13 +346,13 @@ mod tests {
         // need inside the window, margin included: unchanged
         let mut need = Need::EMPTY;
         need.add_cells([72, 8, 72], [112, 40, 112]);
-        assert_eq!(w.fit(&need, d, [MARGIN; 6]), w);
+        assert_eq!(w.fit(&need, d, [MARGIN; 6], PADDING), w);
         // the need passes +y: that side grows to need + margin + slack, on a tile edge
         need.add_cells([72, 8, 72], [112, 60, 112]);
-        let g = w.fit(&need, d, [MARGIN; 6]);
+        let g = w.fit(&need, d, [MARGIN; 6], PADDING);
         assert_eq!(
             (g.offset, g.dims.ny),
-            ([64, 0, 64], (60 + MARGIN + SLACK).div_ceil(TILE) * TILE)
+            ([64, 0, 64], (60 + MARGIN + PADDING).div_ceil(TILE) * TILE)
         );
         // far from +x and -x: both shrink, to the slack
         let mut small = Need::EMPTY;
@@ -349,8 +361,8 @@ mod tests {
             offset: [32, 0, 64],
             dims: Dims::new(96, 64, 64),
         };
-        let s = wide.fit(&small, d, [MARGIN; 6]);
-        assert_eq!(s.offset[0], (100 - MARGIN - SLACK) / TILE * TILE);
+        let s = wide.fit(&small, d, [MARGIN; 6], PADDING);
+        assert_eq!(s.offset[0], (100 - MARGIN - PADDING) / TILE * TILE);
         assert_eq!(
             s.offset[0] + s.dims.nx,
             128,
@@ -359,10 +371,10 @@ mod tests {
         // clamped to the box, and never empty
         let mut edge = Need::EMPTY;
         edge.add_cells([-50, 250, 0], [3, 300, 1]);
-        let e = w.fit(&edge, d, [MARGIN; 6]);
+        let e = w.fit(&edge, d, [MARGIN; 6], PADDING);
         assert!(e.fits(d));
         assert_eq!((e.offset[0], e.offset[1] + e.dims.ny), (0, 256));
-        assert_eq!(w.fit(&Need::EMPTY, d, [MARGIN; 6]), w);
+        assert_eq!(w.fit(&Need::EMPTY, d, [MARGIN; 6], PADDING), w);
     }
 
     #[test]

@@ -320,7 +320,7 @@ impl Simulation {
             margin[2 * a] = margin[2 * a].max(cells(down));
             margin[2 * a + 1] = margin[2 * a + 1].max(cells(up));
         }
-        let to = self.window.fit(&need, bx.dims, margin);
+        let to = self.window.fit(&need, bx.dims, margin, sp.padding);
         if to != self.window {
             self.set_window(to, step);
         }
