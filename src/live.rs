@@ -87,9 +87,15 @@ impl FrameView {
             + std::mem::size_of::<Self>()
     }
 
-    /// World-space corners of the domain.
+    /// World-space corners of the cells the fields cover (the box, or a sparse
+    /// simulation's window; `domain` is the box).
     pub fn bounds(&self) -> (Vec3, Vec3) {
-        self.domain
+        let size = Vec3::new(
+            self.dims.nx as f32,
+            self.dims.ny as f32,
+            self.dims.nz as f32,
+        ) * self.dx;
+        (self.origin, self.origin + size)
     }
 }
 

@@ -590,3 +590,67 @@ fn a_keyed_widget_drag_is_one_undo_step() {
         "one undo takes the whole drag back"
     );
 }
+
+/// The GPU viewport draws a sparse simulation's window where it lies in the box: the
+/// Jet with `sparse` on looks as it does dense (frame 8, the 3D view): the two differ far
+/// less than frame 8 differs from frame 1 (which is what the smoke drawn in between is).
+#[test]
+fn the_gpu_viewport_places_a_sparse_window_in_its_box() {
+    if !gpu_available() {
+        return;
+    }
+    let view = |sparse: bool, frames: i64| {
+        let mut doc = Document::open(Path::new("graphs/jet.ron")).unwrap();
+        doc.graph
+            .node_mut("grid")
+            .unwrap()
+            .set("sparse", graph::ParamValue::Bool(sparse))
+            .unwrap();
+        let opts = Options {
+            scale: 1.0,
+            ..options()
+        };
+        let mut h = Harness::builder()
+            .with_size(egui::Vec2::new(1280.0, 800.0))
+            .wgpu()
+            .build_eframe(move |cc| App::new(cc, doc, &opts));
+        // the smoke alone: no particles, and no outlines (a sparse view outlines its window)
+        h.state_mut().viewport.overlays.particles = false;
+        h.state_mut().viewport.overlays.domain = false;
+        h.run();
+        for f in 1..=frames {
+            h.state_mut().step_frame();
+            wait_for_frame(&mut h, f);
+        }
+        if frames > 0 {
+            let latest = h.state().timeline.latest().unwrap();
+            assert_eq!(latest.report.window.is_some(), sparse);
+            if let Some(w) = latest.report.window {
+                assert!(
+                    w[0] > 0 && w[2] > 0,
+                    "the window lies inside the box: {w:?}"
+                );
+            }
+        }
+        h.run();
+        let img = h.render().expect("wgpu renders the window");
+        image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image()
+    };
+    let diff = |a: &image::RgbaImage, b: &image::RgbaImage| {
+        a.pixels()
+            .zip(b.pixels())
+            .map(|(p, q)| {
+                (0..3)
+                    .map(|c| (p.0[c] as i64 - q.0[c] as i64).abs())
+                    .sum::<i64>()
+            })
+            .sum::<i64>()
+    };
+    let (early, dense, sparse) = (view(false, 1), view(false, 8), view(true, 8));
+    let (smoke, apart) = (diff(&dense, &early), diff(&dense, &sparse));
+    assert!(smoke > 0, "the dense jet shows smoke");
+    assert!(
+        apart * 10 < smoke,
+        "sparse and dense differ by {apart}, frames 8 and 1 by {smoke}"
+    );
+}

@@ -596,7 +596,7 @@ impl Viewport {
     }
 
     pub fn fit(&mut self, frame: &FrameView) {
-        let b = frame.bounds();
+        let b = frame.domain;
         self.camera = Camera::fit(b.0, b.1);
         self.fitted = Some(b);
     }
@@ -624,7 +624,7 @@ impl Viewport {
             );
             return;
         };
-        if self.fitted != Some(frame.bounds()) {
+        if self.fitted != Some(frame.domain) {
             self.fit(frame);
         }
         let aspect = rect.width() / rect.height().max(1.0);
@@ -779,24 +779,35 @@ impl Viewport {
             ))
         };
         if self.overlays.domain {
-            let (a, b) = frame.bounds();
-            let corner = |i: usize| {
-                Vec3::new(
-                    if i & 1 == 0 { a.x } else { b.x },
-                    if i & 2 == 0 { a.y } else { b.y },
-                    if i & 4 == 0 { a.z } else { b.z },
-                )
-            };
-            let stroke = Stroke::new(1.0, Color32::from_rgba_unmultiplied(220, 220, 220, 110));
-            for i in 0..8 {
-                for bit in [1, 2, 4] {
-                    let j = i | bit;
-                    if j != i
-                        && let (Some(p), Some(q)) = (project(corner(i)), project(corner(j)))
-                    {
-                        painter.line_segment([p, q], stroke);
+            let outline = |(a, b): (Vec3, Vec3), stroke: Stroke| {
+                let corner = |i: usize| {
+                    Vec3::new(
+                        if i & 1 == 0 { a.x } else { b.x },
+                        if i & 2 == 0 { a.y } else { b.y },
+                        if i & 4 == 0 { a.z } else { b.z },
+                    )
+                };
+                for i in 0..8 {
+                    for bit in [1, 2, 4] {
+                        let j = i | bit;
+                        if j != i
+                            && let (Some(p), Some(q)) = (project(corner(i)), project(corner(j)))
+                        {
+                            painter.line_segment([p, q], stroke);
+                        }
                     }
                 }
+            };
+            outline(
+                frame.domain,
+                Stroke::new(1.0, Color32::from_rgba_unmultiplied(220, 220, 220, 110)),
+            );
+            // a sparse simulation's window, inside the box
+            if frame.bounds() != frame.domain {
+                outline(
+                    frame.bounds(),
+                    Stroke::new(1.0, Color32::from_rgba_unmultiplied(240, 170, 60, 120)),
+                );
             }
         }
         if self.overlays.particles && !frame.particles.is_empty() {

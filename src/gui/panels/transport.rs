@@ -34,6 +34,18 @@ impl App {
                     ui.label(format!("t = {:.3} s", f.time));
                     ui.label(format!("{} particles", f.report.particles))
                         .on_hover_text("SPH particles alive");
+                    if f.report.window.is_some() {
+                        let (a, b) = f.domain;
+                        let box_cells = ((b - a) / f.dx).round().element_product().max(1.0);
+                        ui.label(format!(
+                            "window {:.2} M cells ({:.0} %)",
+                            f.report.cells as f64 / 1e6,
+                            100.0 * f.report.cells as f64 / box_cells as f64
+                        ))
+                        .on_hover_text(
+                            "a sparse grid simulates this window of the box (outlined in amber)",
+                        );
+                    }
                 }
                 None => {
                     ui.label(format!("frame 0 / {last}"));
