@@ -387,3 +387,42 @@ fn sparse_vdb_files_sit_where_the_window_is() {
         assert!((s - mb).abs() < 1e-6 * mb, "OpenVDB sums {s}, vdb-rs {mb}");
     }
 }
+
+/// `gasfx render` redraws a sparse run's frames from its render caches, each restoring
+/// its frame's window: the same pictures, byte for byte, as the run drew (frames 1–6 of
+/// the sparse Jet at a quarter, whose window grows in between).
+#[test]
+fn a_sparse_run_renders_again_from_its_caches() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sim");
+    let stats = common::run_scaled("jet_sparse", "0.25", "1-6", "2", &out, false);
+    let cells: Vec<_> = stats.iter().map(|v| v["cells"].clone()).collect();
+    assert!(cells.windows(2).any(|w| w[0] != w[1]), "{cells:?}");
+    let pictures = || {
+        let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(out.join("frames"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .map(|p| {
+                let name = p.file_name().unwrap().to_string_lossy().into_owned();
+                (name, std::fs::read(&p).unwrap())
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let drawn = pictures();
+    assert_eq!(drawn.len(), 6);
+    std::fs::remove_dir_all(out.join("frames")).unwrap();
+    common::assert_success(&common::run(&[
+        "render".to_string(),
+        common::graph("jet_sparse"),
+        "--scale".into(),
+        "0.25".into(),
+        "--frames".into(),
+        "1-6".into(),
+        "--quiet".into(),
+        "--out".into(),
+        out.to_str().unwrap().into(),
+    ]));
+    assert!(pictures() == drawn, "the re-rendered frames differ");
+}
