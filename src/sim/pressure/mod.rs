@@ -84,7 +84,8 @@ pub struct PoissonSolver {
 impl PoissonSolver {
     /// `fluid[c] = 1` for cells that are unknowns (not solid).
     pub fn new(dims: Dims, fluid: &[u8], open: Sides) -> Self {
-        let (mut levels, transfers) = hierarchy(dims, fluid, &open);
+        let fluid = without_sealed_pockets(dims, fluid, &open);
+        let (mut levels, transfers) = hierarchy(dims, &fluid, &open);
         // the finest level's b and x are the CG's r and z, lent for each V-cycle
         // (`precondition`)
         if let Some(l0) = levels.first_mut() {
@@ -233,4 +234,64 @@ fn remove_mean(v: &mut [f32], fluid: &[u8]) {
             *x -= mean;
         }
     }
+}
+
+/// `fluid` less the sealed pockets: fluid regions (6-connected) that no open side bounds
+/// have a singular system (their pressure is defined up to a constant, and a right-hand
+/// side with a mean makes CG diverge), like air sealed between a coarse grid's solid
+/// cells. They leave the system as a single sealed cell already does; their faces keep
+/// the velocity advection gave them. With every side closed the largest region stays:
+/// removing the mean fixes its constant.
+fn without_sealed_pockets(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
+    let n = d.len();
+    let mut label = vec![u32::MAX; n];
+    // per region: cells, and whether an open side bounds it
+    let mut regions: Vec<(usize, bool)> = Vec::new();
+    let mut stack = Vec::new();
+    let len = [d.nx, d.ny, d.nz];
+    let stride = [1, d.nx, d.nx * d.ny];
+    for seed in 0..n {
+        if fluid[seed] == 0 || label[seed] != u32::MAX {
+            continue;
+        }
+        let id = regions.len() as u32;
+        let (mut cells, mut open_side) = (0usize, false);
+        label[seed] = id;
+        stack.push(seed);
+        while let Some(c) = stack.pop() {
+            cells += 1;
+            let (i, j, k) = d.ijk(c);
+            let at = [i, j, k];
+            for a in 0..3 {
+                if at[a] == 0 {
+                    open_side |= open[2 * a];
+                } else if fluid[c - stride[a]] != 0 && label[c - stride[a]] == u32::MAX {
+                    label[c - stride[a]] = id;
+                    stack.push(c - stride[a]);
+                }
+                if at[a] + 1 == len[a] {
+                    open_side |= open[2 * a + 1];
+                } else if fluid[c + stride[a]] != 0 && label[c + stride[a]] == u32::MAX {
+                    label[c + stride[a]] = id;
+                    stack.push(c + stride[a]);
+                }
+            }
+        }
+        regions.push((cells, open_side));
+    }
+    let all_closed = !open.iter().any(|&o| o);
+    // the first of the largest, so the choice does not depend on anything but the mask
+    let largest = regions
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.0.cmp(&b.1.0).then(b.0.cmp(&a.0)))
+        .map(|(i, _)| i as u32);
+    fluid
+        .iter()
+        .zip(&label)
+        .map(|(&f, &l)| {
+            let kept = f != 0 && (regions[l as usize].1 || (all_closed && Some(l) == largest));
+            u8::from(kept)
+        })
+        .collect()
 }

@@ -351,3 +351,43 @@ fn closed_box_is_solved_up_to_a_constant() {
     let st = solver.solve(&mut b, &mut p, SolveParams::default());
     assert!(st.relative_residual <= 1e-5, "{st:?}");
 }
+
+/// Air sealed in by solids (a hollow shell in a box open at the top, and a second pocket
+/// in a box closed all round) leaves the system: the solve converges to the tolerance
+/// with a right-hand side whose mean in the pocket is not zero, where CG on the singular
+/// pocket diverged (the coarse Missile tube did, its bore sealed at a quarter scale).
+#[test]
+fn sealed_pockets_leave_the_system_and_the_solve_converges() {
+    let n = 24;
+    let d = Dims::new(n, n, n);
+    let mut fluid = vec![1u8; d.len()];
+    // a solid shell from 6 to 17 with a hollow 8..15 inside
+    for (c, f) in fluid.iter_mut().enumerate() {
+        let (i, j, k) = d.ijk(c);
+        let inside = |lo: usize, hi: usize| [i, j, k].iter().all(|&x| (lo..hi).contains(&x));
+        if inside(6, 18) && !inside(8, 16) {
+            *f = 0;
+        }
+    }
+    let pocket = d.idx(10, 10, 10);
+    for open in [[false, false, false, true, false, false], [false; 6]] {
+        let mut solver = PoissonSolver::new(d, &fluid, open);
+        assert_eq!(solver.fluid()[pocket], 0, "the pocket is no unknown");
+        assert_eq!(solver.fluid()[d.idx(2, 2, 2)], 1, "the outside is");
+        // a mean of 0.3 in the pocket: what no pressure there could balance
+        let b: Vec<f32> = random_rhs(d.len(), 5)
+            .iter()
+            .enumerate()
+            .map(|(c, x)| {
+                let (i, j, k) = d.ijk(c);
+                let sealed = [i, j, k].iter().all(|x| (8..16).contains(x));
+                if sealed { x + 0.3 } else { *x }
+            })
+            .collect();
+        let mut p = vec![0.0; d.len()];
+        let st = solver.solve(&mut b.clone(), &mut p, SolveParams::default());
+        assert!(st.relative_residual <= 1e-5, "{open:?}: {st:?}");
+        assert!(p.iter().all(|x| x.is_finite()));
+        assert_eq!(p[pocket], 0.0);
+    }
+}
