@@ -194,6 +194,8 @@ fn worker(schedule: Schedule, commands: Receiver<Command>, sink: SyncSender<Even
     let events = Notify { sink, wake };
     let mut exec = Executor::new(schedule);
     let mut solid = solid_of(&exec);
+    // the window the solid mask was taken on (None: the whole box)
+    let mut window = None;
     let mut playing = false;
     let mut step_once = false;
     loop {
@@ -218,6 +220,7 @@ fn worker(schedule: Schedule, commands: Receiver<Command>, sink: SyncSender<Even
                 Command::Reset(s) => {
                     exec = Executor::new(*s);
                     solid = solid_of(&exec);
+                    window = None;
                     step_once = false;
                     if events.send(Event::Reset).is_err() {
                         return;
@@ -246,9 +249,10 @@ fn worker(schedule: Schedule, commands: Receiver<Command>, sink: SyncSender<Even
         let t = std::time::Instant::now();
         let ev = match exec.step() {
             Ok(rep) => Event::Frame(Arc::new({
-                // a sparse simulation's window moved: its solid cells are new
-                if solid.len() != exec.sim.grid.solid.len() {
+                // a sparse simulation's window moved (or grew): its solid cells are new
+                if rep.window != window {
                     solid = solid_of(&exec);
+                    window = rep.window;
                 }
                 FrameView::capture(&exec, &solid, rep, t.elapsed().as_secs_f64())
             })),
