@@ -16,6 +16,9 @@ pub struct Volume<'a> {
     /// World height of the ground plane (the simulated box's floor, which a sparse
     /// simulation's window need not reach).
     pub ground: f32,
+    /// Largest side of the simulated box, metres: the ground's checker and fade follow
+    /// it (not a sparse window's, which changes as it moves).
+    pub box_size: f32,
     /// Merged smoke density, len = dims.len().
     pub density: &'a [f32],
     /// Kelvin above ambient, for emission.
@@ -817,7 +820,7 @@ struct Scene<'a> {
 impl<'a> Scene<'a> {
     fn new(vol: &Volume<'a>, p: &'a RenderParams) -> Self {
         let light_rad = p.light_color * p.light_intensity;
-        let size = extent(vol.dims, vol.dx).max_element();
+        let size = vol.box_size;
         Self {
             p,
             light: light_dir(p),
@@ -1040,6 +1043,7 @@ mod tests {
             dx,
             origin: Vec3::ZERO,
             ground: 0.0,
+            box_size: extent(dims, dx).max_element(),
             density,
             temperature: None,
             flame: None,

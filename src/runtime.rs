@@ -243,6 +243,7 @@ impl Executor {
             dx: gp.dx,
             origin: gp.origin,
             ground: self.schedule.setup.grid.origin.y,
+            box_size: self.schedule.setup.grid.extent().max_element(),
             density: self.density_for(out.include_particles),
             temperature: self.channel_for(Channel::Temperature, out.include_particles),
             flame: self.channel_for(Channel::Flame, out.include_particles),

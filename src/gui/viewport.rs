@@ -737,6 +737,7 @@ impl Viewport {
                     dx: f.dx,
                     origin: f.origin,
                     ground: f.domain.0.y,
+                    box_size: (f.domain.1 - f.domain.0).max_element(),
                     density: &f.density,
                     temperature: fire.as_ref().map(|(t, _)| t.as_slice()),
                     flame: fire.as_ref().map(|(_, f)| f.as_slice()),

@@ -70,7 +70,11 @@ impl Window {
     pub fn fits(&self, d: Dims) -> bool {
         (0..3).all(|a| {
             let n = self.dims.axis_len(a);
-            n > 0 && self.offset[a] + n <= d.axis_len(a)
+            // checked: a forged file's offset must be refused, not wrap
+            n > 0
+                && self.offset[a]
+                    .checked_add(n)
+                    .is_some_and(|end| end <= d.axis_len(a))
         })
     }
 
@@ -373,6 +377,11 @@ mod tests {
         edge.add_cells([-50, 250, 0], [3, 300, 1]);
         let e = w.fit(&edge, d, [MARGIN; 6], PADDING);
         assert!(e.fits(d));
+        let forged = Window {
+            offset: [usize::MAX - 7, 0, 0],
+            dims: Dims::new(16, 8, 8),
+        };
+        assert!(!forged.fits(d), "an offset that wraps is refused");
         assert_eq!((e.offset[0], e.offset[1] + e.dims.ny), (0, 256));
         assert_eq!(w.fit(&Need::EMPTY, d, [MARGIN; 6], PADDING), w);
     }

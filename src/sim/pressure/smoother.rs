@@ -209,6 +209,11 @@ pub(super) fn smooth(lv: &mut Level, passes: &[Pass]) {
 /// the slots in order gives `det_dot(b, x)`'s bits.
 pub(super) fn smooth_dot(lv: &mut Level, passes: &[Pass], dots: Option<&mut [f64]>) {
     let d = lv.dims;
+    // the raw writes below need whole arrays (the finest level's x is lent by the CG)
+    assert!(
+        lv.x.len() == d.len() && lv.r.len() == d.len() && lv.b.len() == d.len(),
+        "smooth_dot: x, r and b must have one value per cell"
+    );
     let (nz, np, ns) = (d.nz, passes.len(), d.slab());
     let per_slab = ns / SUM_CHUNK;
     if let Some(dots) = &dots {
