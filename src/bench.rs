@@ -7,10 +7,10 @@ use crate::compile;
 use crate::compile::{VolumeFormat, VolumeOutput};
 use crate::graph;
 use crate::runtime::Executor;
-use crate::sim::Dims;
 use crate::sim::channels::Channel;
 use crate::sim::grid::{GridParams, GridSolver, GridState};
 use crate::sim::pressure::{PoissonSolver, SolveParams, SolveStats};
+use crate::sim::{Dims, FrameReport};
 use crate::volume::Clip;
 use glam::Vec3;
 use std::fmt::Write as _;
@@ -187,42 +187,34 @@ fn stats(mut v: Vec<f64>) -> Times {
 /// Simulates `name` for `frames` frames; returns the per-frame sim seconds of frames 6..
 /// and the executor (for rendering its last frame).
 fn scene(o: &BenchOptions, name: &str, scale: f32) -> anyhow::Result<(Times, Executor)> {
-    let (t, _, exec) = scene_with_activity(o, name, scale, false)?;
-    Ok((t, exec))
+    scene_frames(o, name, scale, |_, _, _| {})
 }
 
 /// Per frame: the active cells counting moving air, those of gas, particles and sources
 /// only, and the seconds.
 type FrameActivity = (usize, usize, f64);
 
-/// [`scene`], and (with `activity`) each frame's active cells and seconds
-/// (`sim::tiles`): what a tiled sparse grid would simulate.
-fn scene_with_activity(
+/// [`scene`], calling `each(frame, report, executor)` after every frame (the per-frame
+/// figures of the activity and sparse tables).
+fn scene_frames(
     o: &BenchOptions,
     name: &str,
     scale: f32,
-    activity: bool,
-) -> anyhow::Result<(Times, Vec<FrameActivity>, Executor)> {
+    mut each: impl FnMut(usize, &FrameReport, &Executor),
+) -> anyhow::Result<(Times, Executor)> {
     let path = o.graphs_dir.join(format!("{name}.ron"));
     let g = graph::load_file(&path)?;
     let s = compile::compile(&g, &path.display().to_string(), scale)?;
     let mut exec = Executor::new(s);
     let mut t = Vec::new();
-    let mut act = Vec::new();
     for f in 1..=o.frames {
         let r = exec.step()?;
-        let secs = r.sph_seconds + r.grid_seconds;
         if f >= 6.min(o.frames) {
-            t.push(secs);
+            t.push(r.sph_seconds + r.grid_seconds);
         }
-        if activity {
-            use crate::sim::tiles::Activity;
-            let with_air = Activity::of(&exec.sim, true).active_cells();
-            let gas = Activity::of(&exec.sim, false).active_cells();
-            act.push((with_air, gas, secs));
-        }
+        each(f, &r, &exec);
     }
-    Ok((stats(t), act, exec))
+    Ok((stats(t), exec))
 }
 
 /// The active-cell table of issue 18: per scene, the share of the box a tiled grid would
@@ -251,7 +243,13 @@ pub fn activity(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Resu
         "smokestack",
         "explosion",
     ] {
-        let (t, act, exec) = scene_with_activity(o, name, o.scale, true)?;
+        let mut act: Vec<FrameActivity> = Vec::new();
+        let (t, exec) = scene_frames(o, name, o.scale, |_, r, exec| {
+            use crate::sim::tiles::Activity;
+            let with_air = Activity::of(&exec.sim, true).active_cells();
+            let gas = Activity::of(&exec.sim, false).active_cells();
+            act.push((with_air, gas, r.sph_seconds + r.grid_seconds));
+        })?;
         let cells = exec.schedule.setup.grid.dims.len();
         let median = |pick: fn(&FrameActivity) -> usize| {
             let mut a: Vec<usize> = act.iter().map(pick).collect();
@@ -314,22 +312,17 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
         ("jet_sparse", 0.75),
         ("jet_sparse", 1.0),
     ] {
-        let path = o.graphs_dir.join(format!("{name}.ron"));
-        let g = graph::load_file(&path)?;
-        let s = compile::compile(&g, &path.display().to_string(), scale * o.scale)?;
-        let box_cells = s.setup.grid.dims.len();
-        let mut exec = Executor::new(s);
-        let (mut t, mut cells) = (Vec::new(), Vec::new());
-        for f in 1..=o.frames {
-            let r = exec.step()?;
-            let secs = r.sph_seconds + r.grid_seconds;
+        let mut cells = Vec::new();
+        let (t, exec) = scene_frames(o, name, scale * o.scale, |f, r, exec| {
+            let box_cells = exec.schedule.setup.grid.dims.len();
             if f >= 6.min(o.frames) {
-                t.push(secs);
                 cells.push(r.cells as f64);
             }
+            let secs = r.sph_seconds + r.grid_seconds;
             let _ = writeln!(rows, "{name},{scale},{box_cells},{f},{},{secs:.4}", r.cells);
-        }
-        let (t, c) = (stats(t), stats(cells));
+        })?;
+        let box_cells = exec.schedule.setup.grid.dims.len();
+        let c = stats(cells);
         let last = exec.sim.grid.dims.len();
         let ratio = match dense {
             None => {

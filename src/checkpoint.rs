@@ -201,8 +201,7 @@ pub fn restore_bytes(
     let (header, payload): (Header, &[u8]) = open(buf, MAGIC, "checkpoint", path)?;
     let window = header.window;
     if header.setup_hash != setup_hash(sim.identity())
-        || !window.fits(sim.setup.grid.dims)
-        || (sim.setup.grid.sparse.is_none() && window != Window::full(sim.setup.grid.dims))
+        || !sim.takes_window(&window)
         || header.cells != window.dims.len()
         || header.rngs.len() != sim.emitters.len()
         || !header.channels.iter().map(String::as_str).eq(sim
@@ -268,10 +267,7 @@ pub fn restore_bytes(
         return Err(bad("particles with non-finite or out-of-range values"));
     }
     let [u, vv, w, pressure] = fields;
-    if window != *sim.window() {
-        let step = header.frame.max(0) as u64 * sim.setup.grid_steps_per_frame.max(1) as u64;
-        sim.set_window(window, step);
-    }
+    sim.restore_window(window, header.frame);
     let g = &mut sim.grid;
     (g.u, g.v, g.w, g.pressure, g.scalars) = (u, vv, w, pressure, scalars);
     g.effective_pressure.iter_mut().for_each(|x| *x = 0.0);

@@ -127,8 +127,7 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
     let sim = &exec.sim;
     let window = header.window;
     if header.setup_hash != setup_hash(sim.identity())
-        || !window.fits(sim.setup.grid.dims)
-        || (sim.setup.grid.sparse.is_none() && window != Window::full(sim.setup.grid.dims))
+        || !sim.takes_window(&window)
         || header.cells != window.dims.len()
         || header.fields != fields(&exec.schedule, sim.grid.scalars.has(Channel::Flame))
     {
@@ -170,10 +169,7 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
     }
     let solid = rest.to_vec();
     let sim = &mut exec.sim;
-    if window != *sim.window() {
-        let step = header.frame.max(0) as u64 * sim.setup.grid_steps_per_frame.max(1) as u64;
-        sim.set_window(window, step);
-    }
+    sim.restore_window(window, header.frame);
     sim.grid.solid = solid;
     for (c, v) in grid {
         sim.grid.scalars[c] = v;

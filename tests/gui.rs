@@ -251,6 +251,25 @@ fn wait_for_frame(h: &mut Harness<'static, App>, frame: i64) {
     }
 }
 
+/// The app on `doc` at `scale`, drawn through wgpu in a 1280×800 window, run once.
+fn wgpu_app(doc: Document, scale: f32) -> Harness<'static, App> {
+    let opts = Options { scale, ..options() };
+    let mut h = Harness::builder()
+        .with_size(egui::Vec2::new(1280.0, 800.0))
+        .wgpu()
+        .build_eframe(move |cc| App::new(cc, doc, &opts));
+    h.run();
+    h
+}
+
+/// Steps the simulation frame by frame up to `frames`, waiting for each.
+fn step_to(h: &mut Harness<'static, App>, frames: i64) {
+    for f in 1..=frames {
+        h.state_mut().step_frame();
+        wait_for_frame(h, f);
+    }
+}
+
 /// Whether wgpu finds an adapter here (lavapipe counts). CI sets GASFX_REQUIRE_GPU_TESTS
 /// so that a missing driver fails there instead of skipping.
 fn gpu_available() -> bool {
@@ -272,23 +291,12 @@ fn editor_with_the_jet_scene_renders_through_wgpu() {
         return;
     }
     let doc = Document::open(Path::new("graphs/jet.ron")).unwrap();
-    let opts = Options {
-        scale: 0.25,
-        ..options()
-    };
-    let mut h = Harness::builder()
-        .with_size(egui::Vec2::new(1280.0, 800.0))
-        .wgpu()
-        .build_eframe(move |cc| App::new(cc, doc, &opts));
-    h.run();
+    let mut h = wgpu_app(doc, 0.25);
     assert!(
         h.state().viewport.gpu.is_some(),
         "the viewport draws with wgpu"
     );
-    for f in 1..=3 {
-        h.state_mut().step_frame();
-        wait_for_frame(&mut h, f);
-    }
+    step_to(&mut h, 3);
     h.state_mut().inspected = Some("emitter".into());
     h.run();
     // timings vary from run to run: mask them
@@ -363,20 +371,9 @@ fn the_gpu_viewport_shows_the_flame() {
             .unwrap()
             .set("flame_intensity", graph::ParamValue::Float(intensity))
             .unwrap();
-        let opts = Options {
-            scale: 0.25,
-            ..options()
-        };
-        let mut h = Harness::builder()
-            .with_size(egui::Vec2::new(1280.0, 800.0))
-            .wgpu()
-            .build_eframe(move |cc| App::new(cc, doc, &opts));
-        h.run();
+        let mut h = wgpu_app(doc, 0.25);
         assert!(h.state().viewport.gpu.is_some());
-        for f in 1..=3 {
-            h.state_mut().step_frame();
-            wait_for_frame(&mut h, f);
-        }
+        step_to(&mut h, 3);
         h.run();
         let img = h.render().expect("wgpu renders the window");
         // warmth of the 3D view (the top left of the 1280x800 window): how much redder
@@ -606,31 +603,19 @@ fn the_gpu_viewport_places_a_sparse_window_in_its_box() {
             .unwrap()
             .set("sparse", graph::ParamValue::Bool(sparse))
             .unwrap();
-        let opts = Options {
-            scale: 1.0,
-            ..options()
-        };
-        let mut h = Harness::builder()
-            .with_size(egui::Vec2::new(1280.0, 800.0))
-            .wgpu()
-            .build_eframe(move |cc| App::new(cc, doc, &opts));
+        let mut h = wgpu_app(doc, 1.0);
         // the smoke alone: no particles, and no outlines (a sparse view outlines its window)
         h.state_mut().viewport.overlays.particles = false;
         h.state_mut().viewport.overlays.domain = false;
         h.run();
-        for f in 1..=frames {
-            h.state_mut().step_frame();
-            wait_for_frame(&mut h, f);
-        }
-        if frames > 0 {
-            let latest = h.state().timeline.latest().unwrap();
-            assert_eq!(latest.report.window.is_some(), sparse);
-            if let Some(w) = latest.report.window {
-                assert!(
-                    w[0] > 0 && w[2] > 0,
-                    "the window lies inside the box: {w:?}"
-                );
-            }
+        step_to(&mut h, frames);
+        let latest = h.state().timeline.latest().unwrap();
+        assert_eq!(latest.report.window.is_some(), sparse);
+        if let Some(w) = latest.report.window {
+            assert!(
+                w[0] > 0 && w[2] > 0,
+                "the window lies inside the box: {w:?}"
+            );
         }
         h.run();
         let img = h.render().expect("wgpu renders the window");

@@ -396,12 +396,31 @@ impl Simulation {
         );
     }
 
+    /// Grid steps taken by the end of frame `frame`.
+    fn steps_by(&self, frame: i64) -> u64 {
+        frame.max(0) as u64 * self.setup.grid_steps_per_frame.max(1) as u64
+    }
+
     /// Places moving solids where the last step left them (a new or a restored state).
     pub fn place_moving_solids(&mut self) {
         if self.mover.is_some() {
             let gp = self.solver.params.clone();
-            let steps = self.frame.max(0) as u64 * self.setup.grid_steps_per_frame.max(1) as u64;
-            self.move_solids(&gp, steps, false);
+            self.move_solids(&gp, self.steps_by(self.frame), false);
+        }
+    }
+
+    /// Whether a state saved on window `w` fits this simulation: inside the box, and
+    /// the whole box unless the grid is sparse (checkpoints and render caches ask).
+    pub fn takes_window(&self, w: &Window) -> bool {
+        let bx = self.setup.grid.dims;
+        w.fits(bx) && (self.setup.grid.sparse.is_some() || *w == Window::full(bx))
+    }
+
+    /// Puts the simulation on window `w` for a state saved at the end of frame `frame`
+    /// (a restore; nothing where it is there already).
+    pub fn restore_window(&mut self, w: Window, frame: i64) {
+        if w != self.window {
+            self.set_window(w, self.steps_by(frame));
         }
     }
 
