@@ -36,6 +36,28 @@ fn advise(p: *mut u8, len: usize) {
     let _ = (p, len);
 }
 
+/// Makes the system allocator give every allocation of `LARGE_FREED` bytes or more its
+/// own mapping, returned to the kernel when freed.
+///
+/// glibc starts with a 128 KiB mmap threshold and raises it (up to 32 MiB) to the size of
+/// each mapped block freed, so after the first field is freed every field of 16 MiB is
+/// carved from the heap instead, and a sparse window that resizes leaves holes there that
+/// the heap never gives back: the 256³ sparse Jet peaked at 626–638 MB RSS with 492 MB in
+/// use. A fixed threshold turns that adaptation off (BENCHMARKS.md, "Memory"). Call it
+/// first thing in `main`, before any allocation that should follow it; elsewhere than
+/// glibc it does nothing.
+pub fn map_large_blocks() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes the allocator's tuning; it is called before the
+    // program starts its threads.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, LARGE_FREED as libc::c_int);
+    }
+}
+
+/// The fixed mmap threshold `map_large_blocks` sets.
+const LARGE_FREED: usize = 1 << 20;
+
 // SAFETY: every call is forwarded to `System`; `advise` only adds a hint on the memory
 // `System` returned.
 unsafe impl GlobalAlloc for HugePages {

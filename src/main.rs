@@ -933,6 +933,7 @@ fn exit_code(e: &anyhow::Error) -> i32 {
 }
 
 fn main() {
+    gasfx::hugepages::map_large_blocks();
     let cli = Cli::parse();
     let openjd = matches!(
         &cli.cmd,

@@ -3,7 +3,7 @@
 //! (§3.3, eqs 11–15), and the fast particles' smoke splat for rendering (§3.4 step 2).
 
 use super::channels::Channel;
-use super::grid::{FaceImpulse, GridParams, GridState};
+use super::grid::{FaceImpulse, GridParams, GridState, Merged};
 use super::kernels::transfer_gaussian;
 use super::sph::Particles;
 use glam::Vec3;
@@ -334,11 +334,13 @@ pub fn convert_particle(
     grid.impulses = queue;
 }
 
-/// Splats the smoke of the particles still alive (α m each) into the render-only density,
+/// Splats the smoke of the particles still alive (α m each) into `out.density` (zeroed by
+/// `Merged::reset`; `GridState::merge_splat` then adds the grid's smoke to it),
 /// with normalised Gaussian weights over 1.5 times each particle's own radius (the paper
 /// gives no kernel; at the bare radius isolated fast particles render as specks), and
-/// with the same weights their temperature (smoke-weighted: α m t_i, so the output
-/// temperature is the smoke's mean) and, with combustion, their fuel and flame.
+/// with the same weights their temperature into `out.temperature` (smoke-weighted:
+/// α m t_i, so the output temperature is the smoke's mean) and, with combustion, their
+/// fuel and flame.
 ///
 /// In parallel with the bits of the serial loop: the weights of a batch of particles are
 /// formed in parallel (each particle's list is independent and comes out in ascending
@@ -347,7 +349,8 @@ pub fn convert_particle(
 /// `lists` is the batch's scratch, kept between calls.
 pub fn splat_render_density(
     ps: &Particles,
-    grid: &mut GridState,
+    grid: &GridState,
+    out: &mut Merged,
     gp: &GridParams,
     alpha: f32,
     mass: f32,
@@ -360,16 +363,15 @@ pub fn splat_render_density(
         lists.resize_with(want, Vec::new);
     }
     let ns = grid.dims.slab();
-    let fire = !grid.render_fire[0].is_empty();
+    let fire = !out.fuel.is_empty();
     for start in (0..ps.len()).step_by(BATCH) {
         let batch = &mut lists[..BATCH.min(ps.len() - start)];
-        let g = &*grid;
         batch.par_iter_mut().enumerate().for_each(|(o, list)| {
             let i = start + o;
-            transfer_weights(g, gp, ps.x[i], 1.5 * ps.radius[i], mass, list);
+            transfer_weights(grid, gp, ps.x[i], 1.5 * ps.radius[i], mass, list);
         });
         let batch = &*batch;
-        let [fuel, flame] = &mut grid.render_fire;
+        let (fuel, flame) = (&mut out.fuel, &mut out.flame);
         let fire_slabs: Vec<Option<(&mut [f32], &mut [f32])>> = if fire {
             fuel.chunks_mut(ns)
                 .zip(flame.chunks_mut(ns))
@@ -378,9 +380,9 @@ pub fn splat_render_density(
         } else {
             (0..grid.dims.nz).map(|_| None).collect()
         };
-        grid.render_density
+        out.density
             .par_chunks_mut(ns)
-            .zip(grid.render_heat.par_chunks_mut(ns))
+            .zip(out.temperature.par_chunks_mut(ns))
             .zip(fire_slabs)
             .enumerate()
             .for_each(|(k, ((slab, heat), mut fire))| {
@@ -480,7 +482,7 @@ mod tests {
 
     #[test]
     fn parallel_splat_equals_the_serial_loop_bit_for_bit() {
-        let (mut g, gp) = setup();
+        let (g, gp) = setup();
         let mut ps = particles();
         for (n, r) in ps.radius.iter_mut().enumerate() {
             *r = 0.005 + 0.0007 * (n % 13) as f32;
@@ -494,13 +496,14 @@ mod tests {
             }
         }
         for threads in [1, 3] {
-            g.render_density.iter_mut().for_each(|x| *x = 0.0);
+            let mut out = Merged::default();
+            out.reset(g.dims.len(), false);
             let mut lists = Vec::new();
             on_threads(threads, || {
-                splat_render_density(&ps, &mut g, &gp, 0.7, 0.3, &mut lists)
+                splat_render_density(&ps, &g, &mut out, &gp, 0.7, 0.3, &mut lists)
             });
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&g.render_density), bits(&want), "{threads} threads");
+            assert_eq!(bits(&out.density), bits(&want), "{threads} threads");
         }
     }
 

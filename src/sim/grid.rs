@@ -35,6 +35,29 @@ pub struct Merged {
 }
 
 impl Merged {
+    /// Zeroes the fields for a frame's splat on `n` cells (fuel and flame only if
+    /// `fire`): the particles' splat goes straight into them (`coupling::
+    /// splat_render_density`), then `GridState::merge_splat` adds the grid, so the state
+    /// keeps no splat arrays of its own.
+    pub fn reset(&mut self, n: usize, fire: bool) {
+        for (v, on) in [
+            (&mut self.density, true),
+            (&mut self.temperature, true),
+            (&mut self.fuel, fire),
+            (&mut self.flame, fire),
+        ] {
+            if !on {
+                *v = Vec::new();
+            } else if v.len() == n {
+                v.par_iter_mut().for_each(|x| *x = 0.0);
+            } else {
+                // a zeroed allocation, not a pass of writes, for a new size
+                *v = Vec::new();
+                *v = vec![0.0; n];
+            }
+        }
+    }
+
     /// The merged values of channel `c` (smoke: the density), or None if absent.
     pub fn channel(&self, c: Channel) -> Option<&[f32]> {
         let v = match c {
@@ -186,13 +209,6 @@ pub struct GridState {
     pub solid: Vec<u8>,
     /// Effective pressure of eq 13 accumulated this frame, m²/s².
     pub effective_pressure: Vec<f32>,
-    /// Smoke of fast particles splatted for rendering this frame (§3.4 step 2).
-    pub render_density: Vec<f32>,
-    /// Their smoke-weighted temperature, Σ α m t_i per cell (the output temperature is
-    /// the smoke's mean: see [`GridState::merged_fields`]).
-    pub render_heat: Vec<f32>,
-    /// Their fuel and flame (combustion only; empty otherwise).
-    pub render_fire: [Vec<f32>; 2],
     /// Reaction drag queued by the particle substeps.
     pub impulses: Vec<FaceImpulse>,
     /// Divergence (1/s) imposed on cells this step by divergence sources.
@@ -244,9 +260,6 @@ impl GridState {
             scalars: Channels::with_fire(n, fire),
             solid: vec![0; n],
             effective_pressure: vec![0.0; n],
-            render_density: vec![0.0; n],
-            render_heat: vec![0.0; n],
-            render_fire: [0, 1].map(|_| if fire { vec![0.0; n] } else { Vec::new() }),
             impulses: Vec::new(),
             divergence_target: Vec::new(),
             burnt: if fire { vec![0.0; n] } else { Vec::new() },
@@ -265,9 +278,6 @@ impl GridState {
             + self.scalars.iter().map(|(_, v)| v.len() * 4).sum::<usize>()
             + self.solid.len()
             + f(&self.effective_pressure)
-            + f(&self.render_density)
-            + f(&self.render_heat)
-            + self.render_fire.iter().map(f).sum::<usize>()
             + f(&self.burnt)
     }
 
@@ -513,54 +523,44 @@ impl GridState {
             .collect()
     }
 
-    /// Clears the particles' render splat.
-    pub fn clear_render(&mut self) {
-        for f in [&mut self.render_density, &mut self.render_heat]
-            .into_iter()
-            .chain(self.render_fire.iter_mut())
-        {
-            f.par_iter_mut().for_each(|x| *x = 0.0);
-        }
-    }
-
-    /// The output fields of §3.4 step 4, grid plus the fast particles' splat: density
-    /// (smoke + splat), temperature (the smoke-weighted mean of the grid's and the
-    /// particles'; the grid's where there is no smoke), and with combustion fuel and flame
-    /// (grid + splat).
-    pub fn merged_fields(&self, out: &mut Merged) {
+    /// The output fields of §3.4 step 4, grid plus the fast particles' splat, made in
+    /// place from `out`, which holds the splat of this frame (`Merged::reset`, then
+    /// `coupling::splat_render_density`: smoke Σ α m, heat Σ α m t_i, fuel, flame):
+    /// density (smoke + splat), temperature (the smoke-weighted mean of the grid's and the
+    /// particles'; the grid's where there is no splat), and with combustion fuel and
+    /// flame (grid + splat).
+    pub fn merge_splat(&self, out: &mut Merged) {
         let n = self.dims.len();
+        let fire = self.scalars.has(Channel::Fuel);
+        assert!(
+            out.density.len() == n
+                && out.temperature.len() == n
+                && [&out.fuel, &out.flame]
+                    .iter()
+                    .all(|v| v.len() == if fire { n } else { 0 }),
+            "merge_splat: the splat is not on this grid (Merged::reset first)"
+        );
         let smoke = &self.scalars[Channel::Smoke];
         let temperature = &self.scalars[Channel::Temperature];
-        out.density.resize(n, 0.0);
         out.density
             .par_iter_mut()
-            .zip(smoke.par_iter().zip(self.render_density.par_iter()))
-            .for_each(|(o, (s, r))| *o = s + r);
-        out.temperature.resize(n, 0.0);
-        out.temperature
-            .par_iter_mut()
+            .zip(out.temperature.par_iter_mut())
             .enumerate()
-            .for_each(|(c, o)| {
-                let (s, r) = (smoke[c], self.render_density[c]);
-                *o = if r > 0.0 && s + r > 0.0 {
-                    (s * temperature[c] + self.render_heat[c]) / (s + r)
+            .for_each(|(c, (d, t))| {
+                let (s, r, heat) = (smoke[c], *d, *t);
+                *t = if r > 0.0 && s + r > 0.0 {
+                    (s * temperature[c] + heat) / (s + r)
                 } else {
                     temperature[c]
                 };
+                *d = s + r;
             });
-        for (o, (ch, r)) in [&mut out.fuel, &mut out.flame].into_iter().zip(
-            [Channel::Fuel, Channel::Flame]
-                .iter()
-                .zip(&self.render_fire),
-        ) {
-            if !self.scalars.has(*ch) {
-                o.clear();
-                continue;
+        if fire {
+            for (o, ch) in [(&mut out.fuel, Channel::Fuel), (&mut out.flame, Channel::Flame)] {
+                o.par_iter_mut()
+                    .zip(self.scalars[ch].par_iter())
+                    .for_each(|(o, g)| *o += g);
             }
-            o.resize(n, 0.0);
-            o.par_iter_mut()
-                .zip(self.scalars[*ch].par_iter().zip(r.par_iter()))
-                .for_each(|(o, (g, p))| *o = g + p);
         }
     }
 }
@@ -612,10 +612,19 @@ where
 /// The faces `zero_solid_faces` sets to zero, as runs (first face, count) per axis:
 /// found once per solid mask and boundary, so the grid step's three calls write only
 /// those faces instead of reading the solid mask around every face.
-fn blocked_runs(d: Dims, axis: usize, solid: &[u8], closed: [bool; 6]) -> Vec<(u32, u32)> {
+/// `mask` is scratch (a cell temporary with room for a face array: `fit`); it is left
+/// `d.len()` long.
+fn blocked_runs(
+    d: Dims,
+    axis: usize,
+    solid: &[u8],
+    closed: [bool; 6],
+    mask: &mut Vec<f32>,
+) -> Vec<(u32, u32)> {
     let fd = d.face(axis);
-    let mut mask = vec![1.0f32; fd.len()];
-    zero_faces(d, axis, &mut mask, solid, closed);
+    fit(mask, fd.len(), face_room(d));
+    mask.fill(1.0);
+    zero_faces(d, axis, mask, solid, closed);
     let mut runs: Vec<(u32, u32)> = Vec::new();
     for (f, _) in mask.iter().enumerate().filter(|(_, m)| **m == 0.0) {
         match runs.last_mut() {
@@ -623,6 +632,7 @@ fn blocked_runs(d: Dims, axis: usize, solid: &[u8], closed: [bool; 6]) -> Vec<(u
             _ => runs.push((f as u32, 1)),
         }
     }
+    fit(mask, d.len(), face_room(d));
     runs
 }
 
@@ -673,6 +683,21 @@ pub struct GridStepReport {
     pub stages: Stages,
 }
 
+/// The length of the largest face array of `d`: the room every cell temporary is given,
+/// so that it can hold a velocity component in turn (`GridSolver::advect`).
+fn face_room(d: Dims) -> usize {
+    (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)
+}
+
+/// Makes `v` `len` values long (new values zero) with room for `room`, reserving exactly:
+/// a temporary that grows to a face array's length must not double its capacity.
+fn fit(v: &mut Vec<f32>, len: usize, room: usize) {
+    if v.capacity() < room {
+        v.reserve_exact(room - v.len());
+    }
+    v.resize(len, 0.0);
+}
+
 /// How many cell temporaries the solver keeps (at least five; two per channel).
 const CELL_TMP: usize = if 2 * channels::COUNT > 5 {
     2 * channels::COUNT
@@ -691,15 +716,12 @@ pub struct GridSolver {
     solid_cells: Vec<u32>,
     /// Unknowns of the pressure system (fluid cells), as the hierarchy sees them.
     fluid: Vec<u8>,
-    face_tmp: [Vec<f32>; 3],
-    /// MacCormack's forward values of a face component (sized for the largest).
-    face_scratch: Vec<f32>,
     /// Stencil base of each backtraced point, one per sample of the largest layout.
     bases: Vec<u32>,
-    /// Cell temporaries: two per channel for advection, the rest for the curl and
-    /// the projection's right-hand side.
+    /// Cell temporaries, each with room for a face array: two per channel for
+    /// advection, which then holds the new velocity in them; the curl; the projection's
+    /// right-hand side, total pressure and divergence targets.
     cell_tmp: [Vec<f32>; CELL_TMP],
-    rhs: Vec<f32>,
     /// The faces `zero_solid_faces` zeroes, per axis (`blocked_runs`), for the solid mask
     /// `built_for` and the closed sides `blocked_closed` (None: not yet found).
     blocked: [Vec<(u32, u32)>; 3],
@@ -718,18 +740,15 @@ impl GridSolver {
             solid_cells: (0..d.len() as u32)
                 .filter(|&c| state.solid[c as usize] != 0)
                 .collect(),
-            face_tmp: [0, 1, 2].map(|a| vec![0.0; d.face(a).len()]),
-            face_scratch: vec![0.0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
-            bases: vec![0; (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)],
+            bases: vec![0; face_room(d)],
             // two per channel present (absent channels' pairs stay empty), at least five
             cell_tmp: std::array::from_fn(|i| {
+                let mut t = Vec::new();
                 if i < (2 * state.scalars.count()).max(5) {
-                    vec![0.0; d.len()]
-                } else {
-                    Vec::new()
+                    fit(&mut t, d.len(), face_room(d));
                 }
+                t
             }),
-            rhs: vec![0.0; d.len()],
             blocked: Default::default(),
             blocked_closed: None,
             params,
@@ -738,16 +757,12 @@ impl GridSolver {
 
     /// Bytes of the solver's hierarchy and scratch.
     pub fn bytes(&self) -> usize {
-        let f = |v: &Vec<f32>| v.len() * 4;
         self.poisson.bytes()
             + self.built_for.len()
             + self.solid_cells.len() * 4
             + self.fluid.len()
-            + self.face_tmp.iter().map(f).sum::<usize>()
-            + f(&self.face_scratch)
             + self.bases.len() * 4
-            + self.cell_tmp.iter().map(f).sum::<usize>()
-            + f(&self.rhs)
+            + self.cell_tmp.iter().map(|t| t.capacity() * 4).sum::<usize>()
             + self.blocked.iter().map(|b| b.len() * 8).sum::<usize>()
     }
 
@@ -778,7 +793,8 @@ impl GridSolver {
         let closed = self.params.boundary.map(|b| b == Boundary::Closed);
         if self.blocked_closed != Some(closed) {
             let d = self.params.dims;
-            self.blocked = [0, 1, 2].map(|a| blocked_runs(d, a, &self.built_for, closed));
+            let mask = &mut self.cell_tmp[0];
+            self.blocked = [0, 1, 2].map(|a| blocked_runs(d, a, &self.built_for, closed, mask));
             self.blocked_closed = Some(closed);
         }
     }
@@ -1111,24 +1127,10 @@ impl GridSolver {
         let d = p.dims;
         let dtc = p.dt / p.dx;
         let scheme = p.advection;
-        // velocity: advect each component through the old velocity field
-        let [nu, nv, nw] = &mut self.face_tmp;
+        let (n, room) = (d.len(), face_room(d));
         let bases = &mut self.bases;
-        {
-            let vel = s.velocity();
-            for (axis, dst) in [&mut *nu, &mut *nv, &mut *nw].into_iter().enumerate() {
-                let l = Layout::face(d, axis);
-                let scratch = &mut self.face_scratch[..l.dims.len()];
-                let mut f = [advect::Field {
-                    src: vel_component(&vel, axis),
-                    dst,
-                    scratch,
-                }];
-                advect::advect(scheme, &mut f, l, vel, dtc, bases);
-            }
-        }
-        // every channel through the old velocity too (before swapping in the new one),
-        // sharing one backtrace; each takes two cell temporaries (result, scratch)
+        // every channel through the old velocity, sharing one backtrace; each takes two
+        // cell temporaries (result, scratch)
         let l = Layout::cells(d);
         let (pairs, _) = self.cell_tmp.split_at_mut(2 * channels::COUNT);
         {
@@ -1139,6 +1141,8 @@ impl GridSolver {
                 .zip(pairs.chunks_exact_mut(2))
                 .map(|((_, src), pair)| {
                     let (dst, scratch) = pair.split_at_mut(1);
+                    fit(&mut dst[0], n, room);
+                    fit(&mut scratch[0], n, room);
                     advect::Field {
                         src,
                         dst: &mut dst[0],
@@ -1151,9 +1155,31 @@ impl GridSolver {
         for ((_, f), pair) in s.scalars.iter_mut().zip(pairs.chunks_exact_mut(2)) {
             std::mem::swap(f, &mut pair[0]);
         }
+        // then each velocity component through the old velocity (still in place): the
+        // channels' temporaries are free again and take the new components and the
+        // MacCormack scratch, so the solver keeps no face arrays of its own (16 bytes a
+        // cell less); they have room for the largest face array (`face_room`)
+        let [nu, nv, nw, scratch, ..] = &mut self.cell_tmp;
+        {
+            let vel = s.velocity();
+            for (axis, dst) in [&mut *nu, &mut *nv, &mut *nw].into_iter().enumerate() {
+                let l = Layout::face(d, axis);
+                fit(dst, l.dims.len(), room);
+                fit(scratch, l.dims.len(), room);
+                let mut f = [advect::Field {
+                    src: vel_component(&vel, axis),
+                    dst,
+                    scratch,
+                }];
+                advect::advect(scheme, &mut f, l, vel, dtc, bases);
+            }
+        }
         std::mem::swap(&mut s.u, nu);
         std::mem::swap(&mut s.v, nv);
         std::mem::swap(&mut s.w, nw);
+        for t in [nu, nv, nw, scratch] {
+            fit(t, n, room);
+        }
         // a list built once per solid mask: no pass over every cell
         for (_, f) in s.scalars.iter_mut() {
             for &c in &self.solid_cells {
@@ -1240,7 +1266,8 @@ impl GridSolver {
         let d = p.dims;
         let (dx, dt) = (p.dx, p.dt);
         let fluid = &self.fluid;
-        let [_, _, _, total, div_target, ..] = &mut self.cell_tmp;
+        // the right-hand side in the first cell temporary (free until the next step)
+        let [rhs, _, _, total, div_target, ..] = &mut self.cell_tmp;
         div_target.par_iter_mut().for_each(|x| *x = 0.0);
         for &(c, dv) in &s.divergence_target {
             div_target[c as usize] += dv;
@@ -1248,8 +1275,7 @@ impl GridSolver {
         {
             let (u, v, w) = (&s.u, &s.v, &s.w);
             let div_target = &*div_target;
-            self.rhs
-                .par_chunks_mut(d.slab())
+            rhs.par_chunks_mut(d.slab())
                 .enumerate()
                 .for_each(|(k, slab)| {
                     for j in 0..d.ny {
@@ -1267,9 +1293,7 @@ impl GridSolver {
                     }
                 });
         }
-        let stats = self
-            .poisson
-            .solve(&mut self.rhs, &mut s.pressure, p.pressure);
+        let stats = self.poisson.solve(rhs, &mut s.pressure, p.pressure);
         // total pressure = solved + effective
         total
             .par_iter_mut()

@@ -294,14 +294,13 @@ fn copy_region(
 
 /// The state `s` (on window `from`) moved onto window `to`: the velocities, pressure,
 /// channels and the frame's effective pressure where the two overlap; zero (still air,
-/// no gas) where `to` is new. Solids, the frame's splat and the queues are left empty for
+/// no gas) where `to` is new. Solids and the queues are left empty for
 /// the caller to build for the new window. Each old field is freed once copied (the new
 /// ones are zeroed allocations, physical only where written), so a resize holds one
 /// field twice at a time, not the whole state.
 pub fn resize(mut s: GridState, from: &Window, to: &Window) -> GridState {
     let fire = !s.burnt.is_empty();
-    (s.solid, s.render_density, s.render_heat, s.burnt) = Default::default();
-    s.render_fire = Default::default();
+    (s.solid, s.burnt) = Default::default();
     let mut n = GridState::with_fire(to.dims, fire);
     let end = |w: &Window, a: usize| w.offset[a] + w.dims.axis_len(a);
     let lo: [usize; 3] = std::array::from_fn(|a| from.offset[a].max(to.offset[a]));

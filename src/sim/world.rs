@@ -342,6 +342,9 @@ impl Simulation {
             dims: Dims::new(b.nx.min(TILE), b.ny.min(TILE), b.nz.min(TILE)),
         };
         self.solver = GridSolver::new(tile.params(&base), &GridState::new(tile.dims));
+        // the output too (the last frame's, or this frame's zeroed splat: a window is
+        // fitted at the start of a cycle, before the last cycle splats the particles)
+        self.merged = Merged::default();
         let old = std::mem::replace(&mut self.grid, GridState::new(Dims::new(0, 0, 0)));
         self.grid = window::resize(old, &self.window, &to);
         match &self.setup.obstacles {
@@ -358,6 +361,7 @@ impl Simulation {
         }
         self.solver = GridSolver::new(wp.clone(), &self.grid);
         self.window = to;
+        self.reset_output();
         if self.mover.is_some() {
             self.move_solids(&wp, step, false);
         }
@@ -470,18 +474,25 @@ impl Simulation {
     /// alive) from the state alone, e.g. after a checkpoint was restored. Gives the same
     /// bits the frame step produced.
     pub fn rebuild_output(&mut self) {
-        self.grid.clear_render();
+        self.reset_output();
         if let (Some(sp), Some(cp)) = (self.setup.sph, self.setup.coupling.convert) {
             coupling::splat_render_density(
                 &self.particles,
-                &mut self.grid,
+                &self.grid,
+                &mut self.merged,
                 &self.solver.params,
                 cp.alpha,
                 sp.mass,
                 &mut self.splat_lists,
             );
         }
-        self.grid.merged_fields(&mut self.merged);
+        self.grid.merge_splat(&mut self.merged);
+    }
+
+    /// Zeroes the output fields on the window for the frame's splat (`Merged::reset`).
+    fn reset_output(&mut self) {
+        let fire = self.setup.grid.combustion.is_some();
+        self.merged.reset(self.grid.dims.len(), fire);
     }
 
     /// The merged output density of the last frame (grid smoke + render splat).
@@ -523,7 +534,7 @@ impl Simulation {
         let gp = self.solver.params.clone();
         let t0 = self.time() as f32;
         let mut stages = Stages::default();
-        self.grid.clear_render();
+        self.reset_output();
         let cycles = self.setup.grid_steps_per_frame.max(1);
         for c in 0..cycles {
             self.cycle(
@@ -538,7 +549,7 @@ impl Simulation {
         }
 
         // (4) output
-        self.grid.merged_fields(&mut self.merged);
+        self.grid.merge_splat(&mut self.merged);
         self.frame += 1;
         let dx3 = (gp.dx as f64).powi(3);
         let m = &self.merged.density;
@@ -714,7 +725,8 @@ impl Simulation {
                 if let Some(cp) = self.setup.coupling.convert {
                     coupling::splat_render_density(
                         &self.particles,
-                        &mut self.grid,
+                        &self.grid,
+                        &mut self.merged,
                         gp,
                         cp.alpha,
                         sp.mass,

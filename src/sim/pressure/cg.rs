@@ -78,6 +78,8 @@ impl PoissonSolver {
         // or x of its own (8 bytes a cell less)
         std::mem::swap(&mut self.levels[0].b, &mut self.r);
         std::mem::swap(&mut self.levels[0].x, &mut self.z);
+        // and q (A s, dead until the next iteration forms it again) as its residual
+        std::mem::swap(&mut self.levels[0].r, &mut self.q);
         // r·z summed by the V-cycle's last pass as it leaves each slab, where it can
         // (z is final there: a closed box still removes z's mean afterwards)
         let mut dots = std::mem::take(&mut self.dots);
@@ -85,6 +87,7 @@ impl PoissonSolver {
         self.vcycle(0, fused.then_some(&mut dots[..]));
         std::mem::swap(&mut self.levels[0].b, &mut self.r);
         std::mem::swap(&mut self.levels[0].x, &mut self.z);
+        std::mem::swap(&mut self.levels[0].r, &mut self.q);
         if self.all_closed() {
             let fluid = std::mem::take(&mut self.levels[0].fluid);
             remove_mean(&mut self.z, &fluid);

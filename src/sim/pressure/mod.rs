@@ -86,10 +86,10 @@ impl PoissonSolver {
     pub fn new(dims: Dims, fluid: &[u8], open: Sides) -> Self {
         let fluid = without_sealed_pockets(dims, fluid, &open);
         let (mut levels, transfers) = hierarchy(dims, &fluid, &open);
-        // the finest level's b and x are the CG's r and z, lent for each V-cycle
+        // the finest level's b, x and r are the CG's r, z and q, lent for each V-cycle
         // (`precondition`)
         if let Some(l0) = levels.first_mut() {
-            (l0.b, l0.x) = (Vec::new(), Vec::new());
+            (l0.b, l0.x, l0.r) = (Vec::new(), Vec::new(), Vec::new());
         }
         let n = dims.len();
         Self {

@@ -182,8 +182,9 @@ fn fused_smoothing_and_the_residual_equal_the_per_cell_definitions_bit_for_bit()
             "the parallel schedule is under test"
         );
         lv.b = random_rhs(lv.dims.len(), 11);
-        // the finest level borrows its x from the CG; standing alone it needs its own
+        // the finest level borrows its x and r from the CG; standing alone it needs its own
         lv.x.resize(lv.dims.len(), 0.0);
+        lv.r.resize(lv.dims.len(), 0.0);
         let mut want = lv.clone();
         for &p in &passes {
             reference_pass(&mut want, p);
@@ -264,6 +265,7 @@ fn r_dot_z_summed_by_the_last_pass_equals_its_own_pass_bit_for_bit() {
     let mut lv = solver.levels[0].clone();
     lv.b = random_rhs(d.len(), 32);
     lv.x.resize(d.len(), 0.0);
+    lv.r.resize(d.len(), 0.0);
     let passes = [
         Pass::FirstRed,
         Pass::Colour(1),
@@ -320,6 +322,7 @@ fn the_fused_prolongation_pass_equals_prolongation_then_smoothing() {
     let mut lv = fine.clone();
     lv.b = random_rhs(d.len(), 22);
     lv.x = random_rhs(d.len(), 23);
+    lv.r.resize(d.len(), 0.0);
     let mut want = lv.clone();
     let mut tmp = vec![0.0; d.nx];
     for (k, slab) in want.x.chunks_mut(d.slab()).enumerate() {
