@@ -302,7 +302,7 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
     );
     let _ = writeln!(
         out,
-        "| graph | box cells | simulated cells (median) | share | last frame | grid B/cell (state, solver, output) | median s/frame | vs dense 128³ jet | floor s/frame |\n|---|---|---|---|---|---|---|---|---|"
+        "| graph | box cells | simulated cells (median) | share | last frame | grid B/cell (state, solver, output) | peak RSS of the run | median s/frame | vs dense 128³ jet | floor s/frame |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     let mut rows = String::from("graph,scale,box_cells,frame,cells,seconds\n");
     let mut dense = None;
@@ -313,6 +313,8 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
         ("jet_sparse", 1.0),
     ] {
         let mut cells = Vec::new();
+        // the process's peak from here on: the run's own (the last run's state is freed)
+        let reset = reset_peak_rss();
         let (t, exec) = scene_frames(o, name, scale * o.scale, |f, r, exec| {
             let box_cells = exec.schedule.setup.grid.dims.len();
             if f >= 6.min(o.frames) {
@@ -324,6 +326,10 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
         let box_cells = exec.schedule.setup.grid.dims.len();
         let c = stats(cells);
         let last = exec.sim.grid.dims.len();
+        let rss = match (reset, peak_rss_mb()) {
+            (true, Some(mb)) => format!("{mb:.0} MB"),
+            _ => "n/a".into(),
+        };
         let ratio = match dense {
             None => {
                 dense = Some(t.median);
@@ -333,7 +339,7 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
         };
         let _ = writeln!(
             out,
-            "| {name} ×{scale} | {box_cells} | {:.0} | {:.1} % | {last} | {:.0} | {:.3} | {ratio:.2}× | {:.3} |",
+            "| {name} ×{scale} | {box_cells} | {:.0} | {:.1} % | {last} | {:.0} | {rss} | {:.3} | {ratio:.2}× | {:.3} |",
             c.median,
             100.0 * c.median / box_cells as f64,
             exec.sim.grid_bytes() as f64 / last as f64,
@@ -345,13 +351,13 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
         crate::export::atomic_write(p, rows.as_bytes())?;
         let _ = writeln!(out, "\nper-frame figures: {}", p.display());
     }
-    if let Some(mb) = peak_rss_mb() {
-        let _ = writeln!(
-            out,
-            "peak RSS of this process: {mb:.0} MB (the triad's 768 MB and every run; `/usr/bin/time -v gasfx run` measures one run)"
-        );
-    }
     Ok(out)
+}
+
+/// Resets the process's peak resident set size (Linux `clear_refs` 5) to what it holds
+/// now, so that `peak_rss_mb` then gives the peak of what follows; false where it cannot.
+fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
 fn peak_rss_mb() -> Option<f64> {
