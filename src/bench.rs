@@ -82,6 +82,35 @@ pub fn triad_bandwidth() -> f64 {
     12.0 * N as f64 / best / 1e9
 }
 
+/// The CPU and the advection kernel chosen for it (`advect::choice`).
+fn kernel_line() -> String {
+    use crate::sim::advect::{Kernel, choice};
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let c = choice();
+    let kernel = match c.kernel {
+        Kernel::Portable => "portable (no AVX2)",
+        Kernel::Gathers => "AVX2, corners by gathers",
+        Kernel::Loads => "AVX2, corners by per-lane loads",
+    };
+    let why = match c.timed {
+        Some((g, l)) => format!(
+            "calibrated: gathers {:.3} ms, loads {:.3} ms",
+            g * 1e3,
+            l * 1e3
+        ),
+        None => "set by GASFX_ADVECT or GASFX_NO_SIMD".into(),
+    };
+    format!("CPU: {cpu}; advection kernel: {kernel} ({why})")
+}
+
 /// The cases of the Taichi peer (`../shared/peers`): a pressure solve of an n³ box with
 /// closed walls and an open top, random right-hand side, to a true relative residual of
 /// 1e-5; and a whole grid step of `smoke_state`. Medians of `reps` runs (after one
@@ -93,6 +122,7 @@ pub fn solver_figures(reps: usize) -> String {
         "memory bandwidth (STREAM-like triad a = b + s·c, three 256 MiB arrays, best of 5): {:.1} GB/s",
         triad_bandwidth()
     );
+    let _ = writeln!(out, "{}", kernel_line());
     let _ = writeln!(
         out,
         "\n| case | cells | median s | min | max | MGPCG iterations | true rel. residual |\n|---|---|---|---|---|---|---|"

@@ -65,9 +65,12 @@ fn lerp(a: __m256, b: __m256, t: __m256) -> __m256 {
 /// points lie in 8 neighbouring cells of a row: every lattice point, and most
 /// backtraced ones where the flow is slow or uniform) each corner is one contiguous
 /// load instead of a gather; the values are the same either way.
+///
+/// `LOADS`: fetch each lane's pair with its own 8-byte load instead of a gather (the
+/// same values; `Kernel::Loads`, for CPUs whose gathers are microcoded and slow).
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn corners(f: &[f32], b: __m256i, offs: &[usize; 8]) -> [__m256; 8] {
+unsafe fn corners<const LOADS: bool>(f: &[f32], b: __m256i, offs: &[usize; 8]) -> [__m256; 8] {
     if let Some(b0) = consecutive(b) {
         // SAFETY: lanes 0..8 of each corner are the valid indices b0+o .. b0+o+8
         return offs.map(|o| unsafe { _mm256_loadu_ps(f.as_ptr().add(b0 + o)) });
@@ -80,16 +83,27 @@ unsafe fn corners(f: &[f32], b: __m256i, offs: &[usize; 8]) -> [__m256; 8] {
     debug_assert!((0..4).all(|m| offs[2 * m + 1] == offs[2 * m] + 1));
     let p = f.as_ptr() as *const f64;
     let (lo, hi) = (_mm256_castsi256_si128(b), _mm256_extracti128_si256::<1>(b));
+    let lanes = lanes_of(b);
     let mut out = [_mm256_setzero_ps(); 8];
     for m in 0..4 {
         let o = _mm_set1_epi32(offs[2 * m] as i32);
         // SAFETY: for every lane, b + o and b + o + 1 are corners of its stencil,
         // inside f (scale 4: the indices count f32s)
         let (a, c) = unsafe {
-            (
-                _mm256_castpd_ps(_mm256_i32gather_pd::<4>(p, _mm_add_epi32(lo, o))),
-                _mm256_castpd_ps(_mm256_i32gather_pd::<4>(p, _mm_add_epi32(hi, o))),
-            )
+            if LOADS {
+                // lanes (0, 1 | 2, 3) and (4, 5 | 6, 7), as the gathers lay them out
+                let pair = |l: usize| f.as_ptr().add(lanes[l] as usize + offs[2 * m]) as *const f64;
+                let two = |l: usize| _mm_loadh_pd(_mm_load_sd(pair(l)), pair(l + 1));
+                (
+                    _mm256_castpd_ps(_mm256_set_m128d(two(2), two(0))),
+                    _mm256_castpd_ps(_mm256_set_m128d(two(6), two(4))),
+                )
+            } else {
+                (
+                    _mm256_castpd_ps(_mm256_i32gather_pd::<4>(p, _mm_add_epi32(lo, o))),
+                    _mm256_castpd_ps(_mm256_i32gather_pd::<4>(p, _mm_add_epi32(hi, o))),
+                )
+            }
         };
         // per 128-bit half: the even (first) / odd (second) floats of lanes 0,1 | 4,5
         // (low half) and 2,3 | 6,7 (high half); the 64-bit permute restores lane order
@@ -102,6 +116,16 @@ unsafe fn corners(f: &[f32], b: __m256i, offs: &[usize; 8]) -> [__m256; 8] {
         out[2 * m + 1] = order(odd);
     }
     out
+}
+
+/// The 8 lanes of `b` as integers (for per-lane loads).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn lanes_of(b: __m256i) -> [u32; 8] {
+    let mut lanes = [0u32; 8];
+    // SAFETY: 8 u32 are the 32 bytes stored
+    unsafe { _mm256_storeu_si256(lanes.as_mut_ptr() as *mut __m256i, b) };
+    lanes
 }
 
 /// The first base when the 8 bases are consecutive.
@@ -119,12 +143,22 @@ fn consecutive(b: __m256i) -> Option<usize> {
 /// Corner `o` of 8 stencils with bases `b` (`run`: `consecutive(b)`).
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn corner_load(f: &[f32], b: __m256i, run: Option<usize>, o: usize) -> __m256 {
+unsafe fn corner_load<const LOADS: bool>(
+    f: &[f32],
+    b: __m256i,
+    run: Option<usize>,
+    o: usize,
+) -> __m256 {
     let p = f.as_ptr();
     unsafe {
         match run {
             // SAFETY: lanes 0..8 of this corner are the valid indices b0+o .. b0+o+8
             Some(b0) => _mm256_loadu_ps(p.add(b0 + o)),
+            None if LOADS => {
+                // SAFETY: each lane's b + o is a corner of its stencil, inside f
+                let v = lanes_of(b).map(|l| *p.add(l as usize + o));
+                _mm256_setr_ps(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7])
+            }
             None => _mm256_i32gather_ps::<4>(p, _mm256_add_epi32(b, _mm256_set1_epi32(o as i32))),
         }
     }
@@ -147,10 +181,10 @@ fn lerp8(v: &[__m256; 8], t: V3) -> __m256 {
 /// `Velocity::at_lattice` for 8 lattice points (the first RK2 stage's start).
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn velocity_lattice(ctx: Ctx, g: V3) -> V3 {
+unsafe fn velocity_lattice<const LOADS: bool>(ctx: Ctx, g: V3) -> V3 {
     let v = ctx.vel;
     components(v, |f, a| unsafe {
-        sample_lattice(f, Layout::face(v.dims, a), g)
+        sample_lattice::<LOADS>(f, Layout::face(v.dims, a), g)
     })
 }
 
@@ -170,7 +204,7 @@ fn components(v: super::Velocity, at: impl Fn(&[f32], usize) -> __m256) -> V3 {
 /// computes per component; x − 0 is x), six axes instead of nine.
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn velocity(ctx: Ctx, g: V3) -> V3 {
+unsafe fn velocity<const LOADS: bool>(ctx: Ctx, g: V3) -> V3 {
     let v = ctx.vel;
     let d = v.dims;
     let half = _mm256_set1_ps(0.5);
@@ -191,7 +225,7 @@ unsafe fn velocity(ctx: Ctx, g: V3) -> V3 {
         // SAFETY: b holds the stencil bases of array a, whose corners lie in f
         unsafe {
             lerp8(
-                &corners(f, b, &corner_offsets([1, cd.nx, cd.nx * cd.ny])),
+                &corners::<LOADS>(f, b, &corner_offsets([1, cd.nx, cd.nx * cd.ny])),
                 t,
             )
         }
@@ -205,7 +239,7 @@ unsafe fn velocity(ctx: Ctx, g: V3) -> V3 {
 /// differs from it at most in the sign of a zero, see `sample_sparse`).
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn sample_lattice(f: &[f32], l: Layout, g: V3) -> __m256 {
+unsafe fn sample_lattice<const LOADS: bool>(f: &[f32], l: Layout, g: V3) -> __m256 {
     unsafe {
         let (b, t) = stencil(l, g);
         let d = l.dims;
@@ -213,7 +247,7 @@ unsafe fn sample_lattice(f: &[f32], l: Layout, g: V3) -> __m256 {
         let nonzero = |v: __m256| _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(v, zero)) != 0xff;
         let run = consecutive(b);
         sparse_lerp(
-            |o| corner_load(f, b, run, o),
+            |o| corner_load::<LOADS>(f, b, run, o),
             t,
             [nonzero(t.x), nonzero(t.y), nonzero(t.z)],
             [1, d.nx, d.nx * d.ny],
@@ -297,12 +331,18 @@ unsafe fn lattice_component(
 /// `backtrace` for 8 lattice points i … i+7 of row (j, k).
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn backtrace(ctx: Ctx, i: usize, j: usize, k: usize, dt_cells: f32) -> V3 {
+unsafe fn backtrace<const LOADS: bool>(
+    ctx: Ctx,
+    i: usize,
+    j: usize,
+    k: usize,
+    dt_cells: f32,
+) -> V3 {
     unsafe {
         let g = lattice(ctx.l, i, j, k);
         let v0 = match lattice_velocity(ctx, i, j, k) {
             Some(v0) => v0,
-            None => velocity_lattice(ctx, g),
+            None => velocity_lattice::<LOADS>(ctx, g),
         };
         let h = _mm256_set1_ps(0.5 * dt_cells);
         let mid = V3 {
@@ -310,7 +350,7 @@ unsafe fn backtrace(ctx: Ctx, i: usize, j: usize, k: usize, dt_cells: f32) -> V3
             y: _mm256_sub_ps(g.y, _mm256_mul_ps(v0.y, h)),
             z: _mm256_sub_ps(g.z, _mm256_mul_ps(v0.z, h)),
         };
-        let v1 = velocity(ctx, mid);
+        let v1 = velocity::<LOADS>(ctx, mid);
         let dt = _mm256_set1_ps(dt_cells);
         V3 {
             x: _mm256_sub_ps(g.x, _mm256_mul_ps(v1.x, dt)),
@@ -338,7 +378,7 @@ fn lattice(l: Layout, i: usize, j: usize, k: usize) -> V3 {
 /// Forward samples of row (j, k) in blocks of 8; `row` receives the stencil bases.
 /// Returns the first i left for the scalar code.
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn forward_row(
+pub(super) unsafe fn forward_row<const LOADS: bool>(
     ctx: Ctx,
     outs: &[(&[f32], SharedMut)],
     row: &mut [u32],
@@ -351,12 +391,12 @@ pub(super) unsafe fn forward_row(
     let mut i = 0;
     while i + 8 <= d.nx {
         unsafe {
-            let p = backtrace(ctx, i, j, k, ctx.dt_cells);
+            let p = backtrace::<LOADS>(ctx, i, j, k, ctx.dt_cells);
             let (b, t) = stencil(l, p);
             let c = d.idx(i, j, k);
             for (src, out) in outs {
                 // SAFETY: samples c .. c+8 lie in this row, written only here
-                _mm256_storeu_ps(out.at(c), lerp8(&corners(src, b, &offs), t));
+                _mm256_storeu_ps(out.at(c), lerp8(&corners::<LOADS>(src, b, &offs), t));
             }
             _mm256_storeu_si256(row.as_mut_ptr().add(i) as *mut __m256i, b);
         }
@@ -367,7 +407,7 @@ pub(super) unsafe fn forward_row(
 
 /// MacCormack corrections of row (j, k) in blocks of 8; returns the first i left.
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn backward_row(
+pub(super) unsafe fn backward_row<const LOADS: bool>(
     ctx: Ctx,
     views: &[(&[f32], &[f32], SharedMut)],
     bases: &[u32],
@@ -381,12 +421,12 @@ pub(super) unsafe fn backward_row(
     while i + 8 <= d.nx {
         unsafe {
             let c = d.idx(i, j, k);
-            let p = backtrace(ctx, i, j, k, -ctx.dt_cells);
+            let p = backtrace::<LOADS>(ctx, i, j, k, -ctx.dt_cells);
             let (fb, ft) = stencil(l, p);
             let bb = _mm256_loadu_si256(bases.as_ptr().add(c) as *const __m256i);
             for (src, dst, out) in views {
-                let back = lerp8(&corners(dst, fb, &offs), ft);
-                let v = corners(src, bb, &offs);
+                let back = lerp8(&corners::<LOADS>(dst, fb, &offs), ft);
+                let v = corners::<LOADS>(src, bb, &offs);
                 let (mut lo, mut hi) = (v[0], v[0]);
                 for x in &v[1..] {
                     lo = _mm256_min_ps(lo, *x);
@@ -468,7 +508,7 @@ mod tests {
             let n = l.dims.len();
             let src: Vec<Vec<f32>> = (0..2).map(|_| (0..n).map(|_| rnd(2.0)).collect()).collect();
             for scheme in [Scheme::SemiLagrangian, Scheme::MacCormack] {
-                let run = |simd: bool| {
+                let run = |kernel: Kernel| {
                     let mut dst = vec![vec![0.0; n]; 2];
                     let mut scratch = vec![vec![0.0; n]; 2];
                     let mut bases = vec![0u32; n];
@@ -487,23 +527,25 @@ mod tests {
                                 scratch: &mut s1[0],
                             },
                         ];
-                        advect_with(scheme, &mut fields, l, vel, 0.9, &mut bases, simd);
+                        advect_with(scheme, &mut fields, l, vel, 0.9, &mut bases, kernel);
                     }
                     (dst, bases)
                 };
-                let (a, ab) = run(false);
-                let (b, bb) = run(true);
-                assert_eq!(ab, bb, "{scheme:?} offset {}: stencil bases", l.offset);
-                for f in 0..2 {
-                    for c in 0..n {
-                        assert_eq!(
-                            a[f][c].to_bits(),
-                            b[f][c].to_bits(),
-                            "{scheme:?} offset {} field {f} sample {c}: {} vs {}",
-                            l.offset,
-                            a[f][c],
-                            b[f][c]
-                        );
+                let (a, ab) = run(Kernel::Portable);
+                for kernel in [Kernel::Gathers, Kernel::Loads] {
+                    let (b, bb) = run(kernel);
+                    assert_eq!(ab, bb, "{kernel:?} {scheme:?} offset {}: stencil bases", l.offset);
+                    for f in 0..2 {
+                        for c in 0..n {
+                            assert_eq!(
+                                a[f][c].to_bits(),
+                                b[f][c].to_bits(),
+                                "{kernel:?} {scheme:?} offset {} field {f} sample {c}: {} vs {}",
+                                l.offset,
+                                a[f][c],
+                                b[f][c]
+                            );
+                        }
                     }
                 }
             }

@@ -254,15 +254,123 @@ pub fn advect(
     dt_cells: f32,
     bases: &mut [u32],
 ) {
-    advect_with(
-        scheme,
-        fields,
+    advect_with(scheme, fields, l, vel, dt_cells, bases, choice().kernel);
+}
+
+/// Which row kernels advection runs. All give the same bits (the tests compare them);
+/// they differ in speed by CPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernel {
+    /// The portable code (no AVX2, or `GASFX_NO_SIMD`).
+    Portable,
+    /// AVX2, a backtraced stencil's corners fetched by gathers.
+    Gathers,
+    /// AVX2, the same corners fetched by one 8-byte load per lane and corner pair: for
+    /// CPUs whose gathers are microcoded (AMD before Zen 3), where they lag.
+    Loads,
+}
+
+/// The kernel this process advects with, and why.
+#[derive(Debug, Clone, Copy)]
+pub struct KernelChoice {
+    pub kernel: Kernel,
+    /// Seconds of the calibration pass with gathers and with loads (best of its
+    /// rounds); None where the kernel was not measured (no AVX2, or set by
+    /// `GASFX_ADVECT`).
+    pub timed: Option<(f64, f64)>,
+}
+
+/// The advection kernel, chosen once per process: `GASFX_ADVECT=gathers|loads|portable`
+/// where set; otherwise the portable code without AVX2, and with it whichever of
+/// gathers and loads runs a small calibration pass faster on this CPU (a few
+/// milliseconds; the results are the same bits either way, only the speed differs).
+pub fn choice() -> KernelChoice {
+    static CHOICE: std::sync::OnceLock<KernelChoice> = std::sync::OnceLock::new();
+    *CHOICE.get_or_init(|| {
+        let set = std::env::var("GASFX_ADVECT").ok();
+        let kernel = match set.as_deref() {
+            Some("portable") => Some(Kernel::Portable),
+            Some("gathers") if crate::sim::simd::avx2() => Some(Kernel::Gathers),
+            Some("loads") if crate::sim::simd::avx2() => Some(Kernel::Loads),
+            _ if !crate::sim::simd::avx2() => Some(Kernel::Portable),
+            _ => None,
+        };
+        match kernel {
+            Some(kernel) => KernelChoice {
+                kernel,
+                timed: None,
+            },
+            None => {
+                let (g, l) = calibrate();
+                KernelChoice {
+                    kernel: if l < g { Kernel::Loads } else { Kernel::Gathers },
+                    timed: Some((g, l)),
+                }
+            }
+        }
+    })
+}
+
+/// Best-of-five seconds of one forward pass with gathers and with loads, alternated, on
+/// the calling thread: a 48 × 24 × 24 cell field in a swirling flow of up to 3 cells a
+/// step, so that most stencils are scattered (the case where the two differ).
+fn calibrate() -> (f64, f64) {
+    let d = Dims::new(48, 24, 24);
+    let swirl = |a: usize| -> Vec<f32> {
+        let fd = d.face(a);
+        (0..fd.len())
+            .map(|c| {
+                let (i, j, k) = fd.ijk(c);
+                let (x, y, z) = (i as f32 * 0.37, j as f32 * 0.61, k as f32 * 0.23);
+                3.0 * [(y + z).sin(), (z - x).cos(), (x * 1.3 + y).sin()][a]
+            })
+            .collect()
+    };
+    let (u, v, w) = (swirl(0), swirl(1), swirl(2));
+    let vel = Velocity {
+        dims: d,
+        u: &u,
+        v: &v,
+        w: &w,
+    };
+    let l = Layout::cells(d);
+    let src: Vec<f32> = (0..d.len()).map(|c| (c % 97) as f32 * 0.01).collect();
+    let mut dst = vec![0.0; d.len()];
+    let mut bases = vec![0u32; d.len()];
+    let lattice = [0, 1, 2].map(|a| LatticeAxes::new(l, vel.dims, a));
+    let ctx = Ctx {
         l,
         vel,
-        dt_cells,
-        bases,
-        crate::sim::simd::avx2(),
-    );
+        dt_cells: 1.0,
+        lattice: &lattice,
+    };
+    let mut best = [f64::INFINITY; 2];
+    for _ in 0..5 {
+        for (loads, b) in [false, true].into_iter().zip(best.iter_mut()) {
+            let outs = [(&src[..], SharedMut(dst.as_mut_ptr()))];
+            let t = std::time::Instant::now();
+            for k in 0..d.nz {
+                for j in 0..d.ny {
+                    let row = &mut bases[d.idx(0, j, k)..d.idx(0, j, k) + d.nx];
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: only called with AVX2 present (`choice`); the rows are
+                    // written one at a time
+                    unsafe {
+                        if loads {
+                            avx2::forward_row::<true>(ctx, &outs, row, j, k);
+                        } else {
+                            avx2::forward_row::<false>(ctx, &outs, row, j, k);
+                        }
+                    }
+                    #[cfg(not(target_arch = "x86_64"))]
+                    let _ = (loads, row, &outs);
+                }
+            }
+            *b = b.min(t.elapsed().as_secs_f64());
+        }
+    }
+    std::hint::black_box(&dst);
+    (best[0], best[1])
 }
 
 fn advect_with(
@@ -272,7 +380,7 @@ fn advect_with(
     vel: Velocity,
     dt_cells: f32,
     bases: &mut [u32],
-    simd: bool,
+    kernel: Kernel,
 ) {
     let d = l.dims;
     let n = d.len();
@@ -329,11 +437,17 @@ fn advect_with(
                 for j in 0..d.ny {
                     let row = &mut slab[j * d.nx..(j + 1) * d.nx];
                     let mut i = 0;
+                    // SAFETY: AVX2 is present (`choice`, or the tests' check); the
+                    // kernel writes only samples of this row.
                     #[cfg(target_arch = "x86_64")]
-                    if simd {
-                        // SAFETY: AVX2 is present (checked by the caller); the kernel
-                        // writes only samples of this row.
-                        i = unsafe { avx2::forward_row(ctx, &outs, row, j, k) };
+                    match kernel {
+                        Kernel::Portable => {}
+                        Kernel::Gathers => {
+                            i = unsafe { avx2::forward_row::<false>(ctx, &outs, row, j, k) }
+                        }
+                        Kernel::Loads => {
+                            i = unsafe { avx2::forward_row::<true>(ctx, &outs, row, j, k) }
+                        }
                     }
                     for (i, b) in row.iter_mut().enumerate().skip(i) {
                         *b = forward_sample(ctx, &outs, i, j, k);
@@ -356,10 +470,16 @@ fn advect_with(
         (0..d.nz).into_par_iter().for_each(|k| {
             for j in 0..d.ny {
                 let mut i = 0;
+                // SAFETY: as for the forward row
                 #[cfg(target_arch = "x86_64")]
-                if simd {
-                    // SAFETY: as for the forward row
-                    i = unsafe { avx2::backward_row(ctx, &views, bases, j, k) };
+                match kernel {
+                    Kernel::Portable => {}
+                    Kernel::Gathers => {
+                        i = unsafe { avx2::backward_row::<false>(ctx, &views, bases, j, k) }
+                    }
+                    Kernel::Loads => {
+                        i = unsafe { avx2::backward_row::<true>(ctx, &views, bases, j, k) }
+                    }
                 }
                 for i in i..d.nx {
                     backward_sample(ctx, &views, bases, i, j, k);
