@@ -198,6 +198,11 @@ struct RunArgs {
     /// on another host, cannot be checked from here.
     #[arg(long)]
     break_lock: bool,
+    /// Gigabytes the grid may hold: a sparse window that would grow past it stops the run
+    /// with a clear error (exit status 3) after the last whole frame; a dense grid over
+    /// it is refused up front. Default: what the machine has available.
+    #[arg(long, value_name = "GB")]
+    max_memory: Option<f64>,
     #[command(flatten)]
     wedges: WedgeArgs,
 }
@@ -661,10 +666,18 @@ fn run(a: RunArgs) -> Result<()> {
         keep_every,
         no_checkpoints,
         break_lock,
+        max_memory,
         wedges,
     } = a;
+    let max_memory = match max_memory {
+        Some(gb) if !(gb.is_finite() && gb > 0.0) => {
+            bail!("--max-memory {gb}: give a positive number of gigabytes, e.g. 16")
+        }
+        Some(gb) => Some((gb * 1e9) as u64),
+        None => None,
+    };
     let schedule = job.schedule(&[])?;
-    refuse_if_too_big(&schedule, job.scale)?;
+    refuse_if_too_big(&schedule, job.scale, max_memory)?;
     let frames = match &job.frames {
         Some(f) => parse_frames(f)?,
         None => schedule.frames,
@@ -713,7 +726,7 @@ fn run(a: RunArgs) -> Result<()> {
             resume,
             break_lock,
         };
-        if let Some(frame) = run_one(schedule, &job, &pool, &log, &signal)? {
+        if let Some(frame) = run_one(schedule, &job, max_memory, &pool, &log, &signal)? {
             let sig = signal.load(Ordering::SeqCst);
             eprintln!(
                 "gasfx: stopped by signal {sig} after writing frame {frame} and its checkpoint; continue with --resume"
@@ -728,43 +741,42 @@ fn run(a: RunArgs) -> Result<()> {
 }
 
 /// Bytes a running simulation holds per grid cell (fields, the pressure hierarchy,
-/// scratch): 117.4 measured for the jet (BENCHMARKS.md), rounded up.
-const BYTES_PER_CELL: f64 = 120.0;
+/// scratch): 83 grid bytes and 90 of peak RSS measured for the jet (BENCHMARKS.md,
+/// session 10), rounded up.
+const BYTES_PER_CELL: f64 = 100.0;
 
 /// Refuses a grid that cannot fit in the memory this machine has available, up front,
 /// instead of starting and running the machine out of memory.
-fn refuse_if_too_big(s: &Schedule, scale: f32) -> Result<()> {
+fn refuse_if_too_big(s: &Schedule, scale: f32, max_memory: Option<u64>) -> Result<()> {
     if s.setup.grid.sparse.is_some() {
-        // what it holds follows the gas, which only running it tells
+        // what it holds follows the gas, which only running it tells: its window is
+        // checked as it grows (`Simulation::set_memory_limit`)
         return Ok(());
     }
     let d = s.setup.grid.dims;
     let need = d.len() as f64 * BYTES_PER_CELL;
-    let Some(available) = available_memory() else {
-        return Ok(());
+    let (available, what) = match max_memory {
+        Some(m) => (m as f64, "--max-memory allows"),
+        None => match gasfx::sim::window::available_memory() {
+            Some(a) => (a as f64, "this machine has available"),
+            None => return Ok(()),
+        },
     };
     if need > available {
         let fits = scale as f64 * (0.9 * available / need).cbrt();
+        let size = |b: f64| gasfx::sim::error::size(b as u64);
         bail!(
-            "the {}x{}x{} grid needs about {:.1} GB and this machine has {:.1} GB available: \
-             lower grid.resolution, or preview with --scale {:.2}",
+            "the {}x{}x{} grid needs about {} and {what} {}: lower grid.resolution, make \
+             the grid sparse (grid.sparse), or preview with --scale {:.2}",
             d.nx,
             d.ny,
             d.nz,
-            need / 1e9,
-            available / 1e9,
+            size(need),
+            size(available),
             fits
         );
     }
     Ok(())
-}
-
-/// MemAvailable of /proc/meminfo, in bytes (None where there is no such file).
-fn available_memory() -> Option<f64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024.0)
 }
 
 /// SIGTERM and SIGINT set the returned number (the signal's) and the job stops after the
@@ -788,6 +800,7 @@ fn stop_on_signals() -> Result<Arc<AtomicUsize>> {
 fn run_one(
     schedule: Schedule,
     job: &Job,
+    max_memory: Option<u64>,
     pool: &rayon::ThreadPool,
     log: &LogArgs,
     signal: &AtomicUsize,
@@ -805,6 +818,7 @@ fn run_one(
     }
     let frame_time = schedule.setup.grid.dt as f64 * schedule.setup.grid_steps_per_frame as f64;
     let mut exec = Executor::new(schedule);
+    exec.sim.set_memory_limit(max_memory);
     let started = std::time::Instant::now();
     let (first, last) = job.frames;
     let report_frame = |p: &runtime::Progress| {
@@ -968,7 +982,7 @@ mod tests {
     fn each_kind_of_failure_has_its_exit_status() {
         let sim = runtime::JobError::Sim {
             frame: 3,
-            source: gasfx::sim::SimError::NonFinite {
+            error: gasfx::sim::SimError::NonFinite {
                 stage: "advection",
                 field: "smoke",
                 index: 7,

@@ -405,8 +405,10 @@ pub enum JobError {
     NotAFolder(PathBuf),
     #[error("output folder {dir} is in use by {owner}; wait for it to end or choose another --out")]
     Locked { dir: PathBuf, owner: String },
-    #[error("frame {frame}: {source}")]
-    Sim { frame: i64, source: SimError },
+    /// (`error`, not `source`: the message already holds it, and a source would print
+    /// it twice in a chain)
+    #[error("frame {frame}: {error}")]
+    Sim { frame: i64, error: SimError },
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> JobError + '_ {
@@ -522,7 +524,7 @@ pub fn run_job(
         let frame = exec.frame() + 1;
         let report = exec
             .step()
-            .map_err(|source| JobError::Sim { frame, source })?;
+            .map_err(|error| JobError::Sim { frame, error })?;
         let mut render_seconds = 0.0;
         if frame >= job.frames.0 {
             let t = Instant::now();
@@ -588,7 +590,7 @@ pub fn render_from_cache(
             });
         }
         exec.animate_outputs(frame)
-            .map_err(|source| JobError::Sim { frame, source })?;
+            .map_err(|error| JobError::Sim { frame, error })?;
         exec.write_outputs(out_dir, frame)?;
         progress(frame);
     }

@@ -440,7 +440,7 @@ fn a_grid_larger_than_the_memory_is_refused_up_front_with_what_it_needs() {
         .find(|l| l.starts_with("MemAvailable:"))
         .and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
         .unwrap_or(f64::INFINITY);
-    if available_kb * 1024.0 > 129e9 {
+    if available_kb * 1024.0 > 108e9 {
         return;
     }
     let o = run(&[
@@ -454,8 +454,66 @@ fn a_grid_larger_than_the_memory_is_refused_up_front_with_what_it_needs() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("1024x1024x1024 grid needs about 12"), "{err}");
+    assert!(err.contains("1024x1024x1024 grid needs about 107.37 GB"), "{err}");
     assert!(err.contains("--scale"), "{err}");
+    // and against --max-memory, on any machine (the arch's 64³ grid needs 26 MB)
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&[
+        "run",
+        &graph("arch"),
+        "--frames",
+        "1",
+        "--no-checkpoints",
+        "--max-memory",
+        "0.01",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("needs about 26 MB and --max-memory allows 10 MB"), "{err}");
+    assert!(!dir.path().join("stats.jsonl").exists(), "refused before it began");
+}
+
+#[test]
+fn a_sparse_window_past_max_memory_stops_after_whole_frames_with_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    // the Jet's window at half scale: 40³-odd cells for two frames, then 64³ (22 MB)
+    let o = run(&[
+        "run",
+        &graph("jet_sparse"),
+        "--scale",
+        "0.5",
+        "--frames",
+        "1-10",
+        "--no-checkpoints",
+        "--max-memory",
+        "0.02",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    for part in [
+        "sparse window would grow to",
+        "MB (the job's --max-memory)",
+        "raise grid.sparse_tolerance",
+    ] {
+        assert!(err.contains(part), "{part}: {err}");
+    }
+    // the message once, not again as its own cause
+    assert_eq!(err.matches("would grow").count(), 1, "{err}");
+    // every frame before the failing one is whole: its stats line and its picture
+    let stats = std::fs::read_to_string(out.join("stats.jsonl")).unwrap();
+    let frames = stats.lines().count();
+    assert!((1..10).contains(&frames), "{frames} frames written");
+    for l in stats.lines() {
+        serde_json::from_str::<serde_json::Value>(l).unwrap();
+    }
+    let pictures = std::fs::read_dir(out.join("frames")).unwrap().count();
+    assert_eq!(pictures, frames, "one picture per frame in stats.jsonl");
+    assert!(err.contains(&format!("frame {}:", frames + 1)), "{err}");
 }
 
 #[test]

@@ -14,9 +14,35 @@ pub enum SimError {
         field: &'static str,
         index: usize,
     },
+    /// A sparse window would grow past the memory the simulation may use.
+    #[error(
+        "the sparse window would grow to {}x{}x{} cells, about {}, and the simulation may \
+         use {} ({limit_from}): raise grid.sparse_tolerance, lower grid.resolution or \
+         --scale, or run it with more memory",
+        cells[0], cells[1], cells[2], size(*need), size(*limit)
+    )]
+    Memory {
+        cells: [usize; 3],
+        /// Bytes the window would hold.
+        need: u64,
+        /// Bytes it may hold.
+        limit: u64,
+        /// Where the limit came from.
+        limit_from: &'static str,
+    },
     /// The graph's keyed parameters could not be applied at a frame.
     #[error("keyed parameters at frame {frame}: {message}")]
     Animation { frame: i64, message: String },
+}
+
+/// Bytes for a message: MB below a gigabyte, GB above.
+pub fn size(bytes: u64) -> String {
+    let b = bytes as f64;
+    if b < 1e9 {
+        format!("{:.0} MB", b / 1e6)
+    } else {
+        format!("{:.2} GB", b / 1e9)
+    }
 }
 
 /// Returns an error naming `stage` and `field` if any value is NaN or infinite.

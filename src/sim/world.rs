@@ -172,6 +172,8 @@ pub struct Simulation {
     /// Per-particle transfer lists of the render splat (one batch, reused).
     splat_lists: Vec<Vec<Transfer>>,
     merged: Merged,
+    /// `set_memory_limit`.
+    memory_limit: Option<u64>,
     /// With moving obstacles: the still obstacles' cells and the moving part.
     fixed_solid: Vec<u8>,
     mover: Option<Shape>,
@@ -222,12 +224,23 @@ impl Simulation {
             fixed_solid,
             mover,
             window,
+            memory_limit: None,
             base: setup.clone(),
             setup,
         };
         sim.place_moving_solids();
-        sim.fit_window(0, 0.0);
+        // the first window holds the sources and emitters, not yet any gas: it is not
+        // checked against the memory (the steps' resizes are)
+        let _ = sim.fit_window(0, 0.0, false);
         sim
+    }
+
+    /// Bytes the grid may hold at most: a sparse window that would grow past it stops
+    /// the step with `SimError::Memory` instead of running the machine out of memory.
+    /// None (the default): what the system has available when the window grows
+    /// (`window::available_memory`), plus what the window holds then.
+    pub fn set_memory_limit(&mut self, bytes: Option<u64>) {
+        self.memory_limit = bytes;
     }
 
     /// Bytes the grid side holds: the state, the solver's hierarchy and scratch, and the
@@ -296,9 +309,9 @@ impl Simulation {
 
     /// Moves a sparse simulation's window to cover what grid step `step` (starting at
     /// `t0`) must simulate (`window::Window::fit`); nothing for a dense one.
-    fn fit_window(&mut self, step: u64, t0: f32) {
+    fn fit_window(&mut self, step: u64, t0: f32, check: bool) -> Result<(), SimError> {
         let Some(sp) = self.setup.grid.sparse else {
-            return;
+            return Ok(());
         };
         let need = self.sparse_need(sp.tolerance, t0);
         // gas must not cross the margin in one step: at least a tile on every side, and
@@ -321,9 +334,40 @@ impl Simulation {
             margin[2 * a + 1] = margin[2 * a + 1].max(cells(up));
         }
         let to = self.window.fit(&need, bx.dims, margin, sp.padding);
+        if check && to.dims.len() > self.window.dims.len() {
+            self.check_memory(&to)?;
+        }
         if to != self.window {
             self.set_window(to, step);
         }
+        Ok(())
+    }
+
+    /// Whether the grid on window `to` fits the memory limit (`set_memory_limit`): its
+    /// bytes from those a cell holds now (`grid_bytes`, which counts every channel and
+    /// solver array), against the limit, or what the system has available plus what the
+    /// current window frees when it is replaced.
+    fn check_memory(&self, to: &Window) -> Result<(), SimError> {
+        let held = self.grid_bytes() as u64;
+        let per_cell = held as f64 / self.grid.dims.len().max(1) as f64;
+        let need = (per_cell * to.dims.len() as f64) as u64;
+        let (limit, limit_from) = match self.memory_limit {
+            Some(l) => (l, "the job's --max-memory"),
+            None => match window::available_memory() {
+                Some(a) => (a + held, "what this machine has available"),
+                None => return Ok(()),
+            },
+        };
+        if need > limit {
+            let d = to.dims;
+            return Err(SimError::Memory {
+                cells: [d.nx, d.ny, d.nz],
+                need,
+                limit,
+                limit_from,
+            });
+        }
+        Ok(())
     }
 
     /// Moves the state onto window `to` (`window::resize`) and builds what depends on
@@ -604,7 +648,7 @@ impl Simulation {
     ) -> Result<(), SimError> {
         self.animate_at(animate, t0, rep.frame)?;
         let t = Instant::now();
-        self.fit_window(step, t0);
+        self.fit_window(step, t0, true)?;
         if self.setup.grid.sparse.is_some() {
             rep.grid_seconds += stages.add("window", t);
         }
