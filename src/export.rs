@@ -144,6 +144,7 @@ pub fn stats_record(r: &FrameReport, render_seconds: f64, hash: &str) -> serde_j
         "lost": r.lost,
         "cells": r.cells,
         "window": r.window,
+        "grid_bytes": r.grid_bytes,
         "smoke_total": r.smoke_total,
         "kinetic_energy": r.kinetic_energy,
         "momentum": r.momentum,

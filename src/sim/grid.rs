@@ -743,11 +743,14 @@ impl GridSolver {
             bases: vec![0; face_room(d)],
             // two per channel present (absent channels' pairs stay empty), at least five
             cell_tmp: std::array::from_fn(|i| {
-                let mut t = Vec::new();
                 if i < (2 * state.scalars.count()).max(5) {
-                    fit(&mut t, d.len(), face_room(d));
+                    // a zeroed allocation (pages zeroed when first touched) with room
+                    let mut t = vec![0.0; face_room(d)];
+                    t.truncate(d.len());
+                    t
+                } else {
+                    Vec::new()
                 }
-                t
             }),
             blocked: Default::default(),
             blocked_closed: None,

@@ -102,9 +102,12 @@ impl Window {
 
     /// The window for `need` in a box of `d` cells, moving from this one: a side grows
     /// when what must be simulated (plus `margin` cells: −x, +x, −y, +y, −z, +z) passes
-    /// it, to `padding` cells beyond, and
-    /// shrinks when it lies more than twice the slack beyond, to the slack; sides fall on
-    /// tile edges (or the box's sides). An empty need keeps the window.
+    /// it, to a slack beyond, and shrinks when it lies more than twice the slack beyond,
+    /// to the slack; sides fall on tile edges (or the box's sides). The slack is
+    /// `padding` cells, or a sixteenth of what is wanted along the axis where that is
+    /// more: a window that grows with its gas then resizes a number of times that
+    /// grows with the log of its size, not with its size (at 512³ a fixed slack resized
+    /// the Jet's window in 16 of 18 frames). An empty need keeps the window.
     pub fn fit(&self, need: &Need, d: Dims, margin: [usize; 6], padding: usize) -> Window {
         if need.is_empty() {
             return *self;
@@ -124,6 +127,7 @@ impl Window {
             );
             let want_lo = (need.lo[a] - m_lo).clamp(0, len);
             let want_hi = (need.hi[a] + m_hi).clamp(0, len);
+            let s = s.max((want_hi - want_lo) / GROWTH);
             let t = TILE as i64;
             let new_lo = if want_lo < lo || want_lo - lo > 2 * s {
                 ((want_lo - s).max(0) / t) * t
@@ -147,6 +151,10 @@ impl Window {
         }
     }
 }
+
+/// The slack of a side is at least this fraction (1/GROWTH) of the wanted extent along
+/// its axis (`Window::fit`).
+const GROWTH: i64 = 16;
 
 /// A box of the box's cells, [lo, hi) per axis, that must be simulated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -392,6 +400,37 @@ mod tests {
         assert!(!forged.fits(d), "an offset that wraps is refused");
         assert_eq!((e.offset[0], e.offset[1] + e.dims.ny), (0, 256));
         assert_eq!(w.fit(&Need::EMPTY, d, [MARGIN; 6], PADDING), w);
+    }
+
+    /// A window that grows with a long column of gas takes a sixteenth of the column as
+    /// its slack, so growing it tile by tile resizes it O(log) times, not O(n).
+    #[test]
+    fn a_growing_window_takes_slack_in_proportion_and_resizes_rarely() {
+        let d = Dims::new(64, 1024, 64);
+        let mut w = Window {
+            offset: [0, 0, 0],
+            dims: Dims::new(64, 8, 64),
+        };
+        let mut resizes = 0;
+        for top in (8..=960).step_by(8) {
+            let mut need = Need::EMPTY;
+            need.add_cells([8, 0, 8], [56, top, 56]);
+            let g = w.fit(&need, d, [0; 6], PADDING);
+            assert!(g.dims.ny as i64 >= top, "the window holds the need");
+            if g != w {
+                resizes += 1;
+                let slack = g.dims.ny as i64 - top;
+                assert!(
+                    slack >= (top / 16).max(PADDING as i64),
+                    "slack {slack} at {top}"
+                );
+            }
+            w = g;
+        }
+        // a fixed 8-cell slack would resize at every other step: 60 times
+        assert!(resizes <= 40, "{resizes} resizes");
+        assert!(resizes >= 10, "{resizes} resizes");
+        eprintln!("{resizes} resizes");
     }
 
     #[test]

@@ -136,6 +136,9 @@ pub struct FrameReport {
     /// A sparse simulation's window at the end of the frame: its first cell in the box
     /// and its cells along x, y, z (None for a dense one).
     pub window: Option<[usize; 6]>,
+    /// Bytes the grid holds at the end of the frame (`Simulation::grid_bytes`: state,
+    /// solver, output fields).
+    pub grid_bytes: usize,
     /// Σ merged density · dx³.
     pub smoke_total: f64,
     /// Grid (½ m_g Σ u²) plus particle (½ m Σ v²) kinetic energy.
@@ -606,6 +609,7 @@ impl Simulation {
         rep.momentum = [pg[0] + pp[0], pg[1] + pp[1], pg[2] + pp[2]];
         rep.particles = self.particles.len();
         rep.cells = self.grid.dims.len();
+        rep.grid_bytes = self.grid_bytes();
         rep.window = self.setup.grid.sparse.map(|_| {
             let (o, d) = (self.window.offset, self.window.dims);
             [o[0], o[1], o[2], d.nx, d.ny, d.nz]

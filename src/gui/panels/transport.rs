@@ -34,17 +34,22 @@ impl App {
                     ui.label(format!("t = {:.3} s", f.time));
                     ui.label(format!("{} particles", f.report.particles))
                         .on_hover_text("SPH particles alive");
+                    let memory = crate::sim::error::size(f.report.grid_bytes as u64);
                     if f.report.window.is_some() {
                         let (a, b) = f.domain;
                         let box_cells = ((b - a) / f.dx).round().element_product().max(1.0);
                         ui.label(format!(
-                            "window {:.2} M cells ({:.0} %)",
+                            "window {:.2} M cells ({:.0} %), {memory}",
                             f.report.cells as f64 / 1e6,
                             100.0 * f.report.cells as f64 / box_cells as f64
                         ))
                         .on_hover_text(
-                            "a sparse grid simulates this window of the box (outlined in amber)",
+                            "a sparse grid simulates this window of the box (outlined in \
+                             amber); the grid's memory",
                         );
+                    } else {
+                        ui.label(format!("grid {memory}"))
+                            .on_hover_text("the grid's memory: fields, solver, output");
                     }
                 }
                 None => {

@@ -243,6 +243,11 @@ fn remove_mean(v: &mut [f32], fluid: &[u8]) {
 /// the velocity advection gave them. With every side closed the largest region stays:
 /// removing the mean fixes its constant.
 fn without_sealed_pockets(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
+    // without a solid cell the fluid is one region, which keeps every cell (bounded by
+    // an open side, or the largest when every side is closed): no fill to run
+    if fluid.par_iter().all(|&f| f != 0) {
+        return fluid.to_vec();
+    }
     let n = d.len();
     let mut label = vec![u32::MAX; n];
     // per region: cells, and whether an open side bounds it
