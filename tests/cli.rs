@@ -454,7 +454,10 @@ fn a_grid_larger_than_the_memory_is_refused_up_front_with_what_it_needs() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("1024x1024x1024 grid needs about 107.37 GB"), "{err}");
+    assert!(
+        err.contains("1024x1024x1024 grid needs about 107.37 GB"),
+        "{err}"
+    );
     assert!(err.contains("--scale"), "{err}");
     // and against --max-memory, on any machine (the arch's 64³ grid needs 26 MB)
     let dir = tempfile::tempdir().unwrap();
@@ -471,8 +474,14 @@ fn a_grid_larger_than_the_memory_is_refused_up_front_with_what_it_needs() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("needs about 26 MB and --max-memory allows 10 MB"), "{err}");
-    assert!(!dir.path().join("stats.jsonl").exists(), "refused before it began");
+    assert!(
+        err.contains("needs about 26 MB and --max-memory allows 10 MB"),
+        "{err}"
+    );
+    assert!(
+        !dir.path().join("stats.jsonl").exists(),
+        "refused before it began"
+    );
 }
 
 #[test]

@@ -222,6 +222,38 @@ fn the_sparse_jet_matches_the_dense_one() {
     assert!(diff / norm < DENSITY, "L1 difference {}", diff / norm);
 }
 
+/// The shipped plume, explosion and missile scenes against their dense runs at half
+/// scale (64³-odd boxes), 24 frames: the largest relative difference of the smoke total
+/// over the frames, and fewer cells simulated over the run. Measured (session 10, the
+/// CLI with `--set grid.sparse=true`): smokestack 0.38 %, explosion 0.65 % (its window
+/// grows to the whole box), missile 6.2 % (the window's open sides, a tile beyond the
+/// exhaust, change the flow it meets: docs/sparse.md). Tolerances about twice those.
+/// The Rockets are left out: a 20 % change of the pressure tolerance alone moves their
+/// smoke total by 10–42 % (BENCHMARKS.md, session 9).
+#[test]
+fn the_shipped_scenes_match_their_dense_runs() {
+    let rel = |x: f64, y: f64| (x - y).abs() / x.abs().max(1e-30);
+    for (name, tolerance) in [
+        ("smokestack", 0.008),
+        ("explosion", 0.013),
+        ("missile", 0.12),
+    ] {
+        let (mut dense, mut sparse) = (scene(name, false, 8, 0.5), scene(name, true, 8, 0.5));
+        let (mut worst, mut cells_dense, mut cells_sparse) = (0.0f64, 0, 0);
+        for _ in 0..24 {
+            let (a, b) = (dense.step().unwrap(), sparse.step().unwrap());
+            worst = worst.max(rel(a.smoke_total, b.smoke_total));
+            (cells_dense, cells_sparse) = (cells_dense + a.cells, cells_sparse + b.cells);
+        }
+        eprintln!("{name}: smoke total {worst:e}, cells {cells_sparse} of {cells_dense}");
+        assert!(
+            worst < tolerance,
+            "{name}: smoke total {worst:e} from the dense run's"
+        );
+        assert!(cells_sparse < cells_dense, "{name}: {cells_sparse} cells");
+    }
+}
+
 /// The sparse Jet (its window grows within the first frames): the same bits on one and
 /// two threads, and after a resume from frame 3, which restores the window too.
 #[test]

@@ -556,7 +556,10 @@ impl GridState {
                 *d = s + r;
             });
         if fire {
-            for (o, ch) in [(&mut out.fuel, Channel::Fuel), (&mut out.flame, Channel::Flame)] {
+            for (o, ch) in [
+                (&mut out.fuel, Channel::Fuel),
+                (&mut out.flame, Channel::Flame),
+            ] {
                 o.par_iter_mut()
                     .zip(self.scalars[ch].par_iter())
                     .for_each(|(o, g)| *o += g);
@@ -765,7 +768,11 @@ impl GridSolver {
             + self.solid_cells.len() * 4
             + self.fluid.len()
             + self.bases.len() * 4
-            + self.cell_tmp.iter().map(|t| t.capacity() * 4).sum::<usize>()
+            + self
+                .cell_tmp
+                .iter()
+                .map(|t| t.capacity() * 4)
+                .sum::<usize>()
             + self.blocked.iter().map(|b| b.len() * 8).sum::<usize>()
     }
 

@@ -534,7 +534,11 @@ mod tests {
                 let (a, ab) = run(Kernel::Portable);
                 for kernel in [Kernel::Gathers, Kernel::Loads] {
                     let (b, bb) = run(kernel);
-                    assert_eq!(ab, bb, "{kernel:?} {scheme:?} offset {}: stencil bases", l.offset);
+                    assert_eq!(
+                        ab, bb,
+                        "{kernel:?} {scheme:?} offset {}: stencil bases",
+                        l.offset
+                    );
                     for f in 0..2 {
                         for c in 0..n {
                             assert_eq!(

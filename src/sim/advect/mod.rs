@@ -303,7 +303,11 @@ pub fn choice() -> KernelChoice {
             None => {
                 let (g, l) = calibrate();
                 KernelChoice {
-                    kernel: if l < g { Kernel::Loads } else { Kernel::Gathers },
+                    kernel: if l < g {
+                        Kernel::Loads
+                    } else {
+                        Kernel::Gathers
+                    },
                     timed: Some((g, l)),
                 }
             }
