@@ -96,7 +96,7 @@ fn kernel_line() -> String {
         .unwrap_or_else(|| "unknown CPU".into());
     let c = choice();
     let kernel = match c.kernel {
-        Kernel::Portable => "portable (no AVX2)",
+        Kernel::Portable => "portable",
         Kernel::Gathers => "AVX2, corners by gathers",
         Kernel::Loads => "AVX2, corners by per-lane loads",
     };
@@ -106,7 +106,8 @@ fn kernel_line() -> String {
             g * 1e3,
             l * 1e3
         ),
-        None => "set by GASFX_ADVECT or GASFX_NO_SIMD".into(),
+        None if !crate::sim::simd::avx2() => "no AVX2, or GASFX_NO_SIMD".into(),
+        None => "set by GASFX_ADVECT".into(),
     };
     format!("CPU: {cpu}; advection kernel: {kernel} ({why})")
 }

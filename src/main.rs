@@ -670,8 +670,8 @@ fn run(a: RunArgs) -> Result<()> {
         wedges,
     } = a;
     let max_memory = match max_memory {
-        Some(gb) if !(gb.is_finite() && gb > 0.0) => {
-            bail!("--max-memory {gb}: give a positive number of gigabytes, e.g. 16")
+        Some(gb) if !(gb.is_finite() && gb >= 0.001) => {
+            bail!("--max-memory {gb}: give a number of gigabytes of at least 0.001, e.g. 16")
         }
         Some(gb) => Some((gb * 1e9) as u64),
         None => None,
@@ -741,9 +741,11 @@ fn run(a: RunArgs) -> Result<()> {
 }
 
 /// Bytes a running simulation holds per grid cell (fields, the pressure hierarchy,
-/// scratch): 83 grid bytes and 90 of peak RSS measured for the jet (BENCHMARKS.md,
-/// session 10), rounded up.
+/// scratch), rounded up from peak RSS (BENCHMARKS.md, session 10): 90 for the Jet (83
+/// grid bytes), and with combustion's fuel, flame and their temporaries 124–127 (the
+/// explosion, missile_fire; 116–118 grid bytes).
 const BYTES_PER_CELL: f64 = 100.0;
+const BYTES_PER_CELL_FIRE: f64 = 135.0;
 
 /// Refuses a grid that cannot fit in the memory this machine has available, up front,
 /// instead of starting and running the machine out of memory.
@@ -754,7 +756,12 @@ fn refuse_if_too_big(s: &Schedule, scale: f32, max_memory: Option<u64>) -> Resul
         return Ok(());
     }
     let d = s.setup.grid.dims;
-    let need = d.len() as f64 * BYTES_PER_CELL;
+    let per_cell = if s.setup.grid.combustion.is_some() {
+        BYTES_PER_CELL_FIRE
+    } else {
+        BYTES_PER_CELL
+    };
+    let need = d.len() as f64 * per_cell;
     let (available, what) = match max_memory {
         Some(m) => (m as f64, "--max-memory allows"),
         None => match gasfx::sim::window::available_memory() {

@@ -48,7 +48,7 @@ params! {
         boundary_z_max: Side = choice(Side::Open, RESET, "the +z side"),
         sparse: bool = b(false, RESET, "simulate only the part of the box that holds gas: a window of 8³ tiles that follows the gas, particles, sources and emitters; the box may then be far larger (up to 1024³) and costs what the window holds; outside it the air is still at ambient pressure"),
         sparse_tolerance: f32 = f(1e-5, 1e-9, 0.1, "", RESET, "with sparse: a cell holds gas where a channel exceeds this fraction of its maximum"),
-        sparse_padding: i64 = i(8, 1, 256, "cells", RESET, "with sparse: still air kept around what is simulated (beyond a margin of a tile, or what the air crosses in a step; at least a sixteenth of the window's extent as it grows); more keeps the window's open sides farther from the gas, closer to the dense result, for more cells"),
+        sparse_padding: i64 = i(8, 1, 256, "cells", RESET, "with sparse: still air kept around what is simulated (beyond a margin of a tile, or what the air crosses in a step; at least a sixteenth of the extent wanted along the axis as it grows); more keeps the window's open sides farther from the gas, closer to the dense result, for more cells"),
     }
 }
 

@@ -768,11 +768,12 @@ impl GridSolver {
             + self.solid_cells.len() * 4
             + self.fluid.len()
             + self.bases.len() * 4
-            + self
-                .cell_tmp
-                .iter()
-                .map(|t| t.capacity() * 4)
-                .sum::<usize>()
+            // the room each temporary is given (`face_room`), not its capacity, which a
+            // restored state's arrays lack until their first step: the same count
+            // whatever the run's history
+            + self.cell_tmp.iter().filter(|t| !t.is_empty()).count()
+                * face_room(self.params.dims)
+                * 4
             + self.blocked.iter().map(|b| b.len() * 8).sum::<usize>()
     }
 
@@ -1187,7 +1188,9 @@ impl GridSolver {
         std::mem::swap(&mut s.u, nu);
         std::mem::swap(&mut s.v, nv);
         std::mem::swap(&mut s.w, nw);
-        for t in [nu, nv, nw, scratch] {
+        // every temporary back to a cell array with room (with fire the pairs beyond
+        // these hold the old fuel and flame, which a restored state gave exact lengths)
+        for t in self.cell_tmp.iter_mut().filter(|t| !t.is_empty()) {
             fit(t, n, room);
         }
         // a list built once per solid mask: no pass over every cell

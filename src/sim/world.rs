@@ -235,6 +235,8 @@ impl Simulation {
         // the first window holds the sources and emitters, not yet any gas: it is not
         // checked against the memory (the steps' resizes are)
         let _ = sim.fit_window(0, 0.0, false);
+        // output fields on the grid from the start (zeros until the first frame)
+        sim.reset_output();
         sim
     }
 
@@ -357,7 +359,10 @@ impl Simulation {
         let (limit, limit_from) = match self.memory_limit {
             Some(l) => (l, "the job's --max-memory"),
             None => match window::available_memory() {
-                Some(a) => (a + held, "what this machine has available"),
+                Some(a) => (
+                    a + held,
+                    "what this machine has available plus what the grid holds now",
+                ),
                 None => return Ok(()),
             },
         };

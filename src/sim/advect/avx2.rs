@@ -92,8 +92,11 @@ unsafe fn corners<const LOADS: bool>(f: &[f32], b: __m256i, offs: &[usize; 8]) -
         let (a, c) = unsafe {
             if LOADS {
                 // lanes (0, 1 | 2, 3) and (4, 5 | 6, 7), as the gathers lay them out
-                let pair = |l: usize| f.as_ptr().add(lanes[l] as usize + offs[2 * m]) as *const f64;
-                let two = |l: usize| _mm_loadh_pd(_mm_load_sd(pair(l)), pair(l + 1));
+                // (unaligned reads: a pair starts at any f32, not on 8 bytes)
+                let pair = |l: usize| {
+                    (f.as_ptr().add(lanes[l] as usize + offs[2 * m]) as *const f64).read_unaligned()
+                };
+                let two = |l: usize| _mm_set_pd(pair(l + 1), pair(l));
                 (
                     _mm256_castpd_ps(_mm256_set_m128d(two(2), two(0))),
                     _mm256_castpd_ps(_mm256_set_m128d(two(6), two(4))),

@@ -280,10 +280,11 @@ pub struct KernelChoice {
     pub timed: Option<(f64, f64)>,
 }
 
-/// The advection kernel, chosen once per process: `GASFX_ADVECT=gathers|loads|portable`
-/// where set; otherwise the portable code without AVX2, and with it whichever of
-/// gathers and loads runs a small calibration pass faster on this CPU (a few
-/// milliseconds; the results are the same bits either way, only the speed differs).
+/// The advection kernel, chosen once per process, on the first advection:
+/// `GASFX_ADVECT=gathers|loads|portable` where set; otherwise the portable code without
+/// AVX2, and with it whichever of gathers and loads runs a small calibration pass faster
+/// on this CPU (about 4 ms, in the first frame's advection; the results are the same
+/// bits either way, only the speed differs).
 pub fn choice() -> KernelChoice {
     static CHOICE: std::sync::OnceLock<KernelChoice> = std::sync::OnceLock::new();
     *CHOICE.get_or_init(|| {
@@ -293,6 +294,12 @@ pub fn choice() -> KernelChoice {
             Some("gathers") if crate::sim::simd::avx2() => Some(Kernel::Gathers),
             Some("loads") if crate::sim::simd::avx2() => Some(Kernel::Loads),
             _ if !crate::sim::simd::avx2() => Some(Kernel::Portable),
+            Some(v) if !v.is_empty() => {
+                eprintln!(
+                    "gasfx: GASFX_ADVECT={v} is none of gathers, loads, portable; choosing by calibration"
+                );
+                None
+            }
             _ => None,
         };
         match kernel {
