@@ -51,7 +51,8 @@ impl Merged {
             } else if v.len() == n {
                 v.par_iter_mut().for_each(|x| *x = 0.0);
             } else {
-                // a zeroed allocation, not a pass of writes, for a new size
+                // a zeroed allocation, not a pass of writes, for a new size; the old
+                // one freed first, so the two are never held together
                 *v = Vec::new();
                 *v = vec![0.0; n];
             }
@@ -1151,9 +1152,8 @@ impl GridSolver {
                 .iter()
                 .zip(pairs.chunks_exact_mut(2))
                 .map(|((_, src), pair)| {
+                    // (cell arrays already: `new` and the end of this pass leave them so)
                     let (dst, scratch) = pair.split_at_mut(1);
-                    fit(&mut dst[0], n, room);
-                    fit(&mut scratch[0], n, room);
                     advect::Field {
                         src,
                         dst: &mut dst[0],

@@ -232,9 +232,9 @@ impl Simulation {
             setup,
         };
         sim.place_moving_solids();
-        // the first window holds the sources and emitters, not yet any gas: it is not
-        // checked against the memory (the steps' resizes are)
-        let _ = sim.fit_window(0, 0.0, false);
+        // the first window holds the sources and emitters; one past the memory stays a
+        // tile here, and the first step's fit reports it as an error
+        let _ = sim.fit_window(0, 0.0);
         // output fields on the grid from the start (zeros until the first frame)
         sim.reset_output();
         sim
@@ -314,7 +314,8 @@ impl Simulation {
 
     /// Moves a sparse simulation's window to cover what grid step `step` (starting at
     /// `t0`) must simulate (`window::Window::fit`); nothing for a dense one.
-    fn fit_window(&mut self, step: u64, t0: f32, check: bool) -> Result<(), SimError> {
+    /// A window that would outgrow the memory (`check_memory`) is refused.
+    fn fit_window(&mut self, step: u64, t0: f32) -> Result<(), SimError> {
         let Some(sp) = self.setup.grid.sparse else {
             return Ok(());
         };
@@ -339,7 +340,7 @@ impl Simulation {
             margin[2 * a + 1] = margin[2 * a + 1].max(cells(up));
         }
         let to = self.window.fit(&need, bx.dims, margin, sp.padding);
-        if check && to.dims.len() > self.window.dims.len() {
+        if to.dims.len() > self.window.dims.len() {
             self.check_memory(&to)?;
         }
         if to != self.window {
@@ -657,7 +658,7 @@ impl Simulation {
     ) -> Result<(), SimError> {
         self.animate_at(animate, t0, rep.frame)?;
         let t = Instant::now();
-        self.fit_window(step, t0, true)?;
+        self.fit_window(step, t0)?;
         if self.setup.grid.sparse.is_some() {
             rep.grid_seconds += stages.add("window", t);
         }
