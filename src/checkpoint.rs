@@ -6,15 +6,16 @@
 //! File layout (little endian): magic `GASFXCK4`, u32 header length, header JSON (with
 //! the names of the grid's channels present and the window the state covers), the raw f32 payload (grid u, v, w,
 //! pressure, then each channel present in `sim::channels::CHANNELS` order; particle x, v,
-//! density, ref_density, radius, temperature, age, ambient, fuel, flame: the order of
-//! `Particles::scalars`), then the
-//! xxh3-64 of everything before it. A file of an earlier layout (`GASFXCK1` to `GASFXCK3`)
+//! density, ref_density, radius, temperature, age, ambient, then the channels they carry
+//! (also in `CHANNELS` order, named in the header): the order of `Particles::scalars`),
+//! then the xxh3-64 of everything before it. A file of an earlier layout (`GASFXCK1` to
+//! `GASFXCK4`)
 //! is refused as another version's, not skipped as corrupt. The
 //! format is ours because it is only ever read back by the same gasfx build; volumes for
 //! other programs go through the VDB/Mitsuba writers.
 
 use crate::sim::emitter::Emitter;
-use crate::sim::sph::{self, Particles};
+use crate::sim::sph;
 use crate::sim::window::Window;
 use crate::sim::{Simulation, SimulationSetup};
 use glam::Vec3;
@@ -23,10 +24,11 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-const MAGIC: &[u8; 8] = b"GASFXCK4";
+const MAGIC: &[u8; 8] = b"GASFXCK5";
 /// The layouts before the channel list and the particles' `ambient` (1), and before
-/// the fire channels and the particles' fuel and flame (2), and before the window (3).
-const OLD_MAGICS: [&[u8; 8]; 3] = [b"GASFXCK1", b"GASFXCK2", b"GASFXCK3"];
+/// the fire channels and the particles' fuel and flame (2), before the window (3), and
+/// before the particles carried only the channels of their simulation, soot among them (4).
+const OLD_MAGICS: [&[u8; 8]; 4] = [b"GASFXCK1", b"GASFXCK2", b"GASFXCK3", b"GASFXCK4"];
 
 #[derive(Debug, Error)]
 pub enum CheckpointError {
@@ -49,6 +51,8 @@ struct Header {
     particles: usize,
     /// The grid's channels, in the order their values follow the pressure.
     channels: Vec<String>,
+    /// The channels the particles carry, in the order their values follow `ambient`.
+    particle_channels: Vec<String>,
     rngs: Vec<Pcg64Mcg>,
     /// The part of the box the state covers (a sparse simulation's window; the whole
     /// box otherwise).
@@ -102,6 +106,7 @@ pub fn bytes(sim: &Simulation) -> std::io::Result<Vec<u8>> {
         cells: g.dims.len(),
         particles: ps.len(),
         channels: g.scalars.iter().map(|(c, _)| c.name.to_string()).collect(),
+        particle_channels: ps.carried.iter().map(|(c, _)| c.name.to_string()).collect(),
         rngs: sim.emitters.iter().map(|e| e.rng.clone()).collect(),
         window: *sim.window(),
     };
@@ -112,7 +117,7 @@ pub fn bytes(sim: &Simulation) -> std::io::Result<Vec<u8>> {
                 + g.v.len()
                 + g.w.len()
                 + (1 + g.scalars.count()) * g.dims.len()
-                + (6 + Particles::SCALARS) * ps.len()),
+                + (2 * 3 + ps.scalars().len()) * ps.len()),
     );
     buf.extend_from_slice(MAGIC);
     buf.extend_from_slice(&(head.len() as u32).to_le_bytes());
@@ -209,6 +214,11 @@ pub fn restore_bytes(
             .scalars
             .iter()
             .map(|(c, _)| c.name))
+        || !header.particle_channels.iter().map(String::as_str).eq(sim
+            .particles
+            .carried
+            .iter()
+            .map(|(c, _)| c.name))
     {
         return Err(CheckpointError::Mismatch {
             path: path.to_path_buf(),
@@ -240,8 +250,9 @@ pub fn restore_bytes(
         .ok_or_else(|| bad("particle count out of range"))?;
     let x = to_vec3(take(np3)?);
     let v = to_vec3(take(np3)?);
-    let mut rest = Vec::with_capacity(Particles::SCALARS);
-    for _ in 0..Particles::SCALARS {
+    let count = sim.particles.scalars().len();
+    let mut rest = Vec::with_capacity(count);
+    for _ in 0..count {
         rest.push(take(np)?);
     }
     if !payload.is_empty() {

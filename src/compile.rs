@@ -6,7 +6,7 @@ use crate::graph::{ErrorKind, Graph, GraphError, Node, PortType};
 use crate::nodes::{self, Cx, Output, Value};
 use crate::render::RenderParams;
 use crate::sim::SimulationSetup;
-use crate::sim::channels::{CHANNELS, Channel};
+use crate::sim::channels::{CHANNELS, Channel, Export, Presence};
 use crate::volume::{Clip, Storage};
 use std::fmt::Write as _;
 
@@ -78,7 +78,7 @@ impl VolumeOutput {
             storage: Storage::default(),
             channels: CHANNELS
                 .iter()
-                .filter(|c| c.exported)
+                .filter(|c| c.export != Export::No)
                 .map(|c| c.channel)
                 .collect(),
             velocity: true,
@@ -349,8 +349,21 @@ impl Schedule {
         if let Some(c) = &s.grid.combustion {
             let _ = writeln!(
                 o,
-                "     combustion on the grid and the particles: fuel burns at >= {} K (rate {}/s) into heat {} K, smoke {}, flame {} (lifetime {} s), expansion {} per fuel; channels fuel, flame",
-                c.ignition, c.burn_rate, c.heat, c.smoke, c.flame, c.flame_lifetime, c.expansion
+                "     combustion on the grid and the particles: fuel burns at >= {} K (rate {}/s) into heat {} K, smoke {}, soot {}, flame {} (lifetime {} s), expansion {} per fuel; channels {}",
+                c.ignition,
+                c.burn_rate,
+                c.heat,
+                c.smoke,
+                c.soot,
+                c.flame,
+                c.flame_lifetime,
+                c.expansion,
+                CHANNELS
+                    .iter()
+                    .filter(|c| c.presence == Presence::Fire)
+                    .map(|c| c.name)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
         match &s.sph {

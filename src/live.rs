@@ -6,6 +6,7 @@
 use crate::checkpoint::Retention;
 use crate::compile::Schedule;
 use crate::runtime::{Executor, Job, Resume, run_job};
+use crate::sim::channels::{Channel, Channels, Presence};
 use crate::sim::{Dims, FrameReport};
 use glam::Vec3;
 use std::collections::VecDeque;
@@ -31,9 +32,10 @@ pub struct FrameView {
     pub density: Vec<f32>,
     /// Solid cells (1) of the grid; shared by every frame of one reset.
     pub solid: Arc<Vec<u8>>,
-    /// Merged temperature and flame per cell, for the flame's light; empty unless the
-    /// graph burns.
-    pub fire: Vec<[f32; 2]>,
+    /// The other merged channels the renderers shade (`ChannelSpec::shaded`: the
+    /// temperature, flame and soot), where the graph burns (without fire the viewport
+    /// draws the density alone); none otherwise.
+    pub fields: Channels,
     /// SPH particles: position and speed.
     pub particles: Vec<[f32; 4]>,
     /// Wall seconds the worker spent on the step.
@@ -57,17 +59,16 @@ impl FrameView {
             },
             density: exec.sim.merged_density().to_vec(),
             solid: solid.clone(),
-            fire: {
-                let m = exec.sim.merged();
-                if m.flame.is_empty() {
-                    Vec::new()
-                } else {
-                    m.temperature
-                        .iter()
-                        .zip(&m.flame)
-                        .map(|(t, f)| [*t, *f])
-                        .collect()
+            fields: {
+                let m = &exec.sim.merged().fields;
+                let burns = m.iter().any(|(s, _)| s.presence == Presence::Fire);
+                let mut f = Channels::with(0, |s| {
+                    burns && s.shaded && s.channel != Channel::Smoke && m.has(s.channel)
+                });
+                for (s, v) in f.iter_mut() {
+                    v.clone_from(&m[s.channel]);
                 }
+                f
             },
             particles: p
                 .x
@@ -82,7 +83,7 @@ impl FrameView {
     /// Memory the frame holds (the solid mask is shared and not counted).
     pub fn bytes(&self) -> usize {
         self.density.len() * 4
-            + self.fire.len() * 8
+            + self.fields.iter().map(|(_, v)| v.len() * 4).sum::<usize>()
             + self.particles.len() * 16
             + std::mem::size_of::<Self>()
     }
@@ -510,7 +511,7 @@ mod tests {
                 domain: (Vec3::ZERO, Vec3::ONE),
                 density: vec![n as f32; d.len()],
                 solid: Arc::new(vec![0; d.len()]),
-                fire: Vec::new(),
+                fields: Default::default(),
                 particles: vec![[0.0; 4]; 3],
                 step_seconds: 0.0,
             })

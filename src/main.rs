@@ -742,10 +742,11 @@ fn run(a: RunArgs) -> Result<()> {
 
 /// Bytes a running simulation holds per grid cell (fields, the pressure hierarchy,
 /// scratch), rounded up from peak RSS (BENCHMARKS.md, session 10): 90 for the Jet (83
-/// grid bytes), and with combustion's fuel, flame and their temporaries 124–127 (the
-/// explosion, missile_fire; 116–118 grid bytes).
+/// grid bytes), and with combustion's fuel, flame, soot and their temporaries 140 (the
+/// explosion, 8 frames: 165 MB for 1.18 M cells; 132 grid bytes; it was 124 before the
+/// soot channel).
 const BYTES_PER_CELL: f64 = 100.0;
-const BYTES_PER_CELL_FIRE: f64 = 135.0;
+const BYTES_PER_CELL_FIRE: f64 = 150.0;
 
 /// Refuses a grid that cannot fit in the memory this machine has available, up front,
 /// instead of starting and running the machine out of memory.

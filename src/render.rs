@@ -1,12 +1,14 @@
 //! CPU volume ray-marcher: turns one frame's smoke, temperature and solids into an sRGB image.
 
 use crate::sim::Dims;
+use crate::sim::channels::{COUNT, Channel};
 use glam::Vec3;
 use image::RgbImage;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// A read-only view of one frame's volume.
+#[derive(Clone, Copy)]
 pub struct Volume<'a> {
     pub dims: Dims,
     /// Cell size, metres.
@@ -21,12 +23,61 @@ pub struct Volume<'a> {
     pub box_size: f32,
     /// Merged smoke density, len = dims.len().
     pub density: &'a [f32],
-    /// Kelvin above ambient, for emission.
-    pub temperature: Option<&'a [f32]>,
-    /// Flame (combustion), for emission in the blackbody colour of `temperature`.
-    pub flame: Option<&'a [f32]>,
+    /// The other channels the renderer shades (`ChannelSpec::shaded`), by
+    /// `Channel::index`, None where absent: the temperature (kelvin above ambient, for
+    /// emission), the flame (combustion: emission in the blackbody colour of the
+    /// temperature) and soot (extinction scattering with `soot_color`). See [`shaded`].
+    pub channels: Shaded<'a>,
     /// 1 = solid obstacle cell, drawn as a grey surface.
     pub solid: Option<&'a [u8]>,
+}
+
+/// A volume's shaded channels by `Channel::index`.
+pub type Shaded<'a> = [Option<&'a [f32]>; COUNT];
+
+/// The shaded channels of a list of (channel, values).
+pub fn shaded<'a>(list: &[(Channel, &'a [f32])]) -> Shaded<'a> {
+    let mut s = [None; COUNT];
+    for &(c, v) in list {
+        s[c.index()] = Some(v);
+    }
+    s
+}
+
+impl<'a> Volume<'a> {
+    /// The values of shaded channel `c`, None where absent.
+    pub fn channel(&self, c: Channel) -> Option<&'a [f32]> {
+        self.channels[c.index()]
+    }
+}
+
+/// Smoke and soot both absorb and scatter: the march's density is their sum (`soot`
+/// then keeps the soot's share, which scatters with `soot_color`). The summed density
+/// of `vol`, or None where it has no soot (the density alone is then marched, as without
+/// combustion).
+fn extinction(vol: &Volume) -> Option<Vec<f32>> {
+    let n = vol.density.len();
+    let soot = vol.channel(Channel::Soot).filter(|s| s.len() >= n)?;
+    if !soot[..n].par_iter().any(|&s| s > 0.0) {
+        return None;
+    }
+    Some(
+        vol.density
+            .par_iter()
+            .zip(&soot[..n])
+            .map(|(d, s)| d + s.max(0.0))
+            .collect(),
+    )
+}
+
+/// `vol` with the density `ext` made (smoke + soot), or without its soot where none.
+fn marched<'b>(vol: &Volume<'b>, ext: &'b Option<Vec<f32>>) -> Volume<'b> {
+    let mut v = *vol;
+    match ext {
+        Some(e) => v.density = e,
+        None => v.channels[Channel::Soot.index()] = None,
+    }
+    v
 }
 
 /// How to light, shade and photograph a volume. Colours are linear RGB.
@@ -59,6 +110,9 @@ pub struct RenderParams {
     pub albedo: f32,
     /// Tint of the scattered light. Default (0.92, 0.92, 0.95).
     pub smoke_color: Vec3,
+    /// Single-scattering albedo of soot (the soot channel), per colour: soot absorbs
+    /// as smoke does per unit density but scatters this much. Default (0.2, 0.19, 0.18).
+    pub soot_color: Vec3,
     /// Emitted radiance per metre of gas at `emission_temperature` (0 = off). Default 0.
     pub emission: f32,
     /// Temperature above ambient (K) of the hottest, yellow-white colour. Default 1000.
@@ -99,6 +153,7 @@ impl Default for RenderParams {
             density_scale: 8.0,
             albedo: 0.9,
             smoke_color: Vec3::new(0.92, 0.92, 0.95),
+            soot_color: Vec3::new(0.2, 0.19, 0.18),
             emission: 0.0,
             emission_temperature: 1000.0,
             flame_intensity: 50.0,
@@ -149,7 +204,9 @@ pub fn render(vol: &Volume, p: &RenderParams) -> RgbImage {
     if p.width == 0 || p.height == 0 {
         return img;
     }
-    let scene = Scene::new(vol, p);
+    let ext = extinction(vol);
+    let vol = marched(vol, &ext);
+    let scene = Scene::new(&vol, p);
     let cam = Camera::new(p);
     // Every pixel depends only on its own coordinates: the image is the same for any split.
     img.par_chunks_mut(p.width as usize * 3)
@@ -190,7 +247,9 @@ pub const FAR_DEPTH: f32 = 1e10;
 /// for compositing over a plate.
 pub fn render_passes(vol: &Volume, p: &RenderParams, backdrop: bool) -> Passes {
     let (w, h) = (p.width as usize, p.height as usize);
-    let scene = Scene::new(vol, p);
+    let ext = extinction(vol);
+    let vol = marched(vol, &ext);
+    let scene = Scene::new(&vol, p);
     let cam = Camera::new(p);
     let px: Vec<Shade> = (0..w * h)
         .into_par_iter()
@@ -240,7 +299,9 @@ pub fn transmittance_volume(vol: &Volume, p: &RenderParams, divisor: usize) -> (
     if !valid(vol) {
         return (cd, vec![1.0; cd.len()]);
     }
-    (cd, Coarse::new(vol, p, div).transmittance(light_dir(p)))
+    let ext = extinction(vol);
+    let vol = marched(vol, &ext);
+    (cd, Coarse::new(&vol, p, div).transmittance(light_dir(p)))
 }
 
 fn valid(vol: &Volume) -> bool {
@@ -643,6 +704,8 @@ struct Prepared<'a> {
     temperature: Option<Field<'a>>,
     flame: Option<Field<'a>>,
     flame_colour: FlameColour,
+    /// The soot's share of `density` (which is smoke + soot), where there is soot.
+    soot: Option<Field<'a>>,
     solid: Option<&'a [u8]>,
     /// Per BLOCK³ block: can a sample inside it see non-negligible gas?
     occ: Vec<bool>,
@@ -660,11 +723,15 @@ impl<'a> Prepared<'a> {
         let n = d.len();
         let flame_colour = FlameColour::new(p);
         let flame = vol
-            .flame
+            .channel(Channel::Flame)
             .filter(|f| f.len() >= n && flame_colour.scale > 0.0)
             .map(|f| Field::new(d, f));
+        let soot = vol
+            .channel(Channel::Soot)
+            .filter(|f| f.len() >= n)
+            .map(|f| Field::new(d, f));
         let temperature = vol
-            .temperature
+            .channel(Channel::Temperature)
             .filter(|t| t.len() >= n && (p.emission > 0.0 || flame.is_some()));
         let temperature = temperature.map(|t| Field::new(d, t));
         let solid = vol.solid.filter(|s| s.len() >= n);
@@ -719,6 +786,7 @@ impl<'a> Prepared<'a> {
             temperature,
             flame,
             flame_colour,
+            soot,
             solid,
             occ,
             bdims: bd,
@@ -898,6 +966,7 @@ impl<'a> Scene<'a> {
         let h = p.step.max(0.05) * v.dx;
         let sigma_k = p.density_scale.max(0.0);
         let scatter = p.smoke_color * p.albedo * sigma_k;
+        let soot_scatter = p.soot_color * sigma_k;
         let light = self.light_rad * henyey_greenstein(rd.dot(self.light));
         let inv_te = 1.0 / p.emission_temperature.max(1e-6);
         // Sample positions in fine and coarse cell-centre units are linear in t.
@@ -956,14 +1025,22 @@ impl<'a> Scene<'a> {
                 kb = (ka.0 + knot, shadow.sample(s0 + sd * (ka.0 + knot)));
             }
             let lt = ka.1 + (kb.1 - ka.1) * ((ts - ka.0) / knot);
-            let source = scatter * rho * (light * lt + self.amb_rad) + emit;
+            // rho is smoke + soot; each scatters with its own albedo
+            let scattering = match v.soot {
+                Some(sf) => {
+                    let rs = sf.sample(gc).clamp(0.0, rho);
+                    scatter * (rho - rs) + soot_scatter * rs
+                }
+                None => scatter * rho,
+            };
+            let source = scattering * (light * lt + self.amb_rad) + emit;
             let x = sigma * seg;
             let st = (-x).exp();
             // Exact integral of a constant source over the segment: (1 − e^{−σs}) / σ.
             let w = if x > 1e-5 { (1.0 - st) / sigma } else { seg };
             l += source * (trans * w);
             emission += emit * (trans * w);
-            direct += scatter * rho * light * lt * (trans * w);
+            direct += scattering * light * lt * (trans * w);
             let absorbed = trans * (1.0 - st);
             depth_sum += absorbed * ts;
             opacity += absorbed;
@@ -1045,9 +1122,60 @@ mod tests {
             ground: 0.0,
             box_size: extent(dims, dx).max_element(),
             density,
-            temperature: None,
-            flame: None,
+            channels: [None; COUNT],
             solid: None,
+        }
+    }
+
+    /// Soot absorbs per unit density as smoke does and scatters with its own albedo: a
+    /// blob of soot has the alpha of the same blob of smoke, is darker with a dark
+    /// soot_color, and is the same picture when soot_color is the smoke's scattering
+    /// (smoke_color × albedo); half smoke, half soot lies between the two.
+    #[test]
+    fn soot_absorbs_as_smoke_does_and_scatters_its_own_albedo() {
+        let n = 24;
+        let b = blob(n, Vec3::splat(0.5), 0.2, 0.08, false);
+        let zero = vec![0.0; b.len()];
+        let half: Vec<f32> = b.iter().map(|x| 0.5 * x).collect();
+        let p = small(40, 30, false);
+        let with_soot = |smoke: &[f32], soot: &[f32], p: &RenderParams| {
+            let mut v = vol(n, smoke);
+            v.channels = shaded(&[(Channel::Soot, soot)]);
+            render_passes(&v, p, false)
+        };
+        let smoke = render_passes(&vol(n, &b), &p, false);
+        let soot = with_soot(&zero, &b, &p);
+        let mixed = with_soot(&half, &half, &p);
+        let sum = |ps: &Passes, k: usize| ps.rgba.iter().map(|c| c[k] as f64).sum::<f64>();
+        let (a_smoke, a_soot, a_mixed) = (sum(&smoke, 3), sum(&soot, 3), sum(&mixed, 3));
+        assert!(a_smoke > 1.0, "the blob is seen: {a_smoke}");
+        for a in [a_soot, a_mixed] {
+            assert!(
+                (a - a_smoke).abs() < 1e-4 * a_smoke,
+                "alpha {a} vs {a_smoke}"
+            );
+        }
+        let (l_smoke, l_soot, l_mixed) = (sum(&smoke, 1), sum(&soot, 1), sum(&mixed, 1));
+        assert!(
+            l_soot < 0.4 * l_smoke,
+            "soot is dark: {l_soot} vs {l_smoke}"
+        );
+        assert!(
+            l_soot < l_mixed && l_mixed < l_smoke,
+            "{l_soot} {l_mixed} {l_smoke}"
+        );
+        let white = RenderParams {
+            soot_color: p.smoke_color * p.albedo,
+            ..p.clone()
+        };
+        let same = with_soot(&zero, &b, &white);
+        for (x, y) in same.rgba.iter().zip(&smoke.rgba) {
+            for k in 0..4 {
+                assert!(
+                    (x[k] - y[k]).abs() <= 1e-5 * (1.0 + y[k].abs()),
+                    "{x:?} vs {y:?}"
+                );
+            }
         }
     }
 
@@ -1158,8 +1286,7 @@ mod tests {
         let d = blob(n, Vec3::splat(0.5), 0.15, 0.2, false);
         let temp = blob(n, Vec3::splat(0.5), 0.15, 1000.0, false);
         let hot = Volume {
-            temperature: Some(&temp),
-            flame: None,
+            channels: shaded(&[(Channel::Temperature, &temp)]),
             ..vol(n, &d)
         };
         let off = px(&hot, &p, 10, 10);
@@ -1226,8 +1353,7 @@ mod tests {
         let n = 32;
         let (d, t, s) = busy_scene(n);
         let v = Volume {
-            temperature: Some(&t),
-            flame: None,
+            channels: shaded(&[(Channel::Temperature, &t)]),
             solid: Some(&s),
             ..vol(n, &d)
         };
@@ -1299,8 +1425,7 @@ mod tests {
         let n = 8;
         let (d, t, s) = busy_scene(n);
         let v = Volume {
-            temperature: Some(&t),
-            flame: None,
+            channels: shaded(&[(Channel::Temperature, &t)]),
             solid: Some(&s),
             ..vol(n, &d)
         };
@@ -1359,8 +1484,7 @@ mod tests {
         assert!(transmittance_volume(&e, &hot, 2).1.is_empty());
         let short = Volume {
             density: &d[..10],
-            temperature: Some(&t[..3]),
-            flame: None,
+            channels: shaded(&[(Channel::Temperature, &t[..3])]),
             solid: Some(&s[..1]),
             ..vol(4, &d)
         };
@@ -1369,8 +1493,7 @@ mod tests {
         let single = Volume {
             dims: Dims::new(1, 1, 1),
             dx: 1.0,
-            temperature: Some(&one),
-            flame: None,
+            channels: shaded(&[(Channel::Temperature, &one)]),
             ..vol(1, &one)
         };
         let mut odd = hot.clone();

@@ -1,8 +1,9 @@
 //! Render caches: per frame, only what the outputs draw, so that render tasks need no
-//! full simulation state. The merged density and temperature (and with combustion the
-//! flame and fuel), the solid cells, and only where an output asks for them the grid's
-//! own channels (an output that leaves the particles out) and the face velocities (a VDB
-//! with `vel`).
+//! full simulation state. The merged output field of every channel present (density,
+//! temperature, and with combustion fuel, flame and soot: `sim::channels::CHANNELS`
+//! order, under their merged names), the solid cells, and only where an output asks for
+//! them the grid's own channels (`grid.<name>`, for an output that leaves the particles
+//! out) and the face velocities (a VDB with `vel`).
 //!
 //! File layout (little endian): magic `GASFXRC2`, u32 header length, header JSON (frame,
 //! setup hash, cells, the window they cover, the fields in order), the lz4 block (`lz4_flex`, size prepended) of
@@ -12,7 +13,7 @@
 use crate::checkpoint::{CheckpointError, cache_dir, frames_named, open, setup_hash, take_f32};
 use crate::compile::{Schedule, VolumeFormat};
 use crate::runtime::Executor;
-use crate::sim::channels::Channel;
+use crate::sim::channels::{Channel, Channels};
 use crate::sim::grid::Merged;
 use crate::sim::window::Window;
 use serde::{Deserialize, Serialize};
@@ -40,19 +41,15 @@ pub fn frames_on_disk(out: &Path) -> Vec<i64> {
     frames_named(out, "render.", ".gfxr")
 }
 
-/// The fields a schedule's outputs draw, in payload order (the solids follow).
-fn fields(s: &Schedule, fire: bool) -> Vec<String> {
-    let mut f: Vec<String> = vec!["density".into(), "temperature".into()];
-    if fire {
-        f.extend(["flame".into(), "fuel".into()]);
-    }
+/// The fields a schedule's outputs draw for a simulation with the grid channels `grid`,
+/// in payload order (the solids follow).
+fn fields(s: &Schedule, grid: &Channels) -> Vec<String> {
+    let present = || grid.iter().map(|(c, _)| c);
+    let mut f: Vec<String> = present().map(|c| c.merged_name.to_string()).collect();
     let grid_only = s.images.iter().any(|i| !i.include_particles)
         || s.volumes.iter().any(|v| !v.include_particles);
     if grid_only {
-        f.extend(["grid.smoke", "grid.temperature"].map(String::from));
-        if fire {
-            f.extend(["grid.flame", "grid.fuel"].map(String::from));
-        }
+        f.extend(present().map(|c| format!("grid.{}", c.name)));
     }
     if s.volumes
         .iter()
@@ -71,18 +68,17 @@ fn grid_channel(name: &str) -> Option<Channel> {
 pub fn bytes(exec: &Executor) -> Vec<u8> {
     let sim = &exec.sim;
     let m = sim.merged();
-    let names = fields(&exec.schedule, !m.flame.is_empty());
+    let names = fields(&exec.schedule, &sim.grid.scalars);
     let mut raw = Vec::new();
     for n in &names {
         let v: &[f32] = match n.as_str() {
-            "density" => &m.density,
-            "temperature" => &m.temperature,
-            "flame" => &m.flame,
-            "fuel" => &m.fuel,
             "u" => &sim.grid.u,
             "v" => &sim.grid.v,
             "w" => &sim.grid.w,
-            other => &sim.grid.scalars[grid_channel(other).expect("fields() names channels")],
+            other => match Channel::merged_named(other) {
+                Some(c) => &m.fields[c],
+                None => &sim.grid.scalars[grid_channel(other).expect("fields() names channels")],
+            },
         };
         for x in v {
             raw.extend_from_slice(&x.to_le_bytes());
@@ -129,7 +125,7 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
     if header.setup_hash != setup_hash(sim.identity())
         || !sim.takes_window(&window)
         || header.cells != window.dims.len()
-        || header.fields != fields(&exec.schedule, sim.grid.scalars.has(Channel::Flame))
+        || header.fields != fields(&exec.schedule, &sim.grid.scalars)
     {
         return Err(CheckpointError::Mismatch {
             path: path.to_path_buf(),
@@ -146,22 +142,23 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
     let mut take = |n: usize| take_f32(&mut rest, n).ok_or_else(|| bad("payload cut short"));
     let wd = window.dims;
     let n = wd.len();
-    let mut merged = Merged::default();
+    let mut merged = Merged {
+        fields: Channels::with(0, |s| sim.grid.scalars.has(s.channel)),
+    };
     let mut grid = Vec::new();
     let mut faces = Vec::new();
     for name in &header.fields {
         match name.as_str() {
-            "density" => merged.density = take(n)?,
-            "temperature" => merged.temperature = take(n)?,
-            "flame" => merged.flame = take(n)?,
-            "fuel" => merged.fuel = take(n)?,
             "u" => faces.push(take(wd.face(0).len())?),
             "v" => faces.push(take(wd.face(1).len())?),
             "w" => faces.push(take(wd.face(2).len())?),
-            other => grid.push((
-                grid_channel(other).ok_or_else(|| bad("unknown field"))?,
-                take(n)?,
-            )),
+            other => match Channel::merged_named(other) {
+                Some(c) => merged.fields[c] = take(n)?,
+                None => grid.push((
+                    grid_channel(other).ok_or_else(|| bad("unknown field"))?,
+                    take(n)?,
+                )),
+            },
         }
     }
     if rest.len() != n {

@@ -6,7 +6,7 @@ use crate::compile::{ImageFormat, ImageOutput, Schedule, VolumeFormat, VolumeOut
 use crate::export;
 use crate::render::{self, Volume};
 use crate::render_cache;
-use crate::sim::channels::Channel;
+use crate::sim::channels::{CHANNELS, Channel};
 use crate::sim::{FrameReport, SimError, Simulation};
 use crate::volume;
 use std::ops::ControlFlow;
@@ -133,8 +133,8 @@ impl Executor {
     }
 
     /// One frame of a VDB output in memory: `density` and the output's channels, the
-    /// density-like ones (density, flame, fuel) clipped at the output's tolerance, the
-    /// others (temperature, vel) active where density or flame is.
+    /// density-like ones (density, fuel, flame, soot) clipped at the output's tolerance,
+    /// the others (temperature, vel) active where a support channel is.
     pub fn vdb_frame(
         &self,
         out: &VolumeOutput,
@@ -154,15 +154,17 @@ impl Executor {
             Active::Above(t) => v > t,
             _ => v != 0.0,
         };
-        let (d_active, flame) = (
-            clipped(density),
-            self.channel_for(Channel::Flame, out.include_particles),
-        );
-        let f_active = flame.map(clipped);
+        // temperature and velocity are active where a support channel is (the density,
+        // flame and soot: the visible gas)
+        let d_active = clipped(density);
+        let supports: Vec<(&[f32], Active)> = CHANNELS
+            .iter()
+            .filter(|s| s.support && s.channel != Channel::Smoke)
+            .filter_map(|s| self.channel_for(s.channel, out.include_particles))
+            .map(|v| (v, clipped(v)))
+            .collect();
         let support: Vec<bool> = (0..density.len())
-            .map(|c| {
-                on(d_active, density[c]) || flame.zip(f_active).is_some_and(|(f, a)| on(a, f[c]))
-            })
+            .map(|c| on(d_active, density[c]) || supports.iter().any(|&(v, a)| on(a, v[c])))
             .collect();
         let mut grids = vec![VdbGrid {
             name: "density",
@@ -245,8 +247,12 @@ impl Executor {
             ground: self.schedule.setup.grid.origin.y,
             box_size: self.schedule.setup.grid.extent().max_element(),
             density: self.density_for(out.include_particles),
-            temperature: self.channel_for(Channel::Temperature, out.include_particles),
-            flame: self.channel_for(Channel::Flame, out.include_particles),
+            channels: std::array::from_fn(|k| {
+                let s = &CHANNELS[k];
+                (s.shaded && s.channel != Channel::Smoke)
+                    .then(|| self.channel_for(s.channel, out.include_particles))
+                    .flatten()
+            }),
             solid: Some(&self.sim.grid.solid),
         }
     }

@@ -16,6 +16,7 @@ fn combustion() -> Combustion {
         burn_rate: 6.0,
         heat: 800.0,
         smoke: 0.5,
+        soot: 0.25,
         flame: 1.5,
         flame_lifetime: 0.2,
         expansion: 0.0,
@@ -47,7 +48,7 @@ fn total(v: &[f32]) -> f64 {
 }
 
 #[test]
-fn burnt_fuel_becomes_heat_smoke_and_flame_in_the_stated_amounts() {
+fn burnt_fuel_becomes_heat_smoke_soot_and_flame_in_the_stated_amounts() {
     let cb = combustion();
     let (gp, mut s, cells) = block(300.0, cb);
     let fuel0 = total(&s.scalars[Channel::Fuel]);
@@ -76,6 +77,11 @@ fn burnt_fuel_becomes_heat_smoke_and_flame_in_the_stated_amounts() {
         (smoke - cb.smoke as f64 * burnt).abs() < 1e-5 * smoke,
         "{smoke}"
     );
+    let soot = total(&s.scalars[Channel::Soot]);
+    assert!(
+        (soot - cb.soot as f64 * burnt).abs() < 1e-5 * soot,
+        "{soot}"
+    );
     // flame is made, then fades over the step with its lifetime
     let flame = total(&s.scalars[Channel::Flame]);
     let fade = (-gp.dt / cb.flame_lifetime).exp() as f64;
@@ -96,6 +102,7 @@ fn fuel_below_the_ignition_temperature_does_not_burn() {
     );
     assert_eq!(total(&s.scalars[Channel::Flame]), 0.0);
     assert_eq!(total(&s.scalars[Channel::Smoke]), 0.0);
+    assert_eq!(total(&s.scalars[Channel::Soot]), 0.0);
 }
 
 #[test]
@@ -145,21 +152,28 @@ fn burning_gas_expands_at_the_stated_rate() {
 
 /// The explosion's hot, fuel-laden particles (conversion threshold 0, so all stay particles):
 /// each burns, its temperature rising by exactly heat × the fuel it burnt, and carries
-/// flame; the merged output shows the particles' flame and heat.
+/// flame and soot (soot × the fuel it burnt); the merged output shows the particles'
+/// flame, soot and heat.
 #[test]
 fn particles_burn_and_their_fire_reaches_the_output() {
     let g = gasfx::graph::load_file(std::path::Path::new(&graph("explosion"))).unwrap();
     let mut setup: SimulationSetup = gasfx::compile::compile(&g, "explosion", 0.5).unwrap().setup;
     // convert nothing (the splat needs the converter's alpha)
     setup.coupling.convert.as_mut().unwrap().threshold = 0.0;
-    let cb = setup.grid.combustion.expect("the explosion burns");
+    setup
+        .grid
+        .combustion
+        .as_mut()
+        .expect("the explosion burns")
+        .soot = 0.3;
+    let cb = setup.grid.combustion.unwrap();
     let (t0, fuel0) = (setup.emitters[0].temperature, setup.emitters[0].fuel);
     let mut sim = Simulation::new(setup);
     let r = sim.step_frame().unwrap();
     assert_eq!(r.particles, 1500, "{r:?}");
     let ps = &sim.particles;
     for i in 0..ps.len() {
-        let burnt = fuel0 - ps.fuel[i];
+        let burnt = fuel0 - ps.carried[Channel::Fuel][i];
         assert!(burnt > 0.0, "particle {i} burnt nothing");
         let rise = ps.temperature[i] - t0;
         assert!(
@@ -167,24 +181,37 @@ fn particles_burn_and_their_fire_reaches_the_output() {
             "particle {i}: {rise} vs {}",
             cb.heat * burnt
         );
-        assert!(ps.flame[i] > 0.0 && ps.flame[i] <= cb.flame * burnt);
+        let flame = ps.carried[Channel::Flame][i];
+        assert!(flame > 0.0 && flame <= cb.flame * burnt);
+        let soot = ps.carried[Channel::Soot][i];
+        assert!(
+            (soot - cb.soot * burnt).abs() <= 1e-5 * soot,
+            "particle {i}: soot {soot} vs {}",
+            cb.soot * burnt
+        );
     }
     let m = sim.merged();
-    assert!(
-        total(&m.flame) > 0.0,
-        "the particles' flame is in the output"
-    );
+    for c in [Channel::Flame, Channel::Soot] {
+        assert!(
+            total(m.channel(c).unwrap()) > 0.0,
+            "the particles' {} is in the output",
+            c.name()
+        );
+    }
     assert_eq!(
         total(&sim.grid.scalars[Channel::Flame]),
         0.0,
         "none of it on the grid"
     );
-    let hottest = m.temperature.iter().cloned().fold(0.0f32, f32::max);
+    let hottest = m.fields[Channel::Temperature]
+        .iter()
+        .cloned()
+        .fold(0.0f32, f32::max);
     assert!(hottest > t0, "{hottest}");
 }
 
-/// A converted particle gives the grid all its fuel and flame (like its smoke, eq 14):
-/// Σ over the cells = its fuel (flame) × m.
+/// A converted particle gives the grid all its fuel, flame and soot (like its smoke, eq
+/// 14): Σ over the cells = its fuel (flame, soot) × m.
 #[test]
 fn conversion_carries_the_particles_fuel_and_flame_into_the_grid() {
     use gasfx::sim::coupling::{ConvertParams, Masses, convert_particle};
@@ -192,15 +219,16 @@ fn conversion_carries_the_particles_fuel_and_flame_into_the_grid() {
     let mut gp = GridParams::new(d, 0.02);
     gp.combustion = Some(combustion());
     let mut g = GridState::with_fire(d, true);
-    let mut ps = gasfx::sim::sph::Particles::default();
+    let mut ps = gasfx::sim::sph::Particles::with_fire(true);
     ps.push(
         Vec3::new(0.113, 0.121, 0.097),
         Vec3::new(0.5, 0.2, 0.0),
         0.02,
         200.0,
     );
-    ps.fuel[0] = 0.7;
-    ps.flame[0] = 0.3;
+    ps.carried[Channel::Fuel][0] = 0.7;
+    ps.carried[Channel::Flame][0] = 0.3;
+    ps.carried[Channel::Soot][0] = 0.2;
     let cp = ConvertParams {
         threshold: 5.0,
         rt: 0.03,
@@ -217,6 +245,8 @@ fn conversion_carries_the_particles_fuel_and_flame_into_the_grid() {
     let flame = total(&g.scalars[Channel::Flame]);
     assert!((fuel - 1.4).abs() < 1e-6, "{fuel}");
     assert!((flame - 0.6).abs() < 1e-6, "{flame}");
+    let soot = total(&g.scalars[Channel::Soot]);
+    assert!((soot - 0.4).abs() < 1e-6, "{soot}");
     let smoke = total(&g.scalars[Channel::Smoke]);
     assert!((smoke - 0.8).abs() < 1e-6, "{smoke}");
 }

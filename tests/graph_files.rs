@@ -196,8 +196,12 @@ fn shipped_graphs_are_in_the_current_format() {
     let src = std::fs::read_to_string(common::repo_path("graphs/arch.ron")).unwrap();
     std::fs::write(
         &old,
-        src.replace("version: 4", "version: 2")
-            .replace("                \"fuel\": 0.0,\n", ""),
+        src.replace(
+            &format!("version: {}", graph::document::FORMAT_VERSION),
+            "version: 2",
+        )
+        .replace("                \"fuel\": 0.0,\n", "")
+        .replace("                \"soot_color\": (0.2, 0.19, 0.18),\n", ""),
     )
     .unwrap();
     let o = common::run(&["upgrade", "--check", old.to_str().unwrap()]);

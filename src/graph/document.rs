@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize, Serializer};
 use std::collections::BTreeMap;
 
 /// The newest file format this program reads and writes.
-pub const FORMAT_VERSION: u32 = 4;
+pub const FORMAT_VERSION: u32 = 5;
 
 /// Parameters version 3 added (fire, EXR and sparse VDB): a file of an older version
 /// gets each one's default, which is what the older program did (no fuel, no flame
@@ -51,6 +51,9 @@ const ADDED_IN_4: &[(&str, &str)] = &[
     ("grid", "sparse_tolerance"),
     ("grid", "sparse_padding"),
 ];
+
+/// Parameters version 5 added (soot): their defaults make none, as older files had.
+const ADDED_IN_5: &[(&str, &str)] = &[("combustion", "soot"), ("render", "soot_color")];
 
 /// A parameter value as it stands in a file.
 fn to_ron(v: &ParamValue) -> ron::Value {
@@ -88,7 +91,7 @@ fn migrate(fg: &mut FileGraph) {
         let Some(spec) = find_spec(&n.kind) else {
             continue; // the loader reports the unknown kind
         };
-        let added = [(3, ADDED_IN_3), (4, ADDED_IN_4)]
+        let added = [(3, ADDED_IN_3), (4, ADDED_IN_4), (5, ADDED_IN_5)]
             .into_iter()
             .filter(|(v, _)| fg.version < *v)
             .flat_map(|(_, list)| list.iter());

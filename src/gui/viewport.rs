@@ -5,6 +5,7 @@
 
 use crate::live::FrameView;
 use crate::render::{self, RenderParams, Volume};
+use crate::sim::channels::{CHANNELS, Channel};
 use eframe::egui::{self, Color32, Pos2, Rect, Sense, Stroke};
 use eframe::egui_wgpu::{self, CallbackTrait, wgpu};
 use glam::{Mat4, Vec3, Vec4};
@@ -348,7 +349,7 @@ impl Paint {
             height: size[1],
             depth_or_array_layers: size[2],
         };
-        let has_fire = !f.fire.is_empty();
+        let has_fire = f.fields.has(Channel::Flame);
         let write = |tex: &wgpu::Texture, bytes: &[u8], texel: u32| {
             queue.write_texture(
                 wgpu::TexelCopyTextureInfo {
@@ -435,7 +436,7 @@ impl Paint {
         if v.key != Some(self.key) {
             write(&v.density, bytemuck::cast_slice(&f.density), 4);
             if has_fire {
-                write(&v.fire, bytemuck::cast_slice(&f.fire), 8);
+                write(&v.fire, bytemuck::cast_slice(&fire_texels(f)), 8);
             }
             v.key = Some(self.key);
         }
@@ -661,7 +662,7 @@ impl Viewport {
                 sky_bottom: v4(look.background_bottom, 0.0),
                 rect: [0.0, 0.0, size[0] as f32, size[1] as f32],
                 fire: [
-                    if frame.fire.is_empty() {
+                    if !frame.fields.has(Channel::Flame) {
                         0.0
                     } else {
                         look.flame_intensity.max(0.0) * 2f32.powf(look.flame_exposure)
@@ -726,12 +727,6 @@ impl Viewport {
             p.ground = false;
             let ctx = ui.ctx().clone();
             std::thread::spawn(move || {
-                let fire: Option<(Vec<f32>, Vec<f32>)> = (!f.fire.is_empty()).then(|| {
-                    (
-                        f.fire.iter().map(|c| c[0]).collect(),
-                        f.fire.iter().map(|c| c[1]).collect(),
-                    )
-                });
                 let vol = Volume {
                     dims: f.dims,
                     dx: f.dx,
@@ -739,8 +734,7 @@ impl Viewport {
                     ground: f.domain.0.y,
                     box_size: (f.domain.1 - f.domain.0).max_element(),
                     density: &f.density,
-                    temperature: fire.as_ref().map(|(t, _)| t.as_slice()),
-                    flame: fire.as_ref().map(|(_, f)| f.as_slice()),
+                    channels: std::array::from_fn(|k| f.fields.get(CHANNELS[k].channel)),
                     solid: Some(&f.solid),
                 };
                 let img = render::render(&vol, &p);
@@ -824,6 +818,13 @@ impl Viewport {
             }
         }
     }
+}
+
+/// The fire texture's texels: (temperature above ambient, flame) per cell (the frame
+/// has both where the graph burns).
+fn fire_texels(f: &FrameView) -> Vec<[f32; 2]> {
+    let (t, fl) = (&f.fields[Channel::Temperature], &f.fields[Channel::Flame]);
+    t.iter().zip(fl).map(|(t, f)| [*t, *f]).collect()
 }
 
 fn v4(v: Vec3, w: f32) -> [f32; 4] {

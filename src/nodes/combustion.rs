@@ -1,4 +1,4 @@
-//! `combustion`: fuel burns into heat, smoke, flame and expansion, on the grid and on the
+//! `combustion`: fuel burns into heat, smoke, soot, flame and expansion, on the grid and on the
 //! particles (the fire of EmberGen's combustion mode, Houdini Pyro's burn).
 
 use super::param::output;
@@ -13,7 +13,8 @@ params! {
         ignition_temperature: f32 = f(150.0, 0.0, 1e5, "K", LIVE, "fuel burns where the gas is at least this hot (kelvin above ambient)"),
         burn_rate: f32 = f(10.0, 0.0, 1e4, "1/s", LIVE, "fraction of the fuel that burns per second where ignited (1 − e^(−rate·Δt) a step)"),
         heat: f32 = f(1500.0, 0.0, 1e6, "K per fuel", LIVE, "temperature each unit of fuel burnt adds"),
-        smoke: f32 = f(0.5, 0.0, 1e4, "per fuel", LIVE, "smoke density each unit of fuel burnt adds (soot)"),
+        smoke: f32 = f(0.5, 0.0, 1e4, "per fuel", LIVE, "smoke density (the light smoke channel) each unit of fuel burnt adds"),
+        soot: f32 = f(0.0, 0.0, 1e4, "per fuel", LIVE, "soot (the dark soot channel, rendered with the render node's soot_color) each unit of fuel burnt adds: hydrocarbon fireballs and solid motors leave dark smoke"),
         flame: f32 = f(1.0, 0.0, 1e4, "per fuel", LIVE, "flame each unit of fuel burnt adds"),
         flame_lifetime: f32 = f(0.15, 1e-4, 1e3, "s", LIVE, "how fast flame fades (e^(−t/lifetime))"),
         expansion: f32 = f(2.0, 0.0, 1e4, "1/s per fuel/s", LIVE, "divergence per unit of fuel burnt per second: the burning gas expands and pushes the air around it"),
@@ -24,7 +25,7 @@ pub fn spec() -> NodeSpec {
     NodeSpec {
         kind: KIND,
         category: "grid",
-        description: "Combustion: fuel (from emitters' fuel and grid sources' fuel_rate) burns where the gas is hot enough, adding heat, smoke, flame and an expansion the projection honours; on the grid and on the particles. Adds the fuel and flame channels. At most one per grid.",
+        description: "Combustion: fuel (from emitters' fuel and grid sources' fuel_rate) burns where the gas is hot enough, adding heat, smoke, soot, flame and an expansion the projection honours; on the grid and on the particles. Adds the fuel, flame and soot channels. At most one per grid.",
         inputs: vec![],
         outputs: vec![output(
             "sources",
@@ -42,6 +43,7 @@ pub fn compile(_: &mut Cx, n: &Node) -> Result<Value, GraphError> {
         burn_rate: p.burn_rate,
         heat: p.heat,
         smoke: p.smoke,
+        soot: p.soot,
         flame: p.flame,
         flame_lifetime: p.flame_lifetime,
         expansion: p.expansion,

@@ -5,7 +5,7 @@ use super::param::input;
 use super::{Cx, Output, RESET, Value};
 use crate::compile::{VolumeFormat, VolumeOutput};
 use crate::graph::{GraphError, Node, NodeSpec, PortType};
-use crate::sim::channels::Channel;
+use crate::sim::channels::{CHANNELS, Export};
 use crate::volume::{Clip, Storage, UpAxis};
 
 pub const KIND: &str = "volume_output";
@@ -33,15 +33,15 @@ choice! {
 params! {
     pub struct Params {
         name: String = text("gas", "file name stem"),
-        format: Format = choice(Format::Vdb, RESET, "OpenVDB (sparse; grids density, temperature, flame, fuel, vel) or Mitsuba grid volume (dense; one file per channel)"),
-        precision: Precision = choice(Precision::Half, RESET, "16-bit floats for the density-like grids (density, flame, fuel), or 32-bit for all (VDB only; temperature and vel are always 32-bit)"),
+        format: Format = choice(Format::Vdb, RESET, "OpenVDB (sparse; grids density, temperature, fuel, flame, soot, vel) or Mitsuba grid volume (dense; one file per channel)"),
+        precision: Precision = choice(Precision::Half, RESET, "16-bit floats for the density-like grids (density, fuel, flame, soot), or 32-bit for all (VDB only; temperature and vel are always 32-bit)"),
         clip: f32 = f(1e-4, 0.0, 1e6, "", RESET, "density-like voxels at or below this are left out (inactive, read back as 0): a fraction of the grid's largest value, or a value (clip_mode); 0 keeps every non-zero voxel (VDB only)"),
         clip_mode: ClipMode = choice(ClipMode::Relative, RESET, "clip as a fraction of each grid's largest value, or as an absolute value"),
         up_axis: Up = choice(Up::Y, RESET, "the file's up axis: y (gasfx, Houdini, EmberGen) or z (Blender: the volume imports standing)"),
         compression: Compression = choice(Compression::Zip, RESET, "zip: OpenVDB's active-mask + zlib compression; none: every voxel of a leaf, raw (VDB only)"),
-        temperature: bool = b(true, RESET, "also write the temperature grid (active where density or flame is)"),
-        fire: bool = b(true, RESET, "also write the flame and fuel grids (when the graph burns)"),
-        velocity: bool = b(true, RESET, "also write the cell-centred velocity (VDB: vec3 grid `vel`, active where density or flame is)"),
+        temperature: bool = b(true, RESET, "also write the temperature grid (active where the gas is: density, flame or soot)"),
+        fire: bool = b(true, RESET, "also write the fuel, flame and soot grids (when the graph burns)"),
+        velocity: bool = b(true, RESET, "also write the cell-centred velocity (VDB: vec3 grid `vel`, active where the gas is: density, flame or soot)"),
     }
 }
 
@@ -87,14 +87,15 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
                 Up::Z => UpAxis::Z,
             },
         },
-        channels: [
-            (Channel::Temperature, p.temperature),
-            (Channel::Fuel, p.fire),
-            (Channel::Flame, p.fire),
-        ]
-        .into_iter()
-        .filter_map(|(c, on)| on.then_some(c))
-        .collect(),
+        channels: CHANNELS
+            .iter()
+            .filter(|s| match s.export {
+                Export::No => false,
+                Export::Temperature => p.temperature,
+                Export::Fire => p.fire,
+            })
+            .map(|s| s.channel)
+            .collect(),
         velocity: p.velocity,
         include_particles,
     })))

@@ -1,10 +1,15 @@
-//! The grid's cell-centred scalar channels (smoke, temperature, and with combustion fuel
-//! and flame): one named list that advection, solid clearing, decay, diffusion, finite
-//! checks, checkpoints and the `--volumes` outputs iterate; the renderer and the
-//! `volume_output` node look up the channels they use by name. A channel only combustion
-//! uses is present (stored, advected) only in a simulation that burns, so smoke-only
-//! scenes pay nothing for it. A new channel is one entry here plus its physics (jet's
-//! named advectable scalars: `GridSystemData3::addAdvectableScalarData`).
+//! The cell-centred scalar channels (smoke, temperature; with combustion fuel, flame and
+//! soot) as one list, [`CHANNELS`], that every generic pass iterates: the grid's storage
+//! and advection, solid clearing, decay, diffusion, finite checks, what the particles
+//! carry and give the grid on conversion, the render splat and the frame's merged output
+//! fields ([`super::grid::Merged`]), render caches, checkpoints, the volume outputs'
+//! grids, and the fields handed to the renderers. A channel only combustion uses is
+//! present (stored, advected, carried) only in a simulation that burns, so smoke-only
+//! scenes pay nothing for it.
+//!
+//! A new channel is one entry here plus its physics (who makes it), the parameter of the
+//! node that sets that physics, and its shading (jet's named advectable scalars:
+//! `GridSystemData3::addAdvectableScalarData`). ARCHITECTURE.md has the recipe.
 
 use super::grid::GridParams;
 use serde::{Deserialize, Serialize};
@@ -21,88 +26,170 @@ pub enum Channel {
     Fuel,
     /// Flame: the glowing product of burning, fading over the flame lifetime.
     Flame,
+    /// Soot: the dark smoke that burning makes (density units, rendered with its own
+    /// colour).
+    Soot,
 }
 
 /// How many channels there are.
 pub const COUNT: usize = CHANNELS.len();
 
+/// Which simulations store a channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Presence {
+    Always,
+    /// Only a simulation with combustion.
+    Fire,
+}
+
+/// How a channel's field in the frame's output (`Merged`) is made from the grid's values
+/// and the fast particles' splat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Merge {
+    /// The grid's smoke plus the particles' splat of α·m (the converter's smoke per
+    /// mass): the output `density`.
+    Smoke,
+    /// The smoke-weighted mean of the grid's value and the particles' (temperature).
+    SmokeWeighted,
+    /// Carried by the particles, per unit of their mass: given to the grid on conversion
+    /// as smoke is (eq 14 with the particle's own value), and the output is the grid's
+    /// plus the particles' splat of value·m.
+    Carried,
+}
+
+/// Which switch of a volume output writes a channel as a grid of its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Export {
+    /// Not as its own grid (smoke: outputs write the merged density as `density`).
+    No,
+    /// The output's `temperature` switch.
+    Temperature,
+    /// The output's `fire` switch (the combustion channels).
+    Fire,
+}
+
 /// What the generic passes need to know of a channel.
 #[derive(Debug)]
 pub struct ChannelSpec {
     pub channel: Channel,
-    /// Its name in finite checks, checkpoints and volume files.
+    /// Its name in finite checks, checkpoints, render caches and volume files.
     pub name: &'static str,
+    /// The name of its merged output field (smoke's is `density`).
+    pub merged_name: &'static str,
     pub unit: &'static str,
+    pub presence: Presence,
+    pub merge: Merge,
     /// Exponential decay rate toward 0, 1/s, from the grid's parameters.
     pub decay: fn(&GridParams) -> f32,
     /// Diffusion coefficient, m²/s, from the grid's parameters (eq 10 for temperature).
     pub diffusion: fn(&GridParams) -> f32,
-    /// Written by `--volumes` outputs as its own grid (smoke is not: outputs write the
-    /// merged density of grid smoke and particles as `density`).
-    pub exported: bool,
+    pub export: Export,
     /// Density-like (a non-negative amount, mostly near 0): clipped and stored in half
     /// precision by volume outputs; temperature is not.
     pub density_like: bool,
-    /// Present only in a simulation with combustion.
-    pub fire: bool,
+    /// Where it is, a volume output's temperature and velocity are active (smoke and
+    /// flame: the visible gas).
+    pub support: bool,
+    /// Handed to the renderers (the CPU renderer and the GUI's viewport) when present.
+    pub shaded: bool,
 }
 
-/// Every channel, in storage order (the order of checkpoints and of one advection pass).
-pub const CHANNELS: [ChannelSpec; 4] = [
+impl ChannelSpec {
+    /// Whether the particles carry it.
+    pub fn carried(&self) -> bool {
+        self.merge == Merge::Carried
+    }
+    /// Whether a simulation that burns (`fire`) or not stores it.
+    pub fn present(&self, fire: bool) -> bool {
+        match self.presence {
+            Presence::Always => true,
+            Presence::Fire => fire,
+        }
+    }
+}
+
+/// Every channel, in storage order (the order of checkpoints, render caches and of one
+/// advection pass).
+pub const CHANNELS: [ChannelSpec; 5] = [
     ChannelSpec {
         channel: Channel::Smoke,
         name: "smoke",
+        merged_name: "density",
         unit: "density",
+        presence: Presence::Always,
+        merge: Merge::Smoke,
         decay: |p| p.smoke_dissipation,
         diffusion: |_| 0.0,
-        exported: false,
+        export: Export::No,
         density_like: true,
-        fire: false,
+        support: true,
+        shaded: true,
     },
     ChannelSpec {
         channel: Channel::Temperature,
         name: "temperature",
+        merged_name: "temperature",
         unit: "K",
+        presence: Presence::Always,
+        merge: Merge::SmokeWeighted,
         decay: |p| p.cooling,
         diffusion: |p| p.temperature_diffusion,
-        exported: true,
+        export: Export::Temperature,
         density_like: false,
-        fire: false,
+        support: false,
+        shaded: true,
     },
     ChannelSpec {
         channel: Channel::Fuel,
         name: "fuel",
+        merged_name: "fuel",
         unit: "density",
+        presence: Presence::Fire,
+        merge: Merge::Carried,
         decay: |_| 0.0,
         diffusion: |_| 0.0,
-        exported: true,
+        export: Export::Fire,
         density_like: true,
-        fire: true,
+        support: false,
+        shaded: false,
     },
     ChannelSpec {
         channel: Channel::Flame,
         name: "flame",
+        merged_name: "flame",
         unit: "density",
+        presence: Presence::Fire,
+        merge: Merge::Carried,
         decay: |p| {
             p.combustion
                 .map_or(0.0, |c| 1.0 / c.flame_lifetime.max(1e-6))
         },
         diffusion: |_| 0.0,
-        exported: true,
+        export: Export::Fire,
         density_like: true,
-        fire: true,
+        support: true,
+        shaded: true,
+    },
+    ChannelSpec {
+        channel: Channel::Soot,
+        name: "soot",
+        merged_name: "soot",
+        unit: "density",
+        presence: Presence::Fire,
+        merge: Merge::Carried,
+        decay: |p| p.smoke_dissipation,
+        diffusion: |_| 0.0,
+        export: Export::Fire,
+        density_like: true,
+        support: true,
+        shaded: true,
     },
 ];
 
 impl Channel {
     /// Its place in [`CHANNELS`] and in [`Channels`].
     pub const fn index(self) -> usize {
-        match self {
-            Channel::Smoke => 0,
-            Channel::Temperature => 1,
-            Channel::Fuel => 2,
-            Channel::Flame => 3,
-        }
+        self as usize
     }
     pub fn spec(self) -> &'static ChannelSpec {
         &CHANNELS[self.index()]
@@ -114,11 +201,18 @@ impl Channel {
     pub fn named(name: &str) -> Option<Channel> {
         CHANNELS.iter().find(|c| c.name == name).map(|c| c.channel)
     }
+    /// The channel whose merged output field is called `name` (`density` is smoke's).
+    pub fn merged_named(name: &str) -> Option<Channel> {
+        CHANNELS
+            .iter()
+            .find(|c| c.merged_name == name)
+            .map(|c| c.channel)
+    }
 }
 
-/// One value per cell for every channel present, indexed by [`Channel`] (an absent
-/// channel indexes as an empty list).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One value per cell (or per particle) for every channel present, indexed by
+/// [`Channel`] (an absent channel indexes as an empty list). The default has none.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Channels {
     values: [Vec<f32>; COUNT],
     present: [bool; COUNT],
@@ -129,17 +223,19 @@ impl Channels {
     pub fn new(cells: usize) -> Self {
         Self::with_fire(cells, false)
     }
-    /// Every channel, the fire ones too if `fire`, zero on `cells` cells.
+    /// Every channel of a simulation that burns (`fire`) or not, zero on `cells` cells.
     pub fn with_fire(cells: usize, fire: bool) -> Self {
-        let present = std::array::from_fn(|i| fire || !CHANNELS[i].fire);
+        Self::with(cells, |s| s.present(fire))
+    }
+    /// What particles carry in such a simulation, for `n` particles.
+    pub fn carried(n: usize, fire: bool) -> Self {
+        Self::with(n, |s| s.carried() && s.present(fire))
+    }
+    /// The channels `keep` picks, zero on `n` values.
+    pub fn with(n: usize, keep: impl Fn(&ChannelSpec) -> bool) -> Self {
+        let present = std::array::from_fn(|i| keep(&CHANNELS[i]));
         Self {
-            values: std::array::from_fn(|i| {
-                if present[i] {
-                    vec![0.0; cells]
-                } else {
-                    Vec::new()
-                }
-            }),
+            values: std::array::from_fn(|i| if present[i] { vec![0.0; n] } else { Vec::new() }),
             present,
         }
     }
@@ -150,6 +246,10 @@ impl Channels {
     /// How many channels are stored.
     pub fn count(&self) -> usize {
         self.present.iter().filter(|&&p| p).count()
+    }
+    /// The channel's values, or None if absent.
+    pub fn get(&self, c: Channel) -> Option<&[f32]> {
+        self.has(c).then(|| self.values[c.index()].as_slice())
     }
     /// (spec, values) of every channel present, in order.
     pub fn iter(&self) -> impl Iterator<Item = (&'static ChannelSpec, &Vec<f32>)> {
@@ -165,6 +265,15 @@ impl Channels {
             .zip(self.values.iter_mut())
             .zip(self.present)
             .filter_map(|(cv, p)| p.then_some(cv))
+    }
+    /// Several distinct channels at once, mutably.
+    ///
+    /// # Panics
+    /// If a channel is named twice.
+    pub fn many_mut<const N: usize>(&mut self, cs: [Channel; N]) -> [&mut Vec<f32>; N] {
+        self.values
+            .get_disjoint_mut(cs.map(Channel::index))
+            .expect("distinct channels")
     }
 }
 

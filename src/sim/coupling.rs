@@ -2,7 +2,7 @@
 //! with its reaction on the grid, conversion of slow particles into grid quantities
 //! (§3.3, eqs 11–15), and the fast particles' smoke splat for rendering (§3.4 step 2).
 
-use super::channels::Channel;
+use super::channels::{CHANNELS, COUNT, Channel};
 use super::grid::{FaceImpulse, GridParams, GridState, Merged};
 use super::kernels::transfer_gaussian;
 use super::sph::Particles;
@@ -299,7 +299,6 @@ pub fn convert_particle(
     transfer_weights(grid, gp, ps.x[i], cp.rt, mass, scratch);
     let mut queue = std::mem::take(&mut grid.impulses);
     let (vi, ti) = (ps.v[i], ps.temperature[i]);
-    let (fuel, flame, fire) = (ps.fuel[i], ps.flame[i], grid.scalars.has(Channel::Fuel));
     for t in scratch.iter() {
         let c = t.cell;
         let mj = t.mass;
@@ -309,10 +308,9 @@ pub fn convert_particle(
         grid.scalars[Channel::Smoke][c] += cp.alpha * mj; // eq 14
         let t = &mut grid.scalars[Channel::Temperature][c];
         *t += mj * (ti - *t) / (cell_mass + mj); // eq 15
-        if fire {
-            // fuel and flame are carried like smoke (eq 14 with the particle's own values)
-            grid.scalars[Channel::Fuel][c] += fuel * mj;
-            grid.scalars[Channel::Flame][c] += flame * mj;
+        // the carried channels go as smoke does (eq 14 with the particle's own values)
+        for (spec, values) in ps.carried.iter() {
+            grid.scalars[spec.channel][c] += values[i] * mj;
         }
         let (ci, cj, ck) = grid.dims.ijk(c);
         push_cell_impulse(
@@ -338,9 +336,9 @@ pub fn convert_particle(
 /// `Merged::reset`; `GridState::merge_splat` then adds the grid's smoke to it),
 /// with normalised Gaussian weights over 1.5 times each particle's own radius (the paper
 /// gives no kernel; at the bare radius isolated fast particles render as specks), and
-/// with the same weights their temperature into `out.temperature` (smoke-weighted:
-/// α m t_i, so the output temperature is the smoke's mean) and, with combustion, their
-/// fuel and flame.
+/// with the same weights their temperature into the temperature field (smoke-weighted:
+/// α m t_i, so the output temperature is the smoke's mean) and every channel they carry
+/// (Σ m v_i) into its own.
 ///
 /// In parallel with the bits of the serial loop: the weights of a batch of particles are
 /// formed in parallel (each particle's list is independent and comes out in ascending
@@ -363,7 +361,13 @@ pub fn splat_render_density(
         lists.resize_with(want, Vec::new);
     }
     let ns = grid.dims.slab();
-    let fire = !out.fuel.is_empty();
+    // the carried channels the output has a field for, in `CHANNELS` order
+    let carried: Vec<Channel> = ps
+        .carried
+        .iter()
+        .map(|(s, _)| s.channel)
+        .filter(|&c| out.fields.has(c))
+        .collect();
     for start in (0..ps.len()).step_by(BATCH) {
         let batch = &mut lists[..BATCH.min(ps.len() - start)];
         batch.par_iter_mut().enumerate().for_each(|(o, list)| {
@@ -371,34 +375,36 @@ pub fn splat_render_density(
             transfer_weights(grid, gp, ps.x[i], 1.5 * ps.radius[i], mass, list);
         });
         let batch = &*batch;
-        let (fuel, flame) = (&mut out.fuel, &mut out.flame);
-        let fire_slabs: Vec<Option<(&mut [f32], &mut [f32])>> = if fire {
-            fuel.chunks_mut(ns)
-                .zip(flame.chunks_mut(ns))
-                .map(Some)
-                .collect()
-        } else {
-            (0..grid.dims.nz).map(|_| None).collect()
-        };
-        out.density
+        // per z-slab, the slab of every carried channel's output field
+        let mut slabs: Vec<Vec<&mut [f32]>> = (0..grid.dims.nz).map(|_| Vec::new()).collect();
+        // (smoke and temperature come first in `CHANNELS`)
+        let [density, heat, rest @ ..] = out
+            .fields
+            .many_mut(std::array::from_fn::<_, COUNT, _>(|k| CHANNELS[k].channel));
+        let rest = CHANNELS[2..].iter().zip(rest);
+        for (_, v) in rest.filter(|(s, _)| carried.contains(&s.channel)) {
+            for (slab, part) in slabs.iter_mut().zip(v.chunks_mut(ns)) {
+                slab.push(part);
+            }
+        }
+        density
             .par_chunks_mut(ns)
-            .zip(out.temperature.par_chunks_mut(ns))
-            .zip(fire_slabs)
+            .zip(heat.par_chunks_mut(ns))
+            .zip(slabs)
             .enumerate()
-            .for_each(|(k, ((slab, heat), mut fire))| {
+            .for_each(|(k, ((slab, heat), mut own))| {
                 let (lo, hi) = (k * ns, (k + 1) * ns);
                 for (o, list) in batch.iter().enumerate() {
                     let i = start + o;
-                    let (t_i, fu_i, fl_i) = (ps.temperature[i], ps.fuel[i], ps.flame[i]);
+                    let t_i = ps.temperature[i];
                     let a = list.partition_point(|t| t.cell < lo);
                     let b = list.partition_point(|t| t.cell < hi);
                     for t in &list[a..b] {
                         let c = t.cell - lo;
                         slab[c] += alpha * t.mass;
                         heat[c] += alpha * t.mass * t_i;
-                        if let Some((fu, fl)) = fire.as_mut() {
-                            fu[c] += fu_i * t.mass;
-                            fl[c] += fl_i * t.mass;
+                        for (f, &ch) in own.iter_mut().zip(&carried) {
+                            f[c] += ps.carried[ch][i] * t.mass;
                         }
                     }
                 }
@@ -503,7 +509,7 @@ mod tests {
                 splat_render_density(&ps, &g, &mut out, &gp, 0.7, 0.3, &mut lists)
             });
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&out.density), bits(&want), "{threads} threads");
+            assert_eq!(bits(out.density()), bits(&want), "{threads} threads");
         }
     }
 

@@ -1,6 +1,7 @@
 //! Particle sources: shapes that emit SPH particles every substep or in one burst, and
 //! can move (position, velocity, acceleration over time — the rising rocket).
 
+use super::channels::Channel;
 use super::motion::{Motion, Track};
 use super::shapes::MeshSdf;
 use super::sph::Particles;
@@ -315,7 +316,13 @@ impl Emitter {
             ps.push(start + v * flown, v, r0, self.params.temperature);
             *ps.age.last_mut().expect("just pushed") = flown;
             *ps.ambient.last_mut().expect("just pushed") = self.params.ambient;
-            *ps.fuel.last_mut().expect("just pushed") = self.params.fuel;
+            if let Some(f) = ps
+                .carried
+                .has(Channel::Fuel)
+                .then(|| &mut ps.carried[Channel::Fuel])
+            {
+                *f.last_mut().expect("just pushed") = self.params.fuel;
+            }
         }
         burst + rate
     }

@@ -3,7 +3,7 @@
 //! the solver's scratch memory are separate types.
 
 use super::advect::{self, Layout, Scheme, Velocity};
-use super::channels::{self, Channel, Channels};
+use super::channels::{self, CHANNELS, Channel, Channels, Merge};
 use super::error::{SimError, check_finite};
 use super::field::{Dims, det_dot, det_total};
 use super::pressure::{PoissonSolver, SolveParams, SolveStats};
@@ -24,50 +24,44 @@ pub enum Boundary {
     Closed,
 }
 
-/// The frame's output fields (grid + particles' splat); fuel and flame empty without
-/// combustion.
+/// The frame's output fields (grid + particles' splat), one per channel present, each
+/// made as its spec's `Merge` says; smoke's is the output density.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Merged {
-    pub density: Vec<f32>,
-    pub temperature: Vec<f32>,
-    pub fuel: Vec<f32>,
-    pub flame: Vec<f32>,
+    pub fields: Channels,
 }
 
 impl Merged {
-    /// Zeroes the fields for a frame's splat on `n` cells (fuel and flame only if
+    /// Zeroes the fields for a frame's splat on `n` cells (the fire channels only if
     /// `fire`): the particles' splat goes straight into them (`coupling::
     /// splat_render_density`), then `GridState::merge_splat` adds the grid, so the state
     /// keeps no splat arrays of its own.
     pub fn reset(&mut self, n: usize, fire: bool) {
-        for (v, on) in [
-            (&mut self.density, true),
-            (&mut self.temperature, true),
-            (&mut self.fuel, fire),
-            (&mut self.flame, fire),
-        ] {
-            if !on {
-                *v = Vec::new();
-            } else if v.len() == n {
-                v.par_iter_mut().for_each(|x| *x = 0.0);
+        let mut old = std::mem::take(&mut self.fields);
+        let mut fields = Channels::with(0, |s| s.present(fire));
+        for (spec, v) in fields.iter_mut() {
+            let mut kept = std::mem::take(&mut old[spec.channel]);
+            if kept.len() == n {
+                kept.par_iter_mut().for_each(|x| *x = 0.0);
+                *v = kept;
             } else {
                 // a zeroed allocation, not a pass of writes, for a new size; the old
                 // one freed first, so the two are never held together
-                *v = Vec::new();
+                drop(kept);
                 *v = vec![0.0; n];
             }
         }
+        self.fields = fields;
     }
 
     /// The merged values of channel `c` (smoke: the density), or None if absent.
     pub fn channel(&self, c: Channel) -> Option<&[f32]> {
-        let v = match c {
-            Channel::Smoke => &self.density,
-            Channel::Temperature => &self.temperature,
-            Channel::Fuel => &self.fuel,
-            Channel::Flame => &self.flame,
-        };
-        (!v.is_empty()).then_some(v.as_slice())
+        self.fields.get(c).filter(|v| !v.is_empty())
+    }
+
+    /// The output density (grid smoke + the particles' splat).
+    pub fn density(&self) -> &[f32] {
+        &self.fields[Channel::Smoke]
     }
 }
 
@@ -107,7 +101,8 @@ pub struct GridParams {
 
 /// How fuel burns, on the grid and on the particles: where the temperature is at or above
 /// `ignition`, a fraction 1 − e^(−burn_rate·Δt) of the fuel burns each step, and each unit
-/// burnt adds `heat` kelvin, `smoke` of smoke density, `flame` of flame, and makes the gas
+/// burnt adds `heat` kelvin, `smoke` of smoke density, `soot` of soot, `flame` of flame,
+/// and makes the gas
 /// expand: the projection is asked for a divergence of `expansion` per unit burnt per
 /// second. Flame fades as e^(−t / flame_lifetime).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -120,6 +115,8 @@ pub struct Combustion {
     pub heat: f32,
     /// Smoke density per unit of fuel burnt.
     pub smoke: f32,
+    /// Soot (the soot channel's density) per unit of fuel burnt.
+    pub soot: f32,
     /// Flame per unit of fuel burnt.
     pub flame: f32,
     /// Seconds.
@@ -526,26 +523,26 @@ impl GridState {
 
     /// The output fields of §3.4 step 4, grid plus the fast particles' splat, made in
     /// place from `out`, which holds the splat of this frame (`Merged::reset`, then
-    /// `coupling::splat_render_density`: smoke Σ α m, heat Σ α m t_i, fuel, flame):
-    /// density (smoke + splat), temperature (the smoke-weighted mean of the grid's and the
-    /// particles'; the grid's where there is no splat), and with combustion fuel and
-    /// flame (grid + splat).
+    /// `coupling::splat_render_density`: smoke Σ α m, heat Σ α m t_i, and Σ m v_i of
+    /// every carried channel), as each channel's `Merge` says: density (smoke + splat),
+    /// temperature (the smoke-weighted mean of the grid's and the particles'; the grid's
+    /// where there is no splat), and each carried channel grid + splat.
     pub fn merge_splat(&self, out: &mut Merged) {
         let n = self.dims.len();
-        let fire = self.scalars.has(Channel::Fuel);
         assert!(
-            out.density.len() == n
-                && out.temperature.len() == n
-                && [&out.fuel, &out.flame]
-                    .iter()
-                    .all(|v| v.len() == if fire { n } else { 0 }),
+            CHANNELS.iter().all(|s| {
+                let want = if self.scalars.has(s.channel) { n } else { 0 };
+                out.fields.has(s.channel) == self.scalars.has(s.channel)
+                    && out.fields[s.channel].len() == want
+            }),
             "merge_splat: the splat is not on this grid (Merged::reset first)"
         );
         let smoke = &self.scalars[Channel::Smoke];
         let temperature = &self.scalars[Channel::Temperature];
-        out.density
+        let [density, heat] = out.fields.many_mut([Channel::Smoke, Channel::Temperature]);
+        density
             .par_iter_mut()
-            .zip(out.temperature.par_iter_mut())
+            .zip(heat.par_iter_mut())
             .enumerate()
             .for_each(|(c, (d, t))| {
                 let (s, r, heat) = (smoke[c], *d, *t);
@@ -556,13 +553,10 @@ impl GridState {
                 };
                 *d = s + r;
             });
-        if fire {
-            for (o, ch) in [
-                (&mut out.fuel, Channel::Fuel),
-                (&mut out.flame, Channel::Flame),
-            ] {
+        for (spec, o) in out.fields.iter_mut() {
+            if spec.merge == Merge::Carried {
                 o.par_iter_mut()
-                    .zip(self.scalars[ch].par_iter())
+                    .zip(self.scalars[spec.channel].par_iter())
                     .for_each(|(o, g)| *o += g);
             }
         }
@@ -885,23 +879,22 @@ impl GridSolver {
             return;
         };
         let dt = self.params.dt;
-        let sc = &mut s.scalars;
-        let [smoke, temperature, fuel, flame] = [
+        let ns = self.params.dims.slab();
+        let [smoke, temperature, fuel, flame, soot] = s.scalars.many_mut([
             Channel::Smoke,
             Channel::Temperature,
             Channel::Fuel,
             Channel::Flame,
-        ]
-        .map(|c| std::mem::take(&mut sc[c]));
-        let (mut smoke, mut temperature, mut fuel, mut flame) = (smoke, temperature, fuel, flame);
-        let ns = self.params.dims.slab();
+            Channel::Soot,
+        ]);
         smoke
             .par_chunks_mut(ns)
             .zip(temperature.par_chunks_mut(ns))
             .zip(fuel.par_chunks_mut(ns))
             .zip(flame.par_chunks_mut(ns))
+            .zip(soot.par_chunks_mut(ns))
             .zip(s.burnt.par_chunks_mut(ns))
-            .for_each(|((((sm, te), fu), fl), bu)| {
+            .for_each(|(((((sm, te), fu), fl), so), bu)| {
                 for c in 0..sm.len() {
                     if fu[c] > 0.0 {
                         let b = fu[c] * cb.burnt_fraction(te[c], dt);
@@ -910,17 +903,12 @@ impl GridSolver {
                             te[c] += cb.heat * b;
                             sm[c] += cb.smoke * b;
                             fl[c] += cb.flame * b;
+                            so[c] += cb.soot * b;
                             bu[c] += b;
                         }
                     }
                 }
             });
-        (
-            sc[Channel::Smoke],
-            sc[Channel::Temperature],
-            sc[Channel::Fuel],
-            sc[Channel::Flame],
-        ) = (smoke, temperature, fuel, flame);
         if cb.expansion != 0.0 {
             for (c, b) in s.burnt.iter().enumerate() {
                 if *b > 0.0 && s.solid[c] == 0 {

@@ -10,6 +10,7 @@
 //! V_i V_j, we read eq 3 as the force density Σ f_ij / V_i divided by ρ_i, which is
 //! `a_i = Σ_j f_ij / m` and keeps f_ij = −f_ji, so SPH forces conserve momentum exactly.
 
+use super::channels::Channels;
 use super::kernels;
 use super::shapes::Shape;
 use glam::Vec3;
@@ -70,12 +71,11 @@ pub struct Particles {
     /// (its emitter's `ambient`): 1 for gas that left its nozzle at ambient pressure, 0
     /// for compressed gas, which pushes at any density.
     pub ambient: Vec<f32>,
-    /// Unburnt fuel per unit of particle mass (like the converter's α for smoke): given
-    /// to the grid's fuel channel on conversion and splatted for output.
-    pub fuel: Vec<f32>,
-    /// Flame per unit of particle mass, from the fuel it burnt; fades with the flame
-    /// lifetime.
-    pub flame: Vec<f32>,
+    /// The channels the particles carry per unit of their mass (`Merge::Carried` in
+    /// `sim::channels`: with combustion the unburnt fuel, the flame of the fuel they
+    /// burnt, which fades with the flame lifetime, and its soot), given to the grid on
+    /// conversion and splatted for output. None in a simulation that does not burn.
+    pub carried: Channels,
 }
 
 impl Particles {
@@ -84,6 +84,13 @@ impl Particles {
     }
     pub fn is_empty(&self) -> bool {
         self.x.is_empty()
+    }
+    /// Particles that carry the channels of a simulation that burns (`fire`) or not.
+    pub fn with_fire(fire: bool) -> Self {
+        Self {
+            carried: Channels::carried(0, fire),
+            ..Self::default()
+        }
     }
     pub fn push(&mut self, x: Vec3, v: Vec3, radius: f32, temperature: f32) {
         self.x.push(x);
@@ -94,37 +101,38 @@ impl Particles {
         self.temperature.push(temperature);
         self.age.push(0.0);
         self.ambient.push(0.0);
-        self.fuel.push(0.0);
-        self.flame.push(0.0);
+        for (_, c) in self.carried.iter_mut() {
+            c.push(0.0);
+        }
     }
-    /// How many per-particle scalars there are besides x and v.
-    pub const SCALARS: usize = 8;
 
-    /// Every per-particle scalar array, in one fixed order (checkpoints use it).
-    pub fn scalars(&self) -> [&Vec<f32>; Self::SCALARS] {
-        [
+    /// Every per-particle scalar array, in one fixed order (checkpoints use it): density,
+    /// ref_density, radius, temperature, age, ambient, then the carried channels present
+    /// in `sim::channels::CHANNELS` order.
+    pub fn scalars(&self) -> Vec<&Vec<f32>> {
+        let mut v = vec![
             &self.density,
             &self.ref_density,
             &self.radius,
             &self.temperature,
             &self.age,
             &self.ambient,
-            &self.fuel,
-            &self.flame,
-        ]
+        ];
+        v.extend(self.carried.iter().map(|(_, c)| c));
+        v
     }
 
-    pub fn scalars_mut(&mut self) -> [&mut Vec<f32>; Self::SCALARS] {
-        [
+    pub fn scalars_mut(&mut self) -> Vec<&mut Vec<f32>> {
+        let mut v = vec![
             &mut self.density,
             &mut self.ref_density,
             &mut self.radius,
             &mut self.temperature,
             &mut self.age,
             &mut self.ambient,
-            &mut self.fuel,
-            &mut self.flame,
-        ]
+        ];
+        v.extend(self.carried.iter_mut().map(|(_, c)| c));
+        v
     }
 
     /// Keeps the particles for which `keep[i]` is true, in order.

@@ -215,7 +215,7 @@ impl Simulation {
         let emitters = setup.emitters.iter().cloned().map(Emitter::new).collect();
         let mut sim = Self {
             grid,
-            particles: Particles::default(),
+            particles: Particles::with_fire(setup.grid.combustion.is_some()),
             emitters,
             frame: 0,
             solver,
@@ -254,7 +254,7 @@ impl Simulation {
         let m = &self.merged;
         self.grid.bytes()
             + self.solver.bytes()
-            + 4 * (m.density.len() + m.temperature.len() + m.fuel.len() + m.flame.len())
+            + 4 * m.fields.iter().map(|(_, v)| v.len()).sum::<usize>()
             + self.fixed_solid.len()
     }
 
@@ -550,7 +550,7 @@ impl Simulation {
 
     /// The merged output density of the last frame (grid smoke + render splat).
     pub fn merged_density(&self) -> &[f32] {
-        &self.merged.density
+        self.merged.density()
     }
 
     /// Every merged output field of the last frame (grid + render splat).
@@ -605,7 +605,7 @@ impl Simulation {
         self.grid.merge_splat(&mut self.merged);
         self.frame += 1;
         let dx3 = (gp.dx as f64).powi(3);
-        let m = &self.merged.density;
+        let m = self.merged.density();
         rep.smoke_total = det_total(m) * dx3;
         let mass = self.setup.sph.map_or(1.0, |s| s.mass);
         let mg = self.setup.coupling.cell_mass as f64;
@@ -934,16 +934,20 @@ impl Simulation {
         let ps = &mut self.particles;
         let fade = (-dt / cb.flame_lifetime.max(1e-6)).exp();
         let d = gp.dims;
-        for i in 0..ps.len() {
-            ps.flame[i] *= fade;
-            if ps.fuel[i] <= 0.0 {
+        let [fuel, flame, soot] =
+            ps.carried
+                .many_mut([Channel::Fuel, Channel::Flame, Channel::Soot]);
+        for i in 0..ps.x.len() {
+            flame[i] *= fade;
+            if fuel[i] <= 0.0 {
                 continue;
             }
-            let b = ps.fuel[i] * cb.burnt_fraction(ps.temperature[i], dt);
+            let b = fuel[i] * cb.burnt_fraction(ps.temperature[i], dt);
             if b > 0.0 {
-                ps.fuel[i] -= b;
+                fuel[i] -= b;
                 ps.temperature[i] += cb.heat * b;
-                ps.flame[i] += cb.flame * b;
+                flame[i] += cb.flame * b;
+                soot[i] += cb.soot * b;
                 // trilinear over the 8 cells around it: a smooth expansion source
                 let g = gp.to_grid(ps.x[i]) - 0.5;
                 let top = Vec3::new(d.nx as f32, d.ny as f32, d.nz as f32) - 1.0;
