@@ -7,7 +7,7 @@ use gasfx::bench::{rand01, smoke_state};
 use gasfx::sim::Dims;
 use gasfx::sim::grid::GridSolver;
 use gasfx::sim::pressure::{PoissonSolver, SolveParams};
-use gasfx::sim::sph::{self, NeighbourGrid, Particles, SphParams};
+use gasfx::sim::sph::{self, NeighbourGrid, Particles};
 use glam::Vec3;
 use std::hint::black_box;
 
@@ -58,7 +58,7 @@ fn grid_step(c: &mut Criterion) {
 
 fn sph_substep(c: &mut Criterion) {
     let mut g = c.benchmark_group("sph_substep");
-    let p = SphParams::default();
+    let p = gasfx::nodes::sph::defaults();
     for n in [600usize, 5000] {
         // a jet-like cloud: particles at about r0/2 spacing
         let mut ps = Particles::default();

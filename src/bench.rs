@@ -37,7 +37,10 @@ pub fn rand01(s: &mut u64) -> f32 {
 /// A smoke state with a warm blob and random velocities, so every stage of a grid step
 /// has work to do (the solver benchmarks' input).
 pub fn smoke_state(d: Dims, dx: f32) -> (GridParams, GridState) {
-    let p = GridParams::new(d, dx);
+    // the grid node's forces (buoyancy, vorticity confinement) on `d` cells of `dx`
+    let node = crate::graph::Node::new(crate::nodes::grid::KIND, "grid").expect("a kind");
+    let mut p = crate::nodes::grid::Params::read(&node).grid_params(1.0);
+    (p.dims, p.dx) = (d, dx);
     let mut s = GridState::new(d);
     let mut seed = 1;
     for c in 0..d.len() {

@@ -80,92 +80,60 @@ fn marched<'b>(vol: &Volume<'b>, ext: &'b Option<Vec<f32>>) -> Volume<'b> {
     v
 }
 
-/// How to light, shade and photograph a volume. Colours are linear RGB.
+/// How to light, shade and photograph a volume. Colours are linear RGB. The defaults,
+/// ranges and units are the `render` node's (`nodes::render::defaults()`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RenderParams {
-    /// Image width in pixels. Default 320.
+    /// Image width in pixels.
     pub width: u32,
-    /// Image height in pixels. Default 240.
+    /// Image height in pixels.
     pub height: u32,
-    /// Eye position, metres. Default (0.5, 0.65, 3.2): in front (+z) of a 1 m cube at the
-    /// origin; [`RenderParams::framed`] aims at any other domain.
+    /// Eye position, metres ([`RenderParams::framed`] aims at a domain).
     pub camera_position: Vec3,
-    /// Point looked at, metres. Default (0.5, 0.5, 0.5).
+    /// Point looked at, metres.
     pub camera_target: Vec3,
-    /// Vertical field of view, degrees (clamped to 1..179). Default 35.
+    /// Vertical field of view, degrees (clamped to 1..179).
     pub fov_deg: f32,
-    /// Direction toward the directional light, normalised on use. Default (-0.5, 1, 0.6):
-    /// upper left, in front.
+    /// Direction toward the directional light, normalised on use.
     pub light_direction: Vec3,
-    /// Colour of the light. Default (1, 0.96, 0.9), a warm white.
+    /// Colour of the light.
     pub light_color: Vec3,
-    /// Irradiance multiplier of the light. Default 1.5.
+    /// Irradiance multiplier of the light.
     pub light_intensity: f32,
     /// Unshadowed sky light on smoke and surfaces, as a fraction of the key light
-    /// (light_color × light_intensity × ambient). Default 0.3.
+    /// (light_color × light_intensity × ambient).
     pub ambient: f32,
-    /// Extinction coefficient per unit density per metre. Default 8.
+    /// Extinction coefficient per unit density per metre.
     pub density_scale: f32,
-    /// Single-scattering albedo, 0..1. Default 0.9.
+    /// Single-scattering albedo, 0..1.
     pub albedo: f32,
-    /// Tint of the scattered light. Default (0.92, 0.92, 0.95).
+    /// Tint of the scattered light.
     pub smoke_color: Vec3,
     /// Single-scattering albedo of soot (the soot channel), per colour: soot absorbs
-    /// as smoke does per unit density but scatters this much. Default (0.2, 0.19, 0.18).
+    /// as smoke does per unit density but scatters this much.
     pub soot_color: Vec3,
-    /// Emitted radiance per metre of gas at `emission_temperature` (0 = off). Default 0.
+    /// Emitted radiance per metre of gas at `emission_temperature` (0 = off).
     pub emission: f32,
-    /// Temperature above ambient (K) of the hottest, yellow-white colour. Default 1000.
+    /// Temperature above ambient (K) of the hottest, yellow-white colour.
     pub emission_temperature: f32,
     /// Radiance per metre per unit of flame, before `flame_exposure`, in the blackbody
     /// colour of the gas's temperature (ambient 300 K plus the temperature above it; the
-    /// colour only: brightness is the flame's). Default 50.
+    /// colour only: brightness is the flame's).
     pub flame_intensity: f32,
-    /// Flame brightness in stops (×2^flame_exposure). Default 0.
+    /// Flame brightness in stops (×2^flame_exposure).
     pub flame_exposure: f32,
-    /// Draw a ground plane at y = origin.y that receives the volume's shadow. Default true.
+    /// Draw a ground plane at y = origin.y that receives the volume's shadow.
     pub ground: bool,
     /// Diffuse albedo of the ground (alternate checker tiles are 18% darker).
-    /// Default (0.2, 0.19, 0.17).
     pub ground_color: Vec3,
-    /// Backdrop straight up. Default (0.15, 0.3, 0.65).
+    /// Backdrop straight up.
     pub background_top: Vec3,
-    /// Backdrop straight down. Default (0.55, 0.6, 0.7).
+    /// Backdrop straight down.
     pub background_bottom: Vec3,
-    /// Camera-ray step as a fraction of dx (at least 0.05). Default 0.75.
+    /// Camera-ray step as a fraction of dx (at least 0.05).
     pub step: f32,
-    /// Multiplies radiance before the filmic tone map. Default 1.
+    /// Multiplies radiance before the filmic tone map.
     pub exposure: f32,
-}
-
-impl Default for RenderParams {
-    fn default() -> Self {
-        Self {
-            width: 320,
-            height: 240,
-            camera_position: Vec3::new(0.5, 0.65, 3.2),
-            camera_target: Vec3::splat(0.5),
-            fov_deg: 35.0,
-            light_direction: Vec3::new(-0.5, 1.0, 0.6),
-            light_color: Vec3::new(1.0, 0.96, 0.9),
-            light_intensity: 1.5,
-            ambient: 0.3,
-            density_scale: 8.0,
-            albedo: 0.9,
-            smoke_color: Vec3::new(0.92, 0.92, 0.95),
-            soot_color: Vec3::new(0.2, 0.19, 0.18),
-            emission: 0.0,
-            emission_temperature: 1000.0,
-            flame_intensity: 50.0,
-            flame_exposure: 0.0,
-            ground: true,
-            ground_color: Vec3::new(0.2, 0.19, 0.17),
-            background_top: Vec3::new(0.15, 0.3, 0.65),
-            background_bottom: Vec3::new(0.55, 0.6, 0.7),
-            step: 0.75,
-            exposure: 1.0,
-        }
-    }
 }
 
 impl RenderParams {
@@ -1179,13 +1147,15 @@ mod tests {
         }
     }
 
-    /// Default parameters for a small w×h image, with or without the ground.
+    /// The render node's defaults for a small w×h image, with or without the ground, and
+    /// a thin smoke (8 per unit density) that the tests' blobs do not saturate.
     fn small(w: u32, h: u32, ground: bool) -> RenderParams {
         RenderParams {
             width: w,
             height: h,
             ground,
-            ..RenderParams::default()
+            density_scale: 8.0,
+            ..crate::nodes::render::defaults()
         }
     }
 
@@ -1231,7 +1201,7 @@ mod tests {
             let p = RenderParams {
                 light_direction: dir,
                 density_scale: k,
-                ..Default::default()
+                ..crate::nodes::render::defaults()
             };
             let (cd, t) = transmittance_volume(&v, &p, div);
             let (got, want) = (t[cd.idx(i, j, l)], (-k * 1.0 * path).exp());
@@ -1250,7 +1220,7 @@ mod tests {
         let dir = Vec3::new(0.5, 0.75f32.sqrt(), 0.0) * 3.0;
         check(dir, 1, (24, 4, 24), 1.0 / 0.75f32.sqrt());
         check(dir, 2, (12, 2, 12), 1.0 / 0.75f32.sqrt());
-        let (cd, t) = transmittance_volume(&v, &RenderParams::default(), 3);
+        let (cd, t) = transmittance_volume(&v, &crate::nodes::render::defaults(), 3);
         assert_eq!(cd, Dims::new(16, 11, 16));
         assert!(t.iter().all(|x| (0.0..=1.0).contains(x)));
     }
@@ -1294,6 +1264,7 @@ mod tests {
             &hot,
             &RenderParams {
                 emission: 3.0,
+                emission_temperature: 1000.0,
                 ..p.clone()
             },
             10,

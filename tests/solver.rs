@@ -5,7 +5,6 @@ use gasfx::sim::coupling::{ConvertParams, CouplingParams, DragParams};
 use gasfx::sim::emitter::{EmitShape, EmitterParams};
 use gasfx::sim::grid::{Boundary, GridParams, GridSolver, GridState};
 use gasfx::sim::shapes::Shape;
-use gasfx::sim::sph::SphParams;
 use gasfx::sim::{Dims, Simulation, SimulationSetup};
 use glam::Vec3;
 
@@ -177,7 +176,7 @@ fn coupled_setup() -> SimulationSetup {
     grid.buoyancy_temperature = 0.05;
     SimulationSetup {
         grid,
-        sph: Some(SphParams::default()),
+        sph: Some(gasfx::nodes::sph::defaults()),
         coupling: CouplingParams {
             drag: Some(DragParams { kd: 3.2 }),
             convert: Some(ConvertParams {

@@ -98,7 +98,7 @@ impl App {
             last_title: String::new(),
             ui_ms: 0.0,
             last_selection: Vec::new(),
-            look: RenderParams::default(),
+            look: crate::nodes::render::defaults(),
             ctx: cc.egui_ctx.clone(),
         };
         app.graph_changed();

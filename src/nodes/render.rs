@@ -83,6 +83,12 @@ impl Params {
     }
 }
 
+/// The look of a `render` node with every parameter at its default: what a graph without
+/// one is drawn with (the GUI's viewport).
+pub fn defaults() -> RenderParams {
+    render_params(&Node::new(KIND, KIND).expect("a registered kind"))
+}
+
 /// The look of a `render` node (the GUI's viewport uses it too).
 pub fn render_params(n: &Node) -> RenderParams {
     Params::read(n).render()

@@ -52,6 +52,11 @@ pub fn spec() -> NodeSpec {
     }
 }
 
+/// The SPH parameters of an `sph` node with every parameter at its default.
+pub fn defaults() -> SphParams {
+    Params::read(&Node::new(KIND, KIND).expect("a registered kind")).sph()
+}
+
 impl Params {
     pub fn sph(&self) -> SphParams {
         SphParams {

@@ -76,17 +76,17 @@ pub struct GridParams {
     pub origin: Vec3,
     /// Grid time step in seconds; the paper uses the frame time, 1/30.
     pub dt: f32,
-    /// Downward acceleration per unit of smoke density, m/s² (Fedkiw's α). Default 0.
+    /// Downward acceleration per unit of smoke density, m/s² (Fedkiw's α).
     pub buoyancy_smoke: f32,
-    /// Upward acceleration per kelvin above ambient, m/s²/K (Fedkiw's β). Default 0.02.
+    /// Upward acceleration per kelvin above ambient, m/s²/K (Fedkiw's β).
     pub buoyancy_temperature: f32,
-    /// Vorticity confinement ε (dimensionless; force = ε dx (N × ω)). Default 0.05.
+    /// Vorticity confinement ε (dimensionless; force = ε dx (N × ω)).
     pub vorticity: f32,
-    /// Temperature diffusion k_T of eq 10, m²/s. Default 0.
+    /// Temperature diffusion k_T of eq 10, m²/s.
     pub temperature_diffusion: f32,
-    /// Exponential smoke decay rate, 1/s. Default 0 (smoke is conserved).
+    /// Exponential smoke decay rate, 1/s (0: smoke is conserved).
     pub smoke_dissipation: f32,
-    /// Exponential cooling of temperature toward ambient, 1/s. Default 0.
+    /// Exponential cooling of temperature toward ambient, 1/s.
     pub cooling: f32,
     pub advection: Scheme,
     pub pressure: SolveParams,
@@ -138,6 +138,11 @@ impl Combustion {
 }
 
 impl GridParams {
+    /// A grid of `dims` cells of `dx` metres with no forces (no buoyancy, no vorticity
+    /// confinement), no decay and no combustion, closed at the ground and open on its
+    /// other sides, stepped once per frame at 30 frames a second. The `grid` node's
+    /// defaults (its `params!`, `nodes/grid.rs`) are the ones a graph gets; this is the
+    /// bare solver the tests and benchmarks set up as they need.
     pub fn new(dims: Dims, dx: f32) -> Self {
         let mut boundary = [Boundary::Open; 6];
         boundary[2] = Boundary::Closed; // the ground
@@ -147,8 +152,8 @@ impl GridParams {
             origin: Vec3::ZERO,
             dt: 1.0 / 30.0,
             buoyancy_smoke: 0.0,
-            buoyancy_temperature: 0.02,
-            vorticity: 0.05,
+            buoyancy_temperature: 0.0,
+            vorticity: 0.0,
             temperature_diffusion: 0.0,
             smoke_dissipation: 0.0,
             cooling: 0.0,

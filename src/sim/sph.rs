@@ -17,38 +17,25 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// SPH parameters (one set for all particles).
+/// SPH parameters (one set for all particles); their defaults, ranges and units are the
+/// `sph` node's (`nodes::sph::defaults()`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SphParams {
-    /// Initial kernel radius r_0, metres (Table 2). Default 0.015.
+    /// Initial kernel radius r_0, metres (Table 2).
     pub r0: f32,
-    /// Radius scale k_r of eq 6. Default 1.
+    /// Radius scale k_r of eq 6.
     pub kr: f32,
-    /// Cap on the radius as a multiple of r_0 (the paper uses 2). Default 2.
+    /// Cap on the radius as a multiple of r_0 (the paper uses 2).
     pub max_radius_factor: f32,
-    /// Pressure constant k_p of eq 7. Default 1.
+    /// Pressure constant k_p of eq 7.
     pub kp: f32,
     /// Reference density ρ_0 of eq 7 (particle masses / m³), added to each particle's
-    /// ambient share of its birth density (see [`pressures`]). Default 0.
+    /// ambient share of its birth density (see [`pressures`]).
     pub rho0: f32,
-    /// Viscosity μ of eq 5 (Table 2's ν, as we read it). Default 80.
+    /// Viscosity μ of eq 5 (Table 2's ν, as we read it).
     pub viscosity: f32,
-    /// Particle mass m. Default 1 (the paper's unit; see the module notes).
+    /// Particle mass m.
     pub mass: f32,
-}
-
-impl Default for SphParams {
-    fn default() -> Self {
-        Self {
-            r0: 0.015,
-            kr: 1.0,
-            max_radius_factor: 2.0,
-            kp: 1.0,
-            rho0: 0.0,
-            viscosity: 80.0,
-            mass: 1.0,
-        }
-    }
 }
 
 /// Particle state, struct of arrays. `v` is the leap-frog half-step velocity.
@@ -407,7 +394,7 @@ mod tests {
     fn pressure_rests_at_the_ambient_share_of_the_birth_density_and_never_pulls() {
         let p = SphParams {
             kp: 2.0,
-            ..SphParams::default()
+            ..crate::nodes::sph::defaults()
         };
         let mut ps = Particles::default();
         for (rho, rho_birth, ambient) in [
@@ -438,7 +425,7 @@ mod tests {
 
     #[test]
     fn lattice_density_equals_the_analytic_kernel_sum() {
-        let p = SphParams::default();
+        let p = crate::nodes::sph::defaults();
         let s = 0.006;
         let mut ps = lattice(9, s);
         let mut g = NeighbourGrid::default();
@@ -467,7 +454,7 @@ mod tests {
 
     #[test]
     fn radius_follows_eq6_and_is_capped() {
-        let p = SphParams::default();
+        let p = crate::nodes::sph::defaults();
         let mut ps = lattice(5, 0.006);
         let mut g = NeighbourGrid::default();
         g.build(&ps.x, max_radius(&p));
@@ -491,7 +478,7 @@ mod tests {
 
     #[test]
     fn sph_forces_conserve_momentum_and_push_apart() {
-        let p = SphParams::default();
+        let p = crate::nodes::sph::defaults();
         let mut ps = lattice(6, 0.005);
         // irregular radii and velocities, to exercise the symmetrised kernels
         for i in 0..ps.len() {
