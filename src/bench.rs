@@ -455,6 +455,35 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<String> {
         grid90.median,
         grid90.median / jet_s
     );
+    jet_outputs(&mut out, &jet_exec)?;
+    if o.sweep {
+        let _ = writeln!(
+            out,
+            "\n| jet_grid_450 scale | cells | median s/frame |\n|---|---|---|"
+        );
+        for s in [0.25f32, 0.5, 1.0] {
+            let (t, exec) = scene(o, "jet_grid_450", s * o.scale)?;
+            let _ = writeln!(
+                out,
+                "| {} | {} | {:.3} |",
+                s * o.scale,
+                exec.schedule.setup.grid.dims.len(),
+                t.median
+            );
+        }
+    }
+    if let Some(mb) = peak_rss_mb() {
+        let _ = writeln!(
+            out,
+            "\npeak RSS of this process: {mb:.0} MB (every scene in one process, two alive at once; `/usr/bin/time -v gasfx run` measures one run)"
+        );
+    }
+    Ok(out)
+}
+
+/// What writing the jet's last frame costs: a 960x540 render, its VDB (raw and as
+/// written by default), its checkpoint and render cache.
+fn jet_outputs(out: &mut String, jet_exec: &Executor) -> anyhow::Result<()> {
     // a 960x540 render of the jet's last frame
     let mut r = jet_exec
         .schedule
@@ -528,7 +557,7 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<String> {
     let (n_full, t_full) =
         med3(&mut || crate::checkpoint::bytes(&jet_exec.sim).map_or(0, |b| b.len()));
     let (n_lz4, t_lz4) = med3(&mut || lz4_flex::compress_prepend_size(&full).len());
-    let (n_cache, t_cache) = med3(&mut || crate::render_cache::bytes(&jet_exec).len());
+    let (n_cache, t_cache) = med3(&mut || crate::render_cache::bytes(jet_exec).len());
     let _ = writeln!(
         out,
         "cache of the jet's frame {}: full state {:.1} MB in {:.3} s (lz4 would make it {:.1} MB in {:.3} s more); render cache (lz4) {:.2} MB in {:.3} s (medians of 3)",
@@ -540,27 +569,5 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<String> {
         n_cache as f64 / 1e6,
         t_cache
     );
-    if o.sweep {
-        let _ = writeln!(
-            out,
-            "\n| jet_grid_450 scale | cells | median s/frame |\n|---|---|---|"
-        );
-        for s in [0.25f32, 0.5, 1.0] {
-            let (t, exec) = scene(o, "jet_grid_450", s * o.scale)?;
-            let _ = writeln!(
-                out,
-                "| {} | {} | {:.3} |",
-                s * o.scale,
-                exec.schedule.setup.grid.dims.len(),
-                t.median
-            );
-        }
-    }
-    if let Some(mb) = peak_rss_mb() {
-        let _ = writeln!(
-            out,
-            "\npeak RSS of this process: {mb:.0} MB (every scene in one process, two alive at once; `/usr/bin/time -v gasfx run` measures one run)"
-        );
-    }
-    Ok(out)
+    Ok(())
 }

@@ -127,6 +127,42 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
     // the editor hands over drafts (inputs still unwired): check what the compiler
     // relies on instead of assuming a graph loaded by `load_str`
     g.validate(file, "")?;
+    let grid = the_grid(g, file)?;
+    let mut cx = Cx::new(g, file, scale);
+    let part = match cx.value(&grid.id)? {
+        Value::Grid(p) => *p,
+        other => unreachable!("the grid node gave {}", other.what()),
+    };
+    check_particle_nodes_feed(g, &cx, grid, file)?;
+    let (images, volumes, stats_file) = outputs(g, &mut cx, file)?;
+    Ok(Schedule {
+        animation: g.animated().then(|| {
+            std::sync::Arc::new(Animation {
+                graph: g.clone(),
+                file: file.to_string(),
+                scale,
+            })
+        }),
+        bypassed: g
+            .nodes
+            .iter()
+            .filter(|n| n.bypass)
+            .map(|n| n.id.clone())
+            .collect(),
+        keyed: keyed_lines(g),
+        name: g.name.clone(),
+        setup: part.setup,
+        images,
+        volumes,
+        stats_file,
+        frames: g.frames,
+        emitters: part.emitters,
+        chain: part.chain,
+    })
+}
+
+/// The graph's one grid node, not bypassed.
+fn the_grid<'g>(g: &'g Graph, file: &str) -> Result<&'g Node, GraphError> {
     let grids: Vec<&Node> = g
         .nodes
         .iter()
@@ -161,12 +197,16 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
         .node(&grid.id)
         .hint("turn its bypass off"));
     }
-    let mut cx = Cx::new(g, file, scale);
-    let part = match cx.value(&grid.id)? {
-        Value::Grid(p) => *p,
-        other => unreachable!("the grid node gave {}", other.what()),
-    };
-    // a particle node that feeds nothing would silently do nothing
+    Ok(grid)
+}
+
+/// A particle node that feeds nothing would silently do nothing: refused.
+fn check_particle_nodes_feed(
+    g: &Graph,
+    cx: &Cx,
+    grid: &Node,
+    file: &str,
+) -> Result<(), GraphError> {
     for n in &g.nodes {
         let particle_node = n.spec().outputs.iter().any(|o| o.ty == PortType::Particles);
         if particle_node && !cx.evaluated(&n.id) {
@@ -182,7 +222,15 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
             )));
         }
     }
+    Ok(())
+}
 
+/// The graph's image, volume and stats outputs, their names checked.
+fn outputs(
+    g: &Graph,
+    cx: &mut Cx,
+    file: &str,
+) -> Result<(Vec<ImageOutput>, Vec<VolumeOutput>, String), GraphError> {
     let mut images = Vec::new();
     let mut volumes = Vec::new();
     let mut stats_file = None;
@@ -257,44 +305,24 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
             .param("name"));
         }
     }
+    Ok((images, volumes, stats_file))
+}
 
-    Ok(Schedule {
-        animation: g.animated().then(|| {
-            std::sync::Arc::new(Animation {
-                graph: g.clone(),
-                file: file.to_string(),
-                scale,
+/// One line per keyed parameter: `node.param: frame: value interp, …`.
+fn keyed_lines(g: &Graph) -> Vec<String> {
+    g.nodes
+        .iter()
+        .flat_map(|n| {
+            n.keys.iter().map(|(name, c)| {
+                let keys: Vec<String> = c
+                    .keys
+                    .iter()
+                    .map(|k| format!("{}: {} {}", k.frame, k.value.display(), k.interp.name()))
+                    .collect();
+                format!("{}.{name}: {}", n.id, keys.join(", "))
             })
-        }),
-        bypassed: g
-            .nodes
-            .iter()
-            .filter(|n| n.bypass)
-            .map(|n| n.id.clone())
-            .collect(),
-        keyed: g
-            .nodes
-            .iter()
-            .flat_map(|n| {
-                n.keys.iter().map(|(name, c)| {
-                    let keys: Vec<String> = c
-                        .keys
-                        .iter()
-                        .map(|k| format!("{}: {} {}", k.frame, k.value.display(), k.interp.name()))
-                        .collect();
-                    format!("{}.{name}: {}", n.id, keys.join(", "))
-                })
-            })
-            .collect(),
-        name: g.name.clone(),
-        setup: part.setup,
-        images,
-        volumes,
-        stats_file,
-        frames: g.frames,
-        emitters: part.emitters,
-        chain: part.chain,
-    })
+        })
+        .collect()
 }
 
 impl Schedule {
@@ -346,7 +374,14 @@ impl Schedule {
                 format!("; force fields: {}", forces.join(", "))
             }
         );
-        if let Some(c) = &s.grid.combustion {
+        self.describe_combustion(&mut o);
+        self.describe_particles(&mut o);
+        self.describe_grid_and_outputs(&mut o);
+        o
+    }
+
+    fn describe_combustion(&self, o: &mut String) {
+        if let Some(c) = &self.setup.grid.combustion {
             let _ = writeln!(
                 o,
                 "     combustion on the grid and the particles: fuel burns at >= {} K (rate {}/s) into heat {} K, smoke {}, soot {}, flame {} (lifetime {} s), expansion {} per fuel; channels {}",
@@ -366,6 +401,11 @@ impl Schedule {
                     .join(", ")
             );
         }
+    }
+
+    fn describe_particles(&self, o: &mut String) {
+        let s = &self.setup;
+        let gp = &s.grid;
         match &s.sph {
             Some(sp) => {
                 let _ = writeln!(
@@ -402,6 +442,11 @@ impl Schedule {
                 let _ = writeln!(o, "  2. no particle phase (grid only)");
             }
         }
+    }
+
+    fn describe_grid_and_outputs(&self, o: &mut String) {
+        let s = &self.setup;
+        let gp = &s.grid;
         let _ = writeln!(
             o,
             "  4. grid step: reaction drag, buoyancy, vorticity -> advection ({:?}) -> temperature diffusion -> projection (MGPCG to {:e}) with effective pressure{}",
@@ -446,7 +491,6 @@ impl Schedule {
             );
         }
         let _ = writeln!(o, "  6. stats -> {}", self.stats_file);
-        o
     }
 }
 

@@ -3,7 +3,7 @@
 //! undo history. Nothing here knows about egui: the GUI's adapter translates widget
 //! events into these calls, and tests drive them directly.
 
-use crate::graph::document::check_value;
+use crate::graph::check_value;
 use crate::graph::spec::{ParamValue, PortType, find_spec};
 use crate::graph::{self, Comment, Graph, Link, Node, PortRef};
 use std::collections::{BTreeMap, BTreeSet};

@@ -740,51 +740,26 @@ fn run(a: RunArgs) -> Result<()> {
     Ok(())
 }
 
-/// Bytes a running simulation holds per grid cell (fields, the pressure hierarchy,
-/// scratch), rounded up from peak RSS (BENCHMARKS.md, session 10): 90 for the Jet (83
-/// grid bytes), and with combustion's fuel, flame, soot and their temporaries 140 (the
-/// explosion, 8 frames: 165 MB for 1.18 M cells; 132 grid bytes; it was 124 before the
-/// soot channel).
-const BYTES_PER_CELL: f64 = 100.0;
-const BYTES_PER_CELL_FIRE: f64 = 150.0;
-
 /// Refuses a grid that cannot fit in the memory this machine has available, up front,
 /// instead of starting and running the machine out of memory.
 fn refuse_if_too_big(s: &Schedule, scale: f32, max_memory: Option<u64>) -> Result<()> {
-    if s.setup.grid.sparse.is_some() {
-        // what it holds follows the gas, which only running it tells: its window is
-        // checked as it grows (`Simulation::set_memory_limit`)
+    let Some(short) = gasfx::sim::memory::dense(&s.setup, max_memory) else {
         return Ok(());
-    }
+    };
     let d = s.setup.grid.dims;
-    let per_cell = if s.setup.grid.combustion.is_some() {
-        BYTES_PER_CELL_FIRE
-    } else {
-        BYTES_PER_CELL
-    };
-    let need = d.len() as f64 * per_cell;
-    let (available, what) = match max_memory {
-        Some(m) => (m as f64, "--max-memory allows"),
-        None => match gasfx::sim::window::available_memory() {
-            Some(a) => (a as f64, "this machine has available"),
-            None => return Ok(()),
-        },
-    };
-    if need > available {
-        let fits = scale as f64 * (0.9 * available / need).cbrt();
-        let size = |b: f64| gasfx::sim::error::size(b as u64);
-        bail!(
-            "the {}x{}x{} grid needs about {} and {what} {}: lower grid.resolution, make \
-             the grid sparse (grid.sparse), or preview with --scale {:.2}",
-            d.nx,
-            d.ny,
-            d.nz,
-            size(need),
-            size(available),
-            fits
-        );
-    }
-    Ok(())
+    let fits = scale as f64 * (0.9 * short.limit as f64 / short.need as f64).cbrt();
+    let size = gasfx::sim::error::size;
+    bail!(
+        "the {}x{}x{} grid needs about {} and {} {}: lower grid.resolution, make the \
+         grid sparse (grid.sparse), or preview with --scale {:.2}",
+        d.nx,
+        d.ny,
+        d.nz,
+        size(short.need),
+        short.limit_from,
+        size(short.limit),
+        fits
+    );
 }
 
 /// SIGTERM and SIGINT set the returned number (the signal's) and the job stops after the

@@ -388,8 +388,46 @@ fn write_grid(b: &mut Vec<u8>, g: &VdbGrid, p: &Placement, s: Storage) -> u64 {
         },
     );
     let leaves = leaves(p, g, s.up);
-    // grid metadata
-    let mut meta: Vec<(&str, &str, Vec<u8>)> = vec![
+    let (meta, count) = grid_metadata(g, &leaves);
+    put_u32(b, meta.len() as u32);
+    for (name, ty, data) in &meta {
+        put_name(b, name);
+        put_name(b, ty);
+        put_u32(b, data.len() as u32);
+        b.extend_from_slice(data);
+    }
+    put_transform(b, p, s.up);
+    let order = put_topology(b, &leaves, comps, half, compress);
+    let block_pos = b.len() as u64;
+    // the leaves' buffers are independent: encode (and zip) them in parallel, in order
+    let bufs: Vec<Vec<u8>> = order
+        .par_iter()
+        .map(|&li| {
+            let l = &leaves[li];
+            let mut lb = Vec::new();
+            put_mask(&mut lb, &l.active);
+            put_values(&mut lb, &l.values, &l.active, comps, half, compress);
+            lb
+        })
+        .collect();
+    for lb in bufs {
+        b.extend_from_slice(&lb);
+    }
+    let end_pos = b.len() as u64;
+    b[offsets_at..offsets_at + 8].copy_from_slice(&grid_pos.to_le_bytes());
+    b[offsets_at + 8..offsets_at + 16].copy_from_slice(&block_pos.to_le_bytes());
+    b[offsets_at + 16..offsets_at + 24].copy_from_slice(&end_pos.to_le_bytes());
+    count as u64
+}
+
+/// A metadata entry: name, type name, value bytes.
+type Meta<'g> = (&'g str, &'g str, Vec<u8>);
+
+/// A grid's metadata (its class, name, precision and the active voxels' bounds and
+/// count, as OpenVDB writes them) and the active voxel count.
+fn grid_metadata<'g>(g: &'g VdbGrid, leaves: &[Leaf]) -> (Vec<Meta<'g>>, i64) {
+    let (comps, half) = (g.data.comps(), g.half);
+    let mut meta: Vec<Meta> = vec![
         (
             "class",
             "string",
@@ -408,7 +446,7 @@ fn write_grid(b: &mut Vec<u8>, g: &VdbGrid, p: &Placement, s: Storage) -> u64 {
     }
     let (mut lo, mut hi) = ([i32::MAX; 3], [i32::MIN; 3]);
     let mut count = 0i64;
-    for l in &leaves {
+    for l in leaves {
         for (n, &a) in l.active.iter().enumerate() {
             if a {
                 let c = [
@@ -431,18 +469,15 @@ fn write_grid(b: &mut Vec<u8>, g: &VdbGrid, p: &Placement, s: Storage) -> u64 {
     meta.push(("file_bbox_min", "vec3i", v3(lo)));
     meta.push(("file_bbox_max", "vec3i", v3(hi)));
     meta.push(("file_voxel_count", "int64", count.to_le_bytes().to_vec()));
-    put_u32(b, meta.len() as u32);
-    for (name, ty, data) in &meta {
-        put_name(b, name);
-        put_name(b, ty);
-        put_u32(b, data.len() as u32);
-        b.extend_from_slice(data);
-    }
-    // transform: index (voxel centre) -> world
+    (meta, count)
+}
+
+/// The grid's transform: index (voxel centre) to world, a uniform scale and translation.
+fn put_transform(b: &mut Vec<u8>, p: &Placement, up: UpAxis) {
     put_name(b, "UniformScaleTranslateMap");
     let dx = p.dx as f64;
     let t = (p.origin + Vec3::splat(0.5 * p.dx)).as_dvec3();
-    let t = match s.up {
+    let t = match up {
         UpAxis::Y => [t.x, t.y, t.z],
         // voxel (i, −1 − k, j) sits at (x, −z, y) of cell (i, j, k)'s centre
         UpAxis::Z => [t.x, -(p.origin.z as f64) + 0.5 * dx, t.y],
@@ -459,7 +494,17 @@ fn write_grid(b: &mut Vec<u8>, g: &VdbGrid, p: &Placement, s: Storage) -> u64 {
             put_f64(b, x);
         }
     }
-    // topology: root -> one 32³ node per 4096³ block -> 16³ nodes -> leaf masks
+}
+
+/// The tree's topology (root, one 32³ node per 4096³ block, 16³ nodes, the leaves'
+/// masks); the leaves in the order their buffers follow.
+fn put_topology(
+    b: &mut Vec<u8>,
+    leaves: &[Leaf],
+    comps: usize,
+    half: bool,
+    compress: bool,
+) -> Vec<usize> {
     let mut tree: BTreeMap<[i32; 3], BTreeMap<usize, BTreeMap<usize, usize>>> = BTreeMap::new();
     for (li, l) in leaves.iter().enumerate() {
         let o5 = l.origin.map(|x| x & !4095);
@@ -504,26 +549,7 @@ fn write_grid(b: &mut Vec<u8>, g: &VdbGrid, p: &Placement, s: Storage) -> u64 {
             }
         }
     }
-    let block_pos = b.len() as u64;
-    // the leaves' buffers are independent: encode (and zip) them in parallel, in order
-    let bufs: Vec<Vec<u8>> = order
-        .par_iter()
-        .map(|&li| {
-            let l = &leaves[li];
-            let mut lb = Vec::new();
-            put_mask(&mut lb, &l.active);
-            put_values(&mut lb, &l.values, &l.active, comps, half, compress);
-            lb
-        })
-        .collect();
-    for lb in bufs {
-        b.extend_from_slice(&lb);
-    }
-    let end_pos = b.len() as u64;
-    b[offsets_at..offsets_at + 8].copy_from_slice(&grid_pos.to_le_bytes());
-    b[offsets_at + 8..offsets_at + 16].copy_from_slice(&block_pos.to_le_bytes());
-    b[offsets_at + 16..offsets_at + 24].copy_from_slice(&end_pos.to_le_bytes());
-    count as u64
+    order
 }
 
 /// An OpenVDB file holding `grids`, in memory, with each grid's active voxel count.

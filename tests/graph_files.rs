@@ -102,7 +102,7 @@ fn every_default_is_valid_and_in_range() {
     for n in graph::catalogue() {
         let node = graph::Node::new(n.kind, "x").unwrap();
         for p in &n.params {
-            graph::document::check_value(p, p.default.clone())
+            graph::check_value(p, p.default.clone())
                 .unwrap_or_else(|e| panic!("{}.{}: {e}", n.kind, p.name));
             assert!(!p.description.is_empty());
         }
@@ -169,11 +169,11 @@ fn substeps_follow_the_emitter_speed() {
 fn version_1_files_load_migrated_and_save_as_the_current_version() {
     for (file, ambient) in [("tests/v1/jet.ron", 1.0), ("tests/v1/arch.ron", 0.0)] {
         let g = graph::load_file(&repo_path(file)).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(g.version, graph::document::FORMAT_VERSION);
+        assert_eq!(g.version, graph::FORMAT_VERSION);
         let e = g.nodes.iter().find(|n| n.kind == "emitter").unwrap();
         assert_eq!(e.f32("ambient"), ambient, "{file}");
         let text = g.to_ron();
-        assert!(text.contains(&format!("version: {}", graph::document::FORMAT_VERSION)));
+        assert!(text.contains(&format!("version: {}", graph::FORMAT_VERSION)));
         let again = graph::load_str(&text, file).unwrap();
         assert_eq!(again, g);
         compile::compile(&g, file, 0.25).unwrap();
@@ -196,12 +196,9 @@ fn shipped_graphs_are_in_the_current_format() {
     let src = std::fs::read_to_string(common::repo_path("graphs/arch.ron")).unwrap();
     std::fs::write(
         &old,
-        src.replace(
-            &format!("version: {}", graph::document::FORMAT_VERSION),
-            "version: 2",
-        )
-        .replace("                \"fuel\": 0.0,\n", "")
-        .replace("                \"soot_color\": (0.2, 0.19, 0.18),\n", ""),
+        src.replace(&format!("version: {}", graph::FORMAT_VERSION), "version: 2")
+            .replace("                \"fuel\": 0.0,\n", "")
+            .replace("                \"soot_color\": (0.2, 0.19, 0.18),\n", ""),
     )
     .unwrap();
     let o = common::run(&["upgrade", "--check", old.to_str().unwrap()]);

@@ -342,15 +342,6 @@ pub fn resize(mut s: GridState, from: &Window, to: &Window) -> GridState {
     n
 }
 
-/// Memory the system has available for a new allocation (Linux `MemAvailable`, bytes);
-/// None where it cannot be read.
-pub fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,14 +7,14 @@
 use super::Dims;
 use super::active;
 use super::channels::Channel;
-use super::coupling::{self, CouplingParams, Transfer};
+use super::coupling::{self, Transfer};
 use super::emitter::Emitter;
 use super::error::SimError;
 use super::field::det_total;
-use super::forces::Force;
 use super::grid::{Boundary, GridParams, GridSolver, GridState, Merged};
+use super::memory;
 use super::shapes::Shape;
-use super::sph::{self, NeighbourGrid, Particles, SphParams};
+use super::sph::{self, NeighbourGrid, Particles};
 use super::stages::Stages;
 use super::tiles::TILE;
 use super::window::{self, Need, Window};
@@ -23,98 +23,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-/// Injection of smoke, temperature or velocity into the cells inside a shape.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GridSource {
-    pub shape: Shape,
-    /// Smoke density added per second.
-    pub smoke_rate: f32,
-    /// Temperature (K above ambient) the cells are raised to (never lowered).
-    pub temperature: f32,
-    /// Fuel density added per second (where the grid burns).
-    pub fuel_rate: f32,
-    /// Velocity imposed on the faces inside the shape, m/s (zero = leave as is).
-    pub velocity: Vec3,
-    /// Active while start ≤ t < end (seconds); end < 0 = forever.
-    pub start: f32,
-    pub end: f32,
-}
-
-/// Feldman et al. 2003 artificial divergence inside a shape (the paper's grid-only
-/// baseline for the Arch).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct DivergenceSource {
-    pub shape: Shape,
-    /// Target ∇·u in the cells inside, 1/s.
-    pub divergence: f32,
-    pub start: f32,
-    pub end: f32,
-}
-
-/// Everything needed to build a simulation: what the graph compiler produces.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SimulationSetup {
-    pub grid: GridParams,
-    pub sph: Option<SphParams>,
-    pub coupling: CouplingParams,
-    pub emitters: Vec<super::emitter::EmitterParams>,
-    /// Particle substeps per grid step (K).
-    pub substeps: usize,
-    /// Grid steps per animation frame (1 in the paper's hybrid runs; 3 for Fig 3c's
-    /// grid-only Δt = 1/90 at 30 frames per second).
-    pub grid_steps_per_frame: usize,
-    /// Solids of the grid.
-    pub obstacles: Option<Shape>,
-    /// Solids the particles collide with (usually the same shapes).
-    pub particle_obstacles: Option<Shape>,
-    pub sources: Vec<GridSource>,
-    pub divergence_sources: Vec<DivergenceSource>,
-    /// Force fields (wind…) applied to the grid each step.
-    pub forces: Vec<Force>,
-}
-
-/// Gives the setup at a fractional frame (keyed parameters), or None where nothing
-/// changes; an error stops the run ([`Simulation::step_frame_with`]).
-pub type Animate<'a> = dyn FnMut(f64) -> Result<Option<SimulationSetup>, String> + 'a;
-
-impl SimulationSetup {
-    /// A grid-only setup: no particles, obstacles, sources or forces (tests, benches).
-    pub fn grid_only(grid: GridParams) -> Self {
-        Self {
-            grid,
-            sph: None,
-            coupling: CouplingParams {
-                drag: None,
-                convert: None,
-                cell_mass: 1.0,
-            },
-            emitters: Vec::new(),
-            substeps: 1,
-            grid_steps_per_frame: 1,
-            obstacles: None,
-            particle_obstacles: None,
-            sources: Vec::new(),
-            divergence_sources: Vec::new(),
-            forces: Vec::new(),
-        }
-    }
-}
-
-/// Substep count from the fastest emitter speed (§3.4: the particle step is 1/10 to 1/3
-/// of the grid step "depending on initial particle velocity"): enough substeps that a
-/// particle at that speed moves at most `cells_per_substep` cells, clamped to [min, max].
-pub fn substeps_for_speed(
-    speed: f32,
-    dt: f32,
-    dx: f32,
-    cells_per_substep: f32,
-    min: usize,
-    max: usize,
-) -> usize {
-    // a hair below the exact ratio so 3.0000001 (float noise) still gives 3
-    let k = (speed * dt / (cells_per_substep * dx) - 1e-4).ceil();
-    (k.max(0.0) as usize).clamp(min, max)
-}
+pub use super::setup::{
+    Animate, DivergenceSource, GridSource, SimulationSetup, substeps_for_speed,
+};
 
 /// Most SPH iterations in one particle substep (the last takes what is left).
 const MAX_SPH_ITERATIONS: usize = 16;
@@ -243,7 +154,7 @@ impl Simulation {
     /// Bytes the grid may hold at most: a sparse window that would grow past it stops
     /// the step with `SimError::Memory` instead of running the machine out of memory.
     /// None (the default): what the system has available when the window grows
-    /// (`window::available_memory`), plus what the window holds then.
+    /// (`memory::available`), plus what the window holds then.
     pub fn set_memory_limit(&mut self, bytes: Option<u64>) {
         self.memory_limit = bytes;
     }
@@ -355,28 +266,19 @@ impl Simulation {
     /// current window frees when it is replaced.
     fn check_memory(&self, to: &Window) -> Result<(), SimError> {
         let held = self.grid_bytes() as u64;
-        let per_cell = held as f64 / self.grid.dims.len().max(1) as f64;
-        let need = (per_cell * to.dims.len() as f64) as u64;
-        let (limit, limit_from) = match self.memory_limit {
-            Some(l) => (l, "the job's --max-memory"),
-            None => match window::available_memory() {
-                Some(a) => (
-                    a + held,
-                    "what this machine has available plus what the grid holds now",
-                ),
-                None => return Ok(()),
-            },
-        };
-        if need > limit {
-            let d = to.dims;
-            return Err(SimError::Memory {
-                cells: [d.nx, d.ny, d.nz],
-                need,
-                limit,
-                limit_from,
-            });
+        let cells = self.grid.dims.len();
+        match memory::window(held, cells, to.dims.len(), self.memory_limit) {
+            Some(s) => {
+                let d = to.dims;
+                Err(SimError::Memory {
+                    cells: [d.nx, d.ny, d.nz],
+                    need: s.need,
+                    limit: s.limit,
+                    limit_from: s.limit_from,
+                })
+            }
+            None => Ok(()),
         }
-        Ok(())
     }
 
     /// Moves the state onto window `to` (`window::resize`) and builds what depends on
@@ -673,7 +575,25 @@ impl Simulation {
             self.grid.zero_solid_faces(gp);
         }
         rep.grid_seconds += stages.add("sources", t);
+        if self.setup.sph.is_some() {
+            self.particle_phase(gp, t0, first, last, rep, stages, animate)?;
+        }
+        self.grid_phase(gp, step, t0, rep, stages)
+    }
 
+    /// The grid step's K particle substeps (§3.4 steps 1–2): SPH iterations, emission,
+    /// burning, conversion; then the particles' render splat after the frame's last step.
+    #[allow(clippy::too_many_arguments)]
+    fn particle_phase(
+        &mut self,
+        gp: &GridParams,
+        t0: f32,
+        first: bool,
+        last: bool,
+        rep: &mut FrameReport,
+        stages: &mut Stages,
+        animate: &mut Option<&mut Animate<'_>>,
+    ) -> Result<(), SimError> {
         if let Some(mut sp) = self.setup.sph {
             let k = self.setup.substeps.max(1);
             let dtp = gp.dt / k as f32;
@@ -689,80 +609,8 @@ impl Simulation {
                 } else {
                     gp
                 };
-                // The SPH's own stability inside the paper's substep (Monaghan 1992:
-                // Δt ≤ 0.25 √(r_i / |a_i|)): where pressure peaks, the substep is taken
-                // in several iterations; emission and conversion stay once a substep.
-                let mut left = dtp;
-                for iteration in 1.. {
-                    let t = Instant::now();
-                    self.neighbours
-                        .build(&self.particles.x, sph::max_radius(&sp));
-                    sph::density_and_radius(&mut self.particles, &self.neighbours, &sp);
-                    rep.sph_seconds += stages.add("density", t);
-                    let t = Instant::now();
-                    sph::sph_accelerations(&self.particles, &self.neighbours, &sp, &mut self.acc);
-                    let stable = sph::stable_step(&self.particles, &self.acc);
-                    // the iterations left share what is left of the substep, so a cap
-                    // reached never leaves one long step at the end
-                    let step = if stable >= left {
-                        left
-                    } else {
-                        let allowed = (MAX_SPH_ITERATIONS + 1 - iteration).max(1) as f32;
-                        left / (left / stable).ceil().min(allowed)
-                    };
-                    if let Some(dp) = self.setup.coupling.drag {
-                        let masses = self.masses();
-                        coupling::drag(
-                            &self.particles,
-                            &mut self.grid,
-                            gp,
-                            &dp,
-                            masses,
-                            step,
-                            &mut self.acc,
-                        );
-                    }
-                    rep.sph_seconds += stages.add("sph_forces", t);
-                    let t = Instant::now();
-                    let now = ts + (dtp - left) + step;
-                    self.integrate(gp, step, now, rep);
-                    rep.sph_seconds += stages.add("integrate", t);
-                    rep.sph_iterations += 1;
-                    left -= step;
-                    if left <= 1e-6 * dtp {
-                        break;
-                    }
-                }
-                // emission is continuous in time: each particle of this substep is born at
-                // its own moment inside it and has flown the rest of it when it appears,
-                // so a jet is a stream, not a stack of discs one substep apart
-                let t = Instant::now();
-                let born = self.particles.len();
-                let frame_time = self.frame_time();
-                for e in &mut self.emitters {
-                    rep.emitted += e.emit(
-                        &mut self.particles,
-                        self.frame + 1,
-                        first && s == 0,
-                        ts,
-                        dtp,
-                        sp.r0,
-                        frame_time,
-                    );
-                }
-                // they have flown part of the substep: out of solids and sides like the rest
-                self.confine(gp, born, ts + dtp, rep);
-                rep.sph_seconds += stages.add("emit", t);
-                if let Some(cb) = gp.combustion {
-                    let t = Instant::now();
-                    self.burn_particles(gp, &cb, dtp, sp.mass);
-                    rep.sph_seconds += stages.add("burn", t);
-                }
-                let t = Instant::now();
-                if let Some(cp) = self.setup.coupling.convert {
-                    rep.converted += self.convert(gp, &cp);
-                }
-                rep.sph_seconds += stages.add("convert", t);
+                self.sph_iterations(gp, &sp, ts, dtp, rep, stages);
+                self.emit_burn_convert(gp, &sp, ts, dtp, first && s == 0, rep, stages);
             }
             for (i, v) in self.particles.v.iter().enumerate() {
                 if !v.is_finite() || !self.particles.x[i].is_finite() {
@@ -790,7 +638,18 @@ impl Simulation {
                 rep.sph_seconds += stages.add("splat", t);
             }
         }
+        Ok(())
+    }
 
+    /// The grid step (§3.4 step 3): divergence sources, the solver, then moving solids.
+    fn grid_phase(
+        &mut self,
+        gp: &GridParams,
+        step: u64,
+        t0: f32,
+        rep: &mut FrameReport,
+        stages: &mut Stages,
+    ) -> Result<(), SimError> {
         let t = Instant::now();
         for ds in &self.setup.divergence_sources {
             if active(t0, ds.start, ds.end) {
@@ -815,6 +674,108 @@ impl Simulation {
         rep.pressure_residual = rep.pressure_residual.max(g.pressure.relative_residual);
         rep.max_divergence = rep.max_divergence.max(g.max_divergence);
         Ok(())
+    }
+
+    /// One particle substep of `dtp` from `ts` in as many SPH iterations as the force
+    /// condition asks (Monaghan 1992: Δt ≤ 0.25 √(r_i / |a_i|)): where pressure peaks,
+    /// the substep is taken in several iterations (at most `MAX_SPH_ITERATIONS`, which
+    /// then share it); emission and conversion stay once a substep.
+    fn sph_iterations(
+        &mut self,
+        gp: &GridParams,
+        sp: &sph::SphParams,
+        ts: f32,
+        dtp: f32,
+        rep: &mut FrameReport,
+        stages: &mut Stages,
+    ) {
+        let sp = *sp;
+        let mut left = dtp;
+        for iteration in 1.. {
+            let t = Instant::now();
+            self.neighbours
+                .build(&self.particles.x, sph::max_radius(&sp));
+            sph::density_and_radius(&mut self.particles, &self.neighbours, &sp);
+            rep.sph_seconds += stages.add("density", t);
+            let t = Instant::now();
+            sph::sph_accelerations(&self.particles, &self.neighbours, &sp, &mut self.acc);
+            let stable = sph::stable_step(&self.particles, &self.acc);
+            // the iterations left share what is left of the substep, so a cap
+            // reached never leaves one long step at the end
+            let step = if stable >= left {
+                left
+            } else {
+                let allowed = (MAX_SPH_ITERATIONS + 1 - iteration).max(1) as f32;
+                left / (left / stable).ceil().min(allowed)
+            };
+            if let Some(dp) = self.setup.coupling.drag {
+                let masses = self.masses();
+                coupling::drag(
+                    &self.particles,
+                    &mut self.grid,
+                    gp,
+                    &dp,
+                    masses,
+                    step,
+                    &mut self.acc,
+                );
+            }
+            rep.sph_seconds += stages.add("sph_forces", t);
+            let t = Instant::now();
+            let now = ts + (dtp - left) + step;
+            self.integrate(gp, step, now, rep);
+            rep.sph_seconds += stages.add("integrate", t);
+            rep.sph_iterations += 1;
+            left -= step;
+            if left <= 1e-6 * dtp {
+                break;
+            }
+        }
+    }
+
+    /// The substep's emission (continuous in time), the particles' burning and the
+    /// conversion of slow particles into the grid.
+    #[allow(clippy::too_many_arguments)]
+    fn emit_burn_convert(
+        &mut self,
+        gp: &GridParams,
+        sp: &sph::SphParams,
+        ts: f32,
+        dtp: f32,
+        first: bool,
+        rep: &mut FrameReport,
+        stages: &mut Stages,
+    ) {
+        // emission is continuous in time: each particle of this substep is born at
+        // its own moment inside it and has flown the rest of it when it appears,
+        // so a jet is a stream, not a stack of discs one substep apart
+        let t = Instant::now();
+        let born = self.particles.len();
+        let frame_time = self.frame_time();
+        for e in &mut self.emitters {
+            rep.emitted += e.emit(
+                &mut self.particles,
+                self.frame + 1,
+                first,
+                ts,
+                dtp,
+                sp.r0,
+                frame_time,
+            );
+        }
+        // they have flown part of the substep: out of solids and sides like the rest
+        self.confine(gp, born, ts + dtp, rep);
+        rep.sph_seconds += stages.add("emit", t);
+        if let Some(cb) = gp.combustion {
+            let t = Instant::now();
+            self.burn_particles(gp, &cb, dtp, sp.mass);
+            rep.sph_seconds += stages.add("burn", t);
+        }
+        let t = Instant::now();
+        if let Some(cp) = self.setup.coupling.convert {
+            rep.converted += self.convert(gp, &cp);
+        }
+        rep.sph_seconds += stages.add("convert", t);
     }
 
     fn apply_sources(&mut self, gp: &GridParams, t: f32) {

@@ -2,7 +2,8 @@
 //! graph's own settings and comments when no node is inspected.
 
 use crate::edit;
-use crate::graph::PortRef;
+use crate::graph::keys::Curve;
+use crate::graph::{NodeSpec, ParamSpec, PortRef};
 use crate::gui::{Action, App, params};
 use eframe::egui;
 
@@ -36,57 +37,7 @@ impl App {
         let mut goto: Option<i64> = None;
         let frames = self.doc.graph.frames;
         egui::ScrollArea::vertical().show(ui, |ui| {
-            if !spec.inputs.is_empty() {
-                ui.label(egui::RichText::new("Inputs").strong());
-            }
-            for p in &spec.inputs {
-                let to = PortRef {
-                    node: id.clone(),
-                    port: p.name.to_string(),
-                };
-                let wired: Vec<PortRef> = self
-                    .doc
-                    .graph
-                    .inputs(&id, p.name)
-                    .map(|l| l.from.clone())
-                    .collect();
-                ui.horizontal(|ui| {
-                    ui.label(format!("{} ({})", p.name, p.ty.name()))
-                        .on_hover_text(p.description);
-                    for w in &wired {
-                        if ui
-                            .small_button(format!("{w} ✖"))
-                            .on_hover_text("remove this wire")
-                            .clicked()
-                        {
-                            actions.push(Action::Disconnect(w.clone(), to.clone()));
-                        }
-                    }
-                    let offers: Vec<PortRef> = self
-                        .doc
-                        .graph
-                        .nodes
-                        .iter()
-                        .flat_map(|n| {
-                            n.spec().outputs.iter().map(|o| PortRef {
-                                node: n.id.clone(),
-                                port: o.name.to_string(),
-                            })
-                        })
-                        .filter(|o| edit::output_type(&self.doc.graph, o) == Some(p.ty))
-                        .filter(|o| !wired.contains(o) && o.node != id)
-                        .collect();
-                    egui::ComboBox::from_id_salt(("connect", &id, p.name))
-                        .selected_text("connect…")
-                        .show_ui(ui, |ui| {
-                            for o in offers {
-                                if ui.button(o.to_string()).clicked() {
-                                    actions.push(Action::Connect(o, to.clone()));
-                                }
-                            }
-                        });
-                });
-            }
+            self.input_rows(ui, &id, spec, &mut actions);
             ui.separator();
             let mut bypass = node.bypass;
             if ui
@@ -102,67 +53,7 @@ impl App {
                 let Some(v) = node.get(ps.name) else { continue };
                 let keyable = (ps.live || ps.track) && crate::graph::keys::keyable(ps);
                 if let Some(c) = node.curve(ps.name) {
-                    // keyed: the widget shows and edits the value at the current frame
-                    // (an edit sets the key there); unkey removes that key
-                    let here = c.at(ps, frame as f64);
-                    let key_here = c.keys.iter().any(|k| k.frame == frame as f64);
-                    let tip = c
-                        .keys
-                        .iter()
-                        .map(|k| format!("frame {}: {} ({})", k.frame, k.value.display(), k.interp.name()))
-                        .collect::<Vec<_>>()
-                        .join("\n");
-                    ui.horizontal(|ui| {
-                        let (a, b) = (c.keys[0].frame, c.keys[c.keys.len() - 1].frame);
-                        ui.label(format!(
-                            "{}: keyed, {} key{} over frames {a}–{b}",
-                            ps.name,
-                            c.keys.len(),
-                            if c.keys.len() == 1 { "" } else { "s" }
-                        ))
-                        .on_hover_text(tip);
-                        let (before, after) = super::keys::neighbour_keys(c, frame as f64);
-                        if let Some(f) = before
-                            && ui
-                                .small_button("◀ key")
-                                .on_hover_text(format!("go to the previous key (frame {f})"))
-                                .clicked()
-                        {
-                            goto = Some(f.round() as i64);
-                        }
-                        if let Some(f) = after
-                            && ui
-                                .small_button("key ▶")
-                                .on_hover_text(format!("go to the next key (frame {f})"))
-                                .clicked()
-                        {
-                            goto = Some(f.round() as i64);
-                        }
-                        if key_here
-                            && ui
-                                .small_button("unkey")
-                                .on_hover_text(format!("remove the key at frame {frame}"))
-                                .clicked()
-                        {
-                            actions.push(Action::Unkey {
-                                node: id.clone(),
-                                name: ps.name.to_string(),
-                                frame: frame as f64,
-                            });
-                        }
-                    });
-                    if let Some((value, continuous)) =
-                        params::widget(ui, ps, &here, egui::Id::new(("inspector-key", &id, ps.name)))
-                    {
-                        actions.push(Action::Key {
-                            node: id.clone(),
-                            name: ps.name.to_string(),
-                            frame: frame as f64,
-                            value,
-                            continuous,
-                        });
-                    }
-                    if let Some(f) = super::keys::curve_view(ui, ps, c, frames, frame) {
+                    if let Some(f) = keyed_param(ui, &id, ps, c, (frame, frames), &mut actions) {
                         goto = Some(f);
                     }
                     continue;
@@ -201,6 +92,62 @@ impl App {
         }
         if let Some(f) = goto {
             self.go_to_frame(f);
+        }
+    }
+
+    /// The inspected node's inputs: each one's wires (removable) and the outputs that
+    /// could be wired to it.
+    fn input_rows(&self, ui: &mut egui::Ui, id: &str, spec: &NodeSpec, actions: &mut Vec<Action>) {
+        if !spec.inputs.is_empty() {
+            ui.label(egui::RichText::new("Inputs").strong());
+        }
+        for p in &spec.inputs {
+            let to = PortRef {
+                node: id.to_string(),
+                port: p.name.to_string(),
+            };
+            let wired: Vec<PortRef> = self
+                .doc
+                .graph
+                .inputs(id, p.name)
+                .map(|l| l.from.clone())
+                .collect();
+            ui.horizontal(|ui| {
+                ui.label(format!("{} ({})", p.name, p.ty.name()))
+                    .on_hover_text(p.description);
+                for w in &wired {
+                    if ui
+                        .small_button(format!("{w} ✖"))
+                        .on_hover_text("remove this wire")
+                        .clicked()
+                    {
+                        actions.push(Action::Disconnect(w.clone(), to.clone()));
+                    }
+                }
+                let offers: Vec<PortRef> = self
+                    .doc
+                    .graph
+                    .nodes
+                    .iter()
+                    .flat_map(|n| {
+                        n.spec().outputs.iter().map(|o| PortRef {
+                            node: n.id.clone(),
+                            port: o.name.to_string(),
+                        })
+                    })
+                    .filter(|o| edit::output_type(&self.doc.graph, o) == Some(p.ty))
+                    .filter(|o| !wired.contains(o) && o.node != id)
+                    .collect();
+                egui::ComboBox::from_id_salt(("connect", &id, p.name))
+                    .selected_text("connect…")
+                    .show_ui(ui, |ui| {
+                        for o in offers {
+                            if ui.button(o.to_string()).clicked() {
+                                actions.push(Action::Connect(o, to.clone()));
+                            }
+                        }
+                    });
+            });
         }
     }
 
@@ -267,4 +214,92 @@ impl App {
             }
         }
     }
+}
+
+/// A keyed parameter: its keys (with buttons to the previous and next and to unkey the
+/// current frame's), the widget that edits the value at the current frame (an edit sets
+/// the key there) and the curve; the frame to go to, if one was asked for.
+fn keyed_param(
+    ui: &mut egui::Ui,
+    id: &str,
+    ps: &ParamSpec,
+    c: &Curve,
+    (frame, frames): (i64, (i64, i64)),
+    actions: &mut Vec<Action>,
+) -> Option<i64> {
+    let mut goto = None;
+    // keyed: the widget shows and edits the value at the current frame
+    // (an edit sets the key there); unkey removes that key
+    let here = c.at(ps, frame as f64);
+    let key_here = c.keys.iter().any(|k| k.frame == frame as f64);
+    let tip = c
+        .keys
+        .iter()
+        .map(|k| {
+            format!(
+                "frame {}: {} ({})",
+                k.frame,
+                k.value.display(),
+                k.interp.name()
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    ui.horizontal(|ui| {
+        let (a, b) = (c.keys[0].frame, c.keys[c.keys.len() - 1].frame);
+        ui.label(format!(
+            "{}: keyed, {} key{} over frames {a}–{b}",
+            ps.name,
+            c.keys.len(),
+            if c.keys.len() == 1 { "" } else { "s" }
+        ))
+        .on_hover_text(tip);
+        let (before, after) = super::keys::neighbour_keys(c, frame as f64);
+        if let Some(f) = before
+            && ui
+                .small_button("◀ key")
+                .on_hover_text(format!("go to the previous key (frame {f})"))
+                .clicked()
+        {
+            goto = Some(f.round() as i64);
+        }
+        if let Some(f) = after
+            && ui
+                .small_button("key ▶")
+                .on_hover_text(format!("go to the next key (frame {f})"))
+                .clicked()
+        {
+            goto = Some(f.round() as i64);
+        }
+        if key_here
+            && ui
+                .small_button("unkey")
+                .on_hover_text(format!("remove the key at frame {frame}"))
+                .clicked()
+        {
+            actions.push(Action::Unkey {
+                node: id.to_string(),
+                name: ps.name.to_string(),
+                frame: frame as f64,
+            });
+        }
+    });
+    if let Some((value, continuous)) = params::widget(
+        ui,
+        ps,
+        &here,
+        egui::Id::new(("inspector-key", &id, ps.name)),
+    ) {
+        actions.push(Action::Key {
+            node: id.to_string(),
+            name: ps.name.to_string(),
+            frame: frame as f64,
+            value,
+            continuous,
+        });
+    }
+    if let Some(f) = super::keys::curve_view(ui, ps, c, frames, frame) {
+        goto = Some(f);
+    }
+    goto
 }

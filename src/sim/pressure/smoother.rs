@@ -53,6 +53,20 @@ pub(super) enum Pass<'a> {
     Prolong(Coarse<'a>),
 }
 
+/// The first red pass of slab k from x = 0 (`first_red_row` per row) into `own`.
+fn first_red_slab(lv: &Level, k: usize, own: &mut [f32]) {
+    let d = lv.dims;
+    let (nx, base) = (d.nx, k * d.slab());
+    let (diag, fluid, b) = (&lv.diag, &lv.fluid, &lv.b);
+    let weights = lv.weights.as_ref();
+    for (j, row) in own.chunks_mut(nx).enumerate() {
+        let c0 = base + j * nx;
+        let first = ((j + k) % 2) as u32;
+        let (fl, bb) = (&fluid[c0..c0 + nx], &b[c0..c0 + nx]);
+        first_red_row(row, bb, row_diag(d, diag, weights, j, k), fl, first);
+    }
+}
+
 /// Runs pass `pass` on z-slab `k` of the level whose x is at `x`. Inside an interior
 /// row the new value is computed for every cell (a branch-free loop the compiler
 /// vectorises) and stored only into the fluid cells of the colour; the values for the
@@ -71,12 +85,7 @@ unsafe fn smooth_slab(lv: &Level, [x, r]: [SharedMut; 2], pass: Pass, k: usize, 
     let base = k * ns;
     let colour = match pass {
         Pass::FirstRed => {
-            for (j, row) in own.chunks_mut(nx).enumerate() {
-                let c0 = base + j * nx;
-                let first = ((j + k) % 2) as u32;
-                let (fl, bb) = (&fluid[c0..c0 + nx], &b[c0..c0 + nx]);
-                first_red_row(row, bb, row_diag(d, diag, weights, j, k), fl, first);
-            }
+            first_red_slab(lv, k, own);
             return;
         }
         Pass::Prolong(c) => {

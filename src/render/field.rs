@@ -1,0 +1,77 @@
+//! A cell-centred scalar field with clamped trilinear lookups, and ray–box clipping.
+
+use super::*;
+
+/// A cell-centred scalar field with clamped trilinear lookups.
+#[derive(Clone, Copy)]
+pub(super) struct Field<'a> {
+    pub(super) dims: Dims,
+    /// Largest cell-centre coordinate on each axis.
+    pub(super) top: Vec3,
+    pub(super) data: &'a [f32],
+}
+
+impl<'a> Field<'a> {
+    pub(super) fn new(dims: Dims, data: &'a [f32]) -> Self {
+        assert!(
+            data.len() >= dims.len() && !dims.is_empty(),
+            "render: a field of {} samples for {dims:?}",
+            data.len()
+        );
+        let top = Vec3::new(dims.nx as f32, dims.ny as f32, dims.nz as f32) - 1.0;
+        Self { dims, top, data }
+    }
+
+    /// `g` is in cell-centre units (cell i's centre is at i). Clamping stretches the edge
+    /// cells to the domain faces; callers never sample outside the domain.
+    #[inline(always)]
+    pub(super) fn sample(&self, g: Vec3) -> f32 {
+        let d = self.dims;
+        // max() before min() also sends a NaN coordinate to 0, keeping indices in range.
+        let g = g.max(Vec3::ZERO).min(self.top);
+        // the integer clamp too: `top` is rounded to f32, which past 2²⁴ samples an axis
+        // can exceed n − 1 (a no-op below that, so the same values)
+        let (i, j, k) = (
+            (g.x as usize).min(d.nx - 1),
+            (g.y as usize).min(d.ny - 1),
+            (g.z as usize).min(d.nz - 1),
+        );
+        let f = g - Vec3::new(i as f32, j as f32, k as f32);
+        let si = usize::from(i + 1 < d.nx);
+        let sj = if j + 1 < d.ny { d.nx } else { 0 };
+        let sk = if k + 1 < d.nz { d.slab() } else { 0 };
+        let b = d.idx(i, j, k);
+        let a = &self.data[b..];
+        // SAFETY: i ≤ nx − 1, j ≤ ny − 1, k ≤ nz − 1 after the clamps (a NaN goes to 0),
+        // and a step is taken along an axis only where a next sample exists, so every
+        // index b + o + si below is at most d.idx(nx − 1, ny − 1, nz − 1) < data.len()
+        // (asserted by `new`). Unchecked: this is the ray march's innermost load, eight
+        // bounds checks a sample.
+        let at = |o: usize| unsafe { *a.get_unchecked(o) };
+        let lx = |o: usize| at(o) + (at(o + si) - at(o)) * f.x;
+        let y0 = lx(0) + (lx(sj) - lx(0)) * f.y;
+        let y1 = lx(sk) + (lx(sk + sj) - lx(sk)) * f.y;
+        y0 + (y1 - y0) * f.z
+    }
+}
+
+/// Ray against an axis-aligned box: (t_enter, t_exit, axis of the entered face), or None
+/// when the ray misses it or it lies behind the origin.
+pub(super) fn ray_box(ro: Vec3, rd: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32, usize)> {
+    let (mut t0, mut t1, mut axis) = (f32::NEG_INFINITY, f32::INFINITY, 0);
+    for a in 0..3 {
+        // An axis-parallel ray would give 0·∞ = NaN on a face plane; test the slab directly.
+        if rd[a].abs() < 1e-12 {
+            if ro[a] < lo[a] || ro[a] > hi[a] {
+                return None;
+            }
+            continue;
+        }
+        let (ta, tb) = ((lo[a] - ro[a]) / rd[a], (hi[a] - ro[a]) / rd[a]);
+        if ta.min(tb) > t0 {
+            (t0, axis) = (ta.min(tb), a);
+        }
+        t1 = t1.min(ta.max(tb));
+    }
+    (t1 >= t0.max(0.0)).then_some((t0, t1, axis))
+}

@@ -1,0 +1,143 @@
+//! Light: the coarse shadow volume toward the key light, the ground's shadow, and
+//! the Henyey–Greenstein phase function.
+
+use super::*;
+
+/// The block-averaged density that light rays march through.
+pub(super) struct Coarse {
+    pub(super) dims: Dims,
+    pub(super) data: Vec<f32>,
+    pub(super) origin: Vec3,
+    pub(super) cdx: f32,
+    /// Where the trilinear coarse density is non-zero, clipped to the domain.
+    pub(super) bounds: Option<(Vec3, Vec3)>,
+    pub(super) sigma: f32,
+}
+
+impl Coarse {
+    pub(super) fn new(vol: &Volume, p: &RenderParams, div: usize) -> Self {
+        let d = vol.dims;
+        let cd = Dims::new(d.nx.div_ceil(div), d.ny.div_ceil(div), d.nz.div_ceil(div));
+        let span = |c: usize, n: usize| c * div..((c + 1) * div).min(n);
+        let data: Vec<f32> = (0..cd.len())
+            .into_par_iter()
+            .map(|c| {
+                let (ci, cj, ck) = cd.ijk(c);
+                let (mut sum, mut n) = (0.0f32, 0.0f32);
+                for k in span(ck, d.nz) {
+                    for j in span(cj, d.ny) {
+                        for i in span(ci, d.nx) {
+                            sum += vol.density[d.idx(i, j, k)].max(0.0);
+                            n += 1.0;
+                        }
+                    }
+                }
+                sum / n
+            })
+            .collect();
+        let cdx = vol.dx * div as f32;
+        let box_hi = vol.origin + extent(d, vol.dx);
+        // A non-zero coarse cell reaches half a cell further through interpolation.
+        let grow = Vec3::splat(0.5 * cdx);
+        let bounds = bounds(cd, cdx, vol.origin, |c| data[c] > 0.0)
+            .map(|(lo, hi)| ((lo - grow).max(vol.origin), (hi + grow).min(box_hi)));
+        let sigma = p.density_scale.max(0.0);
+        Self {
+            dims: cd,
+            data,
+            origin: vol.origin,
+            cdx,
+            bounds,
+            sigma,
+        }
+    }
+
+    /// exp(−optical depth) toward the light from every coarse cell centre.
+    pub(super) fn transmittance(&self, light: Vec3) -> Vec<f32> {
+        (0..self.dims.len())
+            .into_par_iter()
+            .map(|c| {
+                let (i, j, k) = self.dims.ijk(c);
+                let centre = Vec3::new(i as f32, j as f32, k as f32) + 0.5;
+                (-self.optical_depth(self.origin + centre * self.cdx, light)).exp()
+            })
+            .collect()
+    }
+
+    /// Optical depth from `p0` toward the light along `l`: midpoint rule, one-cell steps.
+    pub(super) fn optical_depth(&self, p0: Vec3, l: Vec3) -> f32 {
+        let Some((t0, t1, _)) = self.bounds.and_then(|(lo, hi)| ray_box(p0, l, lo, hi)) else {
+            return 0.0;
+        };
+        let f = Field::new(self.dims, &self.data);
+        let (mut t, mut tau) = (t0.max(0.0), 0.0);
+        while t < t1 && tau < TAU_MAX {
+            let seg = self.cdx.min(t1 - t);
+            let g = (p0 + l * (t + 0.5 * seg) - self.origin) / self.cdx - 0.5;
+            tau += self.sigma * f.sample(g) * seg;
+            t += seg;
+        }
+        tau
+    }
+}
+
+/// Transmittance toward the light from the ground plane, on a lattice over the only area
+/// the volume can shadow; a ground pixel then costs a bilinear lookup, not a march.
+pub(super) struct GroundShadow {
+    pub(super) lo: Vec3,
+    pub(super) cell: f32,
+    pub(super) n: (usize, usize),
+    pub(super) data: Vec<f32>,
+}
+
+impl GroundShadow {
+    pub(super) fn new(c: &Coarse, light: Vec3, y: f32) -> Option<Self> {
+        let (blo, bhi) = c.bounds?;
+        if light.y < 1e-3 {
+            return None;
+        }
+        // A ground point is shadowed only if its light ray meets the gas bounds, i.e. if it
+        // lies in the hull of the bounds' corners projected along the light.
+        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        for k in 0..8 {
+            let corner = Vec3::select(glam::BVec3::new(k & 1 > 0, k & 2 > 0, k & 4 > 0), bhi, blo);
+            let q = corner - light * ((corner.y - y) / light.y);
+            (lo, hi) = (lo.min(q), hi.max(q));
+        }
+        // Grazing light stretches the area; the node cap keeps the cost bounded.
+        let cell = c.cdx.max((hi - lo).max_element() / 511.0);
+        let n = (
+            ((hi.x - lo.x) / cell) as usize + 3,
+            ((hi.z - lo.z) / cell) as usize + 3,
+        );
+        let data = (0..n.0 * n.1)
+            .into_par_iter()
+            .map(|q| {
+                let p = lo + Vec3::new((q % n.0) as f32, 0.0, (q / n.0) as f32) * cell;
+                (-c.optical_depth(p, light)).exp()
+            })
+            .collect();
+        Some(Self { lo, cell, n, data })
+    }
+
+    pub(super) fn at(&self, p: Vec3) -> f32 {
+        let (u, w) = ((p.x - self.lo.x) / self.cell, (p.z - self.lo.z) / self.cell);
+        let inside = u >= 0.0 && w >= 0.0;
+        if !(inside && u < (self.n.0 - 1) as f32 && w < (self.n.1 - 1) as f32) {
+            return 1.0;
+        }
+        let (i, j) = (u as usize, w as usize);
+        let (fu, fw) = (u - i as f32, w - j as f32);
+        let at = |a: usize, b: usize| self.data[a + self.n.0 * b];
+        let r0 = at(i, j) + (at(i + 1, j) - at(i, j)) * fu;
+        let r1 = at(i, j + 1) + (at(i + 1, j + 1) - at(i, j + 1)) * fu;
+        r0 + (r1 - r0) * fw
+    }
+}
+
+pub(super) fn henyey_greenstein(cos: f32) -> f32 {
+    // Normalised to a sphere average of 1, so that g = 0 is the plain isotropic case.
+    let g2 = HG_G * HG_G;
+    let d = (1.0 + g2 - 2.0 * HG_G * cos).max(1e-6);
+    (1.0 - g2) / (d * d.sqrt())
+}

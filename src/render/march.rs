@@ -1,0 +1,315 @@
+//! The camera ray's march through the gas: the volume made ready (checked slices, skip
+//! blocks, shadows), single scattering and emission along the ray.
+
+use super::*;
+
+/// The volume made ready for marching: checked slices, skip blocks, shadows.
+pub(super) struct Prepared<'a> {
+    pub(super) dims: Dims,
+    pub(super) dx: f32,
+    pub(super) origin: Vec3,
+    pub(super) hi: Vec3,
+    pub(super) ground: f32,
+    pub(super) density: Field<'a>,
+    pub(super) temperature: Option<Field<'a>>,
+    pub(super) flame: Option<Field<'a>>,
+    pub(super) flame_colour: FlameColour,
+    /// The soot's share of `density` (which is smoke + soot), where there is soot.
+    pub(super) soot: Option<Field<'a>>,
+    pub(super) solid: Option<&'a [u8]>,
+    /// Per BLOCK³ block: can a sample inside it see non-negligible gas?
+    pub(super) occ: Vec<bool>,
+    pub(super) bdims: Dims,
+    pub(super) occ_bounds: Option<(Vec3, Vec3)>,
+    pub(super) solid_bounds: Option<(Vec3, Vec3)>,
+    pub(super) coarse: Coarse,
+    pub(super) shadow: Vec<f32>,
+    pub(super) ground_shadow: Option<GroundShadow>,
+}
+
+impl<'a> Prepared<'a> {
+    pub(super) fn new(vol: &Volume<'a>, p: &RenderParams) -> Self {
+        let (d, dx, origin) = (vol.dims, vol.dx, vol.origin);
+        let n = d.len();
+        let flame_colour = FlameColour::new(p);
+        let flame = vol
+            .channel(Channel::Flame)
+            .filter(|f| f.len() >= n && flame_colour.scale > 0.0)
+            .map(|f| Field::new(d, f));
+        let soot = vol
+            .channel(Channel::Soot)
+            .filter(|f| f.len() >= n)
+            .map(|f| Field::new(d, f));
+        let temperature = vol
+            .channel(Channel::Temperature)
+            .filter(|t| t.len() >= n && (p.emission > 0.0 || flame.is_some()));
+        let temperature = temperature.map(|t| Field::new(d, t));
+        let solid = vol.solid.filter(|s| s.len() >= n);
+        let bd = Dims::new(
+            d.nx.div_ceil(BLOCK),
+            d.ny.div_ceil(BLOCK),
+            d.nz.div_ceil(BLOCK),
+        );
+        let diag = BLOCK as f32 * dx * 3f32.sqrt();
+        let (tau_k, emit_k) = (p.density_scale.max(0.0) * diag, p.emission * diag);
+        let inv_te = 1.0 / p.emission_temperature.max(1e-6);
+        // Samples in a block interpolate cells up to one beyond it, so look there too.
+        let reach =
+            |c: usize, n: usize| (c * BLOCK).saturating_sub(1)..(c * BLOCK + BLOCK + 1).min(n);
+        let occ: Vec<bool> = (0..bd.len())
+            .into_par_iter()
+            .map(|b| {
+                let (bi, bj, bk) = bd.ijk(b);
+                let hot = |c: usize| {
+                    let t = temperature.map_or(0.0, |t| t.data[c]);
+                    temperature.is_some_and(|_| blackbody(t * inv_te).x * emit_k > SKIP_EPS)
+                        || flame.is_some_and(|f| {
+                            flame_colour.at(f.data[c], t).max_element() * diag > SKIP_EPS
+                        })
+                };
+                reach(bk, d.nz).any(|k| {
+                    reach(bj, d.ny).any(|j| {
+                        reach(bi, d.nx).any(|i| {
+                            let c = d.idx(i, j, k);
+                            vol.density[c] * tau_k > SKIP_EPS || hot(c)
+                        })
+                    })
+                })
+            })
+            .collect();
+        let hi = origin + extent(d, dx);
+        let occ_bounds = bounds(bd, BLOCK as f32 * dx, origin, |b| occ[b]);
+        let solid_bounds = solid.and_then(|s| bounds(d, dx, origin, |c| s[c] != 0));
+        let div = 2usize.max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SHADOW_RES));
+        let coarse = Coarse::new(vol, p, div);
+        let shadow = coarse.transmittance(light_dir(p));
+        let ground_shadow = p
+            .ground
+            .then(|| GroundShadow::new(&coarse, light_dir(p), vol.ground));
+        Self {
+            dims: d,
+            dx,
+            origin,
+            hi,
+            ground: vol.ground,
+            density: Field::new(d, vol.density),
+            temperature,
+            flame,
+            flame_colour,
+            soot,
+            solid,
+            occ,
+            bdims: bd,
+            occ_bounds: occ_bounds.map(|(l, h)| (l, h.min(hi))),
+            solid_bounds,
+            coarse,
+            shadow,
+            ground_shadow: ground_shadow.flatten(),
+        }
+    }
+
+    pub(super) fn shadow_at(&self, pt: Vec3) -> f32 {
+        let f = Field::new(self.coarse.dims, &self.shadow);
+        f.sample((pt - self.origin) / self.coarse.cdx - 0.5)
+    }
+}
+
+/// A camera ray's march through the gas.
+pub(super) struct March {
+    pub(super) radiance: Vec3,
+    pub(super) trans: f32,
+    pub(super) emission: Vec3,
+    pub(super) direct: Vec3,
+    /// Σ (opacity added) × distance, and Σ opacity added.
+    pub(super) depth_sum: f32,
+    pub(super) opacity: f32,
+}
+
+pub(super) struct Scene<'a> {
+    pub(super) p: &'a RenderParams,
+    pub(super) light: Vec3,
+    pub(super) light_rad: Vec3,
+    pub(super) amb_rad: Vec3,
+    /// Largest side of the domain, metres: sets the checker size and the ground's fade.
+    pub(super) size: f32,
+    pub(super) vol: Option<Prepared<'a>>,
+}
+
+impl<'a> Scene<'a> {
+    pub(super) fn new(vol: &Volume<'a>, p: &'a RenderParams) -> Self {
+        let light_rad = p.light_color * p.light_intensity;
+        let size = vol.box_size;
+        Self {
+            p,
+            light: light_dir(p),
+            light_rad,
+            amb_rad: light_rad * p.ambient,
+            size: if size.is_finite() && size > 0.0 {
+                size
+            } else {
+                1.0
+            },
+            vol: valid(vol).then(|| Prepared::new(vol, p)),
+        }
+    }
+
+    pub(super) fn background(&self, rd: Vec3) -> Vec3 {
+        let t = (rd.y * 0.5 + 0.5).clamp(0.0, 1.0);
+        self.p.background_bottom.lerp(self.p.background_top, t)
+    }
+
+    /// What arrives at `ro` from direction `rd`; without `backdrop`, sky and ground are
+    /// left out (transparent).
+    pub(super) fn shade(&self, ro: Vec3, rd: Vec3, jitter: f32, backdrop: bool) -> Shade {
+        let ground_y = self.vol.as_ref().map_or(0.0, |v| v.ground);
+        let (mut far, mut t_far) = (self.background(rd), f32::INFINITY);
+        if self.p.ground && rd.y < 0.0 && ro.y > ground_y {
+            t_far = (ground_y - ro.y) / rd.y;
+            far = self.ground(ro + rd * t_far, t_far, rd);
+        }
+        let (mut far_alpha, mut far_depth) = if backdrop {
+            (1.0, if t_far.is_finite() { t_far } else { FAR_DEPTH })
+        } else {
+            far = Vec3::ZERO;
+            (0.0, FAR_DEPTH)
+        };
+        let empty = |far: Vec3, alpha: f32, depth: f32| Shade {
+            beauty: far,
+            alpha,
+            emission: Vec3::ZERO,
+            direct: Vec3::ZERO,
+            depth,
+        };
+        let Some(v) = &self.vol else {
+            return empty(far, far_alpha, far_depth);
+        };
+        let Some((t0, t1, axis)) = ray_box(ro, rd, v.origin, v.hi) else {
+            return empty(far, far_alpha, far_depth);
+        };
+        let (t0, mut t1) = (t0.max(0.0), t1.min(t_far));
+        if let Some((ts, n)) = v.first_solid(ro, rd, t0, t1, axis) {
+            t1 = ts;
+            far = self.solid(v, ro + rd * ts, n);
+            (far_alpha, far_depth) = (1.0, ts);
+        }
+        let Some((a, b, _)) = v.occ_bounds.and_then(|(lo, hi)| ray_box(ro, rd, lo, hi)) else {
+            return empty(far, far_alpha, far_depth);
+        };
+        let m = self.march(v, ro, rd, (t0.max(a), t1.min(b)), jitter);
+        let gas_alpha = 1.0 - m.trans;
+        Shade {
+            beauty: m.radiance + far * m.trans,
+            alpha: gas_alpha + far_alpha * m.trans,
+            emission: m.emission,
+            direct: m.direct,
+            depth: if m.opacity > 1e-6 {
+                m.depth_sum / m.opacity
+            } else {
+                far_depth
+            },
+        }
+    }
+
+    /// Single scattering plus emission over `span` of the ray.
+    pub(super) fn march(
+        &self,
+        v: &Prepared,
+        ro: Vec3,
+        rd: Vec3,
+        span: (f32, f32),
+        jitter: f32,
+    ) -> March {
+        let p = self.p;
+        let h = p.step.max(0.05) * v.dx;
+        let sigma_k = p.density_scale.max(0.0);
+        let scatter = p.smoke_color * p.albedo * sigma_k;
+        let soot_scatter = p.soot_color * sigma_k;
+        let light = self.light_rad * henyey_greenstein(rd.dot(self.light));
+        let inv_te = 1.0 / p.emission_temperature.max(1e-6);
+        // Sample positions in fine and coarse cell-centre units are linear in t.
+        let (g0, gd) = ((ro - v.origin) / v.dx - 0.5, rd / v.dx);
+        let (s0, sd) = ((ro - v.origin) / v.coarse.cdx - 0.5, rd / v.coarse.cdx);
+        let shadow = Field::new(v.coarse.dims, &v.shadow);
+        // Light transmittance only varies on the coarse grid's scale: look it up at knots a
+        // coarse cell apart along the ray and interpolate linearly in between.
+        let knot = v.coarse.cdx;
+        let (mut ka, mut kb) = ((f32::NEG_INFINITY, 0.0f32), (f32::NEG_INFINITY, 0.0f32));
+        let (bd, block_w) = (v.bdims, BLOCK as f32 * v.dx);
+        let top = Vec3::new(bd.nx as f32, bd.ny as f32, bd.nz as f32) - 1.0;
+        let (mut l, mut trans, mut t, t1) = (Vec3::ZERO, 1.0f32, span.0, span.1);
+        let (mut emission, mut direct) = (Vec3::ZERO, Vec3::ZERO);
+        let (mut depth_sum, mut opacity) = (0.0f32, 0.0f32);
+        // Where the ray leaves the occupied block it is in; only then is the test redone.
+        let mut block_end = f32::NEG_INFINITY;
+        while t < t1 && trans > T_MIN {
+            if t >= block_end {
+                let b = ((ro + rd * t - v.origin) / block_w)
+                    .floor()
+                    .clamp(Vec3::ZERO, top);
+                let lo = v.origin + b * block_w;
+                let exit = ray_box(ro, rd, lo, lo + block_w).map_or(t + h, |r| r.1);
+                // The nudge guarantees progress when t sits exactly on a block face.
+                block_end = exit.max(t) + 1e-4 * v.dx;
+                if !v.occ[bd.idx(b.x as usize, b.y as usize, b.z as usize)] {
+                    t = block_end;
+                    continue;
+                }
+            }
+            let seg = h.min(t1 - t);
+            let ts = t + jitter * seg;
+            t += seg;
+            let gc = g0 + gd * ts;
+            let rho = v.density.sample(gc).max(0.0);
+            let temp = v.temperature.map_or(0.0, |tf| tf.sample(gc));
+            let mut emit = if p.emission > 0.0 {
+                blackbody(temp * inv_te) * p.emission
+            } else {
+                Vec3::ZERO
+            };
+            if let Some(ff) = v.flame {
+                emit += v.flame_colour.at(ff.sample(gc), temp);
+            }
+            let sigma = sigma_k * rho;
+            if sigma <= 0.0 && emit == Vec3::ZERO {
+                continue;
+            }
+            if ts > kb.0 {
+                ka = if ts <= kb.0 + knot {
+                    kb
+                } else {
+                    (ts, shadow.sample(s0 + sd * ts))
+                };
+                kb = (ka.0 + knot, shadow.sample(s0 + sd * (ka.0 + knot)));
+            }
+            let lt = ka.1 + (kb.1 - ka.1) * ((ts - ka.0) / knot);
+            // rho is smoke + soot; each scatters with its own albedo
+            let scattering = match v.soot {
+                Some(sf) => {
+                    let rs = sf.sample(gc).clamp(0.0, rho);
+                    scatter * (rho - rs) + soot_scatter * rs
+                }
+                None => scatter * rho,
+            };
+            let source = scattering * (light * lt + self.amb_rad) + emit;
+            let x = sigma * seg;
+            let st = (-x).exp();
+            // Exact integral of a constant source over the segment: (1 − e^{−σs}) / σ.
+            let w = if x > 1e-5 { (1.0 - st) / sigma } else { seg };
+            l += source * (trans * w);
+            emission += emit * (trans * w);
+            direct += scattering * light * lt * (trans * w);
+            let absorbed = trans * (1.0 - st);
+            depth_sum += absorbed * ts;
+            opacity += absorbed;
+            trans *= st;
+        }
+        March {
+            radiance: l,
+            trans,
+            emission,
+            direct,
+            depth_sum,
+            opacity,
+        }
+    }
+}

@@ -1,0 +1,324 @@
+//! CPU volume ray-marcher: turns one frame's smoke, soot, temperature, flame and solids
+//! into an sRGB image and linear passes. `camera.rs` (the eye's rays), `march.rs` (the
+//! march through the gas), `lights.rs` (shadows and the phase function), `solids.rs`
+//! (solid surfaces and the ground), `fire.rs` (blackbody emission), `tone.rs` (tone
+//! mapping), `field.rs` (trilinear lookups).
+
+use crate::sim::Dims;
+use crate::sim::channels::{COUNT, Channel};
+use glam::Vec3;
+use image::RgbImage;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+mod camera;
+mod field;
+mod fire;
+mod lights;
+mod march;
+mod solids;
+mod tone;
+
+#[cfg(test)]
+mod tests;
+
+use camera::*;
+use field::*;
+use fire::*;
+use lights::*;
+use march::*;
+
+pub use fire::{AMBIENT_K, blackbody_rgb};
+pub use tone::encode;
+
+/// A read-only view of one frame's volume.
+#[derive(Clone, Copy)]
+pub struct Volume<'a> {
+    pub dims: Dims,
+    /// Cell size, metres.
+    pub dx: f32,
+    /// World position of the min corner of the cells below.
+    pub origin: Vec3,
+    /// World height of the ground plane (the simulated box's floor, which a sparse
+    /// simulation's window need not reach).
+    pub ground: f32,
+    /// Largest side of the simulated box, metres: the ground's checker and fade follow
+    /// it (not a sparse window's, which changes as it moves).
+    pub box_size: f32,
+    /// Merged smoke density, len = dims.len().
+    pub density: &'a [f32],
+    /// The other channels the renderer shades (`ChannelSpec::shaded`), by
+    /// `Channel::index`, None where absent: the temperature (kelvin above ambient, for
+    /// emission), the flame (combustion: emission in the blackbody colour of the
+    /// temperature) and soot (extinction scattering with `soot_color`). See [`shaded`].
+    pub channels: Shaded<'a>,
+    /// 1 = solid obstacle cell, drawn as a grey surface.
+    pub solid: Option<&'a [u8]>,
+}
+
+/// A volume's shaded channels by `Channel::index`.
+pub type Shaded<'a> = [Option<&'a [f32]>; COUNT];
+
+/// The shaded channels of a list of (channel, values).
+pub fn shaded<'a>(list: &[(Channel, &'a [f32])]) -> Shaded<'a> {
+    let mut s = [None; COUNT];
+    for &(c, v) in list {
+        s[c.index()] = Some(v);
+    }
+    s
+}
+
+impl<'a> Volume<'a> {
+    /// The values of shaded channel `c`, None where absent.
+    pub fn channel(&self, c: Channel) -> Option<&'a [f32]> {
+        self.channels[c.index()]
+    }
+}
+
+/// Smoke and soot both absorb and scatter: the march's density is their sum (`soot`
+/// then keeps the soot's share, which scatters with `soot_color`). The summed density
+/// of `vol`, or None where it has no soot (the density alone is then marched, as without
+/// combustion).
+fn extinction(vol: &Volume) -> Option<Vec<f32>> {
+    let n = vol.density.len();
+    let soot = vol.channel(Channel::Soot).filter(|s| s.len() >= n)?;
+    if !soot[..n].par_iter().any(|&s| s > 0.0) {
+        return None;
+    }
+    Some(
+        vol.density
+            .par_iter()
+            .zip(&soot[..n])
+            .map(|(d, s)| d + s.max(0.0))
+            .collect(),
+    )
+}
+
+/// `vol` with the density `ext` made (smoke + soot), or without its soot where none.
+fn marched<'b>(vol: &Volume<'b>, ext: &'b Option<Vec<f32>>) -> Volume<'b> {
+    let mut v = *vol;
+    match ext {
+        Some(e) => v.density = e,
+        None => v.channels[Channel::Soot.index()] = None,
+    }
+    v
+}
+
+/// How to light, shade and photograph a volume. Colours are linear RGB. The defaults,
+/// ranges and units are the `render` node's (`nodes::render::defaults()`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RenderParams {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Eye position, metres ([`RenderParams::framed`] aims at a domain).
+    pub camera_position: Vec3,
+    /// Point looked at, metres.
+    pub camera_target: Vec3,
+    /// Vertical field of view, degrees (clamped to 1..179).
+    pub fov_deg: f32,
+    /// Direction toward the directional light, normalised on use.
+    pub light_direction: Vec3,
+    /// Colour of the light.
+    pub light_color: Vec3,
+    /// Irradiance multiplier of the light.
+    pub light_intensity: f32,
+    /// Unshadowed sky light on smoke and surfaces, as a fraction of the key light
+    /// (light_color × light_intensity × ambient).
+    pub ambient: f32,
+    /// Extinction coefficient per unit density per metre.
+    pub density_scale: f32,
+    /// Single-scattering albedo, 0..1.
+    pub albedo: f32,
+    /// Tint of the scattered light.
+    pub smoke_color: Vec3,
+    /// Single-scattering albedo of soot (the soot channel), per colour: soot absorbs
+    /// as smoke does per unit density but scatters this much.
+    pub soot_color: Vec3,
+    /// Emitted radiance per metre of gas at `emission_temperature` (0 = off).
+    pub emission: f32,
+    /// Temperature above ambient (K) of the hottest, yellow-white colour.
+    pub emission_temperature: f32,
+    /// Radiance per metre per unit of flame, before `flame_exposure`, in the blackbody
+    /// colour of the gas's temperature (ambient 300 K plus the temperature above it; the
+    /// colour only: brightness is the flame's).
+    pub flame_intensity: f32,
+    /// Flame brightness in stops (×2^flame_exposure).
+    pub flame_exposure: f32,
+    /// Draw a ground plane at y = origin.y that receives the volume's shadow.
+    pub ground: bool,
+    /// Diffuse albedo of the ground (alternate checker tiles are 18% darker).
+    pub ground_color: Vec3,
+    /// Backdrop straight up.
+    pub background_top: Vec3,
+    /// Backdrop straight down.
+    pub background_bottom: Vec3,
+    /// Camera-ray step as a fraction of dx (at least 0.05).
+    pub step: f32,
+    /// Multiplies radiance before the filmic tone map.
+    pub exposure: f32,
+}
+
+impl RenderParams {
+    /// These parameters with the camera aimed at `vol`'s centre from the front (+z) and a
+    /// little above, far enough back for the whole box to fit the field of view.
+    pub fn framed(mut self, vol: &Volume) -> Self {
+        let ext = extent(vol.dims, vol.dx);
+        let centre = vol.origin + 0.5 * ext;
+        let half_tan = (self.fov_deg.clamp(1.0, 179.0).to_radians() * 0.5).tan();
+        let aspect = self.width.max(1) as f32 / self.height.max(1) as f32;
+        let fit = (0.5 * ext.y / half_tan).max(0.5 * ext.x / (half_tan * aspect));
+        self.camera_target = centre;
+        self.camera_position = centre + Vec3::new(0.0, 0.15 * ext.y, 1.25 * fit + 0.5 * ext.z);
+        self
+    }
+}
+
+/// Forward lobe of the Henyey–Greenstein phase function: smoke scatters mildly forward.
+pub(super) const HG_G: f32 = 0.25;
+/// Side of an empty-space-skipping block, cells.
+pub(super) const BLOCK: usize = 8;
+/// The shadow volume never exceeds this many cells per axis, which bounds its cost.
+pub(super) const MAX_SHADOW_RES: usize = 64;
+/// A block whose optical depth (or emitted radiance) across its diagonal is below this is
+/// skipped: the error is far below one 8-bit level, and smoke tails no longer cost a march.
+pub(super) const SKIP_EPS: f32 = 2e-5;
+/// Light marches stop at this optical depth (transmittance 1e-5).
+pub(super) const TAU_MAX: f32 = 11.5;
+/// Camera marches stop once this little of what lies behind remains visible.
+pub(super) const T_MIN: f32 = 1e-4;
+pub(super) const SOLID_ALBEDO: f32 = 0.3;
+
+/// Renders the volume to an 8-bit sRGB image (row-major RGB, top row first).
+pub fn render(vol: &Volume, p: &RenderParams) -> RgbImage {
+    let mut img = RgbImage::new(p.width, p.height);
+    if p.width == 0 || p.height == 0 {
+        return img;
+    }
+    let ext = extinction(vol);
+    let vol = marched(vol, &ext);
+    let scene = Scene::new(&vol, p);
+    let cam = Camera::new(p);
+    // Every pixel depends only on its own coordinates: the image is the same for any split.
+    img.par_chunks_mut(p.width as usize * 3)
+        .enumerate()
+        .for_each(|(y, row)| {
+            for (x, px) in row.chunks_exact_mut(3).enumerate() {
+                let c = scene
+                    .shade(cam.pos, cam.ray(x, y), pixel_jitter(x, y), true)
+                    .beauty;
+                px.copy_from_slice(&encode(c * p.exposure));
+            }
+        });
+    img
+}
+
+/// The linear passes of one frame for compositing, row-major, top row first, each
+/// multiplied by the exposure and not tone-mapped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Passes {
+    pub width: u32,
+    pub height: u32,
+    /// Premultiplied RGB and alpha: the gas over the solids (and over the backdrop,
+    /// sky and ground, if asked for; alpha is then 1).
+    pub rgba: Vec<[f32; 4]>,
+    /// Light the gas emits (flame, hot gas) as it reaches the camera.
+    pub emission: Vec<Vec3>,
+    /// Key light single-scattered by the gas toward the camera (shadowed).
+    pub direct: Vec<Vec3>,
+    /// Distance along the ray, metres: the opacity-weighted mean depth of the gas, else
+    /// the solid's (or with the backdrop the ground's); 1e10 where nothing is hit.
+    pub depth: Vec<f32>,
+}
+
+/// Depth of a pixel that hits nothing (Blender's convention for its Z pass).
+pub const FAR_DEPTH: f32 = 1e10;
+
+/// Renders the linear passes: `backdrop` false leaves sky and ground out (alpha 0 there),
+/// for compositing over a plate.
+pub fn render_passes(vol: &Volume, p: &RenderParams, backdrop: bool) -> Passes {
+    let (w, h) = (p.width as usize, p.height as usize);
+    let ext = extinction(vol);
+    let vol = marched(vol, &ext);
+    let scene = Scene::new(&vol, p);
+    let cam = Camera::new(p);
+    let px: Vec<Shade> = (0..w * h)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            scene.shade(cam.pos, cam.ray(x, y), pixel_jitter(x, y), backdrop)
+        })
+        .collect();
+    let e = p.exposure;
+    Passes {
+        width: p.width,
+        height: p.height,
+        rgba: px
+            .iter()
+            .map(|s| {
+                let c = s.beauty * e;
+                [c.x, c.y, c.z, s.alpha]
+            })
+            .collect(),
+        emission: px.iter().map(|s| s.emission * e).collect(),
+        direct: px.iter().map(|s| s.direct * e).collect(),
+        depth: px.iter().map(|s| s.depth).collect(),
+    }
+}
+
+/// What one camera ray sees.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Shade {
+    /// Radiance of the whole ray, premultiplied (the backdrop in it if asked for).
+    pub(super) beauty: Vec3,
+    pub(super) alpha: f32,
+    pub(super) emission: Vec3,
+    pub(super) direct: Vec3,
+    pub(super) depth: f32,
+}
+
+/// Light transmittance from each cell centre toward the light (a "shadow volume"), at
+/// reduced resolution for speed. Exposed for tests and reuse by render().
+///
+/// Coarse cell (I, J, K) covers fine cells I·divisor .. (I+1)·divisor on each axis and is
+/// centred at origin + (I + 0.5)·divisor·dx. Rays march through the block-averaged density,
+/// the right prefilter for steps one coarse cell long.
+pub fn transmittance_volume(vol: &Volume, p: &RenderParams, divisor: usize) -> (Dims, Vec<f32>) {
+    let div = divisor.max(1);
+    let d = vol.dims;
+    let cd = Dims::new(d.nx.div_ceil(div), d.ny.div_ceil(div), d.nz.div_ceil(div));
+    if !valid(vol) {
+        return (cd, vec![1.0; cd.len()]);
+    }
+    let ext = extinction(vol);
+    let vol = marched(vol, &ext);
+    (cd, Coarse::new(&vol, p, div).transmittance(light_dir(p)))
+}
+
+fn valid(vol: &Volume) -> bool {
+    let finite = vol.dx > 0.0 && vol.dx.is_finite() && vol.origin.is_finite();
+    finite && !vol.dims.is_empty() && vol.density.len() >= vol.dims.len()
+}
+
+fn extent(d: Dims, dx: f32) -> Vec3 {
+    Vec3::new(d.nx as f32, d.ny as f32, d.nz as f32) * dx
+}
+
+fn light_dir(p: &RenderParams) -> Vec3 {
+    p.light_direction.try_normalize().unwrap_or(Vec3::Y)
+}
+
+/// World bounds of the cells (side `w`) of `d` for which `on` holds, or None.
+fn bounds(d: Dims, w: f32, origin: Vec3, on: impl Fn(usize) -> bool) -> Option<(Vec3, Vec3)> {
+    let (mut lo, mut hi) = ([usize::MAX; 3], [0; 3]);
+    for c in (0..d.len()).filter(|&c| on(c)) {
+        let (i, j, k) = d.ijk(c);
+        for (a, v) in [i, j, k].into_iter().enumerate() {
+            lo[a] = lo[a].min(v);
+            hi[a] = hi[a].max(v + 1);
+        }
+    }
+    let f = |a: [usize; 3]| origin + Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32) * w;
+    (lo[0] != usize::MAX).then(|| (f(lo), f(hi)))
+}

@@ -1,0 +1,472 @@
+//! Tests of the renderer: the backdrop's transform, shadows, emission, soot, solids,
+//! determinism across threads and the passes.
+
+use super::*;
+use crate::sim::field::on_threads;
+
+/// An independent copy of the output transform, so the backdrop test checks the formula.
+fn expected_u8(c: Vec3) -> [u8; 3] {
+    let f = |x: f32| {
+        let y = ((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14)).clamp(0.0, 1.0);
+        let s = if y <= 0.003_130_8 {
+            12.92 * y
+        } else {
+            1.055 * y.powf(1.0 / 2.4) - 0.055
+        };
+        (s * 255.0).round() as u8
+    };
+    [f(c.x), f(c.y), f(c.z)]
+}
+
+/// Density on an n³ unit domain: a sphere (hard) or a Gaussian of width r around `c`.
+fn blob(n: usize, c: Vec3, r: f32, rho: f32, hard: bool) -> Vec<f32> {
+    let d = Dims::new(n, n, n);
+    let at = |i: usize| {
+        let (a, b, k) = d.ijk(i);
+        let q = (Vec3::new(a as f32, b as f32, k as f32) + 0.5) / n as f32 - c;
+        match hard {
+            true => rho * f32::from(u8::from(q.length() < r)),
+            false => rho * (-q.length_squared() / (2.0 * r * r)).exp(),
+        }
+    };
+    (0..d.len()).map(at).collect()
+}
+
+fn vol(n: usize, density: &[f32]) -> Volume<'_> {
+    let (dims, dx) = (Dims::new(n, n, n), 1.0 / n as f32);
+    Volume {
+        dims,
+        dx,
+        origin: Vec3::ZERO,
+        ground: 0.0,
+        box_size: extent(dims, dx).max_element(),
+        density,
+        channels: [None; COUNT],
+        solid: None,
+    }
+}
+
+/// Soot absorbs per unit density as smoke does and scatters with its own albedo: a
+/// blob of soot has the alpha of the same blob of smoke, is darker with a dark
+/// soot_color, and is the same picture when soot_color is the smoke's scattering
+/// (smoke_color × albedo); half smoke, half soot lies between the two.
+#[test]
+fn soot_absorbs_as_smoke_does_and_scatters_its_own_albedo() {
+    let n = 24;
+    let b = blob(n, Vec3::splat(0.5), 0.2, 0.08, false);
+    let zero = vec![0.0; b.len()];
+    let half: Vec<f32> = b.iter().map(|x| 0.5 * x).collect();
+    let p = small(40, 30, false);
+    let with_soot = |smoke: &[f32], soot: &[f32], p: &RenderParams| {
+        let mut v = vol(n, smoke);
+        v.channels = shaded(&[(Channel::Soot, soot)]);
+        render_passes(&v, p, false)
+    };
+    let smoke = render_passes(&vol(n, &b), &p, false);
+    let soot = with_soot(&zero, &b, &p);
+    let mixed = with_soot(&half, &half, &p);
+    let sum = |ps: &Passes, k: usize| ps.rgba.iter().map(|c| c[k] as f64).sum::<f64>();
+    let (a_smoke, a_soot, a_mixed) = (sum(&smoke, 3), sum(&soot, 3), sum(&mixed, 3));
+    assert!(a_smoke > 1.0, "the blob is seen: {a_smoke}");
+    for a in [a_soot, a_mixed] {
+        assert!(
+            (a - a_smoke).abs() < 1e-4 * a_smoke,
+            "alpha {a} vs {a_smoke}"
+        );
+    }
+    let (l_smoke, l_soot, l_mixed) = (sum(&smoke, 1), sum(&soot, 1), sum(&mixed, 1));
+    assert!(
+        l_soot < 0.4 * l_smoke,
+        "soot is dark: {l_soot} vs {l_smoke}"
+    );
+    assert!(
+        l_soot < l_mixed && l_mixed < l_smoke,
+        "{l_soot} {l_mixed} {l_smoke}"
+    );
+    let white = RenderParams {
+        soot_color: p.smoke_color * p.albedo,
+        ..p.clone()
+    };
+    let same = with_soot(&zero, &b, &white);
+    for (x, y) in same.rgba.iter().zip(&smoke.rgba) {
+        for k in 0..4 {
+            assert!(
+                (x[k] - y[k]).abs() <= 1e-5 * (1.0 + y[k].abs()),
+                "{x:?} vs {y:?}"
+            );
+        }
+    }
+}
+
+/// The render node's defaults for a small w×h image, with or without the ground, and
+/// a thin smoke (8 per unit density) that the tests' blobs do not saturate.
+fn small(w: u32, h: u32, ground: bool) -> RenderParams {
+    RenderParams {
+        width: w,
+        height: h,
+        ground,
+        density_scale: 8.0,
+        ..crate::nodes::render::defaults()
+    }
+}
+
+fn px(v: &Volume, p: &RenderParams, x: u32, y: u32) -> [u8; 3] {
+    render(v, p).get_pixel(x, y).0
+}
+
+fn brightness(c: [u8; 3]) -> i32 {
+    c.iter().map(|&v| i32::from(v)).sum()
+}
+
+#[test]
+fn empty_volume_renders_the_backdrop_gradient() {
+    let density = vec![0.0; 16 * 16 * 16];
+    let mut p = small(31, 21, false);
+    (p.camera_position, p.camera_target) = (Vec3::new(0.5, 0.5, 3.0), Vec3::splat(0.5));
+    let img = render(&vol(16, &density), &p);
+    let ty = (p.fov_deg.to_radians() * 0.5).tan();
+    for y in 0..p.height {
+        // Centre column of a level camera: the ray is fwd + up·s, so its y is s/√(1+s²).
+        let s = ty * (1.0 - (y as f32 + 0.5) / p.height as f32 * 2.0);
+        let t = 0.5 * (s / (1.0 + s * s).sqrt()) + 0.5;
+        let want = expected_u8(p.background_bottom * (1.0 - t) + p.background_top * t);
+        let got = img.get_pixel(15, y).0;
+        let off = (0..3).map(|c| (i32::from(got[c]) - i32::from(want[c])).abs());
+        assert!(off.max() <= Some(1), "row {y}: {got:?} vs {want:?}");
+    }
+    assert_ne!(img.get_pixel(15, 0), img.get_pixel(15, 20), "no gradient");
+}
+
+#[test]
+fn shadow_volume_follows_beer_lambert_through_a_slab() {
+    let (d, dx, k) = (Dims::new(48, 32, 48), 1.0 / 16.0, 2.0);
+    let density: Vec<f32> = (0..d.len())
+        .map(|c| f32::from(u8::from(d.ijk(c).1 >= 16)))
+        .collect();
+    let v = Volume {
+        dims: d,
+        dx,
+        ..vol(1, &density)
+    };
+    let check = |dir: Vec3, div: usize, (i, j, l): (usize, usize, usize), path: f32| {
+        let p = RenderParams {
+            light_direction: dir,
+            density_scale: k,
+            ..crate::nodes::render::defaults()
+        };
+        let (cd, t) = transmittance_volume(&v, &p, div);
+        let (got, want) = (t[cd.idx(i, j, l)], (-k * 1.0 * path).exp());
+        assert!(
+            (got / want - 1.0).abs() < 0.03,
+            "div {div} ({i},{j},{l}): {got} vs {want}"
+        );
+    };
+    // Below the 1 m slab of unit density, light straight above.
+    check(Vec3::Y, 1, (24, 4, 24), 1.0);
+    check(Vec3::Y, 2, (12, 2, 12), 1.0);
+    // Inside it: from the cell centre (y = 24.5 dx) to the top (32 dx).
+    check(Vec3::Y, 1, (24, 24, 24), 7.5 * dx);
+    check(Vec3::Y, 1, (24, 31, 24), 0.5 * dx);
+    // 30° off vertical the path grows by 1/cos 30°; the light vector's length is moot.
+    let dir = Vec3::new(0.5, 0.75f32.sqrt(), 0.0) * 3.0;
+    check(dir, 1, (24, 4, 24), 1.0 / 0.75f32.sqrt());
+    check(dir, 2, (12, 2, 12), 1.0 / 0.75f32.sqrt());
+    let (cd, t) = transmittance_volume(&v, &crate::nodes::render::defaults(), 3);
+    assert_eq!(cd, Dims::new(16, 11, 16));
+    assert!(t.iter().all(|x| (0.0..=1.0).contains(x)));
+}
+
+#[test]
+fn denser_smoke_hides_more_and_hot_gas_glows() {
+    let n = 24;
+    let empty = vec![0.0; n * n * n];
+    let p = small(21, 21, false).framed(&vol(n, &empty));
+    // Lit from the eye against black, smoke brightens with density as 1 − e^{−2τ}; with
+    // no light at all it is a pure absorber and the backdrop can only darken.
+    let mut front = p.clone();
+    (front.background_top, front.background_bottom) = (Vec3::ZERO, Vec3::ZERO);
+    front.light_direction = p.camera_position - p.camera_target;
+    let dark = RenderParams {
+        light_intensity: 0.0,
+        ..p.clone()
+    };
+    assert_eq!(brightness(px(&vol(n, &empty), &front, 10, 10)), 0);
+    let (mut lit, mut absorbed) = (0, brightness(px(&vol(n, &empty), &dark, 10, 10)));
+    for rho in [0.05, 0.2, 0.8, 3.2] {
+        let d = blob(n, Vec3::splat(0.5), 0.15, rho, false);
+        let (a, b) = (
+            brightness(px(&vol(n, &d), &front, 10, 10)),
+            brightness(px(&vol(n, &d), &dark, 10, 10)),
+        );
+        assert!(
+            a > lit && b < absorbed,
+            "rho {rho}: lit {lit} -> {a}, absorber {absorbed} -> {b}"
+        );
+        (lit, absorbed) = (a, b);
+    }
+    let d = blob(n, Vec3::splat(0.5), 0.15, 0.2, false);
+    let temp = blob(n, Vec3::splat(0.5), 0.15, 1000.0, false);
+    let hot = Volume {
+        channels: shaded(&[(Channel::Temperature, &temp)]),
+        ..vol(n, &d)
+    };
+    let off = px(&hot, &p, 10, 10);
+    let on = px(
+        &hot,
+        &RenderParams {
+            emission: 3.0,
+            emission_temperature: 1000.0,
+            ..p.clone()
+        },
+        10,
+        10,
+    );
+    assert!(
+        on[0] > off[0] + 10,
+        "emission should redden: {off:?} -> {on:?}"
+    );
+    assert!(
+        on[0] > on[1] && on[1] > on[2],
+        "hot gas is warm-coloured: {on:?}"
+    );
+}
+
+#[test]
+fn a_blob_shadows_the_ground_below_it() {
+    let n = 32;
+    let d = blob(n, Vec3::new(0.5, 0.6, 0.5), 0.15, 5.0, true);
+    let mut p = small(21, 21, true);
+    (p.light_direction, p.density_scale) = (Vec3::Y, 10.0);
+    // The centre pixel sees the ground under the blob, past it, not through it.
+    (p.camera_position, p.camera_target) = (Vec3::new(0.5, 1.2, 2.5), Vec3::new(0.5, 0.0, 0.5));
+    let under = px(&vol(n, &d), &p, 10, 10);
+    // The same view 2 m aside (8 checker tiles, so the same tile shade) sees open ground.
+    let mut q = p.clone();
+    q.camera_position.x -= 2.0;
+    q.camera_target.x -= 2.0;
+    let open = px(&vol(n, &d), &q, 10, 10);
+    assert!(
+        (0..3).all(|c| f32::from(under[c]) < 0.75 * f32::from(open[c])),
+        "{under:?} vs {open:?}"
+    );
+    // Without the blob both views agree, so the difference is the shadow.
+    let none = vec![0.0; d.len()];
+    let bare = px(&vol(n, &none), &p, 10, 10);
+    assert!(
+        (0..3).all(|c| bare[c].abs_diff(open[c]) <= 1),
+        "{bare:?} vs {open:?}"
+    );
+}
+
+/// Smoke, a hot core and a solid box, as (density, temperature, solid).
+fn busy_scene(n: usize) -> (Vec<f32>, Vec<f32>, Vec<u8>) {
+    let d = blob(n, Vec3::new(0.45, 0.55, 0.5), 0.12, 2.0, false);
+    let t = blob(n, Vec3::new(0.45, 0.5, 0.5), 0.08, 1200.0, false);
+    let dm = Dims::new(n, n, n);
+    let inside = |c: usize| {
+        let (i, j, k) = dm.ijk(c);
+        (n * 5 / 8 < i && i < n * 7 / 8) && j < n / 3 && (n / 4 < k && k < n * 3 / 4)
+    };
+    (d, t, (0..dm.len()).map(|c| u8::from(inside(c))).collect())
+}
+
+#[test]
+fn same_bytes_for_any_thread_count() {
+    let n = 32;
+    let (d, t, s) = busy_scene(n);
+    let v = Volume {
+        channels: shaded(&[(Channel::Temperature, &t)]),
+        solid: Some(&s),
+        ..vol(n, &d)
+    };
+    let p = RenderParams {
+        emission: 2.0,
+        ..small(64, 48, true)
+    }
+    .framed(&v);
+    let images: Vec<Vec<u8>> = [1, 2, 3]
+        .iter()
+        .map(|&k| on_threads(k, || render(&v, &p).into_raw()))
+        .collect();
+    assert!(images[0] == images[1] && images[0] == images[2]);
+    // The scene must hold something, or the comparison proves little.
+    let bg = render(&vol(n, &vec![0.0; d.len()]), &p).into_raw();
+    assert_ne!(images[0], bg);
+}
+
+#[test]
+fn solid_cells_are_grey_opaque_surfaces() {
+    let (n, dm) = (16, Dims::new(16, 16, 16));
+    let d = vec![0.0; dm.len()];
+    let in_cube = |c: usize| {
+        let (i, j, k) = dm.ijk(c);
+        [i, j, k].iter().all(|x| (4..12).contains(x))
+    };
+    let s: Vec<u8> = (0..dm.len()).map(|c| u8::from(in_cube(c))).collect();
+    let v = Volume {
+        solid: Some(&s),
+        ..vol(n, &d)
+    };
+    let p = RenderParams {
+        light_color: Vec3::ONE,
+        ..small(21, 21, false)
+    }
+    .framed(&v);
+    let (hit, bg) = (px(&v, &p, 10, 10), px(&vol(n, &d), &p, 10, 10));
+    assert!(
+        hit != bg && hit[0] == hit[1] && hit[1] == hit[2],
+        "grey: {hit:?} vs {bg:?}"
+    );
+    // The front (+z) face is lit by the default light, so it beats ambient alone.
+    let amb = px(
+        &v,
+        &RenderParams {
+            light_direction: Vec3::NEG_Z,
+            ..p.clone()
+        },
+        10,
+        10,
+    );
+    assert!(hit[0] > amb[0] + 20, "{hit:?} vs {amb:?}");
+    // Smoke in front of the surface hides part of it.
+    let fog = vec![1.0; dm.len()];
+    let veiled = px(
+        &Volume {
+            solid: Some(&s),
+            ..vol(n, &fog)
+        },
+        &p,
+        10,
+        10,
+    );
+    assert_ne!(veiled, hit);
+}
+
+#[test]
+fn degenerate_inputs_do_not_panic() {
+    let n = 8;
+    let (d, t, s) = busy_scene(n);
+    let v = Volume {
+        channels: shaded(&[(Channel::Temperature, &t)]),
+        solid: Some(&s),
+        ..vol(n, &d)
+    };
+    let hot = RenderParams {
+        emission: 1.0,
+        ..small(9, 7, true)
+    };
+    for (w, h) in [(0, 0), (0, 7), (7, 0), (1, 1), (1, 5), (2, 1)] {
+        let img = render(
+            &v,
+            &RenderParams {
+                width: w,
+                height: h,
+                ..hot.clone()
+            },
+        );
+        assert_eq!(
+            (img.dimensions(), img.as_raw().len()),
+            ((w, h), (w * h * 3) as usize)
+        );
+    }
+    // The eye inside the gas, inside a solid, looking straight down, up, and nowhere.
+    let c = Vec3::splat(0.5);
+    let views = [
+        (Vec3::splat(0.45), Vec3::X),
+        (Vec3::new(0.75, 0.1, 0.5), Vec3::ZERO),
+        (c, -Vec3::Y),
+        (c, 2.0 * Vec3::Y),
+        (c, c),
+    ];
+    for (eye, target) in views {
+        let q = RenderParams {
+            camera_position: eye,
+            camera_target: target,
+            ..hot.clone()
+        };
+        assert_eq!(render(&v, &q).dimensions(), (9, 7));
+    }
+    let inside = RenderParams {
+        camera_position: c,
+        camera_target: Vec3::X,
+        ..hot.clone()
+    };
+    let empty = vec![0.0; d.len()];
+    assert_ne!(
+        render(&v, &inside),
+        render(&vol(n, &empty), &inside),
+        "the eye in the gas sees it"
+    );
+    // Empty, short and single-cell volumes; odd parameters.
+    let e = Volume {
+        dims: Dims::new(0, 0, 0),
+        ..vol(n, &[])
+    };
+    assert_eq!(render(&e, &hot).dimensions(), (9, 7));
+    assert!(transmittance_volume(&e, &hot, 2).1.is_empty());
+    let short = Volume {
+        density: &d[..10],
+        channels: shaded(&[(Channel::Temperature, &t[..3])]),
+        solid: Some(&s[..1]),
+        ..vol(4, &d)
+    };
+    render(&short, &hot);
+    let one = [3.0f32];
+    let single = Volume {
+        dims: Dims::new(1, 1, 1),
+        dx: 1.0,
+        channels: shaded(&[(Channel::Temperature, &one)]),
+        ..vol(1, &one)
+    };
+    let mut odd = hot.clone();
+    (
+        odd.step,
+        odd.fov_deg,
+        odd.light_direction,
+        odd.emission_temperature,
+    ) = (0.0, 0.0, Vec3::ZERO, 0.0);
+    render(&single, &odd);
+    for div in [0, 1, 3, 100] {
+        let (cd, tv) = transmittance_volume(&v, &hot, div);
+        assert_eq!(cd.len(), tv.len());
+    }
+}
+
+/// `cargo test --lib render::tests::timing -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn timing_960x540_of_a_128_cubed_blob() {
+    let n = 128;
+    let d = blob(n, Vec3::splat(0.5), 0.15, 2.0, false);
+    let v = vol(n, &d);
+    let p = small(960, 540, true).framed(&v);
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let best = |q: &RenderParams| {
+            let run = || pool.install(|| time(|| render(&v, q)));
+            (0..3).map(|_| run()).min().unwrap()
+        };
+        let sv = pool.install(|| time(|| transmittance_volume(&v, &p, 2)));
+        let bare = RenderParams {
+            ground: false,
+            ..p.clone()
+        };
+        eprintln!(
+            "{threads} thread(s): {:?}, no ground {:?}, shadow volume {sv:?}",
+            best(&p),
+            best(&bare)
+        );
+    }
+    render(&v, &p)
+        .save(std::env::temp_dir().join("gasfx_render_timing.png"))
+        .unwrap();
+}
+
+fn time<T>(f: impl FnOnce() -> T) -> std::time::Duration {
+    let t0 = std::time::Instant::now();
+    std::hint::black_box(f());
+    t0.elapsed()
+}

@@ -1,0 +1,32 @@
+//! The low-speed gas: an incompressible, inviscid MAC grid (Fedkiw, Stam and Jensen 2001)
+//! with smoke and temperature, the grid half of Gao et al. 2009 §3.2. State, parameters and
+//! the solver's scratch memory are separate types.
+//!
+//! `params.rs` (what the grid is), `state.rs` (what evolves on it), `merged.rs` (the
+//! frame's output fields), `solids.rs` (moving solids), `solver.rs` (the step in order
+//! and the projection), `sources.rs` (burning, reaction drag, buoyancy, vorticity
+//! confinement), `transport.rs` (advection, diffusion, decay), `faces.rs` (face-row
+//! loops and masks).
+
+mod faces;
+mod merged;
+mod params;
+mod solids;
+mod solver;
+mod sources;
+mod state;
+mod transport;
+
+#[cfg(test)]
+mod tests;
+
+// the stages' shared helpers, for every file of the grid
+use faces::*;
+use solver::{face_room, fit};
+use transport::*;
+
+pub use merged::Merged;
+pub use params::{Boundary, Combustion, GridParams};
+pub use solids::SolidMove;
+pub use solver::{GridSolver, GridStepReport};
+pub use state::{FaceImpulse, GridState, solid_mask};

@@ -1,0 +1,139 @@
+//! The grid's parameters: the box, its cells and sides, the forces and decay rates,
+//! and how fuel burns (`Combustion`).
+
+use crate::sim::advect::Scheme;
+use crate::sim::field::Dims;
+use crate::sim::pressure::SolveParams;
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// Behaviour of one side of the domain box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Boundary {
+    /// Free outflow: pressure is zero just outside, gas may leave.
+    #[default]
+    Open,
+    /// A wall: no flow through the side.
+    Closed,
+}
+
+/// Grid solver parameters. y is up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridParams {
+    /// Cells along x, y, z.
+    pub dims: Dims,
+    /// Cell size in metres (the paper's dx, Table 2).
+    pub dx: f32,
+    /// World position of the domain's minimum corner, metres.
+    pub origin: Vec3,
+    /// Grid time step in seconds; the paper uses the frame time, 1/30.
+    pub dt: f32,
+    /// Downward acceleration per unit of smoke density, m/s² (Fedkiw's α).
+    pub buoyancy_smoke: f32,
+    /// Upward acceleration per kelvin above ambient, m/s²/K (Fedkiw's β).
+    pub buoyancy_temperature: f32,
+    /// Vorticity confinement ε (dimensionless; force = ε dx (N × ω)).
+    pub vorticity: f32,
+    /// Temperature diffusion k_T of eq 10, m²/s.
+    pub temperature_diffusion: f32,
+    /// Exponential smoke decay rate, 1/s (0: smoke is conserved).
+    pub smoke_dissipation: f32,
+    /// Exponential cooling of temperature toward ambient, 1/s.
+    pub cooling: f32,
+    pub advection: Scheme,
+    pub pressure: SolveParams,
+    /// −x, +x, −y, +y, −z, +z.
+    pub boundary: [Boundary; 6],
+    /// Burning of fuel (the fuel and flame channels exist only with it).
+    pub combustion: Option<Combustion>,
+    /// Simulate only a window of the box that follows the gas (`sim::window`); None:
+    /// the whole box.
+    pub sparse: Option<crate::sim::window::Sparse>,
+}
+
+/// How fuel burns, on the grid and on the particles: where the temperature is at or above
+/// `ignition`, a fraction 1 − e^(−burn_rate·Δt) of the fuel burns each step, and each unit
+/// burnt adds `heat` kelvin, `smoke` of smoke density, `soot` of soot, `flame` of flame,
+/// and makes the gas
+/// expand: the projection is asked for a divergence of `expansion` per unit burnt per
+/// second. Flame fades as e^(−t / flame_lifetime).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Combustion {
+    /// Kelvin above ambient.
+    pub ignition: f32,
+    /// 1/s.
+    pub burn_rate: f32,
+    /// Kelvin per unit of fuel burnt.
+    pub heat: f32,
+    /// Smoke density per unit of fuel burnt.
+    pub smoke: f32,
+    /// Soot (the soot channel's density) per unit of fuel burnt.
+    pub soot: f32,
+    /// Flame per unit of fuel burnt.
+    pub flame: f32,
+    /// Seconds.
+    pub flame_lifetime: f32,
+    /// Divergence (1/s) per unit of fuel burnt per second.
+    pub expansion: f32,
+}
+
+impl Combustion {
+    /// The fraction of the fuel at `temperature` that burns in `dt`.
+    #[inline]
+    pub fn burnt_fraction(&self, temperature: f32, dt: f32) -> f32 {
+        if temperature >= self.ignition {
+            1.0 - (-self.burn_rate * dt).exp()
+        } else {
+            0.0
+        }
+    }
+}
+
+impl GridParams {
+    /// A grid of `dims` cells of `dx` metres with no forces (no buoyancy, no vorticity
+    /// confinement), no decay and no combustion, closed at the ground and open on its
+    /// other sides, stepped once per frame at 30 frames a second. The `grid` node's
+    /// defaults (its `params!`, `nodes/grid.rs`) are the ones a graph gets; this is the
+    /// bare solver the tests and benchmarks set up as they need.
+    pub fn new(dims: Dims, dx: f32) -> Self {
+        let mut boundary = [Boundary::Open; 6];
+        boundary[2] = Boundary::Closed; // the ground
+        Self {
+            dims,
+            dx,
+            origin: Vec3::ZERO,
+            dt: 1.0 / 30.0,
+            buoyancy_smoke: 0.0,
+            buoyancy_temperature: 0.0,
+            vorticity: 0.0,
+            temperature_diffusion: 0.0,
+            smoke_dissipation: 0.0,
+            cooling: 0.0,
+            advection: Scheme::MacCormack,
+            pressure: SolveParams::default(),
+            boundary,
+            combustion: None,
+            sparse: None,
+        }
+    }
+    pub fn open_sides(&self) -> [bool; 6] {
+        self.boundary.map(|b| b == Boundary::Open)
+    }
+    /// Grid-space coordinates (in cells) of a world point.
+    #[inline]
+    pub fn to_grid(&self, p: Vec3) -> Vec3 {
+        (p - self.origin) / self.dx
+    }
+    /// World position of the centre of cell (i, j, k).
+    #[inline]
+    pub fn cell_center(&self, i: usize, j: usize, k: usize) -> Vec3 {
+        self.origin + (Vec3::new(i as f32, j as f32, k as f32) + 0.5) * self.dx
+    }
+    pub fn extent(&self) -> Vec3 {
+        Vec3::new(
+            self.dims.nx as f32,
+            self.dims.ny as f32,
+            self.dims.nz as f32,
+        ) * self.dx
+    }
+}

@@ -1,0 +1,382 @@
+//! The grid step (`GridSolver`): its stages in order, the solver's scratch memory, and
+//! the pressure projection.
+
+use super::*;
+use crate::sim::channels;
+use crate::sim::error::{SimError, check_finite};
+use crate::sim::field::Dims;
+use crate::sim::pressure::{PoissonSolver, SolveStats};
+use crate::sim::stages::Stages;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// What one grid step did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GridStepReport {
+    pub pressure: SolveStats,
+    /// max |∇·u| (1/s) after projection over cells untouched by effective pressure or
+    /// divergence targets (neither in the cell nor in a face neighbour).
+    pub max_divergence: f64,
+    /// Seconds per stage, in order.
+    pub stages: Stages,
+}
+
+/// The length of the largest face array of `d`: the room every cell temporary is given,
+/// so that it can hold a velocity component in turn (`GridSolver::advect`).
+pub(super) fn face_room(d: Dims) -> usize {
+    (0..3).map(|a| d.face(a).len()).max().unwrap_or(0)
+}
+
+/// Makes `v` `len` values long (new values zero) with room for `room`, reserving exactly:
+/// a temporary that grows to a face array's length must not double its capacity.
+pub(super) fn fit(v: &mut Vec<f32>, len: usize, room: usize) {
+    if v.capacity() < room {
+        v.reserve_exact(room - v.len());
+    }
+    v.resize(len, 0.0);
+}
+
+/// How many cell temporaries the solver keeps (at least five; two per channel).
+pub(super) const CELL_TMP: usize = if 2 * channels::COUNT > 5 {
+    2 * channels::COUNT
+} else {
+    5
+};
+
+/// The grid solver: owns its parameters, the Poisson hierarchy and scratch arrays only.
+#[derive(Debug, Clone)]
+pub struct GridSolver {
+    pub params: GridParams,
+    pub(super) poisson: PoissonSolver,
+    /// Solid mask the hierarchy was built for.
+    pub(super) built_for: Vec<u8>,
+    /// The solid cells of `built_for`, where advection's results are cleared.
+    pub(super) solid_cells: Vec<u32>,
+    /// Unknowns of the pressure system (fluid cells), as the hierarchy sees them.
+    pub(super) fluid: Vec<u8>,
+    /// Stencil base of each backtraced point, one per sample of the largest layout.
+    pub(super) bases: Vec<u32>,
+    /// Cell temporaries, each with room for a face array: two per channel for
+    /// advection, which then holds the new velocity in them; the curl; the projection's
+    /// right-hand side, total pressure and divergence targets.
+    pub(super) cell_tmp: [Vec<f32>; CELL_TMP],
+    /// The faces `zero_solid_faces` zeroes, per axis (`blocked_runs`), for the solid mask
+    /// `built_for` and the closed sides `blocked_closed` (None: not yet found).
+    pub(super) blocked: [Vec<(u32, u32)>; 3],
+    pub(super) blocked_closed: Option<[bool; 6]>,
+}
+
+impl GridSolver {
+    pub fn new(params: GridParams, state: &GridState) -> Self {
+        let d = params.dims;
+        let fluid: Vec<u8> = state.solid.iter().map(|&s| u8::from(s == 0)).collect();
+        let poisson = PoissonSolver::new(d, &fluid, params.open_sides());
+        Self {
+            fluid: poisson.fluid().to_vec(),
+            poisson,
+            built_for: state.solid.clone(),
+            solid_cells: (0..d.len() as u32)
+                .filter(|&c| state.solid[c as usize] != 0)
+                .collect(),
+            bases: vec![0; face_room(d)],
+            // two per channel present (absent channels' pairs stay empty), at least five
+            cell_tmp: std::array::from_fn(|i| {
+                if i < (2 * state.scalars.count()).max(5) {
+                    // a zeroed allocation (pages zeroed when first touched) with room
+                    let mut t = vec![0.0; face_room(d)];
+                    t.truncate(d.len());
+                    t
+                } else {
+                    Vec::new()
+                }
+            }),
+            blocked: Default::default(),
+            blocked_closed: None,
+            params,
+        }
+    }
+
+    /// Bytes of the solver's hierarchy and scratch.
+    pub fn bytes(&self) -> usize {
+        self.poisson.bytes()
+            + self.built_for.len()
+            + self.solid_cells.len() * 4
+            + self.fluid.len()
+            + self.bases.len() * 4
+            // the room each temporary is given (`face_room`), not its capacity, which a
+            // restored state's arrays lack until their first step: the same count
+            // whatever the run's history
+            + self.cell_tmp.iter().filter(|t| !t.is_empty()).count()
+                * face_room(self.params.dims)
+                * 4
+            + self.blocked.iter().map(|b| b.len() * 8).sum::<usize>()
+    }
+
+    /// Rebuilds the solver for a changed solid mask, and the blocked-face runs for
+    /// changed closed sides.
+    /// Whether it rebuilt.
+    pub(super) fn ensure_built(&mut self, s: &GridState) -> bool {
+        let rebuild = s.solid != self.built_for;
+        if rebuild {
+            // what depends on the mask; the scratch buffers are kept (each pass writes
+            // them before reading), so a moving solid does not reallocate them each step
+            let d = self.params.dims;
+            let fluid: Vec<u8> = s.solid.iter().map(|&c| u8::from(c == 0)).collect();
+            self.poisson = PoissonSolver::new(d, &fluid, self.params.open_sides());
+            self.fluid = self.poisson.fluid().to_vec();
+            self.built_for.clone_from(&s.solid);
+            self.solid_cells = (0..d.len() as u32)
+                .filter(|&c| s.solid[c as usize] != 0)
+                .collect();
+            self.blocked_closed = None;
+        }
+        self.refresh_blocked();
+        rebuild
+    }
+
+    /// Finds `blocked` where the solid mask or the closed sides changed.
+    pub(super) fn refresh_blocked(&mut self) {
+        let closed = self.params.boundary.map(|b| b == Boundary::Closed);
+        if self.blocked_closed != Some(closed) {
+            let d = self.params.dims;
+            let mask = &mut self.cell_tmp[0];
+            self.blocked = [0, 1, 2].map(|a| blocked_runs(d, a, &self.built_for, closed, mask));
+            self.blocked_closed = Some(closed);
+        }
+    }
+
+    /// One grid step (§3.4 step 3): reaction drag and body forces, advection, temperature
+    /// diffusion, projection with the effective pressure. Clears the frame accumulators.
+    pub fn step(&mut self, s: &mut GridState) -> Result<GridStepReport, SimError> {
+        let t = Instant::now();
+        let rebuilt = self.ensure_built(s);
+        let mut rep = GridStepReport::default();
+        if rebuilt {
+            // a moving solid changes the mask each step: the solver is rebuilt for it
+            rep.stages.add("rebuild", t);
+        }
+        let mut stage = |name: &'static str, t: Instant| {
+            rep.stages.add(name, t);
+        };
+
+        let t = Instant::now();
+        self.apply_impulses(s);
+        if self.params.combustion.is_some() {
+            self.burn(s);
+        }
+        // sources, conversion and burning wrote the channels: catch their NaN by name
+        for (c, f) in s.scalars.iter() {
+            check_finite("forces", c.name, f)?;
+        }
+        check_finite("forces", "effective_pressure", &s.effective_pressure)?;
+        self.body_forces(s);
+        zero_blocked(&self.blocked, s);
+        for (a, name) in ["u", "v", "w"].iter().enumerate() {
+            check_finite("forces", name, s.face_array(a))?;
+        }
+        stage("forces", t);
+
+        let t = Instant::now();
+        self.advect(s);
+        zero_blocked(&self.blocked, s);
+        for (a, name) in ["u", "v", "w"].iter().enumerate() {
+            check_finite("advection", name, s.face_array(a))?;
+        }
+        for (c, f) in s.scalars.iter() {
+            check_finite("advection", c.name, f)?;
+        }
+        stage("advection", t);
+
+        let t = Instant::now();
+        self.diffuse(s);
+        self.decay(s);
+        for (c, f) in s.scalars.iter() {
+            if (c.diffusion)(&self.params) > 0.0 || (c.decay)(&self.params) > 0.0 {
+                check_finite("diffusion", c.name, f)?;
+            }
+        }
+        stage("diffusion", t);
+
+        let t = Instant::now();
+        let (solve, maxdiv) = self.project_built(s);
+        check_finite("projection", "pressure", &s.pressure)?;
+        for (a, name) in ["u", "v", "w"].iter().enumerate() {
+            check_finite("projection", name, s.face_array(a))?;
+        }
+        stage("projection", t);
+        rep.pressure = solve;
+        rep.max_divergence = maxdiv;
+        s.effective_pressure.par_iter_mut().for_each(|p| *p = 0.0);
+        s.divergence_target.clear();
+        Ok(rep)
+    }
+
+    /// Pressure projection with the effective pressure of eq 13: solve `A p = b`, then
+    /// subtract `Δt/dx ∇(p + Δp)` from the face velocities. Returns the solve statistics
+    /// and the largest remaining divergence over cells without effective pressure.
+    pub fn project(&mut self, s: &mut GridState) -> (SolveStats, f64) {
+        self.ensure_built(s);
+        self.project_built(s)
+    }
+
+    /// `project` once the solver is built for `s`'s solids (`ensure_built`).
+    pub(super) fn project_built(&mut self, s: &mut GridState) -> (SolveStats, f64) {
+        self.projection_rhs(s);
+        let [rhs, ..] = &mut self.cell_tmp;
+        let stats = self
+            .poisson
+            .solve(rhs, &mut s.pressure, self.params.pressure);
+        self.subtract_gradient(s);
+        (stats, self.max_divergence(s))
+    }
+
+    /// The divergence targets per cell into the fifth cell temporary, and the pressure
+    /// system's right-hand side into the first (free until the next step).
+    fn projection_rhs(&mut self, s: &GridState) {
+        let p = &self.params;
+        let d = p.dims;
+        let (dx, dt) = (p.dx, p.dt);
+        let fluid = &self.fluid;
+        let [rhs, _, _, _, div_target, ..] = &mut self.cell_tmp;
+        div_target.par_iter_mut().for_each(|x| *x = 0.0);
+        for &(c, dv) in &s.divergence_target {
+            div_target[c as usize] += dv;
+        }
+        {
+            let (u, v, w) = (&s.u, &s.v, &s.w);
+            let div_target = &*div_target;
+            rhs.par_chunks_mut(d.slab())
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    for j in 0..d.ny {
+                        let flux_out = flux_row(d, u, v, w, j, k);
+                        for i in 0..d.nx {
+                            let c = d.idx(i, j, k);
+                            let flux = flux_out(i);
+                            // A p = −(dx/Δt)(flux − div_target·dx)
+                            slab[j * d.nx + i] = if fluid[c] != 0 {
+                                -(dx / dt) * (flux - div_target[c] * dx)
+                            } else {
+                                0.0
+                            };
+                        }
+                    }
+                });
+        }
+    }
+
+    /// u −= Δt/dx ∇(solved + effective pressure), the total pressure in the fourth cell
+    /// temporary; faces against solids and closed sides zeroed.
+    fn subtract_gradient(&mut self, s: &mut GridState) {
+        let p = &self.params;
+        let d = p.dims;
+        let (dx, dt) = (p.dx, p.dt);
+        let fluid = &self.fluid;
+        let [_, _, _, total, ..] = &mut self.cell_tmp;
+        total
+            .par_iter_mut()
+            .zip(s.pressure.par_iter().zip(s.effective_pressure.par_iter()))
+            .zip(fluid.par_iter())
+            .for_each(|((t, (a, b)), &f)| *t = if f != 0 { a + b } else { 0.0 });
+        let total = &*total;
+        let scale = dt / dx;
+        let open = p.open_sides();
+        for axis in 0..3 {
+            for_each_face_row(
+                d,
+                axis,
+                s.face_array_mut(axis),
+                |faces, lo, hi| {
+                    let n = faces.len();
+                    let (fl, fh) = (&fluid[lo..lo + n], &fluid[hi..hi + n]);
+                    let (tl, th) = (&total[lo..lo + n], &total[hi..hi + n]);
+                    for (i, o) in faces.iter_mut().enumerate() {
+                        let g = *o - scale * (th[i] - tl[i]);
+                        // fluid on both sides: the gradient; fluid on one side: a face
+                        // against a solid, no flow through it; none: untouched
+                        *o = if (fl[i] & fh[i]) != 0 {
+                            g
+                        } else if (fl[i] | fh[i]) != 0 {
+                            0.0
+                        } else {
+                            *o
+                        };
+                    }
+                },
+                |o, c, upper| {
+                    if open[2 * axis + usize::from(upper)] && fluid[c] != 0 {
+                        if upper {
+                            *o += scale * total[c];
+                        } else {
+                            *o -= scale * total[c];
+                        }
+                    }
+                },
+            );
+        }
+        zero_blocked(&self.blocked, s);
+    }
+
+    /// max |∇·u| (1/s) over the fluid cells that neither carry effective pressure or a
+    /// divergence target (the fifth cell temporary) nor have a face neighbour that does.
+    fn max_divergence(&mut self, s: &GridState) -> f64 {
+        let d = self.params.dims;
+        let dx = self.params.dx;
+        let fluid = &self.fluid;
+        let (u, v, w) = (&s.u, &s.v, &s.w);
+        let (eff, dtg) = (&s.effective_pressure, &self.cell_tmp[4]);
+        // Δp in a cell also changes the flux of its six neighbours (u −= Δt/dx ∇Δp), so a
+        // cell is excluded when it or a face neighbour carries effective pressure or a
+        // divergence target: the touched cells as 0/1 into the advection's base scratch,
+        // then per row their union with the neighbours' (row loops that vectorise)
+        let touched = &mut self.bases[..d.len()];
+        touched
+            .par_iter_mut()
+            .zip(eff.par_iter().zip(dtg.par_iter()))
+            .with_min_len(4096)
+            .for_each(|(t, (&e, &g))| *t = u32::from(e != 0.0 || g != 0.0));
+        let touched = &*touched;
+        let nx = d.nx;
+        // by rows (max is order independent, so any split gives the same value; the max
+        // of the f32 values is the max of their f64 conversions)
+        (0..d.nz)
+            .into_par_iter()
+            .map_init(
+                || vec![0u32; nx],
+                |near, k| {
+                    let mut m = 0.0f32;
+                    for j in 0..d.ny {
+                        let c0 = d.idx(0, j, k);
+                        let t = &touched[c0..c0 + nx];
+                        near.copy_from_slice(t);
+                        for i in 1..nx {
+                            near[i] |= t[i - 1];
+                        }
+                        for i in 0..nx - 1 {
+                            near[i] |= t[i + 1];
+                        }
+                        let others = [
+                            (j > 0).then(|| c0 - nx),
+                            (j + 1 < d.ny).then(|| c0 + nx),
+                            (k > 0).then(|| c0 - d.slab()),
+                            (k + 1 < d.nz).then(|| c0 + d.slab()),
+                        ];
+                        for c in others.into_iter().flatten() {
+                            for (n, &o) in near.iter_mut().zip(&touched[c..c + nx]) {
+                                *n |= o;
+                            }
+                        }
+                        let flux_out = flux_row(d, u, v, w, j, k);
+                        let fl = &fluid[c0..c0 + nx];
+                        for i in 0..nx {
+                            if fl[i] != 0 && near[i] == 0 {
+                                m = m.max((flux_out(i) / dx).abs());
+                            }
+                        }
+                    }
+                    m as f64
+                },
+            )
+            .reduce(|| 0.0, f64::max)
+    }
+}

@@ -1,0 +1,97 @@
+//! Tests of the grid's face masks and of the projection after a solid change.
+
+use super::faces::*;
+use super::*;
+use crate::sim::field::Dims;
+
+/// The faces to zero, face by face from their cells' (i, j, k) (no row logic).
+fn blocked_reference(d: Dims, axis: usize, solid: &[u8], closed: [bool; 6]) -> Vec<bool> {
+    let fd = d.face(axis);
+    (0..fd.len())
+        .map(|f| {
+            let (i, j, k) = fd.ijk(f);
+            let a = [i, j, k][axis];
+            let cell = |a: usize| {
+                let mut ijk = [i, j, k];
+                ijk[axis] = a;
+                solid[d.idx(ijk[0], ijk[1], ijk[2])] != 0
+            };
+            if a == 0 {
+                closed[2 * axis] || cell(0)
+            } else if a == d.axis_len(axis) {
+                closed[2 * axis + 1] || cell(a - 1)
+            } else {
+                cell(a - 1) || cell(a)
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn blocked_runs_and_zero_solid_faces_zero_exactly_the_faces_touching_solids_or_walls() {
+    let d = Dims::new(9, 7, 6);
+    let mut params = GridParams::new(d, 0.1);
+    params.boundary = [
+        Boundary::Open,
+        Boundary::Closed,
+        Boundary::Closed,
+        Boundary::Open,
+        Boundary::Closed,
+        Boundary::Open,
+    ];
+    let closed = params.boundary.map(|b| b == Boundary::Closed);
+    let mut state = GridState::new(d);
+    // a block, a single cell and a cell on the domain's edge
+    for c in 0..d.len() {
+        let (i, j, k) = d.ijk(c);
+        let block = (2..5).contains(&i) && (1..3).contains(&j) && (2..4).contains(&k);
+        state.solid[c] = u8::from(block || (i, j, k) == (7, 5, 1) || (i, j, k) == (0, 3, 5));
+    }
+    let ones = |s: &mut GridState| {
+        for a in 0..3 {
+            s.face_array_mut(a).iter_mut().for_each(|v| *v = 1.0);
+        }
+    };
+    let mut by_rows = state.clone();
+    ones(&mut by_rows);
+    by_rows.zero_solid_faces(&params);
+    let mut by_runs = state.clone();
+    ones(&mut by_runs);
+    let solver = {
+        let mut s = GridSolver::new(params.clone(), &state);
+        s.refresh_blocked();
+        s
+    };
+    zero_blocked(&solver.blocked, &mut by_runs);
+    for axis in 0..3 {
+        let want = blocked_reference(d, axis, &state.solid, closed);
+        assert!(want.iter().any(|&b| b) && want.iter().any(|&b| !b));
+        for (name, got) in [("rows", &by_rows), ("runs", &by_runs)] {
+            let zeroed: Vec<bool> = got.face_array(axis).iter().map(|&v| v == 0.0).collect();
+            assert_eq!(zeroed, want, "{name}, axis {axis}");
+        }
+    }
+}
+
+#[test]
+fn project_after_a_solid_change_blocks_the_new_solid_faces() {
+    let d = Dims::new(8, 8, 8);
+    let params = GridParams::new(d, 0.1);
+    let mut state = GridState::new(d);
+    let mut solver = GridSolver::new(params.clone(), &state);
+    // a solid cell appears after the solver was built (no `step` in between)
+    let c = d.idx(4, 4, 4);
+    state.solid[c] = 1;
+    for a in 0..3 {
+        state.face_array_mut(a).iter_mut().for_each(|v| *v = 0.5);
+    }
+    solver.project(&mut state);
+    let (fu, fv, fw) = (d.face(0), d.face(1), d.face(2));
+    for (a, f) in [(0, fu.idx(4, 4, 4)), (0, fu.idx(5, 4, 4))]
+        .into_iter()
+        .chain([(1, fv.idx(4, 4, 4)), (1, fv.idx(4, 5, 4))])
+        .chain([(2, fw.idx(4, 4, 4)), (2, fw.idx(4, 4, 5))])
+    {
+        assert_eq!(state.face_array(a)[f], 0.0, "axis {a} face {f}");
+    }
+}
