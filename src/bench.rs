@@ -4,9 +4,9 @@
 //! printed with them because these machines are shared.
 
 use crate::compile;
-use crate::compile::{VolumeFormat, VolumeOutput};
 use crate::graph;
 use crate::runtime::Executor;
+use crate::schedule::{VolumeFormat, VolumeOutput};
 use crate::sim::channels::Channel;
 use crate::sim::grid::{GridParams, GridSolver, GridState};
 use crate::sim::pressure::{PoissonSolver, SolveParams, SolveStats};
@@ -279,9 +279,8 @@ pub fn activity(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Resu
     ] {
         let mut act: Vec<FrameActivity> = Vec::new();
         let (t, exec) = scene_frames(o, name, o.scale, |_, r, exec| {
-            use crate::sim::tiles::Activity;
-            let with_air = Activity::of(&exec.sim, true).active_cells();
-            let gas = Activity::of(&exec.sim, false).active_cells();
+            let with_air = exec.sim.activity(true).active_cells();
+            let gas = exec.sim.activity(false).active_cells();
             act.push((with_air, gas, r.sph_seconds + r.grid_seconds));
         })?;
         let cells = exec.schedule.setup.grid.dims.len();
@@ -557,7 +556,8 @@ fn jet_outputs(out: &mut String, jet_exec: &Executor) -> anyhow::Result<()> {
     let (n_full, t_full) =
         med3(&mut || crate::checkpoint::bytes(&jet_exec.sim).map_or(0, |b| b.len()));
     let (n_lz4, t_lz4) = med3(&mut || lz4_flex::compress_prepend_size(&full).len());
-    let (n_cache, t_cache) = med3(&mut || crate::render_cache::bytes(jet_exec).len());
+    let (n_cache, t_cache) =
+        med3(&mut || crate::render_cache::bytes(&jet_exec.schedule, &jet_exec.sim).len());
     let _ = writeln!(
         out,
         "cache of the jet's frame {}: full state {:.1} MB in {:.3} s (lz4 would make it {:.1} MB in {:.3} s more); render cache (lz4) {:.2} MB in {:.3} s (medians of 3)",

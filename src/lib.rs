@@ -20,6 +20,7 @@ pub mod nodes;
 pub mod render;
 pub mod render_cache;
 pub mod runtime;
+pub mod schedule;
 pub mod sim;
 pub mod volume;
 pub mod wedge;

@@ -4,8 +4,8 @@
 //! channel and frames come back on another. Nothing here knows about egui.
 
 use crate::checkpoint::Retention;
-use crate::compile::Schedule;
 use crate::runtime::{Executor, Job, Resume, run_job};
+use crate::schedule::Schedule;
 use crate::sim::channels::{Channel, Channels, Presence};
 use crate::sim::{Dims, FrameReport};
 use glam::Vec3;

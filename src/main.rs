@@ -5,9 +5,10 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use gasfx::compile::{self, Schedule, VolumeFormat};
+use gasfx::compile;
 use gasfx::graph::{self, Graph};
 use gasfx::runtime::{self, Executor, Job};
+use gasfx::schedule::{Schedule, VolumeFormat, VolumeOutput};
 use gasfx::wedge;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
@@ -705,7 +706,7 @@ fn run(a: RunArgs) -> Result<()> {
         if let Some(format) = volumes
             && !schedule.volumes.iter().any(|o| o.format == format)
         {
-            let mut v = compile::VolumeOutput::shortcut(format);
+            let mut v = VolumeOutput::shortcut(format);
             v.storage.up = match volume_up {
                 UpArg::Y => gasfx::volume::UpAxis::Y,
                 UpArg::Z => gasfx::volume::UpAxis::Z,

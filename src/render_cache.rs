@@ -11,8 +11,8 @@
 //! before it. Like checkpoints they are read only by the gasfx build that wrote them.
 
 use crate::checkpoint::{CheckpointError, cache_dir, frames_named, open, setup_hash, take_f32};
-use crate::compile::{Schedule, VolumeFormat};
-use crate::runtime::Executor;
+use crate::schedule::{Schedule, VolumeFormat};
+use crate::sim::Simulation;
 use crate::sim::channels::{Channel, Channels};
 use crate::sim::grid::Merged;
 use crate::sim::window::Window;
@@ -64,11 +64,10 @@ fn grid_channel(name: &str) -> Option<Channel> {
     Channel::named(name.strip_prefix("grid.")?)
 }
 
-/// The cache of the executor's current frame, in memory.
-pub fn bytes(exec: &Executor) -> Vec<u8> {
-    let sim = &exec.sim;
+/// The cache of the simulation's current frame, for the outputs of `schedule`, in memory.
+pub fn bytes(schedule: &Schedule, sim: &Simulation) -> Vec<u8> {
     let m = sim.merged();
-    let names = fields(&exec.schedule, &sim.grid.scalars);
+    let names = fields(schedule, &sim.grid.scalars);
     let mut raw = Vec::new();
     for n in &names {
         let v: &[f32] = match n.as_str() {
@@ -104,28 +103,31 @@ pub fn bytes(exec: &Executor) -> Vec<u8> {
 }
 
 /// Writes the current frame's cache atomically.
-pub fn write(out: &Path, exec: &Executor) -> std::io::Result<PathBuf> {
-    let path = path_for(out, exec.sim.frame);
+pub fn write(out: &Path, schedule: &Schedule, sim: &Simulation) -> std::io::Result<PathBuf> {
+    let path = path_for(out, sim.frame);
     std::fs::create_dir_all(cache_dir(out))?;
-    crate::export::atomic_write(&path, &bytes(exec))?;
+    crate::export::atomic_write(&path, &bytes(schedule, sim))?;
     Ok(path)
 }
 
 /// Loads a cache into the executor so that its outputs draw that frame; refuses one of
 /// another graph, resolution or version, and anything corrupted.
-pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError> {
+pub fn restore(
+    path: &Path,
+    schedule: &Schedule,
+    sim: &mut Simulation,
+) -> Result<i64, CheckpointError> {
     let bad = |m: &str| CheckpointError::Invalid {
         path: path.to_path_buf(),
         message: m.to_string(),
     };
     let buf = std::fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
     let (header, packed): (Header, &[u8]) = open(&buf, MAGIC, "render cache", path)?;
-    let sim = &exec.sim;
     let window = header.window;
     if header.setup_hash != setup_hash(sim.identity())
         || !sim.takes_window(&window)
         || header.cells != window.dims.len()
-        || header.fields != fields(&exec.schedule, &sim.grid.scalars)
+        || header.fields != fields(schedule, &sim.grid.scalars)
     {
         return Err(CheckpointError::Mismatch {
             path: path.to_path_buf(),
@@ -165,7 +167,6 @@ pub fn restore(path: &Path, exec: &mut Executor) -> Result<i64, CheckpointError>
         return Err(bad("solids missing or trailing bytes"));
     }
     let solid = rest.to_vec();
-    let sim = &mut exec.sim;
     sim.restore_window(window, header.frame);
     sim.grid.solid = solid;
     for (c, v) in grid {

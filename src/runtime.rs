@@ -2,10 +2,10 @@
 //! (and the GUI's "Render frames…") drive: simulate, render, write frames and stats.
 
 use crate::checkpoint;
-use crate::compile::{ImageFormat, ImageOutput, Schedule, VolumeFormat, VolumeOutput};
 use crate::export;
 use crate::render::{self, Volume};
 use crate::render_cache;
+use crate::schedule::{ImageFormat, ImageOutput, Schedule, VolumeFormat, VolumeOutput};
 use crate::sim::channels::{CHANNELS, Channel};
 use crate::sim::{FrameReport, SimError, Simulation};
 use crate::volume;
@@ -547,7 +547,7 @@ pub fn run_job(
             let dir = checkpoint::cache_dir(&job.out_dir);
             // what `gasfx render` needs of every frame, then the full state resume needs
             if frame >= job.frames.0 {
-                render_cache::write(&job.out_dir, exec).map_err(io(&dir))?;
+                render_cache::write(&job.out_dir, &exec.schedule, &exec.sim).map_err(io(&dir))?;
             }
             checkpoint::write(&job.out_dir, &exec.sim).map_err(io(&dir))?;
             checkpoint::prune(&job.out_dir, policy).map_err(io(&dir))?;
@@ -582,7 +582,11 @@ pub fn render_from_cache(
     let states = checkpoint::frames_on_disk(out_dir);
     for frame in frames.0..=frames.1 {
         if caches.contains(&frame) {
-            render_cache::restore(&render_cache::path_for(out_dir, frame), exec)?;
+            render_cache::restore(
+                &render_cache::path_for(out_dir, frame),
+                &exec.schedule,
+                &mut exec.sim,
+            )?;
         } else if states.contains(&frame) {
             checkpoint::restore(&checkpoint::path_for(out_dir, frame), &mut exec.sim)?;
         } else {

@@ -3,8 +3,8 @@
 
 use super::param::input;
 use super::{Cx, Output, RESET, Value};
-use crate::compile::{ImageFormat, ImageOutput};
 use crate::graph::{GraphError, Node, NodeSpec, PortType};
+use crate::schedule::{ImageFormat, ImageOutput};
 
 pub const KIND: &str = "image_output";
 

@@ -9,9 +9,9 @@
 //! error, never a run-time lookup that fails in a user's run. Choices are enums declared
 //! with [`choice!`]; every `match` on them is exhaustive.
 
-use crate::compile::{ImageOutput, VolumeOutput};
 use crate::graph::{ErrorKind, Graph, GraphError, Node, NodeSpec};
 use crate::render::RenderParams;
+use crate::schedule::{ImageOutput, VolumeOutput};
 use crate::sim::SimulationSetup;
 use crate::sim::coupling::{ConvertParams, DragParams};
 use crate::sim::emitter::EmitterParams;

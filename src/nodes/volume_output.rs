@@ -3,8 +3,8 @@
 
 use super::param::input;
 use super::{Cx, Output, RESET, Value};
-use crate::compile::{VolumeFormat, VolumeOutput};
 use crate::graph::{GraphError, Node, NodeSpec, PortType};
+use crate::schedule::{VolumeFormat, VolumeOutput};
 use crate::sim::channels::{CHANNELS, Export};
 use crate::volume::{Clip, Storage, UpAxis};
 

@@ -11,7 +11,6 @@
 //! node that sets that physics, and its shading (jet's named advectable scalars:
 //! `GridSystemData3::addAdvectableScalarData`). ARCHITECTURE.md has the recipe.
 
-use super::grid::GridParams;
 use serde::{Deserialize, Serialize};
 use std::ops::{Index, IndexMut};
 
@@ -68,6 +67,22 @@ pub enum Export {
     Fire,
 }
 
+/// A rate of a channel's decay or diffusion: which of the grid's parameters gives it
+/// (`GridParams::rate` reads them; the channel list names them, so it need not know the
+/// grid's parameter struct).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rate {
+    Zero,
+    /// `smoke_dissipation`, 1/s.
+    SmokeDissipation,
+    /// `cooling`, 1/s.
+    Cooling,
+    /// `temperature_diffusion`, m²/s.
+    TemperatureDiffusion,
+    /// 1 / the combustion's `flame_lifetime` (0 without combustion).
+    FlameFade,
+}
+
 /// What the generic passes need to know of a channel.
 #[derive(Debug)]
 pub struct ChannelSpec {
@@ -79,10 +94,12 @@ pub struct ChannelSpec {
     pub unit: &'static str,
     pub presence: Presence,
     pub merge: Merge,
-    /// Exponential decay rate toward 0, 1/s, from the grid's parameters.
-    pub decay: fn(&GridParams) -> f32,
-    /// Diffusion coefficient, m²/s, from the grid's parameters (eq 10 for temperature).
-    pub diffusion: fn(&GridParams) -> f32,
+    /// Exponential decay rate toward 0, 1/s: which of the grid's parameters
+    /// (`GridParams::rate`).
+    pub decay: Rate,
+    /// Diffusion coefficient, m²/s: which of the grid's parameters (eq 10 for
+    /// temperature).
+    pub diffusion: Rate,
     pub export: Export,
     /// Density-like (a non-negative amount, mostly near 0): clipped and stored in half
     /// precision by volume outputs; temperature is not.
@@ -118,8 +135,8 @@ pub const CHANNELS: [ChannelSpec; 5] = [
         unit: "density",
         presence: Presence::Always,
         merge: Merge::Smoke,
-        decay: |p| p.smoke_dissipation,
-        diffusion: |_| 0.0,
+        decay: Rate::SmokeDissipation,
+        diffusion: Rate::Zero,
         export: Export::No,
         density_like: true,
         support: true,
@@ -132,8 +149,8 @@ pub const CHANNELS: [ChannelSpec; 5] = [
         unit: "K",
         presence: Presence::Always,
         merge: Merge::SmokeWeighted,
-        decay: |p| p.cooling,
-        diffusion: |p| p.temperature_diffusion,
+        decay: Rate::Cooling,
+        diffusion: Rate::TemperatureDiffusion,
         export: Export::Temperature,
         density_like: false,
         support: false,
@@ -146,8 +163,8 @@ pub const CHANNELS: [ChannelSpec; 5] = [
         unit: "density",
         presence: Presence::Fire,
         merge: Merge::Carried,
-        decay: |_| 0.0,
-        diffusion: |_| 0.0,
+        decay: Rate::Zero,
+        diffusion: Rate::Zero,
         export: Export::Fire,
         density_like: true,
         support: false,
@@ -160,11 +177,8 @@ pub const CHANNELS: [ChannelSpec; 5] = [
         unit: "density",
         presence: Presence::Fire,
         merge: Merge::Carried,
-        decay: |p| {
-            p.combustion
-                .map_or(0.0, |c| 1.0 / c.flame_lifetime.max(1e-6))
-        },
-        diffusion: |_| 0.0,
+        decay: Rate::FlameFade,
+        diffusion: Rate::Zero,
         export: Export::Fire,
         density_like: true,
         support: true,
@@ -177,8 +191,8 @@ pub const CHANNELS: [ChannelSpec; 5] = [
         unit: "density",
         presence: Presence::Fire,
         merge: Merge::Carried,
-        decay: |p| p.smoke_dissipation,
-        diffusion: |_| 0.0,
+        decay: Rate::SmokeDissipation,
+        diffusion: Rate::Zero,
         export: Export::Fire,
         density_like: true,
         support: true,

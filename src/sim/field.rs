@@ -1,8 +1,13 @@
 //! Grid dimensions, index arithmetic and small deterministic reductions over fields.
 
+pub use super::simd::chunk_sum;
 use super::simd::{chunk_dot, chunk_total};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+/// Cells along a tile's edge: the unit the sparse window (`sim::window`) and the
+/// activity count (`sim::tiles`) measure in.
+pub const TILE: usize = 8;
 
 /// Number of cells along x, y, z. Arrays are stored x-fastest.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -111,27 +116,6 @@ where
 /// The chunk length of `det_sum`: a pass that computes its own chunk partials with
 /// `chunk_sum` (or `chunk_dot`) over these chunks, and adds them in order, gets `det_sum`'s bits.
 pub const SUM_CHUNK: usize = 4096;
-
-/// The partial sum of `f(i)` over `lo..hi` as `det_sum` forms it for one chunk: eight
-/// running sums (i − lo mod 8) instead of one, so the adds no longer wait on each other;
-/// still a fixed order. With a closure this stays scalar code (an AVX2 build of it did
-/// not vectorise either); `simd::chunk_dot` and `simd::chunk_total` are its vector forms.
-#[inline(always)]
-pub fn chunk_sum(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
-    let mut acc = [0.0f64; 8];
-    let mut i = lo;
-    while i + 8 <= hi {
-        for (l, a) in acc.iter_mut().enumerate() {
-            *a += f(i + l);
-        }
-        i += 8;
-    }
-    let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
-    for i in i..hi {
-        s += f(i);
-    }
-    s
-}
 
 /// `det_sum(n, |i| a[i] as f64 * b[i] as f64)` with `chunk_dot` per chunk (same bits).
 pub fn det_dot(a: &[f32], b: &[f32]) -> f64 {

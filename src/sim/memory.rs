@@ -4,7 +4,7 @@
 //! checked as it grows, from the bytes a cell of the running grid holds
 //! (`Simulation::grid_bytes`).
 
-use super::world::SimulationSetup;
+use super::setup::SimulationSetup;
 
 /// Bytes a running dense simulation holds per grid cell (fields, the pressure
 /// hierarchy, scratch), rounded up from peak RSS (BENCHMARKS.md, session 11): 90 for the

@@ -3,8 +3,6 @@
 //! chunk reductions (dot product, sum) that every solver shares. Solver-specific
 //! kernels live with their solver (`advect::avx2`, the pressure's row kernels).
 
-use super::field::chunk_sum;
-
 /// Whether the AVX2 kernels run: on x86-64 CPUs that have it (every one since 2013–15),
 /// unless `GASFX_NO_SIMD` is set (to compare). Checked once. They give the same bits as
 /// the portable code, which the tests compare.
@@ -45,6 +43,27 @@ macro_rules! avx2_dispatch {
     )*};
 }
 pub(crate) use avx2_dispatch;
+
+/// The partial sum of `f(i)` over `lo..hi` as `det_sum` forms it for one chunk: eight
+/// running sums (i − lo mod 8) instead of one, so the adds no longer wait on each other;
+/// still a fixed order. With a closure this stays scalar code (an AVX2 build of it did
+/// not vectorise either); `simd::chunk_dot` and `simd::chunk_total` are its vector forms.
+#[inline(always)]
+pub fn chunk_sum(lo: usize, hi: usize, f: impl Fn(usize) -> f64) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let mut i = lo;
+    while i + 8 <= hi {
+        for (l, a) in acc.iter_mut().enumerate() {
+            *a += f(i + l);
+        }
+        i += 8;
+    }
+    let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    for i in i..hi {
+        s += f(i);
+    }
+    s
+}
 
 /// Σ aᵢ·bᵢ over one chunk in f64, exactly as `chunk_sum(0, n, |i| a[i] as f64 * b[i] as f64)`
 /// forms it (the same eight running sums, the same final adds, so the same bits).

@@ -5,12 +5,12 @@
 //! tiled sparse grid would store and step (issue 18); measured here on the dense grid,
 //! for `gasfx bench`.
 
-use super::Simulation;
 use super::active;
 use super::field::Dims;
-
-/// Cells along a tile's edge.
-pub const TILE: usize = 8;
+pub use super::field::TILE;
+use super::grid::{GridParams, GridState};
+use super::setup::GridSource;
+use glam::Vec3;
 
 /// Which tiles of a grid are active.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,10 +26,18 @@ pub const GAS_TOLERANCE: f32 = 1e-4;
 pub const SPEED_TOLERANCE: f32 = 1e-3;
 
 impl Activity {
-    /// The active tiles of `sim`'s last frame (`air`: moving air counts too, not only
-    /// gas, particles and sources).
-    pub fn of(sim: &Simulation, air: bool) -> Activity {
-        let g = &sim.grid;
+    /// The active tiles of a grid state `g` laid out on `gp`, with the particles at
+    /// `particles` and the grid sources active at time `t` (`air`: moving air counts
+    /// too, not only gas, particles and sources). `Simulation::activity` asks it of a
+    /// simulation's last frame.
+    pub fn of(
+        g: &GridState,
+        gp: &GridParams,
+        particles: &[Vec3],
+        sources: &[GridSource],
+        t: f32,
+        air: bool,
+    ) -> Activity {
         let d = g.dims;
         let tiles = [d.nx, d.ny, d.nz].map(|n| n.div_ceil(TILE));
         let mut seed = vec![false; tiles[0] * tiles[1] * tiles[2]];
@@ -60,19 +68,12 @@ impl Activity {
                 }
             }
         }
-        let gp = sim.grid_params();
-        for x in &sim.particles.x {
+        for x in particles {
             let q = gp.to_grid(*x).floor();
             let at = |v: f32, n: usize| (v.max(0.0) as usize).min(n - 1);
             seed[tile_of(at(q.x, d.nx), at(q.y, d.ny), at(q.z, d.nz))] = true;
         }
-        let t = sim.time() as f32;
-        for s in sim
-            .setup
-            .sources
-            .iter()
-            .filter(|s| active(t, s.start, s.end))
-        {
+        for s in sources.iter().filter(|s| active(t, s.start, s.end)) {
             for c in 0..d.len() {
                 let (i, j, k) = d.ijk(c);
                 if s.shape.contains(gp.cell_center(i, j, k)) {
@@ -127,7 +128,7 @@ mod tests {
     use super::*;
     use crate::sim::channels::Channel;
     use crate::sim::grid::GridParams;
-    use crate::sim::world::SimulationSetup;
+    use crate::sim::world::{Simulation, SimulationSetup};
 
     #[test]
     fn a_blob_activates_its_tile_and_its_neighbours_and_nothing_else() {
@@ -135,21 +136,21 @@ mod tests {
         let setup = SimulationSetup::grid_only(GridParams::new(d, 0.01));
         let mut sim = Simulation::new(setup);
         assert_eq!(
-            Activity::of(&sim, true).active_cells(),
+            sim.activity(true).active_cells(),
             0,
             "an empty box has nothing"
         );
         // one smoky cell in tile (2, 1, 1); a far faint one below the tolerance
         sim.grid.scalars[Channel::Smoke][d.idx(20, 12, 10)] = 1.0;
         sim.grid.scalars[Channel::Smoke][d.idx(1, 1, 1)] = 1e-5;
-        let a = Activity::of(&sim, true);
+        let a = sim.activity(true);
         assert_eq!(a.tiles, [5, 4, 3]);
         assert_eq!(a.active.iter().filter(|x| **x).count(), 27, "3×3×3 tiles");
         assert_eq!(a.active_cells(), 27 * 512);
         // a corner cell: its tile (4, 3, 2) and the 7 others of the 2×2×2 block the box
         // leaves, 2 of which the first blob already has
         sim.grid.scalars[Channel::Smoke][d.idx(39, 31, 23)] = 1.0;
-        let b = Activity::of(&sim, true);
+        let b = sim.activity(true);
         assert_eq!(b.active.iter().filter(|x| **x).count(), 27 + 8 - 2);
         // a box that is not a multiple of the tile: 20 cells are 8 + 8 + 4
         let odd = Activity {

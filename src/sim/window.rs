@@ -13,33 +13,12 @@
 //! docs/sparse.md.
 
 use super::field::Dims;
+pub use super::grid::Sparse;
 use super::grid::{Boundary, GridParams, GridState};
 use super::tiles::TILE;
 use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-
-/// How a sparse simulation follows its gas.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Sparse {
-    /// A cell holds gas where a channel's magnitude exceeds this fraction of the
-    /// channel's maximum over the window.
-    pub tolerance: f32,
-    /// Cells of air kept beyond the margin on every side: the slack a grown side takes
-    /// at once (and half the excess a side may hold before it shrinks). More padding
-    /// keeps the window's open sides farther from the gas, closer to what a dense box
-    /// gives, for more cells.
-    pub padding: usize,
-}
-
-impl Default for Sparse {
-    fn default() -> Self {
-        Self {
-            tolerance: 1e-5,
-            padding: PADDING,
-        }
-    }
-}
 
 /// Cells kept beyond what must be simulated, on every side, at the least: the activation
 /// margin of docs/sparse.md. A side the air moves toward faster keeps the cells its

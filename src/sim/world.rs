@@ -384,6 +384,19 @@ impl Simulation {
     }
 
     /// Simulated seconds at the end of the last frame.
+    /// The active tiles of the last frame (`air`: moving air counts too), as
+    /// `gasfx bench --activity` reports them.
+    pub fn activity(&self, air: bool) -> super::tiles::Activity {
+        super::tiles::Activity::of(
+            &self.grid,
+            self.grid_params(),
+            &self.particles.x,
+            &self.setup.sources,
+            self.time() as f32,
+            air,
+        )
+    }
+
     pub fn time(&self) -> f64 {
         self.frame as f64
             * self.setup.grid.dt as f64

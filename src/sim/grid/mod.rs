@@ -26,7 +26,7 @@ use solver::{face_room, fit};
 use transport::*;
 
 pub use merged::Merged;
-pub use params::{Boundary, Combustion, GridParams};
+pub use params::{Boundary, Combustion, GridParams, Sparse};
 pub use solids::SolidMove;
 pub use solver::{GridSolver, GridStepReport};
 pub use state::{FaceImpulse, GridState, solid_mask};

@@ -2,7 +2,9 @@
 //! and how fuel burns (`Combustion`).
 
 use crate::sim::advect::Scheme;
+use crate::sim::channels::Rate;
 use crate::sim::field::Dims;
+use crate::sim::field::TILE;
 use crate::sim::pressure::SolveParams;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -48,7 +50,7 @@ pub struct GridParams {
     pub combustion: Option<Combustion>,
     /// Simulate only a window of the box that follows the gas (`sim::window`); None:
     /// the whole box.
-    pub sparse: Option<crate::sim::window::Sparse>,
+    pub sparse: Option<Sparse>,
 }
 
 /// How fuel burns, on the grid and on the particles: where the temperature is at or above
@@ -90,6 +92,20 @@ impl Combustion {
 }
 
 impl GridParams {
+    /// The value of a channel's decay or diffusion rate (`ChannelSpec::decay`,
+    /// `ChannelSpec::diffusion`).
+    pub fn rate(&self, r: Rate) -> f32 {
+        match r {
+            Rate::Zero => 0.0,
+            Rate::SmokeDissipation => self.smoke_dissipation,
+            Rate::Cooling => self.cooling,
+            Rate::TemperatureDiffusion => self.temperature_diffusion,
+            Rate::FlameFade => self
+                .combustion
+                .map_or(0.0, |c| 1.0 / c.flame_lifetime.max(1e-6)),
+        }
+    }
+
     /// A grid of `dims` cells of `dx` metres with no forces (no buoyancy, no vorticity
     /// confinement), no decay and no combustion, closed at the ground and open on its
     /// other sides, stepped once per frame at 30 frames a second. The `grid` node's
@@ -135,5 +151,28 @@ impl GridParams {
             self.dims.ny as f32,
             self.dims.nz as f32,
         ) * self.dx
+    }
+}
+
+/// How a sparse simulation follows its gas.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sparse {
+    /// A cell holds gas where a channel's magnitude exceeds this fraction of the
+    /// channel's maximum over the window.
+    pub tolerance: f32,
+    /// Cells of air kept beyond the margin on every side: the slack a grown side takes
+    /// at once (and half the excess a side may hold before it shrinks). More padding
+    /// keeps the window's open sides farther from the gas, closer to what a dense box
+    /// gives, for more cells.
+    pub padding: usize,
+}
+
+/// The window's defaults: a tile of padding (`window::PADDING`).
+impl Default for Sparse {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-5,
+            padding: TILE,
+        }
     }
 }

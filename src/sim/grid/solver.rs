@@ -191,7 +191,7 @@ impl GridSolver {
         self.diffuse(s);
         self.decay(s);
         for (c, f) in s.scalars.iter() {
-            if (c.diffusion)(&self.params) > 0.0 || (c.decay)(&self.params) > 0.0 {
+            if self.params.rate(c.diffusion) > 0.0 || self.params.rate(c.decay) > 0.0 {
                 check_finite("diffusion", c.name, f)?;
             }
         }

@@ -80,7 +80,7 @@ impl GridSolver {
     /// substep).
     pub(super) fn diffuse(&mut self, s: &mut GridState) {
         for ch in channels::CHANNELS.iter() {
-            let k = (ch.diffusion)(&self.params);
+            let k = self.params.rate(ch.diffusion);
             if k > 0.0 {
                 self.diffuse_channel(s, ch.channel, k);
             }
@@ -131,7 +131,7 @@ impl GridSolver {
     pub(super) fn decay(&self, s: &mut GridState) {
         let p = &self.params;
         for (c, field) in s.scalars.iter_mut() {
-            let rate = (c.decay)(p);
+            let rate = p.rate(c.decay);
             if rate > 0.0 {
                 let f = (-rate * p.dt).exp();
                 field.par_iter_mut().for_each(|x| *x *= f);
