@@ -50,7 +50,7 @@ fn grid_step(c: &mut Criterion) {
         let mut solver = GridSolver::new(p, &s0);
         let mut s = s0.clone();
         g.bench_function(format!("{}x{}x{}", d.nx, d.ny, d.nz), |bench| {
-            bench.iter(|| black_box(solver.step(&mut s).unwrap()))
+            bench.iter(|| black_box(solver.step(&mut s, 1.0).unwrap()))
         });
     }
     g.finish();

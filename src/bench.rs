@@ -172,7 +172,7 @@ pub fn solver_figures(reps: usize) -> String {
         for r in 0..=reps {
             let mut s = s0.clone();
             let t0 = Instant::now();
-            let rep = solver.step(&mut s).expect("benchmark state is finite");
+            let rep = solver.step(&mut s, 1.0).expect("benchmark state is finite");
             if r > 0 {
                 t.push(t0.elapsed().as_secs_f64());
                 stages.push(rep.stages.as_slice().to_vec());

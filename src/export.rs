@@ -151,6 +151,8 @@ pub fn stats_record(r: &FrameReport, render_seconds: f64, hash: &str) -> serde_j
         "max_divergence": r.max_divergence,
         "pressure_iterations": r.pressure_iterations,
         "sph_iterations": r.sph_iterations,
+        "sph_capped": r.sph_capped,
+        "cancelled_expansion": r.cancelled_expansion,
         "pressure_residual": r.pressure_residual,
         "sph_seconds": r.sph_seconds,
         "grid_seconds": r.grid_seconds,

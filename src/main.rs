@@ -806,6 +806,15 @@ fn run_one(
     let started = std::time::Instant::now();
     let (first, last) = job.frames;
     let report_frame = |p: &runtime::Progress| {
+        // warnings reach every log format, even a quiet one: a farm log must show them
+        for w in p.report.warnings() {
+            bar.suspend(|| match log.log_format {
+                LogFormat::Json => {
+                    eprintln!("{}", serde_json::json!({ "frame": p.frame, "warning": w }))
+                }
+                _ => eprintln!("gasfx: warning: frame {}: {w}", p.frame),
+            });
+        }
         let spf = p.report.sph_seconds + p.report.grid_seconds + p.render_seconds;
         let sim = p.frame as f64 * frame_time;
         if bar_shown {

@@ -98,3 +98,30 @@ fn the_hybrid_jet_is_a_column_that_widens_like_a_round_jet_not_a_fan() {
         .map_or(0.0, |j| (j as f32 + 0.5) * dx);
     assert!(top > 0.6, "the jet's smoke reaches {top} m");
 }
+
+/// The SPH step obeys the force and the Courant condition within MAX_SPH_ITERATIONS a
+/// substep; where a stiff pressure constant asks for more, the frame counts the longer
+/// iterations and warns, instead of silently stepping past the stable step. The shipped
+/// Jet stays within the cap.
+#[test]
+fn an_sph_step_past_its_stable_step_is_counted_and_warned() {
+    let frames = |kp: f64, n: usize| {
+        let mut g = graph::load_file(&common::graph_path("jet")).unwrap();
+        set_param(&mut g, "sph", "kp", ParamValue::Float(kp)).unwrap();
+        let mut exec = Executor::new(compile::compile(&g, "jet", 0.25).unwrap());
+        (0..n).map(|_| exec.step().unwrap()).collect::<Vec<_>>()
+    };
+    for r in frames(1.0, 3) {
+        assert_eq!(r.sph_capped, 0, "{r:?}");
+        assert!(r.warnings().is_empty(), "{:?}", r.warnings());
+    }
+    // a sound speed of 100: the Courant step is far below the substep / 16
+    let stiff = frames(1e4, 1);
+    let last = stiff.last().unwrap();
+    assert!(last.sph_capped > 0, "{last:?}");
+    assert!(
+        last.warnings().iter().any(|w| w.contains("stable step")),
+        "{:?}",
+        last.warnings()
+    );
+}

@@ -15,6 +15,7 @@ fn combustion() -> Combustion {
         ignition: 100.0,
         burn_rate: 6.0,
         heat: 800.0,
+        max_temperature: 1e5,
         smoke: 0.5,
         soot: 0.25,
         flame: 1.5,
@@ -54,7 +55,7 @@ fn burnt_fuel_becomes_heat_smoke_soot_and_flame_in_the_stated_amounts() {
     let fuel0 = total(&s.scalars[Channel::Fuel]);
     let heat0 = total(&s.scalars[Channel::Temperature]);
     let mut solver = GridSolver::new(gp.clone(), &s);
-    solver.step(&mut s).unwrap();
+    solver.step(&mut s, 1.0).unwrap();
     // nothing moves, so each cell burns 1 − e^(−rate·dt) of its fuel in place
     let f = 1.0 - (-cb.burn_rate * gp.dt).exp() as f64;
     let burnt = fuel0 - total(&s.scalars[Channel::Fuel]);
@@ -94,7 +95,7 @@ fn fuel_below_the_ignition_temperature_does_not_burn() {
     let (gp, mut s, _) = block(99.0, combustion());
     let fuel0 = s.scalars[Channel::Fuel].clone();
     let mut solver = GridSolver::new(gp, &s);
-    solver.step(&mut s).unwrap();
+    solver.step(&mut s, 1.0).unwrap();
     assert_eq!(
         s.scalars[Channel::Fuel],
         fuel0,
@@ -103,6 +104,136 @@ fn fuel_below_the_ignition_temperature_does_not_burn() {
     assert_eq!(total(&s.scalars[Channel::Flame]), 0.0);
     assert_eq!(total(&s.scalars[Channel::Smoke]), 0.0);
     assert_eq!(total(&s.scalars[Channel::Soot]), 0.0);
+}
+
+/// Grid burning heats a cell by heat × burnt / cell_mass, the same law as a particle of
+/// that mass: twice the mass, half the rise (and the same fuel burnt).
+#[test]
+fn grid_heating_is_per_unit_of_the_cells_mass() {
+    let rise = |mass: f32| {
+        let (gp, mut s, cells) = block(300.0, combustion());
+        let t0 = total(&s.scalars[Channel::Temperature]);
+        let f0 = total(&s.scalars[Channel::Fuel]);
+        GridSolver::new(gp, &s).step(&mut s, mass).unwrap();
+        assert!(!cells.is_empty());
+        (
+            total(&s.scalars[Channel::Temperature]) - t0,
+            f0 - total(&s.scalars[Channel::Fuel]),
+        )
+    };
+    let (r1, b1) = rise(1.0);
+    let (r2, b2) = rise(2.0);
+    assert!(r1 > 0.0 && b1 > 0.0);
+    assert!(
+        (b1 - b2).abs() < 1e-9 * b1,
+        "the same fuel burns: {b1} vs {b2}"
+    );
+    assert!((r2 - 0.5 * r1).abs() < 1e-4 * r1, "{r2} vs half of {r1}");
+}
+
+/// Burning heats the gas to at most the combustion's max_temperature (the adiabatic
+/// flame temperature), on the grid and on a particle; gas already hotter keeps its heat.
+#[test]
+fn burning_stops_heating_at_the_flame_temperature() {
+    let cb = Combustion {
+        heat: 1e5,
+        max_temperature: 1000.0,
+        ..combustion()
+    };
+    let (gp, mut s, cells) = block(300.0, cb);
+    // one cell already above the cap
+    s.scalars[Channel::Temperature][cells[0]] = 1500.0;
+    GridSolver::new(gp, &s).step(&mut s, 1.0).unwrap();
+    let t = &s.scalars[Channel::Temperature];
+    assert!(
+        (t[cells[0]] - 1500.0).abs() < 1e-3,
+        "hotter gas keeps its heat"
+    );
+    for &c in &cells[1..] {
+        assert!(t[c] > 300.0 && t[c] <= 1000.0 + 1e-3, "cell {c}: {}", t[c]);
+    }
+    assert!(
+        cells[1..].iter().any(|&c| (t[c] - 1000.0).abs() < 1e-3),
+        "the cap is reached"
+    );
+    assert_eq!(cb.heated(900.0, 1.0), 1000.0);
+    assert_eq!(cb.heated(900.0, 1e-6), 900.0 + 1e5 * 1e-6);
+    assert_eq!(cb.heated(1200.0, 1.0), 1200.0);
+}
+
+/// Fuel a particle burns makes the same smoke on the grid as that fuel burnt in a cell
+/// (smoke × burnt × the particle's mass, spread trilinearly), and the same soot on the
+/// particle; before this, particle burning made no smoke at all.
+#[test]
+fn particle_burning_makes_the_smoke_grid_burning_makes() {
+    let d = Dims::new(12, 12, 12);
+    let mut gp = GridParams::new(d, 0.02);
+    let cb = combustion();
+    gp.combustion = Some(cb);
+    let mut g = GridState::with_fire(d, true);
+    let mut ps = gasfx::sim::sph::Particles::with_fire(true);
+    for (n, x) in [
+        [0.113, 0.121, 0.097],
+        [0.05, 0.2, 0.17],
+        [0.001, 0.239, 0.12],
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        ps.push(Vec3::from_array(x), Vec3::ZERO, 0.02, 400.0);
+        ps.carried[Channel::Fuel][n] = 0.3 + 0.2 * n as f32;
+    }
+    let fuel0 = total(&ps.carried[Channel::Fuel]);
+    let (dt, mass) = (0.01, 0.7);
+    gasfx::sim::world::burn_particles(&mut ps, &mut g, &gp, &cb, dt, mass);
+    let burnt = fuel0 - total(&ps.carried[Channel::Fuel]);
+    assert!(burnt > 0.0);
+    let smoke = total(&g.scalars[Channel::Smoke]);
+    let want = cb.smoke as f64 * burnt * mass as f64;
+    assert!((smoke - want).abs() < 1e-5 * want, "{smoke} vs {want}");
+    let soot = total(&ps.carried[Channel::Soot]);
+    assert!((soot - cb.soot as f64 * burnt).abs() < 1e-6, "{soot}");
+    assert_eq!(
+        total(&g.scalars[Channel::Soot]),
+        0.0,
+        "soot stays on the particle"
+    );
+}
+
+/// A burning box closed on every side cannot grow: the step reports the expansion the
+/// solve cancelled (all of it), where the same box with an open side reports none.
+#[test]
+fn a_closed_box_reports_the_expansion_it_cancels() {
+    use gasfx::sim::grid::Boundary;
+    let cb = Combustion {
+        expansion: 2.0,
+        ..combustion()
+    };
+    let cancelled = |closed: bool| {
+        let (mut gp, mut s, cells) = block(300.0, cb);
+        if closed {
+            gp.boundary = [Boundary::Closed; 6];
+        }
+        let fuel0: f64 = cells
+            .iter()
+            .map(|&c| s.scalars[Channel::Fuel][c] as f64)
+            .sum();
+        let r = GridSolver::new(gp.clone(), &s).step(&mut s, 1.0).unwrap();
+        let burnt = fuel0
+            - cells
+                .iter()
+                .map(|&c| s.scalars[Channel::Fuel][c] as f64)
+                .sum::<f64>();
+        (
+            r.cancelled_expansion,
+            cb.expansion as f64 * burnt * (gp.dx as f64).powi(3),
+        )
+    };
+    let (open, _) = cancelled(false);
+    assert_eq!(open, 0.0);
+    let (closed, asked) = cancelled(true);
+    assert!(asked > 0.0);
+    assert!((closed - asked).abs() < 1e-4 * asked, "{closed} vs {asked}");
 }
 
 #[test]
@@ -114,7 +245,7 @@ fn burning_gas_expands_at_the_stated_rate() {
     let (gp, mut s, cells) = block(300.0, cb);
     let fuel0 = s.scalars[Channel::Fuel].clone();
     let mut solver = GridSolver::new(gp.clone(), &s);
-    solver.step(&mut s).unwrap();
+    solver.step(&mut s, 1.0).unwrap();
     // the projection leaves ∇·u = expansion × burnt / dt in each burning cell
     let d = gp.dims;
     let div = |c: usize| {
@@ -166,6 +297,8 @@ fn particles_burn_and_their_fire_reaches_the_output() {
         .as_mut()
         .expect("the explosion burns")
         .soot = 0.3;
+    // no flame-temperature cap, so each rise is exactly heat × burnt
+    setup.grid.combustion.as_mut().unwrap().max_temperature = 1e9;
     let cb = setup.grid.combustion.unwrap();
     let (t0, fuel0) = (setup.emitters[0].temperature, setup.emitters[0].fuel);
     let mut sim = Simulation::new(setup);

@@ -220,3 +220,25 @@ fn shipped_graphs_are_in_the_current_format() {
         "migrated and saved as the shipped file"
     );
 }
+
+/// A version-4 fire file (before soot and the flame-temperature cap) keeps its meaning:
+/// no soot, and burning heats without a cap (max_temperature at the top of its range),
+/// where the shipped version-5 file caps it at the adiabatic flame temperature.
+#[test]
+fn version_4_fire_files_keep_their_uncapped_heat() {
+    let src = std::fs::read_to_string(common::repo_path("graphs/explosion.ron")).unwrap();
+    let old = src
+        .replace(&format!("version: {}", graph::FORMAT_VERSION), "version: 4")
+        .replace("                \"max_temperature\": 1900.0,\n", "")
+        .replace("                \"soot\": 0.0,\n", "")
+        .replace("                \"soot_color\": (0.2, 0.19, 0.18),\n", "");
+    assert_ne!(old, src);
+    let fire = |g: &graph::Graph| {
+        let n = g.nodes.iter().find(|n| n.kind == "combustion").unwrap();
+        (n.f32("max_temperature"), n.f32("soot"))
+    };
+    let g = graph::load_str(&old, "explosion_v4.ron").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(fire(&g), (1e5, 0.0));
+    let shipped = graph::load_str(&src, "explosion.ron").unwrap();
+    assert_eq!(fire(&shipped).0, 1900.0);
+}

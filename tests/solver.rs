@@ -134,7 +134,7 @@ fn buoyant_hot_blob_rises() {
     let y0 = centroid_y(&s);
     let mut solver = GridSolver::new(p, &s);
     for _ in 0..10 {
-        solver.step(&mut s).unwrap();
+        solver.step(&mut s, 1.0).unwrap();
     }
     let y1 = centroid_y(&s);
     assert!(y1 > y0 + 2.0, "centroid {y0} -> {y1}");
@@ -150,7 +150,7 @@ fn temperature_diffuses_and_smoke_does_not() {
     s.scalars[Channel::Smoke][c] = 1.0;
     s.scalars[Channel::Temperature][c] = 1.0;
     let mut solver = GridSolver::new(p, &s);
-    solver.step(&mut s).unwrap();
+    solver.step(&mut s, 1.0).unwrap();
     // no flow: advection leaves both alone, diffusion spreads the temperature only
     assert_eq!(s.scalars[Channel::Smoke][c], 1.0);
     assert_eq!(s.scalars[Channel::Smoke][c + 1], 0.0);
@@ -280,7 +280,7 @@ fn nan_is_reported_with_stage_and_field() {
     let mut s = GridState::new(d);
     s.scalars[Channel::Smoke][10] = f32::NAN;
     let mut solver = GridSolver::new(p, &s);
-    let e = solver.step(&mut s).unwrap_err();
+    let e = solver.step(&mut s, 1.0).unwrap_err();
     let msg = e.to_string();
     assert!(msg.contains("`smoke`") && msg.contains("`forces`"), "{msg}");
 }

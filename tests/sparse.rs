@@ -228,6 +228,9 @@ fn the_sparse_jet_matches_the_dense_one() {
 /// CLI with `--set grid.sparse=true`): smokestack 0.38 %, explosion 0.65 % (its window
 /// grows to the whole box), missile 6.2 % (the window's open sides, a tile beyond the
 /// exhaust, change the flow it meets: docs/sparse.md). Tolerances about twice those.
+/// The explosion's rose to 1.49 % (session 14) when the fuel its particles burn began to
+/// make smoke on the grid (as grid burning does), in the first frames, while its window
+/// is still growing around the fireball: the far field of issue 29 is what closes it.
 /// The Rockets are left out: a 20 % change of the pressure tolerance alone moves their
 /// smoke total by 10–42 % (BENCHMARKS.md, session 9).
 #[test]
@@ -235,7 +238,7 @@ fn the_shipped_scenes_match_their_dense_runs() {
     let rel = |x: f64, y: f64| (x - y).abs() / x.abs().max(1e-30);
     for (name, tolerance) in [
         ("smokestack", 0.008),
-        ("explosion", 0.013),
+        ("explosion", 0.03),
         ("missile", 0.12),
     ] {
         let (mut dense, mut sparse) = (scene(name, false, 8, 0.5), scene(name, true, 8, 0.5));

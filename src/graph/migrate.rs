@@ -34,7 +34,9 @@ pub(super) const ADDED_IN_4: &[(&str, &str)] = &[
     ("grid", "sparse_padding"),
 ];
 
-/// Parameters version 5 added (soot): their defaults make none, as older files had.
+/// Parameters version 5 added (soot): their defaults make none, as older files had. It
+/// also added the combustion's `max_temperature`, which `migrate` sets apart: its
+/// default caps the heat where older files had none.
 pub(super) const ADDED_IN_5: &[(&str, &str)] = &[("combustion", "soot"), ("render", "soot_color")];
 
 /// A parameter value as it stands in a file.
@@ -83,6 +85,15 @@ pub(super) fn migrate(fg: &mut FileGraph) {
                     .entry(name.to_string())
                     .or_insert_with(|| to_ron(&p.default));
             }
+        }
+    }
+    if fg.version < 5 {
+        // version 5 caps burning at the flame temperature; older files heated without
+        // bound, which the top of the range (1e5 K) keeps
+        for n in fg.nodes.iter_mut().filter(|n| n.kind == "combustion") {
+            n.params
+                .entry("max_temperature".into())
+                .or_insert(ron::Value::Number(1e5.into()));
         }
     }
     if fg.version < 3 {

@@ -12,7 +12,8 @@ params! {
     pub struct Params {
         ignition_temperature: f32 = f(150.0, 0.0, 1e5, "K", LIVE, "fuel burns where the gas is at least this hot (kelvin above ambient)"),
         burn_rate: f32 = f(10.0, 0.0, 1e4, "1/s", LIVE, "fraction of the fuel that burns per second where ignited (1 − e^(−rate·Δt) a step)"),
-        heat: f32 = f(1500.0, 0.0, 1e6, "K per fuel", LIVE, "temperature each unit of fuel burnt adds"),
+        heat: f32 = f(1500.0, 0.0, 1e6, "K per fuel", LIVE, "temperature each unit of fuel burnt adds (per unit of mass: on the grid, a cell's fuel over the coupling's cell_mass)"),
+        max_temperature: f32 = f(1900.0, 0.0, 1e5, "K", LIVE, "burning heats the gas to at most this (kelvin above ambient): the adiabatic flame temperature, ~2,200 K for hydrocarbons in air, less the 300 K ambient"),
         smoke: f32 = f(0.5, 0.0, 1e4, "per fuel", LIVE, "smoke density (the light smoke channel) each unit of fuel burnt adds"),
         soot: f32 = f(0.0, 0.0, 1e4, "per fuel", LIVE, "soot (the dark soot channel, rendered with the render node's soot_color) each unit of fuel burnt adds: hydrocarbon fireballs and solid motors leave dark smoke"),
         flame: f32 = f(1.0, 0.0, 1e4, "per fuel", LIVE, "flame each unit of fuel burnt adds"),
@@ -42,6 +43,7 @@ pub fn compile(_: &mut Cx, n: &Node) -> Result<Value, GraphError> {
         ignition: p.ignition_temperature,
         burn_rate: p.burn_rate,
         heat: p.heat,
+        max_temperature: p.max_temperature,
         smoke: p.smoke,
         soot: p.soot,
         flame: p.flame,

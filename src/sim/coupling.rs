@@ -3,7 +3,7 @@
 //! (§3.3, eqs 11–15), and the fast particles' smoke splat for rendering (§3.4 step 2).
 
 use super::channels::{CHANNELS, COUNT, Channel};
-use super::grid::{FaceImpulse, GridParams, GridState, Merged};
+use super::grid::{GridParams, GridState, Merged};
 use super::kernels::transfer_gaussian;
 use super::sph::Particles;
 use glam::Vec3;
@@ -55,6 +55,22 @@ pub struct Masses {
     pub particle: f32,
     /// Constant cell fluid mass m_g.
     pub cell: f32,
+}
+
+/// A velocity change on one face: the reaction of eq 8 or the increment of eq 12.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FaceImpulse {
+    axis: u8,
+    face: u32,
+    /// Velocity change in m/s.
+    dv: f32,
+}
+
+/// Adds the impulses to the grid's faces, in order.
+fn apply(grid: &mut GridState, impulses: &[FaceImpulse]) {
+    for f in impulses {
+        grid.face_array_mut(f.axis as usize)[f.face as usize] += f.dv;
+    }
 }
 
 /// Distributes momentum `j` (per axis) to the cell's faces: half to each of the two faces
@@ -125,8 +141,8 @@ pub fn cell_containing(gp: &GridParams, x: Vec3) -> (usize, usize, usize) {
     )
 }
 
-/// Drag accelerations of eq 8 for all particles, and the equal and opposite impulses queued
-/// on the grid (for a substep of `dt` seconds).
+/// Drag accelerations of eq 8 for all particles, and the equal and opposite impulses on
+/// the grid's faces (for an SPH iteration of `dt` seconds).
 ///
 /// Integrated semi-implicitly per cell: with β_i = k_d |ū − v_i| and
 /// S_c = Σ_{j in cell c} β_j Δt m / m_g (how hard the particles in the cell pull on it), each
@@ -134,8 +150,11 @@ pub fn cell_containing(gp: &GridParams, x: Vec3) -> (usize, usize, usize) {
 /// this is backward Euler of the coupled particle–cell pair, so no amount of k_d or of
 /// particles crowding one cell can overshoot the common velocity; explicit eq 8 is the limit
 /// of small β Δt. The same impulse, with the opposite sign, goes to the cell: momentum is
-/// conserved exactly. Sequential, in particle order, so the queue is the same whatever the
-/// thread count.
+/// conserved exactly. The grid takes the reaction at once, so the next SPH iteration pulls
+/// toward the velocity the cell now has: over many iterations the particles and the cell
+/// meet at their common velocity and never pass it (a queue applied at the grid step
+/// would leave the cell's velocity fixed for up to K × 16 iterations). Sequential, in
+/// particle order, so the faces get the same sums whatever the thread count.
 pub fn drag(
     ps: &Particles,
     grid: &mut GridState,
@@ -161,15 +180,15 @@ pub fn drag(
         beta_dt.push(b);
         cells.push(c);
     }
-    let mut queue = std::mem::take(&mut grid.impulses);
+    let mut impulses = Vec::with_capacity(n);
     for i in 0..n {
         let c = cells[i];
         let s = pull[&d.idx(c.0, c.1, c.2)];
         let dv = rel[i] * (beta_dt[i] / (1.0 + beta_dt[i] + s));
         acc[i] += dv / dt;
-        push_cell_impulse(grid, gp, c, -dv * mass, cell_mass, &mut queue);
+        push_cell_impulse(grid, gp, c, -dv * mass, cell_mass, &mut impulses);
     }
-    grid.impulses = queue;
+    apply(grid, &impulses);
 }
 
 /// One cell's share of a converted particle.
@@ -297,7 +316,7 @@ pub fn convert_particle(
 ) {
     let (mass, cell_mass) = (m.particle, m.cell);
     transfer_weights(grid, gp, ps.x[i], cp.rt, mass, scratch);
-    let mut queue = std::mem::take(&mut grid.impulses);
+    let mut impulses = Vec::with_capacity(scratch.len() * 3);
     let (vi, ti) = (ps.v[i], ps.temperature[i]);
     for t in scratch.iter() {
         let c = t.cell;
@@ -319,17 +338,12 @@ pub fn convert_particle(
             (ci, cj, ck),
             du * cell_mass,
             cell_mass,
-            &mut queue,
+            &mut impulses,
         );
     }
-    // eq 12 acts now, not at the end of the frame: apply this particle's increments
-    let start = grid.impulses.len();
-    for f in &queue[start..] {
-        let arr = grid.face_array_mut(f.axis as usize);
-        arr[f.face as usize] += f.dv;
-    }
-    queue.truncate(start);
-    grid.impulses = queue;
+    // eq 12 acts now, not at the end of the frame: the next particle converted into
+    // these cells meets the velocity this one left
+    apply(grid, &impulses);
 }
 
 /// Splats the smoke of the particles still alive (α m each) into `out.density` (zeroed by
@@ -416,7 +430,6 @@ pub fn splat_render_density(
 mod tests {
     use super::*;
     use crate::sim::field::{Dims, on_threads};
-    use crate::sim::grid::GridSolver;
 
     fn setup() -> (GridState, GridParams) {
         let d = Dims::new(16, 16, 16);
@@ -537,15 +550,7 @@ mod tests {
         for (v, a) in ps.v.iter_mut().zip(&acc) {
             *v += *a * dt;
         }
-        // the reaction lands on the grid in the grid step's first stage
-        let mut solver = GridSolver::new(gp.clone(), &g);
-        solver.params.vorticity = 0.0;
-        solver.params.buoyancy_temperature = 0.0;
-        let impulses = std::mem::take(&mut g.impulses);
-        assert!(!impulses.is_empty());
-        for f in &impulses {
-            g.face_array_mut(f.axis as usize)[f.face as usize] += f.dv;
-        }
+        // the reaction is on the grid's faces as soon as drag returns
         let after_p = ps.momentum(mass);
         let after_g = g.momentum(m_g as f64);
         for a in 0..3 {
@@ -614,9 +619,17 @@ mod tests {
 
     /// Eq 12 per cell, seen on the MAC faces: every face changes by the mean of the
     /// Δu_j = m_j (v_i − u_j) / (m_g + m_j) of its two cells (zero for cells outside r_t),
-    /// with u_j the cell velocity before the conversion.
+    /// with u_j the cell velocity before the conversion; and only by that, also after an
+    /// SPH iteration's drag (its reaction was once queued, and the first conversion of
+    /// the substep applied all of it along with its own increments).
     #[test]
-    fn conversion_applies_eq12_cell_by_cell() {
+    fn conversion_applies_eq12_cell_by_cell_and_only_its_own_increments() {
+        for with_drag in [false, true] {
+            conversion_follows_eq12(with_drag);
+        }
+    }
+
+    fn conversion_follows_eq12(with_drag: bool) {
         let (mut g, gp) = setup();
         let ps = particles();
         let cp = ConvertParams {
@@ -630,6 +643,18 @@ mod tests {
             particle: 1.0,
             cell: 0.5,
         };
+        if with_drag {
+            let mut acc = vec![Vec3::ZERO; ps.len()];
+            drag(
+                &ps,
+                &mut g,
+                &gp,
+                &DragParams { kd: 3.2 },
+                m,
+                1.0 / 300.0,
+                &mut acc,
+            );
+        }
         let mut w = Vec::new();
         transfer_weights(&g, &gp, ps.x[7], cp.rt, m.particle, &mut w);
         let d = g.dims;
@@ -656,7 +681,7 @@ mod tests {
                 let got = g.face_array(axis)[f] - before.face_array(axis)[f];
                 assert!(
                     (got - want).abs() <= 1e-6,
-                    "axis {axis} face {f}: {got} vs {want}"
+                    "drag first: {with_drag}, axis {axis} face {f}: {got} vs {want}"
                 );
                 if want != 0.0 {
                     checked += 1;
@@ -664,6 +689,82 @@ mod tests {
             }
         }
         assert!(checked > 50, "{checked}");
+    }
+
+    /// Many particles in one cell, dragged over many SPH iterations: the cell takes each
+    /// iteration's reaction at once, so particles and cell meet at their common velocity
+    /// (the mass-weighted mean, which momentum conservation fixes: the particles and the
+    /// cell's two x faces), nothing leaves the range of velocities it all started in and
+    /// the largest particle–cell gap only closes;
+    /// the total momentum holds at every iteration. (The particles lie on the cell's
+    /// centre row, where they all read the velocity of its two faces.)
+    #[test]
+    fn drag_over_many_iterations_never_passes_the_common_velocity() {
+        let d = Dims::new(8, 8, 8);
+        let gp = GridParams::new(d, 0.01);
+        let mut g = GridState::new(d);
+        let m = Masses {
+            particle: 1.0,
+            cell: 2.0,
+        };
+        // 40 particles at 2..6 m/s along x inside cell (4, 4, 4), the grid at rest
+        let mut ps = Particles::default();
+        for n in 0..40 {
+            let t = n as f32 / 40.0;
+            ps.push(
+                Vec3::new(0.041 + 0.008 * t, 0.045, 0.045),
+                Vec3::new(2.0 + 4.0 * ((n * 17) % 40) as f32 / 40.0, 0.0, 0.0),
+                0.015,
+                0.0,
+            );
+        }
+        let total0 = ps.momentum(m.particle)[0] + g.momentum(m.cell as f64)[0];
+        let common = (total0 / (40.0 * m.particle as f64 + 2.0 * m.cell as f64)) as f32;
+        let dt = 1.0 / 600.0;
+        let mut acc = vec![Vec3::ZERO; ps.len()];
+        let spread = |ps: &Particles| {
+            let xs = ps.v.iter().map(|v| v.x);
+            (
+                xs.clone().fold(f32::INFINITY, f32::min),
+                xs.fold(f32::NEG_INFINITY, f32::max),
+            )
+        };
+        let (_, hi0) = spread(&ps);
+        let mut gap = f32::INFINITY;
+        for it in 0..200 {
+            acc.iter_mut().for_each(|a| *a = Vec3::ZERO);
+            drag(&ps, &mut g, &gp, &DragParams { kd: 50.0 }, m, dt, &mut acc);
+            for (v, a) in ps.v.iter_mut().zip(&acc) {
+                *v += *a * dt;
+            }
+            let total = ps.momentum(m.particle)[0] + g.momentum(m.cell as f64)[0];
+            assert!(
+                (total - total0).abs() <= 1e-5 * total0,
+                "iteration {it}: momentum {total0} -> {total}"
+            );
+            // nothing is kicked out of the range it all started in (the cell at rest,
+            // the particles at 2..6 m/s), and the largest gap between a particle and
+            // the cell only closes
+            let u = g.velocity_at(&gp, ps.x[0]).x;
+            let (l, h) = spread(&ps);
+            assert!(
+                l >= -1e-5 && (0.0..=hi0 + 1e-5).contains(&u) && h <= hi0 + 1e-5,
+                "iteration {it}: the cell at {u}, particles {l}..{h}"
+            );
+            let now = (h - u).abs().max((u - l).abs());
+            assert!(
+                now <= gap + 1e-5,
+                "iteration {it}: the gap grew {gap} -> {now}"
+            );
+            gap = now;
+        }
+        // quadratic drag closes a gap g as g/(1 + k_d g t): from 4 m/s wide to under 0.2
+        let u = g.velocity_at(&gp, ps.x[0]).x;
+        let (lo, hi) = spread(&ps);
+        assert!(
+            (u - common).abs() < 0.01 * common && hi - lo < 0.05 * common,
+            "they meet at {common}: the cell {u}, particles {lo}..{hi}"
+        );
     }
 
     #[test]

@@ -6,15 +6,18 @@
 use glam::Vec3;
 use std::f32::consts::PI;
 
-/// poly6, used for density: `315/(64 π h⁹) (h² − r²)³`.
+/// poly6, used for density: `315/(64 π h⁹) (h² − r²)³`, computed as
+/// `315/(64 π h³) (1 − r²/h²)³`: the same value, but no power of h above the third, so it
+/// stays finite over every radius the SPH node accepts (h⁹ underflows f32 below
+/// h ≈ 6·10⁻⁵ m). Likewise below: every kernel divides by at most h⁵.
 #[inline]
 pub fn poly6(r2: f32, h: f32) -> f32 {
     let h2 = h * h;
     if r2 >= h2 {
         return 0.0;
     }
-    let d = h2 - r2;
-    315.0 / (64.0 * PI * h2 * h2 * h2 * h2 * h) * d * d * d
+    let q = 1.0 - r2 / h2;
+    315.0 / (64.0 * PI * h2 * h) * q * q * q
 }
 
 /// spiky kernel value `15/(π h⁶) (h − r)³` (only its gradient is used by the solver).
@@ -23,8 +26,8 @@ pub fn spiky(r: f32, h: f32) -> f32 {
     if r >= h {
         return 0.0;
     }
-    let d = h - r;
-    15.0 / (PI * h.powi(6)) * d * d * d
+    let q = 1.0 - r / h;
+    15.0 / (PI * h * h * h) * q * q * q
 }
 
 /// Gradient of spiky with respect to `x` where `r = |x|`: `−45/(π h⁶) (h − r)² x/r`.
@@ -34,8 +37,8 @@ pub fn spiky_grad(x: Vec3, r: f32, h: f32) -> Vec3 {
     if r >= h || r <= 1e-12 {
         return Vec3::ZERO;
     }
-    let d = h - r;
-    x * (-45.0 / (PI * h.powi(6)) * d * d / r)
+    let q = 1.0 - r / h;
+    x * (-45.0 / (PI * h * h * h * h) * q * q / r)
 }
 
 /// Viscosity kernel value `15/(2π h³) (−r³/(2h³) + r²/h² + h/(2r) − 1)`.
@@ -54,7 +57,7 @@ pub fn viscosity_laplacian(r: f32, h: f32) -> f32 {
     if r >= h {
         return 0.0;
     }
-    45.0 / (PI * h.powi(6)) * (h - r)
+    45.0 / (PI * h * h * h * h * h) * (1.0 - r / h)
 }
 
 /// Gaussian transfer weight of eq 11, unnormalised: `exp(−d²/(2σ²))` with σ = r_t/3 (the
@@ -90,7 +93,9 @@ mod tests {
 
     #[test]
     fn kernels_are_normalised() {
-        for h in [0.015f32, 1.0] {
+        // 2.5e-7 m: the smallest radius the SPH node allows (r_0 = 1e-5, k_r = 0.1, the
+        // r_0/4 floor), where h⁹ and h⁶ underflow f32
+        for h in [2.5e-7f32, 0.015, 1.0] {
             let p = integrate(h, |r| poly6(r * r, h));
             let s = integrate(h, |r| spiky(r, h));
             let v = integrate(h, |r| viscosity(r, h));

@@ -246,6 +246,12 @@ pub fn max_radius(p: &SphParams) -> f32 {
     p.kr * p.max_radius_factor * p.r0
 }
 
+/// The smallest radius a squeezed particle keeps: a quarter of its rest radius k_r r_0, and
+/// never above `max_radius` (with k_r = 1 this is the r_0/4 of the shipped graphs).
+pub fn min_radius(p: &SphParams) -> f32 {
+    (0.25 * p.kr * p.r0).min(max_radius(p))
+}
+
 /// Density with each particle's own radius, then the radius update of eq 6 with the cap.
 pub fn density_and_radius(ps: &mut Particles, grid: &NeighbourGrid, p: &SphParams) {
     let (x, radius) = (&ps.x, &ps.radius);
@@ -269,9 +275,10 @@ pub fn density_and_radius(ps: &mut Particles, grid: &NeighbourGrid, p: &SphParam
             ps.ref_density[i] = ps.density[i];
         }
         let ratio = ps.density[i] / ps.ref_density[i];
-        // eq 6; a floor at r_0/4 keeps a squeezed particle from vanishing from its
-        // neighbours' sums (the paper states only the upper bound)
-        ps.radius[i] = (p.kr * ratio.powf(-1.0 / 3.0) * p.r0).clamp(0.25 * p.r0, rmax);
+        // eq 6; a floor at a quarter of the rest radius k_r r_0 keeps a squeezed
+        // particle from vanishing from its neighbours' sums (the paper states only the
+        // upper bound); the floor never exceeds the cap, whatever k_r and the cap factor
+        ps.radius[i] = (p.kr * ratio.powf(-1.0 / 3.0) * p.r0).clamp(min_radius(p), rmax);
     }
 }
 
@@ -325,19 +332,24 @@ pub fn sph_accelerations(ps: &Particles, grid: &NeighbourGrid, p: &SphParams, ou
         .collect();
 }
 
-/// The largest step the SPH forces allow (Monaghan 1992's force condition,
-/// 0.25 √(r_i / |a_i|) over all particles); infinite without particles or forces.
-pub fn stable_step(ps: &Particles, acc: &[Vec3]) -> f32 {
+/// The largest step the SPH allows over all particles: Monaghan 1992's force condition
+/// 0.25 √(r_i / |a_i|) and the Courant (sound speed) condition 0.4 r_i / c, with the
+/// sound speed c = √k_p of eq 7's equation of state (∂p/∂ρ = k_p); infinite without
+/// particles, forces or pressure.
+pub fn stable_step(ps: &Particles, acc: &[Vec3], p: &SphParams) -> f32 {
+    let c = p.kp.max(0.0).sqrt();
     ps.radius
         .iter()
         .zip(acc)
         .map(|(&r, a)| {
             let a = a.length();
-            if a > 0.0 {
+            let force = if a > 0.0 {
                 0.25 * (r / a).sqrt()
             } else {
                 f32::INFINITY
-            }
+            };
+            let courant = if c > 0.0 { 0.4 * r / c } else { f32::INFINITY };
+            force.min(courant)
         })
         .fold(f32::INFINITY, f32::min)
 }
@@ -414,13 +426,30 @@ mod tests {
     }
 
     #[test]
-    fn the_stable_step_is_monaghans_force_condition_over_all_particles() {
+    fn the_stable_step_is_the_force_and_the_courant_condition_over_all_particles() {
         let mut ps = Particles::default();
         ps.push(Vec3::ZERO, Vec3::ZERO, 0.01, 0.0);
         ps.push(Vec3::ONE, Vec3::ZERO, 0.04, 0.0);
         let acc = [Vec3::new(0.0, 100.0, 0.0), Vec3::new(0.0, 0.0, 0.0)];
-        assert!((stable_step(&ps, &acc) - 0.25 * (0.01f32 / 100.0).sqrt()).abs() < 1e-7);
-        assert_eq!(stable_step(&ps, &[Vec3::ZERO; 2]), f32::INFINITY);
+        let no_pressure = SphParams {
+            kp: 0.0,
+            ..crate::nodes::sph::defaults()
+        };
+        let force = 0.25 * (0.01f32 / 100.0).sqrt();
+        assert!((stable_step(&ps, &acc, &no_pressure) - force).abs() < 1e-7);
+        assert_eq!(
+            stable_step(&ps, &[Vec3::ZERO; 2], &no_pressure),
+            f32::INFINITY
+        );
+        // stiff gas: sound crosses the smallest particle faster than the forces ask
+        let stiff = SphParams {
+            kp: 1e4,
+            ..no_pressure
+        };
+        let courant = 0.4 * 0.01 / 100.0;
+        assert!(courant < force);
+        assert!((stable_step(&ps, &acc, &stiff) - courant).abs() < 1e-9);
+        assert!((stable_step(&ps, &[Vec3::ZERO; 2], &stiff) - courant).abs() < 1e-9);
     }
 
     #[test]
@@ -474,6 +503,34 @@ mod tests {
         density_and_radius(&mut ps, &g, &p);
         let want = p.r0 * 2.0f32.powf(-1.0 / 3.0);
         assert!((ps.radius[c] - want).abs() < 1e-6);
+    }
+
+    /// The accepted ends of k_r and the cap (0.1 and 1): the floor must stay below the
+    /// cap (it was r_0/4 against a cap of 0.1 r_0, and `clamp` panicked).
+    #[test]
+    fn radius_bounds_hold_at_the_ends_of_kr_and_the_cap() {
+        for (kr, cap) in [(0.1f32, 1.0f32), (0.1, 10.0), (10.0, 1.0), (1.0, 2.0)] {
+            let p = SphParams {
+                kr,
+                max_radius_factor: cap,
+                ..crate::nodes::sph::defaults()
+            };
+            assert!(min_radius(&p) <= max_radius(&p));
+            let mut ps = lattice(4, 0.006);
+            let mut g = NeighbourGrid::default();
+            g.build(&ps.x, max_radius(&p));
+            density_and_radius(&mut ps, &g, &p);
+            for f in [1e-3f32, 1.0, 1e3] {
+                ps.ref_density
+                    .iter_mut()
+                    .zip(&ps.density)
+                    .for_each(|(r, d)| *r = d * f);
+                density_and_radius(&mut ps, &g, &p);
+                for &r in &ps.radius {
+                    assert!(r.is_finite() && r >= min_radius(&p) && r <= max_radius(&p));
+                }
+            }
+        }
     }
 
     #[test]

@@ -60,11 +60,108 @@ pub struct FrameReport {
     pub pressure_iterations: usize,
     /// SPH iterations this frame (K substeps, more where the SPH's stability asks).
     pub sph_iterations: usize,
+    /// SPH iterations this frame that were longer than the force or Courant condition
+    /// allows because a substep reached `MAX_SPH_ITERATIONS` (0 in a stable run).
+    #[serde(default)]
+    pub sph_capped: usize,
+    /// Volume (m³) of expansion the projection could not honour this frame: divergence
+    /// targets (burning, divergence sources) in a box closed on every side, whose solve
+    /// takes the mean out, or in pockets sealed by solids, which leave the solve.
+    #[serde(default)]
+    pub cancelled_expansion: f64,
     pub pressure_residual: f64,
     pub sph_seconds: f64,
     pub grid_seconds: f64,
     /// Seconds per named stage, in order.
     pub stages: Vec<(String, f64)>,
+}
+
+impl FrameReport {
+    /// What a user should hear about this frame: a substep the SPH could not take stably
+    /// within `MAX_SPH_ITERATIONS`, an expansion the closed box or a sealed pocket
+    /// cancelled.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        if self.sph_capped > 0 {
+            w.push(format!(
+                "{} SPH iterations took longer than the stable step (the cap of {MAX_SPH_ITERATIONS} iterations a substep bound); raise the SPH node's min_substeps or lower kp",
+                self.sph_capped
+            ));
+        }
+        if self.cancelled_expansion != 0.0 {
+            w.push(format!(
+                "{:.3e} m³ of expansion (burning, divergence sources) was cancelled: the gas cannot expand in a box closed on every side or in a pocket sealed by solids; open a side of the grid node (boundary_*) or the pocket",
+                self.cancelled_expansion
+            ));
+        }
+        w
+    }
+}
+
+/// Burns the particles' fuel where they are hot enough, as the grid burns its own
+/// ([`super::grid::Combustion`]): the burnt fuel heats the particle (to at most the
+/// flame temperature) and becomes its flame and soot; its expansion is asked of the
+/// grid's next projection around the particle, and the smoke it makes goes to the
+/// grid there (a particle's own smoke is its fixed α m of eq 14, so what burning adds
+/// lives on the grid, where the same fuel burnt would have put it).
+pub fn burn_particles(
+    ps: &mut Particles,
+    grid: &mut GridState,
+    gp: &GridParams,
+    cb: &super::grid::Combustion,
+    dt: f32,
+    mass: f32,
+) {
+    let fade = (-dt / cb.flame_lifetime.max(1e-6)).exp();
+    let [fuel, flame, soot] = ps
+        .carried
+        .many_mut([Channel::Fuel, Channel::Flame, Channel::Soot]);
+    for i in 0..ps.x.len() {
+        flame[i] *= fade;
+        if fuel[i] <= 0.0 {
+            continue;
+        }
+        let b = fuel[i] * cb.burnt_fraction(ps.temperature[i], dt);
+        if b > 0.0 {
+            fuel[i] -= b;
+            ps.temperature[i] = cb.heated(ps.temperature[i], b);
+            flame[i] += cb.flame * b;
+            soot[i] += cb.soot * b;
+            // trilinear over the 8 cells around it: a smooth expansion source
+            let smoke = &mut grid.scalars[Channel::Smoke];
+            let burnt = &mut grid.burnt;
+            trilinear(gp, ps.x[i], |c, w| {
+                burnt[c] += w * b * mass;
+                if cb.smoke != 0.0 {
+                    smoke[c] += w * cb.smoke * b * mass;
+                }
+            });
+        }
+    }
+}
+
+/// Calls `f(cell, weight)` for the 8 cell centres around world point `x` with their
+/// trilinear weights (clamped into the grid; the weights sum to 1).
+fn trilinear(gp: &GridParams, x: Vec3, mut f: impl FnMut(usize, f32)) {
+    let d = gp.dims;
+    let g = gp.to_grid(x) - 0.5;
+    let top = Vec3::new(d.nx as f32, d.ny as f32, d.nz as f32) - 1.0;
+    let g = g.clamp(Vec3::ZERO, top);
+    let base = g.floor().min((top - 1.0).max(Vec3::ZERO));
+    let fr = g - base;
+    let (bi, bj, bk) = (base.x as usize, base.y as usize, base.z as usize);
+    for corner in 0..8 {
+        let o = [corner & 1, (corner >> 1) & 1, corner >> 2];
+        let (ci, cj, ck) = (
+            (bi + o[0]).min(d.nx - 1),
+            (bj + o[1]).min(d.ny - 1),
+            (bk + o[2]).min(d.nz - 1),
+        );
+        let w = (0..3)
+            .map(|a| if o[a] == 1 { fr[a] } else { 1.0 - fr[a] })
+            .product::<f32>();
+        f(d.idx(ci, cj, ck), w);
+    }
 }
 
 /// A running simulation: state plus the solvers' scratch.
@@ -675,7 +772,9 @@ impl Simulation {
                 }
             }
         }
-        let g = self.solver.step(&mut self.grid)?;
+        let g = self
+            .solver
+            .step(&mut self.grid, self.setup.coupling.cell_mass)?;
         rep.grid_seconds += t.elapsed().as_secs_f64();
         stages.merge(&g.stages);
         if self.mover.is_some() {
@@ -683,6 +782,7 @@ impl Simulation {
             self.move_solids(gp, step + 1, true);
             rep.grid_seconds += stages.add("solids", t);
         }
+        rep.cancelled_expansion += g.cancelled_expansion;
         rep.pressure_iterations = rep.pressure_iterations.max(g.pressure.iterations);
         rep.pressure_residual = rep.pressure_residual.max(g.pressure.relative_residual);
         rep.max_divergence = rep.max_divergence.max(g.max_divergence);
@@ -712,7 +812,7 @@ impl Simulation {
             rep.sph_seconds += stages.add("density", t);
             let t = Instant::now();
             sph::sph_accelerations(&self.particles, &self.neighbours, &sp, &mut self.acc);
-            let stable = sph::stable_step(&self.particles, &self.acc);
+            let stable = sph::stable_step(&self.particles, &self.acc, &sp);
             // the iterations left share what is left of the substep, so a cap
             // reached never leaves one long step at the end
             let step = if stable >= left {
@@ -721,6 +821,10 @@ impl Simulation {
                 let allowed = (MAX_SPH_ITERATIONS + 1 - iteration).max(1) as f32;
                 left / (left / stable).ceil().min(allowed)
             };
+            if step > stable * (1.0 + 1e-5) {
+                // the cap binds: this iteration is longer than the stable step
+                rep.sph_capped += 1;
+            }
             if let Some(dp) = self.setup.coupling.drag {
                 let masses = self.masses();
                 coupling::drag(
@@ -781,7 +885,7 @@ impl Simulation {
         rep.sph_seconds += stages.add("emit", t);
         if let Some(cb) = gp.combustion {
             let t = Instant::now();
-            self.burn_particles(gp, &cb, dtp, sp.mass);
+            burn_particles(&mut self.particles, &mut self.grid, gp, &cb, dtp, sp.mass);
             rep.sph_seconds += stages.add("burn", t);
         }
         let t = Instant::now();
@@ -892,57 +996,6 @@ impl Simulation {
             ps.retain_mask(&keep);
         }
         rep.lost += lost;
-    }
-
-    /// Burns the particles' fuel where they are hot enough, as the grid burns its own
-    /// ([`super::grid::Combustion`]): the burnt fuel heats the particle and becomes its
-    /// flame; its expansion is asked of the grid's next projection in the particle's
-    /// cell. The particles' smoke is their fixed α m (eq 14), so burning adds none here.
-    fn burn_particles(
-        &mut self,
-        gp: &GridParams,
-        cb: &super::grid::Combustion,
-        dt: f32,
-        mass: f32,
-    ) {
-        let ps = &mut self.particles;
-        let fade = (-dt / cb.flame_lifetime.max(1e-6)).exp();
-        let d = gp.dims;
-        let [fuel, flame, soot] =
-            ps.carried
-                .many_mut([Channel::Fuel, Channel::Flame, Channel::Soot]);
-        for i in 0..ps.x.len() {
-            flame[i] *= fade;
-            if fuel[i] <= 0.0 {
-                continue;
-            }
-            let b = fuel[i] * cb.burnt_fraction(ps.temperature[i], dt);
-            if b > 0.0 {
-                fuel[i] -= b;
-                ps.temperature[i] += cb.heat * b;
-                flame[i] += cb.flame * b;
-                soot[i] += cb.soot * b;
-                // trilinear over the 8 cells around it: a smooth expansion source
-                let g = gp.to_grid(ps.x[i]) - 0.5;
-                let top = Vec3::new(d.nx as f32, d.ny as f32, d.nz as f32) - 1.0;
-                let g = g.clamp(Vec3::ZERO, top);
-                let base = g.floor().min((top - 1.0).max(Vec3::ZERO));
-                let f = g - base;
-                let (bi, bj, bk) = (base.x as usize, base.y as usize, base.z as usize);
-                for corner in 0..8 {
-                    let o = [corner & 1, (corner >> 1) & 1, corner >> 2];
-                    let (ci, cj, ck) = (
-                        (bi + o[0]).min(d.nx - 1),
-                        (bj + o[1]).min(d.ny - 1),
-                        (bk + o[2]).min(d.nz - 1),
-                    );
-                    let w = (0..3)
-                        .map(|a| if o[a] == 1 { f[a] } else { 1.0 - f[a] })
-                        .product::<f32>();
-                    self.grid.burnt[d.idx(ci, cj, ck)] += w * b * mass;
-                }
-            }
-        }
     }
 
     /// Converts every particle slower than the threshold (and old enough), in order.

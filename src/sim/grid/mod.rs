@@ -29,4 +29,4 @@ pub use merged::Merged;
 pub use params::{Boundary, Combustion, GridParams, Sparse};
 pub use solids::SolidMove;
 pub use solver::{GridSolver, GridStepReport};
-pub use state::{FaceImpulse, GridState, solid_mask};
+pub use state::{GridState, solid_mask};

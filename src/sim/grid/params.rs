@@ -65,8 +65,11 @@ pub struct Combustion {
     pub ignition: f32,
     /// 1/s.
     pub burn_rate: f32,
-    /// Kelvin per unit of fuel burnt.
+    /// Kelvin per unit of fuel burnt (per unit of mass: a cell's fuel over its fluid mass).
     pub heat: f32,
+    /// Kelvin above ambient that burning heats the gas to at most (the adiabatic flame
+    /// temperature less the ambient).
+    pub max_temperature: f32,
     /// Smoke density per unit of fuel burnt.
     pub smoke: f32,
     /// Soot (the soot channel's density) per unit of fuel burnt.
@@ -87,6 +90,18 @@ impl Combustion {
             1.0 - (-self.burn_rate * dt).exp()
         } else {
             0.0
+        }
+    }
+
+    /// Temperature (above ambient) of gas at `t` after burning `burnt` units of fuel per
+    /// unit of its mass: `heat` each, but never past `max_temperature` (gas already hotter
+    /// keeps its own). The one rule for the grid's cells and the particles alike.
+    #[inline]
+    pub fn heated(&self, t: f32, burnt: f32) -> f32 {
+        if t >= self.max_temperature {
+            t
+        } else {
+            (t + self.heat * burnt).min(self.max_temperature)
         }
     }
 }

@@ -17,6 +17,10 @@ pub struct GridStepReport {
     /// max |∇·u| (1/s) after projection over cells untouched by effective pressure or
     /// divergence targets (neither in the cell nor in a face neighbour).
     pub max_divergence: f64,
+    /// Volume (m³) of divergence targets the projection could not honour this step:
+    /// all of them in a box closed on every side (the solve removes their mean), those
+    /// in pockets sealed by solids (which leave the solve).
+    pub cancelled_expansion: f64,
     /// Seconds per stage, in order.
     pub stages: Stages,
 }
@@ -145,9 +149,11 @@ impl GridSolver {
         }
     }
 
-    /// One grid step (§3.4 step 3): reaction drag and body forces, advection, temperature
+    /// One grid step (§3.4 step 3): burning and body forces, advection, temperature
     /// diffusion, projection with the effective pressure. Clears the frame accumulators.
-    pub fn step(&mut self, s: &mut GridState) -> Result<GridStepReport, SimError> {
+    /// `cell_mass`: the fluid mass of a cell (the coupling's m_g; 1 without particles),
+    /// which the heat of burning is spread over.
+    pub fn step(&mut self, s: &mut GridState, cell_mass: f32) -> Result<GridStepReport, SimError> {
         let t = Instant::now();
         let rebuilt = self.ensure_built(s);
         let mut rep = GridStepReport::default();
@@ -160,9 +166,8 @@ impl GridSolver {
         };
 
         let t = Instant::now();
-        self.apply_impulses(s);
         if self.params.combustion.is_some() {
-            self.burn(s);
+            self.burn(s, cell_mass);
         }
         // sources, conversion and burning wrote the channels: catch their NaN by name
         for (c, f) in s.scalars.iter() {
@@ -198,6 +203,7 @@ impl GridSolver {
         stage("diffusion", t);
 
         let t = Instant::now();
+        rep.cancelled_expansion = self.cancelled_expansion(s);
         let (solve, maxdiv) = self.project_built(s);
         check_finite("projection", "pressure", &s.pressure)?;
         for (a, name) in ["u", "v", "w"].iter().enumerate() {
@@ -228,6 +234,25 @@ impl GridSolver {
             .solve(rhs, &mut s.pressure, self.params.pressure);
         self.subtract_gradient(s);
         (stats, self.max_divergence(s))
+    }
+
+    /// Volume (m³) the step's divergence targets ask for that the solve cannot give:
+    /// every target when no side is open (a closed box cannot grow; the solve takes the
+    /// mean of its right-hand side out), and targets in cells outside the solve's fluid
+    /// that are not solid (pockets sealed by solids). Summed in f64 in the targets' order.
+    fn cancelled_expansion(&self, s: &GridState) -> f64 {
+        let p = &self.params;
+        let all_closed = !p.open_sides().iter().any(|&o| o);
+        let volume = (p.dx as f64).powi(3) * p.dt as f64;
+        s.divergence_target
+            .iter()
+            .filter(|&&(c, _)| {
+                let c = c as usize;
+                let sealed = self.fluid[c] == 0 && s.solid[c] == 0;
+                sealed || (all_closed && self.fluid[c] != 0)
+            })
+            .map(|&(_, dv)| dv as f64 * volume)
+            .sum()
     }
 
     /// The divergence targets per cell into the fifth cell temporary, and the pressure

@@ -9,12 +9,15 @@ use rayon::prelude::*;
 impl GridSolver {
     /// Burns the grid's fuel where it is hot enough (see [`Combustion`]) and turns this
     /// step's burnt fuel, the particles' included, into the divergence the projection
-    /// honours.
-    pub(super) fn burn(&self, s: &mut GridState) {
+    /// honours. A cell's fuel, smoke, soot and flame are amounts (mass units, as eq 14's
+    /// α m_j); its temperature is per mass, so the heat of `b` burnt is spread over the
+    /// cell's fluid mass `cell_mass` (m_g of eqs 12 and 15), as a particle's is over its.
+    pub(super) fn burn(&self, s: &mut GridState, cell_mass: f32) {
         let Some(cb) = self.params.combustion else {
             return;
         };
         let dt = self.params.dt;
+        let inv_mass = 1.0 / cell_mass;
         let ns = self.params.dims.slab();
         let [smoke, temperature, fuel, flame, soot] = s.scalars.many_mut([
             Channel::Smoke,
@@ -36,7 +39,7 @@ impl GridSolver {
                         let b = fu[c] * cb.burnt_fraction(te[c], dt);
                         if b > 0.0 {
                             fu[c] -= b;
-                            te[c] += cb.heat * b;
+                            te[c] = cb.heated(te[c], b * inv_mass);
                             sm[c] += cb.smoke * b;
                             fl[c] += cb.flame * b;
                             so[c] += cb.soot * b;
@@ -53,13 +56,6 @@ impl GridSolver {
             }
         }
         s.burnt.iter_mut().for_each(|b| *b = 0.0);
-    }
-
-    pub(super) fn apply_impulses(&self, s: &mut GridState) {
-        let imp = std::mem::take(&mut s.impulses);
-        for f in &imp {
-            s.face_array_mut(f.axis as usize)[f.face as usize] += f.dv;
-        }
     }
 
     /// Buoyancy (Fedkiw et al. 2001 eq 8) on v-faces and vorticity confinement (eq 11).

@@ -10,16 +10,6 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// A velocity change on one face, queued by the particle phase (the reaction of eq 8)
-/// and applied in order at the start of the grid step.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct FaceImpulse {
-    pub axis: u8,
-    pub face: u32,
-    /// Velocity change in m/s.
-    pub dv: f32,
-}
-
 /// Everything that evolves on the grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GridState {
@@ -36,8 +26,6 @@ pub struct GridState {
     pub solid: Vec<u8>,
     /// Effective pressure of eq 13 accumulated this frame, m²/s².
     pub effective_pressure: Vec<f32>,
-    /// Reaction drag queued by the particle substeps.
-    pub impulses: Vec<FaceImpulse>,
     /// Divergence (1/s) imposed on cells this step by divergence sources.
     pub divergence_target: Vec<(u32, f32)>,
     /// Fuel burnt this step per cell, by the particles and the grid (combustion only):
@@ -77,7 +65,6 @@ impl GridState {
             scalars: Channels::with_fire(n, fire),
             solid: vec![0; n],
             effective_pressure: vec![0.0; n],
-            impulses: Vec::new(),
             divergence_target: Vec::new(),
             burnt: if fire { vec![0.0; n] } else { Vec::new() },
             solid_faces: [Vec::new(), Vec::new(), Vec::new()],
