@@ -17,7 +17,7 @@ struct Uniforms {
     sky_bottom: vec4<f32>,
     rect: vec4<f32>,          // viewport in physical pixels: x, y, width, height
     fire: vec4<f32>,          // x: flame radiance scale (0: no fire), y: last table entry, z: kelvin per entry, w: ambient K
-    blackbody: array<vec4<f32>, 25>, // blackbody colours (max component 1), fire.z kelvin apart
+    blackbody: array<vec4<f32>, 49>, // blackbody chromaticity (luminance 1) and, in w, ln luminance relative to 2000 K; fire.z kelvin apart
 };
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
@@ -71,16 +71,25 @@ fn fire_sample(p: vec3<f32>) -> vec2<f32> {
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 }
 
-// Light the flame emits per metre: the blackbody colour of the gas's temperature (as the
-// CPU renderer's FlameColour) times the flame.
+// Light the flame emits per metre, by Planck's law as the CPU renderer's FlameTable::at:
+// the blackbody chromaticity (linear in T) times the luminance relative to 2,000 K (its
+// log, `.w`, linear in 1/T), times the flame and the render node's scale.
 fn flame_light(tf: vec2<f32>) -> vec3<f32> {
     if tf.y <= 0.0 {
         return vec3<f32>(0.0);
     }
-    let x = clamp((u.fire.w + tf.x) / u.fire.z, 0.0, u.fire.y);
+    let k = clamp(u.fire.w + tf.x, 500.0, u.fire.y * u.fire.z);
+    let x = k / u.fire.z;
     let i = min(u32(x), u32(u.fire.y) - 1u);
+    let t0 = max(f32(i) * u.fire.z, 500.0);
+    let t1 = max(f32(i + 1u) * u.fire.z, 500.0);
     let c = mix(u.blackbody[i].rgb, u.blackbody[i + 1u].rgb, x - f32(i));
-    return c * tf.y * u.fire.x;
+    var w = 0.0;
+    if t1 > t0 {
+        w = (1.0 / k - 1.0 / t0) / (1.0 / t1 - 1.0 / t0);
+    }
+    let ln_y = mix(u.blackbody[i].w, u.blackbody[i + 1u].w, w);
+    return c * exp(ln_y) * tf.y * u.fire.x;
 }
 
 // Entry and exit distances of the ray through the box (t0 > t1: miss).

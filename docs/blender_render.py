@@ -8,7 +8,8 @@ render node frames it, for the README's side-by-side picture.
 The VDB must be written z-up (`--volume-up z`): gasfx's (x, y, z) is Blender's
 (x, −z, y). The material follows gasfx's renderer: extinction `density_scale` per unit of
 density per metre, the smoke colour as the scattering colour, and the flame's light
-`flame × flame_intensity` in the blackbody colour of 300 K + the temperature."""
+`flame × flame_intensity` × Planck's luminance relative to 2,000 K in the blackbody colour
+of 300 K + the temperature."""
 import math
 import re
 import sys
@@ -16,7 +17,10 @@ import sys
 import bpy
 from mathutils import Vector
 
-vdb, graph, out = sys.argv[sys.argv.index("--") + 1 :][:3]
+args = sys.argv[sys.argv.index("--") + 1 :]
+vdb, graph, out = args[:3]
+# optional: the image size, where the run overrode the graph's (--set render.width=...)
+size = [int(x) for x in args[3:5]]
 src = open(graph).read()
 
 
@@ -39,8 +43,8 @@ scene.cycles.device = "CPU"
 scene.cycles.samples = 48
 scene.cycles.use_denoising = False  # Debian builds Blender without OpenImageDenoise
 scene.cycles.volume_step_rate = 1.0
-scene.render.resolution_x = int(render_param("width"))
-scene.render.resolution_y = int(render_param("height"))
+scene.render.resolution_x = size[0] if size else int(render_param("width"))
+scene.render.resolution_y = size[1] if size else int(render_param("height"))
 scene.render.image_settings.file_format = "PNG"
 scene.render.filepath = out
 
@@ -53,7 +57,6 @@ for n in list(nt.nodes):
     nt.nodes.remove(n)
 pv = nt.nodes.new("ShaderNodeVolumePrincipled")
 outn = nt.nodes.new("ShaderNodeOutputMaterial")
-nt.links.new(pv.outputs["Volume"], outn.inputs["Volume"])
 
 
 def attribute(name):
@@ -70,16 +73,56 @@ def math_node(op, a, b):
     return m.outputs[0]
 
 
-nt.links.new(math_node("MULTIPLY", attribute("density"), render_param("density_scale")), pv.inputs["Density"])
-pv.inputs["Color"].default_value = (*render_param("smoke_color"), 1.0)
+# the Principled Volume multiplies its Density by its Density Attribute ("density"):
+# the input is the scale alone, or the volume renders density squared
+pv.inputs["Density"].default_value = render_param("density_scale")
+# gasfx's smoke scatters smoke_color × albedo of what it removes (the Principled
+# Volume's Color is that albedo)
+albedo = render_param("albedo")
+pv.inputs["Color"].default_value = (*[c * albedo for c in render_param("smoke_color")], 1.0)
 pv.inputs["Anisotropy"].default_value = 0.25
 obj.data.grids.load()
 grids = [g.name for g in obj.data.grids]
+volume = pv.outputs["Volume"]
+if "soot" in grids:
+    # soot absorbs as smoke does and scatters soot_color: a second Principled Volume
+    # reading the soot grid, added to the first
+    soot = nt.nodes.new("ShaderNodeVolumePrincipled")
+    soot.inputs["Density Attribute"].default_value = "soot"
+    soot.inputs["Density"].default_value = render_param("density_scale")
+    soot.inputs["Color"].default_value = (*render_param("soot_color"), 1.0)
+    soot.inputs["Anisotropy"].default_value = 0.25
+    add = nt.nodes.new("ShaderNodeAddShader")
+    nt.links.new(pv.outputs["Volume"], add.inputs[0])
+    nt.links.new(soot.outputs["Volume"], add.inputs[1])
+    volume = add.outputs["Shader"]
+nt.links.new(volume, outn.inputs["Volume"])
+def math2(op, a, b):
+    m = nt.nodes.new("ShaderNodeMath")
+    m.operation = op
+    nt.links.new(a, m.inputs[0])
+    nt.links.new(b, m.inputs[1])
+    return m.outputs[0]
+
+
 if "flame" in grids:
     scale = render_param("flame_intensity") * 2 ** render_param("flame_exposure")
-    nt.links.new(math_node("MULTIPLY", attribute("flame"), scale), pv.inputs["Emission Strength"])
+    kelvin = math_node("ADD", attribute("temperature"), 300.0)
+    # Planck's luminance relative to 2,000 K, as gasfx's flame (render::FlameTable):
+    # exp(A + B/T + C ln T), a least-squares fit within 12 % over 700-4,000 K. (The
+    # Principled Volume's own Blackbody Intensity follows the total power, sigma T^4,
+    # which falls 16x from 2,000 to 1,000 K where the visible light falls 170,000x.)
+    A, B, C = 3.26396, -22530.27, 1.050131
+    ln_rel = math2(
+        "ADD",
+        math_node("MULTIPLY", math_node("POWER", kelvin, -1.0), B),
+        math_node("ADD", math_node("MULTIPLY", math_node("LOGARITHM", kelvin, math.e), C), A),
+    )
+    relative = math_node("EXPONENT", ln_rel, 0.0)
+    strength = math2("MULTIPLY", math_node("MULTIPLY", attribute("flame"), scale), relative)
+    nt.links.new(strength, pv.inputs["Emission Strength"])
     bb = nt.nodes.new("ShaderNodeBlackbody")
-    nt.links.new(math_node("ADD", attribute("temperature"), 300.0), bb.inputs["Temperature"])
+    nt.links.new(kelvin, bb.inputs["Temperature"])
     nt.links.new(bb.outputs["Color"], pv.inputs["Emission Color"])
 obj.data.materials.append(mat)
 

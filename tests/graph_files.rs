@@ -227,11 +227,18 @@ fn shipped_graphs_are_in_the_current_format() {
 #[test]
 fn version_4_fire_files_keep_their_uncapped_heat() {
     let src = std::fs::read_to_string(common::repo_path("graphs/explosion.ron")).unwrap();
+    // version 4 had neither the cap nor soot: drop their lines
     let old = src
         .replace(&format!("version: {}", graph::FORMAT_VERSION), "version: 4")
-        .replace("                \"max_temperature\": 1900.0,\n", "")
-        .replace("                \"soot\": 0.0,\n", "")
-        .replace("                \"soot_color\": (0.2, 0.19, 0.18),\n", "");
+        .lines()
+        .filter(|l| {
+            let l = l.trim_start();
+            !["\"max_temperature\":", "\"soot\":", "\"soot_color\":"]
+                .iter()
+                .any(|k| l.starts_with(k))
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
     assert_ne!(old, src);
     let fire = |g: &graph::Graph| {
         let n = g.nodes.iter().find(|n| n.kind == "combustion").unwrap();

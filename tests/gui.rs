@@ -383,7 +383,8 @@ fn the_gpu_viewport_shows_the_flame() {
             .map(|p| (p.0[0] as i64 - p.0[2] as i64).max(0))
             .sum::<i64>()
     };
-    let (lit, dark) = (warmth(30.0), warmth(0.0));
+    // the graph's own flame_intensity (luminance per metre at 2,000 K)
+    let (lit, dark) = (warmth(600.0), warmth(0.0));
     assert!(
         lit > 2 * dark,
         "warmth {lit} with the flame, {dark} without"

@@ -115,13 +115,15 @@ struct Uniforms {
     rect: [f32; 4],
     /// x: flame radiance scale (0: no fire), y: BB_STEPS, z: kelvin per step, w: ambient K
     fire: [f32; 4],
-    /// Blackbody colours, `render::blackbody_rgb` every `fire.z` kelvin from 0 K.
+    /// The flame's table (`render::FlameTable`) every `fire.z` kelvin from 0 K: the
+    /// blackbody chromaticity (luminance 1) in xyz, the log of its luminance relative to
+    /// 2,000 K in w.
     blackbody: [[f32; 4]; BB_ENTRIES],
 }
 
-/// Entries of the viewport's blackbody table (0..12000 K, 500 K apart).
-const BB_ENTRIES: usize = 25;
-const BB_STEP_K: f32 = 500.0;
+/// Entries of the viewport's flame table and their spacing (0..12000 K).
+const BB_ENTRIES: usize = crate::render::GPU_TABLE_ENTRIES;
+const BB_STEP_K: f32 = crate::render::GPU_TABLE_STEP_K;
 
 /// GPU objects kept in egui-wgpu's callback resources.
 struct Gpu {
@@ -671,10 +673,13 @@ impl Viewport {
                     BB_STEP_K,
                     crate::render::AMBIENT_K,
                 ],
-                blackbody: std::array::from_fn(|i| {
-                    let c = crate::render::blackbody_rgb((i as f32 * BB_STEP_K).max(500.0));
-                    [c.x, c.y, c.z, 0.0]
-                }),
+                blackbody: {
+                    let t = crate::render::FlameTable::new(BB_ENTRIES, BB_STEP_K);
+                    std::array::from_fn(|i| {
+                        let c = t.chroma[i];
+                        [c.x, c.y, c.z, t.ln_luminance[i]]
+                    })
+                },
             };
             painter.add(egui_wgpu::Callback::new_paint_callback(
                 rect,

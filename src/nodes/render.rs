@@ -25,7 +25,7 @@ params! {
         soot_color: Vec3 = v3([0.2, 0.19, 0.18], 0.0, 1.0, "", LIVE, "soot's scattering albedo per colour (linear RGB): the soot channel of a combustion node absorbs as smoke does and scatters this much"),
         emission: f32 = f(0.0, 0.0, 1e4, "", LIVE, "emission strength from temperature (0: off)"),
         emission_temperature: f32 = f(20.0, 1e-3, 1e5, "K", LIVE, "temperature drawn as the hottest colour"),
-        flame_intensity: f32 = f(50.0, 0.0, 1e6, "1/m per flame", LIVE, "radiance per metre per unit of flame, in the blackbody colour of the gas's temperature (300 K + the temperature above ambient)"),
+        flame_intensity: f32 = f(50.0, 0.0, 1e6, "1/m per flame", LIVE, "luminance per metre per unit of flame of gas at 2,000 K; gas at another temperature (300 K + the temperature above ambient) glows in its blackbody colour, brighter or dimmer by Planck's law (1,500 K: 1/60; 1,000 K: 6e-6; 2,500 K: 12×)"),
         flame_exposure: f32 = f(0.0, -20.0, 20.0, "stops", LIVE, "flame brightness in stops (×2^exposure)"),
         ground: bool = b(true, LIVE, "draw a ground plane at the domain floor"),
         ground_color: Vec3 = v3([0.2, 0.19, 0.17], 0.0, 10.0, "", LIVE, "ground colour"),

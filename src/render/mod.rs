@@ -28,7 +28,10 @@ use fire::*;
 use lights::*;
 use march::*;
 
-pub use fire::{AMBIENT_K, blackbody_rgb};
+pub use fire::{
+    AMBIENT_K, FLAME_REFERENCE_K, FlameTable, GPU_TABLE_ENTRIES, GPU_TABLE_STEP_K,
+    blackbody_relative_luminance, blackbody_rgb, blackbody_xyz, luminance,
+};
 pub use tone::encode;
 
 /// A read-only view of one frame's volume.
@@ -140,9 +143,10 @@ pub struct RenderParams {
     pub emission: f32,
     /// Temperature above ambient (K) of the hottest, yellow-white colour.
     pub emission_temperature: f32,
-    /// Radiance per metre per unit of flame, before `flame_exposure`, in the blackbody
-    /// colour of the gas's temperature (ambient 300 K plus the temperature above it; the
-    /// colour only: brightness is the flame's).
+    /// Luminance per metre per unit of flame of gas at [`FLAME_REFERENCE_K`] (2,000 K),
+    /// before `flame_exposure`; gas at another temperature (ambient 300 K plus the
+    /// temperature above it) glows in its blackbody colour and brighter or dimmer by
+    /// Planck's law ([`FlameTable`]).
     pub flame_intensity: f32,
     /// Flame brightness in stops (×2^flame_exposure).
     pub flame_exposure: f32,

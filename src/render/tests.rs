@@ -470,3 +470,92 @@ fn time<T>(f: impl FnOnce() -> T) -> std::time::Duration {
     std::hint::black_box(f());
     t0.elapsed()
 }
+
+/// Planck's luminance ∫ B(λ, T) ȳ(λ) dλ at 1 nm steps over 380–780 nm, with ȳ the CIE
+/// 1931 table at 10 nm (linearly interpolated): written apart from the renderer's
+/// integral (the Gaussian fit of the observer) so the test checks it, not itself.
+fn planck_luminance(kelvin: f64) -> f64 {
+    const YBAR: [f64; 41] = [
+        0.000039, 0.00012, 0.000396, 0.00121, 0.004, 0.0116, 0.023, 0.038, 0.06, 0.09098, 0.13902,
+        0.20802, 0.323, 0.503, 0.71, 0.862, 0.954, 0.99495, 0.995, 0.952, 0.87, 0.757, 0.631,
+        0.503, 0.381, 0.265, 0.175, 0.107, 0.061, 0.032, 0.017, 0.00821, 0.004102, 0.002091,
+        0.001047, 0.00052, 0.000249, 0.00012, 0.00006, 0.00003, 0.000015,
+    ];
+    (380..=780)
+        .map(|nm: usize| {
+            let i = ((nm - 380) / 10).min(39);
+            let f = (nm - 380 - 10 * i) as f64 / 10.0;
+            let ybar = YBAR[i] * (1.0 - f) + YBAR[i + 1] * f;
+            let l = nm as f64 * 1e-9;
+            ybar / (l.powi(5) * ((1.438_776_9e-2 / (l * kelvin)).exp() - 1.0))
+        })
+        .sum()
+}
+
+/// The flame's brightness follows Planck's law: the luminance ratio between two gas
+/// temperatures is Planck's within 5 %, over the range where fire glows (800–3,000 K);
+/// a unit of flame at 2,000 K emits flame_intensity × 2^flame_exposure in luminance;
+/// the colour runs from red to near white, and cold gas is black.
+#[test]
+fn flame_luminance_follows_plancks_law() {
+    let p = RenderParams {
+        flame_intensity: 3.0,
+        flame_exposure: 1.0,
+        ..crate::nodes::render::defaults()
+    };
+    let fc = FlameColour::new(&p);
+    let lum = |kelvin: f32| luminance(fc.at(1.0, kelvin - AMBIENT_K)) as f64;
+    assert!(
+        (lum(FLAME_REFERENCE_K) - 6.0).abs() < 1e-3 * 6.0,
+        "{}",
+        lum(2000.0)
+    );
+    for (a, b) in [
+        (1000.0, 2000.0),
+        (1234.0, 1876.0),
+        (800.0, 1500.0),
+        (2000.0, 2900.0),
+        (1450.0, 1550.0),
+    ] {
+        let got = lum(a) / lum(b);
+        let want = planck_luminance(a as f64) / planck_luminance(b as f64);
+        assert!(
+            (got / want - 1.0).abs() < 0.05,
+            "{a} K / {b} K: {got:e} vs Planck's {want:e}"
+        );
+    }
+    // the fall the old, colour-only law did not have: 1,000 K is under 1e-4 of 2,000 K
+    assert!(lum(1000.0) < 1e-4 * lum(2000.0));
+    assert!(
+        lum(300.0) < 1e-12 * lum(2000.0),
+        "ambient gas does not glow"
+    );
+    let red = fc.at(1.0, 1000.0 - AMBIENT_K);
+    let white = fc.at(1.0, 6500.0 - AMBIENT_K);
+    assert!(red.x > 5.0 * red.y && red.y > red.z, "{red}");
+    let w = white / white.max_element();
+    assert!(w.min_element() > 0.85, "6,500 K is near white: {w}");
+}
+
+/// The GPU viewport's coarser table (GPU_TABLE_ENTRIES, GPU_TABLE_STEP_K apart, looked up by
+/// `assets/viewport.wgsl`'s `flame_light` with the same arithmetic as FlameTable::at)
+/// keeps Planck's luminance ratios within 5 % too, and agrees with the renderer's table.
+#[test]
+fn the_viewports_flame_table_keeps_plancks_ratios() {
+    let gpu = FlameTable::new(GPU_TABLE_ENTRIES, GPU_TABLE_STEP_K);
+    let cpu = FlameTable::new(BB_STEPS + 1, BB_MAX_K / BB_STEPS as f32);
+    let lum = |t: &FlameTable, k: f32| luminance(t.at(k)) as f64;
+    for k in [850.0, 1111.0, 1500.0, 1740.0, 2222.0, 3100.0] {
+        let want = planck_luminance(k as f64) / planck_luminance(2000.0);
+        let got = lum(&gpu, k) / lum(&gpu, 2000.0);
+        assert!(
+            (got / want - 1.0).abs() < 0.05,
+            "{k} K: {got:e} vs {want:e}"
+        );
+        let (g, c) = (gpu.at(k), cpu.at(k));
+        assert!(
+            (g - c).length() <= 0.05 * c.length(),
+            "{k} K: viewport {g} vs renderer {c}"
+        );
+    }
+}
