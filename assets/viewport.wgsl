@@ -16,15 +16,18 @@ struct Uniforms {
     sky_top: vec4<f32>,
     sky_bottom: vec4<f32>,
     rect: vec4<f32>,          // viewport in physical pixels: x, y, width, height
+    soot_color: vec4<f32>,    // rgb: soot's scattering albedo, w: 1 where the frame has soot
     fire: vec4<f32>,          // x: flame radiance scale (0: no fire), y: last table entry, z: kelvin per entry, w: ambient K
     blackbody: array<vec4<f32>, 49>, // blackbody chromaticity (luminance 1) and, in w, ln luminance relative to 2000 K; fire.z kelvin apart
 };
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
-// density (r32float, unfilterable, so we interpolate by hand) and solid cells (0 or 1)
+// density (smoke + soot; r32float, unfilterable, so we interpolate by hand) and solid
+// cells (0 or 1)
 @group(0) @binding(1) var density: texture_3d<f32>;
 @group(0) @binding(2) var solids: texture_3d<u32>;
-// temperature above ambient and flame (rg32float; one texel where the graph does not burn)
+// temperature above ambient, flame and soot (rgba32float; one texel where the graph does
+// not burn)
 @group(0) @binding(3) var fire: texture_3d<f32>;
 
 @vertex
@@ -53,13 +56,13 @@ fn sample(p: vec3<f32>) -> vec2<f32> {
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 }
 
-fn fire_cell(i: vec3<i32>) -> vec2<f32> {
+fn fire_cell(i: vec3<i32>) -> vec3<f32> {
     let n = vec3<i32>(u.dims.xyz) - vec3<i32>(1);
-    return textureLoad(fire, clamp(i, vec3<i32>(0), n), 0).rg;
+    return textureLoad(fire, clamp(i, vec3<i32>(0), n), 0).rgb;
 }
 
-// Trilinear (temperature, flame) at a world position.
-fn fire_sample(p: vec3<f32>) -> vec2<f32> {
+// Trilinear (temperature, flame, soot) at a world position.
+fn fire_sample(p: vec3<f32>) -> vec3<f32> {
     let g = (p - u.box_min.xyz) / (u.box_max.xyz - u.box_min.xyz) * u.dims.xyz - vec3<f32>(0.5);
     let b = floor(g);
     let f = g - b;
@@ -155,14 +158,23 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
             break;
         }
         let sigma = s.r * u.shading.x;
-        if u.fire.x > 0.0 {
-            // emitted light, attenuated by the gas in front
-            color = color + trans * flame_light(fire_sample(p)) * ds;
+        var soot_share = 0.0;
+        if u.fire.x > 0.0 || u.soot_color.w > 0.5 {
+            let tfs = fire_sample(p);
+            if u.fire.x > 0.0 {
+                // emitted light, attenuated by the gas in front
+                color = color + trans * flame_light(tfs.xy) * ds;
+            }
+            soot_share = clamp(tfs.z / max(s.r, 1e-12), 0.0, 1.0);
         }
         if sigma > 1e-4 {
             let a = 1.0 - exp(-sigma * ds);
-            let light = lit * shadow(p, dx) * albedo + vec3<f32>(u.shading.w);
-            color = color + trans * a * u.smoke_color.rgb * light;
+            let sun = lit * shadow(p, dx);
+            let amb = vec3<f32>(u.shading.w);
+            // smoke and soot mix per voxel, each with its own albedo (as the CPU renderer)
+            let smoke = u.smoke_color.rgb * (sun * albedo + amb);
+            let soot = u.soot_color.rgb * (sun + amb);
+            color = color + trans * a * mix(smoke, soot, soot_share);
             trans = trans * (1.0 - a);
         }
         t = t + ds;

@@ -391,6 +391,38 @@ fn the_gpu_viewport_shows_the_flame() {
     );
 }
 
+/// The GPU viewport draws the explosion's soot with its own albedo, mixed per voxel with
+/// the smoke (as the CPU renderer): the same frame is darker with the graph's dark
+/// soot_color than with a white one, and the cloud is there either way (soot absorbs as
+/// smoke does, so the sky behind it is hidden alike).
+#[test]
+fn the_gpu_viewport_draws_soot_with_its_own_colour() {
+    if !gpu_available() {
+        return;
+    }
+    let brightness = |soot: f64| {
+        let mut doc = Document::open(Path::new("graphs/explosion.ron")).unwrap();
+        let r = doc.graph.node_mut("render").unwrap();
+        r.set("soot_color", graph::ParamValue::Vec3([soot; 3]))
+            .unwrap();
+        r.set("flame_intensity", graph::ParamValue::Float(0.0))
+            .unwrap();
+        let mut h = wgpu_app(doc, 0.25);
+        step_to(&mut h, 8);
+        h.run();
+        let img = h.render().expect("wgpu renders the window");
+        let view = image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image();
+        view.pixels()
+            .map(|p| p.0[..3].iter().map(|&c| c as i64).sum::<i64>())
+            .sum::<i64>()
+    };
+    let (dark, white) = (brightness(0.05), brightness(0.9));
+    assert!(
+        (dark as f64) < 0.97 * white as f64,
+        "brightness {dark} with dark soot, {white} with white"
+    );
+}
+
 /// Where the system's file dialog cannot open (no xdg-desktop-portal), the app asks for
 /// the path itself: the prompt takes a typed path and Enter saves the graph there, and
 /// Cancel closes it without doing anything.

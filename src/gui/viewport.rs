@@ -113,6 +113,9 @@ struct Uniforms {
     sky_top: [f32; 4],
     sky_bottom: [f32; 4],
     rect: [f32; 4],
+    /// Soot's scattering albedo per colour (the render node's soot_color); w: 1 where the
+    /// frame has soot.
+    soot_color: [f32; 4],
     /// x: flame radiance scale (0: no fire), y: BB_STEPS, z: kelvin per step, w: ambient K
     fire: [f32; 4],
     /// The flame's table (`render::FlameTable`) every `fire.z` kelvin from 0 K: the
@@ -145,7 +148,8 @@ struct Gpu {
 /// The shown frame on the GPU.
 struct VolumeTextures {
     density: wgpu::Texture,
-    /// Temperature and flame (Rg32Float), or one texel where the graph does not burn.
+    /// Temperature, flame and soot (Rgba32Float), or one texel where the graph does not
+    /// burn.
     fire: wgpu::Texture,
     has_fire: bool,
     solid: wgpu::Texture,
@@ -396,7 +400,7 @@ impl Paint {
             };
             let fire = make_sized(
                 "gasfx fire",
-                wgpu::TextureFormat::Rg32Float,
+                wgpu::TextureFormat::Rgba32Float,
                 if has_fire { extent } else { one },
             );
             let dv = density.create_view(&wgpu::TextureViewDescriptor::default());
@@ -436,9 +440,16 @@ impl Paint {
         }
         let v = gpu.volume.as_mut().expect("made above");
         if v.key != Some(self.key) {
-            write(&v.density, bytemuck::cast_slice(&f.density), 4);
+            match f.fields.get(Channel::Soot) {
+                // the march's extinction is smoke + soot, as the CPU renderer's
+                Some(soot) => {
+                    let ext: Vec<f32> = f.density.iter().zip(soot).map(|(d, s)| d + s).collect();
+                    write(&v.density, bytemuck::cast_slice(&ext), 4);
+                }
+                None => write(&v.density, bytemuck::cast_slice(&f.density), 4),
+            }
             if has_fire {
-                write(&v.fire, bytemuck::cast_slice(&fire_texels(f)), 8);
+                write(&v.fire, bytemuck::cast_slice(&fire_texels(f)), 16);
             }
             v.key = Some(self.key);
         }
@@ -659,6 +670,14 @@ impl Viewport {
                 ],
                 light_dir: v4(ld, look.exposure),
                 smoke_color: v4(look.smoke_color, look.albedo),
+                soot_color: v4(
+                    look.soot_color,
+                    if frame.fields.has(Channel::Soot) {
+                        1.0
+                    } else {
+                        0.0
+                    },
+                ),
                 light_color: v4(look.light_color, 0.0),
                 sky_top: v4(look.background_top, 0.0),
                 sky_bottom: v4(look.background_bottom, 0.0),
@@ -825,11 +844,14 @@ impl Viewport {
     }
 }
 
-/// The fire texture's texels: (temperature above ambient, flame) per cell (the frame
-/// has both where the graph burns).
-fn fire_texels(f: &FrameView) -> Vec<[f32; 2]> {
+/// The fire texture's texels: (temperature above ambient, flame, soot, 0) per cell (the
+/// frame has them where the graph burns; soot 0 where it has none).
+fn fire_texels(f: &FrameView) -> Vec<[f32; 4]> {
     let (t, fl) = (&f.fields[Channel::Temperature], &f.fields[Channel::Flame]);
-    t.iter().zip(fl).map(|(t, f)| [*t, *f]).collect()
+    let soot = f.fields.get(Channel::Soot);
+    (0..t.len())
+        .map(|c| [t[c], fl[c], soot.map_or(0.0, |s| s[c]), 0.0])
+        .collect()
 }
 
 fn v4(v: Vec3, w: f32) -> [f32; 4] {

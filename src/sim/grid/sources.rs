@@ -1,5 +1,5 @@
-//! The grid step's sources and forces: burning, the particles' reaction drag, buoyancy
-//! and vorticity confinement.
+//! The grid step's sources and forces: burning, buoyancy and vorticity confinement (the
+//! particles' drag reaction reaches the faces in `coupling::drag`, at once).
 
 use super::*;
 use crate::sim::channels::Channel;
