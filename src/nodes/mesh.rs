@@ -210,16 +210,28 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
                     path.display(),
                     p.scale
                 ))
-                .param("scale"));
+                .param("scale")
+                .hint("use a smaller scale"));
             }
             let samples = MeshSdf::sample_count(&tris, p.voxel, p.thickness);
             if samples.is_nan() || samples > 16e6 {
+                // the placed mesh's size: what scale and voxel together decide
+                let (lo, hi) = tris.iter().flatten().fold(
+                    (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+                    |(lo, hi), v| (lo.min(*v), hi.max(*v)),
+                );
+                let size = hi - lo;
                 return Err(fail(format!(
-                    "mesh `{}` at voxel {} m needs {samples:.0} distance samples (at most 16 million: use a larger voxel or a smaller thickness)",
+                    "mesh `{}`, {:.3} × {:.3} × {:.3} m after its scale {}, at voxel {} m needs {samples:.0} distance samples (at most 16 million)",
                     path.display(),
+                    size.x,
+                    size.y,
+                    size.z,
+                    p.scale,
                     p.voxel
                 ))
-                .param("voxel"));
+                .param("voxel")
+                .hint("use a larger voxel, a smaller scale or a smaller thickness"));
             }
             let name = path
                 .file_name()
