@@ -222,6 +222,8 @@ fn every_accepted_parameter_value_runs_or_is_refused_by_name() {
     let graphs = shipped();
     let mut seen = std::collections::BTreeSet::new();
     let (mut ran, mut refused, mut stopped, mut failures) = (0, 0, 0, Vec::new());
+    let mut slowest = (0.0f64, String::new());
+    let start = std::time::Instant::now();
     for (file, g) in &graphs {
         for n in &g.nodes {
             if !seen.insert(n.kind.clone()) {
@@ -232,6 +234,7 @@ fn every_accepted_parameter_value_runs_or_is_refused_by_name() {
                 let heavy = !heavy_on && HEAVY.contains(&(n.kind.as_str(), p.name));
                 for v in values(&p.kind, heavy, random, &mut rng) {
                     let what = format!("{file}: {}.{} = {v:?}", n.id, p.name);
+                    let t = std::time::Instant::now();
                     let r = catch_unwind(AssertUnwindSafe(|| case(g, file, &n.id, p.name, &v)));
                     match r {
                         Ok(Ok(Outcome::Ran)) => ran += 1,
@@ -240,14 +243,21 @@ fn every_accepted_parameter_value_runs_or_is_refused_by_name() {
                         Ok(Err(e)) => failures.push(format!("{what}: {e}")),
                         Err(_) => failures.push(format!("{what}: panicked")),
                     }
+                    let secs = t.elapsed().as_secs_f64();
+                    if secs > slowest.0 {
+                        slowest = (secs, what);
+                    }
                 }
             }
         }
     }
     eprintln!(
-        "{} node kinds; cases: {ran} ran, {refused} refused by name, {stopped} stopped by the solver's check, {} broke the contract",
+        "{} node kinds; cases: {ran} ran, {refused} refused by name, {stopped} stopped by the solver's check, {} broke the contract; {:.0} s, slowest {:.2} s ({})",
         seen.len(),
-        failures.len()
+        failures.len(),
+        start.elapsed().as_secs_f64(),
+        slowest.0,
+        slowest.1
     );
     assert!(seen.len() >= 20, "node kinds covered: {seen:?}");
     assert!(failures.is_empty(), "{}", failures.join("\n"));

@@ -34,10 +34,15 @@ pub(super) const ADDED_IN_4: &[(&str, &str)] = &[
     ("grid", "sparse_padding"),
 ];
 
-/// Parameters version 5 added (soot): their defaults make none, as older files had. It
+/// Parameters version 5 added (soot, anti-aliasing): their defaults make none and one ray
+/// a pixel, as older files had. It
 /// also added the combustion's `max_temperature`, which `migrate` sets apart: its
 /// default caps the heat where older files had none.
-pub(super) const ADDED_IN_5: &[(&str, &str)] = &[("combustion", "soot"), ("render", "soot_color")];
+pub(super) const ADDED_IN_5: &[(&str, &str)] = &[
+    ("combustion", "soot"),
+    ("render", "soot_color"),
+    ("render", "samples"),
+];
 
 /// A parameter value as it stands in a file.
 pub(super) fn to_ron(v: &ParamValue) -> ron::Value {

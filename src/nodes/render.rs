@@ -12,6 +12,7 @@ params! {
     pub struct Params {
         width: i64 = i(480, 1, 16384, "px", LIVE, "image width"),
         height: i64 = i(270, 1, 16384, "px", LIVE, "image height"),
+        samples: i64 = i(1, 1, 256, "rays/px", LIVE, "camera rays a pixel, spread over it (anti-aliasing: soft edges on solids, ground and thin smoke); 1: one ray through the centre"),
         camera_position: Vec3 = v3([0.5, 0.5, 2.0], -BIG, BIG, "m", LIVE, "camera position"),
         camera_target: Vec3 = v3([0.5, 0.5, 0.5], -BIG, BIG, "m", LIVE, "point the camera looks at"),
         fov: f32 = f(40.0, 1.0, 170.0, "deg", LIVE, "vertical field of view"),
@@ -58,6 +59,7 @@ impl Params {
         RenderParams {
             width: self.width as u32,
             height: self.height as u32,
+            samples: self.samples as u32,
             camera_position: self.camera_position,
             camera_target: self.camera_target,
             fov_deg: self.fov,

@@ -162,6 +162,9 @@ pub struct RenderParams {
     pub step: f32,
     /// Multiplies radiance before the filmic tone map.
     pub exposure: f32,
+    /// Camera rays a pixel (at least 1), spread over it by a low-discrepancy pattern and
+    /// averaged in linear radiance: anti-aliasing.
+    pub samples: u32,
 }
 
 impl RenderParams {
@@ -209,9 +212,7 @@ pub fn render(vol: &Volume, p: &RenderParams) -> RgbImage {
         .enumerate()
         .for_each(|(y, row)| {
             for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                let c = scene
-                    .shade(cam.pos, cam.ray(x, y), pixel_jitter(x, y), true)
-                    .beauty;
+                let c = pixel(&scene, &cam, p.samples, x, y, true).beauty;
                 px.copy_from_slice(&encode(c * p.exposure));
             }
         });
@@ -251,7 +252,7 @@ pub fn render_passes(vol: &Volume, p: &RenderParams, backdrop: bool) -> Passes {
         .into_par_iter()
         .map(|i| {
             let (x, y) = (i % w, i / w);
-            scene.shade(cam.pos, cam.ray(x, y), pixel_jitter(x, y), backdrop)
+            pixel(&scene, &cam, p.samples, x, y, backdrop)
         })
         .collect();
     let e = p.exposure;
@@ -268,6 +269,40 @@ pub fn render_passes(vol: &Volume, p: &RenderParams, backdrop: bool) -> Passes {
         emission: px.iter().map(|s| s.emission * e).collect(),
         direct: px.iter().map(|s| s.direct * e).collect(),
         depth: px.iter().map(|s| s.depth).collect(),
+    }
+}
+
+/// What pixel (x, y) sees: one ray through its centre, or the mean of `samples` rays
+/// spread over it ([`pixel_sample`]) in linear radiance, alpha and passes, the depth the
+/// nearest of theirs. Depends only on the pixel: the same for any thread count.
+fn pixel(scene: &Scene, cam: &Camera, samples: u32, x: usize, y: usize, backdrop: bool) -> Shade {
+    let n = samples.max(1);
+    if n == 1 {
+        return scene.shade(cam.pos, cam.ray(x, y), pixel_jitter(x, y), backdrop);
+    }
+    let mut sum = Shade {
+        beauty: Vec3::ZERO,
+        alpha: 0.0,
+        emission: Vec3::ZERO,
+        direct: Vec3::ZERO,
+        depth: FAR_DEPTH,
+    };
+    for k in 0..n {
+        let (fx, fy, jitter) = pixel_sample(x, y, k);
+        let s = scene.shade(cam.pos, cam.ray_at(fx, fy), jitter, backdrop);
+        sum.beauty += s.beauty;
+        sum.alpha += s.alpha;
+        sum.emission += s.emission;
+        sum.direct += s.direct;
+        sum.depth = sum.depth.min(s.depth);
+    }
+    let w = 1.0 / n as f32;
+    Shade {
+        beauty: sum.beauty * w,
+        alpha: sum.alpha * w,
+        emission: sum.emission * w,
+        direct: sum.direct * w,
+        depth: sum.depth,
     }
 }
 

@@ -559,3 +559,47 @@ fn the_viewports_flame_table_keeps_plancks_ratios() {
         );
     }
 }
+
+/// Anti-aliasing: a dense cube's silhouette against the sky. Rendered with `samples` rays
+/// a pixel, its alpha converges to the pixels' coverage: 16 samples are much closer to a
+/// 256-sample reference than one ray a pixel is (whose edge is a staircase of 0s and 1s),
+/// and the image is the same on 1 and 2 threads.
+#[test]
+fn samples_antialias_edges_toward_the_pixels_coverage() {
+    let n = 16;
+    // an opaque, slightly turned cube in the middle of the box
+    let density: Vec<f32> = (0..n * n * n)
+        .map(|c| {
+            let (i, j, k) = Dims::new(n, n, n).ijk(c);
+            let inside = |a: usize| (4..12).contains(&a);
+            f32::from(u8::from(inside(i) && inside(j) && inside(k)))
+        })
+        .collect();
+    let v = vol(n, &density);
+    let at = |samples: u32| {
+        let mut p = small(40, 30, false);
+        (p.camera_position, p.camera_target) = (Vec3::new(0.9, 0.7, 2.4), Vec3::splat(0.5));
+        p.density_scale = 400.0;
+        p.samples = samples;
+        render_passes(&v, &p, false)
+    };
+    let alpha = |ps: &Passes| ps.rgba.iter().map(|c| c[3]).collect::<Vec<f32>>();
+    let (one, sixteen, reference) = (alpha(&at(1)), alpha(&at(16)), alpha(&at(256)));
+    let err = |a: &[f32]| -> f32 { a.iter().zip(&reference).map(|(x, r)| (x - r).abs()).sum() };
+    let edge = reference.iter().filter(|&&a| a > 0.05 && a < 0.95).count();
+    assert!(edge > 20, "the reference has soft edge pixels: {edge}");
+    assert!(
+        err(&sixteen) < 0.3 * err(&one),
+        "16 samples {} vs one {}",
+        err(&sixteen),
+        err(&one)
+    );
+    let mut p = small(40, 30, false);
+    (p.camera_position, p.camera_target) = (Vec3::new(0.9, 0.7, 2.4), Vec3::splat(0.5));
+    p.samples = 8;
+    let imgs: Vec<Vec<u8>> = [1, 2]
+        .iter()
+        .map(|&k| on_threads(k, || render(&v, &p).into_raw()))
+        .collect();
+    assert_eq!(imgs[0], imgs[1], "the same bits on 1 and 2 threads");
+}
