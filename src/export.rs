@@ -153,6 +153,8 @@ pub fn stats_record(r: &FrameReport, render_seconds: f64, hash: &str) -> serde_j
         "sph_iterations": r.sph_iterations,
         "sph_capped": r.sph_capped,
         "cancelled_expansion": r.cancelled_expansion,
+        "solid_covered": r.solid_covered,
+        "solid_stranded": r.solid_stranded,
         "pressure_residual": r.pressure_residual,
         "sph_seconds": r.sph_seconds,
         "grid_seconds": r.grid_seconds,

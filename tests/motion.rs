@@ -182,8 +182,11 @@ fn a_solid_sweeping_through_smoke_pushes_it_out_and_none_stays_inside() {
     };
     let before = total(&sim);
     let mut covered_smoke = false;
+    let mut covered = 0;
     for frame in 1..=5 {
-        sim.step_frame().unwrap();
+        let r = sim.step_frame().unwrap();
+        assert!(r.solid_stranded <= r.solid_covered, "{r:?}");
+        covered += r.solid_covered;
         let smoke = &sim.grid.scalars[Channel::Smoke];
         let inside: f64 = smoke
             .iter()
@@ -199,6 +202,8 @@ fn a_solid_sweeping_through_smoke_pushes_it_out_and_none_stays_inside() {
         });
     }
     assert!(covered_smoke, "the solid crossed the slab");
+    // the frames report the cells the sweep covered (a 10 cm/frame cube: hundreds)
+    assert!(covered > 100, "covered cells reported: {covered}");
     let after = total(&sim);
     eprintln!("Σ smoke {before} → {after}");
     assert!(

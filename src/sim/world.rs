@@ -11,7 +11,7 @@ use super::coupling::{self, Transfer};
 use super::emitter::Emitter;
 use super::error::SimError;
 use super::field::det_total;
-use super::grid::{Boundary, GridParams, GridSolver, GridState, Merged};
+use super::grid::{Boundary, GridParams, GridSolver, GridState, Merged, SolidMove};
 use super::memory;
 use super::shapes::Shape;
 use super::sph::{self, NeighbourGrid, Particles};
@@ -69,6 +69,13 @@ pub struct FrameReport {
     /// takes the mean out, or in pockets sealed by solids, which leave the solve.
     #[serde(default)]
     pub cancelled_expansion: f64,
+    /// Cells a moving solid covered this frame, whose gas it pushed out.
+    #[serde(default)]
+    pub solid_covered: usize,
+    /// Of those, cells with no fluid cell near enough to take their gas: gas lost to the
+    /// moving solid this frame (`SolidMove::stranded`).
+    #[serde(default)]
+    pub solid_stranded: usize,
     pub pressure_residual: f64,
     pub sph_seconds: f64,
     pub grid_seconds: f64,
@@ -435,9 +442,9 @@ impl Simulation {
     /// is pushed out; the step has already carried the gas in front of them along). The
     /// moment is computed from the step count in f64, the same way for a run and for a
     /// restored state, so a resume places them on the same bits.
-    fn move_solids(&mut self, gp: &GridParams, step: u64, push: bool) {
+    fn move_solids(&mut self, gp: &GridParams, step: u64, push: bool) -> SolidMove {
         let Some(shape) = &self.mover else {
-            return;
+            return SolidMove::default();
         };
         let spf = self.setup.grid_steps_per_frame.max(1) as f64;
         let at = step as f64 / spf;
@@ -449,7 +456,7 @@ impl Simulation {
             &posed,
             |p| shape.velocity(p, next),
             push,
-        );
+        )
     }
 
     /// Grid steps taken by the end of frame `frame`.
@@ -779,7 +786,9 @@ impl Simulation {
         stages.merge(&g.stages);
         if self.mover.is_some() {
             let t = Instant::now();
-            self.move_solids(gp, step + 1, true);
+            let moved = self.move_solids(gp, step + 1, true);
+            rep.solid_covered += moved.covered;
+            rep.solid_stranded += moved.stranded;
             rep.grid_seconds += stages.add("solids", t);
         }
         rep.cancelled_expansion += g.cancelled_expansion;
