@@ -11,6 +11,7 @@ pub mod compile;
 pub mod edit;
 pub mod export;
 pub mod farm;
+pub mod fidelity;
 pub mod graph;
 #[cfg(feature = "gui")]
 pub mod gui;

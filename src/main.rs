@@ -257,6 +257,13 @@ struct BenchArgs {
     /// in boxes of 128³, 192³ and 256³, per-frame cells and seconds written to this CSV.
     #[arg(long, value_name = "CSV")]
     sparse: Option<PathBuf>,
+    /// Only the paper-fidelity table (issue 27): the Jet's spread at frames 25 and 40,
+    /// the Jet's, Missile's and Rocket's particle counts over the last third of
+    /// `--frames` (give 90 for frames 61-90), the exhausts' spread along their axes and
+    /// the Arch's conversion, beside the paper's figures. `--scale` below 1 runs a proxy
+    /// that keeps the speeds and substeps of full resolution.
+    #[arg(long)]
+    fidelity: bool,
     #[arg(long)]
     threads: Option<usize>,
 }
@@ -583,6 +590,7 @@ fn bench(a: BenchArgs) -> Result<()> {
         solver,
         activity,
         sparse,
+        fidelity,
         threads,
     } = a;
     if solver == Some(0) {
@@ -592,6 +600,19 @@ fn bench(a: BenchArgs) -> Result<()> {
         bail!("--frames must be at least 1 and --scale in (0, 8]");
     }
     let pool = thread_pool(threads)?;
+    if fidelity {
+        if frames < 40 {
+            bail!("--fidelity needs --frames 40 or more (90 gives the table's frames 61-90)");
+        }
+        let o = gasfx::fidelity::FidelityOptions {
+            graphs_dir: &graphs,
+            scale,
+            frames,
+        };
+        let f = pool.install(|| gasfx::fidelity::measure(&o))?;
+        print!("{}", f.table());
+        return Ok(());
+    }
     let opts = gasfx::bench::BenchOptions {
         graphs_dir: &graphs,
         frames,

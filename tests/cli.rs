@@ -546,7 +546,8 @@ fn an_output_folder_is_one_runs_at_a_time_and_a_dead_owners_lock_is_taken_over()
         a.extend(extra.iter().map(|s| s.to_string()));
         a
     };
-    let mut first = gasfx().args(args("1-60", &[])).spawn().unwrap();
+    // long enough to be running still when the second run has been refused
+    let mut first = gasfx().args(args("1-1000", &[])).spawn().unwrap();
     let t0 = std::time::Instant::now();
     while common::stats_lines_if_any(&out) < 1 {
         assert!(

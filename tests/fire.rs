@@ -347,7 +347,7 @@ fn particles_burn_and_their_fire_reaches_the_output() {
 /// 14): Σ over the cells = its fuel (flame, soot) × m.
 #[test]
 fn conversion_carries_the_particles_fuel_and_flame_into_the_grid() {
-    use gasfx::sim::coupling::{ConvertParams, Masses, convert_particle};
+    use gasfx::sim::coupling::{ConvertParams, Masses, SpeedCriterion, convert_particle};
     let d = Dims::new(12, 12, 12);
     let mut gp = GridParams::new(d, 0.02);
     gp.combustion = Some(combustion());
@@ -364,6 +364,7 @@ fn conversion_carries_the_particles_fuel_and_flame_into_the_grid() {
     ps.carried[Channel::Soot][0] = 0.2;
     let cp = ConvertParams {
         threshold: 5.0,
+        criterion: SpeedCriterion::Absolute,
         rt: 0.03,
         alpha: 0.4,
         beta: 0.1,

@@ -249,3 +249,26 @@ fn version_4_fire_files_keep_their_uncapped_heat() {
     let shipped = graph::load_str(&src, "explosion.ron").unwrap();
     assert_eq!(fire(&shipped).0, 1900.0);
 }
+
+/// A version-4 file's converter holds its threshold against the speed over the ground,
+/// as version 4 did; the shipped version-5 files, against the speed through the gas.
+#[test]
+fn version_4_converters_keep_the_speed_over_the_ground() {
+    let src = std::fs::read_to_string(common::repo_path("graphs/rocket.ron")).unwrap();
+    let old = src
+        .replace(&format!("version: {}", graph::FORMAT_VERSION), "version: 4")
+        .replace("                \"speed\": \"relative\",\n", "")
+        .replace("                \"soot_color\": (0.2, 0.19, 0.18),\n", "")
+        .replace("                \"samples\": 1,\n", "");
+    assert_ne!(old, src);
+    let speed = |g: &graph::Graph| {
+        let n = g.nodes.iter().find(|n| n.kind == "converter").unwrap();
+        n.text("speed").to_string()
+    };
+    let g = graph::load_str(&old, "rocket_v4.ron").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(speed(&g), "absolute");
+    assert_eq!(
+        speed(&graph::load_str(&src, "rocket.ron").unwrap()),
+        "relative"
+    );
+}

@@ -1,7 +1,7 @@
 //! Physics properties of the solver core, through its public API.
 
 use gasfx::sim::channels::Channel;
-use gasfx::sim::coupling::{ConvertParams, CouplingParams, DragParams};
+use gasfx::sim::coupling::{ConvertParams, CouplingParams, DragParams, SpeedCriterion};
 use gasfx::sim::emitter::{EmitShape, EmitterParams};
 use gasfx::sim::grid::{Boundary, GridParams, GridSolver, GridState};
 use gasfx::sim::shapes::Shape;
@@ -181,6 +181,7 @@ fn coupled_setup() -> SimulationSetup {
             drag: Some(DragParams { kd: 3.2 }),
             convert: Some(ConvertParams {
                 threshold: 5.0,
+                criterion: SpeedCriterion::Absolute,
                 rt: 0.015,
                 alpha: 0.6,
                 beta: 0.2,

@@ -36,8 +36,10 @@ pub(super) const ADDED_IN_4: &[(&str, &str)] = &[
 
 /// Parameters version 5 added (soot, anti-aliasing): their defaults make none and one ray
 /// a pixel, as older files had. It
-/// also added the combustion's `max_temperature`, which `migrate` sets apart: its
-/// default caps the heat where older files had none.
+/// also added the combustion's `max_temperature` and the converter's `speed`, which
+/// `migrate` sets apart: their defaults cap the heat where older files had none, and
+/// hold the threshold against the speed through the gas where older files took the
+/// speed over the ground.
 pub(super) const ADDED_IN_5: &[(&str, &str)] = &[
     ("combustion", "soot"),
     ("render", "soot_color"),
@@ -99,6 +101,13 @@ pub(super) fn migrate(fg: &mut FileGraph) {
             n.params
                 .entry("max_temperature".into())
                 .or_insert(ron::Value::Number(1e5.into()));
+        }
+        // and converts particles by their speed through the gas around them; older
+        // files held the threshold against the speed over the ground
+        for n in fg.nodes.iter_mut().filter(|n| n.kind == "converter") {
+            n.params
+                .entry("speed".into())
+                .or_insert(ron::Value::String("absolute".into()));
         }
     }
     if fg.version < 3 {

@@ -4,13 +4,19 @@
 use super::param::chain_ports;
 use super::{Cx, LIVE, Value};
 use crate::graph::{GraphError, Node, NodeSpec};
-use crate::sim::coupling::ConvertParams;
+use crate::sim::coupling::{ConvertParams, SpeedCriterion};
 
 pub const KIND: &str = "converter";
+
+choice! {
+    /// Which speed the threshold is held against (`SpeedCriterion`).
+    pub enum Speed { Relative = "relative", Absolute = "absolute" }
+}
 
 params! {
     pub struct Params {
         threshold: f32 = f(5.0, 0.0, 1e3, "dx/Δt", LIVE, "particles slower than threshold·dx/Δt_grid are converted"),
+        speed: Speed = choice(Speed::Relative, LIVE, "the speed held against the threshold: `relative`, through the grid gas around the particle |v − ū|; `absolute`, over the ground |v| (files before version 5)"),
         rt: f32 = f(0.015, 1e-5, 10.0, "m", LIVE, "transfer radius r_t (Table 2)"),
         alpha: f32 = f(0.6, 0.0, 1e6, "1/mass", LIVE, "smoke per unit mass α (eq 14)"),
         beta: f32 = f(0.2, 0.0, 1e6, "m²/s² per mass", LIVE, "effective pressure per unit mass β (eq 13)"),
@@ -39,6 +45,10 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     }
     chain.convert = Some(ConvertParams {
         threshold: p.threshold,
+        criterion: match p.speed {
+            Speed::Relative => SpeedCriterion::Relative,
+            Speed::Absolute => SpeedCriterion::Absolute,
+        },
         rt: p.rt,
         alpha: p.alpha,
         beta: p.beta,

@@ -21,11 +21,29 @@ pub struct DragParams {
     pub kd: f32,
 }
 
+/// Which speed the conversion threshold is held against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SpeedCriterion {
+    /// The particle's speed through the grid gas around it, `|v − ū|` (ū the grid's
+    /// velocity interpolated at the particle, as in eq 8): a particle that moves with
+    /// the gas it has dragged along is no longer the fast part of the flow, whatever its
+    /// speed over the ground. With it every scene balances near the paper's counts at
+    /// the paper's threshold of 5 (BENCHMARKS.md, session 15).
+    Relative,
+    /// The particle's own speed `|v|`, the literal reading of §3.3 and what graph files
+    /// before version 5 meant: a free jet keeps its particles until it has slowed as a
+    /// round jet does, ~0.7 m from a 0.04 m nozzle, so a rising rocket's count grows
+    /// with its height.
+    Absolute,
+}
+
 /// Conversion of slow particles (§3.3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ConvertParams {
     /// Particles slower than `threshold · dx / Δt_grid` are converted. Default 5.
     pub threshold: f32,
+    /// Which speed the threshold is held against.
+    pub criterion: SpeedCriterion,
     /// Transfer radius r_t, metres (Table 2). The cell holding the particle always takes
     /// part, so an r_t below dx still transfers.
     pub rt: f32,
@@ -571,6 +589,7 @@ mod tests {
         let ps = particles();
         let cp = ConvertParams {
             threshold: 5.0,
+            criterion: SpeedCriterion::Absolute,
             rt: 0.025,
             alpha: 0.6,
             beta: 0.2,
@@ -634,6 +653,7 @@ mod tests {
         let ps = particles();
         let cp = ConvertParams {
             threshold: 5.0,
+            criterion: SpeedCriterion::Absolute,
             rt: 0.03,
             alpha: 0.6,
             beta: 0.2,

@@ -1007,13 +1007,21 @@ impl Simulation {
         rep.lost += lost;
     }
 
-    /// Converts every particle slower than the threshold (and old enough), in order.
+    /// Converts every particle slower than the threshold (and old enough), in order; the
+    /// speeds are all taken before the first conversion changes the grid.
     fn convert(&mut self, gp: &GridParams, cp: &coupling::ConvertParams) -> usize {
         let vmin = cp.threshold * gp.dx / gp.dt;
         let masses = self.masses();
         let ps = &self.particles;
+        let grid = &self.grid;
+        let speed = |i: usize| match cp.criterion {
+            coupling::SpeedCriterion::Relative => {
+                (ps.v[i] - grid.velocity_at(gp, ps.x[i])).length()
+            }
+            coupling::SpeedCriterion::Absolute => ps.v[i].length(),
+        };
         let keep: Vec<bool> = (0..ps.len())
-            .map(|i| ps.age[i] < cp.min_age || ps.v[i].length() >= vmin)
+            .map(|i| ps.age[i] < cp.min_age || speed(i) >= vmin)
             .collect();
         let mut count = 0;
         for (i, _) in keep.iter().enumerate().filter(|(_, k)| !**k) {
@@ -1032,5 +1040,53 @@ impl Simulation {
             self.particles.retain_mask(&keep);
         }
         count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::coupling::{ConvertParams, CouplingParams, SpeedCriterion};
+    use crate::sim::field::Dims;
+
+    /// A particle above the threshold speed (2 m/s against 5 dx/Δt = 1.17 m/s) carried
+    /// by gas that moves as it does: the fast part of the flow no longer, it is converted
+    /// when the threshold is held against its speed through the gas, and kept when held
+    /// against its speed over the ground; a particle crossing still gas is kept by both.
+    #[test]
+    fn the_relative_criterion_converts_particles_that_move_with_their_gas() {
+        let grid = GridParams::new(Dims::new(12, 12, 12), 0.0078);
+        let cp = |criterion| ConvertParams {
+            threshold: 5.0,
+            criterion,
+            rt: 0.015,
+            alpha: 0.6,
+            beta: 0.2,
+            min_age: 0.0,
+        };
+        let setup = SimulationSetup {
+            sph: Some(crate::nodes::sph::defaults()),
+            coupling: CouplingParams {
+                drag: None,
+                convert: None,
+                cell_mass: 1.0,
+            },
+            ..SimulationSetup::grid_only(grid)
+        };
+        let at = Vec3::splat(6.0 * 0.0078);
+        for (wind, criterion, converted) in [
+            (2.0, SpeedCriterion::Relative, 1),
+            (2.0, SpeedCriterion::Absolute, 0),
+            (0.0, SpeedCriterion::Relative, 0),
+            (0.0, SpeedCriterion::Absolute, 0),
+        ] {
+            let mut sim = Simulation::new(setup.clone());
+            sim.grid.v.fill(wind);
+            sim.particles.push(at, Vec3::new(0.0, 2.0, 0.0), 0.015, 0.0);
+            let gp = sim.setup.grid.clone();
+            let n = sim.convert(&gp, &cp(criterion));
+            assert_eq!(n, converted, "wind {wind}, {criterion:?}");
+            assert_eq!(sim.particles.len(), 1 - converted);
+        }
     }
 }
