@@ -80,7 +80,8 @@ impl FrameView {
         }
     }
 
-    /// Memory the frame holds (the solid mask is shared and not counted).
+    /// Memory the frame holds (the solid mask is shared between frames while the obstacles
+    /// stand still, and not counted).
     pub fn bytes(&self) -> usize {
         self.density.len() * 4
             + self.fields.iter().map(|(_, v)| v.len() * 4).sum::<usize>()
@@ -250,8 +251,10 @@ fn worker(schedule: Schedule, commands: Receiver<Command>, sink: SyncSender<Even
         let t = std::time::Instant::now();
         let ev = match exec.step() {
             Ok(rep) => Event::Frame(Arc::new({
-                // a sparse simulation's window moved (or grew): its solid cells are new
-                if rep.window != window {
+                // a sparse simulation's window moved (or grew), or the obstacles move:
+                // its solid cells are new (the viewport draws them where they are now)
+                let moving = exec.sim.setup.obstacles.as_ref().is_some_and(|s| s.moves());
+                if rep.window != window || moving {
                     solid = solid_of(&exec);
                     window = rep.window;
                 }
@@ -487,6 +490,30 @@ mod tests {
         exec.step().unwrap();
         let hash = crate::export::density_hash(exec.sim.merged_density());
         assert!(stats.lines().last().unwrap().contains(&hash));
+    }
+
+    /// A moving obstacle is drawn where it is in every frame: the rising rocket body's
+    /// cells of frame 6 are not those of frame 1, while a still obstacle's mask is shared.
+    #[test]
+    fn frames_carry_a_moving_obstacles_cells_where_it_is() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("graphs");
+        let frames = |name: &str| {
+            let g = crate::graph::load_file(&path.join(format!("{name}.ron"))).unwrap();
+            let s = Session::start(compile::compile(&g, name, 0.25).unwrap());
+            s.send(Command::Step);
+            let first = next_frame(&s);
+            let mut last = first.clone();
+            // queued steps collapse into one: ask for each frame in turn
+            while last.frame < 6 {
+                s.send(Command::Step);
+                last = next_frame(&s);
+            }
+            (first, last)
+        };
+        let (a, b) = frames("rocket_body");
+        assert_ne!(a.solid, b.solid, "the body rose");
+        let (a, b) = frames("rocket");
+        assert!(Arc::ptr_eq(&a.solid, &b.solid));
     }
 
     #[test]

@@ -229,16 +229,34 @@ impl Executor {
     }
 
     pub fn render(&self, out: &ImageOutput) -> image::RgbImage {
-        render::render(&self.volume(out), &out.render)
+        let posed = self.posed_obstacles();
+        render::render(&self.volume(out, posed.as_ref()), &out.render)
     }
 
     /// The linear passes of an image output (EXR).
     pub fn render_passes(&self, out: &ImageOutput, backdrop: bool) -> render::Passes {
-        render::render_passes(&self.volume(out), &out.render, backdrop)
+        let posed = self.posed_obstacles();
+        render::render_passes(&self.volume(out, posed.as_ref()), &out.render, backdrop)
+    }
+
+    /// The obstacles where they are at the current frame (a moving one posed by its
+    /// motion), which the renderer traces as surfaces; None without obstacles.
+    pub fn posed_obstacles(&self) -> Option<crate::sim::shapes::Shape> {
+        let shape = self.sim.setup.obstacles.as_ref()?;
+        let frame = self.sim.time() / f64::from(self.sim.frame_time().max(1e-9));
+        Some(if shape.moves() {
+            shape.at(frame)
+        } else {
+            shape.clone()
+        })
     }
 
     /// The view of the current frame an image output draws.
-    fn volume(&self, out: &ImageOutput) -> Volume<'_> {
+    fn volume<'b>(
+        &'b self,
+        out: &ImageOutput,
+        surface: Option<&'b crate::sim::shapes::Shape>,
+    ) -> Volume<'b> {
         let gp = self.sim.grid_params();
         Volume {
             dims: gp.dims,
@@ -254,6 +272,7 @@ impl Executor {
                     .flatten()
             }),
             solid: Some(&self.sim.grid.solid),
+            surface,
         }
     }
 }

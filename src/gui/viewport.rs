@@ -760,6 +760,7 @@ impl Viewport {
                     density: &f.density,
                     channels: std::array::from_fn(|k| f.fields.get(CHANNELS[k].channel)),
                     solid: Some(&f.solid),
+                    surface: None,
                 };
                 let img = render::render(&vol, &p);
                 let _ = tx.send(egui::ColorImage::from_rgb(

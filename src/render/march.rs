@@ -23,8 +23,14 @@ pub(super) struct Prepared<'a> {
     pub(super) occ_bounds: Option<(Vec3, Vec3)>,
     pub(super) solid_bounds: Option<(Vec3, Vec3)>,
     pub(super) coarse: Coarse,
+    /// Transmittance toward the light from each coarse cell: the smoke's, times whether
+    /// the traced solids let the light through.
     pub(super) shadow: Vec<f32>,
+    /// The smoke's alone (a solid's own point takes the solids' share from an exact ray).
+    pub(super) smoke_shadow: Vec<f32>,
     pub(super) ground_shadow: Option<GroundShadow>,
+    /// The obstacles' surfaces, where the volume gives them.
+    pub(super) surface: Option<Surface<'a>>,
 }
 
 impl<'a> Prepared<'a> {
@@ -82,7 +88,14 @@ impl<'a> Prepared<'a> {
         let solid_bounds = solid.and_then(|s| bounds(d, dx, origin, |c| s[c] != 0));
         let div = 2usize.max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SHADOW_RES));
         let coarse = Coarse::new(vol, p, div);
-        let shadow = coarse.transmittance(light_dir(p));
+        let smoke_shadow = coarse.transmittance(light_dir(p));
+        let surface = vol
+            .surface
+            .and_then(|s| Surface::new(s, origin, origin + extent(d, dx), dx));
+        let shadow = match &surface {
+            Some(s) => s.shade_coarse(&coarse, &smoke_shadow, light_dir(p)),
+            None => smoke_shadow.clone(),
+        };
         let ground_shadow = p
             .ground
             .then(|| GroundShadow::new(&coarse, light_dir(p), vol.ground));
@@ -104,12 +117,20 @@ impl<'a> Prepared<'a> {
             solid_bounds,
             coarse,
             shadow,
+            smoke_shadow,
             ground_shadow: ground_shadow.flatten(),
+            surface,
         }
     }
 
     pub(super) fn shadow_at(&self, pt: Vec3) -> f32 {
         let f = Field::new(self.coarse.dims, &self.shadow);
+        f.sample((pt - self.origin) / self.coarse.cdx - 0.5)
+    }
+
+    /// The smoke's transmittance toward the light at `pt`, solids left out.
+    pub(super) fn smoke_shadow_at(&self, pt: Vec3) -> f32 {
+        let f = Field::new(self.coarse.dims, &self.smoke_shadow);
         f.sample((pt - self.origin) / self.coarse.cdx - 0.5)
     }
 }

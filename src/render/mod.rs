@@ -1,11 +1,12 @@
 //! CPU volume ray-marcher: turns one frame's smoke, soot, temperature, flame and solids
 //! into an sRGB image and linear passes. `camera.rs` (the eye's rays), `march.rs` (the
 //! march through the gas), `lights.rs` (shadows and the phase function), `solids.rs`
-//! (solid surfaces and the ground), `fire.rs` (blackbody emission), `tone.rs` (tone
+//! (solid surfaces, traced from their signed distance, and the ground), `fire.rs` (blackbody emission), `tone.rs` (tone
 //! mapping), `field.rs` (trilinear lookups).
 
 use crate::sim::Dims;
 use crate::sim::channels::{COUNT, Channel};
+use crate::sim::shapes::Shape;
 use glam::Vec3;
 use image::RgbImage;
 use rayon::prelude::*;
@@ -27,6 +28,7 @@ use field::*;
 use fire::*;
 use lights::*;
 use march::*;
+use solids::Surface;
 
 pub use fire::{
     AMBIENT_K, FLAME_REFERENCE_K, FlameTable, GPU_TABLE_ENTRIES, GPU_TABLE_STEP_K,
@@ -55,8 +57,12 @@ pub struct Volume<'a> {
     /// emission), the flame (combustion: emission in the blackbody colour of the
     /// temperature) and soot (extinction scattering with `soot_color`). See [`shaded`].
     pub channels: Shaded<'a>,
-    /// 1 = solid obstacle cell, drawn as a grey surface.
+    /// 1 = solid obstacle cell, drawn as a grey surface where there is no `surface`.
     pub solid: Option<&'a [u8]>,
+    /// The obstacles where they are at this frame: their surfaces are ray-traced from
+    /// the signed distance (smooth, at any resolution), shadowed by the smoke and
+    /// shadowing it and the ground. None: the `solid` cells are drawn instead.
+    pub surface: Option<&'a Shape>,
 }
 
 /// A volume's shaded channels by `Channel::index`.

@@ -43,6 +43,7 @@ fn vol(n: usize, density: &[f32]) -> Volume<'_> {
         density,
         channels: [None; COUNT],
         solid: None,
+        surface: None,
     }
 }
 
@@ -602,4 +603,122 @@ fn samples_antialias_edges_toward_the_pixels_coverage() {
         .map(|&k| on_threads(k, || render(&v, &p).into_raw()))
         .collect();
     assert_eq!(imgs[0], imgs[1], "the same bits on 1 and 2 threads");
+}
+
+/// Rays of a `w`×`h` picture from `p`'s camera, each with whether it meets the sphere
+/// (centre `c`, radius `r`).
+fn sphere_rays(p: &RenderParams, c: Vec3, r: f32) -> Vec<(Vec3, bool)> {
+    let cam = Camera::new(p);
+    let (w, h) = (p.width as usize, p.height as usize);
+    (0..w * h)
+        .map(|i| {
+            let rd = cam.ray(i % w, i / w);
+            let oc = cam.pos - c;
+            let b = oc.dot(rd);
+            (rd, b * b - (oc.length_squared() - r * r) >= 0.0)
+        })
+        .collect()
+}
+
+/// A traced obstacle is its exact surface: every pixel's hit point (eye + ray × depth
+/// pass) of a sphere lies on it to a hundredth of a cell, the pixels off it are empty, where
+/// the same sphere drawn from a 16³ cell mask is off by up to a cell (a stair-stepped rod
+/// is what the README's pictures showed).
+#[test]
+fn traced_solids_are_their_exact_surfaces_not_cells() {
+    let n = 16;
+    let (c, r) = (Vec3::splat(0.5), 0.3);
+    let sphere = Shape::Sphere {
+        center: c,
+        radius: r,
+    };
+    let d = vec![0.0; n * n * n];
+    let dm = Dims::new(n, n, n);
+    let mask: Vec<u8> = (0..dm.len())
+        .map(|i| {
+            let (a, b, k) = dm.ijk(i);
+            let q = (Vec3::new(a as f32, b as f32, k as f32) + 0.5) / n as f32;
+            u8::from(q.distance(c) < r)
+        })
+        .collect();
+    let traced = Volume {
+        surface: Some(&sphere),
+        ..vol(n, &d)
+    };
+    let cells = Volume {
+        solid: Some(&mask),
+        ..vol(n, &d)
+    };
+    let p = small(48, 36, false).framed(&traced);
+    let eye = Camera::new(&p).pos;
+    let rays = sphere_rays(&p, c, r);
+    // the worst distance of a hit point from the sphere, and how many pixels were hit
+    let err = |v: &Volume| {
+        let passes = render_passes(v, &p, false);
+        let mut worst = 0.0f32;
+        let mut drawn = 0usize;
+        for (k, &(rd, meets)) in rays.iter().enumerate() {
+            if passes.rgba[k][3] == 1.0 {
+                worst = worst.max(((eye + rd * passes.depth[k]).distance(c) - r).abs());
+                drawn += 1;
+            } else {
+                // a grazing ray may fall either side of the silhouette
+                assert!(!meets || passes.rgba[k][3] == 0.0, "pixel {k}");
+            }
+        }
+        (worst, drawn)
+    };
+    let hits = rays.iter().filter(|r| r.1).count();
+    let (traced_err, traced_n) = err(&traced);
+    assert!(
+        traced_n.abs_diff(hits) <= 8,
+        "{traced_n} of {hits} pixels drawn"
+    );
+    assert!(
+        traced_err < 0.01 / n as f32,
+        "traced hit points off by {traced_err}"
+    );
+    let (cell_err, _) = err(&cells);
+    assert!(
+        cell_err > 20.0 * traced_err.max(1e-5),
+        "cells {cell_err}, traced {traced_err}"
+    );
+}
+
+/// A traced solid casts its shadow into the gas and onto the ground: behind a sphere
+/// (as the light sees it) the fog's light is gone, beside it untouched, and the ground
+/// under it is darker than the ground beside it; the sphere's own lit side is lit.
+#[test]
+fn traced_solids_cast_shadows_into_the_gas_and_onto_the_ground() {
+    let n = 24;
+    let fog = vec![0.02; n * n * n];
+    let sphere = Shape::Sphere {
+        center: Vec3::new(0.5, 0.6, 0.5),
+        radius: 0.12,
+    };
+    let v = Volume {
+        surface: Some(&sphere),
+        ..vol(n, &fog)
+    };
+    let p = RenderParams {
+        light_direction: Vec3::Y,
+        ..small(32, 24, true)
+    };
+    let prep = Prepared::new(&v, &p);
+    let (below, beside) = (Vec3::new(0.5, 0.3, 0.5), Vec3::new(0.15, 0.3, 0.5));
+    assert!(prep.shadow_at(below) < 0.05, "{}", prep.shadow_at(below));
+    let open = prep.smoke_shadow_at(beside);
+    assert!(open > 0.5 && (prep.shadow_at(beside) - open).abs() < 1e-6);
+    let scene = Scene::new(&v, &p);
+    let ground = |x: f32| scene.ground(Vec3::new(x, 0.0, 0.5), 1.0, Vec3::NEG_Y).x;
+    assert!(
+        ground(0.5) < 0.8 * ground(0.15),
+        "{} vs {}",
+        ground(0.5),
+        ground(0.15)
+    );
+    let top = Vec3::new(0.5, 0.72, 0.5);
+    let lit = scene.solid(&prep, top, Vec3::Y);
+    let under = scene.solid(&prep, Vec3::new(0.5, 0.48, 0.5), Vec3::NEG_Y);
+    assert!(lit.x > 2.0 * under.x, "lit {lit} vs unlit {under}");
 }
