@@ -36,14 +36,21 @@ pub(super) const ADDED_IN_4: &[(&str, &str)] = &[
 
 /// Parameters version 5 added (soot, anti-aliasing): their defaults make none and one ray
 /// a pixel, as older files had. It
-/// also added the combustion's `max_temperature` and the converter's `speed`, which
-/// `migrate` sets apart: their defaults cap the heat where older files had none, and
-/// hold the threshold against the speed through the gas where older files took the
-/// speed over the ground.
+/// also added the combustion's `max_temperature`, the converter's `speed` and the
+/// render's `octaves`, which `migrate` sets apart: their defaults cap the heat where
+/// older files had none, hold the threshold against the speed through the gas where
+/// older files took the speed over the ground, and scatter light several times where
+/// older files scattered it once. The fill and point lights are off by default.
 pub(super) const ADDED_IN_5: &[(&str, &str)] = &[
     ("combustion", "soot"),
     ("render", "soot_color"),
     ("render", "samples"),
+    ("render", "fill_direction"),
+    ("render", "fill_intensity"),
+    ("render", "fill_color"),
+    ("render", "point_position"),
+    ("render", "point_intensity"),
+    ("render", "point_color"),
 ];
 
 /// A parameter value as it stands in a file.
@@ -101,6 +108,12 @@ pub(super) fn migrate(fg: &mut FileGraph) {
             n.params
                 .entry("max_temperature".into())
                 .or_insert(ron::Value::Number(1e5.into()));
+        }
+        // it lights smoke with octaves of multiple scattering; older files, once
+        for n in fg.nodes.iter_mut().filter(|n| n.kind == "render") {
+            n.params
+                .entry("octaves".into())
+                .or_insert(ron::Value::Number(1i64.into()));
         }
         // and converts particles by their speed through the gas around them; older
         // files held the threshold against the speed over the ground

@@ -64,11 +64,30 @@ impl Coarse {
             .collect()
     }
 
+    /// exp(−optical depth) toward a point light at `at` from every coarse cell centre.
+    pub(super) fn transmittance_to(&self, at: Vec3) -> Vec<f32> {
+        (0..self.dims.len())
+            .into_par_iter()
+            .map(|c| {
+                let (i, j, k) = self.dims.ijk(c);
+                let p = self.origin + (Vec3::new(i as f32, j as f32, k as f32) + 0.5) * self.cdx;
+                let (l, d) = ((at - p).normalize_or(Vec3::Y), at.distance(p));
+                (-self.optical_depth_within(p, l, d)).exp()
+            })
+            .collect()
+    }
+
     /// Optical depth from `p0` toward the light along `l`: midpoint rule, one-cell steps.
     pub(super) fn optical_depth(&self, p0: Vec3, l: Vec3) -> f32 {
+        self.optical_depth_within(p0, l, f32::INFINITY)
+    }
+
+    /// [`Coarse::optical_depth`] over the first `t_max` metres only.
+    pub(super) fn optical_depth_within(&self, p0: Vec3, l: Vec3, t_max: f32) -> f32 {
         let Some((t0, t1, _)) = self.bounds.and_then(|(lo, hi)| ray_box(p0, l, lo, hi)) else {
             return 0.0;
         };
+        let t1 = t1.min(t_max);
         let f = Field::new(self.dims, &self.data);
         let (mut t, mut tau) = (t0.max(0.0), 0.0);
         while t < t1 && tau < TAU_MAX {
@@ -135,9 +154,61 @@ impl GroundShadow {
     }
 }
 
-pub(super) fn henyey_greenstein(cos: f32) -> f32 {
-    // Normalised to a sphere average of 1, so that g = 0 is the plain isotropic case.
-    let g2 = HG_G * HG_G;
-    let d = (1.0 + g2 - 2.0 * HG_G * cos).max(1e-6);
+/// Henyey–Greenstein of eccentricity `g`, normalised to a sphere average of 1, so that
+/// g = 0 is the plain isotropic case.
+pub(super) fn henyey_greenstein_g(g: f32, cos: f32) -> f32 {
+    let g2 = g * g;
+    let d = (1.0 + g2 - 2.0 * g * cos).max(1e-6);
     (1.0 - g2) / (d * d.sqrt())
+}
+
+/// The most octaves of multiple scattering.
+pub(super) const MAX_OCTAVES: usize = 8;
+/// Per octave: the transmittance's exponent, the light's weight and the phase's
+/// eccentricity are each halved (Wrenninge, Villemin, Hery 2017 use a = b = c ≈ 0.5).
+pub(super) const OCTAVE_FALLOFF: f32 = 0.5;
+
+/// A light's octaves along one view direction: each octave's weight times its phase for
+/// the angle `cos` between the view ray and the light, and its transmittance exponent.
+#[derive(Clone, Copy)]
+pub(super) struct Octaves {
+    pub(super) n: usize,
+    pub(super) weight: [f32; MAX_OCTAVES],
+    pub(super) exponent: [f32; MAX_OCTAVES],
+}
+
+impl Octaves {
+    pub(super) fn new(n: u32, cos: f32) -> Self {
+        let n = (n as usize).clamp(1, MAX_OCTAVES);
+        let (mut weight, mut exponent) = ([0.0; MAX_OCTAVES], [0.0; MAX_OCTAVES]);
+        let mut f = 1.0;
+        for i in 0..n {
+            weight[i] = f * henyey_greenstein_g(HG_G * f, cos);
+            exponent[i] = f;
+            f *= OCTAVE_FALLOFF;
+        }
+        Self {
+            n,
+            weight,
+            exponent,
+        }
+    }
+
+    /// The light scattered toward the eye per unit of the light's radiance and of the
+    /// scattering coefficient, through transmittance `t`: w_0 t + Σ_{i≥1} w_i (t^(a^i) − t).
+    /// Each higher octave adds only the light that reaches deeper than single scattering
+    /// says, so thin smoke (t → 1), where light scatters about once, is lit as before and
+    /// dense smoke gets back some of what its extinction took.
+    #[inline]
+    pub(super) fn through(&self, t: f32) -> f32 {
+        let single = self.weight[0] * t;
+        if self.n == 1 || t <= 0.0 {
+            return single.max(0.0);
+        }
+        let ln = t.ln();
+        single
+            + (1..self.n)
+                .map(|i| self.weight[i] * ((ln * self.exponent[i]).exp() - t).max(0.0))
+                .sum::<f32>()
+    }
 }

@@ -28,6 +28,9 @@ pub(super) struct Prepared<'a> {
     pub(super) shadow: Vec<f32>,
     /// The smoke's alone (a solid's own point takes the solids' share from an exact ray).
     pub(super) smoke_shadow: Vec<f32>,
+    /// Transmittance toward the fill light and the point light, where they are on.
+    pub(super) fill_shadow: Option<Vec<f32>>,
+    pub(super) point_shadow: Option<Vec<f32>>,
     pub(super) ground_shadow: Option<GroundShadow>,
     /// The obstacles' surfaces, where the volume gives them.
     pub(super) surface: Option<Surface<'a>>,
@@ -96,6 +99,8 @@ impl<'a> Prepared<'a> {
             Some(s) => s.shade_coarse(&coarse, &smoke_shadow, light_dir(p)),
             None => smoke_shadow.clone(),
         };
+        let fill_shadow = fill_light(p).map(|(l, _)| coarse.transmittance(l));
+        let point_shadow = point_light(p).map(|(at, _)| coarse.transmittance_to(at));
         let ground_shadow = p
             .ground
             .then(|| GroundShadow::new(&coarse, light_dir(p), vol.ground));
@@ -118,6 +123,8 @@ impl<'a> Prepared<'a> {
             coarse,
             shadow,
             smoke_shadow,
+            fill_shadow,
+            point_shadow,
             ground_shadow: ground_shadow.flatten(),
             surface,
         }
@@ -126,6 +133,18 @@ impl<'a> Prepared<'a> {
     pub(super) fn shadow_at(&self, pt: Vec3) -> f32 {
         let f = Field::new(self.coarse.dims, &self.shadow);
         f.sample((pt - self.origin) / self.coarse.cdx - 0.5)
+    }
+
+    /// Transmittance toward the fill light and the point light at `pt` (1 where off).
+    pub(super) fn fill_shadow_at(&self, pt: Vec3) -> f32 {
+        self.fill_shadow.as_ref().map_or(1.0, |s| {
+            Field::new(self.coarse.dims, s).sample((pt - self.origin) / self.coarse.cdx - 0.5)
+        })
+    }
+    pub(super) fn point_shadow_at(&self, pt: Vec3) -> f32 {
+        self.point_shadow.as_ref().map_or(1.0, |s| {
+            Field::new(self.coarse.dims, s).sample((pt - self.origin) / self.coarse.cdx - 0.5)
+        })
     }
 
     /// The smoke's transmittance toward the light at `pt`, solids left out.
@@ -151,6 +170,10 @@ pub(super) struct Scene<'a> {
     pub(super) light: Vec3,
     pub(super) light_rad: Vec3,
     pub(super) amb_rad: Vec3,
+    /// The fill light (direction toward it, radiance) and the point light (position,
+    /// irradiance at 1 m), where on.
+    pub(super) fill: Option<(Vec3, Vec3)>,
+    pub(super) point: Option<(Vec3, Vec3)>,
     /// Largest side of the domain, metres: sets the checker size and the ground's fade.
     pub(super) size: f32,
     pub(super) vol: Option<Prepared<'a>>,
@@ -165,6 +188,8 @@ impl<'a> Scene<'a> {
             light: light_dir(p),
             light_rad,
             amb_rad: light_rad * p.ambient,
+            fill: fill_light(p),
+            point: point_light(p),
             size: if size.is_finite() && size > 0.0 {
                 size
             } else {
@@ -245,7 +270,10 @@ impl<'a> Scene<'a> {
         let sigma_k = p.density_scale.max(0.0);
         let scatter = p.smoke_color * p.albedo * sigma_k;
         let soot_scatter = p.soot_color * sigma_k;
-        let light = self.light_rad * henyey_greenstein(rd.dot(self.light));
+        let key = Octaves::new(p.octaves, rd.dot(self.light));
+        let fill = self
+            .fill
+            .map(|(l, rad)| (Octaves::new(p.octaves, rd.dot(l)), rad));
         let inv_te = 1.0 / p.emission_temperature.max(1e-6);
         // Sample positions in fine and coarse cell-centre units are linear in t.
         let (g0, gd) = ((ro - v.origin) / v.dx - 0.5, rd / v.dx);
@@ -311,14 +339,25 @@ impl<'a> Scene<'a> {
                 }
                 None => scatter * rho,
             };
-            let source = scattering * (light * lt + self.amb_rad) + emit;
+            let key_light = self.light_rad * key.through(lt);
+            let mut lights = key_light + self.amb_rad;
+            if let Some((o, rad)) = &fill {
+                lights += *rad * o.through(v.fill_shadow_at(ro + rd * ts));
+            }
+            if let Some((at, rad)) = self.point {
+                let q = ro + rd * ts;
+                let d2 = at.distance_squared(q).max(v.dx * v.dx);
+                let o = Octaves::new(p.octaves, rd.dot((at - q) / d2.sqrt()));
+                lights += rad * (o.through(v.point_shadow_at(q)) / d2);
+            }
+            let source = scattering * lights + emit;
             let x = sigma * seg;
             let st = (-x).exp();
             // Exact integral of a constant source over the segment: (1 − e^{−σs}) / σ.
             let w = if x > 1e-5 { (1.0 - st) / sigma } else { seg };
             l += source * (trans * w);
             emission += emit * (trans * w);
-            direct += scattering * light * lt * (trans * w);
+            direct += scattering * key_light * (trans * w);
             let absorbed = trans * (1.0 - st);
             depth_sum += absorbed * ts;
             opacity += absorbed;

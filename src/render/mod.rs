@@ -171,6 +171,24 @@ pub struct RenderParams {
     /// Camera rays a pixel (at least 1), spread over it by a low-discrepancy pattern and
     /// averaged in linear radiance: anti-aliasing.
     pub samples: u32,
+    /// Octaves of attenuated single scattering that stand in for multiple scattering
+    /// (Wrenninge, Villemin, Hery 2017): octave i is lit through the smoke's
+    /// transmittance to the power 0.5^i (light that has scattered on reaches deeper),
+    /// adds 0.5^i of its light and scatters with the phase's eccentricity × 0.5^i. Dense
+    /// smoke glows through at its core instead of going flat and dark. 1: single
+    /// scattering (files before version 5).
+    pub octaves: u32,
+    /// A second directional light (a fill): direction toward it, colour, strength (0:
+    /// off). Shadowed by the smoke like the key light.
+    pub fill_direction: Vec3,
+    pub fill_color: Vec3,
+    pub fill_intensity: f32,
+    /// A point light (a fire's glow on its smoke, a pad light): position, colour and
+    /// intensity, the irradiance at 1 m (falling off as 1/d²; 0: off). Shadowed by the
+    /// smoke.
+    pub point_position: Vec3,
+    pub point_color: Vec3,
+    pub point_intensity: f32,
 }
 
 impl RenderParams {
@@ -236,7 +254,8 @@ pub struct Passes {
     pub rgba: Vec<[f32; 4]>,
     /// Light the gas emits (flame, hot gas) as it reaches the camera.
     pub emission: Vec<Vec3>,
-    /// Key light single-scattered by the gas toward the camera (shadowed).
+    /// Key light scattered by the gas toward the camera (shadowed; its octaves of
+    /// multiple scattering included).
     pub direct: Vec<Vec3>,
     /// Distance along the ray, metres: the opacity-weighted mean depth of the gas, else
     /// the solid's (or with the backdrop the ground's); 1e10 where nothing is hit.
@@ -352,6 +371,20 @@ fn extent(d: Dims, dx: f32) -> Vec3 {
 
 fn light_dir(p: &RenderParams) -> Vec3 {
     p.light_direction.try_normalize().unwrap_or(Vec3::Y)
+}
+
+/// The fill light where it is on: (direction toward it, radiance).
+fn fill_light(p: &RenderParams) -> Option<(Vec3, Vec3)> {
+    let on = p.fill_intensity > 0.0 && p.fill_intensity.is_finite();
+    let l = p.fill_direction.try_normalize().filter(|_| on)?;
+    Some((l, p.fill_color * p.fill_intensity))
+}
+
+/// The point light where it is on: (position, irradiance at 1 m).
+fn point_light(p: &RenderParams) -> Option<(Vec3, Vec3)> {
+    let on = p.point_intensity > 0.0 && p.point_intensity.is_finite();
+    (on && p.point_position.is_finite())
+        .then(|| (p.point_position, p.point_color * p.point_intensity))
 }
 
 /// World bounds of the cells (side `w`) of `d` for which `on` holds, or None.

@@ -178,7 +178,11 @@ impl<'a> Scene<'a> {
             Some(_) => 0.0,
             None => v.shadow_at(pt + n * (0.5 * v.dx)),
         };
-        SOLID_ALBEDO * (self.light_rad * (n.dot(self.light).max(0.0) * lt) + self.amb_rad)
+        let outside = pt + n * (0.5 * v.dx);
+        SOLID_ALBEDO
+            * (self.light_rad * (n.dot(self.light).max(0.0) * lt)
+                + self.amb_rad
+                + self.extra_lights(v, outside, n))
     }
     pub(super) fn ground(&self, pt: Vec3, dist: f32, rd: Vec3) -> Vec3 {
         let tile = 0.25 * self.size;
@@ -195,9 +199,28 @@ impl<'a> Scene<'a> {
         if shadow > 0.0 && surface.is_some_and(|s| !s.lit(pt, self.light)) {
             shadow = 0.0;
         }
-        let irradiance = self.light_rad * (self.light.y.max(0.0) * shadow) + self.amb_rad;
+        let extra = self
+            .vol
+            .as_ref()
+            .map_or(Vec3::ZERO, |v| self.extra_lights(v, pt, Vec3::Y));
+        let irradiance = self.light_rad * (self.light.y.max(0.0) * shadow) + self.amb_rad + extra;
         let lit = self.p.ground_color * (1.0 - dim) * irradiance;
         let fog = dist / (30.0 * self.size);
         lit.lerp(self.background(rd), 1.0 - (-fog * fog).exp())
+    }
+
+    /// The fill and the point light on a surface at `pt` facing `n`, through the smoke
+    /// (the solids' shadows are the key light's only).
+    pub(super) fn extra_lights(&self, v: &Prepared, pt: Vec3, n: Vec3) -> Vec3 {
+        let mut e = Vec3::ZERO;
+        if let Some((l, rad)) = self.fill {
+            e += rad * (n.dot(l).max(0.0) * v.fill_shadow_at(pt));
+        }
+        if let Some((at, rad)) = self.point {
+            let d2 = at.distance_squared(pt).max(v.dx * v.dx);
+            let cos = n.dot((at - pt) / d2.sqrt()).max(0.0);
+            e += rad * (cos * v.point_shadow_at(pt) / d2);
+        }
+        e
     }
 }

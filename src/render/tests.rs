@@ -722,3 +722,92 @@ fn traced_solids_cast_shadows_into_the_gas_and_onto_the_ground() {
     let under = scene.solid(&prep, Vec3::new(0.5, 0.48, 0.5), Vec3::NEG_Y);
     assert!(lit.x > 2.0 * under.x, "lit {lit} vs unlit {under}");
 }
+
+/// Multiple scattering by octaves leaves thin smoke as single scattering lit it (the
+/// extra octaves add only light that reaches deeper than single scattering says) and
+/// gives dense smoke back light that single scattering loses: through a transmittance of
+/// e^-4 four octaves carry more than three times what one does.
+#[test]
+fn octaves_lift_dense_smoke_and_leave_thin_smoke() {
+    let (one, four) = (Octaves::new(1, 0.3), Octaves::new(4, 0.3));
+    assert_eq!(four.through(1.0), one.through(1.0));
+    for t in [0.99f32, 0.5, 0.1, 0.01] {
+        assert!(four.through(t) >= one.through(t), "t {t}");
+    }
+    let deep = (-4.0f32).exp();
+    assert!(four.through(deep) > 3.0 * one.through(deep));
+    assert!((four.through(0.999) / one.through(0.999) - 1.0).abs() < 0.01);
+    // in a picture: a dense blob's lit light grows, a faint one's hardly
+    let n = 24;
+    let direct = |rho: f32, octaves: u32| {
+        let b = blob(n, Vec3::splat(0.5), 0.2, rho, false);
+        let p = RenderParams {
+            octaves,
+            ..small(32, 24, false)
+        };
+        let passes = render_passes(&vol(n, &b), &p, false);
+        passes.direct.iter().map(|c| c.x as f64).sum::<f64>()
+    };
+    let (dense1, dense4) = (direct(2.0, 1), direct(2.0, 4));
+    let (thin1, thin4) = (direct(0.005, 1), direct(0.005, 4));
+    assert!(dense4 > 1.2 * dense1, "dense {dense1} -> {dense4}");
+    assert!(thin4 < 1.02 * thin1, "thin {thin1} -> {thin4}");
+}
+
+/// The fill light lights the smoke and is shadowed by it; the point light's irradiance
+/// falls off as 1/d² on the ground and its light is shadowed by smoke between.
+#[test]
+fn fill_and_point_lights_light_and_are_shadowed() {
+    let n = 24;
+    let b = blob(n, Vec3::splat(0.5), 0.15, 1.0, false);
+    let dark = RenderParams {
+        light_intensity: 0.0,
+        ambient: 0.0,
+        ..small(32, 24, false)
+    };
+    let lit = RenderParams {
+        fill_intensity: 2.0,
+        fill_direction: Vec3::X,
+        ..dark.clone()
+    };
+    let sum = |p: &RenderParams| {
+        render_passes(&vol(n, &b), p, false)
+            .rgba
+            .iter()
+            .map(|c| c[0] as f64)
+            .sum::<f64>()
+    };
+    assert_eq!(sum(&dark), 0.0);
+    assert!(sum(&lit) > 0.0);
+    let prep = Prepared::new(&vol(n, &b), &lit);
+    let (near, far) = (Vec3::new(0.8, 0.5, 0.5), Vec3::new(0.2, 0.5, 0.5));
+    assert!(prep.fill_shadow_at(far) < 0.5 * prep.fill_shadow_at(near));
+    // the point light above an empty box: 1/d² on the ground
+    let empty = vec![0.0; n * n * n];
+    let point = RenderParams {
+        point_intensity: 1.0,
+        point_position: Vec3::new(0.5, 0.8, 0.5),
+        ..dark.clone()
+    };
+    let v = vol(n, &empty);
+    let scene = Scene::new(&v, &point);
+    let prep = Prepared::new(&v, &point);
+    let at = |y: f32| scene.extra_lights(&prep, Vec3::new(0.5, y, 0.5), Vec3::Y).x;
+    assert!(
+        (at(0.4) / at(0.0) - 4.0).abs() < 0.01,
+        "{} {}",
+        at(0.4),
+        at(0.0)
+    );
+    // and smoke between the light and the ground shadows it
+    let scene = Scene::new(&v, &point);
+    let open = scene
+        .extra_lights(&prep, Vec3::new(0.5, 0.0, 0.5), Vec3::Y)
+        .x;
+    let v = vol(n, &b);
+    let (scene, prep) = (Scene::new(&v, &point), Prepared::new(&v, &point));
+    let behind = scene
+        .extra_lights(&prep, Vec3::new(0.5, 0.0, 0.5), Vec3::Y)
+        .x;
+    assert!(behind < 0.5 * open, "{behind} vs {open}");
+}
