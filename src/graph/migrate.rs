@@ -40,7 +40,7 @@ pub(super) const ADDED_IN_4: &[(&str, &str)] = &[
 /// render's `octaves`, which `migrate` sets apart: their defaults cap the heat where
 /// older files had none, hold the threshold against the speed through the gas where
 /// older files took the speed over the ground, and scatter light several times where
-/// older files scattered it once. The fill and point lights are off by default.
+/// older files scattered it once (and `flame_light`: their flame lit nothing). The fill and point lights are off by default.
 pub(super) const ADDED_IN_5: &[(&str, &str)] = &[
     ("combustion", "soot"),
     ("render", "soot_color"),
@@ -114,6 +114,10 @@ pub(super) fn migrate(fg: &mut FileGraph) {
             n.params
                 .entry("octaves".into())
                 .or_insert(ron::Value::Number(1i64.into()));
+            // and its flame lit nothing around it
+            n.params
+                .entry("flame_light".into())
+                .or_insert(ron::Value::Number(0.0.into()));
         }
         // and converts particles by their speed through the gas around them; older
         // files held the threshold against the speed over the ground

@@ -28,9 +28,10 @@ pub(super) struct Prepared<'a> {
     pub(super) shadow: Vec<f32>,
     /// The smoke's alone (a solid's own point takes the solids' share from an exact ray).
     pub(super) smoke_shadow: Vec<f32>,
-    /// Transmittance toward the fill light and the point light, where they are on.
+    /// Transmittance toward the fill light, where it is on.
     pub(super) fill_shadow: Option<Vec<f32>>,
-    pub(super) point_shadow: Option<Vec<f32>>,
+    /// The point lights: the render node's and the flame's own light.
+    pub(super) points: Vec<PointLight>,
     pub(super) ground_shadow: Option<GroundShadow>,
     /// The obstacles' surfaces, where the volume gives them.
     pub(super) surface: Option<Surface<'a>>,
@@ -100,7 +101,16 @@ impl<'a> Prepared<'a> {
             None => smoke_shadow.clone(),
         };
         let fill_shadow = fill_light(p).map(|(l, _)| coarse.transmittance(l));
-        let point_shadow = point_light(p).map(|(at, _)| coarse.transmittance_to(at));
+        let mut points: Vec<PointLight> = point_light(p)
+            .map(|(at, rad)| PointLight::new(&coarse, at, rad, dx * dx))
+            .into_iter()
+            .collect();
+        if let (Some(f), true) = (flame, p.flame_light > 0.0) {
+            points.extend(
+                flame_light(d, dx, origin, f, temperature, &flame_colour, p)
+                    .map(|(at, rad, r2)| PointLight::new(&coarse, at, rad, r2.max(dx * dx))),
+            );
+        }
         let ground_shadow = p
             .ground
             .then(|| GroundShadow::new(&coarse, light_dir(p), vol.ground));
@@ -124,7 +134,7 @@ impl<'a> Prepared<'a> {
             shadow,
             smoke_shadow,
             fill_shadow,
-            point_shadow,
+            points,
             ground_shadow: ground_shadow.flatten(),
             surface,
         }
@@ -135,18 +145,12 @@ impl<'a> Prepared<'a> {
         f.sample((pt - self.origin) / self.coarse.cdx - 0.5)
     }
 
-    /// Transmittance toward the fill light and the point light at `pt` (1 where off).
+    /// Transmittance toward the fill light at `pt` (1 where off).
     pub(super) fn fill_shadow_at(&self, pt: Vec3) -> f32 {
         self.fill_shadow.as_ref().map_or(1.0, |s| {
             Field::new(self.coarse.dims, s).sample((pt - self.origin) / self.coarse.cdx - 0.5)
         })
     }
-    pub(super) fn point_shadow_at(&self, pt: Vec3) -> f32 {
-        self.point_shadow.as_ref().map_or(1.0, |s| {
-            Field::new(self.coarse.dims, s).sample((pt - self.origin) / self.coarse.cdx - 0.5)
-        })
-    }
-
     /// The smoke's transmittance toward the light at `pt`, solids left out.
     pub(super) fn smoke_shadow_at(&self, pt: Vec3) -> f32 {
         let f = Field::new(self.coarse.dims, &self.smoke_shadow);
@@ -170,10 +174,8 @@ pub(super) struct Scene<'a> {
     pub(super) light: Vec3,
     pub(super) light_rad: Vec3,
     pub(super) amb_rad: Vec3,
-    /// The fill light (direction toward it, radiance) and the point light (position,
-    /// irradiance at 1 m), where on.
+    /// The fill light (direction toward it, radiance), where on.
     pub(super) fill: Option<(Vec3, Vec3)>,
-    pub(super) point: Option<(Vec3, Vec3)>,
     /// Largest side of the domain, metres: sets the checker size and the ground's fade.
     pub(super) size: f32,
     pub(super) vol: Option<Prepared<'a>>,
@@ -189,7 +191,6 @@ impl<'a> Scene<'a> {
             light_rad,
             amb_rad: light_rad * p.ambient,
             fill: fill_light(p),
-            point: point_light(p),
             size: if size.is_finite() && size > 0.0 {
                 size
             } else {
@@ -344,11 +345,11 @@ impl<'a> Scene<'a> {
             if let Some((o, rad)) = &fill {
                 lights += *rad * o.through(v.fill_shadow_at(ro + rd * ts));
             }
-            if let Some((at, rad)) = self.point {
+            for pl in &v.points {
                 let q = ro + rd * ts;
-                let d2 = at.distance_squared(q).max(v.dx * v.dx);
-                let o = Octaves::new(p.octaves, rd.dot((at - q) / d2.sqrt()));
-                lights += rad * (o.through(v.point_shadow_at(q)) / d2);
+                let d2 = pl.at.distance_squared(q).max(pl.min_d2);
+                let o = Octaves::new(p.octaves, rd.dot((pl.at - q) / d2.sqrt()));
+                lights += pl.rad * (o.through(pl.shadow_at(&v.coarse, q)) / d2);
             }
             let source = scattering * lights + emit;
             let x = sigma * seg;
@@ -372,4 +373,91 @@ impl<'a> Scene<'a> {
             opacity,
         }
     }
+}
+
+/// A point light: where it is, its irradiance at 1 m, the least squared distance its
+/// 1/d² is taken at (its size), and the transmittance toward it from each coarse cell.
+pub(super) struct PointLight {
+    pub(super) at: Vec3,
+    pub(super) rad: Vec3,
+    pub(super) min_d2: f32,
+    shadow: Vec<f32>,
+}
+
+impl PointLight {
+    fn new(coarse: &Coarse, at: Vec3, rad: Vec3, min_d2: f32) -> Self {
+        Self {
+            at,
+            rad,
+            min_d2,
+            shadow: coarse.transmittance_to(at),
+        }
+    }
+
+    pub(super) fn shadow_at(&self, coarse: &Coarse, pt: Vec3) -> f32 {
+        Field::new(coarse.dims, &self.shadow).sample((pt - coarse.origin) / coarse.cdx - 0.5)
+    }
+}
+
+/// The flame as a light on the gas around it (issue 26: "the fire lights nothing"): one
+/// point light at the luminance-weighted centre of the flame's emission, as strong as
+/// all of it (Σ emitted radiance per metre × cell volume, the radiant intensity of the
+/// whole flame seen from afar) times `flame_light`, and as large as the emission's
+/// spread (its 1/d² is taken no closer than the luminance-weighted RMS radius). A
+/// fireball lights its own smoke and the ground under it; the light is shadowed by the
+/// smoke between. None where nothing glows.
+fn flame_light(
+    d: Dims,
+    dx: f32,
+    origin: Vec3,
+    flame: Field,
+    temperature: Option<Field>,
+    colour: &FlameColour,
+    p: &RenderParams,
+) -> Option<(Vec3, Vec3, f32)> {
+    // (Σ emission, Σ w, Σ w x, Σ w |x|²) over the cells, in f64 and in index order per
+    // slab, then summed in slab order: the same for any thread count
+    let slabs: Vec<(Vec3, f64, [f64; 3], f64)> = (0..d.nz)
+        .into_par_iter()
+        .map(|k| {
+            let mut acc = (Vec3::ZERO, 0.0f64, [0.0f64; 3], 0.0f64);
+            for j in 0..d.ny {
+                for i in 0..d.nx {
+                    let c = d.idx(i, j, k);
+                    let f = flame.data[c];
+                    if f <= 0.0 {
+                        continue;
+                    }
+                    let e = colour.at(f, temperature.map_or(0.0, |t| t.data[c]));
+                    let w = f64::from(luminance(e));
+                    if w <= 0.0 {
+                        continue;
+                    }
+                    let x = origin + (Vec3::new(i as f32, j as f32, k as f32) + 0.5) * dx;
+                    acc.0 += e;
+                    acc.1 += w;
+                    for a in 0..3 {
+                        acc.2[a] += w * f64::from(x[a]);
+                    }
+                    acc.3 += w * f64::from(x.length_squared());
+                }
+            }
+            acc
+        })
+        .collect();
+    let (mut e, mut w, mut wx, mut wx2) = (Vec3::ZERO, 0.0f64, [0.0f64; 3], 0.0f64);
+    for s in &slabs {
+        e += s.0;
+        w += s.1;
+        for (a, b) in wx.iter_mut().zip(s.2) {
+            *a += b;
+        }
+        wx2 += s.3;
+    }
+    if w <= 0.0 {
+        return None;
+    }
+    let c = Vec3::new((wx[0] / w) as f32, (wx[1] / w) as f32, (wx[2] / w) as f32);
+    let r2 = ((wx2 / w) as f32 - c.length_squared()).max(0.0);
+    Some((c, e * (dx * dx * dx * p.flame_light), r2))
 }

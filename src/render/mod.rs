@@ -156,6 +156,10 @@ pub struct RenderParams {
     pub flame_intensity: f32,
     /// Flame brightness in stops (×2^flame_exposure).
     pub flame_exposure: f32,
+    /// How strongly the flame lights the gas, solids and ground around it: a point
+    /// light at the flame's centre carrying this times all the flame emits (0: the
+    /// flame lights nothing, as in files before version 5).
+    pub flame_light: f32,
     /// Draw a ground plane at y = origin.y that receives the volume's shadow.
     pub ground: bool,
     /// Diffuse albedo of the ground (alternate checker tiles are 18% darker).

@@ -209,17 +209,17 @@ impl<'a> Scene<'a> {
         lit.lerp(self.background(rd), 1.0 - (-fog * fog).exp())
     }
 
-    /// The fill and the point light on a surface at `pt` facing `n`, through the smoke
+    /// The fill and the point lights on a surface at `pt` facing `n`, through the smoke
     /// (the solids' shadows are the key light's only).
     pub(super) fn extra_lights(&self, v: &Prepared, pt: Vec3, n: Vec3) -> Vec3 {
         let mut e = Vec3::ZERO;
         if let Some((l, rad)) = self.fill {
             e += rad * (n.dot(l).max(0.0) * v.fill_shadow_at(pt));
         }
-        if let Some((at, rad)) = self.point {
-            let d2 = at.distance_squared(pt).max(v.dx * v.dx);
-            let cos = n.dot((at - pt) / d2.sqrt()).max(0.0);
-            e += rad * (cos * v.point_shadow_at(pt) / d2);
+        for pl in &v.points {
+            let d2 = pl.at.distance_squared(pt).max(pl.min_d2);
+            let cos = n.dot((pl.at - pt) / d2.sqrt()).max(0.0);
+            e += pl.rad * (cos * pl.shadow_at(&v.coarse, pt) / d2);
         }
         e
     }

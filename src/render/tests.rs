@@ -811,3 +811,47 @@ fn fill_and_point_lights_light_and_are_shadowed() {
         .x;
     assert!(behind < 0.5 * open, "{behind} vs {open}");
 }
+
+/// The flame lights what is around it: a point light at the luminance-weighted centre of
+/// its emission carrying all it emits; smoke beside a flame is brighter with
+/// `flame_light` on than off, and the light's centre is the flame blob's.
+#[test]
+fn the_flame_lights_the_smoke_around_it() {
+    let n = 24;
+    let c = Vec3::new(0.35, 0.5, 0.5);
+    let flame = blob(n, c, 0.06, 1.0, false);
+    let hot = vec![1700.0; n * n * n];
+    let smoke = blob(n, Vec3::new(0.7, 0.5, 0.5), 0.08, 0.5, false);
+    let v = Volume {
+        channels: shaded(&[(Channel::Flame, &flame), (Channel::Temperature, &hot)]),
+        ..vol(n, &smoke)
+    };
+    let p = |flame_light: f32| RenderParams {
+        flame_light,
+        light_intensity: 0.0,
+        ambient: 0.0,
+        ..small(32, 24, false)
+    };
+    let prep = Prepared::new(&v, &p(1.0));
+    assert_eq!(prep.points.len(), 1);
+    assert!(prep.points[0].at.distance(c) < 1e-3, "{}", prep.points[0].at);
+    assert!(Prepared::new(&v, &p(0.0)).points.is_empty());
+    // the smoke blob's side of the picture, without the flame's own glow: the scattered
+    // light of the smoke alone
+    let lit = |fl: f32| {
+        let ps = render_passes(&v, &p(fl), false);
+        let (w, h) = (32usize, 24usize);
+        let mut s = 0.0f64;
+        for y in 0..h {
+            for x in 0..w {
+                let e = ps.emission[y * w + x];
+                let c = ps.rgba[y * w + x];
+                s += f64::from(c[0] - e.x);
+            }
+        }
+        s
+    };
+    let (off, on) = (lit(0.0), lit(1.0));
+    assert!(off.abs() < 1e-6, "{off}");
+    assert!(on > 1e-3, "{on}");
+}
