@@ -35,7 +35,7 @@ params! {
         emission_temperature: f32 = f(20.0, 1e-3, 1e5, "K", LIVE, "temperature drawn as the hottest colour"),
         flame_intensity: f32 = f(50.0, 0.0, 1e6, "1/m per flame", LIVE, "luminance per metre per unit of flame of gas at 2,000 K; gas at another temperature (300 K + the temperature above ambient) glows in its blackbody colour, brighter or dimmer by Planck's law (1,500 K: 1/60; 1,000 K: 6e-6; 2,500 K: 12×)"),
         flame_exposure: f32 = f(0.0, -20.0, 20.0, "stops", LIVE, "flame brightness in stops (×2^exposure)"),
-        flame_light: f32 = f(1.0, 0.0, 100.0, "", LIVE, "how strongly the flame lights the smoke, solids and ground around it (a point light at its centre carrying this times what it emits; 0: off)"),
+        flame_light: f32 = f(0.25, 0.0, 100.0, "", LIVE, "how strongly the flame lights the smoke, solids and ground around it (a point light at its centre carrying this times what it emits: 1 overstates the light next to the flame, 0.25 matches Cycles' render of the explosion by eye; 0: off)"),
         ground: bool = b(true, LIVE, "draw a ground plane at the domain floor"),
         ground_color: Vec3 = v3([0.2, 0.19, 0.17], 0.0, 10.0, "", LIVE, "ground colour"),
         background_top: Vec3 = v3([0.15, 0.3, 0.65], 0.0, 10.0, "", LIVE, "backdrop colour at the top"),

@@ -834,7 +834,11 @@ fn the_flame_lights_the_smoke_around_it() {
     };
     let prep = Prepared::new(&v, &p(1.0));
     assert_eq!(prep.points.len(), 1);
-    assert!(prep.points[0].at.distance(c) < 1e-3, "{}", prep.points[0].at);
+    assert!(
+        prep.points[0].at.distance(c) < 1e-3,
+        "{}",
+        prep.points[0].at
+    );
     assert!(Prepared::new(&v, &p(0.0)).points.is_empty());
     // the smoke blob's side of the picture, without the flame's own glow: the scattered
     // light of the smoke alone
