@@ -187,17 +187,20 @@ fn a_window_as_large_as_the_box_gives_the_dense_bits() {
 }
 
 /// The Jet on a sparse grid against the dense one, at its full 128³ for 30 frames.
-/// Measured (session 9, largest over the frames): smoke total 5.8e-3 apart, upward
-/// momentum 21 % (the dense box's still air takes part in the projection and carries
+/// Measured (session 15, largest over the frames): smoke total 6.9e-3 apart, upward
+/// momentum 19.6 % (the dense box's still air takes part in the projection and carries
 /// some of the jet's push back down; the window's open sides, 8–16 cells beyond the gas,
 /// are at ambient pressure instead), and at frame 30 the density's L1 difference is
-/// 7.7 % of its norm (the plume's eddies drift apart; the frame-40 pictures are 60.7 dB
-/// PSNR apart). Tolerances: about twice those.
+/// 18.3 % of its norm (the plume's eddies drift apart; 7.7 % in session 9, before the
+/// converter held its threshold against the speed through the gas, which hands more of
+/// the column to the grid) and the graph's 480×270 pictures are 56.0 dB PSNR apart.
+/// Tolerances: about twice those (for the L1 difference 0.3; the PSNR above 40 dB).
 #[test]
 fn the_sparse_jet_matches_the_dense_one() {
     const SMOKE: f64 = 1.2e-2;
     const MOMENTUM: f64 = 0.4;
-    const DENSITY: f64 = 0.2;
+    const DENSITY: f64 = 0.3;
+    const PSNR_DB: f64 = 40.0;
     let (mut dense, mut sparse) = (jet(false, 1.0), jet(true, 1.0));
     let rel = |x: f64, y: f64| (x - y).abs() / x.abs().max(1e-30);
     let (mut smoke, mut momentum) = (0.0f64, 0.0f64);
@@ -220,6 +223,18 @@ fn the_sparse_jet_matches_the_dense_one() {
     let norm: f64 = x.iter().map(|a| a.abs() as f64).sum();
     eprintln!("L1 {:e}", diff / norm);
     assert!(diff / norm < DENSITY, "L1 difference {}", diff / norm);
+    // the frame-30 pictures as the graph's render node draws them (480×270)
+    let out = &dense.schedule.images[0];
+    let (a, b) = (dense.render(out).into_raw(), sparse.render(out).into_raw());
+    let mse = a
+        .iter()
+        .zip(&b)
+        .map(|(&p, &q)| (f64::from(p) - f64::from(q)).powi(2))
+        .sum::<f64>()
+        / a.len() as f64;
+    let psnr = 10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10();
+    eprintln!("PSNR {psnr:.1} dB");
+    assert!(psnr > PSNR_DB, "the pictures are {psnr:.1} dB PSNR apart");
 }
 
 /// The shipped plume, explosion and missile scenes against their dense runs at half
