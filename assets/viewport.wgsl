@@ -1,12 +1,13 @@
 // gasfx viewport: ray-marches the merged density of one frame (and, optionally, the
 // solid cells) inside the domain box, with Beer–Lambert absorption, a short shadow ray
-// toward the light and the render node's colours. Drawn as one full-rect triangle inside
+// toward the light (lit through octaves of multiple scattering, as the CPU renderer) and
+// the render node's colours. Drawn as one full-rect triangle inside
 // the egui paint callback's viewport.
 
 struct Uniforms {
     inv_view_proj: mat4x4<f32>,
     camera: vec4<f32>,        // xyz: eye position, w: 1 to encode sRGB here (linear target)
-    box_min: vec4<f32>,       // xyz: domain corner
+    box_min: vec4<f32>,       // xyz: domain corner, w: octaves of multiple scattering
     box_max: vec4<f32>,       // xyz: opposite corner
     dims: vec4<f32>,          // xyz: cells, w: march step in cells
     shading: vec4<f32>,       // x: density scale (1/m), y: show solids, z: light intensity, w: ambient
@@ -122,6 +123,24 @@ fn shadow(p: vec3<f32>, dx: f32) -> f32 {
     return exp(-tau);
 }
 
+// Octaves of multiple scattering through transmittance t, as the CPU renderer's
+// `Octaves::through` (octave i adds 0.5^i of the light that reaches deeper than single
+// scattering, t^(0.5^i) − t) with the phase left out: the viewport scatters isotropically.
+fn through(t: f32) -> f32 {
+    let n = i32(u.box_min.w);
+    if n <= 1 || t <= 0.0 {
+        return max(t, 0.0);
+    }
+    let ln_t = log(t);
+    var l = t;
+    var f = 0.5;
+    for (var i = 1; i < n; i = i + 1) {
+        l = l + f * max(exp(ln_t * f) - t, 0.0);
+        f = f * 0.5;
+    }
+    return l;
+}
+
 @fragment
 fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let ndc = vec2<f32>(
@@ -169,7 +188,7 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
         }
         if sigma > 1e-4 {
             let a = 1.0 - exp(-sigma * ds);
-            let sun = lit * shadow(p, dx);
+            let sun = lit * through(shadow(p, dx));
             let amb = vec3<f32>(u.shading.w);
             // smoke and soot mix per voxel, each with its own albedo (as the CPU renderer)
             let smoke = u.smoke_color.rgb * (sun * albedo + amb);

@@ -423,6 +423,44 @@ fn the_gpu_viewport_draws_soot_with_its_own_colour() {
     );
 }
 
+/// The viewport lights dense smoke through octaves of multiple scattering as the CPU
+/// renderer does: with four octaves no pixel of the explosion's cloud is darker than with
+/// one, and its shadowed parts are brighter.
+#[test]
+fn the_gpu_viewport_scatters_light_by_octaves() {
+    if !gpu_available() {
+        return;
+    }
+    let picture = |octaves: i64| {
+        let mut doc = Document::open(Path::new("graphs/explosion.ron")).unwrap();
+        let r = doc.graph.node_mut("render").unwrap();
+        r.set("octaves", graph::ParamValue::Int(octaves)).unwrap();
+        r.set("soot_color", graph::ParamValue::Vec3([0.9; 3]))
+            .unwrap();
+        r.set("flame_intensity", graph::ParamValue::Float(0.0))
+            .unwrap();
+        let mut h = wgpu_app(doc, 0.25);
+        step_to(&mut h, 8);
+        h.run();
+        let img = h.render().expect("wgpu renders the window");
+        image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image()
+    };
+    let (one, four) = (picture(1), picture(4));
+    let (mut darker, mut brighter) = (0, 0);
+    for (a, b) in one.pixels().zip(four.pixels()) {
+        let (a, b) = (
+            a.0[..3].iter().map(|&c| c as i32).sum::<i32>(),
+            b.0[..3].iter().map(|&c| c as i32).sum::<i32>(),
+        );
+        darker += usize::from(b < a - 3);
+        brighter += usize::from(b > a + 3);
+    }
+    assert!(
+        darker == 0 && brighter > 200,
+        "{darker} pixels darker, {brighter} brighter"
+    );
+}
+
 /// Where the system's file dialog cannot open (no xdg-desktop-portal), the app asks for
 /// the path itself: the prompt takes a typed path and Enter saves the graph there, and
 /// Cancel closes it without doing anything.

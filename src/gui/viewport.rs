@@ -654,7 +654,7 @@ impl Viewport {
             let u = Uniforms {
                 inv_view_proj: vp.inverse().to_cols_array_2d(),
                 camera: v4(self.camera.eye(), f32::from(info.encode_srgb)),
-                box_min: v4(bmin, 0.0),
+                box_min: v4(bmin, look.octaves.clamp(1, 8) as f32),
                 box_max: v4(bmax, 0.0),
                 dims: [
                     frame.dims.nx as f32,
