@@ -11,13 +11,14 @@ use exr::prelude::*;
 use std::collections::HashMap;
 use std::path::Path;
 
-/// Runs the explosion at quarter scale to frame 4, its image output set to `format`.
+/// Runs the explosion at half scale to frame 4, its image output set to `format` (at a
+/// quarter its fireball is a few cells wide and shows no flame).
 fn frame(out: &Path, set: &[&str]) {
     let mut a = vec![
         "run".to_string(),
         graph("explosion"),
         "--scale".into(),
-        "0.25".into(),
+        "0.5".into(),
         "--frames".into(),
         "1-4".into(),
         "--quiet".into(),

@@ -371,7 +371,7 @@ fn the_gpu_viewport_shows_the_flame() {
             .unwrap()
             .set("flame_intensity", graph::ParamValue::Float(intensity))
             .unwrap();
-        let mut h = wgpu_app(doc, 0.25);
+        let mut h = wgpu_app(doc, 0.5);
         assert!(h.state().viewport.gpu.is_some());
         step_to(&mut h, 3);
         h.run();
@@ -391,6 +391,16 @@ fn the_gpu_viewport_shows_the_flame() {
     );
 }
 
+/// How many pixels of `a` are darker and how many brighter than `b`'s, by more than 3
+/// levels of their summed RGB (the pictures are the same size).
+fn darker_and_brighter(a: &image::RgbaImage, b: &image::RgbaImage) -> (usize, usize) {
+    let sum = |p: &image::Rgba<u8>| p.0[..3].iter().map(|&c| c as i32).sum::<i32>();
+    a.pixels().zip(b.pixels()).fold((0, 0), |(d, br), (p, q)| {
+        let (x, y) = (sum(p), sum(q));
+        (d + usize::from(x < y - 3), br + usize::from(x > y + 3))
+    })
+}
+
 /// The GPU viewport draws the explosion's soot with its own albedo, mixed per voxel with
 /// the smoke (as the CPU renderer): the same frame is darker with the graph's dark
 /// soot_color than with a white one, and the cloud is there either way (soot absorbs as
@@ -400,26 +410,25 @@ fn the_gpu_viewport_draws_soot_with_its_own_colour() {
     if !gpu_available() {
         return;
     }
-    let brightness = |soot: f64| {
+    let picture = |soot: f64| {
         let mut doc = Document::open(Path::new("graphs/explosion.ron")).unwrap();
         let r = doc.graph.node_mut("render").unwrap();
         r.set("soot_color", graph::ParamValue::Vec3([soot; 3]))
             .unwrap();
         r.set("flame_intensity", graph::ParamValue::Float(0.0))
             .unwrap();
-        let mut h = wgpu_app(doc, 0.25);
+        let mut h = wgpu_app(doc, 0.5);
         step_to(&mut h, 8);
         h.run();
         let img = h.render().expect("wgpu renders the window");
-        let view = image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image();
-        view.pixels()
-            .map(|p| p.0[..3].iter().map(|&c| c as i64).sum::<i64>())
-            .sum::<i64>()
+        image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image()
     };
-    let (dark, white) = (brightness(0.05), brightness(0.9));
+    let (dark, white) = (picture(0.05), picture(0.9));
+    // pixel by pixel: the cloud is darker with dark soot, and nothing is brighter
+    let (darker, brighter) = darker_and_brighter(&dark, &white);
     assert!(
-        (dark as f64) < 0.97 * white as f64,
-        "brightness {dark} with dark soot, {white} with white"
+        brighter == 0 && darker > 500,
+        "with dark soot {darker} pixels darker, {brighter} brighter than with white"
     );
 }
 
@@ -439,22 +448,14 @@ fn the_gpu_viewport_scatters_light_by_octaves() {
             .unwrap();
         r.set("flame_intensity", graph::ParamValue::Float(0.0))
             .unwrap();
-        let mut h = wgpu_app(doc, 0.25);
+        let mut h = wgpu_app(doc, 0.5);
         step_to(&mut h, 8);
         h.run();
         let img = h.render().expect("wgpu renders the window");
         image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image()
     };
     let (one, four) = (picture(1), picture(4));
-    let (mut darker, mut brighter) = (0, 0);
-    for (a, b) in one.pixels().zip(four.pixels()) {
-        let (a, b) = (
-            a.0[..3].iter().map(|&c| c as i32).sum::<i32>(),
-            b.0[..3].iter().map(|&c| c as i32).sum::<i32>(),
-        );
-        darker += usize::from(b < a - 3);
-        brighter += usize::from(b > a + 3);
-    }
+    let (darker, brighter) = darker_and_brighter(&four, &one);
     assert!(
         darker == 0 && brighter > 200,
         "{darker} pixels darker, {brighter} brighter"

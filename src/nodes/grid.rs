@@ -104,6 +104,7 @@ impl Params {
         let scaled = res.map(|r| ((r as f32 * scale).round() as usize).max(4));
         let dx = self.dx * res[0] as f32 / scaled[0] as f32;
         let mut p = GridParams::new(Dims::new(scaled[0], scaled[1], scaled[2]), dx);
+        p.deposit = (self.dx / dx).powi(3);
         p.origin = self.origin;
         p.dt = self.dt;
         p.buoyancy_smoke = self.buoyancy_smoke;

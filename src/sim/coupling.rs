@@ -339,15 +339,17 @@ pub fn convert_particle(
     for t in scratch.iter() {
         let c = t.cell;
         let mj = t.mass;
+        // what the particle leaves per unit volume (eqs 14 and the carried channels)
+        let left = mj * gp.deposit;
         let uj = cell_velocity(grid, c);
         let du = (vi - uj) * (mj / (cell_mass + mj)); // eq 12
         grid.effective_pressure[c] += cp.beta * mj; // eq 13
-        grid.scalars[Channel::Smoke][c] += cp.alpha * mj; // eq 14
+        grid.scalars[Channel::Smoke][c] += cp.alpha * left; // eq 14
         let t = &mut grid.scalars[Channel::Temperature][c];
         *t += mj * (ti - *t) / (cell_mass + mj); // eq 15
         // the carried channels go as smoke does (eq 14 with the particle's own values)
         for (spec, values) in ps.carried.iter() {
-            grid.scalars[spec.channel][c] += values[i] * mj;
+            grid.scalars[spec.channel][c] += values[i] * left;
         }
         let (ci, cj, ck) = grid.dims.ijk(c);
         push_cell_impulse(
@@ -364,7 +366,8 @@ pub fn convert_particle(
     apply(grid, &impulses);
 }
 
-/// Splats the smoke of the particles still alive (α m each) into `out.density` (zeroed by
+/// Splats the smoke of the particles still alive (α m each, per unit volume as
+/// [`GridParams::deposit`] says) into `out.density` (zeroed by
 /// `Merged::reset`; `GridState::merge_splat` then adds the grid's smoke to it),
 /// with normalised Gaussian weights over 1.5 times each particle's own radius (the paper
 /// gives no kernel; at the bare radius isolated fast particles render as specks), and
@@ -433,10 +436,11 @@ pub fn splat_render_density(
                     let b = list.partition_point(|t| t.cell < hi);
                     for t in &list[a..b] {
                         let c = t.cell - lo;
-                        slab[c] += alpha * t.mass;
-                        heat[c] += alpha * t.mass * t_i;
+                        let left = t.mass * gp.deposit;
+                        slab[c] += alpha * left;
+                        heat[c] += alpha * left * t_i;
                         for (f, &ch) in own.iter_mut().zip(&carried) {
-                            f[c] += ps.carried[ch][i] * t.mass;
+                            f[c] += ps.carried[ch][i] * left;
                         }
                     }
                 }

@@ -51,6 +51,13 @@ pub struct GridParams {
     /// Simulate only a window of the box that follows the gas (`sim::window`); None:
     /// the whole box.
     pub sparse: Option<Sparse>,
+    /// What a particle leaves in a cell (smoke α m_j, the channels it carries, in the
+    /// conversion and the render splat) is multiplied by this: the graph's cell volume
+    /// over this grid's, (dx_graph / dx)³. A `--scale 0.5` proxy's cells hold 8× the
+    /// volume, so the same particle leaves an eighth of the density in each and the
+    /// proxy holds as much smoke per cubic metre as the full resolution: it renders as
+    /// opaque and, where the fuel burns, as bright (1 at the graph's own resolution).
+    pub deposit: f32,
 }
 
 /// How fuel burns, on the grid and on the particles: where the temperature is at or above
@@ -145,6 +152,7 @@ impl GridParams {
             boundary,
             combustion: None,
             sparse: None,
+            deposit: 1.0,
         }
     }
     pub fn open_sides(&self) -> [bool; 6] {
