@@ -277,7 +277,10 @@ fn axis_spread(exec: &Executor, origin: Vec3, dir: Vec3, (s0, s1): (f32, f32)) -
 
 /// Runs the four scenes and measures the table.
 pub fn measure(o: &FidelityOptions) -> anyhow::Result<Fidelity> {
-    anyhow::ensure!(o.frames >= 40, "the fidelity runs need at least 40 frames");
+    anyhow::ensure!(
+        o.frames >= 40,
+        "the fidelity runs need --frames 40 or more (90 gives the table's frames 61-90)"
+    );
     let mut jet_spread = Vec::new();
     let jet = run(o, "jet", o.frames, |f, _, exec| {
         if f == 25 || f == 40 {

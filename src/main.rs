@@ -601,9 +601,6 @@ fn bench(a: BenchArgs) -> Result<()> {
     }
     let pool = thread_pool(threads)?;
     if fidelity {
-        if frames < 40 {
-            bail!("--fidelity needs --frames 40 or more (90 gives the table's frames 61-90)");
-        }
         let o = gasfx::fidelity::FidelityOptions {
             graphs_dir: &graphs,
             scale,

@@ -364,24 +364,16 @@ fn the_gpu_viewport_shows_the_flame() {
     if !gpu_available() {
         return;
     }
+    // warmth of the 3D view: how much redder than blue it is (smoke is grey, the sky
+    // blue)
     let warmth = |intensity: f64| {
-        let mut doc = Document::open(Path::new("graphs/explosion.ron")).unwrap();
-        doc.graph
-            .node_mut("render")
-            .unwrap()
-            .set("flame_intensity", graph::ParamValue::Float(intensity))
-            .unwrap();
-        let mut h = wgpu_app(doc, 0.5);
-        assert!(h.state().viewport.gpu.is_some());
-        step_to(&mut h, 3);
-        h.run();
-        let img = h.render().expect("wgpu renders the window");
-        // warmth of the 3D view (the top left of the 1280x800 window): how much redder
-        // than blue it is (smoke is grey, the sky blue)
-        let view = image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image();
-        view.pixels()
-            .map(|p| (p.0[0] as i64 - p.0[2] as i64).max(0))
-            .sum::<i64>()
+        explosion_view(
+            &[("flame_intensity", graph::ParamValue::Float(intensity))],
+            3,
+        )
+        .pixels()
+        .map(|p| (p.0[0] as i64 - p.0[2] as i64).max(0))
+        .sum::<i64>()
     };
     // the graph's own flame_intensity (luminance per metre at 2,000 K)
     let (lit, dark) = (warmth(600.0), warmth(0.0));
@@ -389,6 +381,22 @@ fn the_gpu_viewport_shows_the_flame() {
         lit > 2 * dark,
         "warmth {lit} with the flame, {dark} without"
     );
+}
+
+/// The GPU viewport's 3D view (the top left of the 1280×800 window) of the explosion at
+/// half scale, frame `frame`, with the render node's `set` parameters.
+fn explosion_view(set: &[(&str, graph::ParamValue)], frame: i64) -> image::RgbaImage {
+    let mut doc = Document::open(Path::new("graphs/explosion.ron")).unwrap();
+    let r = doc.graph.node_mut("render").unwrap();
+    for (name, value) in set {
+        r.set(name, value.clone()).unwrap();
+    }
+    let mut h = wgpu_app(doc, 0.5);
+    assert!(h.state().viewport.gpu.is_some());
+    step_to(&mut h, frame);
+    h.run();
+    let img = h.render().expect("wgpu renders the window");
+    image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image()
 }
 
 /// How many pixels of `a` are darker and how many brighter than `b`'s, by more than 3
@@ -411,17 +419,13 @@ fn the_gpu_viewport_draws_soot_with_its_own_colour() {
         return;
     }
     let picture = |soot: f64| {
-        let mut doc = Document::open(Path::new("graphs/explosion.ron")).unwrap();
-        let r = doc.graph.node_mut("render").unwrap();
-        r.set("soot_color", graph::ParamValue::Vec3([soot; 3]))
-            .unwrap();
-        r.set("flame_intensity", graph::ParamValue::Float(0.0))
-            .unwrap();
-        let mut h = wgpu_app(doc, 0.5);
-        step_to(&mut h, 8);
-        h.run();
-        let img = h.render().expect("wgpu renders the window");
-        image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image()
+        explosion_view(
+            &[
+                ("soot_color", graph::ParamValue::Vec3([soot; 3])),
+                ("flame_intensity", graph::ParamValue::Float(0.0)),
+            ],
+            8,
+        )
     };
     let (dark, white) = (picture(0.05), picture(0.9));
     // pixel by pixel: the cloud is darker with dark soot, and nothing is brighter
@@ -441,18 +445,14 @@ fn the_gpu_viewport_scatters_light_by_octaves() {
         return;
     }
     let picture = |octaves: i64| {
-        let mut doc = Document::open(Path::new("graphs/explosion.ron")).unwrap();
-        let r = doc.graph.node_mut("render").unwrap();
-        r.set("octaves", graph::ParamValue::Int(octaves)).unwrap();
-        r.set("soot_color", graph::ParamValue::Vec3([0.9; 3]))
-            .unwrap();
-        r.set("flame_intensity", graph::ParamValue::Float(0.0))
-            .unwrap();
-        let mut h = wgpu_app(doc, 0.5);
-        step_to(&mut h, 8);
-        h.run();
-        let img = h.render().expect("wgpu renders the window");
-        image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image()
+        explosion_view(
+            &[
+                ("octaves", graph::ParamValue::Int(octaves)),
+                ("soot_color", graph::ParamValue::Vec3([0.9; 3])),
+                ("flame_intensity", graph::ParamValue::Float(0.0)),
+            ],
+            8,
+        )
     };
     let (one, four) = (picture(1), picture(4));
     let (darker, brighter) = darker_and_brighter(&four, &one);

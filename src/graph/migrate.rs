@@ -102,29 +102,23 @@ pub(super) fn migrate(fg: &mut FileGraph) {
         }
     }
     if fg.version < 5 {
-        // version 5 caps burning at the flame temperature; older files heated without
-        // bound, which the top of the range (1e5 K) keeps
-        for n in fg.nodes.iter_mut().filter(|n| n.kind == "combustion") {
-            n.params
-                .entry("max_temperature".into())
-                .or_insert(ron::Value::Number(1e5.into()));
-        }
-        // it lights smoke with octaves of multiple scattering; older files, once
-        for n in fg.nodes.iter_mut().filter(|n| n.kind == "render") {
-            n.params
-                .entry("octaves".into())
-                .or_insert(ron::Value::Number(1i64.into()));
-            // and its flame lit nothing around it
-            n.params
-                .entry("flame_light".into())
-                .or_insert(ron::Value::Number(0.0.into()));
-        }
-        // and converts particles by their speed through the gas around them; older
-        // files held the threshold against the speed over the ground
-        for n in fg.nodes.iter_mut().filter(|n| n.kind == "converter") {
-            n.params
-                .entry("speed".into())
-                .or_insert(ron::Value::String("absolute".into()));
+        // what older files meant where version 5's defaults differ: burning heated
+        // without bound (the top of the range, 1e5 K, keeps it), light scattered once,
+        // the flame lit nothing around it, and the converter held its threshold against
+        // the speed over the ground
+        let num = |x: f64| ron::Value::Number(x.into());
+        let kept = [
+            ("combustion", "max_temperature", num(1e5)),
+            ("render", "octaves", ron::Value::Number(1i64.into())),
+            ("render", "flame_light", num(0.0)),
+            ("converter", "speed", ron::Value::String("absolute".into())),
+        ];
+        for n in fg.nodes.iter_mut() {
+            for (_, name, value) in kept.iter().filter(|(k, ..)| *k == n.kind) {
+                n.params
+                    .entry(name.to_string())
+                    .or_insert_with(|| value.clone());
+            }
         }
     }
     if fg.version < 3 {

@@ -64,6 +64,12 @@ impl Coarse {
             .collect()
     }
 
+    /// Trilinear lookup at world point `pt` of `values`, one per coarse cell (a shadow
+    /// volume of this grid).
+    pub(super) fn sample(&self, values: &[f32], pt: Vec3) -> f32 {
+        Field::new(self.dims, values).sample((pt - self.origin) / self.cdx - 0.5)
+    }
+
     /// exp(−optical depth) toward a point light at `at` from every coarse cell centre.
     pub(super) fn transmittance_to(&self, at: Vec3) -> Vec<f32> {
         (0..self.dims.len())

@@ -26,8 +26,9 @@ pub(super) struct Prepared<'a> {
     /// Transmittance toward the light from each coarse cell: the smoke's, times whether
     /// the traced solids let the light through.
     pub(super) shadow: Vec<f32>,
-    /// The smoke's alone (a solid's own point takes the solids' share from an exact ray).
-    pub(super) smoke_shadow: Vec<f32>,
+    /// The smoke's alone where there are traced solids (a solid's own point takes the
+    /// solids' share from an exact ray); None: `shadow` is the smoke's.
+    pub(super) smoke_shadow: Option<Vec<f32>>,
     /// Transmittance toward the fill light, where it is on.
     pub(super) fill_shadow: Option<Vec<f32>>,
     /// The point lights: the render node's and the flame's own light.
@@ -92,13 +93,13 @@ impl<'a> Prepared<'a> {
         let solid_bounds = solid.and_then(|s| bounds(d, dx, origin, |c| s[c] != 0));
         let div = 2usize.max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SHADOW_RES));
         let coarse = Coarse::new(vol, p, div);
-        let smoke_shadow = coarse.transmittance(light_dir(p));
+        let smoke = coarse.transmittance(light_dir(p));
         let surface = vol
             .surface
             .and_then(|s| Surface::new(s, origin, origin + extent(d, dx), dx));
-        let shadow = match &surface {
-            Some(s) => s.shade_coarse(&coarse, &smoke_shadow, light_dir(p)),
-            None => smoke_shadow.clone(),
+        let (shadow, smoke_shadow) = match &surface {
+            Some(s) => (s.shade_coarse(&coarse, &smoke, light_dir(p)), Some(smoke)),
+            None => (smoke, None),
         };
         let fill_shadow = fill_light(p).map(|(l, _)| coarse.transmittance(l));
         let mut points: Vec<PointLight> = point_light(p)
@@ -141,20 +142,20 @@ impl<'a> Prepared<'a> {
     }
 
     pub(super) fn shadow_at(&self, pt: Vec3) -> f32 {
-        let f = Field::new(self.coarse.dims, &self.shadow);
-        f.sample((pt - self.origin) / self.coarse.cdx - 0.5)
+        self.coarse.sample(&self.shadow, pt)
     }
 
     /// Transmittance toward the fill light at `pt` (1 where off).
     pub(super) fn fill_shadow_at(&self, pt: Vec3) -> f32 {
-        self.fill_shadow.as_ref().map_or(1.0, |s| {
-            Field::new(self.coarse.dims, s).sample((pt - self.origin) / self.coarse.cdx - 0.5)
-        })
+        self.fill_shadow
+            .as_ref()
+            .map_or(1.0, |s| self.coarse.sample(s, pt))
     }
+
     /// The smoke's transmittance toward the light at `pt`, solids left out.
     pub(super) fn smoke_shadow_at(&self, pt: Vec3) -> f32 {
-        let f = Field::new(self.coarse.dims, &self.smoke_shadow);
-        f.sample((pt - self.origin) / self.coarse.cdx - 0.5)
+        self.coarse
+            .sample(self.smoke_shadow.as_ref().unwrap_or(&self.shadow), pt)
     }
 }
 
@@ -342,11 +343,11 @@ impl<'a> Scene<'a> {
             };
             let key_light = self.light_rad * key.through(lt);
             let mut lights = key_light + self.amb_rad;
+            let q = ro + rd * ts;
             if let Some((o, rad)) = &fill {
-                lights += *rad * o.through(v.fill_shadow_at(ro + rd * ts));
+                lights += *rad * o.through(v.fill_shadow_at(q));
             }
             for pl in &v.points {
-                let q = ro + rd * ts;
                 let d2 = pl.at.distance_squared(q).max(pl.min_d2);
                 let o = Octaves::new(p.octaves, rd.dot((pl.at - q) / d2.sqrt()));
                 lights += pl.rad * (o.through(pl.shadow_at(&v.coarse, q)) / d2);
@@ -395,7 +396,7 @@ impl PointLight {
     }
 
     pub(super) fn shadow_at(&self, coarse: &Coarse, pt: Vec3) -> f32 {
-        Field::new(coarse.dims, &self.shadow).sample((pt - coarse.origin) / coarse.cdx - 0.5)
+        coarse.sample(&self.shadow, pt)
     }
 }
 
