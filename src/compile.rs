@@ -5,7 +5,7 @@
 use crate::graph::{ErrorKind, Graph, GraphError, Node, PortType};
 use crate::nodes::{self, Cx, Output, Value};
 pub use crate::schedule::Schedule;
-use crate::schedule::{Animation, ImageOutput, VolumeOutput};
+use crate::schedule::{Animation, FlipbookOutput, ImageOutput, VolumeOutput};
 
 /// The look of a `render` node (the GUI's viewport uses it too).
 pub use crate::nodes::render::render_params;
@@ -26,7 +26,7 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
         other => unreachable!("the grid node gave {}", other.what()),
     };
     check_particle_nodes_feed(g, &cx, grid, file)?;
-    let (images, volumes, stats_file) = outputs(g, &mut cx, file)?;
+    let (images, volumes, flipbooks, stats_file) = outputs(g, &mut cx, file)?;
     Ok(Schedule {
         animation: g.animated().then(|| {
             std::sync::Arc::new(Animation {
@@ -46,6 +46,7 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
         setup: part.setup,
         images,
         volumes,
+        flipbooks,
         stats_file,
         frames: g.frames,
         emitters: part.emitters,
@@ -117,19 +118,25 @@ fn check_particle_nodes_feed(
     Ok(())
 }
 
-/// The graph's image, volume and stats outputs, their names checked.
-fn outputs(
-    g: &Graph,
-    cx: &mut Cx,
-    file: &str,
-) -> Result<(Vec<ImageOutput>, Vec<VolumeOutput>, String), GraphError> {
+/// A graph's outputs: images, volumes, flipbooks and the stats file.
+type Outputs = (
+    Vec<ImageOutput>,
+    Vec<VolumeOutput>,
+    Vec<FlipbookOutput>,
+    String,
+);
+
+/// The graph's image, volume, flipbook and stats outputs, their names checked.
+fn outputs(g: &Graph, cx: &mut Cx, file: &str) -> Result<Outputs, GraphError> {
     let mut images = Vec::new();
+    let mut flipbooks: Vec<FlipbookOutput> = Vec::new();
     let mut volumes = Vec::new();
     let mut stats_file = None;
     for n in g.nodes.iter().filter(|n| n.spec().outputs.is_empty()) {
         match cx.value(&n.id)? {
             Value::Output(Output::Image(i)) => images.push(i),
             Value::Output(Output::Volume(v)) => volumes.push(v),
+            Value::Output(Output::Flipbook(f)) => flipbooks.push(f),
             Value::Output(Output::Stats(f)) => {
                 // the first stats node names the file
                 stats_file.get_or_insert(f);
@@ -197,7 +204,17 @@ fn outputs(
             .param("name"));
         }
     }
-    Ok((images, volumes, stats_file))
+    let mut names: Vec<&str> = flipbooks.iter().map(|f| f.name.as_str()).collect();
+    names.sort();
+    if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+        return Err(GraphError::new(
+            ErrorKind::Structure,
+            file,
+            format!("two flipbook outputs are both named `{}`", w[0]),
+        )
+        .hint("give each flipbook_output its own name"));
+    }
+    Ok((images, volumes, flipbooks, stats_file))
 }
 
 /// One line per keyed parameter: `node.param: frame: value interp, …`.

@@ -12,6 +12,7 @@ pub mod edit;
 pub mod export;
 pub mod farm;
 pub mod fidelity;
+pub mod flipbook;
 pub mod graph;
 #[cfg(feature = "gui")]
 pub mod gui;

@@ -8,7 +8,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use gasfx::compile;
 use gasfx::graph::{self, Graph};
 use gasfx::runtime::{self, Executor, Job};
-use gasfx::schedule::{Schedule, VolumeFormat, VolumeOutput};
+use gasfx::schedule::{FlipbookOutput, Schedule, VolumeFormat, VolumeOutput};
 use gasfx::wedge;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
@@ -181,6 +181,11 @@ struct RunArgs {
     /// the volume then imports standing).
     #[arg(long, value_name = "AXIS", default_value = "y", requires = "volumes")]
     volume_up: UpArg,
+    /// Also write a flipbook of the frames (flipbooks/flipbook.png with its motion
+    /// vectors, emission and JSON sidecar, for game engines), as if the graph had a
+    /// flipbook_output node with its defaults, when it has none.
+    #[arg(long)]
+    flipbook: bool,
     #[command(flatten)]
     log: LogArgs,
     /// Continue from the newest valid checkpoint in the output folder.
@@ -226,6 +231,9 @@ struct RunArgs {
 struct RenderArgs {
     #[command(flatten)]
     job: JobArgs,
+    /// Also write a flipbook of the frames (see `gasfx run --flipbook`).
+    #[arg(long)]
+    flipbook: bool,
     #[command(flatten)]
     log: LogArgs,
     #[command(flatten)]
@@ -483,14 +491,36 @@ fn nodes(markdown: bool) {
     );
 }
 
+/// `--flipbook`: the graph's flipbooks, or where it has none one of `frames` with the
+/// look of its first image output (the render node's defaults without one).
+fn add_flipbook(s: &mut Schedule, frames: (i64, i64)) {
+    if s.flipbooks.is_empty() {
+        let (look, particles) = s.images.first().map_or_else(
+            || (gasfx::nodes::render::defaults(), true),
+            |i| (i.render.clone(), i.include_particles),
+        );
+        s.flipbooks
+            .push(FlipbookOutput::shortcut(look, particles, frames));
+    }
+}
+
 fn render(a: RenderArgs) -> Result<()> {
-    let RenderArgs { job, log, wedges } = a;
+    let RenderArgs {
+        job,
+        flipbook,
+        log,
+        wedges,
+    } = a;
     let frames = parse_frames(job.frames.as_deref().expect("clap requires --frames"))?;
     let out = job.out_dir(&job.schedule(&[])?.name);
     let pool = thread_pool(job.threads)?;
     for (dir, extra) in wedge_targets(&wedges, &out)? {
-        let mut exec = Executor::new(job.schedule(&extra)?);
-        pool.install(|| {
+        let mut schedule = job.schedule(&extra)?;
+        if flipbook {
+            add_flipbook(&mut schedule, frames);
+        }
+        let mut exec = Executor::new(schedule);
+        let unfinished = pool.install(|| {
             runtime::render_from_cache(&mut exec, &dir, frames, |f| {
                 if log.quiet {
                     return;
@@ -511,6 +541,9 @@ fn render(a: RenderArgs) -> Result<()> {
                 }
             })
         })?;
+        for s in unfinished {
+            eprintln!("gasfx: warning: skipped {s}");
+        }
     }
     Ok(())
 }
@@ -679,6 +712,7 @@ fn run(a: RunArgs) -> Result<()> {
         no_render,
         volumes,
         volume_up,
+        flipbook,
         log,
         resume,
         from_frame,
@@ -731,8 +765,12 @@ fn run(a: RunArgs) -> Result<()> {
             };
             schedule.volumes.push(v);
         }
+        if flipbook {
+            add_flipbook(&mut schedule, frames);
+        }
         if no_render {
             schedule.images.clear();
+            schedule.flipbooks.clear();
             schedule
                 .volumes
                 .retain(|o| volumes.is_some_and(|f| o.format == f));
@@ -884,6 +922,11 @@ fn run_one(
     bar.finish_and_clear();
     for s in &summary.skipped {
         eprintln!("gasfx: warning: skipped {s}");
+    }
+    if !log.quiet {
+        for f in &summary.flipbooks {
+            eprintln!("gasfx: wrote {}", f.display());
+        }
     }
     // a resumed run always says so: a farm log must show where the frames came from
     if let Some(f) = summary.resumed_from {

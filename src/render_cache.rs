@@ -47,13 +47,16 @@ fn fields(s: &Schedule, grid: &Channels) -> Vec<String> {
     let present = || grid.iter().map(|(c, _)| c);
     let mut f: Vec<String> = present().map(|c| c.merged_name.to_string()).collect();
     let grid_only = s.images.iter().any(|i| !i.include_particles)
-        || s.volumes.iter().any(|v| !v.include_particles);
+        || s.volumes.iter().any(|v| !v.include_particles)
+        || s.flipbooks.iter().any(|f| !f.include_particles);
     if grid_only {
         f.extend(present().map(|c| format!("grid.{}", c.name)));
     }
+    // a VDB's `vel` and a flipbook's motion vectors read the velocity
     if s.volumes
         .iter()
         .any(|v| v.velocity && v.format == VolumeFormat::Vdb)
+        || s.flipbooks.iter().any(|f| f.motion)
     {
         f.extend(["u", "v", "w"].map(String::from));
     }
@@ -127,7 +130,6 @@ pub fn restore(
     if header.setup_hash != setup_hash(sim.identity())
         || !sim.takes_window(&window)
         || header.cells != window.dims.len()
-        || header.fields != fields(schedule, &sim.grid.scalars)
     {
         return Err(CheckpointError::Mismatch {
             path: path.to_path_buf(),
@@ -137,6 +139,16 @@ pub fn restore(
                     .unwrap_or(Path::new(".")),
             ),
         });
+    }
+    // a cache may hold more than these outputs draw (a render with fewer outputs than
+    // the run), never less
+    if let Some(missing) = fields(schedule, &sim.grid.scalars)
+        .into_iter()
+        .find(|f| !header.fields.contains(f))
+    {
+        return Err(bad(&format!(
+            "holds no `{missing}`, which this graph's outputs draw and the simulation run's did not: simulate again with these outputs (`gasfx run`)"
+        )));
     }
     let raw =
         lz4_flex::decompress_size_prepended(packed).map_err(|e| bad(&format!("payload: {e}")))?;

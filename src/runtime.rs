@@ -3,6 +3,7 @@
 
 use crate::checkpoint;
 use crate::export;
+use crate::flipbook::Flipbooks;
 use crate::render::{self, Volume};
 use crate::render_cache;
 use crate::schedule::{ImageFormat, ImageOutput, Schedule, VolumeFormat, VolumeOutput};
@@ -66,6 +67,7 @@ impl Executor {
         self.schedule.setup = s.setup;
         self.schedule.images = s.images;
         self.schedule.volumes = s.volumes;
+        self.schedule.flipbooks = s.flipbooks;
     }
 
     /// Sets the outputs' keyed parameters (a camera, an exposure) to `frame`, for
@@ -74,6 +76,7 @@ impl Executor {
         if let Some(s) = self.at_frame(frame)? {
             self.schedule.images = s.images;
             self.schedule.volumes = s.volumes;
+            self.schedule.flipbooks = s.flipbooks;
         }
         Ok(())
     }
@@ -404,8 +407,11 @@ pub struct Summary {
     pub resumed_from: Option<i64>,
     /// The frame after which the caller asked the job to stop, if it did before the end.
     pub stopped_after: Option<i64>,
-    /// Checkpoints skipped because they failed their checksum, with the reason.
+    /// Checkpoints skipped because they failed their checksum, and flipbooks left
+    /// unwritten because the run did not reach their frames, with the reason.
     pub skipped: Vec<String>,
+    /// The flipbook files written.
+    pub flipbooks: Vec<PathBuf>,
 }
 
 #[derive(Debug, Error)]
@@ -545,6 +551,14 @@ pub fn run_job(
             lines.push('\n');
         }
     }
+    let mut books = Flipbooks::new(if job.render {
+        &exec.schedule.flipbooks
+    } else {
+        &[]
+    });
+    if let Some(r) = summary.resumed_from {
+        backfill(&mut books, &exec.schedule, &job.out_dir, (job.frames.0, r))?;
+    }
     while exec.frame() < job.frames.1 {
         let frame = exec.frame() + 1;
         let report = exec
@@ -555,6 +569,7 @@ pub fn run_job(
             let t = Instant::now();
             if job.render {
                 exec.write_outputs(&job.out_dir, frame)?;
+                flip(&mut books, exec, &job.out_dir, &mut summary.flipbooks)?;
             }
             render_seconds = t.elapsed().as_secs_f64();
             let hash = export::density_hash(exec.sim.merged_density());
@@ -584,19 +599,70 @@ pub fn run_job(
             break;
         }
     }
+    if summary.stopped_after.is_none() {
+        summary.skipped.extend(books.unfinished());
+    }
     Ok(summary)
+}
+
+/// Keeps the current frame for the flipbooks that want it and writes those complete.
+fn flip(
+    books: &mut Flipbooks,
+    exec: &Executor,
+    dir: &Path,
+    written: &mut Vec<PathBuf>,
+) -> Result<(), JobError> {
+    if books.wants(exec.frame()) {
+        books.capture(exec);
+        let files = books
+            .write_ready(dir, exec.sim.frame_time())
+            .map_err(io(&dir.join("flipbooks")))?;
+        written.extend(files);
+    }
+    Ok(())
+}
+
+/// A resumed job's flipbooks take the frames `frames` that it does not simulate again
+/// from their render caches (a run with checkpoints writes one every frame); a frame
+/// without one stays missing and is reported at the end.
+fn backfill(
+    books: &mut Flipbooks,
+    schedule: &Schedule,
+    dir: &Path,
+    frames: (i64, i64),
+) -> Result<(), JobError> {
+    let wanted: Vec<i64> = (frames.0..=frames.1).filter(|&f| books.wants(f)).collect();
+    if wanted.is_empty() {
+        return Ok(());
+    }
+    let caches = render_cache::frames_on_disk(dir);
+    let mut past = Executor::new(schedule.clone());
+    for f in wanted.into_iter().filter(|f| caches.contains(f)) {
+        render_cache::restore(
+            &render_cache::path_for(dir, f),
+            &past.schedule,
+            &mut past.sim,
+        )?;
+        past.animate_outputs(f)
+            .map_err(|error| JobError::Sim { frame: f, error })?;
+        books.capture(&past);
+    }
+    Ok(())
 }
 
 /// Renders frames `frames` of an earlier run from its caches, without simulating (farm
 /// renders in parallel while the simulation runs once): each frame's render cache (a run
 /// with checkpoints writes one per frame), or where there is none its full checkpoint.
+/// Returns the flipbooks the frames did not complete, one line each.
 pub fn render_from_cache(
     exec: &mut Executor,
     out_dir: &Path,
     frames: (i64, i64),
     mut progress: impl FnMut(i64),
-) -> Result<(), JobError> {
+) -> Result<Vec<String>, JobError> {
     prepare_output(out_dir)?;
+    let mut books = Flipbooks::new(&exec.schedule.flipbooks);
+    let mut written = Vec::new();
     let caches = render_cache::frames_on_disk(out_dir);
     let states = checkpoint::frames_on_disk(out_dir);
     for frame in frames.0..=frames.1 {
@@ -621,7 +687,8 @@ pub fn render_from_cache(
         exec.animate_outputs(frame)
             .map_err(|error| JobError::Sim { frame, error })?;
         exec.write_outputs(out_dir, frame)?;
+        flip(&mut books, exec, out_dir, &mut written)?;
         progress(frame);
     }
-    Ok(())
+    Ok(books.unfinished())
 }

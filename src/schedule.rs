@@ -41,6 +41,97 @@ impl ImageFormat {
     }
 }
 
+/// A flipbook (sprite sheet) for game engines: frames `first..=last` every `step`-th,
+/// rendered into one atlas of `columns` × `rows` tiles with a camera that frames the
+/// effect over the whole range, written with its motion-vector, emissive and normal
+/// atlases and a JSON sidecar under `flipbooks/` once the last of its frames is done
+/// (`crate::flipbook`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlipbookOutput {
+    /// Id of the flipbook_output node (or `--flipbook`).
+    pub node: String,
+    /// File stem: flipbooks/<name>.png, <name>_motion.png, <name>_emissive.png, <name>.json.
+    pub name: String,
+    /// The look (lights, smoke, fire, exposure) and the view direction and field of view;
+    /// the camera's position and target are re-aimed to frame the effect.
+    pub render: RenderParams,
+    pub include_particles: bool,
+    pub first: i64,
+    pub last: i64,
+    pub step: i64,
+    pub columns: u32,
+    pub rows: u32,
+    pub tile: (u32, u32),
+    /// EXR (linear half, premultiplied) instead of 8-bit sRGB PNG.
+    pub exr: bool,
+    /// PNG: premultiplied instead of straight alpha.
+    pub premultiplied: bool,
+    /// Camera rays a pixel.
+    pub samples: u32,
+    pub motion: bool,
+    pub emissive: bool,
+    pub normals: bool,
+    /// The last this many frames are cross-faded into the first for a seamless loop
+    /// (the atlas then holds that many tiles fewer).
+    pub loop_frames: u32,
+    /// Share of the tile left free around the effect's bounds, per side.
+    pub margin: f32,
+    /// Draw the obstacles' surfaces (a launch tube, the rocket) into the tiles.
+    pub solids: bool,
+}
+
+impl FlipbookOutput {
+    /// The frames rendered, ascending.
+    pub fn frames(&self) -> Vec<i64> {
+        (self.first..=self.last)
+            .step_by(self.step.max(1) as usize)
+            .collect()
+    }
+
+    /// Tiles in the atlas: the frames, less the ones a loop folds into the first.
+    pub fn tiles(&self) -> usize {
+        self.frames()
+            .len()
+            .saturating_sub(self.loop_frames as usize)
+    }
+
+    /// The flipbook `--flipbook` adds: frames `frames` (every k-th, so that at most 64
+    /// tiles), in a near-square layout of 256² tiles, with `image`'s look.
+    pub fn shortcut(render: RenderParams, include_particles: bool, frames: (i64, i64)) -> Self {
+        let n = (frames.1 - frames.0 + 1).max(1);
+        let step = (n + 63) / 64;
+        let tiles = ((n + step - 1) / step) as u32;
+        let (columns, rows) = layout(tiles);
+        Self {
+            node: "--flipbook".into(),
+            name: "flipbook".into(),
+            render,
+            include_particles,
+            first: frames.0,
+            last: frames.1,
+            step,
+            columns,
+            rows,
+            tile: (256, 256),
+            exr: false,
+            premultiplied: false,
+            samples: 4,
+            motion: true,
+            emissive: true,
+            normals: false,
+            loop_frames: 0,
+            margin: 0.05,
+            solids: false,
+        }
+    }
+}
+
+/// The near-square atlas layout for `tiles` tiles: (columns, rows), columns ≥ rows.
+pub fn layout(tiles: u32) -> (u32, u32) {
+    let columns = (f64::from(tiles.max(1)).sqrt().ceil() as u32).max(1);
+    (columns, tiles.max(1).div_ceil(columns))
+}
+
 /// A volume sequence to write each frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VolumeOutput {
@@ -108,6 +199,7 @@ pub struct Schedule {
     pub setup: SimulationSetup,
     pub images: Vec<ImageOutput>,
     pub volumes: Vec<VolumeOutput>,
+    pub flipbooks: Vec<FlipbookOutput>,
     pub stats_file: String,
     pub frames: (i64, i64),
     /// Node ids feeding each solver stage, for the printed schedule.
@@ -278,6 +370,24 @@ impl Schedule {
                 i.render.width,
                 i.render.height,
                 i.name
+            );
+        }
+        for f in &self.flipbooks {
+            let _ = writeln!(
+                o,
+                "  5. merge -> render frames {}-{} every {} into a {}x{} atlas of {}x{} tiles -> flipbooks/{}.{}{}{}{}",
+                f.first,
+                f.last,
+                f.step,
+                f.columns,
+                f.rows,
+                f.tile.0,
+                f.tile.1,
+                f.name,
+                if f.exr { "exr" } else { "png" },
+                if f.motion { ", _motion.png" } else { "" },
+                if f.emissive { ", _emissive.png" } else { "" },
+                if f.normals { ", _normal.png" } else { "" },
             );
         }
         let _ = writeln!(o, "  6. stats -> {}", self.stats_file);

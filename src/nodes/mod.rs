@@ -252,6 +252,7 @@ pub struct Image {
 pub enum Output {
     Image(ImageOutput),
     Volume(VolumeOutput),
+    Flipbook(crate::schedule::FlipbookOutput),
     /// The stats file name.
     Stats(String),
 }
@@ -287,6 +288,7 @@ pub mod cylinder;
 pub mod divergence_source;
 pub mod drag;
 pub mod emitter;
+pub mod flipbook_output;
 pub mod grid;
 pub mod grid_source;
 pub mod image_output;
@@ -325,6 +327,7 @@ pub static KINDS: &[NodeKind] = &[
     kind!(merge),
     kind!(render),
     kind!(image_output),
+    kind!(flipbook_output),
     kind!(volume_output),
     kind!(stats),
 ];

@@ -210,6 +210,51 @@ impl RenderParams {
     }
 }
 
+/// The pinhole camera of a render, as the renderer casts its rays: for outputs that
+/// relate pixels and world points (a flipbook's motion vectors and normals).
+pub struct Lens(Camera);
+
+impl Lens {
+    pub fn new(p: &RenderParams) -> Self {
+        Self(Camera::new(p))
+    }
+
+    /// The eye.
+    pub fn eye(&self) -> Vec3 {
+        self.0.pos
+    }
+
+    /// The unit ray through the centre of pixel (x, y).
+    pub fn ray(&self, x: usize, y: usize) -> Vec3 {
+        self.0.ray(x, y)
+    }
+
+    /// (forward, right, up), unit vectors.
+    pub fn basis(&self) -> (Vec3, Vec3, Vec3) {
+        (self.0.fwd, self.0.right, self.0.up)
+    }
+
+    /// The image point (in pixels, (0, 0) the top left corner) that `point` projects to;
+    /// None where it lies at or behind the eye's plane.
+    pub fn project(&self, point: Vec3) -> Option<(f32, f32)> {
+        let c = &self.0;
+        let d = point - c.pos;
+        let z = d.dot(c.fwd);
+        if z.is_nan() || z <= 1e-6 {
+            return None;
+        }
+        let sx = d.dot(c.right) / (z * c.tan.0);
+        let sy = d.dot(c.up) / (z * c.tan.1);
+        Some(((sx + 1.0) * 0.5 * c.size.0, (1.0 - sy) * 0.5 * c.size.1))
+    }
+}
+
+/// A cell-centred field's clamped trilinear value at world point `x` (cells of side
+/// `dx` from `origin`), the renderer's own lookup.
+pub fn sample(dims: Dims, dx: f32, origin: Vec3, data: &[f32], x: Vec3) -> f32 {
+    Field::new(dims, data).sample((x - origin) / dx - 0.5)
+}
+
 /// Forward lobe of the Henyey–Greenstein phase function: smoke scatters mildly forward.
 pub(super) const HG_G: f32 = 0.25;
 /// Side of an empty-space-skipping block, cells.
