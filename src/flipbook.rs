@@ -316,9 +316,18 @@ pub struct Tile {
 /// their neighbours' motion ([`dilate`]).
 const COVERED: f32 = 0.02;
 
-/// Renders snapshot `s` with camera `p` (size, samples and framing set), and its motion
-/// over `dt` seconds (0: none) and normals.
-pub fn render_tile(s: &Snapshot, p: &RenderParams, dt: f32, normals: bool) -> Tile {
+/// Renders snapshot `s` with camera `p` (size, samples and framing set), its normals,
+/// and its motion over `dt` seconds (0: none) to `next`, the snapshot of the next tile:
+/// Heun's step, the mean of `s`'s velocity at a pixel's gas and `next`'s where that
+/// carries it, so that an expansion that slows between the tiles is not overshot
+/// (without `next`, `s`'s velocity alone).
+pub fn render_tile(
+    s: &Snapshot,
+    next: Option<&Snapshot>,
+    p: &RenderParams,
+    dt: f32,
+    normals: bool,
+) -> Tile {
     let passes = render::render_passes(&s.volume(), p, false);
     let lens = Lens::new(p);
     let (w, h) = (p.width as usize, p.height as usize);
@@ -334,7 +343,9 @@ pub fn render_tile(s: &Snapshot, p: &RenderParams, dt: f32, normals: bool) -> Ti
             .into_par_iter()
             .map(|i| {
                 let x = hit(i)?;
-                let (a, b) = (lens.project(x)?, lens.project(x + s.velocity_at(x) * dt)?);
+                let d1 = s.velocity_at(x) * dt;
+                let d = next.map_or(d1, |n| 0.5 * (d1 + n.velocity_at(x + d1) * dt));
+                let (a, b) = (lens.project(x)?, lens.project(x + d)?);
                 Some([(b.0 - a.0) / w as f32, -(b.1 - a.1) / h as f32])
             })
             .collect()
@@ -580,11 +591,12 @@ pub fn tiles(
     };
     let tiles = snaps
         .iter()
-        .map(|s| {
+        .enumerate()
+        .map(|(k, s)| {
             let mut q = s.render.clone();
             (q.width, q.height, q.samples, q.ground) = (p.width, p.height, p.samples, false);
             (q.camera_position, q.camera_target) = (p.camera_position, p.camera_target);
-            render_tile(s, &q, dt, fb.normals)
+            render_tile(s, snaps.get(k + 1), &q, dt, fb.normals)
         })
         .collect();
     (p, fold_loop(tiles, fb.loop_frames as usize))
@@ -762,6 +774,14 @@ fn encode_png(img: &image::DynamicImage) -> std::io::Result<Vec<u8>> {
     Ok(buf)
 }
 
+/// A flipbook written: its files, its tiles and the seconds its rendering and writing took.
+#[derive(Debug, Clone)]
+pub struct Written {
+    pub files: Vec<PathBuf>,
+    pub tiles: usize,
+    pub seconds: f64,
+}
+
 /// The flipbooks of a job: the snapshots each still waits for, written once complete.
 #[derive(Debug, Default)]
 pub struct Flipbooks {
@@ -818,17 +838,23 @@ impl Flipbooks {
         }
     }
 
-    /// Writes every flipbook whose frames are all in, under `dir`; returns the files.
-    pub fn write_ready(&mut self, dir: &Path, frame_time: f32) -> std::io::Result<Vec<PathBuf>> {
-        let mut files = Vec::new();
+    /// Writes every flipbook whose frames are all in, under `dir`.
+    pub fn write_ready(&mut self, dir: &Path, frame_time: f32) -> std::io::Result<Vec<Written>> {
+        let mut done = Vec::new();
         for b in self.books.iter_mut().filter(|b| !b.done) {
             if b.out.frames().iter().all(|f| b.snaps.contains_key(f)) {
+                let t = std::time::Instant::now();
                 let snaps: Vec<Snapshot> = std::mem::take(&mut b.snaps).into_values().collect();
-                files.extend(write(&b.out, &snaps, frame_time, dir)?);
+                let files = write(&b.out, &snaps, frame_time, dir)?;
+                done.push(Written {
+                    files,
+                    tiles: b.out.tiles(),
+                    seconds: t.elapsed().as_secs_f64(),
+                });
                 b.done = true;
             }
         }
-        Ok(files)
+        Ok(done)
     }
 
     /// What the job leaves unwritten: one line per flipbook still missing frames.

@@ -504,6 +504,18 @@ fn add_flipbook(s: &mut Schedule, frames: (i64, i64)) {
     }
 }
 
+fn report_flipbooks(written: &[gasfx::flipbook::Written]) {
+    for w in written {
+        let names: Vec<String> = w.files.iter().map(|f| f.display().to_string()).collect();
+        eprintln!(
+            "gasfx: wrote flipbook {} ({} tiles in {:.1} s)",
+            names.join(", "),
+            w.tiles,
+            w.seconds
+        );
+    }
+}
+
 fn render(a: RenderArgs) -> Result<()> {
     let RenderArgs {
         job,
@@ -520,7 +532,7 @@ fn render(a: RenderArgs) -> Result<()> {
             add_flipbook(&mut schedule, frames);
         }
         let mut exec = Executor::new(schedule);
-        let unfinished = pool.install(|| {
+        let (written, unfinished) = pool.install(|| {
             runtime::render_from_cache(&mut exec, &dir, frames, |f| {
                 if log.quiet {
                     return;
@@ -543,6 +555,9 @@ fn render(a: RenderArgs) -> Result<()> {
         })?;
         for s in unfinished {
             eprintln!("gasfx: warning: skipped {s}");
+        }
+        if !log.quiet {
+            report_flipbooks(&written);
         }
     }
     Ok(())
@@ -924,9 +939,7 @@ fn run_one(
         eprintln!("gasfx: warning: skipped {s}");
     }
     if !log.quiet {
-        for f in &summary.flipbooks {
-            eprintln!("gasfx: wrote {}", f.display());
-        }
+        report_flipbooks(&summary.flipbooks);
     }
     // a resumed run always says so: a farm log must show where the frames came from
     if let Some(f) = summary.resumed_from {

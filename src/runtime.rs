@@ -410,8 +410,8 @@ pub struct Summary {
     /// Checkpoints skipped because they failed their checksum, and flipbooks left
     /// unwritten because the run did not reach their frames, with the reason.
     pub skipped: Vec<String>,
-    /// The flipbook files written.
-    pub flipbooks: Vec<PathBuf>,
+    /// The flipbooks written.
+    pub flipbooks: Vec<crate::flipbook::Written>,
 }
 
 #[derive(Debug, Error)]
@@ -610,7 +610,7 @@ fn flip(
     books: &mut Flipbooks,
     exec: &Executor,
     dir: &Path,
-    written: &mut Vec<PathBuf>,
+    written: &mut Vec<crate::flipbook::Written>,
 ) -> Result<(), JobError> {
     if books.wants(exec.frame()) {
         books.capture(exec);
@@ -653,13 +653,13 @@ fn backfill(
 /// Renders frames `frames` of an earlier run from its caches, without simulating (farm
 /// renders in parallel while the simulation runs once): each frame's render cache (a run
 /// with checkpoints writes one per frame), or where there is none its full checkpoint.
-/// Returns the flipbooks the frames did not complete, one line each.
+/// Returns the flipbooks written, and those the frames did not complete (one line each).
 pub fn render_from_cache(
     exec: &mut Executor,
     out_dir: &Path,
     frames: (i64, i64),
     mut progress: impl FnMut(i64),
-) -> Result<Vec<String>, JobError> {
+) -> Result<(Vec<crate::flipbook::Written>, Vec<String>), JobError> {
     prepare_output(out_dir)?;
     let mut books = Flipbooks::new(&exec.schedule.flipbooks);
     let mut written = Vec::new();
@@ -690,5 +690,5 @@ pub fn render_from_cache(
         flip(&mut books, exec, out_dir, &mut written)?;
         progress(frame);
     }
-    Ok(books.unfinished())
+    Ok((written, books.unfinished()))
 }

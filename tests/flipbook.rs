@@ -52,8 +52,8 @@ fn a_job_writes_the_atlases_and_sidecar_framing_the_effect_in_every_tile() {
         runtime::run_job(&mut exec, &job, |_| std::ops::ControlFlow::Continue(())).unwrap();
     assert!(summary.skipped.is_empty(), "{:?}", summary.skipped);
     let fdir = dir.path().join("flipbooks");
-    let names: Vec<String> = summary
-        .flipbooks
+    let names: Vec<String> = summary.flipbooks[0]
+        .files
         .iter()
         .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
         .collect();
@@ -135,6 +135,40 @@ fn a_job_writes_the_atlases_and_sidecar_framing_the_effect_in_every_tile() {
     assert!(reach >= 45, "the tallest tile spans {reach} of 64 rows");
     // the motion atlas is 0.5-centred (128) where nothing moves
     assert_eq!(motion.get_pixel(191, 127).0[..2], [128, 128]);
+
+    // a client: docs/flipbook_play.py decodes the files as the JSON says and finds every
+    // tile carried by its motion vectors nearer the next than unwarped
+    let script = common::repo_path("docs/flipbook_play.py");
+    let strip = dir.path().join("strip.png");
+    let o = std::process::Command::new("/usr/bin/python3")
+        .arg(&script)
+        .arg(fdir.join("explosion.json"))
+        .args(["--check", "--tile", "1", "--out"])
+        .arg(&strip)
+        .output();
+    match o {
+        Ok(o) if o.status.success() => {
+            let text = String::from_utf8_lossy(&o.stdout);
+            assert_eq!(text.lines().count(), 4, "{text}");
+            assert_eq!(image::open(&strip).unwrap().to_rgb8().dimensions(), (5 * 64, 64));
+        }
+        Ok(o) if !String::from_utf8_lossy(&o.stderr).contains("No module named 'numpy'") => {
+            panic!(
+                "flipbook_play.py: {}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            )
+        }
+        _ => {
+            assert!(
+                std::env::var("GASFX_REQUIRE_NUMPY").is_err(),
+                "python3-numpy is required but not installed"
+            );
+            eprintln!(
+                "numpy not installed for /usr/bin/python3: skipped (apt-get install python3-numpy)"
+            );
+        }
+    }
 }
 
 #[test]
@@ -153,7 +187,7 @@ fn motion_vectors_predict_the_next_tile_and_the_frame_between_better_than_a_cros
         }
     }
     let (camera, tiles) = flipbook::tiles(&fb, &[snaps[0].clone(), snaps[2].clone()], frame_time);
-    let truth = flipbook::render_tile(&snaps[1], &camera, 0.0, false)
+    let truth = flipbook::render_tile(&snaps[1], None, &camera, 0.0, false)
         .passes
         .rgba;
     let (a, b) = (&tiles[0], &tiles[1]);
