@@ -22,10 +22,17 @@ for g in jet:40 rocket:40 missile:40 arch:24 smokestack:90 missile_fire:40; do
   run "${g%%:*}" "${g##*:}" "${g%%:*}" $big
   cp "$(frame "${g%%:*}" "${g##*:}")" "assets/${g%%:*}.png"
 done
-# the explosion at frames 12 and 40, and its frame-12 VDB rendered by Cycles
-run explosion 1-40 explosion --volumes vdb --volume-up z $big
+# the explosion at frames 12 and 40, its frame-12 VDB rendered by Cycles, and its
+# flipbook (the graph's flipbook_output, frames 1-72) over grey with tiles 3 -> 4 blended
+run explosion 1-72 explosion --volumes vdb --volume-up z $big
 cp "$(frame explosion 12)" assets/explosion_12.png
 cp "$(frame explosion 40)" assets/explosion_40.png
+play="python3 docs/flipbook_play.py"
+$play "$W/explosion/flipbooks/explosion.json" --preview assets/flipbook_explosion.png \
+  --shrink 2 --tile 3 --out assets/flipbook_explosion_blend.png --check
+# the burning missile's flipbook of frames 1-48 (--flipbook: 7x7 tiles of 256 px)
+run missile_fire 1-48 missile_fire_flipbook --flipbook --set render.width=64 --set render.height=36
+$play "$W/missile_fire_flipbook/flipbooks/flipbook.json" --preview assets/flipbook_missile_fire.png --shrink 2
 if command -v blender >/dev/null; then
   blender -b --factory-startup --python docs/blender_render.py -- \
     "$W/explosion/volumes/volume.0012.vdb" graphs/explosion.ron assets/explosion_blender_12.png 960 540
