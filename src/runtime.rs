@@ -208,7 +208,7 @@ impl Executor {
     }
 
     /// Writes every image and volume output of the current frame.
-    fn write_outputs(&self, dir: &Path, frame: i64) -> Result<(), JobError> {
+    pub fn write_outputs(&self, dir: &Path, frame: i64) -> Result<(), JobError> {
         for out in &self.schedule.images {
             let p = export::frame_path(dir, &out.name, frame, out.format.extension());
             let frames = dir.join("frames");
@@ -478,6 +478,9 @@ pub struct Progress<'a> {
     pub last: i64,
     pub report: &'a FrameReport,
     pub render_seconds: f64,
+    /// The frame's line of stats.jsonl, for the frames the job writes (None for those
+    /// it only simulates).
+    pub record: Option<&'a serde_json::Value>,
 }
 
 /// Restores the newest usable checkpoint (or the one of `Resume::FromFrame`).
@@ -565,6 +568,7 @@ pub fn run_job(
             .step()
             .map_err(|error| JobError::Sim { frame, error })?;
         let mut render_seconds = 0.0;
+        let mut record = None;
         if frame >= job.frames.0 {
             let t = Instant::now();
             if job.render {
@@ -573,8 +577,10 @@ pub fn run_job(
             }
             render_seconds = t.elapsed().as_secs_f64();
             let hash = export::density_hash(exec.sim.merged_density());
-            lines.push_str(&export::stats_record(&report, render_seconds, &hash).to_string());
+            let r = export::stats_record(&report, render_seconds, &hash);
+            lines.push_str(&r.to_string());
             lines.push('\n');
+            record = Some(r);
             export::atomic_write(&stats_path, lines.as_bytes()).map_err(io(&stats_path))?;
         }
         if let Some(policy) = job.checkpoints {
@@ -591,6 +597,7 @@ pub fn run_job(
             last: job.frames.1,
             report: &report,
             render_seconds,
+            record: record.as_ref(),
         });
         summary.reports.push(report);
         // asked to stop (a signal): the frame, its stats and its checkpoint are written

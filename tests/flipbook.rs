@@ -150,7 +150,10 @@ fn a_job_writes_the_atlases_and_sidecar_framing_the_effect_in_every_tile() {
         Ok(o) if o.status.success() => {
             let text = String::from_utf8_lossy(&o.stdout);
             assert_eq!(text.lines().count(), 4, "{text}");
-            assert_eq!(image::open(&strip).unwrap().to_rgb8().dimensions(), (5 * 64, 64));
+            assert_eq!(
+                image::open(&strip).unwrap().to_rgb8().dimensions(),
+                (5 * 64, 64)
+            );
         }
         Ok(o) if !String::from_utf8_lossy(&o.stderr).contains("No module named 'numpy'") => {
             panic!(
