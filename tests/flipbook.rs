@@ -274,6 +274,84 @@ fn flipbooks_are_the_same_bits_on_any_thread_count_and_loop() {
         .collect();
     assert!(flipbook::difference(&looped[0].passes.rgba, &mid) < 1e-6);
     assert!(flipbook::difference(&looped[1].passes.rgba, &plain[1].passes.rgba) < 1e-9);
+
+    // normals face the viewer and turn out toward the edges of the fireball
+    let (_, lit) = flipbook::tiles(
+        &FlipbookOutput {
+            normals: true,
+            ..fb.clone()
+        },
+        &snaps,
+        frame_time,
+    );
+    let t = &lit[2];
+    let (w, h) = (t.passes.width as usize, t.passes.height as usize);
+    let covered: Vec<usize> = (0..w * h).filter(|&i| t.passes.rgba[i][3] > 0.2).collect();
+    let mean = |f: &dyn Fn(usize) -> bool, a: usize| {
+        let v: Vec<f32> = covered
+            .iter()
+            .filter(|&&i| f(i))
+            .map(|&i| t.normal[i][a])
+            .collect();
+        v.iter().sum::<f32>() / v.len().max(1) as f32
+    };
+    let cx = covered.iter().map(|i| i % w).sum::<usize>() / covered.len();
+    let (left, right) = (mean(&|i| i % w < cx, 0), mean(&|i| i % w > cx, 0));
+    assert!(mean(&|_| true, 2) > 0.3, "normals face the camera");
+    assert!(
+        left < -0.05 && right > 0.05,
+        "x of the normals: left {left}, right {right}"
+    );
+
+    // EXR: the linear atlas with its layers, the size of the PNG's
+    let exr = FlipbookOutput {
+        exr: true,
+        normals: true,
+        loop_frames: 0,
+        ..fb.clone()
+    };
+    let out = dir.path().join("exr");
+    let files = flipbook::write(&exr, &snaps, frame_time, &out).unwrap();
+    let names: Vec<String> = files
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "explosion.exr",
+            "explosion_motion.png",
+            "explosion_emissive.png",
+            "explosion_normal.png",
+            "explosion.json"
+        ]
+    );
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(out.join("flipbooks/explosion.exr"))
+        .unwrap();
+    let layer = image.layer_data;
+    assert_eq!((layer.size.width(), layer.size.height()), (2 * 48, 2 * 48));
+    let chans: Vec<String> = layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
+    for c in ["A", "B", "G", "R", "emission.R", "Z"] {
+        assert!(chans.iter().any(|n| n == c), "{c} in {chans:?}");
+    }
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("flipbooks/explosion.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(meta["alpha"], "premultiplied");
+    assert_eq!(meta["color_space"], "linear");
 }
 
 #[test]

@@ -141,3 +141,13 @@ def test_outputs_checkpoints_and_simulation_errors(tmp_path):
     other = gasfx.Simulation(g, scale=0.5)
     with pytest.raises(gasfx.SimulationError, match="different graph, resolution"):
         other.restore(state)
+
+
+def test_fire_fields():
+    sim = gasfx.Simulation(gasfx.load(REPO / "graphs" / "explosion.ron"), scale=0.25)
+    for _ in range(3):
+        sim.step()
+    assert {"flame", "soot", "fuel", "grid.flame"} <= set(sim.fields)
+    flame, soot, t = sim.field("flame"), sim.field("soot"), sim.field("temperature")
+    assert flame.max() > 0 and soot.max() > 0 and t.max() > 100.0
+    assert flame.shape == soot.shape == sim.field("density").shape
