@@ -137,6 +137,7 @@ impl Snapshot {
             channels: render::shaded(&list),
             solid: self.solid.as_deref(),
             surface: self.surface.as_ref(),
+            motion: None,
         }
     }
 
@@ -576,6 +577,8 @@ pub fn tiles(
 ) -> (RenderParams, Vec<Tile>) {
     let mut p = fb.render.clone();
     (p.width, p.height, p.samples, p.ground) = (fb.tile.0, fb.tile.1, fb.samples, false);
+    // tiles are sharp: the engine blends between them by the motion vectors
+    (p.aperture, p.shutter) = (0.0, 0.0);
     let bounds = snaps
         .iter()
         .filter_map(|s| s.bounds)
@@ -596,6 +599,7 @@ pub fn tiles(
             let mut q = s.render.clone();
             (q.width, q.height, q.samples, q.ground) = (p.width, p.height, p.samples, false);
             (q.camera_position, q.camera_target) = (p.camera_position, p.camera_target);
+            (q.aperture, q.shutter) = (0.0, 0.0);
             render_tile(s, snaps.get(k + 1), &q, dt, fb.normals)
         })
         .collect();

@@ -52,11 +52,12 @@ fn fields(s: &Schedule, grid: &Channels) -> Vec<String> {
     if grid_only {
         f.extend(present().map(|c| format!("grid.{}", c.name)));
     }
-    // a VDB's `vel` and a flipbook's motion vectors read the velocity
+    // a VDB's `vel`, a flipbook's motion vectors and motion blur read the velocity
     if s.volumes
         .iter()
         .any(|v| v.velocity && v.format == VolumeFormat::Vdb)
         || s.flipbooks.iter().any(|f| f.motion)
+        || s.images.iter().any(|i| i.render.shutter > 0.0)
     {
         f.extend(["u", "v", "w"].map(String::from));
     }

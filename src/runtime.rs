@@ -233,13 +233,25 @@ impl Executor {
 
     pub fn render(&self, out: &ImageOutput) -> image::RgbImage {
         let posed = self.posed_obstacles();
-        render::render(&self.volume(out, posed.as_ref()), &out.render)
+        let vel = self.blur_velocity(out);
+        render::render(&self.volume(out, posed.as_ref(), vel.as_ref()), &out.render)
     }
 
     /// The linear passes of an image output (EXR).
     pub fn render_passes(&self, out: &ImageOutput, backdrop: bool) -> render::Passes {
         let posed = self.posed_obstacles();
-        render::render_passes(&self.volume(out, posed.as_ref()), &out.render, backdrop)
+        let vel = self.blur_velocity(out);
+        let v = self.volume(out, posed.as_ref(), vel.as_ref());
+        render::render_passes(&v, &out.render, backdrop)
+    }
+
+    /// The cell-centred velocity components a motion-blurred output needs (None
+    /// without motion blur).
+    fn blur_velocity(&self, out: &ImageOutput) -> Option<[Vec<f32>; 3]> {
+        (out.render.shutter > 0.0).then(|| {
+            let v = self.sim.grid.cell_velocities();
+            std::array::from_fn(|a| v.iter().map(|c| c[a]).collect())
+        })
     }
 
     /// The obstacles where they are at the current frame (a moving one posed by its
@@ -259,6 +271,7 @@ impl Executor {
         &'b self,
         out: &ImageOutput,
         surface: Option<&'b crate::sim::shapes::Shape>,
+        velocity: Option<&'b [Vec<f32>; 3]>,
     ) -> Volume<'b> {
         let gp = self.sim.grid_params();
         Volume {
@@ -276,6 +289,10 @@ impl Executor {
             }),
             solid: Some(&self.sim.grid.solid),
             surface,
+            motion: velocity.map(|v| render::Motion {
+                velocity: [&v[0], &v[1], &v[2]],
+                frame_seconds: self.sim.frame_time(),
+            }),
         }
     }
 }

@@ -393,7 +393,8 @@ fn the_cli_adds_a_flipbook_and_refuses_one_that_cannot_fit() {
     assert_eq!(bad.status.code(), Some(2), "a graph error: {bad:?}");
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(
-        err.contains("2 x 2 tiles cannot hold the flipbook's 24 tiles") && err.contains("flipbook"),
+        err.contains("`columns` x `rows` = 2 x 2 tiles cannot hold the 24 tiles")
+            && err.contains("flipbook"),
         "{err}"
     );
 }

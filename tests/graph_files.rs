@@ -272,3 +272,36 @@ fn version_4_converters_keep_the_speed_over_the_ground() {
         "relative"
     );
 }
+
+/// The fly-by's camera node replaces its render node's camera, with its shutter, and
+/// its keyed position moves the camera from frame to frame.
+#[test]
+fn a_camera_node_sets_the_render_and_its_keys_move_it() {
+    let g = graph::load_file(&common::repo_path("graphs/flyby.ron")).unwrap();
+    let s = gasfx::compile::compile(&g, "flyby", 0.25).unwrap();
+    let r = &s.images[0].render;
+    assert_eq!((r.shutter, r.aperture, r.fov_deg), (0.5, 0.0, 36.0));
+    assert_eq!(r.camera_target, glam::Vec3::new(0.5, 0.55, 0.45));
+    let mut exec = gasfx::runtime::Executor::new(s);
+    let at = |exec: &mut gasfx::runtime::Executor, f: i64| {
+        exec.animate_outputs(f).unwrap();
+        exec.schedule.images[0].render.camera_position
+    };
+    let (first, mid, last) = (at(&mut exec, 1), at(&mut exec, 45), at(&mut exec, 90));
+    assert!(
+        (first - glam::Vec3::new(0.38, 0.52, 1.75)).length() < 1e-5,
+        "{first}"
+    );
+    assert!(
+        (last - glam::Vec3::new(0.62, 0.56, 1.62)).length() < 1e-5,
+        "{last}"
+    );
+    assert!(mid.x > first.x && mid.x < last.x, "{mid}");
+    // a render node's camera input takes only a camera
+    let src = std::fs::read_to_string(common::repo_path("graphs/flyby.ron")).unwrap();
+    let wrong = src.replace("from: \"camera.camera\"", "from: \"render.image\"");
+    assert!(
+        graph::load_str(&wrong, "wrong.ron").is_err(),
+        "an image wired into render.camera"
+    );
+}

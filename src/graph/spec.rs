@@ -16,6 +16,8 @@ pub enum PortType {
     Density,
     /// A rendered frame.
     Image,
+    /// A camera for a render node.
+    Camera,
     /// Solid shapes (also the region of a source).
     Obstacles,
     /// Grid sources: smoke / temperature / velocity injection, artificial divergence, or a
@@ -30,6 +32,7 @@ impl PortType {
             PortType::Grid => "Grid",
             PortType::Density => "Density",
             PortType::Image => "Image",
+            PortType::Camera => "Camera",
             PortType::Obstacles => "Obstacles",
             PortType::Sources => "Sources",
         }

@@ -65,6 +65,7 @@ pub fn type_color(t: PortType) -> Color32 {
         PortType::Grid => Color32::from_rgb(70, 140, 235),
         PortType::Density => Color32::from_rgb(205, 205, 215),
         PortType::Image => Color32::from_rgb(90, 200, 110),
+        PortType::Camera => Color32::from_rgb(230, 210, 80),
         PortType::Obstacles => Color32::from_rgb(175, 125, 80),
         PortType::Sources => Color32::from_rgb(175, 95, 225),
     }

@@ -761,6 +761,7 @@ impl Viewport {
                     channels: std::array::from_fn(|k| f.fields.get(CHANNELS[k].channel)),
                     solid: Some(&f.solid),
                     surface: None,
+                    motion: None,
                 };
                 let img = render::render(&vol, &p);
                 let _ = tx.send(egui::ColorImage::from_rgb(

@@ -62,14 +62,16 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let frames = cx.graph.frames;
     let first = if p.first == 0 { frames.0 } else { p.first };
     let last = if p.last == -1 { frames.1 } else { p.last };
-    let bad = |what: String, hint: &str| {
+    let bad = |param: &str, what: String, hint: &str| {
         GraphError::new(ErrorKind::BadValue, cx.file, what)
             .node(&n.id)
+            .param(param)
             .hint(hint.to_string())
     };
     if last < first {
         return Err(bad(
-            format!("the flipbook's frames {first}-{last} are empty"),
+            "last",
+            format!("the flipbook's frames `first`..`last` = {first}..{last} are empty"),
             "set `last` at or after `first` (-1: the graph's last frame)",
         ));
     }
@@ -97,8 +99,9 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let frames_n = out.frames().len();
     if out.loop_frames as usize * 2 > frames_n {
         return Err(bad(
+            "loop_frames",
             format!(
-                "loop_frames {} folds more than half of the flipbook's {frames_n} frames into the first",
+                "`loop_frames` = {} folds more than half of the flipbook's {frames_n} frames into the first",
                 out.loop_frames
             ),
             "lower loop_frames, or widen first..last",
@@ -113,8 +116,9 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     }
     if out.columns * out.rows < tiles {
         return Err(bad(
+            "columns",
             format!(
-                "{} x {} tiles cannot hold the flipbook's {tiles} tiles (frames {first}-{last} every {})",
+                "`columns` x `rows` = {} x {} tiles cannot hold the {tiles} tiles of frames `first`..`last` = {first}..{last} every `step` = {}",
                 out.columns, out.rows, out.step
             ),
             "raise columns or rows (0: as many as needed), or raise step",
@@ -123,8 +127,9 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let px = |a: u32, b: u32| u64::from(a) * u64::from(b);
     if px(out.columns * out.tile.0, out.rows * out.tile.1) > 16384 * 16384 {
         return Err(bad(
+            "tile_width",
             format!(
-                "a {} x {} px atlas is larger than 16384 x 16384, which no engine loads",
+                "a {} x {} px atlas (`columns` x `tile_width`, `rows` x `tile_height`) is larger than 16384 x 16384, which no engine loads",
                 out.columns * out.tile.0,
                 out.rows * out.tile.1
             ),

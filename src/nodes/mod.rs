@@ -171,6 +171,8 @@ pub enum Value {
     Density(Density),
     /// A rendered frame.
     Image(Image),
+    /// A camera (position, lens, shutter) for a render node.
+    Camera(camera::Camera),
     /// A sink: something written each frame.
     Output(Output),
     /// A bypassed node that passes nothing through.
@@ -188,6 +190,7 @@ impl Value {
             Value::Grid(_) => "a grid",
             Value::Density(_) => "a density",
             Value::Image(_) => "an image",
+            Value::Camera(_) => "a camera",
             Value::Output(_) => "an output",
             Value::Bypassed => "a bypassed node",
         }
@@ -282,6 +285,7 @@ macro_rules! kind {
 }
 
 pub mod r#box;
+pub mod camera;
 pub mod combustion;
 pub mod converter;
 pub mod cylinder;
@@ -325,6 +329,7 @@ pub static KINDS: &[NodeKind] = &[
     kind!(mesh),
     kind!(transform),
     kind!(merge),
+    kind!(camera),
     kind!(render),
     kind!(image_output),
     kind!(flipbook_output),

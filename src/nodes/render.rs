@@ -50,13 +50,22 @@ pub fn spec() -> NodeSpec {
         kind: KIND,
         category: "output",
         description: "CPU volume ray-marcher: Beer–Lambert absorption, volume shadows from a key, a fill and a point light, multiple scattering by octaves, blackbody fire, traced solids, ground plane.",
-        inputs: vec![input(
-            "density",
-            PortType::Density,
-            true,
-            false,
-            "the volume to draw",
-        )],
+        inputs: vec![
+            input(
+                "density",
+                PortType::Density,
+                true,
+                false,
+                "the volume to draw",
+            ),
+            input(
+                "camera",
+                PortType::Camera,
+                false,
+                false,
+                "a camera node: its position, target, field of view, lens and shutter replace this node's camera (optional)",
+            ),
+        ],
         outputs: vec![output("image", PortType::Image, "the rendered frame")],
         params: Params::specs(),
     }
@@ -97,6 +106,9 @@ impl Params {
             background_bottom: self.background_bottom,
             step: self.step,
             exposure: self.exposure,
+            shutter: 0.0,
+            aperture: 0.0,
+            focus_distance: 0.0,
         }
     }
 }
@@ -113,8 +125,29 @@ pub fn render_params(n: &Node) -> RenderParams {
 }
 
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
-    let render = Params::read(n).render();
+    let mut render = Params::read(n).render();
     let d = cx.required_density(n)?;
+    match cx.input(n, "camera")? {
+        Some((_, Value::Camera(c))) => {
+            render.camera_position = c.position;
+            render.camera_target = c.target;
+            render.fov_deg = c.fov;
+            render.aperture = c.aperture;
+            render.focus_distance = c.focus_distance;
+            render.shutter = c.shutter;
+        }
+        Some((id, other)) => {
+            return Err(cx.structure(
+                &id,
+                format!(
+                    "`{id}` gives {} where the render's camera goes",
+                    other.what()
+                ),
+                "wire a camera node's `camera` output here",
+            ));
+        }
+        None => {}
+    }
     Ok(Value::Image(Image {
         render,
         include_particles: d.include_particles,

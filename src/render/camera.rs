@@ -10,6 +10,9 @@ pub(super) struct Camera {
     /// Half-extents of the image plane at distance 1, and the image size.
     pub(super) tan: (f32, f32),
     pub(super) size: (f32, f32),
+    /// Thin lens: its radius (0: a pinhole) and the distance of the plane in focus.
+    pub(super) aperture: f32,
+    pub(super) focus: f32,
 }
 
 impl Camera {
@@ -25,6 +28,17 @@ impl Camera {
             right.cross(fwd),
             (ty * size.0 / size.1, ty),
         );
+        let to_target = (p.camera_target - p.camera_position).length();
+        let focus = if p.focus_distance > 0.0 && p.focus_distance.is_finite() {
+            p.focus_distance
+        } else {
+            to_target.max(1e-3)
+        };
+        let aperture = if p.aperture.is_finite() {
+            p.aperture.max(0.0)
+        } else {
+            0.0
+        };
         Self {
             pos,
             fwd,
@@ -32,7 +46,22 @@ impl Camera {
             up,
             tan,
             size,
+            aperture,
+            focus,
         }
+    }
+
+    /// The ray through image point (fx, fy) from lens point `lens` (in the unit disc):
+    /// (origin, unit direction). Every ray through one image point meets the others on
+    /// the plane in focus; a pinhole camera's rays all start at the eye.
+    pub(super) fn ray_lens(&self, fx: f32, fy: f32, lens: (f32, f32)) -> (Vec3, Vec3) {
+        let d = self.ray_at(fx, fy);
+        if self.aperture <= 0.0 {
+            return (self.pos, d);
+        }
+        let focal = self.pos + d * (self.focus / d.dot(self.fwd).max(1e-6));
+        let o = self.pos + (self.right * lens.0 + self.up * lens.1) * self.aperture;
+        (o, (focal - o).normalize_or(d))
     }
 
     /// The ray through the centre of pixel (x, y).
@@ -66,6 +95,26 @@ pub(super) fn pixel_sample(x: usize, y: usize, k: u32) -> (f32, f32, f32) {
         y as f32 + fract(h2 + k * A2),
         fract(h + k * PHI).clamp(1e-6, 1.0 - 1e-6),
     )
+}
+
+/// The lens point (in the unit disc) and shutter time (in [-0.5, 0.5]) of sample `k`
+/// of pixel (x, y): additive recurrences of √2, √3 and √5, shifted per pixel by hashes
+/// of their own (a dozen lines, no crate needed), so that the samples of a pixel cover
+/// the lens and the shutter evenly and neighbours do not share a pattern.
+pub(super) fn lens_time_sample(x: usize, y: usize, k: u32) -> ((f32, f32), f32) {
+    const LA: f32 = 0.414_213_57; // √2 − 1
+    const LB: f32 = 0.732_050_8; // √3 − 1
+    const LT: f32 = 0.236_068; // √5 − 2
+    let h = |s: usize| pixel_jitter(x.wrapping_add(s), y.wrapping_mul(31).wrapping_add(s));
+    let fract = |v: f32| v - v.floor();
+    let k = k as f32;
+    let (a, b, t) = (
+        fract(h(17) + k * LA),
+        fract(h(4099) + k * LB),
+        fract(h(65_537) + k * LT),
+    );
+    let (r, phi) = (a.sqrt(), std::f32::consts::TAU * b);
+    ((r * phi.cos(), r * phi.sin()), t - 0.5)
 }
 
 /// Per-pixel sample offset in (0, 1): decorrelates the march between pixels, turning

@@ -36,6 +36,48 @@ pub(super) struct Prepared<'a> {
     pub(super) ground_shadow: Option<GroundShadow>,
     /// The obstacles' surfaces, where the volume gives them.
     pub(super) surface: Option<Surface<'a>>,
+    /// Motion blur, where the shutter opens: the velocity (m/s) and the cells a unit of
+    /// shutter time carries gas at 1 m/s (a sample at shutter time τ in [-0.5, 0.5] looks
+    /// the gas up at gc − v(gc)·k·τ).
+    pub(super) motion: Option<([Field<'a>; 3], f32)>,
+}
+
+/// The gas's velocity as motion blur reads it: the fields (m/s), the cells a unit of
+/// shutter time carries gas at 1 m/s (shutter × frame seconds / dx), and the furthest a
+/// sample's lookup moves, in cells.
+fn blur_fields<'a>(vol: &Volume<'a>, p: &RenderParams) -> Option<([Field<'a>; 3], f32, f32)> {
+    let m = vol.motion?;
+    let n = vol.dims.len();
+    let k = p.shutter * m.frame_seconds / vol.dx;
+    if !(k > 0.0 && k.is_finite()) || m.velocity.iter().any(|v| v.len() < n) {
+        return None;
+    }
+    let fastest = (0..n)
+        .into_par_iter()
+        .map(|c| Vec3::new(m.velocity[0][c], m.velocity[1][c], m.velocity[2][c]).length())
+        .reduce(|| 0.0f32, f32::max);
+    Some((
+        m.velocity.map(|v| Field::new(vol.dims, v)),
+        k,
+        0.5 * fastest * k,
+    ))
+}
+
+/// `occ` with every occupied block's neighbours within `r` blocks occupied too (gas a
+/// blurred sample may fetch from there).
+fn dilate(occ: &[bool], bd: Dims, r: usize) -> Vec<bool> {
+    if r == 0 {
+        return occ.to_vec();
+    }
+    (0..bd.len())
+        .into_par_iter()
+        .map(|b| {
+            let (i, j, k) = bd.ijk(b);
+            let span = |c: usize, n: usize| c.saturating_sub(r)..(c + r + 1).min(n);
+            span(k, bd.nz)
+                .any(|kk| span(j, bd.ny).any(|jj| span(i, bd.nx).any(|ii| occ[bd.idx(ii, jj, kk)])))
+        })
+        .collect()
 }
 
 impl<'a> Prepared<'a> {
@@ -89,6 +131,11 @@ impl<'a> Prepared<'a> {
             })
             .collect();
         let hi = origin + extent(d, dx);
+        let blur = blur_fields(vol, p);
+        let occ = match &blur {
+            Some((_, _, reach)) => dilate(&occ, bd, (reach / BLOCK as f32).ceil() as usize),
+            None => occ,
+        };
         let occ_bounds = bounds(bd, BLOCK as f32 * dx, origin, |b| occ[b]);
         let solid_bounds = solid.and_then(|s| bounds(d, dx, origin, |c| s[c] != 0));
         let div = 2usize.max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SHADOW_RES));
@@ -138,6 +185,7 @@ impl<'a> Prepared<'a> {
             points,
             ground_shadow: ground_shadow.flatten(),
             surface,
+            motion: blur.map(|(f, k, _)| (f, k)),
         }
     }
 
@@ -208,7 +256,20 @@ impl<'a> Scene<'a> {
 
     /// What arrives at `ro` from direction `rd`; without `backdrop`, sky and ground are
     /// left out (transparent).
-    pub(super) fn shade(&self, ro: Vec3, rd: Vec3, jitter: f32, backdrop: bool) -> Shade {
+    /// Whether the march blurs the gas over a shutter (`Prepared::motion`).
+    pub(super) fn blurs(&self) -> bool {
+        self.vol.as_ref().is_some_and(|v| v.motion.is_some())
+    }
+
+    /// `time`: the ray's moment of the shutter, in [-0.5, 0.5] (0 without motion blur).
+    pub(super) fn shade(
+        &self,
+        ro: Vec3,
+        rd: Vec3,
+        jitter: f32,
+        time: f32,
+        backdrop: bool,
+    ) -> Shade {
         let ground_y = self.vol.as_ref().map_or(0.0, |v| v.ground);
         let (mut far, mut t_far) = (self.background(rd), f32::INFINITY);
         if self.p.ground && rd.y < 0.0 && ro.y > ground_y {
@@ -243,7 +304,7 @@ impl<'a> Scene<'a> {
         let Some((a, b, _)) = v.occ_bounds.and_then(|(lo, hi)| ray_box(ro, rd, lo, hi)) else {
             return empty(far, far_alpha, far_depth);
         };
-        let m = self.march(v, ro, rd, (t0.max(a), t1.min(b)), jitter);
+        let m = self.march(v, ro, rd, (t0.max(a), t1.min(b)), jitter, time);
         let gas_alpha = 1.0 - m.trans;
         Shade {
             beauty: m.radiance + far * m.trans,
@@ -266,6 +327,7 @@ impl<'a> Scene<'a> {
         rd: Vec3,
         span: (f32, f32),
         jitter: f32,
+        time: f32,
     ) -> March {
         let p = self.p;
         let h = p.step.max(0.05) * v.dx;
@@ -309,7 +371,11 @@ impl<'a> Scene<'a> {
             let seg = h.min(t1 - t);
             let ts = t + jitter * seg;
             t += seg;
-            let gc = g0 + gd * ts;
+            let mut gc = g0 + gd * ts;
+            if let (Some(([u, w, z], k)), true) = (&v.motion, time != 0.0) {
+                // the gas here at shutter time τ was at gc − v·τ at the frame
+                gc -= Vec3::new(u.sample(gc), w.sample(gc), z.sample(gc)) * (time * k);
+            }
             let rho = v.density.sample(gc).max(0.0);
             let temp = v.temperature.map_or(0.0, |tf| tf.sample(gc));
             let mut emit = if p.emission > 0.0 {

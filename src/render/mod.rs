@@ -63,6 +63,17 @@ pub struct Volume<'a> {
     /// the signed distance (smooth, at any resolution), shadowed by the smoke and
     /// shadowing it and the ground. None: the `solid` cells are drawn instead.
     pub surface: Option<&'a Shape>,
+    /// The gas's motion, for motion blur (`RenderParams::shutter`); None: none.
+    pub motion: Option<Motion<'a>>,
+}
+
+/// The gas's velocity at this frame, for motion blur.
+#[derive(Clone, Copy)]
+pub struct Motion<'a> {
+    /// Cell-centred velocity components, m/s, each len = dims.len().
+    pub velocity: [&'a [f32]; 3],
+    /// Seconds a frame lasts (the shutter is a fraction of it).
+    pub frame_seconds: f32,
 }
 
 /// A volume's shaded channels by `Channel::index`.
@@ -193,6 +204,18 @@ pub struct RenderParams {
     pub point_position: Vec3,
     pub point_color: Vec3,
     pub point_intensity: f32,
+    /// Motion blur: how long the shutter is open, as a fraction of a frame, centred on
+    /// the frame (0: off; 0.5 is a film camera's 180° shutter). Each camera ray sees the
+    /// gas at its own moment of the interval, carried there by the volume's velocity
+    /// (`Volume::motion`), as Cycles blurs a VDB by its `vel` grid.
+    #[serde(default)]
+    pub shutter: f32,
+    /// Depth of field: the thin lens's radius, metres (0: a pinhole, all sharp).
+    #[serde(default)]
+    pub aperture: f32,
+    /// Distance to the plane in focus along the view, metres (0: the camera target's).
+    #[serde(default)]
+    pub focus_distance: f32,
 }
 
 impl RenderParams {
@@ -351,8 +374,10 @@ pub fn render_passes(vol: &Volume, p: &RenderParams, backdrop: bool) -> Passes {
 /// nearest of theirs. Depends only on the pixel: the same for any thread count.
 fn pixel(scene: &Scene, cam: &Camera, samples: u32, x: usize, y: usize, backdrop: bool) -> Shade {
     let n = samples.max(1);
-    if n == 1 {
-        return scene.shade(cam.pos, cam.ray(x, y), pixel_jitter(x, y), backdrop);
+    // a lens or a shutter spreads even one sample over them
+    let spread = cam.aperture > 0.0 || scene.blurs();
+    if n == 1 && !spread {
+        return scene.shade(cam.pos, cam.ray(x, y), pixel_jitter(x, y), 0.0, backdrop);
     }
     let mut sum = Shade {
         beauty: Vec3::ZERO,
@@ -362,8 +387,18 @@ fn pixel(scene: &Scene, cam: &Camera, samples: u32, x: usize, y: usize, backdrop
         depth: FAR_DEPTH,
     };
     for k in 0..n {
-        let (fx, fy, jitter) = pixel_sample(x, y, k);
-        let s = scene.shade(cam.pos, cam.ray_at(fx, fy), jitter, backdrop);
+        let (fx, fy, jitter) = if n == 1 {
+            (x as f32 + 0.5, y as f32 + 0.5, pixel_jitter(x, y))
+        } else {
+            pixel_sample(x, y, k)
+        };
+        let s = if spread {
+            let (lens, time) = lens_time_sample(x, y, k);
+            let (ro, rd) = cam.ray_lens(fx, fy, lens);
+            scene.shade(ro, rd, jitter, time, backdrop)
+        } else {
+            scene.shade(cam.pos, cam.ray_at(fx, fy), jitter, 0.0, backdrop)
+        };
         sum.beauty += s.beauty;
         sum.alpha += s.alpha;
         sum.emission += s.emission;

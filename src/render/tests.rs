@@ -44,6 +44,7 @@ fn vol(n: usize, density: &[f32]) -> Volume<'_> {
         channels: [None; COUNT],
         solid: None,
         surface: None,
+        motion: None,
     }
 }
 
@@ -858,4 +859,101 @@ fn the_flame_lights_the_smoke_around_it() {
     let (off, on) = (lit(0.0), lit(1.0));
     assert!(off.abs() < 1e-6, "{off}");
     assert!(on > 1e-3, "{on}");
+}
+
+/// The alpha of `p`'s passes, row-major.
+fn alphas(v: &Volume, p: &RenderParams) -> Vec<f32> {
+    render_passes(v, p, false)
+        .rgba
+        .iter()
+        .map(|c| c[3])
+        .collect()
+}
+
+/// (Σ alpha, alpha-weighted variance of x, of y) of an image's alpha, in pixels².
+fn spread_xy(a: &[f32], w: usize) -> (f32, f32, f32) {
+    let sum: f32 = a.iter().sum();
+    let m =
+        |f: &dyn Fn(usize) -> f32| a.iter().enumerate().map(|(i, &v)| v * f(i)).sum::<f32>() / sum;
+    let (mx, my) = (m(&|i| (i % w) as f32), m(&|i| (i / w) as f32));
+    let vx = m(&|i| ((i % w) as f32 - mx).powi(2));
+    let vy = m(&|i| ((i / w) as f32 - my).powi(2));
+    (sum, vx, vy)
+}
+
+/// Motion blur smears a moving blob along its motion and not across it, keeps its
+/// coverage, and does nothing where the gas stands still; off (shutter 0) it is the
+/// unblurred picture to the bit.
+#[test]
+fn motion_blur_smears_along_the_velocity_and_keeps_the_coverage() {
+    let n = 32;
+    let b = blob(n, Vec3::splat(0.5), 0.08, 3.0, false);
+    let (vx, still) = (vec![1.2f32; b.len()], vec![0.0f32; b.len()]);
+    let mut p = small(64, 64, false);
+    (p.camera_position, p.camera_target, p.samples) =
+        (Vec3::new(0.5, 0.5, 2.0), Vec3::splat(0.5), 16);
+    let sharp = alphas(&vol(n, &b), &p);
+    let moving = Volume {
+        motion: Some(Motion {
+            velocity: [&vx, &still, &still],
+            frame_seconds: 1.0 / 30.0,
+        }),
+        ..vol(n, &b)
+    };
+    let resting = Volume {
+        motion: Some(Motion {
+            velocity: [&still, &still, &still],
+            frame_seconds: 1.0 / 30.0,
+        }),
+        ..vol(n, &b)
+    };
+    assert_eq!(
+        alphas(&moving, &p),
+        sharp,
+        "shutter 0: no blur, the same bits"
+    );
+    p.shutter = 1.0; // 1.2 m/s over 1/30 s: 0.04 m, 1.3 cells, ~3 px
+    let blurred = alphas(&moving, &p);
+    let (s0, x0, y0) = spread_xy(&sharp, 64);
+    let (s1, x1, y1) = spread_xy(&blurred, 64);
+    assert!(x1 > x0 + 0.4, "smeared along x: variance {x0} -> {x1}");
+    assert!((y1 - y0).abs() < 0.15 * y0, "not across: {y0} -> {y1}");
+    assert!((s1 - s0).abs() < 0.03 * s0, "coverage kept: {s0} -> {s1}");
+    let calm = alphas(&resting, &p);
+    let off = calm
+        .iter()
+        .zip(&sharp)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(off < 0.02, "still gas under an open shutter: {off}");
+}
+
+/// A thin lens keeps the plane in focus sharp and blurs what lies before or behind it.
+#[test]
+fn depth_of_field_blurs_out_of_focus_gas_only() {
+    let n = 32;
+    let b = blob(n, Vec3::splat(0.5), 0.05, 4.0, false);
+    let mut p = small(64, 64, false);
+    (p.camera_position, p.camera_target, p.samples) =
+        (Vec3::new(0.5, 0.5, 2.0), Vec3::splat(0.5), 32);
+    let v = vol(n, &b);
+    let (_, pin, _) = spread_xy(&alphas(&v, &p), 64);
+    p.aperture = 0.08;
+    let (_, focused, _) = spread_xy(&alphas(&v, &p), 64);
+    p.focus_distance = 0.8;
+    let (_, defocused, _) = spread_xy(&alphas(&v, &p), 64);
+    assert!(
+        (focused - pin).abs() < 0.1 * pin,
+        "in focus: {pin} -> {focused}"
+    );
+    // gas 1.5 m away with the focus at 0.8 m spreads over a disc of angular radius
+    // aperture × |1/0.8 − 1/1.5|: a uniform disc of R pixels adds R²/4 to the variance
+    let px = (p.fov_deg.to_radians() * 0.5).tan() * 2.0 / 64.0;
+    let r = 0.08 * (1.0 / 0.8 - 1.0 / 1.5) / px;
+    let added = defocused - pin;
+    assert!(
+        (added - r * r / 4.0).abs() < 0.3 * r * r / 4.0,
+        "out of focus: variance {pin} -> {defocused}, a disc of {r} px adds {}",
+        r * r / 4.0
+    );
 }
