@@ -330,7 +330,10 @@ impl<'a> Scene<'a> {
         time: f32,
     ) -> March {
         let p = self.p;
-        let h = p.step.max(0.05) * v.dx;
+        // several rays a pixel, each with its own jittered start, sample the ray
+        // between them: each may step √samples (at most 2×) further for the same
+        // density of samples along the pixel's rays
+        let h = p.step.max(0.05) * v.dx * (p.samples.clamp(1, 4) as f32).sqrt();
         let sigma_k = p.density_scale.max(0.0);
         let scatter = p.smoke_color * p.albedo * sigma_k;
         let soot_scatter = p.soot_color * sigma_k;
