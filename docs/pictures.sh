@@ -27,7 +27,7 @@ done
 run explosion 1-72 explosion --volumes vdb --volume-up z $big
 cp "$(frame explosion 12)" assets/explosion_12.png
 cp "$(frame explosion 40)" assets/explosion_40.png
-play="python3 docs/flipbook_play.py"
+play="${PYTHON:-python3} docs/flipbook_play.py"
 $play "$W/explosion/flipbooks/explosion.json" --preview assets/flipbook_explosion.png \
   --shrink 2 --tile 3 --out assets/flipbook_explosion_blend.png --check
 # the burning missile's flipbook of frames 1-48 (--flipbook: 7x7 tiles of 256 px)

@@ -173,31 +173,27 @@ pub(super) const MAX_OCTAVES: usize = 8;
 /// Per octave: the transmittance's exponent, the light's weight and the phase's
 /// eccentricity are each halved (Wrenninge, Villemin, Hery 2017 use a = b = c ≈ 0.5).
 pub(super) const OCTAVE_FALLOFF: f32 = 0.5;
+const _: () = assert!(OCTAVE_FALLOFF == 0.5, "Octaves::through takes square roots");
 
 /// A light's octaves along one view direction: each octave's weight times its phase for
-/// the angle `cos` between the view ray and the light, and its transmittance exponent.
+/// the angle `cos` between the view ray and the light (the transmittance exponents,
+/// 0.5^i, are square roots taken in `through`).
 #[derive(Clone, Copy)]
 pub(super) struct Octaves {
     pub(super) n: usize,
     pub(super) weight: [f32; MAX_OCTAVES],
-    pub(super) exponent: [f32; MAX_OCTAVES],
 }
 
 impl Octaves {
     pub(super) fn new(n: u32, cos: f32) -> Self {
         let n = (n as usize).clamp(1, MAX_OCTAVES);
-        let (mut weight, mut exponent) = ([0.0; MAX_OCTAVES], [0.0; MAX_OCTAVES]);
+        let mut weight = [0.0; MAX_OCTAVES];
         let mut f = 1.0;
         for i in 0..n {
             weight[i] = f * henyey_greenstein_g(HG_G * f, cos);
-            exponent[i] = f;
             f *= OCTAVE_FALLOFF;
         }
-        Self {
-            n,
-            weight,
-            exponent,
-        }
+        Self { n, weight }
     }
 
     /// The light scattered toward the eye per unit of the light's radiance and of the
@@ -211,10 +207,14 @@ impl Octaves {
         if self.n == 1 || t <= 0.0 {
             return single.max(0.0);
         }
-        let ln = t.ln();
-        single
-            + (1..self.n)
-                .map(|i| self.weight[i] * ((ln * self.exponent[i]).exp() - t).max(0.0))
-                .sum::<f32>()
+        // t^(0.5^i) is t square-rooted i times (OCTAVE_FALLOFF = 0.5): a square root
+        // an octave where exp and ln cost several times that
+        let mut root = t;
+        let mut sum = single;
+        for i in 1..self.n {
+            root = root.sqrt();
+            sum += self.weight[i] * (root - t).max(0.0);
+        }
+        sum
     }
 }

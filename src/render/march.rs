@@ -352,6 +352,20 @@ impl<'a> Scene<'a> {
         let (mut ka, mut kb) = ((f32::NEG_INFINITY, 0.0f32), (f32::NEG_INFINITY, 0.0f32));
         let (bd, block_w) = (v.bdims, BLOCK as f32 * v.dx);
         let top = Vec3::new(bd.nx as f32, bd.ny as f32, bd.nz as f32) - 1.0;
+        // where the ray leaves the block with min corner `lo`: the nearest of the three
+        // faces it heads for (an axis it runs parallel to never ends the block)
+        let ahead = rd.cmpgt(Vec3::ZERO);
+        let inv = Vec3::select(
+            rd.abs().cmpge(Vec3::splat(1e-12)),
+            rd.recip(),
+            Vec3::INFINITY,
+        );
+        let block_exit = |lo: Vec3| {
+            let face = Vec3::select(ahead, lo + block_w, lo);
+            let t = (face - ro) * inv;
+            let t = Vec3::select(inv.is_finite_mask(), t, Vec3::INFINITY);
+            t.min_element()
+        };
         let (mut l, mut trans, mut t, t1) = (Vec3::ZERO, 1.0f32, span.0, span.1);
         let (mut emission, mut direct) = (Vec3::ZERO, Vec3::ZERO);
         let (mut depth_sum, mut opacity) = (0.0f32, 0.0f32);
@@ -363,7 +377,7 @@ impl<'a> Scene<'a> {
                     .floor()
                     .clamp(Vec3::ZERO, top);
                 let lo = v.origin + b * block_w;
-                let exit = ray_box(ro, rd, lo, lo + block_w).map_or(t + h, |r| r.1);
+                let exit = block_exit(lo);
                 // The nudge guarantees progress when t sits exactly on a block face.
                 block_end = exit.max(t) + 1e-4 * v.dx;
                 if !v.occ[bd.idx(b.x as usize, b.y as usize, b.z as usize)] {
