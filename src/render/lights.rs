@@ -189,8 +189,8 @@ impl Octaves {
         let n = (n as usize).clamp(1, MAX_OCTAVES);
         let mut weight = [0.0; MAX_OCTAVES];
         let mut f = 1.0;
-        for i in 0..n {
-            weight[i] = f * henyey_greenstein_g(HG_G * f, cos);
+        for w in weight.iter_mut().take(n) {
+            *w = f * henyey_greenstein_g(HG_G * f, cos);
             f *= OCTAVE_FALLOFF;
         }
         Self { n, weight }
