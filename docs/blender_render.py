@@ -18,9 +18,15 @@ import bpy
 from mathutils import Vector
 
 args = sys.argv[sys.argv.index("--") + 1 :]
+flags = dict(a.split("=", 1) for a in args if "=" in a)
+args = [a for a in args if "=" not in a]
 vdb, graph, out = args[:3]
 # optional: the image size, where the run overrode the graph's (--set render.width=...)
 size = [int(x) for x in args[3:5]]
+# compare=1: for docs/cycles_compare.py, the gas alone (no ground, a transparent film)
+# as linear RGBA EXR, which gasfx's image_output with format "exr" and backdrop off is;
+# bounces=N: volume bounces (Cycles' default is 0: single scattering); samples=N
+compare = flags.get("compare") == "1"
 src = open(graph).read()
 
 
@@ -40,12 +46,21 @@ bpy.ops.wm.read_factory_settings(use_empty=True)
 scene = bpy.context.scene
 scene.render.engine = "CYCLES"
 scene.cycles.device = "CPU"
-scene.cycles.samples = 48
+scene.cycles.samples = int(flags.get("samples", 48))
+scene.cycles.volume_bounces = int(flags.get("bounces", 0))
+scene.cycles.max_bounces = max(12, scene.cycles.volume_bounces)
 scene.cycles.use_denoising = False  # Debian builds Blender without OpenImageDenoise
 scene.cycles.volume_step_rate = 1.0
 scene.render.resolution_x = size[0] if size else int(render_param("width"))
 scene.render.resolution_y = size[1] if size else int(render_param("height"))
-scene.render.image_settings.file_format = "PNG"
+if compare:
+    scene.render.film_transparent = True
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.image_settings.color_mode = "RGBA"
+    scene.render.image_settings.color_depth = "32"
+    scene.view_settings.view_transform = "Standard"
+else:
+    scene.render.image_settings.file_format = "PNG"
 scene.render.filepath = out
 
 bpy.ops.object.volume_import(filepath=vdb, files=[])
@@ -150,13 +165,14 @@ bg.inputs["Color"].default_value = (*render_param("background_bottom"), 1.0)
 bg.inputs["Strength"].default_value = 1.0
 scene.world = world
 
-# the ground at the domain floor, as gasfx draws it
-bpy.ops.mesh.primitive_plane_add(size=40.0, location=(0.0, 0.0, 0.0))
-ground = bpy.context.active_object
-gm = bpy.data.materials.new("ground")
-gm.use_nodes = True
-gm.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (*render_param("ground_color"), 1.0)
-ground.data.materials.append(gm)
+# the ground at the domain floor, as gasfx draws it (not when comparing the gas alone)
+if not compare:
+    bpy.ops.mesh.primitive_plane_add(size=40.0, location=(0.0, 0.0, 0.0))
+    ground = bpy.context.active_object
+    gm = bpy.data.materials.new("ground")
+    gm.use_nodes = True
+    gm.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (*render_param("ground_color"), 1.0)
+    ground.data.materials.append(gm)
 
 bpy.ops.render.render(write_still=True)
 print("GASFX_BLENDER_RENDER", out)
