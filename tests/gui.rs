@@ -153,6 +153,9 @@ fn with_source() -> Document {
 #[test]
 fn dragging_between_pins_wires_them_and_a_mismatch_is_refused_with_the_reason() {
     let mut h = harness(with_source());
+    // the graph opens legible, its top left in view; Home frames all of it
+    h.key_press(egui::Key::Home);
+    h.run();
     assert!(
         h.state().errors.contains_key("grid_source"),
         "the unwired required input is shown on the node"

@@ -189,11 +189,48 @@ pub struct GraphView {
     pub finder_filter: String,
     /// Node rectangles in graph space, for comment frames.
     rects: BTreeMap<String, Rect>,
+    /// Frames left in which the view is fitted to the graph (a new view fits twice: once
+    /// from the layout, once from the nodes' drawn sizes).
+    fit_frames: u8,
+    /// The fit asked for shows the whole graph however small (Home), not only what
+    /// fits at a legible zoom.
+    fit_whole: bool,
+}
+
+/// The smallest zoom the editor opens a graph at: its titles and parameters stay
+/// readable; a graph larger than the view at this zoom opens at its top left corner.
+pub const LEGIBLE_ZOOM: f32 = 0.75;
+
+/// The smallest zoom "frame all" (Home) goes to.
+const SMALLEST_ZOOM: f32 = 0.2;
+
+/// The view of `bounds` (graph space) in `view` (screen): the whole graph where it fits
+/// at a zoom of at least `least` (at most 1:1), centred; else at `least` from its top
+/// left corner.
+fn fitted(bounds: Rect, view: Rect, least: f32) -> egui::emath::TSTransform {
+    let margin = 24.0;
+    let room = view.shrink(margin);
+    let scale = (room.width() / bounds.width().max(1.0))
+        .min(room.height() / bounds.height().max(1.0))
+        .clamp(least, 1.0);
+    let fits = bounds.width() * scale <= room.width() && bounds.height() * scale <= room.height();
+    let anchor_graph = if fits { bounds.center() } else { bounds.min };
+    let anchor_screen = if fits { room.center() } else { room.min };
+    egui::emath::TSTransform {
+        scaling: scale,
+        translation: anchor_screen.to_vec2() - anchor_graph.to_vec2() * scale,
+    }
 }
 
 const WIDGET_ID: &str = "gasfx-node-editor";
 
 impl GraphView {
+    /// Frames the whole graph in the editor at the next frame (Home), at whatever zoom
+    /// it takes (down to a fifth).
+    pub fn frame_all(&mut self) {
+        (self.fit_frames, self.fit_whole) = (1, true);
+    }
+
     /// Brings the snarl in line with the graph in place: nodes that stay keep their
     /// snarl id (so the widget's selection and collapsed state stay on them), removed
     /// ones go, new ones come, positions follow the layout, wires are redone.
@@ -280,7 +317,31 @@ impl GraphView {
         errors: &BTreeMap<String, String>,
         inspected: Option<&str>,
     ) -> Vec<Action> {
+        if self.synced.is_none() {
+            (self.fit_frames, self.fit_whole) = (2, false);
+        }
         self.sync(g);
+        let fit = (self.fit_frames > 0).then(|| {
+            self.fit_frames -= 1;
+            let drawn = self.rects.values().copied().reduce(|a, b| a.union(b));
+            let placed = || {
+                // before the first frame: the layout's corners and a typical node's size
+                self.snarl
+                    .nodes_pos()
+                    .map(|(p, _)| Rect::from_min_size(p, egui::vec2(300.0, 180.0)))
+                    .reduce(|a, b| a.union(b))
+            };
+            let least = if self.fit_whole {
+                SMALLEST_ZOOM
+            } else {
+                LEGIBLE_ZOOM
+            };
+            (
+                drawn.or_else(placed),
+                ui.available_rect_before_wrap(),
+                least,
+            )
+        });
         let mut viewer = Viewer {
             graph: g,
             errors,
@@ -289,6 +350,7 @@ impl GraphView {
             filter: &mut self.finder_filter,
             rects: &mut self.rects,
             to_global: None,
+            fit: fit.and_then(|(b, view, least)| b.map(|b| (b, view, least))),
         };
         let style = SnarlStyle {
             pin_placement: Some(PinPlacement::Edge),
@@ -366,6 +428,9 @@ struct Viewer<'a> {
     filter: &'a mut String,
     rects: &'a mut BTreeMap<String, Rect>,
     to_global: Option<egui::emath::TSTransform>,
+    /// Fit the view this frame: the graph's bounds, the editor's rectangle and the
+    /// least zoom.
+    fit: Option<(Rect, Rect, f32)>,
 }
 
 impl Viewer<'_> {
@@ -595,6 +660,9 @@ impl SnarlViewer<String> for Viewer<'_> {
         to_global: &mut egui::emath::TSTransform,
         _snarl: &mut Snarl<String>,
     ) {
+        if let Some((bounds, view, least)) = self.fit.take() {
+            *to_global = fitted(bounds, view, least);
+        }
         self.to_global = Some(*to_global);
     }
 

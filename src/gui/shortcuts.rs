@@ -80,6 +80,9 @@ impl App {
         {
             self.viewport.fit(&f);
         }
+        if sc(Modifiers::NONE, Key::Home) {
+            self.view.frame_all();
+        }
         if sc(Modifiers::NONE, Key::Escape) {
             self.finder_at = None;
         }
