@@ -530,6 +530,21 @@ fn render(a: RenderArgs) -> Result<()> {
         let mut schedule = job.schedule(&extra)?;
         if flipbook {
             add_flipbook(&mut schedule, frames);
+            // a run without a flipbook kept no velocity in its render caches: the
+            // flipbook is written without motion vectors rather than refused
+            let cached = gasfx::render_cache::fields_on_disk(&dir, frames.0);
+            for f in schedule
+                .flipbooks
+                .iter_mut()
+                .filter(|f| f.node == "--flipbook")
+            {
+                if f.motion && cached.as_ref().is_some_and(|c| !c.iter().any(|n| n == "u")) {
+                    f.motion = false;
+                    eprintln!(
+                        "gasfx: warning: the run's render caches hold no velocity, so --flipbook writes no motion vectors; for them, run with --flipbook (or a flipbook_output node)"
+                    );
+                }
+            }
         }
         let mut exec = Executor::new(schedule);
         let (written, unfinished) = pool.install(|| {

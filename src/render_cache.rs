@@ -36,6 +36,14 @@ pub fn path_for(out: &Path, frame: i64) -> PathBuf {
     cache_dir(out).join(format!("render.{frame:04}.gfxr"))
 }
 
+/// The fields the render cache of `frame` in `out` holds (None: no readable cache).
+pub fn fields_on_disk(out: &Path, frame: i64) -> Option<Vec<String>> {
+    let path = path_for(out, frame);
+    let buf = std::fs::read(&path).ok()?;
+    let (header, _): (Header, &[u8]) = open(&buf, MAGIC, "render cache", &path).ok()?;
+    Some(header.fields)
+}
+
 /// Frames that have a render cache in `out`, ascending.
 pub fn frames_on_disk(out: &Path) -> Vec<i64> {
     frames_named(out, "render.", ".gfxr")

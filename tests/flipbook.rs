@@ -460,3 +460,42 @@ fn a_resumed_run_takes_the_frames_before_it_from_the_render_caches() {
         "the resumed run's flipbook differs"
     );
 }
+
+#[test]
+fn render_adds_a_flipbook_from_the_caches_of_a_plain_run() {
+    // a run without a flipbook, then `gasfx render --flipbook` from its caches: the
+    // atlas is written (without motion vectors, which the caches cannot give, and says so)
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("jet");
+    let jet = graph_path("jet");
+    let common = ["--scale", "0.25", "--quiet", "--out", out.to_str().unwrap()];
+    let mut run_args = vec![
+        "run",
+        jet.to_str().unwrap(),
+        "--frames",
+        "1-4",
+        "--keep-every",
+        "1",
+    ];
+    run_args.extend(common);
+    assert_success(&run(&run_args));
+    let mut render_args = vec![
+        "render",
+        jet.to_str().unwrap(),
+        "--frames",
+        "1-4",
+        "--flipbook",
+    ];
+    render_args.extend(common);
+    let o = run(&render_args);
+    assert_success(&o);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("writes no motion vectors"));
+    let fdir = out.join("flipbooks");
+    assert!(fdir.join("flipbook.png").is_file() && fdir.join("flipbook_emissive.png").is_file());
+    assert!(!fdir.join("flipbook_motion.png").exists());
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fdir.join("flipbook.json")).unwrap())
+            .unwrap();
+    assert_eq!(meta["tiles"], 4);
+    assert!(meta.get("motion").is_none());
+}
