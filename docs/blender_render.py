@@ -38,6 +38,13 @@ def render_param(name):
     return vals if len(vals) > 1 else vals[0]
 
 
+def render_text(name, default):
+    """A text or choice parameter of the graph's render node (the first one)."""
+    block = src[src.index('kind: "render"') :]
+    m = re.search(r'"%s": "([^"]*)"' % name, block)
+    return m.group(1) if m else default
+
+
 def zup(v):
     return Vector((v[0], -v[2], v[1]))
 
@@ -156,13 +163,23 @@ sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
 scene.collection.objects.link(sun)
 toward = zup(render_param("light_direction")).normalized()
 sun.rotation_euler = (-toward).to_track_quat("-Z", "Y").to_euler()
-sun.data.energy = render_param("light_intensity") * 2.0
+# light_units "cycles" (render node, or units=cycles here where the run overrode it):
+# the sun is light_intensity and the world the backdrop's mean colour at strength
+# `ambient`, as gasfx then means them; "gasfx" (older files): the sun at 2x, a rough
+# match of gasfx's own units, and the world the horizon colour
+cycles_units = flags.get("units", render_text("light_units", "gasfx")) == "cycles"
+sun.data.energy = render_param("light_intensity") * (1.0 if cycles_units else 2.0)
 sun.data.color = render_param("light_color")
 world = bpy.data.worlds.new("sky")
 world.use_nodes = True
 bg = world.node_tree.nodes["Background"]
-bg.inputs["Color"].default_value = (*render_param("background_bottom"), 1.0)
-bg.inputs["Strength"].default_value = 1.0
+if cycles_units:
+    top, bottom = render_param("background_top"), render_param("background_bottom")
+    bg.inputs["Color"].default_value = (*[(a + b) / 2 for a, b in zip(top, bottom)], 1.0)
+    bg.inputs["Strength"].default_value = render_param("ambient")
+else:
+    bg.inputs["Color"].default_value = (*render_param("background_bottom"), 1.0)
+    bg.inputs["Strength"].default_value = 1.0
 scene.world = world
 
 # the ground at the domain floor, as gasfx draws it (not when comparing the gas alone)

@@ -6,7 +6,7 @@ use super::spec::{ParamValue, find_spec};
 use super::values::integer;
 
 /// The newest file format this program reads and writes.
-pub const FORMAT_VERSION: u32 = 5;
+pub const FORMAT_VERSION: u32 = 6;
 
 /// Parameters version 3 added (fire, EXR and sparse VDB): a file of an older version
 /// gets each one's default, which is what the older program did (no fuel, no flame
@@ -53,6 +53,10 @@ pub(super) const ADDED_IN_5: &[(&str, &str)] = &[
     ("render", "point_color"),
 ];
 
+/// Parameters version 6 added (light in Cycles' units, opt-in): the default keeps
+/// gasfx's own units, which older files had.
+pub(super) const ADDED_IN_6: &[(&str, &str)] = &[("render", "light_units")];
+
 /// A parameter value as it stands in a file.
 pub(super) fn to_ron(v: &ParamValue) -> ron::Value {
     let num = |x: f64| ron::Value::Number(x.into());
@@ -89,10 +93,15 @@ pub(super) fn migrate(fg: &mut FileGraph) {
         let Some(spec) = find_spec(&n.kind) else {
             continue; // the loader reports the unknown kind
         };
-        let added = [(3, ADDED_IN_3), (4, ADDED_IN_4), (5, ADDED_IN_5)]
-            .into_iter()
-            .filter(|(v, _)| fg.version < *v)
-            .flat_map(|(_, list)| list.iter());
+        let added = [
+            (3, ADDED_IN_3),
+            (4, ADDED_IN_4),
+            (5, ADDED_IN_5),
+            (6, ADDED_IN_6),
+        ]
+        .into_iter()
+        .filter(|(v, _)| fg.version < *v)
+        .flat_map(|(_, list)| list.iter());
         for (_, name) in added.filter(|(k, _)| *k == n.kind) {
             if let Some(p) = spec.params.iter().find(|p| p.name == *name) {
                 n.params

@@ -8,6 +8,10 @@ use glam::Vec3;
 
 pub const KIND: &str = "render";
 
+choice! {
+    pub enum Units { Gasfx = "gasfx", Cycles = "cycles" }
+}
+
 params! {
     pub struct Params {
         width: i64 = i(480, 1, 16384, "px", LIVE, "image width"),
@@ -42,6 +46,7 @@ params! {
         background_bottom: Vec3 = v3([0.55, 0.6, 0.7], 0.0, 10.0, "", LIVE, "backdrop colour at the horizon"),
         step: f32 = f(0.75, 0.05, 4.0, "dx", LIVE, "ray-march step"),
         exposure: f32 = f(1.0, 0.0, 100.0, "", LIVE, "brightness before tone mapping"),
+        light_units: Units = choice(Units::Gasfx, LIVE, "what the light strengths mean: gasfx (the phase function peaks near 1, ambient a fraction of the key light) or cycles (light_intensity a Cycles sun's strength, a normalised phase function, Lambertian surfaces, ambient the strength of a world of the backdrop's mean colour)"),
     }
 }
 
@@ -109,6 +114,10 @@ impl Params {
             shutter: 0.0,
             aperture: 0.0,
             focus_distance: 0.0,
+            light_units: match self.light_units {
+                Units::Gasfx => crate::render::LightUnits::Gasfx,
+                Units::Cycles => crate::render::LightUnits::Cycles,
+            },
         }
     }
 }

@@ -223,6 +223,10 @@ pub(super) struct Scene<'a> {
     pub(super) light: Vec3,
     pub(super) light_rad: Vec3,
     pub(super) amb_rad: Vec3,
+    /// The phase function's normalisation (1/4π in Cycles' units, 1 in gasfx's) and a
+    /// surface's reflectance per unit albedo of directional light (1/π, 1).
+    pub(super) phase_k: f32,
+    pub(super) lambert_k: f32,
     /// The fill light (direction toward it, radiance), where on.
     pub(super) fill: Option<(Vec3, Vec3)>,
     /// Largest side of the domain, metres: sets the checker size and the ground's fade.
@@ -234,11 +238,21 @@ impl<'a> Scene<'a> {
     pub(super) fn new(vol: &Volume<'a>, p: &'a RenderParams) -> Self {
         let light_rad = p.light_color * p.light_intensity;
         let size = vol.box_size;
+        let (amb_rad, phase_k, lambert_k) = match p.light_units {
+            LightUnits::Gasfx => (light_rad * p.ambient, 1.0, 1.0),
+            LightUnits::Cycles => (
+                0.5 * (p.background_top + p.background_bottom) * p.ambient,
+                1.0 / (4.0 * std::f32::consts::PI),
+                std::f32::consts::FRAC_1_PI,
+            ),
+        };
         Self {
             p,
             light: light_dir(p),
             light_rad,
-            amb_rad: light_rad * p.ambient,
+            amb_rad,
+            phase_k,
+            lambert_k,
             fill: fill_light(p),
             size: if size.is_finite() && size > 0.0 {
                 size
@@ -424,16 +438,16 @@ impl<'a> Scene<'a> {
                 }
                 None => scatter * rho,
             };
-            let key_light = self.light_rad * key.through(lt);
+            let key_light = self.light_rad * (key.through(lt) * self.phase_k);
             let mut lights = key_light + self.amb_rad;
             let q = ro + rd * ts;
             if let Some((o, rad)) = &fill {
-                lights += *rad * o.through(v.fill_shadow_at(q));
+                lights += *rad * (o.through(v.fill_shadow_at(q)) * self.phase_k);
             }
             for pl in &v.points {
                 let d2 = pl.at.distance_squared(q).max(pl.min_d2);
                 let o = Octaves::new(p.octaves, rd.dot((pl.at - q) / d2.sqrt()));
-                lights += pl.rad * (o.through(pl.shadow_at(&v.coarse, q)) / d2);
+                lights += pl.rad * (o.through(pl.shadow_at(&v.coarse, q)) * self.phase_k / d2);
             }
             let source = scattering * lights + emit;
             let x = sigma * seg;

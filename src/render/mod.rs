@@ -216,6 +216,25 @@ pub struct RenderParams {
     /// Distance to the plane in focus along the view, metres (0: the camera target's).
     #[serde(default)]
     pub focus_distance: f32,
+    /// What the light strengths mean ([`LightUnits`]).
+    #[serde(default)]
+    pub light_units: LightUnits,
+}
+
+/// What the render node's light strengths mean.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LightUnits {
+    /// gasfx's own (files before version 6): the phase function peaks near 1 (the
+    /// Henyey–Greenstein lobe without its 1/4π), surfaces reflect albedo × irradiance,
+    /// and `ambient` is a fraction of the key light, in its colour.
+    #[default]
+    Gasfx,
+    /// Cycles': `light_intensity` is a sun's strength (irradiance, W/m²), the phase
+    /// function integrates to 1 over the sphere, surfaces are Lambertian (albedo/π), and
+    /// `ambient` is the strength of a world whose colour is the backdrop's mean — the
+    /// smoke is lit as Cycles lights it from a sun of that strength and that world (the
+    /// world unshadowed here).
+    Cycles,
 }
 
 impl RenderParams {

@@ -180,9 +180,9 @@ impl<'a> Scene<'a> {
         };
         let outside = pt + n * (0.5 * v.dx);
         SOLID_ALBEDO
-            * (self.light_rad * (n.dot(self.light).max(0.0) * lt)
+            * (self.light_rad * (n.dot(self.light).max(0.0) * lt * self.lambert_k)
                 + self.amb_rad
-                + self.extra_lights(v, outside, n))
+                + self.extra_lights(v, outside, n) * self.lambert_k)
     }
     pub(super) fn ground(&self, pt: Vec3, dist: f32, rd: Vec3) -> Vec3 {
         let tile = 0.25 * self.size;
@@ -203,7 +203,9 @@ impl<'a> Scene<'a> {
             .vol
             .as_ref()
             .map_or(Vec3::ZERO, |v| self.extra_lights(v, pt, Vec3::Y));
-        let irradiance = self.light_rad * (self.light.y.max(0.0) * shadow) + self.amb_rad + extra;
+        let irradiance = (self.light_rad * (self.light.y.max(0.0) * shadow) + extra)
+            * self.lambert_k
+            + self.amb_rad;
         let lit = self.p.ground_color * (1.0 - dim) * irradiance;
         let fog = dist / (30.0 * self.size);
         lit.lerp(self.background(rd), 1.0 - (-fog * fog).exp())

@@ -957,3 +957,66 @@ fn depth_of_field_blurs_out_of_focus_gas_only() {
         r * r / 4.0
     );
 }
+
+/// In Cycles' units the smoke scatters the key light through a phase function that
+/// integrates to 1 (the gasfx units' lobe over 4π), the ground reflects albedo/π of a
+/// sun, and the ambient is the backdrop's mean colour times its strength.
+#[test]
+fn cycles_units_normalise_the_phase_and_the_ground() {
+    let n = 24;
+    let b = blob(n, Vec3::splat(0.5), 0.1, 0.2, false);
+    let mut p = small(24, 24, false);
+    (p.camera_position, p.camera_target, p.octaves, p.ambient) =
+        (Vec3::new(0.5, 0.5, 2.5), Vec3::splat(0.5), 1, 0.0);
+    let gasfx = render_passes(&vol(n, &b), &p, false);
+    p.light_units = LightUnits::Cycles;
+    let cycles = render_passes(&vol(n, &b), &p, false);
+    let sum = |ps: &Passes| ps.direct.iter().map(|c| c.x + c.y + c.z).sum::<f32>();
+    let ratio = sum(&cycles) / sum(&gasfx);
+    let want = 1.0 / (4.0 * std::f32::consts::PI);
+    assert!(
+        (ratio - want).abs() < 1e-3 * want,
+        "direct light {ratio} vs 1/4π {want}"
+    );
+    // the ground under a sun alone: albedo/π of its irradiance (within the little of the
+    // backdrop that the ground's haze mixes in at 1 m)
+    let mut g = small(8, 8, true);
+    (g.camera_position, g.camera_target, g.ambient) =
+        (Vec3::new(0.5, 1.0, 0.5), Vec3::new(0.5, 0.0, 0.5), 0.0);
+    let empty = vec![0.0; n * n * n];
+    let lit = |units| {
+        let q = RenderParams {
+            light_units: units,
+            ..g.clone()
+        };
+        render_passes(&vol(n, &empty), &q, true).rgba[36]
+    };
+    let (a, c) = (lit(LightUnits::Gasfx), lit(LightUnits::Cycles));
+    for k in 0..3 {
+        assert!(
+            (c[k] / a[k] / std::f32::consts::FRAC_1_PI - 1.0).abs() < 0.015,
+            "{a:?} {c:?}"
+        );
+    }
+    // the ambient: the backdrop's mean at strength `ambient`, in place of the key light's colour
+    let world = |units| {
+        let q = RenderParams {
+            light_units: units,
+            light_intensity: 0.0,
+            ambient: 1.0,
+            ..g.clone()
+        };
+        render_passes(&vol(n, &empty), &q, true).rgba[36]
+    };
+    let w = world(LightUnits::Cycles);
+    let sky = 0.5 * (g.background_top + g.background_bottom) * g.ground_color;
+    assert!(
+        (Vec3::new(w[0], w[1], w[2]) - sky).abs().max_element() < 0.02,
+        "{w:?} vs {sky}"
+    );
+    let dark = world(LightUnits::Gasfx);
+    assert!(
+        dark[..3].iter().all(|&v| v < 2e-3),
+        "gasfx's ambient follows the key light: {dark:?}"
+    );
+}
