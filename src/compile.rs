@@ -161,16 +161,7 @@ fn outputs(g: &Graph, cx: &mut Cx, file: &str) -> Result<Outputs, GraphError> {
         }
     }
     let stats_file = stats_file.unwrap_or_else(|| "stats.jsonl".to_string());
-    let mut names: Vec<&str> = images.iter().map(|i| i.name.as_str()).collect();
-    names.sort();
-    if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-        return Err(GraphError::new(
-            ErrorKind::Structure,
-            file,
-            format!("two image outputs are both named `{}`", w[0]),
-        )
-        .hint("give each image_output its own name"));
-    }
+    unique_names(images.iter().map(|i| i.name.as_str()), "image", file)?;
     if stats_file.contains('/')
         || stats_file.contains('\\')
         || stats_file.is_empty()
@@ -188,6 +179,7 @@ fn outputs(g: &Graph, cx: &mut Cx, file: &str) -> Result<Outputs, GraphError> {
         .iter()
         .map(|i| (&i.node, &i.name))
         .chain(volumes.iter().map(|v| (&v.node, &v.name)))
+        .chain(flipbooks.iter().map(|f| (&f.node, &f.name)))
     {
         if name.is_empty()
             || !name
@@ -204,17 +196,28 @@ fn outputs(g: &Graph, cx: &mut Cx, file: &str) -> Result<Outputs, GraphError> {
             .param("name"));
         }
     }
-    let mut names: Vec<&str> = flipbooks.iter().map(|f| f.name.as_str()).collect();
+    unique_names(flipbooks.iter().map(|f| f.name.as_str()), "flipbook", file)?;
+    Ok((images, volumes, flipbooks, stats_file))
+}
+
+/// Refuses two `what` outputs (the `<what>_output` kind) with one name: they would write
+/// the same files.
+fn unique_names<'n>(
+    names: impl Iterator<Item = &'n str>,
+    what: &str,
+    file: &str,
+) -> Result<(), GraphError> {
+    let mut names: Vec<&str> = names.collect();
     names.sort();
-    if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-        return Err(GraphError::new(
+    match names.windows(2).find(|w| w[0] == w[1]) {
+        Some(w) => Err(GraphError::new(
             ErrorKind::Structure,
             file,
-            format!("two flipbook outputs are both named `{}`", w[0]),
+            format!("two {what} outputs are both named `{}`", w[0]),
         )
-        .hint("give each flipbook_output its own name"));
+        .hint(format!("give each {what}_output its own name"))),
+        None => Ok(()),
     }
-    Ok((images, volumes, flipbooks, stats_file))
 }
 
 /// One line per keyed parameter: `node.param: frame: value interp, …`.

@@ -47,7 +47,7 @@ pub struct Snapshot {
     pub channels: Vec<(Channel, Vec<f32>)>,
     pub solid: Option<Vec<u8>>,
     pub surface: Option<Shape>,
-    /// Cell-centred velocity components, m/s.
+    /// Cell-centred velocity components, m/s (empty where the flipbook draws no motion).
     pub velocity: [Vec<f32>; 3],
     /// World bounds of the visible gas; None where nothing is visible.
     pub bounds: Option<(Vec3, Vec3)>,
@@ -78,7 +78,8 @@ impl Snapshot {
             ext * per_cell > VISIBLE_TAU
                 || flame.is_some_and(|f| flame_max > 0.0 && f[c] > VISIBLE_FLAME * flame_max)
         };
-        let vel = exec.sim.grid.cell_velocities();
+        // the velocity only where motion vectors are drawn from it
+        let vel = fb.motion.then(|| exec.sim.grid.cell_velocity_components());
         let surface = if fb.solids {
             exec.posed_obstacles()
         } else {
@@ -113,9 +114,7 @@ impl Snapshot {
             channels: channels.iter().map(|&(c, v)| (c, crop(v))).collect(),
             solid: fb.solids.then(|| exec.sim.grid.solid.clone()),
             surface,
-            velocity: std::array::from_fn(|a| {
-                crop(&vel.iter().map(|v| v[a]).collect::<Vec<f32>>())
-            }),
+            velocity: vel.map_or_else(Default::default, |v| v.map(|c| crop(&c))),
             bounds: bounds.map(|(l, h)| (world(l), world(h))),
         }
     }
@@ -197,6 +196,18 @@ fn crop(d: Dims, v: &[f32], lo: [usize; 3], cd: Dims) -> Vec<f32> {
     out
 }
 
+/// The eight corners of the box `lo..hi`.
+fn corners(lo: Vec3, hi: Vec3) -> impl Iterator<Item = Vec3> {
+    (0..8).map(move |c: usize| {
+        let pick = |bit: usize, a: f32, b: f32| if c >> bit & 1 == 1 { b } else { a };
+        Vec3::new(
+            pick(0, lo.x, hi.x),
+            pick(1, lo.y, hi.y),
+            pick(2, lo.z, hi.z),
+        )
+    })
+}
+
 /// `p` with its camera re-aimed along its own view direction at the box `lo..hi`, as
 /// close as lets the whole box fit the image with `margin` of it left free per side.
 pub fn frame_camera(p: &RenderParams, lo: Vec3, hi: Vec3, margin: f32) -> RenderParams {
@@ -210,13 +221,7 @@ pub fn frame_camera(p: &RenderParams, lo: Vec3, hi: Vec3, margin: f32) -> Render
     // a corner at offset o from the centre sits at depth D + o·f from an eye D behind
     // the centre; it fits where |o·r| ≤ (D + o·f)·tan_x, and likewise up
     let mut dist = 1e-3f32;
-    for c in 0..8 {
-        let pick = |bit: usize, a: f32, b: f32| if c >> bit & 1 == 1 { b } else { a };
-        let corner = Vec3::new(
-            pick(0, lo.x, hi.x),
-            pick(1, lo.y, hi.y),
-            pick(2, lo.z, hi.z),
-        );
+    for corner in corners(lo, hi) {
         let o = corner - centre;
         let depth = o.dot(f);
         dist = dist
@@ -284,17 +289,8 @@ fn tighten(
         let tx = ty * aspect;
         let target = p.camera_target + r * (cx * tx * dist) + u * (cy * ty * dist);
         // the eye stays outside the box the gas is in
-        let outside = (0..8)
-            .map(|c| {
-                let pick = |bit: usize, a: f32, b: f32| if c >> bit & 1 == 1 { b } else { a };
-                let (bl, bh) = bounds;
-                let corner = Vec3::new(
-                    pick(0, bl.x, bh.x),
-                    pick(1, bl.y, bh.y),
-                    pick(2, bl.z, bh.z),
-                );
-                -(corner - target).dot(f)
-            })
+        let outside = corners(bounds.0, bounds.1)
+            .map(|corner| -(corner - target).dot(f))
             .fold(0.0f32, f32::max);
         let want = dist * ex.max(ey) / room;
         let dist = want.max(1.05 * outside).max(1e-3);
@@ -429,6 +425,11 @@ fn dilate(v: &[Option<[f32; 2]>], w: usize, h: usize, passes: usize) -> Vec<[f32
     cur.into_iter().map(|m| m.unwrap_or([0.0; 2])).collect()
 }
 
+/// `f` of the elements of `a` and `b` pairwise.
+fn zip_with<T: Copy, U>(a: &[T], b: &[T], f: impl Fn(T, T) -> U) -> Vec<U> {
+    a.iter().zip(b).map(|(&x, &y)| f(x, y)).collect()
+}
+
 /// `a` and `b` mixed, `b` with weight `t`.
 fn mix(a: &Tile, b: &Tile, t: f32) -> Tile {
     let l = |x: f32, y: f32| x + (y - x) * t;
@@ -438,43 +439,17 @@ fn mix(a: &Tile, b: &Tile, t: f32) -> Tile {
         passes: Passes {
             width: pa.width,
             height: pa.height,
-            rgba: pa
-                .rgba
-                .iter()
-                .zip(&pb.rgba)
-                .map(|(x, y)| std::array::from_fn(|c| l(x[c], y[c])))
-                .collect(),
-            emission: pa
-                .emission
-                .iter()
-                .zip(&pb.emission)
-                .map(|(&x, &y)| lv(x, y))
-                .collect(),
-            direct: pa
-                .direct
-                .iter()
-                .zip(&pb.direct)
-                .map(|(&x, &y)| lv(x, y))
-                .collect(),
-            depth: pa
-                .depth
-                .iter()
-                .zip(&pb.depth)
-                .map(|(&x, &y)| x.min(y))
-                .collect(),
+            rgba: zip_with(&pa.rgba, &pb.rgba, |x, y| {
+                std::array::from_fn(|c| l(x[c], y[c]))
+            }),
+            emission: zip_with(&pa.emission, &pb.emission, lv),
+            direct: zip_with(&pa.direct, &pb.direct, lv),
+            depth: zip_with(&pa.depth, &pb.depth, f32::min),
         },
-        motion: a
-            .motion
-            .iter()
-            .zip(&b.motion)
-            .map(|(x, y)| [l(x[0], y[0]), l(x[1], y[1])])
-            .collect(),
-        normal: a
-            .normal
-            .iter()
-            .zip(&b.normal)
-            .map(|(&x, &y)| x.lerp(y, t).try_normalize().unwrap_or(Vec3::Z))
-            .collect(),
+        motion: zip_with(&a.motion, &b.motion, |x, y| [l(x[0], y[0]), l(x[1], y[1])]),
+        normal: zip_with(&a.normal, &b.normal, |x, y| {
+            x.lerp(y, t).try_normalize().unwrap_or(Vec3::Z)
+        }),
     }
 }
 
@@ -811,10 +786,6 @@ impl Flipbooks {
                 })
                 .collect(),
         }
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.books.is_empty()
     }
 
     /// Whether some flipbook not yet written wants frame `frame`.

@@ -248,10 +248,7 @@ impl Executor {
     /// The cell-centred velocity components a motion-blurred output needs (None
     /// without motion blur).
     fn blur_velocity(&self, out: &ImageOutput) -> Option<[Vec<f32>; 3]> {
-        (out.render.shutter > 0.0).then(|| {
-            let v = self.sim.grid.cell_velocities();
-            std::array::from_fn(|a| v.iter().map(|c| c[a]).collect())
-        })
+        (out.render.shutter > 0.0).then(|| self.sim.grid.cell_velocity_components())
     }
 
     /// The obstacles where they are at the current frame (a moving one posed by its

@@ -397,6 +397,15 @@ fn the_cli_adds_a_flipbook_and_refuses_one_that_cannot_fit() {
             && err.contains("flipbook"),
         "{err}"
     );
+    // a name is a file stem under flipbooks/, checked as every output's is
+    let escape = run(&[
+        "check",
+        graph_path("explosion").to_str().unwrap(),
+        "--set",
+        "flipbook.name=\"../x\"",
+    ]);
+    assert_eq!(escape.status.code(), Some(2), "{escape:?}");
+    assert!(String::from_utf8_lossy(&escape.stderr).contains("must be letters, digits, _ or -"));
 }
 
 #[test]

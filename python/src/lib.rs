@@ -229,8 +229,7 @@ impl NativeSimulation {
         let shape = vec![d.nx, d.ny, d.nz];
         let values: Vec<f32> = match name {
             "velocity" => {
-                let v = e.sim.grid.cell_velocities();
-                let planes: Vec<f32> = (0..3).flat_map(|a| v.iter().map(move |c| c[a])).collect();
+                let planes = e.sim.grid.cell_velocity_components().concat();
                 return Ok((
                     planes.into_pyarray(py).into_any(),
                     vec![d.nx, d.ny, d.nz, 3],

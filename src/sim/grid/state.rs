@@ -177,4 +177,12 @@ impl GridState {
             })
             .collect()
     }
+
+    /// The cell-centred velocity as three component fields (x, y, z), each laid out as
+    /// the cells are: what the renderer's motion blur, flipbooks and the Python
+    /// module's `velocity` read.
+    pub fn cell_velocity_components(&self) -> [Vec<f32>; 3] {
+        let v = self.cell_velocities();
+        std::array::from_fn(|a| v.iter().map(|c| c[a]).collect())
+    }
 }
