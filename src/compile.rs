@@ -28,13 +28,14 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
     check_particle_nodes_feed(g, &cx, grid, file)?;
     let (images, volumes, flipbooks, stats_file) = outputs(g, &mut cx, file)?;
     Ok(Schedule {
-        animation: g.animated().then(|| {
+        animation: g.nodes.iter().any(crate::tracks::keys_outputs).then(|| {
             std::sync::Arc::new(Animation {
                 graph: g.clone(),
                 file: file.to_string(),
                 scale,
             })
         }),
+        tracks: crate::tracks::Tracks::new(g, &part.slots).map(std::sync::Arc::new),
         bypassed: g
             .nodes
             .iter()

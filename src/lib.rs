@@ -24,5 +24,6 @@ pub mod render_cache;
 pub mod runtime;
 pub mod schedule;
 pub mod sim;
+pub mod tracks;
 pub mod volume;
 pub mod wedge;

@@ -8,7 +8,7 @@ use crate::render::{self, Volume};
 use crate::render_cache;
 use crate::schedule::{ImageFormat, ImageOutput, Schedule, VolumeFormat, VolumeOutput};
 use crate::sim::channels::{CHANNELS, Channel};
-use crate::sim::{FrameReport, SimError, Simulation};
+use crate::sim::{FrameReport, SimError, Simulation, SimulationSetup};
 use crate::volume;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -32,25 +32,20 @@ impl Executor {
         self.sim.frame
     }
 
-    /// Simulates the next frame, the keyed parameters set to their values at it first.
-    /// The simulation takes them at every substep and grid step (between keys the values
-    /// move within the frame); the outputs take them once, at the frame.
+    /// Simulates the next frame. The simulation's keyed parameters follow their tracks at
+    /// every substep and grid step (between keys the values move within the frame); the
+    /// outputs' keyed parameters are set once, to their values at the frame.
     pub fn step(&mut self) -> Result<FrameReport, SimError> {
-        let Some(a) = self.schedule.animation.clone() else {
-            return self.sim.step_frame();
-        };
-        if let Some(s) = self.at_frame(self.sim.frame + 1)? {
-            self.take_outputs(s);
+        self.animate_outputs(self.sim.frame + 1)?;
+        match self.schedule.tracks.clone() {
+            Some(t) => self
+                .sim
+                .step_frame_with(Some(&|f, s: &mut SimulationSetup| t.apply(f, s))),
+            None => self.sim.step_frame(),
         }
-        let mut at = |f: f64| {
-            crate::compile::compile(&a.graph.at_frame(f), &a.file, a.scale)
-                .map(|s| Some(s.setup))
-                .map_err(|e| e.to_string())
-        };
-        self.sim.step_frame_with(Some(&mut at))
     }
 
-    /// The schedule with the keyed parameters at `frame` (None: nothing is keyed).
+    /// The schedule with the outputs' keyed parameters at `frame` (None: none is keyed).
     fn at_frame(&self, frame: i64) -> Result<Option<Schedule>, SimError> {
         let Some(a) = self.schedule.animation.clone() else {
             return Ok(None);
@@ -61,13 +56,6 @@ impl Executor {
                 frame,
                 message: e.to_string(),
             })
-    }
-
-    fn take_outputs(&mut self, s: Schedule) {
-        self.schedule.setup = s.setup;
-        self.schedule.images = s.images;
-        self.schedule.volumes = s.volumes;
-        self.schedule.flipbooks = s.flipbooks;
     }
 
     /// Sets the outputs' keyed parameters (a camera, an exposure) to `frame`, for

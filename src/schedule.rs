@@ -178,7 +178,8 @@ impl VolumeOutput {
     }
 }
 
-/// A graph with keyed parameters, recompiled at each frame (`Executor::step`).
+/// A graph whose outputs have keyed parameters (a camera, an exposure), recompiled once
+/// a frame for its outputs (`Executor::step`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Animation {
     pub graph: Graph,
@@ -189,8 +190,11 @@ pub struct Animation {
 /// The compiled graph.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Schedule {
-    /// Set where parameters are keyed: the graph to evaluate at each frame.
+    /// Set where the outputs' parameters are keyed: the graph to evaluate at each frame.
     pub animation: Option<std::sync::Arc<Animation>>,
+    /// Set where simulation parameters are keyed: what the solver evaluates at every
+    /// grid step and particle substep.
+    pub tracks: Option<std::sync::Arc<crate::tracks::Tracks>>,
     /// Ids of the bypassed nodes.
     pub bypassed: Vec<String>,
     /// Every keyed parameter with its keys, as `gasfx check` lists them.

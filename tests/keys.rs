@@ -260,3 +260,109 @@ fn keys_set_from_the_editor_insert_replace_and_remove() {
     );
     assert!(remove_key(&mut g, "grid", "vorticity", 10.0).is_err());
 }
+
+/// The simulation's keyed parameters are compiled once into tracks the solver evaluates
+/// at every step. For every live parameter of every node kind that has some (each kind
+/// is in a shipped graph), keyed, the setup its tracks give at a frame is the one a
+/// compile of the graph at that frame gives (the recompilation the tracks replace), at
+/// the keys and between them; and every such parameter is covered.
+#[test]
+fn tracks_give_the_setup_a_compile_at_the_frame_gives_for_every_live_parameter() {
+    use gasfx::graph::ParamKind;
+    use gasfx::graph::keys::keyable;
+    let mut covered = std::collections::BTreeSet::new();
+    // parameters whose key changed the setup (a disc emitter's box size does not)
+    let mut moved = 0;
+    let mut files: Vec<_> = std::fs::read_dir(common::graph_path("jet").parent().unwrap())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "ron"))
+        .collect();
+    files.sort();
+    // a value other than `v` inside [min, max]
+    let other = |v: f64, min: f64, max: f64| {
+        if v < max {
+            v + (0.5 * v.abs() + 0.1).min(0.5 * (max - v))
+        } else {
+            0.5 * (v + min)
+        }
+    };
+    for path in files {
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        let base = graph::load_file(&path).unwrap();
+        for n in &base.nodes {
+            let retunes = gasfx::nodes::find_kind(&n.kind).is_some_and(|k| k.retune.is_some());
+            if !retunes || n.bypass {
+                continue;
+            }
+            for p in &n.spec().params {
+                if !p.live || !keyable(p) || covered.contains(&(n.kind.clone(), p.name)) {
+                    continue;
+                }
+                let text = |v: &ParamValue| match v {
+                    ParamValue::Float(x) => format!("{x:?}"),
+                    ParamValue::Int(i) => i.to_string(),
+                    ParamValue::Vec3(a) => format!("({:?}, {:?}, {:?})", a[0], a[1], a[2]),
+                    other => panic!("{other:?} is not keyable"),
+                };
+                let v0 = n.get(p.name).unwrap().clone();
+                let v1 = match (&v0, &p.kind) {
+                    (ParamValue::Float(x), ParamKind::Float { min, max }) => {
+                        ParamValue::Float(other(*x, *min, *max))
+                    }
+                    (ParamValue::Int(i), ParamKind::Int { max, .. }) => {
+                        ParamValue::Int(if i < max { i + 1 } else { i - 1 })
+                    }
+                    (ParamValue::Vec3(a), ParamKind::Vec3 { min, max }) => {
+                        ParamValue::Vec3(a.map(|x| other(x, *min, *max)))
+                    }
+                    other => panic!("{other:?}"),
+                };
+                let mut g = base.clone();
+                let keys = format!(
+                    r#"{}.{}={{"keys": [(1, {}), (4, {}, "smooth"), (6, {})]}}"#,
+                    n.id,
+                    p.name,
+                    text(&v0),
+                    text(&v1),
+                    text(&v0)
+                );
+                graph::apply_override(&mut g, &keys).unwrap();
+                let s = gasfx::compile::compile(&g, &name, 0.25).unwrap();
+                let tracks = s
+                    .tracks
+                    .as_ref()
+                    .expect("a keyed live parameter has a track");
+                assert!(tracks.nodes().any(|id| id == n.id), "{keys}");
+                for f in [1.0, 2.5, 4.0, 5.3, 7.0] {
+                    let want = gasfx::compile::compile(&g.at_frame(f), &name, 0.25)
+                        .unwrap()
+                        .setup;
+                    let mut got = s.setup.clone();
+                    tracks.apply(f, &mut got);
+                    assert!(got == want, "{name}: {keys} at frame {f}");
+                    if f == 4.0 && got != s.setup {
+                        moved += 1;
+                    }
+                }
+                covered.insert((n.kind.clone(), p.name));
+            }
+        }
+    }
+    for k in gasfx::nodes::KINDS.iter().filter(|k| k.retune.is_some()) {
+        for p in (k.spec)().params.iter().filter(|p| p.live && keyable(p)) {
+            assert!(
+                covered.contains(&(k.kind.to_string(), p.name)),
+                "{}.{} is in no shipped graph: key it in a test graph",
+                k.kind,
+                p.name
+            );
+        }
+    }
+    eprintln!("{} parameters, {moved} moved the setup", covered.len());
+    assert!(
+        covered.len() > 40 && moved + 3 > covered.len(),
+        "{} parameters, {moved} moved the setup",
+        covered.len()
+    );
+}

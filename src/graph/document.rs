@@ -59,6 +59,29 @@ impl Node {
             keys: Vec::new(),
         })
     }
+    /// Whether any of its live parameters is keyed.
+    pub fn keys_live(&self) -> bool {
+        self.keys
+            .iter()
+            .any(|(name, _)| self.spec().param(name).is_some_and(|p| p.live))
+    }
+    /// This node with every keyed live parameter set to its value at `frame` (motion
+    /// tracks keep their curves and constants: the solver evaluates them in time).
+    pub fn at_frame(&self, frame: f64) -> Node {
+        let mut n = self.clone();
+        for (name, curve) in &self.keys {
+            let spec = self.spec().param(name).expect("keys name parameters");
+            if spec.track {
+                // a motion track: the solver evaluates its curve itself; the constant
+                // stays the first key's value (where the motion starts)
+                continue;
+            }
+            // values are clamped to the range, so this cannot fail for finite keys; a
+            // value it refused would leave the constant (the first key's value)
+            let _ = n.set(name, curve.at(spec, frame));
+        }
+        n
+    }
     /// The curve of parameter `name`, if it is keyed.
     pub fn curve(&self, name: &str) -> Option<&Curve> {
         self.keys.iter().find(|(n, _)| n == name).map(|(_, c)| c)
@@ -222,31 +245,18 @@ impl Graph {
             .iter()
             .filter(move |l| l.to.node == id && l.to.port == port)
     }
-    /// Whether any live parameter is keyed (the graph is then recompiled at each frame;
-    /// keyed motion tracks are evaluated by the solver itself).
+    /// Whether any live parameter is keyed (the simulation's are compiled into tracks,
+    /// the outputs' evaluated at each frame; keyed motion tracks are evaluated by the
+    /// solver itself).
     pub fn animated(&self) -> bool {
-        self.nodes.iter().any(|n| {
-            n.keys
-                .iter()
-                .any(|(name, _)| n.spec().param(name).is_some_and(|p| p.live))
-        })
+        self.nodes.iter().any(Node::keys_live)
     }
     /// This graph with every keyed live parameter set to its value at `frame` (motion
     /// tracks keep their curves and constants: the solver evaluates them in time).
     pub fn at_frame(&self, frame: f64) -> Graph {
         let mut g = self.clone();
         for n in &mut g.nodes {
-            for (name, curve) in n.keys.clone() {
-                let spec = n.spec().param(&name).expect("keys name parameters");
-                if spec.track {
-                    // a motion track: the solver evaluates its curve itself; the constant
-                    // stays the first key's value (where the motion starts)
-                    continue;
-                }
-                // values are clamped to the range, so this cannot fail for finite keys; a
-                // value it refused would leave the constant (the first key's value)
-                let _ = n.set(&name, curve.at(spec, frame));
-            }
+            *n = n.at_frame(frame);
         }
         g
     }

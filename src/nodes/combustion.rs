@@ -37,17 +37,29 @@ pub fn spec() -> NodeSpec {
     }
 }
 
+impl Params {
+    fn combustion(&self) -> Combustion {
+        Combustion {
+            ignition: self.ignition_temperature,
+            burn_rate: self.burn_rate,
+            heat: self.heat,
+            max_temperature: self.max_temperature,
+            smoke: self.smoke,
+            soot: self.soot,
+            flame: self.flame,
+            flame_lifetime: self.flame_lifetime,
+            expansion: self.expansion,
+        }
+    }
+}
+
+/// [`super::NodeKind::retune`]: the grid's combustion.
+pub fn retune(n: &Node, s: &mut crate::sim::SimulationSetup, _: usize) {
+    s.grid.combustion = Some(Params::read(n).combustion());
+}
+
 pub fn compile(_: &mut Cx, n: &Node) -> Result<Value, GraphError> {
-    let p = Params::read(n);
-    Ok(Value::Source(Source::Combustion(Combustion {
-        ignition: p.ignition_temperature,
-        burn_rate: p.burn_rate,
-        heat: p.heat,
-        max_temperature: p.max_temperature,
-        smoke: p.smoke,
-        soot: p.soot,
-        flame: p.flame,
-        flame_lifetime: p.flame_lifetime,
-        expansion: p.expansion,
-    })))
+    Ok(Value::Source(Source::Combustion(
+        Params::read(n).combustion(),
+    )))
 }

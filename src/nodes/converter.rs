@@ -37,23 +37,36 @@ pub fn spec() -> NodeSpec {
     }
 }
 
+impl Params {
+    fn convert(&self) -> ConvertParams {
+        ConvertParams {
+            threshold: self.threshold,
+            criterion: match self.speed {
+                Speed::Relative => SpeedCriterion::Relative,
+                Speed::Absolute => SpeedCriterion::Absolute,
+            },
+            rt: self.rt,
+            alpha: self.alpha,
+            beta: self.beta,
+            min_age: self.min_age,
+        }
+    }
+}
+
+/// [`super::NodeKind::retune`]: the conversion and the cell mass.
+pub fn retune(n: &Node, s: &mut crate::sim::SimulationSetup, _: usize) {
+    let p = Params::read(n);
+    s.coupling.convert = Some(p.convert());
+    s.coupling.cell_mass = p.cell_mass;
+}
+
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let p = Params::read(n);
     let mut chain = cx.required_chain(n)?;
     if chain.convert.is_some() {
         return Err(cx.misplaced(&n.id));
     }
-    chain.convert = Some(ConvertParams {
-        threshold: p.threshold,
-        criterion: match p.speed {
-            Speed::Relative => SpeedCriterion::Relative,
-            Speed::Absolute => SpeedCriterion::Absolute,
-        },
-        rt: p.rt,
-        alpha: p.alpha,
-        beta: p.beta,
-        min_age: p.min_age,
-    });
+    chain.convert = Some(p.convert());
     chain.cell_mass = p.cell_mass;
     chain.ids.push(n.id.clone());
     Ok(Value::Particles(chain))

@@ -4,6 +4,7 @@
 use super::param::source_ports;
 use super::{Cx, LIVE, RESET, Source, Value};
 use crate::graph::{GraphError, Node, NodeSpec};
+use crate::sim::shapes::Shape;
 use crate::sim::world::DivergenceSource;
 
 pub const KIND: &str = "divergence_source";
@@ -28,12 +29,28 @@ pub fn spec() -> NodeSpec {
     }
 }
 
+impl Params {
+    fn source(&self, shape: Shape) -> DivergenceSource {
+        DivergenceSource {
+            shape,
+            divergence: self.divergence,
+            start: self.start,
+            end: self.end,
+        }
+    }
+}
+
+/// [`super::NodeKind::retune`]: divergence source `index`, in the shape it was compiled
+/// with.
+pub fn retune(n: &Node, s: &mut crate::sim::SimulationSetup, index: usize) {
+    let old = &mut s.divergence_sources[index];
+    let shape = std::mem::replace(&mut old.shape, Shape::Union(Vec::new()));
+    *old = Params::read(n).source(shape);
+}
+
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
-    let p = Params::read(n);
-    Ok(Value::Source(Source::Divergence(DivergenceSource {
-        shape: cx.required_shape(n, "shape")?,
-        divergence: p.divergence,
-        start: p.start,
-        end: p.end,
-    })))
+    let shape = cx.required_shape(n, "shape")?;
+    Ok(Value::Source(Source::Divergence(
+        Params::read(n).source(shape),
+    )))
 }

@@ -25,6 +25,17 @@ pub fn spec() -> NodeSpec {
     }
 }
 
+/// [`super::NodeKind::retune`]: the drag coefficient.
+pub fn retune(n: &Node, s: &mut crate::sim::SimulationSetup, _: usize) {
+    s.coupling.drag = Some(Params::read(n).drag());
+}
+
+impl Params {
+    fn drag(&self) -> DragParams {
+        DragParams { kd: self.kd }
+    }
+}
+
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let p = Params::read(n);
     let mut chain = cx.required_chain(n)?;
@@ -33,7 +44,7 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     if chain.drag.is_some() || chain.convert.is_some() {
         return Err(cx.misplaced(&n.id));
     }
-    chain.drag = Some(DragParams { kd: p.kd });
+    chain.drag = Some(p.drag());
     chain.ids.push(n.id.clone());
     Ok(Value::Particles(chain))
 }

@@ -104,6 +104,19 @@ impl Params {
     }
 }
 
+/// [`super::NodeKind::retune`]: emitter `index` rebuilt from the parameters, keeping what
+/// `compile` added from the inputs (the mesh, the keyed path, the followed motion).
+pub fn retune(n: &Node, s: &mut crate::sim::SimulationSetup, index: usize) {
+    let e = &mut s.emitters[index];
+    let mut new = Params::read(n).emitter();
+    if matches!(e.shape, EmitShape::Mesh { .. }) {
+        new.shape = std::mem::replace(&mut e.shape, EmitShape::Point);
+    }
+    new.path = e.path.take();
+    new.parent = e.parent.take();
+    *e = new;
+}
+
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let p = Params::read(n);
     let mut e = p.emitter();

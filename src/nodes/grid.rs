@@ -107,20 +107,7 @@ impl Params {
         p.deposit = (self.dx / dx).powi(3);
         p.origin = self.origin;
         p.dt = self.dt;
-        p.buoyancy_smoke = self.buoyancy_smoke;
-        p.buoyancy_temperature = self.buoyancy_temperature;
-        p.vorticity = self.vorticity;
-        p.temperature_diffusion = self.temperature_diffusion;
-        p.smoke_dissipation = self.smoke_dissipation;
-        p.cooling = self.cooling;
-        p.advection = match self.advection {
-            Advection::MacCormack => Scheme::MacCormack,
-            Advection::SemiLagrangian => Scheme::SemiLagrangian,
-        };
-        p.pressure = SolveParams {
-            tolerance: self.pressure_tolerance as f64,
-            max_iterations: self.pressure_max_iterations as usize,
-        };
+        self.set_live(&mut p);
         p.boundary = [
             side(self.boundary_x_min),
             side(self.boundary_x_max),
@@ -135,6 +122,29 @@ impl Params {
         });
         p
     }
+
+    /// The live parameters (forces, dissipation, advection, the pressure solve) into `p`.
+    fn set_live(&self, p: &mut GridParams) {
+        p.buoyancy_smoke = self.buoyancy_smoke;
+        p.buoyancy_temperature = self.buoyancy_temperature;
+        p.vorticity = self.vorticity;
+        p.temperature_diffusion = self.temperature_diffusion;
+        p.smoke_dissipation = self.smoke_dissipation;
+        p.cooling = self.cooling;
+        p.advection = match self.advection {
+            Advection::MacCormack => Scheme::MacCormack,
+            Advection::SemiLagrangian => Scheme::SemiLagrangian,
+        };
+        p.pressure = SolveParams {
+            tolerance: self.pressure_tolerance as f64,
+            max_iterations: self.pressure_max_iterations as usize,
+        };
+    }
+}
+
+/// [`super::NodeKind::retune`]: the live parameters into the setup's grid.
+pub fn retune(n: &Node, s: &mut SimulationSetup, _: usize) {
+    Params::read(n).set_live(&mut s.grid);
 }
 
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
@@ -145,12 +155,23 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let mut sources = Vec::new();
     let mut divergence_sources = Vec::new();
     let mut forces = Vec::new();
+    let mut slots = vec![(n.id.clone(), 0)];
     for (id, v) in cx.inputs(n, "sources")? {
         match v {
-            Value::Source(Source::Injection(s)) => sources.push(s),
-            Value::Source(Source::Divergence(s)) => divergence_sources.push(s),
-            Value::Source(Source::Force(f)) => forces.push(f),
+            Value::Source(Source::Injection(s)) => {
+                slots.push((id, sources.len()));
+                sources.push(s);
+            }
+            Value::Source(Source::Divergence(s)) => {
+                slots.push((id, divergence_sources.len()));
+                divergence_sources.push(s);
+            }
+            Value::Source(Source::Force(f)) => {
+                slots.push((id, forces.len()));
+                forces.push(f);
+            }
             Value::Source(Source::Combustion(c)) => {
+                slots.push((id.clone(), 0));
                 if gp.combustion.is_some() {
                     return Err(cx.structure(
                         &id,
@@ -240,6 +261,11 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
             divergence_sources,
             forces,
         },
+        slots: slots
+            .into_iter()
+            .chain(ids.iter().map(|id| (id.clone(), 0)))
+            .chain(emitter_ids.iter().cloned().zip(0..))
+            .collect(),
         chain: ids,
         emitters: emitter_ids,
     })))

@@ -3,6 +3,7 @@
 use super::param::{BIG, source_ports};
 use super::{Cx, LIVE, RESET, Source, Value};
 use crate::graph::{GraphError, Node, NodeSpec};
+use crate::sim::shapes::Shape;
 use crate::sim::world::GridSource;
 use glam::Vec3;
 
@@ -31,15 +32,30 @@ pub fn spec() -> NodeSpec {
     }
 }
 
+impl Params {
+    fn source(&self, shape: Shape) -> GridSource {
+        GridSource {
+            shape,
+            smoke_rate: self.smoke_rate,
+            temperature: self.temperature,
+            fuel_rate: self.fuel_rate,
+            velocity: self.velocity,
+            start: self.start,
+            end: self.end,
+        }
+    }
+}
+
+/// [`super::NodeKind::retune`]: source `index`, in the shape it was compiled with.
+pub fn retune(n: &Node, s: &mut crate::sim::SimulationSetup, index: usize) {
+    let old = &mut s.sources[index];
+    let shape = std::mem::replace(&mut old.shape, Shape::Union(Vec::new()));
+    *old = Params::read(n).source(shape);
+}
+
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
-    let p = Params::read(n);
-    Ok(Value::Source(Source::Injection(GridSource {
-        shape: cx.required_shape(n, "shape")?,
-        smoke_rate: p.smoke_rate,
-        temperature: p.temperature,
-        fuel_rate: p.fuel_rate,
-        velocity: p.velocity,
-        start: p.start,
-        end: p.end,
-    })))
+    let shape = cx.required_shape(n, "shape")?;
+    Ok(Value::Source(Source::Injection(
+        Params::read(n).source(shape),
+    )))
 }

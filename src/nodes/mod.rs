@@ -238,6 +238,9 @@ pub struct GridPart {
     /// Ids of the particle chain from the grid back to the sph node.
     pub chain: Vec<String>,
     pub emitters: Vec<String>,
+    /// Each node the setup was compiled from with its place among its kind's entries
+    /// (`NodeKind::retune`'s index): the grid, its chain, emitters, sources and forces.
+    pub slots: Vec<(String, usize)>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -268,11 +271,25 @@ pub struct NodeKind {
     pub compile: fn(&mut Cx, &Node) -> Result<Value, GraphError>,
     /// Reads a node's parameters into its typed struct (checked by a test for every kind).
     pub read: fn(&Node),
+    /// For kinds with live simulation parameters: sets them, as the node holds them
+    /// (evaluated at a frame by `tracks`), into the part of the setup the node compiled
+    /// into, the same way `compile` does. `index` is the node's place among its kind's
+    /// entries (the emitter's in `emitters`, the force's in `forces`, 0 for one of a kind).
+    pub retune: Option<Retune>,
 }
+
+/// See [`NodeKind::retune`].
+pub type Retune = fn(&Node, &mut crate::sim::SimulationSetup, usize);
 
 /// Registers a node module in [`KINDS`].
 macro_rules! kind {
     ($m:ident) => {
+        kind!(@ $m, None)
+    };
+    ($m:ident, retune) => {
+        kind!(@ $m, Some($m::retune))
+    };
+    (@ $m:ident, $retune:expr) => {
         NodeKind {
             kind: $m::KIND,
             spec: $m::spec,
@@ -280,6 +297,7 @@ macro_rules! kind {
             read: |n| {
                 let _ = $m::Params::read(n);
             },
+            retune: $retune,
         }
     };
 }
@@ -311,16 +329,16 @@ pub mod wind;
 
 /// Every node kind, in the order of the node reference and the editor's finder.
 pub static KINDS: &[NodeKind] = &[
-    kind!(emitter),
-    kind!(sph),
-    kind!(drag),
-    kind!(converter),
-    kind!(grid),
-    kind!(grid_source),
-    kind!(divergence_source),
-    kind!(wind),
-    kind!(turbulence),
-    kind!(combustion),
+    kind!(emitter, retune),
+    kind!(sph, retune),
+    kind!(drag, retune),
+    kind!(converter, retune),
+    kind!(grid, retune),
+    kind!(grid_source, retune),
+    kind!(divergence_source, retune),
+    kind!(wind, retune),
+    kind!(turbulence, retune),
+    kind!(combustion, retune),
     kind!(r#box),
     kind!(sphere),
     kind!(cylinder),

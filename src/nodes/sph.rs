@@ -71,6 +71,11 @@ impl Params {
     }
 }
 
+/// [`super::NodeKind::retune`]: the SPH parameters.
+pub fn retune(n: &Node, s: &mut crate::sim::SimulationSetup, _: usize) {
+    s.sph = Some(Params::read(n).sph());
+}
+
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let p = Params::read(n);
     let obstacles = cx.shape(n, "obstacles")?;

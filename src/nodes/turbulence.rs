@@ -34,17 +34,25 @@ pub fn spec() -> NodeSpec {
     }
 }
 
+impl Params {
+    fn force(&self) -> Force {
+        Force::Turbulence(Turbulence {
+            amplitude: self.amplitude,
+            scale: self.scale,
+            period: self.period,
+            modes: self.modes as u32,
+            seed: self.seed as u64,
+            start: self.start,
+            end: self.end,
+        })
+    }
+}
+
+/// [`super::NodeKind::retune`]: force `index`.
+pub fn retune(n: &Node, s: &mut crate::sim::SimulationSetup, index: usize) {
+    s.forces[index] = Params::read(n).force();
+}
+
 pub fn compile(_: &mut Cx, n: &Node) -> Result<Value, GraphError> {
-    let p = Params::read(n);
-    Ok(Value::Source(Source::Force(Force::Turbulence(
-        Turbulence {
-            amplitude: p.amplitude,
-            scale: p.scale,
-            period: p.period,
-            modes: p.modes as u32,
-            seed: p.seed as u64,
-            start: p.start,
-            end: p.end,
-        },
-    ))))
+    Ok(Value::Source(Source::Force(Params::read(n).force())))
 }

@@ -34,16 +34,26 @@ pub fn spec() -> NodeSpec {
     }
 }
 
+impl Params {
+    fn force(&self) -> Force {
+        Force::Wind(Wind {
+            velocity: self.velocity,
+            strength: self.strength,
+            gust: self.gust,
+            gust_period: self.gust_period,
+            start: self.start,
+            end: self.end,
+        })
+    }
+}
+
+/// [`super::NodeKind::retune`]: force `index`.
+pub fn retune(n: &Node, s: &mut crate::sim::SimulationSetup, index: usize) {
+    s.forces[index] = Params::read(n).force();
+}
+
 pub fn compile(_: &mut Cx, n: &Node) -> Result<Value, GraphError> {
-    let p = Params::read(n);
-    Ok(Value::Source(Source::Force(Force::Wind(Wind {
-        velocity: p.velocity,
-        strength: p.strength,
-        gust: p.gust,
-        gust_period: p.gust_period,
-        start: p.start,
-        end: p.end,
-    }))))
+    Ok(Value::Source(Source::Force(Params::read(n).force())))
 }
 
 #[cfg(test)]

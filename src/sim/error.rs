@@ -30,8 +30,9 @@ pub enum SimError {
         /// Where the limit came from.
         limit_from: &'static str,
     },
-    /// The graph's keyed parameters could not be applied at a frame.
-    #[error("keyed parameters at frame {frame}: {message}")]
+    /// The outputs' keyed parameters (a camera, an exposure) could not be compiled at a
+    /// frame (the simulation's cannot fail: `tracks`).
+    #[error("keyed output parameters at frame {frame}: {message}")]
     Animation { frame: i64, message: String },
 }
 

@@ -59,9 +59,9 @@ pub struct SimulationSetup {
     pub forces: Vec<Force>,
 }
 
-/// Gives the setup at a fractional frame (keyed parameters), or None where nothing
-/// changes; an error stops the run ([`Simulation::step_frame_with`]).
-pub type Animate<'a> = dyn FnMut(f64) -> Result<Option<SimulationSetup>, String> + 'a;
+/// Sets the keyed parameters of a setup to their values at a fractional frame
+/// (`tracks::Tracks::apply`; [`Simulation::step_frame_with`]).
+pub type Animate<'a> = dyn Fn(f64, &mut SimulationSetup) + 'a;
 
 impl SimulationSetup {
     /// A grid-only setup: no particles, obstacles, sources or forces (tests, benches).

@@ -534,11 +534,8 @@ impl Simulation {
         if !same {
             return Err("the new setup differs in structure; reset the simulation".into());
         }
-        self.solver.params = self.window.params(&setup.grid);
-        for (e, p) in self.emitters.iter_mut().zip(&setup.emitters) {
-            e.params = p.clone();
-        }
         self.setup = setup;
+        self.took_setup();
         Ok(())
     }
 
@@ -590,14 +587,14 @@ impl Simulation {
     }
 
     /// [`Simulation::step_frame`] with the keyed live parameters evaluated in time:
-    /// `animate(f)` gives the setup at the fractional frame `f` (None: unchanged), asked
-    /// at the start of every particle substep and grid step. A step that starts at time t
+    /// `animate(f, setup)` sets them to their values at the fractional frame `f`, at the
+    /// start of every particle substep and grid step. A step that starts at time t
     /// sees frame f = t / frame duration, the clock that motions and the pictures use too
     /// (frame F is shown at time F × the frame duration): a value keyed at F holds from
     /// that moment on, and between keys the values move at every substep.
     pub fn step_frame_with(
         &mut self,
-        mut animate: Option<&mut Animate<'_>>,
+        animate: Option<&Animate<'_>>,
     ) -> Result<FrameReport, SimError> {
         let mut rep = FrameReport {
             frame: self.frame + 1,
@@ -616,7 +613,7 @@ impl Simulation {
                 c + 1 == cycles,
                 &mut rep,
                 &mut stages,
-                &mut animate,
+                animate,
             )?;
         }
 
@@ -644,22 +641,22 @@ impl Simulation {
         Ok(rep)
     }
 
-    /// Takes the setup `animate` gives for the step that starts at `t`.
-    fn animate_at(
-        &mut self,
-        animate: &mut Option<&mut Animate<'_>>,
-        t: f32,
-        frame: i64,
-    ) -> Result<(), SimError> {
+    /// Sets the keyed parameters to their values for the step that starts at `t`.
+    fn animate_at(&mut self, animate: Option<&Animate<'_>>, t: f32) {
         let Some(a) = animate else {
-            return Ok(());
+            return;
         };
         let f = f64::from(t) / f64::from(self.frame_time().max(1e-9));
-        let fail = |message| SimError::Animation { frame, message };
-        if let Some(setup) = a(f).map_err(fail)? {
-            self.apply_live(setup).map_err(fail)?;
+        a(f, &mut self.setup);
+        self.took_setup();
+    }
+
+    /// Hands a changed setup's live parameters to the solver and the emitters.
+    fn took_setup(&mut self) {
+        self.solver.params = self.window.params(&self.setup.grid);
+        for (e, p) in self.emitters.iter_mut().zip(&self.setup.emitters) {
+            e.params = p.clone();
         }
-        Ok(())
     }
 
     /// One grid step with its particle substeps (§3.4 steps 1–3).
@@ -673,9 +670,9 @@ impl Simulation {
         last: bool,
         rep: &mut FrameReport,
         stages: &mut Stages,
-        animate: &mut Option<&mut Animate<'_>>,
+        animate: Option<&Animate<'_>>,
     ) -> Result<(), SimError> {
-        self.animate_at(animate, t0, rep.frame)?;
+        self.animate_at(animate, t0);
         let t = Instant::now();
         self.fit_window(step, t0)?;
         if self.setup.grid.sparse.is_some() {
@@ -709,7 +706,7 @@ impl Simulation {
         last: bool,
         rep: &mut FrameReport,
         stages: &mut Stages,
-        animate: &mut Option<&mut Animate<'_>>,
+        animate: Option<&Animate<'_>>,
     ) -> Result<(), SimError> {
         if let Some(mut sp) = self.setup.sph {
             let k = self.setup.substeps.max(1);
@@ -719,7 +716,7 @@ impl Simulation {
                 // keyed values move at every substep (the first took the step's)
                 let keyed;
                 let gp = if s > 0 && animate.is_some() {
-                    self.animate_at(animate, ts, rep.frame)?;
+                    self.animate_at(animate, ts);
                     sp = self.setup.sph.unwrap_or(sp);
                     keyed = self.solver.params.clone();
                     &keyed
