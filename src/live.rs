@@ -4,6 +4,7 @@
 //! channel and frames come back on another. Nothing here knows about egui.
 
 use crate::checkpoint::Retention;
+use crate::graph::Graph;
 use crate::runtime::{Executor, Job, Resume, run_job};
 use crate::schedule::Schedule;
 use crate::sim::channels::{Channel, Channels, Presence};
@@ -344,18 +345,40 @@ impl Timeline {
 }
 
 /// Progress of a batch render started from the GUI.
+#[derive(Debug)]
 pub enum RenderEvent {
-    Frame { frame: i64, last: i64 },
-    Done { frames: usize, out_dir: PathBuf },
+    Frame {
+        frame: i64,
+        last: i64,
+    },
+    Done {
+        frames: usize,
+        out_dir: PathBuf,
+    },
     Failed(String),
+    /// The graph did not compile.
+    Refused(String),
 }
 
-/// Runs `gasfx run`'s job (same executor, same outputs, checkpoints) on its own thread.
-pub fn start_render(schedule: Schedule, out_dir: PathBuf) -> Receiver<RenderEvent> {
+/// Compiles `graph` (its resolution times `scale`) and runs `gasfx run`'s job (same
+/// executor, same outputs, checkpoints), all on its own thread.
+pub fn start_render(
+    graph: Graph,
+    file: String,
+    scale: f32,
+    out_dir: PathBuf,
+) -> Receiver<RenderEvent> {
     let (tx, rx) = channel();
     std::thread::Builder::new()
         .name("gasfx-render".into())
         .spawn(move || {
+            let schedule = match crate::compile::compile(&graph, &file, scale) {
+                Ok(s) => s,
+                Err(e) => {
+                    let _ = tx.send(RenderEvent::Refused(e.to_string()));
+                    return;
+                }
+            };
             let frames = schedule.frames;
             let mut exec = Executor::new(schedule);
             let job = Job {
@@ -467,7 +490,7 @@ mod tests {
         let mut g = edit::starter_graph();
         g.frames = (1, 2);
         let dir = tempfile::tempdir().unwrap();
-        let rx = start_render(schedule(&g), dir.path().to_path_buf());
+        let rx = start_render(g.clone(), "t".into(), 0.2, dir.path().to_path_buf());
         let mut seen = Vec::new();
         loop {
             match rx.recv().unwrap() {
@@ -476,10 +499,18 @@ mod tests {
                     assert_eq!(frames, 2);
                     break;
                 }
-                RenderEvent::Failed(e) => panic!("{e}"),
+                RenderEvent::Failed(e) | RenderEvent::Refused(e) => panic!("{e}"),
             }
         }
         assert_eq!(seen, vec![(1, 2), (2, 2)]);
+        // a graph that does not compile is refused from the render thread, naming why
+        let mut broken = edit::starter_graph();
+        broken.nodes.retain(|n| n.kind != "grid");
+        let rx = start_render(broken, "t".into(), 0.2, dir.path().join("no"));
+        match rx.recv().unwrap() {
+            RenderEvent::Refused(e) => assert!(e.contains("grid"), "{e}"),
+            other => panic!("{other:?}"),
+        }
         let stats = std::fs::read_to_string(dir.path().join("stats.jsonl")).unwrap();
         assert_eq!(stats.lines().count(), 2);
         let png = dir.path().join("frames").join("beauty.0002.png");

@@ -714,3 +714,105 @@ fn the_gpu_viewport_places_a_sparse_window_in_its_box() {
         "sparse and dense differ by {apart}, frames 8 and 1 by {smoke}"
     );
 }
+
+/// A closed UV sphere of `2 × segments × (rings − 1)` triangles, radius `r` around `c`, as OBJ.
+fn sphere_obj(rings: usize, segments: usize, r: f64, c: [f64; 3]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    // the poles, then each inner ring
+    writeln!(s, "v {} {} {}", c[0], c[1] + r, c[2]).unwrap();
+    for i in 1..rings {
+        let t = std::f64::consts::PI * i as f64 / rings as f64;
+        for j in 0..segments {
+            let p = std::f64::consts::TAU * j as f64 / segments as f64;
+            let (x, y, z) = (t.sin() * p.cos(), t.cos(), t.sin() * p.sin());
+            writeln!(s, "v {} {} {}", c[0] + r * x, c[1] + r * y, c[2] + r * z).unwrap();
+        }
+    }
+    writeln!(s, "v {} {} {}", c[0], c[1] - r, c[2]).unwrap();
+    let ring = |i: usize, j: usize| 2 + (i - 1) * segments + j % segments; // 1-based
+    let bottom = 2 + (rings - 1) * segments;
+    for j in 0..segments {
+        writeln!(s, "f 1 {} {}", ring(1, j + 1), ring(1, j)).unwrap();
+        writeln!(
+            s,
+            "f {bottom} {} {}",
+            ring(rings - 1, j),
+            ring(rings - 1, j + 1)
+        )
+        .unwrap();
+        for i in 1..rings - 1 {
+            let (a, b) = (ring(i, j), ring(i, j + 1));
+            let (c2, d) = (ring(i + 1, j), ring(i + 1, j + 1));
+            writeln!(s, "f {a} {b} {d}").unwrap();
+            writeln!(s, "f {a} {d} {c2}").unwrap();
+        }
+    }
+    s
+}
+
+/// The editor compiles off the UI thread: while a mesh node reads and samples a large
+/// file (a sphere of 180,000 triangles; `GASFX_MESH_RINGS=708` makes it 1,000,000), the
+/// UI keeps drawing frames, under 50 ms (95 % of them; measured 16 ms median, 30 ms worst
+/// in a debug build, 1 ms / 6 ms in release, AMD EPYC); the compile's result then starts
+/// the simulation.
+#[test]
+fn the_editor_draws_on_while_a_large_mesh_compiles() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("ball.obj");
+    let rings = std::env::var("GASFX_MESH_RINGS").map_or(300, |r| r.parse().unwrap());
+    std::fs::write(&obj, sphere_obj(rings, rings, 0.08, [0.3, 0.3, 0.3])).unwrap();
+    let mut doc = Document::open(Path::new("graphs/missile_tube.ron")).unwrap();
+    let file = format!("tube.file={:?}", obj.display().to_string());
+    graph::apply_override(&mut doc.graph, &file).unwrap();
+    graph::apply_override(&mut doc.graph, "tube.voxel=0.008").unwrap();
+    let mut h = harness(doc);
+    let started = Instant::now();
+    let mut times = Vec::new();
+    while h.state().compiling() {
+        assert!(
+            started.elapsed() < Duration::from_secs(600),
+            "the compile never ended"
+        );
+        h.run();
+        times.push(h.state().ui_ms());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let compile = started.elapsed();
+    times.sort_by(f32::total_cmp);
+    let worst = times.last().copied().unwrap_or(0.0);
+    eprintln!(
+        "{} triangles: {} UI frames during a compile of {compile:?}: median {:.1} ms, worst {worst:.1} ms",
+        2 * rings * (rings - 1),
+        times.len(),
+        times.get(times.len() / 2).copied().unwrap_or(0.0)
+    );
+    assert!(
+        times.len() >= 10,
+        "the UI drew {} frames while it compiled",
+        times.len()
+    );
+    // (a compile on the UI thread would make one frame as long as the compile, seconds;
+    // the 95th percentile leaves the odd frame a busy CI machine stalls)
+    let p95 = times[times.len() * 95 / 100];
+    assert!(
+        p95 < 50.0,
+        "UI frames took {p95} ms (95th percentile) while the mesh compiled"
+    );
+    assert!(
+        worst < 250.0,
+        "a UI frame took {worst} ms while the mesh compiled"
+    );
+    // the result is taken: no error, and the simulation's first frame arrives
+    h.run();
+    assert!(h.state().errors.is_empty() && h.state().graph_error.is_none());
+    h.state_mut().step_frame();
+    for _ in 0..600 {
+        h.run();
+        if h.state().timeline.range().is_some() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    panic!("the compiled graph never ran a frame");
+}

@@ -2,6 +2,7 @@
 //! simulation session, and laying out the panels.
 
 use super::Options;
+use super::compiler::{Compiled, Compiler};
 use super::files::{Discard, load_recent};
 use super::graph_view::GraphView;
 use super::render_job::RenderJob;
@@ -36,10 +37,15 @@ pub struct App {
     pub doc: Document,
     pub(super) view: GraphView,
     pub inspected: Option<String>,
-    /// Problems by node id, shown on the nodes.
+    /// Problems by node id, shown on the nodes: unwired required inputs (found at the
+    /// edit) and the last compile's error.
     pub errors: BTreeMap<String, String>,
     /// A problem of the whole graph (no node to show it on).
     pub graph_error: Option<String>,
+    /// The last compile's error, on a node (Some(id)) or on the whole graph.
+    compile_error: Option<(Option<String>, String)>,
+    /// Compiles the edited graph off the UI thread.
+    compiler: Compiler,
     pub(super) session: Option<Session>,
     /// The graph the running simulation was built from.
     pub(super) running: Option<Graph>,
@@ -80,6 +86,11 @@ impl App {
             inspected: None,
             errors: BTreeMap::new(),
             graph_error: None,
+            compile_error: None,
+            compiler: {
+                let ctx = cc.egui_ctx.clone();
+                Compiler::start(std::sync::Arc::new(move || ctx.request_repaint()))
+            },
             session: None,
             running: None,
             timeline: Timeline::new(TIMELINE_BYTES),
@@ -108,8 +119,30 @@ impl App {
         app
     }
 
-    /// Recompiles after an edit: node errors, and the simulation told what changed.
+    /// After an edit: the unwired inputs shown at once, and the graph handed to the
+    /// compile thread (its result is taken by [`App::poll_compiled`]).
     pub(super) fn graph_changed(&mut self) {
+        if let Some(n) = self.doc.graph.nodes.iter().find(|n| n.kind == "render") {
+            self.look = compile::render_params(n);
+        }
+        self.show_errors();
+        let file = self.file_name();
+        self.compiler.ask(self.doc.graph.clone(), file, self.scale);
+    }
+
+    /// Wall time of the last UI frame, milliseconds.
+    pub fn ui_ms(&self) -> f32 {
+        self.ui_ms
+    }
+
+    /// Whether an edit's compile is still running (the simulation has not taken it yet).
+    pub fn compiling(&self) -> bool {
+        self.compiler.busy()
+    }
+
+    /// The problems shown on the nodes: each unwired required input, and the last
+    /// compile's error while its node is still there.
+    fn show_errors(&mut self) {
         self.errors.clear();
         self.graph_error = None;
         let g = &self.doc.graph;
@@ -123,11 +156,21 @@ impl App {
                 }
             }
         }
-        if let Some(n) = g.nodes.iter().find(|n| n.kind == "render") {
-            self.look = compile::render_params(n);
+        match &self.compile_error {
+            Some((Some(id), text)) if g.node(id).is_some() => {
+                self.errors.entry(id.clone()).or_insert(text.clone());
+            }
+            Some((None, text)) => self.graph_error = Some(text.clone()),
+            _ => {}
         }
-        let file = self.file_name();
-        let schedule = match compile::compile(g, &file, self.scale) {
+    }
+
+    /// Takes a finished compile: its error shown, or the simulation told what changed.
+    pub(super) fn poll_compiled(&mut self) {
+        let Some(Compiled { graph: g, result }) = self.compiler.poll() else {
+            return;
+        };
+        let schedule = match result {
             Ok(s) => s,
             Err(e) => {
                 let text = if e.hint.is_empty() {
@@ -135,17 +178,16 @@ impl App {
                 } else {
                     format!("{} ({})", e.message, e.hint)
                 };
-                match &e.node {
-                    Some(id) => {
-                        self.errors.entry(id.clone()).or_insert(text);
-                    }
-                    None => self.graph_error = Some(text),
-                }
+                self.compile_error = Some((e.node.clone(), text));
+                self.show_errors();
                 return;
             }
         };
+        if self.compile_error.take().is_some() {
+            self.show_errors();
+        }
         let cost = match &self.running {
-            Some(old) if self.session.is_some() => compile::change_cost(old, g),
+            Some(old) if self.session.is_some() => compile::change_cost(old, &g),
             _ => ChangeCost::Reset,
         };
         match cost {
@@ -179,7 +221,7 @@ impl App {
                 }
             }
         }
-        self.running = Some(g.clone());
+        self.running = Some(g);
     }
 
     pub(super) fn file_name(&self) -> String {
@@ -242,6 +284,7 @@ impl App {
     pub fn frame(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
         let started = Instant::now();
+        self.poll_compiled();
         self.poll_session();
         self.poll_render();
         if ctx.input(|i| i.viewport().close_requested()) && self.doc.is_dirty() {

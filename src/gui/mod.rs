@@ -6,10 +6,11 @@
 //! `app` holds the state and the per-frame loop; `editing` turns editor actions into
 //! document edits; `shortcuts` the keyboard; `files` opening, saving, the recent list and
 //! the unsaved-changes question; `render_job` the full-resolution render in the
-//! background; `panels` the menu bar, transport, inspector and node finder; `graph_view`,
+//! background; `compiler` the compiles of the edited graph on their own thread; `panels` the menu bar, transport, inspector and node finder; `graph_view`,
 //! `viewport` and `params` the node editor, the GPU viewport and the parameter widgets.
 
 mod app;
+mod compiler;
 mod editing;
 mod files;
 mod graph_view;

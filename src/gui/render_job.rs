@@ -2,7 +2,6 @@
 //! `gasfx run` writes it, with its progress polled each UI frame.
 
 use super::App;
-use crate::compile;
 use crate::live::{self, RenderEvent};
 use std::path::PathBuf;
 use std::sync::mpsc::Receiver;
@@ -15,20 +14,21 @@ pub(super) struct RenderJob {
 }
 
 impl App {
-    /// Writes the graph's frames at full resolution, as `gasfx run` does.
+    /// Writes the graph's frames at full resolution, as `gasfx run` does (compiled on
+    /// the render thread: a mesh is sampled there, not on the UI thread).
     pub fn render_frames(&mut self, out_dir: PathBuf) {
-        match compile::compile(&self.doc.graph, &self.file_name(), 1.0) {
-            Ok(s) => {
-                let (first, last) = s.frames;
-                self.render_job = Some(RenderJob {
-                    events: live::start_render(s, out_dir.clone()),
-                    frame: first - 1,
-                    last,
-                    out_dir,
-                });
-            }
-            Err(e) => self.status = Some(format!("cannot render: {e}")),
-        }
+        let (first, last) = self.doc.graph.frames;
+        self.render_job = Some(RenderJob {
+            events: live::start_render(
+                self.doc.graph.clone(),
+                self.file_name(),
+                1.0,
+                out_dir.clone(),
+            ),
+            frame: first - 1,
+            last,
+            out_dir,
+        });
     }
 
     pub(super) fn poll_render(&mut self) {
@@ -46,6 +46,7 @@ impl App {
                     done = Some(format!("rendered {frames} frames to {}", out_dir.display()))
                 }
                 RenderEvent::Failed(e) => done = Some(format!("render failed: {e}")),
+                RenderEvent::Refused(e) => done = Some(format!("cannot render: {e}")),
             }
         }
         if let Some(msg) = done {

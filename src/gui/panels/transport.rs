@@ -71,6 +71,15 @@ impl App {
                     self.shown = None;
                 }
             }
+            if self.compiling() {
+                ui.separator();
+                // no spinner: it would repaint the UI without pause (the compile
+                // thread's waker repaints when the result is in)
+                ui.label("compiling…").on_hover_text(
+                    "the edited graph is compiling on its own thread (a mesh node samples \
+                     its file there); the simulation takes it when it is done",
+                );
+            }
             // timings last on the row: their width changes, nothing after them moves
             ui.separator();
             let step = shown.as_ref().map(|f| f.step_seconds);
