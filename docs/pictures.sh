@@ -51,4 +51,9 @@ for g in arch arch_divergence; do
   run "$g" 1-33 "small_$g" $small
   for f in 06 15 24 33; do cp "$(frame "small_$g" "${f#0}")" "assets/fig4_${g}_$f.png"; done
 done
+# the GUI pictures: the app drawn by its test harness through wgpu (lavapipe without a GPU)
+if [ -z "${NO_GUI_PICTURES:-}" ]; then
+  XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}" GASFX_GUI_PICTURES=assets \
+    cargo test --release --test gui gui_pictures -- --ignored
+fi
 echo "pictures written to assets/"

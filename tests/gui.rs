@@ -28,8 +28,22 @@ fn harness(doc: Document) -> Harness<'static, App> {
     let mut h = Harness::builder()
         .with_size(egui::Vec2::new(1400.0, 900.0))
         .build_eframe(move |cc| App::new(cc, doc, &opts));
-    h.run();
+    settle(&mut h);
     h
+}
+
+/// Runs the app until the graph's compile is in (it runs on its own thread).
+fn settle(h: &mut Harness<'static, App>) {
+    let t = Instant::now();
+    h.run();
+    while h.state().compiling() {
+        assert!(
+            t.elapsed() < Duration::from_secs(300),
+            "the compile never ended"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+        h.run();
+    }
 }
 
 fn port(s: &str) -> PortRef {
@@ -261,7 +275,7 @@ fn wgpu_app(doc: Document, scale: f32) -> Harness<'static, App> {
         .with_size(egui::Vec2::new(1280.0, 800.0))
         .wgpu()
         .build_eframe(move |cc| App::new(cc, doc, &opts));
-    h.run();
+    settle(&mut h);
     h
 }
 
@@ -766,7 +780,11 @@ fn the_editor_draws_on_while_a_large_mesh_compiles() {
     let file = format!("tube.file={:?}", obj.display().to_string());
     graph::apply_override(&mut doc.graph, &file).unwrap();
     graph::apply_override(&mut doc.graph, "tube.voxel=0.008").unwrap();
-    let mut h = harness(doc);
+    // (not `harness`, which waits for the compile)
+    let opts = options();
+    let mut h = Harness::builder()
+        .with_size(egui::Vec2::new(1400.0, 900.0))
+        .build_eframe(move |cc| App::new(cc, doc, &opts));
     let started = Instant::now();
     let mut times = Vec::new();
     while h.state().compiling() {
@@ -815,4 +833,36 @@ fn the_editor_draws_on_while_a_large_mesh_compiles() {
         std::thread::sleep(Duration::from_millis(50));
     }
     panic!("the compiled graph never ran a frame");
+}
+
+/// The README's GUI pictures, drawn by this harness through wgpu (lavapipe here) at
+/// 1280×800: `GASFX_GUI_PICTURES=assets cargo test --release --test gui gui_pictures --
+/// --ignored` (docs/pictures.sh runs it).
+#[test]
+#[ignore = "writes the README's GUI pictures (docs/pictures.sh)"]
+fn gui_pictures() {
+    assert!(gpu_available(), "the pictures need a wgpu adapter");
+    let dir = std::path::PathBuf::from(
+        std::env::var("GASFX_GUI_PICTURES").unwrap_or_else(|_| "assets".into()),
+    );
+    let shot = |graph: &str, scale: f32, frame: i64, inspect: &str, name: &str| {
+        let doc = Document::open(Path::new(&format!("graphs/{graph}.ron"))).unwrap();
+        let mut h = wgpu_app(doc, scale);
+        step_to(&mut h, frame);
+        h.state_mut().inspected = Some(inspect.into());
+        h.run();
+        let path = dir.join(name);
+        h.render()
+            .expect("wgpu renders the window")
+            .save(&path)
+            .unwrap();
+        eprintln!(
+            "{}: {graph} at scale {scale}, frame {frame}",
+            path.display()
+        );
+    };
+    shot("jet", 0.5, 40, "emitter", "gui_jet.png");
+    shot("explosion", 1.0, 13, "fire", "gui_explosion.png");
+    shot("flyby", 0.2, 38, "emitter", "gui_keys.png");
+    shot("jet_sparse", 0.5, 30, "grid", "gui_sparse.png");
 }

@@ -54,6 +54,8 @@ pub struct App {
     pub shown: Option<i64>,
     pub playing: bool,
     pub(super) generation: u64,
+    /// Single steps asked for while an edit compiled: sent after its result, in order.
+    steps_waiting: usize,
     pub viewport: Viewport,
     pub status: Option<String>,
     pub(super) finder_at: Option<egui::Pos2>,
@@ -97,6 +99,7 @@ impl App {
             shown: None,
             playing: false,
             generation: 0,
+            steps_waiting: 0,
             viewport: Viewport::new(gpu),
             status: None,
             finder_at: None,
@@ -180,6 +183,7 @@ impl App {
                 };
                 self.compile_error = Some((e.node.clone(), text));
                 self.show_errors();
+                self.send_waiting_steps();
                 return;
             }
         };
@@ -222,6 +226,7 @@ impl App {
             }
         }
         self.running = Some(g);
+        self.send_waiting_steps();
     }
 
     pub(super) fn file_name(&self) -> String {
@@ -244,8 +249,19 @@ impl App {
     pub fn step_frame(&mut self) {
         self.set_playing(false);
         self.shown = None;
+        match &self.session {
+            // after the edit being compiled, not before it
+            Some(s) if !self.compiling() => s.send(Command::Step),
+            _ => self.steps_waiting += 1,
+        }
+    }
+
+    /// Sends the steps asked for while a compile ran, once there is a simulation.
+    fn send_waiting_steps(&mut self) {
         if let Some(s) = &self.session {
-            s.send(Command::Step);
+            for _ in 0..std::mem::take(&mut self.steps_waiting) {
+                s.send(Command::Step);
+            }
         }
     }
 

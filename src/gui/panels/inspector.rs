@@ -17,7 +17,9 @@ impl App {
             return;
         };
         let Some(node) = self.doc.graph.node(&id).cloned() else {
+            // (a deleted node: the graph's settings, drawn in the next frame)
             self.inspected = None;
+            ui.ctx().request_repaint();
             return;
         };
         let spec = node.spec();
