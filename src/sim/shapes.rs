@@ -184,6 +184,17 @@ impl MeshSdf {
         (self.extent[0], self.extent[1])
     }
 
+    /// The box of its distance samples: outside it the distance is positive (an open
+    /// mesh's shell reaches beyond the triangles' bounds by half its thickness).
+    pub fn sampled_bounds(&self) -> (Vec3, Vec3) {
+        let n = Vec3::new(
+            self.dims[0] as f32,
+            self.dims[1] as f32,
+            self.dims[2] as f32,
+        );
+        (self.origin, self.origin + (n - 1.0) * self.dx)
+    }
+
     /// The triangles' bounds, and the origin and sample counts `build` uses: the bounds
     /// padded by four samples and the thickness.
     fn sampling(
@@ -326,6 +337,16 @@ impl Shape {
     /// cylinder's bounding sphere, a difference's base). What a sparse grid's window must
     /// cover for a source of this shape.
     pub fn bounds_at(&self, frame: f64) -> (Vec3, Vec3) {
+        self.bounds_by(frame, MeshSdf::bounds)
+    }
+
+    /// A box outside which no point is inside the shape (`contains`) at frame 0: as
+    /// [`Shape::bounds_at`], with a mesh's sampled box for its triangles'.
+    pub fn solid_bounds(&self) -> (Vec3, Vec3) {
+        self.bounds_by(0.0, MeshSdf::sampled_bounds)
+    }
+
+    fn bounds_by(&self, frame: f64, mesh: fn(&MeshSdf) -> (Vec3, Vec3)) -> (Vec3, Vec3) {
         let of_corners = |lo: Vec3, hi: Vec3, map: &dyn Fn(Vec3) -> Vec3| {
             (0..8).fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(a, b), c| {
                 let q = map(Vec3::new(
@@ -357,21 +378,21 @@ impl Shape {
             }
             Shape::Union(parts) => parts
                 .iter()
-                .map(|s| s.bounds_at(frame))
+                .map(|s| s.bounds_by(frame, mesh))
                 .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(a, b), (lo, hi)| {
                     (a.min(lo), b.max(hi))
                 }),
-            Shape::Subtract { base, .. } => base.bounds_at(frame),
+            Shape::Subtract { base, .. } => base.bounds_by(frame, mesh),
             Shape::Transform { shape, motion } => {
-                let (lo, hi) = shape.bounds_at(frame);
+                let (lo, hi) = shape.bounds_by(frame, mesh);
                 let pose = motion.pose(frame);
                 of_corners(lo, hi, &|q| pose.apply(q))
             }
             Shape::Placed { shape, pose } => {
-                let (lo, hi) = shape.bounds_at(frame);
+                let (lo, hi) = shape.bounds_by(frame, mesh);
                 of_corners(lo, hi, &|q| pose.apply(q))
             }
-            Shape::Mesh(m) => m.bounds(),
+            Shape::Mesh(m) => mesh(m),
         }
     }
 

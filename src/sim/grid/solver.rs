@@ -125,11 +125,16 @@ impl GridSolver {
             // what depends on the mask; the scratch buffers are kept (each pass writes
             // them before reading), so a moving solid does not reallocate them each step
             let d = self.params.dims;
-            let fluid: Vec<u8> = s.solid.iter().map(|&c| u8::from(c == 0)).collect();
-            self.poisson = PoissonSolver::new(d, &fluid, self.params.open_sides());
+            let fluid: Vec<u8> = s.solid.par_iter().map(|&c| u8::from(c == 0)).collect();
+            if self.poisson.dims() == d && self.poisson.open() == self.params.open_sides() {
+                self.poisson.rebuild(&fluid);
+            } else {
+                self.poisson = PoissonSolver::new(d, &fluid, self.params.open_sides());
+            }
             self.fluid = self.poisson.fluid().to_vec();
             self.built_for.clone_from(&s.solid);
             self.solid_cells = (0..d.len() as u32)
+                .into_par_iter()
                 .filter(|&c| s.solid[c as usize] != 0)
                 .collect();
             self.blocked_closed = None;

@@ -37,14 +37,34 @@ pub struct GridState {
     pub solid_faces: [Vec<(u32, f32)>; 3],
 }
 
-/// 1 for the cells whose centre lies inside `shape`.
+/// 1 for the cells whose centre lies inside `shape` (evaluated only in the slabs and
+/// rows its bounding box crosses: a moving solid is masked every step).
 pub fn solid_mask(params: &GridParams, shape: &Shape) -> Vec<u8> {
     let d = params.dims;
     let mut m = vec![0u8; d.len()];
-    m.par_iter_mut().enumerate().for_each(|(c, s)| {
-        let (i, j, k) = d.ijk(c);
-        *s = u8::from(shape.contains(params.cell_center(i, j, k)));
-    });
+    let (lo, hi) = shape.solid_bounds();
+    // the cells whose centres can lie in [lo, hi], one more each way for rounding
+    let range = |a: usize| {
+        let n = d.axis_len(a);
+        if !(lo[a].is_finite() && hi[a].is_finite()) {
+            return 0..n;
+        }
+        let g = |x: f32| (x - params.origin[a]) / params.dx - 0.5;
+        let from = (g(lo[a]).floor() - 1.0).clamp(0.0, n as f32) as usize;
+        let to = (g(hi[a]).ceil() + 2.0).clamp(0.0, n as f32) as usize;
+        from..to.max(from)
+    };
+    let (ri, rj, rk) = (range(0), range(1), range(2));
+    m.par_chunks_mut(d.slab())
+        .enumerate()
+        .filter(|(k, _)| rk.contains(k))
+        .for_each(|(k, slab)| {
+            for j in rj.clone() {
+                for i in ri.clone() {
+                    slab[j * d.nx + i] = u8::from(shape.contains(params.cell_center(i, j, k)));
+                }
+            }
+        });
     m
 }
 impl GridState {

@@ -95,3 +95,72 @@ fn project_after_a_solid_change_blocks_the_new_solid_faces() {
         assert_eq!(state.face_array(a)[f], 0.0, "axis {a} face {f}");
     }
 }
+
+/// `solid_mask` evaluates the shape only inside its solid bounds: the same mask as every
+/// cell evaluated, for a turned box, a cylinder minus a sphere, a moving part posed, and
+/// an open mesh (a flat square, whose shell of thickness reaches past its bounds).
+#[test]
+fn the_solid_mask_in_the_bounds_is_the_mask_everywhere() {
+    use crate::sim::shapes::{MeshSdf, Shape};
+    use glam::Vec3;
+    use std::sync::Arc;
+    let mut p = GridParams::new(Dims::new(23, 19, 21), 0.05);
+    p.origin = Vec3::new(-0.1, 0.0, 0.2);
+    let square = vec![
+        [
+            Vec3::new(0.2, 0.4, 0.4),
+            Vec3::new(0.7, 0.4, 0.4),
+            Vec3::new(0.7, 0.4, 0.9),
+        ],
+        [
+            Vec3::new(0.2, 0.4, 0.4),
+            Vec3::new(0.7, 0.4, 0.9),
+            Vec3::new(0.2, 0.4, 0.9),
+        ],
+    ];
+    let shapes = [
+        Shape::Box {
+            center: Vec3::new(0.5, 0.4, 0.7),
+            half: Vec3::new(0.2, 0.1, 0.15),
+            rotation_deg: Vec3::new(10.0, 35.0, -20.0),
+        },
+        Shape::Subtract {
+            base: Box::new(Shape::Cylinder {
+                center: Vec3::new(0.4, 0.5, 0.6),
+                axis: Vec3::new(0.3, 1.0, 0.1),
+                radius: 0.2,
+                half_height: 0.3,
+            }),
+            cut: Box::new(Shape::Sphere {
+                center: Vec3::new(0.4, 0.7, 0.6),
+                radius: 0.15,
+            }),
+        },
+        Shape::Mesh(Arc::new(MeshSdf::build(
+            "square".into(),
+            1,
+            square,
+            0.02,
+            0.3,
+        ))),
+    ];
+    let everywhere = |s: &Shape| -> Vec<u8> {
+        let d = p.dims;
+        (0..d.len())
+            .map(|c| {
+                let (i, j, k) = d.ijk(c);
+                u8::from(s.contains(p.cell_center(i, j, k)))
+            })
+            .collect()
+    };
+    for s in &shapes {
+        let m = solid_mask(&p, s);
+        assert!(m.iter().any(|&x| x != 0), "{s:?} covers cells");
+        assert_eq!(m, everywhere(s), "{s:?}");
+    }
+    // the open mesh's shell reaches outside its triangles' bounds (a zero-height box)
+    let (lo, hi) = shapes[2].bounds_at(0.0);
+    assert_eq!(lo.y, hi.y);
+    let m = solid_mask(&p, &shapes[2]);
+    assert!(m.iter().filter(|&&x| x != 0).count() > 20);
+}

@@ -7,6 +7,7 @@ use super::system::Level;
 use super::transfer::{Coarse, Transfer, restrict};
 use super::{PoissonSolver, Sides};
 use crate::sim::field::Dims;
+use rayon::prelude::*;
 
 /// Red-black sweeps (a black then a red pass each) before and after the coarse
 /// correction on each level, and on the coarsest level, which they solve.
@@ -15,7 +16,8 @@ const COARSE_SWEEPS: usize = 24;
 
 /// The level hierarchy on `fluid` and the transfer tables between consecutive levels:
 /// each coarse level has half the cells per axis (rounded up), down to a level with 4
-/// cells along an axis or 512 cells in all.
+/// cells along an axis or 512 cells in all. The levels have no vectors yet
+/// (`Level::take_vectors`).
 pub(super) fn hierarchy(dims: Dims, fluid: &[u8], open: &Sides) -> (Vec<Level>, Vec<Transfer>) {
     let mut levels = vec![Level::new(dims, fluid.to_vec(), open)];
     let mut transfers = Vec::new();
@@ -26,16 +28,28 @@ pub(super) fn hierarchy(dims: Dims, fluid: &[u8], open: &Sides) -> (Vec<Level>, 
             break;
         }
         let cd = Dims::new(fd.nx.div_ceil(2), fd.ny.div_ceil(2), fd.nz.div_ceil(2));
-        // A coarse cell is fluid when any of its children is.
-        let mut cf = vec![0u8; cd.len()];
-        for c in 0..fd.len() {
-            if f.fluid[c] != 0 {
-                let (i, j, k) = fd.ijk(c);
-                cf[cd.idx(i / 2, j / 2, k / 2)] = 1;
-            }
-        }
+        // A coarse cell is fluid when any of its children is (cell by cell, in parallel:
+        // a moving solid rebuilds the hierarchy every step).
+        // (and `whole` when all of them are)
+        let (cf, whole): (Vec<u8>, Vec<u8>) = (0..cd.len())
+            .into_par_iter()
+            .map(|c| {
+                let (ci, cj, ck) = cd.ijk(c);
+                let (mut any, mut all) = (false, true);
+                for k in 2 * ck..(2 * ck + 2).min(fd.nz) {
+                    for j in 2 * cj..(2 * cj + 2).min(fd.ny) {
+                        for i in 2 * ci..(2 * ci + 2).min(fd.nx) {
+                            let fl = f.fluid[fd.idx(i, j, k)] != 0;
+                            any |= fl;
+                            all &= fl;
+                        }
+                    }
+                }
+                (u8::from(any), u8::from(all))
+            })
+            .unzip();
         transfers.push(Transfer::new(fd, cd));
-        let lv = match f.coarse_weights(cd, &cf, open) {
+        let lv = match f.coarse_weights(cd, &cf, &whole, open) {
             Some(w) => Level::weighted(cd, cf, w),
             None => Level::new(cd, cf, open),
         };

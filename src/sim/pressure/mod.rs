@@ -87,9 +87,9 @@ impl PoissonSolver {
         let fluid = without_sealed_pockets(dims, fluid, &open);
         let (mut levels, transfers) = hierarchy(dims, &fluid, &open);
         // the finest level's b, x and r are the CG's r, z and q, lent for each V-cycle
-        // (`precondition`)
-        if let Some(l0) = levels.first_mut() {
-            (l0.b, l0.x, l0.r) = (Vec::new(), Vec::new(), Vec::new());
+        // (`precondition`): only the coarse levels have their own
+        for l in levels.iter_mut().skip(1) {
+            l.take_vectors(None);
         }
         let n = dims.len();
         Self {
@@ -106,6 +106,21 @@ impl PoissonSolver {
                 Vec::new()
             },
         }
+    }
+
+    /// The solver for a new `fluid` mask of the same dims (a moving solid, every step):
+    /// the same as [`PoissonSolver::new`], keeping the vectors it has (each pass writes
+    /// them before reading), so the step does not fault in fresh pages for them.
+    pub fn rebuild(&mut self, fluid: &[u8]) {
+        let dims = self.levels[0].dims;
+        let fluid = without_sealed_pockets(dims, fluid, &self.open);
+        let (mut levels, transfers) = hierarchy(dims, &fluid, &self.open);
+        let mut old = std::mem::take(&mut self.levels);
+        for (l, lv) in levels.iter_mut().enumerate().skip(1) {
+            lv.take_vectors(old.get_mut(l));
+        }
+        self.levels = levels;
+        self.transfers = transfers;
     }
 
     /// Bytes of the hierarchy and the CG vectors (not the transfer tables, which are per
@@ -130,6 +145,16 @@ impl PoissonSolver {
             + f(&self.s)
             + f(&self.q)
             + self.dots.len() * 8
+    }
+
+    /// The grid it solves on.
+    pub fn dims(&self) -> Dims {
+        self.levels[0].dims
+    }
+
+    /// The sides it was built with open.
+    pub fn open(&self) -> Sides {
+        self.open
     }
 
     pub fn level_count(&self) -> usize {
@@ -248,55 +273,112 @@ fn without_sealed_pockets(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
     if fluid.par_iter().all(|&f| f != 0) {
         return fluid.to_vec();
     }
-    let n = d.len();
-    let mut label = vec![u32::MAX; n];
-    // per region: cells, and whether an open side bounds it
-    let mut regions: Vec<(usize, bool)> = Vec::new();
-    let mut stack = Vec::new();
-    let len = [d.nx, d.ny, d.nz];
-    let stride = [1, d.nx, d.nx * d.ny];
-    for seed in 0..n {
-        if fluid[seed] == 0 || label[seed] != u32::MAX {
-            continue;
-        }
-        let id = regions.len() as u32;
-        let (mut cells, mut open_side) = (0usize, false);
-        label[seed] = id;
-        stack.push(seed);
-        while let Some(c) = stack.pop() {
-            cells += 1;
-            let (i, j, k) = d.ijk(c);
-            let at = [i, j, k];
-            for a in 0..3 {
-                if at[a] == 0 {
-                    open_side |= open[2 * a];
-                } else if fluid[c - stride[a]] != 0 && label[c - stride[a]] == u32::MAX {
-                    label[c - stride[a]] = id;
-                    stack.push(c - stride[a]);
+    // The regions as unions of runs (maximal rows of fluid along x): a run joins the
+    // runs it overlaps in the rows below it along y and z. Far fewer runs than cells, so
+    // this takes a pass over the mask (in parallel by row) and a union-find over the
+    // runs instead of a flood fill cell by cell (a moving solid rebuilds every step).
+    let (nx, ny, nz) = (d.nx, d.ny, d.nz);
+    let row_runs: Vec<Vec<(u32, u32)>> = (0..ny * nz)
+        .into_par_iter()
+        .map(|r| {
+            let row = &fluid[r * nx..(r + 1) * nx];
+            let mut runs = Vec::new();
+            let mut i = 0;
+            while i < nx {
+                if row[i] == 0 {
+                    i += 1;
+                    continue;
                 }
-                if at[a] + 1 == len[a] {
-                    open_side |= open[2 * a + 1];
-                } else if fluid[c + stride[a]] != 0 && label[c + stride[a]] == u32::MAX {
-                    label[c + stride[a]] = id;
-                    stack.push(c + stride[a]);
+                let start = i;
+                while i < nx && row[i] != 0 {
+                    i += 1;
+                }
+                runs.push((start as u32, i as u32));
+            }
+            runs
+        })
+        .collect();
+    let mut first = Vec::with_capacity(row_runs.len() + 1);
+    first.push(0usize);
+    for r in &row_runs {
+        first.push(first.last().unwrap() + r.len());
+    }
+    let runs: Vec<(u32, u32)> = row_runs.into_iter().flatten().collect();
+    let mut parent: Vec<u32> = (0..runs.len() as u32).collect();
+    fn root(parent: &mut [u32], mut x: u32) -> u32 {
+        while parent[x as usize] != x {
+            let up = parent[parent[x as usize] as usize];
+            parent[x as usize] = up;
+            x = up;
+        }
+        x
+    }
+    // joins the runs of rows `a` and `b` that share a face
+    let join = |a: usize, b: usize, parent: &mut Vec<u32>| {
+        let (ra, rb) = (first[a]..first[a + 1], first[b]..first[b + 1]);
+        let (mut x, mut y) = (ra.start, rb.start);
+        while x < ra.end && y < rb.end {
+            let (p, q) = (runs[x], runs[y]);
+            if p.0 < q.1 && q.0 < p.1 {
+                let (u, v) = (root(parent, x as u32), root(parent, y as u32));
+                // the smaller run index is the root: the same tree whatever the order
+                if u != v {
+                    let (lo, hi) = (u.min(v), u.max(v));
+                    parent[hi as usize] = lo;
                 }
             }
+            if p.1 < q.1 { x += 1 } else { y += 1 }
         }
-        regions.push((cells, open_side));
+    };
+    for k in 0..nz {
+        for j in 0..ny {
+            let r = j + ny * k;
+            if j > 0 {
+                join(r, r - 1, &mut parent);
+            }
+            if k > 0 {
+                join(r, r - ny, &mut parent);
+            }
+        }
+    }
+    // per region (its root, the run with the first cell): cells and an open side
+    let mut cells = vec![0usize; runs.len()];
+    let mut open_side = vec![false; runs.len()];
+    let mut run_root = vec![0u32; runs.len()];
+    for k in 0..nz {
+        for j in 0..ny {
+            let r = j + ny * k;
+            let row_side = (j == 0 && open[2])
+                || (j + 1 == ny && open[3])
+                || (k == 0 && open[4])
+                || (k + 1 == nz && open[5]);
+            for x in first[r]..first[r + 1] {
+                let (a, b) = runs[x];
+                let g = root(&mut parent, x as u32) as usize;
+                run_root[x] = g as u32;
+                cells[g] += (b - a) as usize;
+                open_side[g] |= row_side || (a == 0 && open[0]) || (b as usize == nx && open[1]);
+            }
+        }
     }
     let all_closed = !open.iter().any(|&o| o);
-    // the first of the largest, so the choice does not depend on anything but the mask
-    let largest = regions
+    // the first of the largest (the region of the lowest cell among them), so the choice
+    // does not depend on anything but the mask
+    let largest = (0..runs.len())
+        .filter(|&g| run_root[g] as usize == g)
+        .max_by(|&a, &b| cells[a].cmp(&cells[b]).then(b.cmp(&a)));
+    let kept: Vec<bool> = run_root
         .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.0.cmp(&b.1.0).then(b.0.cmp(&a.0)))
-        .map(|(i, _)| i as u32);
-    fluid
-        .iter()
-        .zip(&label)
-        .map(|(&f, &l)| {
-            let kept = f != 0 && (regions[l as usize].1 || (all_closed && Some(l) == largest));
-            u8::from(kept)
-        })
-        .collect()
+        .map(|&g| open_side[g as usize] || (all_closed && Some(g as usize) == largest))
+        .collect();
+    let mut out = vec![0u8; d.len()];
+    out.par_chunks_mut(nx).enumerate().for_each(|(r, row)| {
+        for x in first[r]..first[r + 1] {
+            if kept[x] {
+                let (a, b) = runs[x];
+                row[a as usize..b as usize].fill(1);
+            }
+        }
+    });
+    out
 }

@@ -70,15 +70,39 @@ impl Level {
 
     /// Face fractions of the level of dims `cd` made from this one, or None when they
     /// are all 0 or 1 and agree with the plain operator on `cfluid`.
-    pub(super) fn coarse_weights(&self, cd: Dims, cfluid: &[u8], open: &Sides) -> Option<Weights> {
+    /// `whole[c]`: every child of coarse cell c is fluid on this level (on a plain level a
+    /// face between two such cells with all four fine faces under it has them open:
+    /// weight 1, as the plain operator's).
+    pub(super) fn coarse_weights(
+        &self,
+        cd: Dims,
+        cfluid: &[u8],
+        whole: &[u8],
+        open: &Sides,
+    ) -> Option<Weights> {
         let fd = self.dims;
+        let plain = self.weights.is_none();
         let w: [Vec<f32>; 3] = std::array::from_fn(|a| {
             let cf = cd.face(a);
             let (b1, b2) = ((a + 1) % 3, (a + 2) % 3);
             (0..cf.len())
+                .into_par_iter()
                 .map(|f| {
                     let (i, j, k) = cf.ijk(f);
                     let ci = [i, j, k];
+                    // inside the box between two wholly fluid cells (most of the faces)
+                    if plain
+                        && ci[a] > 0
+                        && ci[a] < cd.axis_len(a)
+                        && 2 * ci[b1] + 1 < fd.axis_len(b1)
+                        && 2 * ci[b2] + 1 < fd.axis_len(b2)
+                    {
+                        let hi = cd.idx(i, j, k);
+                        let lo = hi - [1, cd.nx, cd.slab()][a];
+                        if whole[lo] != 0 && whole[hi] != 0 {
+                            return 1.0;
+                        }
+                    }
                     let mut sum = 0.0f32;
                     for o1 in 0..2 {
                         for o2 in 0..2 {
@@ -96,6 +120,7 @@ impl Level {
                 .collect()
         });
         let diag: Vec<f32> = (0..cd.len())
+            .into_par_iter()
             .map(|c| {
                 if cfluid[c] == 0 {
                     return 0.0;
@@ -113,7 +138,7 @@ impl Level {
             .collect();
         let exact = (0..3).all(|a| {
             let cf = cd.face(a);
-            (0..cf.len()).all(|f| {
+            (0..cf.len()).into_par_iter().all(|f| {
                 let (i, j, k) = cf.ijk(f);
                 w[a][f] == plain_face_weight(cd, cfluid, a, [i, j, k], open)
             })
@@ -126,18 +151,17 @@ impl Level {
         // A fluid cell whose every neighbour is solid or a closed side has no equation:
         // drop it from the system so the operator stays non-singular on that cell.
         let fluid: Vec<u8> = fluid
-            .iter()
+            .par_iter()
             .zip(&diag)
             .map(|(&f, &d)| u8::from(f == 1 && d > 0))
             .collect();
-        let n = dims.len();
         Self {
             dims,
             fluid,
             diag,
-            x: vec![0.0; n],
-            b: vec![0.0; n],
-            r: vec![0.0; n],
+            x: Vec::new(),
+            b: Vec::new(),
+            r: Vec::new(),
             weights: None,
         }
     }
@@ -150,15 +174,32 @@ impl Level {
             .zip(&w.diag)
             .map(|(&f, &d)| u8::from(f == 1 && d > 0.0))
             .collect();
-        let n = dims.len();
         Self {
             dims,
             diag: Vec::new(),
             fluid,
-            x: vec![0.0; n],
-            b: vec![0.0; n],
-            r: vec![0.0; n],
+            x: Vec::new(),
+            b: Vec::new(),
+            r: Vec::new(),
             weights: Some(w),
+        }
+    }
+
+    /// Gives the level its vectors x, b and r: `old`'s where it has them at this size
+    /// (the passes write each before they read it), else zeroed ones.
+    pub(super) fn take_vectors(&mut self, old: Option<&mut Level>) {
+        let n = self.dims.len();
+        let take = |v: Option<&mut Vec<f32>>| match v {
+            Some(v) if v.len() == n => std::mem::take(v),
+            _ => vec![0.0; n],
+        };
+        match old {
+            Some(o) => {
+                self.x = take(Some(&mut o.x));
+                self.b = take(Some(&mut o.b));
+                self.r = take(Some(&mut o.r));
+            }
+            None => (self.x, self.b, self.r) = (take(None), take(None), take(None)),
         }
     }
 }

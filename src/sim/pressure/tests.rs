@@ -394,3 +394,113 @@ fn sealed_pockets_leave_the_system_and_the_solve_converges() {
         assert_eq!(p[pocket], 0.0);
     }
 }
+
+/// The sealed-pocket finder by runs against a flood fill cell by cell (the definition):
+/// random masks from sparse to dense solids, every side open or closed, the same cells.
+#[test]
+fn sealed_pockets_by_runs_are_the_flood_fills() {
+    fn flood(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
+        let n = d.len();
+        let mut label = vec![u32::MAX; n];
+        let mut regions: Vec<(usize, bool)> = Vec::new();
+        let len = [d.nx, d.ny, d.nz];
+        let stride = [1, d.nx, d.nx * d.ny];
+        for seed in 0..n {
+            if fluid[seed] == 0 || label[seed] != u32::MAX {
+                continue;
+            }
+            let id = regions.len() as u32;
+            let (mut cells, mut side) = (0, false);
+            label[seed] = id;
+            let mut stack = vec![seed];
+            while let Some(c) = stack.pop() {
+                cells += 1;
+                let (i, j, k) = d.ijk(c);
+                let at = [i, j, k];
+                for a in 0..3 {
+                    let mut visit = |nb: usize, stack: &mut Vec<usize>| {
+                        if fluid[nb] != 0 && label[nb] == u32::MAX {
+                            label[nb] = id;
+                            stack.push(nb);
+                        }
+                    };
+                    if at[a] == 0 {
+                        side |= open[2 * a];
+                    } else {
+                        visit(c - stride[a], &mut stack);
+                    }
+                    if at[a] + 1 == len[a] {
+                        side |= open[2 * a + 1];
+                    } else {
+                        visit(c + stride[a], &mut stack);
+                    }
+                }
+            }
+            regions.push((cells, side));
+        }
+        let closed = !open.iter().any(|&o| o);
+        let largest = regions
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.0.cmp(&b.1.0).then(b.0.cmp(&a.0)))
+            .map(|(i, _)| i as u32);
+        (0..n)
+            .map(|c| {
+                let l = label[c];
+                u8::from(fluid[c] != 0 && (regions[l as usize].1 || (closed && Some(l) == largest)))
+            })
+            .collect()
+    }
+    let d = Dims::new(13, 9, 11);
+    let mut pockets = 0;
+    for (t, solid_share) in [0.1f32, 0.3, 0.5, 0.7].into_iter().enumerate() {
+        for sides in [0u8, 0b000100, 0b111111, 0b101010, 0b010000] {
+            let open: Sides = std::array::from_fn(|a| sides & (1 << a) != 0);
+            let r = random_rhs(d.len(), 7 + t as u64 + 13 * sides as u64);
+            let fluid: Vec<u8> = r
+                .iter()
+                .map(|&x| u8::from(x + 0.5 >= solid_share))
+                .collect();
+            let want = flood(d, &fluid, &open);
+            assert_eq!(
+                without_sealed_pockets(d, &fluid, &open),
+                want,
+                "{solid_share} {sides:b}"
+            );
+            pockets += fluid.iter().zip(&want).filter(|(f, w)| f != w).count();
+        }
+    }
+    assert!(pockets > 100, "the masks seal cells away: {pockets}");
+}
+
+/// A solver rebuilt for a moved solid (`rebuild`, keeping its vectors) solves as one
+/// built afresh on that mask, bit for bit, and differently from the old mask's.
+#[test]
+fn a_rebuilt_solver_is_a_new_one() {
+    let d = Dims::new(21, 18, 20);
+    let ball = |c: [f32; 3]| -> Vec<u8> {
+        (0..d.len())
+            .map(|i| {
+                let (x, y, z) = d.ijk(i);
+                let r2 = (x as f32 - c[0]).powi(2)
+                    + (y as f32 - c[1]).powi(2)
+                    + (z as f32 - c[2]).powi(2);
+                u8::from(r2 > 16.0)
+            })
+            .collect()
+    };
+    let open = [true, true, false, true, true, true];
+    let b = random_rhs(d.len(), 11);
+    let solve = |s: &mut PoissonSolver| {
+        let mut p = vec![0.0; d.len()];
+        s.solve(&mut b.clone(), &mut p, SolveParams::default());
+        p
+    };
+    let mut moved = PoissonSolver::new(d, &ball([6.0, 6.0, 6.0]), open);
+    let before = solve(&mut moved);
+    moved.rebuild(&ball([12.0, 9.0, 11.0]));
+    let mut fresh = PoissonSolver::new(d, &ball([12.0, 9.0, 11.0]), open);
+    let (p, q) = (solve(&mut moved), solve(&mut fresh));
+    assert!(p.iter().zip(&q).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(p != before);
+}
