@@ -581,19 +581,14 @@ pub fn tiles(
     (p, fold_loop(tiles, fb.loop_frames as usize))
 }
 
-/// The files of a flipbook, written atomically under `dir/flipbooks/`; returns them.
-pub fn write(
-    fb: &FlipbookOutput,
-    snaps: &[Snapshot],
-    frame_time: f32,
-    dir: &Path,
-) -> std::io::Result<Vec<PathBuf>> {
-    let (camera, tiles) = tiles(fb, snaps, frame_time);
+/// The tiles laid out in the atlas: its passes, motion vectors and normals. Tile 0 is
+/// the top left; rows fill left to right, top to bottom (Unity's, Unreal's and
+/// Houdini's order).
+fn assemble(fb: &FlipbookOutput, tiles: &[Tile]) -> (Passes, Vec<[f32; 2]>, Vec<Vec3>) {
     let (tw, th) = (fb.tile.0 as usize, fb.tile.1 as usize);
-    let (cols, rows) = (fb.columns as usize, fb.rows as usize);
-    let (aw, ah) = (tw * cols, th * rows);
-    // pixel (x, y) of tile k lands at this atlas index; tile 0 is the top left, rows
-    // fill left to right, top to bottom (Unity's, Unreal's and Houdini's order)
+    let cols = fb.columns as usize;
+    let (aw, ah) = (tw * cols, th * fb.rows as usize);
+    // pixel (x, y) of tile k lands at this atlas index
     let place = |k: usize, i: usize| ((k / cols) * th + i / tw) * aw + (k % cols) * tw + i % tw;
     let mut atlas = Passes {
         width: aw as u32,
@@ -620,6 +615,21 @@ pub fn write(
             }
         }
     }
+    (atlas, motion, normal)
+}
+
+/// The files of a flipbook, written atomically under `dir/flipbooks/`; returns them.
+pub fn write(
+    fb: &FlipbookOutput,
+    snaps: &[Snapshot],
+    frame_time: f32,
+    dir: &Path,
+) -> std::io::Result<Vec<PathBuf>> {
+    let (camera, tiles) = tiles(fb, snaps, frame_time);
+    let (tw, th) = (fb.tile.0 as usize, fb.tile.1 as usize);
+    let (cols, rows) = (fb.columns as usize, fb.rows as usize);
+    let (aw, ah) = (tw * cols, th * rows);
+    let (atlas, motion, normal) = assemble(fb, &tiles);
     let fdir = dir.join("flipbooks");
     std::fs::create_dir_all(&fdir)?;
     let file = |suffix: &str, ext: &str| fdir.join(format!("{}{suffix}.{ext}", fb.name));

@@ -2,7 +2,7 @@
 //! schedule: its inputs bring the particle chain, the solids and the sources.
 
 use super::param::{BIG, input, output};
-use super::{Cx, GridPart, LIVE, RESET, Source, Value};
+use super::{Cx, GridPart, LIVE, ParticleChain, RESET, Source, Value};
 use crate::graph::{GraphError, Node, NodeSpec, PortType};
 use crate::sim::advect::Scheme;
 use crate::sim::coupling::CouplingParams;
@@ -147,6 +147,31 @@ pub fn retune(n: &Node, s: &mut SimulationSetup, _: usize) {
     Params::read(n).set_live(&mut s.grid);
 }
 
+/// Particle substeps a grid step for the chain's fastest emitter: its particles' speed
+/// plus the emitter's own motion (its velocity, its keyed path and the shape it follows).
+fn substeps(c: &ParticleChain, gp: &GridParams, frame_time: f32) -> usize {
+    let fastest = c
+        .emitters
+        .iter()
+        .map(|e| {
+            let path = e
+                .path
+                .as_ref()
+                .map_or(0.0, |t| t.max_rate() / frame_time.max(1e-9));
+            let parent = e.parent.as_ref().map_or(0.0, |m| m.max_speed());
+            e.speed + e.velocity.length() + path + parent
+        })
+        .fold(0.0f32, f32::max);
+    substeps_for_speed(
+        fastest,
+        gp.dt,
+        gp.dx,
+        c.substeps.cells_per_substep,
+        c.substeps.min,
+        c.substeps.max,
+    )
+}
+
 pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     let p = Params::read(n);
     let mut gp = p.grid_params(cx.scale);
@@ -196,31 +221,9 @@ pub fn compile(cx: &mut Cx, n: &Node) -> Result<Value, GraphError> {
     }
 
     let chain = cx.chain(n, "particles")?;
-    let substeps = match &chain {
-        Some(c) => {
-            let fastest = c
-                .emitters
-                .iter()
-                .map(|e| {
-                    // the emitter's own motion adds to its particles' speed: its velocity,
-                    // its keyed path and the shape it follows
-                    let ft = cx.frame_time().max(1e-9);
-                    let path = e.path.as_ref().map_or(0.0, |t| t.max_rate() / ft);
-                    let parent = e.parent.as_ref().map_or(0.0, |m| m.max_speed());
-                    e.speed + e.velocity.length() + path + parent
-                })
-                .fold(0.0f32, f32::max);
-            substeps_for_speed(
-                fastest,
-                gp.dt,
-                gp.dx,
-                c.substeps.cells_per_substep,
-                c.substeps.min,
-                c.substeps.max,
-            )
-        }
-        None => 1,
-    };
+    let substeps = chain
+        .as_ref()
+        .map_or(1, |c| substeps(c, &gp, cx.frame_time()));
     let (sph, coupling, emitters, particle_obstacles, ids, emitter_ids) = match chain {
         Some(c) => (
             Some(c.sph),

@@ -334,6 +334,46 @@ impl<'a> Scene<'a> {
     }
 
     /// Single scattering plus emission over `span` of the ray.
+    /// The light a sample emits at grid point `gc`: blackbody by temperature (the
+    /// render's `emission`) and the flame's.
+    #[inline(always)]
+    fn emission_at(&self, v: &Prepared, gc: Vec3, inv_te: f32) -> Vec3 {
+        let p = self.p;
+        let temp = v.temperature.map_or(0.0, |tf| tf.sample(gc));
+        let mut emit = if p.emission > 0.0 {
+            blackbody(temp * inv_te) * p.emission
+        } else {
+            Vec3::ZERO
+        };
+        if let Some(ff) = v.flame {
+            emit += v.flame_colour.at(ff.sample(gc), temp);
+        }
+        emit
+    }
+
+    /// The light reaching world point `q` to scatter toward the eye (along −`rd`): the
+    /// key's `key_light` (shadowed already), the ambient, the fill and the point lights.
+    #[inline(always)]
+    fn lights_at(
+        &self,
+        v: &Prepared,
+        fill: &Option<(Octaves, Vec3)>,
+        rd: Vec3,
+        q: Vec3,
+        key_light: Vec3,
+    ) -> Vec3 {
+        let mut lights = key_light + self.amb_rad;
+        if let Some((o, rad)) = fill {
+            lights += *rad * (o.through(v.fill_shadow_at(q)) * self.phase_k);
+        }
+        for pl in &v.points {
+            let d2 = pl.at.distance_squared(q).max(pl.min_d2);
+            let o = Octaves::new(self.p.octaves, rd.dot((pl.at - q) / d2.sqrt()));
+            lights += pl.rad * (o.through(pl.shadow_at(&v.coarse, q)) * self.phase_k / d2);
+        }
+        lights
+    }
+
     pub(super) fn march(
         &self,
         v: &Prepared,
@@ -408,15 +448,7 @@ impl<'a> Scene<'a> {
                 gc -= Vec3::new(u.sample(gc), w.sample(gc), z.sample(gc)) * (time * k);
             }
             let rho = v.density.sample(gc).max(0.0);
-            let temp = v.temperature.map_or(0.0, |tf| tf.sample(gc));
-            let mut emit = if p.emission > 0.0 {
-                blackbody(temp * inv_te) * p.emission
-            } else {
-                Vec3::ZERO
-            };
-            if let Some(ff) = v.flame {
-                emit += v.flame_colour.at(ff.sample(gc), temp);
-            }
+            let emit = self.emission_at(v, gc, inv_te);
             let sigma = sigma_k * rho;
             if sigma <= 0.0 && emit == Vec3::ZERO {
                 continue;
@@ -439,16 +471,7 @@ impl<'a> Scene<'a> {
                 None => scatter * rho,
             };
             let key_light = self.light_rad * (key.through(lt) * self.phase_k);
-            let mut lights = key_light + self.amb_rad;
-            let q = ro + rd * ts;
-            if let Some((o, rad)) = &fill {
-                lights += *rad * (o.through(v.fill_shadow_at(q)) * self.phase_k);
-            }
-            for pl in &v.points {
-                let d2 = pl.at.distance_squared(q).max(pl.min_d2);
-                let o = Octaves::new(p.octaves, rd.dot((pl.at - q) / d2.sqrt()));
-                lights += pl.rad * (o.through(pl.shadow_at(&v.coarse, q)) * self.phase_k / d2);
-            }
+            let lights = self.lights_at(v, &fill, rd, ro + rd * ts, key_light);
             let source = scattering * lights + emit;
             let x = sigma * seg;
             let st = (-x).exp();

@@ -13,6 +13,7 @@ pub mod kernels;
 pub mod memory;
 pub mod motion;
 pub mod pressure;
+pub mod report;
 pub mod setup;
 pub mod shapes;
 pub mod simd;
