@@ -6,6 +6,7 @@ use crate::graph::{ErrorKind, Graph, GraphError, Node, PortType};
 use crate::nodes::{self, Cx, Output, Value};
 pub use crate::schedule::Schedule;
 use crate::schedule::{Animation, FlipbookOutput, ImageOutput, VolumeOutput};
+use crate::tracks::{Keyed, Retune, Tracks};
 
 /// The look of a `render` node (the GUI's viewport uses it too).
 pub use crate::nodes::render::render_params;
@@ -28,14 +29,14 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
     check_particle_nodes_feed(g, &cx, grid, file)?;
     let (images, volumes, flipbooks, stats_file) = outputs(g, &mut cx, file)?;
     Ok(Schedule {
-        animation: g.nodes.iter().any(crate::tracks::keys_outputs).then(|| {
+        animation: g.nodes.iter().any(keys_outputs).then(|| {
             std::sync::Arc::new(Animation {
                 graph: g.clone(),
                 file: file.to_string(),
                 scale,
             })
         }),
-        tracks: crate::tracks::Tracks::new(g, &part.slots).map(std::sync::Arc::new),
+        tracks: Tracks::new(keyed_nodes(g, &part.slots)).map(std::sync::Arc::new),
         bypassed: g
             .nodes
             .iter()
@@ -53,6 +54,32 @@ pub fn compile(g: &Graph, file: &str, scale: f32) -> Result<Schedule, GraphError
         emitters: part.emitters,
         chain: part.chain,
     })
+}
+
+/// The kind's retune, where it has live simulation parameters.
+fn retune(n: &Node) -> Option<Retune> {
+    nodes::find_kind(&n.kind).and_then(|k| k.retune)
+}
+
+/// Whether `n` has keyed live parameters that only the outputs read (a camera, a render,
+/// a merge's particles switch): evaluated once a frame, not by the solver.
+fn keys_outputs(n: &Node) -> bool {
+    n.keys_live() && retune(n).is_none()
+}
+
+/// The nodes in `slots` (a compiled setup's) whose live simulation parameters are keyed.
+fn keyed_nodes(g: &Graph, slots: &[(String, usize)]) -> Vec<Keyed> {
+    slots
+        .iter()
+        .filter_map(|(id, index)| {
+            let n = g.node(id).filter(|n| n.keys_live())?;
+            Some(Keyed {
+                node: n.clone(),
+                index: *index,
+                retune: retune(n)?,
+            })
+        })
+        .collect()
 }
 
 /// The graph's one grid node, not bypassed.

@@ -11,9 +11,15 @@
 //! compiled one. The outputs' keyed parameters (a camera, an exposure) are evaluated once
 //! a frame instead (`Executor::step`).
 
-use crate::graph::{Graph, Node};
-use crate::nodes::{Retune, find_kind};
+use crate::graph::Node;
 use crate::sim::SimulationSetup;
+
+/// Sets a node's live parameters, as the node holds them (evaluated at a frame), into the
+/// part of the setup the node compiled into, the same way its `compile` does. `index` is
+/// the node's place among its kind's entries (the emitter's in `emitters`, the force's in
+/// `forces`, 0 for one of a kind). Each node kind with live simulation parameters has one
+/// (`nodes::NodeKind::retune`).
+pub type Retune = fn(&Node, &mut SimulationSetup, usize);
 
 /// The keyed simulation nodes of a compiled graph.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,47 +27,32 @@ pub struct Tracks {
     keyed: Vec<Keyed>,
 }
 
-#[derive(Debug, Clone, PartialEq)]
-struct Keyed {
-    /// The node as the graph holds it: constants and curves.
-    node: Node,
-    /// Its place among its kind's entries of the setup.
-    index: usize,
+/// One keyed node: the node as the graph holds it (constants and curves), its place
+/// among its kind's entries of the setup, and its kind's retune.
+#[derive(Debug, Clone)]
+pub struct Keyed {
+    pub node: Node,
+    pub index: usize,
+    pub retune: Retune,
 }
 
-/// The kind's retune, where it has live simulation parameters.
-fn retune(n: &Node) -> Option<Retune> {
-    find_kind(&n.kind).and_then(|k| k.retune)
-}
-
-/// Whether `n` has keyed live parameters that only the outputs read (a camera, a render,
-/// a merge's particles switch): evaluated once a frame, not by the solver.
-pub fn keys_outputs(n: &Node) -> bool {
-    n.keys_live() && retune(n).is_none()
+/// (The retune follows from the node's kind.)
+impl PartialEq for Keyed {
+    fn eq(&self, other: &Self) -> bool {
+        self.node == other.node && self.index == other.index
+    }
 }
 
 impl Tracks {
-    /// The tracks of the nodes in `slots` (a compiled setup's) whose live parameters are
-    /// keyed in `g`; None where there are none.
-    pub fn new(g: &Graph, slots: &[(String, usize)]) -> Option<Self> {
-        let keyed: Vec<Keyed> = slots
-            .iter()
-            .filter_map(|(id, index)| {
-                let n = g.node(id)?;
-                (n.keys_live() && retune(n).is_some()).then(|| Keyed {
-                    node: n.clone(),
-                    index: *index,
-                })
-            })
-            .collect();
+    /// Tracks of `keyed` (compile builds them from `GridPart::slots`); None if empty.
+    pub fn new(keyed: Vec<Keyed>) -> Option<Self> {
         (!keyed.is_empty()).then_some(Self { keyed })
     }
 
     /// Sets every keyed parameter in `setup` to its value at `frame`.
     pub fn apply(&self, frame: f64, setup: &mut SimulationSetup) {
         for k in &self.keyed {
-            let retune = retune(&k.node).expect("a track's kind retunes");
-            retune(&k.node.at_frame(frame), setup, k.index);
+            (k.retune)(&k.node.at_frame(frame), setup, k.index);
         }
     }
 

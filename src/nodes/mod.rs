@@ -275,11 +275,8 @@ pub struct NodeKind {
     /// (evaluated at a frame by `tracks`), into the part of the setup the node compiled
     /// into, the same way `compile` does. `index` is the node's place among its kind's
     /// entries (the emitter's in `emitters`, the force's in `forces`, 0 for one of a kind).
-    pub retune: Option<Retune>,
+    pub retune: Option<crate::tracks::Retune>,
 }
-
-/// See [`NodeKind::retune`].
-pub type Retune = fn(&Node, &mut crate::sim::SimulationSetup, usize);
 
 /// Registers a node module in [`KINDS`].
 macro_rules! kind {
