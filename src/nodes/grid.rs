@@ -38,8 +38,8 @@ params! {
         smoke_dissipation: f32 = f(0.0, 0.0, 100.0, "1/s", LIVE, "exponential smoke decay"),
         cooling: f32 = f(0.0, 0.0, 100.0, "1/s", LIVE, "exponential cooling toward ambient"),
         advection: Advection = choice(Advection::MacCormack, LIVE, "advection scheme"),
-        pressure_tolerance: f32 = f(1e-5, 1e-12, 1.0, "", LIVE, "relative residual at which the pressure solve stops"),
-        pressure_max_iterations: i64 = i(200, 1, 100_000, "", LIVE, "cap on pressure iterations"),
+        pressure_tolerance: f32 = f(SolveParams::DEFAULT_TOLERANCE, 1e-12, 1.0, "", LIVE, "relative residual at which the pressure solve stops"),
+        pressure_max_iterations: i64 = i(SolveParams::DEFAULT_MAX_ITERATIONS as i64, 1, 100_000, "", LIVE, "cap on pressure iterations"),
         boundary_x_min: Side = choice(Side::Open, RESET, "the −x side"),
         boundary_x_max: Side = choice(Side::Open, RESET, "the +x side"),
         boundary_y_min: Side = choice(Side::Closed, RESET, "the −y side (the ground)"),
@@ -47,8 +47,8 @@ params! {
         boundary_z_min: Side = choice(Side::Open, RESET, "the −z side"),
         boundary_z_max: Side = choice(Side::Open, RESET, "the +z side"),
         sparse: bool = b(false, RESET, "simulate only the part of the box that holds gas: a window of 8³ tiles that follows the gas, particles, sources and emitters; the box may then be far larger (up to 1024³) and costs what the window holds; outside it the air is still at ambient pressure"),
-        sparse_tolerance: f32 = f(1e-5, 1e-9, 0.1, "", RESET, "with sparse: a cell holds gas where a channel exceeds this fraction of its maximum"),
-        sparse_padding: i64 = i(8, 1, 256, "cells", RESET, "with sparse: still air kept around what is simulated (beyond a margin of a tile, or what the air crosses in a step; at least a sixteenth of the extent wanted along the axis as it grows); more keeps the window's open sides farther from the gas, closer to the dense result, for more cells"),
+        sparse_tolerance: f32 = f(Sparse::DEFAULT_TOLERANCE, 1e-9, 0.1, "", RESET, "with sparse: a cell holds gas where a channel exceeds this fraction of its maximum"),
+        sparse_padding: i64 = i(crate::sim::window::PADDING as i64, 1, 256, "cells", RESET, "with sparse: still air kept around what is simulated (beyond a margin of a tile, or what the air crosses in a step; at least a sixteenth of the extent wanted along the axis as it grows); more keeps the window's open sides farther from the gas, closer to the dense result, for more cells"),
     }
 }
 

@@ -4,7 +4,6 @@
 use crate::sim::advect::Scheme;
 use crate::sim::channels::Rate;
 use crate::sim::field::Dims;
-use crate::sim::field::TILE;
 use crate::sim::pressure::SolveParams;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -190,12 +189,18 @@ pub struct Sparse {
     pub padding: usize,
 }
 
-/// The window's defaults: a tile of padding (`window::PADDING`).
+impl Sparse {
+    /// The grid node's default `sparse_tolerance` (read from here: one home; its
+    /// `sparse_padding` is `window::PADDING`).
+    pub const DEFAULT_TOLERANCE: f64 = 1e-5;
+}
+
+/// The window's defaults, the grid node's: a tile of padding (`window::PADDING`).
 impl Default for Sparse {
     fn default() -> Self {
         Self {
-            tolerance: 1e-5,
-            padding: TILE,
+            tolerance: Self::DEFAULT_TOLERANCE as f32,
+            padding: crate::sim::window::PADDING,
         }
     }
 }

@@ -48,11 +48,18 @@ pub struct SolveParams {
     pub max_iterations: usize,
 }
 
+impl SolveParams {
+    /// The grid node's defaults (its `pressure_tolerance` and `pressure_max_iterations`
+    /// read them from here: one home).
+    pub const DEFAULT_TOLERANCE: f64 = 1e-5;
+    pub const DEFAULT_MAX_ITERATIONS: usize = 200;
+}
+
 impl Default for SolveParams {
     fn default() -> Self {
         Self {
-            tolerance: 1e-5,
-            max_iterations: 200,
+            tolerance: Self::DEFAULT_TOLERANCE,
+            max_iterations: Self::DEFAULT_MAX_ITERATIONS,
         }
     }
 }
