@@ -260,6 +260,10 @@ pub struct BenchArgs {
     /// that keeps the speeds and substeps of full resolution.
     #[arg(long)]
     pub fidelity: bool,
+    /// Only what a moving solid costs (issue 29): `rocket_body` rising against it held
+    /// still, alternated this many times (give `--frames 40` for frames 21-40).
+    #[arg(long, value_name = "RUNS")]
+    pub moving: Option<usize>,
     #[arg(long)]
     pub threads: Option<usize>,
 }

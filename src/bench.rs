@@ -251,6 +251,68 @@ fn scene_frames(
     Ok((stats(t), exec))
 }
 
+/// What a moving solid costs (issue 29: at most +15 % a frame): `rocket_body` with its
+/// body rising against the same graph with the body held still
+/// (`lift.acceleration=(0,0,0)`), alternated `runs` times; per run the medians of the
+/// second half of the frames (sph + grid seconds, and the moving run's `rebuild` and
+/// `solids` stages) and their ratio, then the median ratio.
+pub fn moving(o: &BenchOptions, runs: usize) -> anyhow::Result<String> {
+    let path = o.graphs_dir.join("rocket_body.ron");
+    let from = o.frames / 2 + 1;
+    let one = |still: bool| -> anyhow::Result<(f64, f64, f64)> {
+        let mut g = graph::load_file(&path)?;
+        if still {
+            graph::apply_override(&mut g, "lift.acceleration=(0,0,0)")
+                .map_err(anyhow::Error::msg)?;
+        }
+        let s = compile::compile(&g, &path.display().to_string(), o.scale)?;
+        let mut exec = Executor::new(s);
+        let (mut step, mut rebuild, mut solids) = (Vec::new(), Vec::new(), Vec::new());
+        for f in 1..=o.frames {
+            let r = exec.step()?;
+            if f >= from {
+                let stage = |name: &str| {
+                    r.stages
+                        .iter()
+                        .find(|(n, _)| n == name)
+                        .map_or(0.0, |s| s.1)
+                };
+                step.push(r.sph_seconds + r.grid_seconds);
+                rebuild.push(stage("rebuild"));
+                solids.push(stage("solids"));
+            }
+        }
+        Ok((
+            stats(step).median,
+            stats(rebuild).median,
+            stats(solids).median,
+        ))
+    };
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "rocket_body, scale {}, medians of frames {from}-{} (s/frame)\n| run | moving | still | moving / still | rebuild | solids |\n|---|---|---|---|---|---|",
+        o.scale, o.frames
+    );
+    let mut ratios = Vec::new();
+    for run in 1..=runs.max(1) {
+        let (m, rebuild, solids) = one(false)?;
+        let (s, ..) = one(true)?;
+        ratios.push(m / s);
+        let _ = writeln!(
+            out,
+            "| {run} | {m:.4} | {s:.4} | {:.3} | {rebuild:.4} | {solids:.4} |",
+            m / s
+        );
+    }
+    let _ = writeln!(
+        out,
+        "median moving / still: {:.3} (target ≤ 1.15)",
+        stats(ratios).median
+    );
+    Ok(out)
+}
+
 /// The active-cell table of issue 18: per scene, the share of the box a tiled grid would
 /// simulate, the dense state's bytes per box cell and per active cell, and per frame the
 /// active cells against the seconds (written to `csv` where given).

@@ -342,6 +342,7 @@ fn bench(a: BenchArgs) -> Result<()> {
         activity,
         sparse,
         fidelity,
+        moving,
         threads,
     } = a;
     if solver == Some(0) {
@@ -367,6 +368,10 @@ fn bench(a: BenchArgs) -> Result<()> {
         scale,
         sweep,
     };
+    if let Some(runs) = moving {
+        print!("{}", pool.install(|| gasfx::bench::moving(&opts, runs))?);
+        return Ok(());
+    }
     match (solver, activity, sparse) {
         (Some(reps), _, _) => print!("{}", pool.install(|| gasfx::bench::solver_figures(reps))),
         (None, Some(csv), _) => print!(
