@@ -238,7 +238,10 @@ impl App {
 
     pub fn set_playing(&mut self, on: bool) {
         self.playing = on;
-        if let Some(s) = &self.session {
+        // (while an edit compiles, playing starts once its result is in: `poll_compiled`)
+        if let Some(s) = &self.session
+            && !(on && self.compiling())
+        {
             s.send(if on { Command::Play } else { Command::Pause });
         }
         if on {
@@ -252,15 +255,22 @@ impl App {
         match &self.session {
             // after the edit being compiled, not before it
             Some(s) if !self.compiling() => s.send(Command::Step),
-            _ => self.steps_waiting += 1,
+            _ if self.compiling() => self.steps_waiting += 1,
+            // nothing compiled to step
+            _ => {}
         }
     }
 
-    /// Sends the steps asked for while a compile ran, once there is a simulation.
+    /// Sends the steps asked for while a compile ran (to the simulation there is, if
+    /// any), and plays on if playing.
     fn send_waiting_steps(&mut self) {
+        let steps = std::mem::take(&mut self.steps_waiting);
         if let Some(s) = &self.session {
-            for _ in 0..std::mem::take(&mut self.steps_waiting) {
+            for _ in 0..steps {
                 s.send(Command::Step);
+            }
+            if self.playing {
+                s.send(Command::Play);
             }
         }
     }

@@ -4,7 +4,7 @@
 //! graph waiting, and the app applies only the result of the newest graph it asked for.
 
 use crate::compile::{self, Schedule};
-use crate::graph::{Graph, GraphError};
+use crate::graph::{ErrorKind, Graph, GraphError};
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};
 
@@ -45,7 +45,18 @@ impl Compiler {
                     while let Ok(newer) = rx.try_recv() {
                         ask = newer;
                     }
-                    let result = compile::compile(&ask.graph, &ask.file, ask.scale);
+                    // a panic in a node's compile must not leave the editor waiting
+                    // forever: it comes back as the graph's error
+                    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        compile::compile(&ask.graph, &ask.file, ask.scale)
+                    }))
+                    .unwrap_or_else(|_| {
+                        Err(GraphError::new(
+                            ErrorKind::Structure,
+                            &ask.file,
+                            "the graph's compile failed (a bug in gasfx: please report it)",
+                        ))
+                    });
                     let compiled = Compiled {
                         graph: ask.graph,
                         result,

@@ -333,7 +333,6 @@ impl<'a> Scene<'a> {
         }
     }
 
-    /// Single scattering plus emission over `span` of the ray.
     /// The light a sample emits at grid point `gc`: blackbody by temperature (the
     /// render's `emission`) and the flame's.
     #[inline(always)]
@@ -374,6 +373,7 @@ impl<'a> Scene<'a> {
         lights
     }
 
+    /// Single scattering plus emission over `span` of the ray.
     pub(super) fn march(
         &self,
         v: &Prepared,
