@@ -221,23 +221,27 @@ fn stats(mut v: Vec<f64>) -> Times {
 /// Simulates `name` for `frames` frames; returns the per-frame sim seconds of frames 6..
 /// and the executor (for rendering its last frame).
 fn scene(o: &BenchOptions, name: &str, scale: f32) -> anyhow::Result<(Times, Executor)> {
-    scene_frames(o, name, scale, |_, _, _| {})
+    scene_frames(o, name, scale, &[], |_, _, _| {})
 }
 
 /// Per frame: the active cells counting moving air, those of gas, particles and sources
 /// only, and the seconds.
 type FrameActivity = (usize, usize, f64);
 
-/// [`scene`], calling `each(frame, report, executor)` after every frame (the per-frame
-/// figures of the activity and sparse tables).
+/// [`scene`] with `sets` applied (`--set` text), calling `each(frame, report, executor)`
+/// after every frame (the per-frame figures of the activity, sparse and moving tables).
 fn scene_frames(
     o: &BenchOptions,
     name: &str,
     scale: f32,
+    sets: &[&str],
     mut each: impl FnMut(usize, &FrameReport, &Executor),
 ) -> anyhow::Result<(Times, Executor)> {
     let path = o.graphs_dir.join(format!("{name}.ron"));
-    let g = graph::load_file(&path)?;
+    let mut g = graph::load_file(&path)?;
+    for s in sets {
+        graph::apply_override(&mut g, s).map_err(anyhow::Error::msg)?;
+    }
     let s = compile::compile(&g, &path.display().to_string(), scale)?;
     let mut exec = Executor::new(s);
     let mut t = Vec::new();
@@ -257,19 +261,15 @@ fn scene_frames(
 /// second half of the frames (sph + grid seconds, and the moving run's `rebuild` and
 /// `solids` stages) and their ratio, then the median ratio.
 pub fn moving(o: &BenchOptions, runs: usize) -> anyhow::Result<String> {
-    let path = o.graphs_dir.join("rocket_body.ron");
     let from = o.frames / 2 + 1;
     let one = |still: bool| -> anyhow::Result<(f64, f64, f64)> {
-        let mut g = graph::load_file(&path)?;
-        if still {
-            graph::apply_override(&mut g, "lift.acceleration=(0,0,0)")
-                .map_err(anyhow::Error::msg)?;
-        }
-        let s = compile::compile(&g, &path.display().to_string(), o.scale)?;
-        let mut exec = Executor::new(s);
+        let sets: &[&str] = if still {
+            &["lift.acceleration=(0,0,0)"]
+        } else {
+            &[]
+        };
         let (mut step, mut rebuild, mut solids) = (Vec::new(), Vec::new(), Vec::new());
-        for f in 1..=o.frames {
-            let r = exec.step()?;
+        scene_frames(o, "rocket_body", o.scale, sets, |f, r, _| {
             if f >= from {
                 let stage = |name: &str| {
                     r.stages
@@ -281,7 +281,7 @@ pub fn moving(o: &BenchOptions, runs: usize) -> anyhow::Result<String> {
                 rebuild.push(stage("rebuild"));
                 solids.push(stage("solids"));
             }
-        }
+        })?;
         Ok((
             stats(step).median,
             stats(rebuild).median,
@@ -340,7 +340,7 @@ pub fn activity(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Resu
         "explosion",
     ] {
         let mut act: Vec<FrameActivity> = Vec::new();
-        let (t, exec) = scene_frames(o, name, o.scale, |_, r, exec| {
+        let (t, exec) = scene_frames(o, name, o.scale, &[], |_, r, exec| {
             let with_air = exec.sim.activity(true).active_cells();
             let gas = exec.sim.activity(false).active_cells();
             act.push((with_air, gas, r.sph_seconds + r.grid_seconds));
@@ -410,7 +410,7 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
         let mut cells = Vec::new();
         // the process's peak from here on: the run's own (the last run's state is freed)
         let reset = reset_peak_rss();
-        let (t, exec) = scene_frames(o, name, scale * o.scale, |f, r, exec| {
+        let (t, exec) = scene_frames(o, name, scale * o.scale, &[], |f, r, exec| {
             let box_cells = exec.schedule.setup.grid.dims.len();
             if f >= 6.min(o.frames) {
                 cells.push(r.cells as f64);

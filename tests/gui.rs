@@ -24,12 +24,17 @@ fn options() -> Options {
 }
 
 fn harness(doc: Document) -> Harness<'static, App> {
-    let opts = options();
-    let mut h = Harness::builder()
-        .with_size(egui::Vec2::new(1400.0, 900.0))
-        .build_eframe(move |cc| App::new(cc, doc, &opts));
+    let mut h = harness_compiling(doc);
     settle(&mut h);
     h
+}
+
+/// The app on `doc`, its first compile still running.
+fn harness_compiling(doc: Document) -> Harness<'static, App> {
+    let opts = options();
+    Harness::builder()
+        .with_size(egui::Vec2::new(1400.0, 900.0))
+        .build_eframe(move |cc| App::new(cc, doc, &opts))
 }
 
 /// Runs the app until the graph's compile is in (it runs on its own thread).
@@ -780,11 +785,7 @@ fn the_editor_draws_on_while_a_large_mesh_compiles() {
     let file = format!("tube.file={:?}", obj.display().to_string());
     graph::apply_override(&mut doc.graph, &file).unwrap();
     graph::apply_override(&mut doc.graph, "tube.voxel=0.008").unwrap();
-    // (not `harness`, which waits for the compile)
-    let opts = options();
-    let mut h = Harness::builder()
-        .with_size(egui::Vec2::new(1400.0, 900.0))
-        .build_eframe(move |cc| App::new(cc, doc, &opts));
+    let mut h = harness_compiling(doc);
     let started = Instant::now();
     let mut times = Vec::new();
     while h.state().compiling() {
