@@ -1,5 +1,7 @@
-// gasfx viewport: ray-marches the merged density of one frame (and, optionally, the
-// solid cells) inside the domain box, with Beer–Lambert absorption, a short shadow ray
+// gasfx viewport: ray-marches the merged density of one frame inside the domain box, in
+// front of the obstacles' surfaces (sphere-traced from their sampled signed distance,
+// shaded and shadowed by the smoke and by themselves, and shadowing the smoke), with
+// Beer–Lambert absorption, a short shadow ray
 // toward the light (lit through octaves of multiple scattering, as the CPU renderer) and
 // the render node's colours. Drawn as one full-rect triangle inside
 // the egui paint callback's viewport.
@@ -19,14 +21,17 @@ struct Uniforms {
     rect: vec4<f32>,          // viewport in physical pixels: x, y, width, height
     soot_color: vec4<f32>,    // rgb: soot's scattering albedo, w: 1 where the frame has soot
     fire: vec4<f32>,          // x: flame radiance scale (0: no fire), y: last table entry, z: kelvin per entry, w: ambient K
+    solid_min: vec4<f32>,     // xyz: corner of the distance samples' first cell, w: their spacing
+    solid_max: vec4<f32>,     // xyz: their far corner, w: 1 to draw the obstacles
+    solid_dims: vec4<f32>,    // xyz: samples per axis, w: the surfaces' albedo
     blackbody: array<vec4<f32>, 49>, // blackbody chromaticity (luminance 1) and, in w, ln luminance relative to 2000 K; fire.z kelvin apart
 };
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
-// density (smoke + soot; r32float, unfilterable, so we interpolate by hand) and solid
-// cells (0 or 1)
+// density (smoke + soot; r32float, unfilterable, so we interpolate by hand) and the
+// obstacles' signed distance, metres, at the centres of solid_dims cells from solid_min
 @group(0) @binding(1) var density: texture_3d<f32>;
-@group(0) @binding(2) var solids: texture_3d<u32>;
+@group(0) @binding(2) var solid_sdf: texture_3d<f32>;
 // temperature above ambient, flame and soot (rgba32float; one texel where the graph does
 // not burn)
 @group(0) @binding(3) var fire: texture_3d<f32>;
@@ -38,14 +43,13 @@ fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
     return vec4<f32>(x * 2.0 - 1.0, y * 2.0 - 1.0, 0.0, 1.0);
 }
 
-fn cell(i: vec3<i32>) -> vec2<f32> {
+fn cell(i: vec3<i32>) -> f32 {
     let n = vec3<i32>(u.dims.xyz) - vec3<i32>(1);
-    let c = clamp(i, vec3<i32>(0), n);
-    return vec2<f32>(textureLoad(density, c, 0).r, f32(textureLoad(solids, c, 0).r));
+    return textureLoad(density, clamp(i, vec3<i32>(0), n), 0).r;
 }
 
-// Trilinear sample at a world position (cell centres at (i + 0.5) dx).
-fn sample(p: vec3<f32>) -> vec2<f32> {
+// Trilinear density at a world position (cell centres at (i + 0.5) dx).
+fn sample(p: vec3<f32>) -> f32 {
     let g = (p - u.box_min.xyz) / (u.box_max.xyz - u.box_min.xyz) * u.dims.xyz - vec3<f32>(0.5);
     let b = floor(g);
     let f = g - b;
@@ -55,6 +59,80 @@ fn sample(p: vec3<f32>) -> vec2<f32> {
     let c01 = mix(cell(i + vec3<i32>(0, 0, 1)), cell(i + vec3<i32>(1, 0, 1)), f.x);
     let c11 = mix(cell(i + vec3<i32>(0, 1, 1)), cell(i + vec3<i32>(1, 1, 1)), f.x);
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+}
+
+fn sdf_cell(i: vec3<i32>) -> f32 {
+    let n = vec3<i32>(u.solid_dims.xyz) - vec3<i32>(1);
+    return textureLoad(solid_sdf, clamp(i, vec3<i32>(0), n), 0).r;
+}
+
+// The obstacles' distance at a world position: trilinear between the samples inside
+// their box, plus the distance to the box outside it (a lower bound, which is all
+// sphere tracing needs).
+fn sdf(p: vec3<f32>) -> f32 {
+    let q = clamp(p, u.solid_min.xyz, u.solid_max.xyz);
+    let out = length(p - q);
+    let g = (q - u.solid_min.xyz) / u.solid_min.w - vec3<f32>(0.5);
+    let b = floor(g);
+    let f = g - b;
+    let i = vec3<i32>(b);
+    let c00 = mix(sdf_cell(i), sdf_cell(i + vec3<i32>(1, 0, 0)), f.x);
+    let c10 = mix(sdf_cell(i + vec3<i32>(0, 1, 0)), sdf_cell(i + vec3<i32>(1, 1, 0)), f.x);
+    let c01 = mix(sdf_cell(i + vec3<i32>(0, 0, 1)), sdf_cell(i + vec3<i32>(1, 0, 1)), f.x);
+    let c11 = mix(sdf_cell(i + vec3<i32>(0, 1, 1)), sdf_cell(i + vec3<i32>(1, 1, 1)), f.x);
+    let d = mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+    if out > 0.0 {
+        return max(d, 0.0) + out;
+    }
+    return d;
+}
+
+fn has_solids() -> bool {
+    return u.solid_max.w > 0.5;
+}
+
+// The first point of the obstacles' surface along the ray within [t0, t1] (sphere
+// tracing, as the CPU renderer's `Surface::hit`), or -1 where it misses. An eye inside
+// a solid sees its surface at t0.
+fn trace_solid(o: vec3<f32>, d: vec3<f32>, t0: f32, t1: f32) -> f32 {
+    if !has_solids() {
+        return -1.0;
+    }
+    let inv = 1.0 / d;
+    let a = (u.solid_min.xyz - o) * inv;
+    let b = (u.solid_max.xyz - o) * inv;
+    let lo = min(a, b);
+    let hi = max(a, b);
+    var t = max(t0, max(max(lo.x, lo.y), lo.z));
+    let tb = min(t1, min(min(hi.x, hi.y), hi.z));
+    let eps = 0.02 * u.solid_min.w;
+    for (var k = 0; k < 160; k = k + 1) {
+        if t > tb {
+            return -1.0;
+        }
+        let dist = sdf(o + d * t);
+        if dist < eps {
+            return t;
+        }
+        // the trilinear distance may grow a little faster than 1 per metre
+        t = t + 0.9 * dist;
+    }
+    return -1.0;
+}
+
+// Outward normal of the obstacles' surface by central differences of the distance.
+fn solid_normal(p: vec3<f32>) -> vec3<f32> {
+    let h = 0.5 * u.solid_min.w;
+    let n = vec3<f32>(
+        sdf(p + vec3<f32>(h, 0.0, 0.0)) - sdf(p - vec3<f32>(h, 0.0, 0.0)),
+        sdf(p + vec3<f32>(0.0, h, 0.0)) - sdf(p - vec3<f32>(0.0, h, 0.0)),
+        sdf(p + vec3<f32>(0.0, 0.0, h)) - sdf(p - vec3<f32>(0.0, 0.0, h)),
+    );
+    let l = length(n);
+    if l < 1e-12 {
+        return vec3<f32>(0.0, 1.0, 0.0);
+    }
+    return n / l;
 }
 
 fn fire_cell(i: vec3<i32>) -> vec3<f32> {
@@ -106,21 +184,60 @@ fn hit_box(o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(max(max(lo.x, lo.y), max(lo.z, 0.0)), min(min(hi.x, hi.y), hi.z));
 }
 
+// Outward normal of the box's face through which the ray enters it (facing the eye
+// when it is inside the box).
+fn entry_normal(o: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
+    let inv = 1.0 / d;
+    let lo = min((u.box_min.xyz - o) * inv, (u.box_max.xyz - o) * inv);
+    if max(max(lo.x, lo.y), lo.z) <= 0.0 {
+        return -d;
+    }
+    if lo.x >= lo.y && lo.x >= lo.z {
+        return vec3<f32>(-sign(d.x), 0.0, 0.0);
+    }
+    if lo.y >= lo.z {
+        return vec3<f32>(0.0, -sign(d.y), 0.0);
+    }
+    return vec3<f32>(0.0, 0.0, -sign(d.z));
+}
+
 fn sky(d: vec3<f32>) -> vec3<f32> {
     return mix(u.sky_bottom.rgb, u.sky_top.rgb, clamp(d.y * 1.5 + 0.2, 0.0, 1.0));
 }
 
-// Transmittance toward the light over a few growing steps.
+// Transmittance toward the light over a few growing steps (0 where a step lands in a
+// solid: the obstacles shadow the smoke).
 fn shadow(p: vec3<f32>, dx: f32) -> f32 {
     var tau = 0.0;
     var s = 2.0 * dx;
     var q = p;
+    let solids = has_solids();
     for (var k = 0; k < 6; k = k + 1) {
         q = q + u.light_dir.xyz * s;
-        tau = tau + sample(q).r * u.shading.x * s;
+        if solids && sdf(q) < 0.0 {
+            return 0.0;
+        }
+        tau = tau + sample(q) * u.shading.x * s;
         s = s * 1.6;
     }
     return exp(-tau);
+}
+
+// A point of the obstacles' surface facing `n`, lit as the CPU renderer's `Scene::solid`
+// in gasfx's units: albedo × (the key light through the smoke and past the solids,
+// Lambert, + the sky).
+fn shade_solid(p: vec3<f32>, n: vec3<f32>, dx: f32) -> vec3<f32> {
+    let lit = u.light_color.rgb * u.shading.z;
+    let l = u.light_dir.xyz;
+    var key = max(dot(n, l), 0.0);
+    if key > 0.0 {
+        key = key * shadow(p + n * (0.5 * dx), dx);
+        let start = p + n * (0.1 * u.solid_min.w);
+        if key > 0.0 && trace_solid(start, l, 0.0, 1e30) >= 0.0 {
+            key = 0.0;
+        }
+    }
+    return u.solid_dims.w * lit * (key + u.shading.w);
 }
 
 // Octaves of multiple scattering through transmittance t, as the CPU renderer's
@@ -163,20 +280,28 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     var color = vec3<f32>(0.0);
     let lit = u.light_color.rgb * u.shading.z;
     let albedo = u.smoke_color.a;
+    // the gas is marched up to the first surface, which shows through what is left
+    var behind = bg;
+    var end = span.y;
+    let ts = trace_solid(eye, dir, span.x, span.y);
+    if ts >= 0.0 {
+        let p = eye + dir * ts;
+        var n = solid_normal(p);
+        if sdf(p) < 0.0 {
+            // the ray enters the box inside a solid (one that the box cuts, or around the
+            // eye): the face it enters by is what shows
+            n = entry_normal(eye, dir);
+        }
+        behind = shade_solid(p, n, dx);
+        end = ts;
+    }
     loop {
-        if t >= span.y || trans < 0.01 {
+        if t >= end || trans < 0.01 {
             break;
         }
         let p = eye + dir * t;
-        let s = sample(p);
-        if u.shading.y > 0.5 && s.g > 0.5 {
-            // solid: grey, lit by a fake normal from the ray and the light
-            let shade = 0.35 + 0.5 * max(dot(-dir, u.light_dir.xyz), 0.0);
-            color = color + trans * vec3<f32>(0.45, 0.45, 0.47) * shade;
-            trans = 0.0;
-            break;
-        }
-        let sigma = s.r * u.shading.x;
+        let rho = sample(p);
+        let sigma = rho * u.shading.x;
         var soot_share = 0.0;
         if u.fire.x > 0.0 || u.soot_color.w > 0.5 {
             let tfs = fire_sample(p);
@@ -184,7 +309,7 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
                 // emitted light, attenuated by the gas in front
                 color = color + trans * flame_light(tfs.xy) * ds;
             }
-            soot_share = clamp(tfs.z / max(s.r, 1e-12), 0.0, 1.0);
+            soot_share = clamp(tfs.z / max(rho, 1e-12), 0.0, 1.0);
         }
         if sigma > 1e-4 {
             let a = 1.0 - exp(-sigma * ds);
@@ -198,7 +323,7 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
         }
         t = t + ds;
     }
-    return vec4<f32>(encode(color + trans * bg), 1.0);
+    return vec4<f32>(encode(color + trans * behind), 1.0);
 }
 
 // Exposure and the Narkowicz ACES filmic curve, as the CPU renderer's `encode`, so

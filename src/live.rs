@@ -33,6 +33,9 @@ pub struct FrameView {
     pub density: Vec<f32>,
     /// Solid cells (1) of the grid; shared by every frame of one reset.
     pub solid: Arc<Vec<u8>>,
+    /// The obstacles' surfaces where they are at this frame (shared while they stand
+    /// still); None without obstacles.
+    pub surface: Option<Arc<SolidSurface>>,
     /// The other merged channels the renderers shade (`ChannelSpec::shaded`: the
     /// temperature, flame and soot), where the graph burns (without fire the viewport
     /// draws the density alone); none otherwise.
@@ -44,7 +47,7 @@ pub struct FrameView {
 }
 
 impl FrameView {
-    fn capture(exec: &Executor, solid: &Arc<Vec<u8>>, report: FrameReport, secs: f64) -> Self {
+    fn capture(exec: &Executor, solids: &Solids, report: FrameReport, secs: f64) -> Self {
         let gp = exec.sim.grid_params();
         let p = &exec.sim.particles;
         Self {
@@ -59,7 +62,8 @@ impl FrameView {
                 (bx.origin, bx.origin + bx.extent())
             },
             density: exec.sim.merged_density().to_vec(),
-            solid: solid.clone(),
+            solid: solids.mask.clone(),
+            surface: solids.surface.clone(),
             fields: {
                 let m = &exec.sim.merged().fields;
                 let burns = m.iter().any(|(s, _)| s.presence == Presence::Fire);
@@ -81,12 +85,13 @@ impl FrameView {
         }
     }
 
-    /// Memory the frame holds (the solid mask is shared between frames while the obstacles
-    /// stand still, and not counted).
+    /// Memory the frame holds (the solid mask and surface are shared between frames while
+    /// the obstacles stand still, and not counted).
     pub fn bytes(&self) -> usize {
         self.density.len() * 4
             + self.fields.iter().map(|(_, v)| v.len() * 4).sum::<usize>()
             + self.particles.len() * 16
+            + self.surface.as_ref().map_or(0, |s| s.sdf.len() * 4)
             + std::mem::size_of::<Self>()
     }
 
@@ -99,6 +104,94 @@ impl FrameView {
             self.dims.nz as f32,
         ) * self.dx;
         (self.origin, self.origin + size)
+    }
+}
+
+/// Most distance samples along one axis of a [`SolidSurface`] (coarser than the grid
+/// beyond it: the viewport's surfaces need no more).
+const SURFACE_MAX_SAMPLES: usize = 192;
+
+/// The obstacles' signed distance sampled at cell centres over their bounds (inside the
+/// box, padded by two samples), which the GPU viewport sphere-traces as smooth surfaces
+/// (trilinear between the samples; outside the samples' box, the distance to it, a lower
+/// bound). The shape itself is kept for the CPU preview, which traces it exactly.
+#[derive(Debug, Clone)]
+pub struct SolidSurface {
+    /// The obstacles posed at the frame.
+    pub shape: crate::sim::shapes::Shape,
+    /// Corner of the first sample's cell; samples lie at `origin + (i + 0.5) spacing`.
+    pub origin: Vec3,
+    pub spacing: f32,
+    /// Samples along x, y, z (each ≥ 2).
+    pub dims: [usize; 3],
+    /// Signed distance, metres, x fastest.
+    pub sdf: Vec<f32>,
+}
+
+impl SolidSurface {
+    /// Samples `shape` over its bounds inside `domain` at `dx` (coarser where that would
+    /// take more than [`SURFACE_MAX_SAMPLES`] along an axis); None where the shape lies
+    /// outside the box.
+    pub fn sample(shape: crate::sim::shapes::Shape, domain: (Vec3, Vec3), dx: f32) -> Option<Self> {
+        use rayon::prelude::*;
+        let (lo, hi) = shape.bounds_at(0.0);
+        let spacing = dx.max((hi - lo).max_element() / (SURFACE_MAX_SAMPLES - 4) as f32);
+        let pad = Vec3::splat(2.0 * spacing);
+        let (lo, hi) = ((lo - pad).max(domain.0), (hi + pad).min(domain.1));
+        if !(lo.is_finite() && hi.is_finite() && lo.cmplt(hi).all() && spacing > 0.0) {
+            return None;
+        }
+        let n = ((hi - lo) / spacing).ceil();
+        let dims = [n.x, n.y, n.z].map(|c| (c as usize).clamp(2, SURFACE_MAX_SAMPLES));
+        let mut sdf = vec![0.0; dims[0] * dims[1] * dims[2]];
+        sdf.par_chunks_mut(dims[0] * dims[1])
+            .enumerate()
+            .for_each(|(k, slab)| {
+                for (c, d) in slab.iter_mut().enumerate() {
+                    let (i, j) = (c % dims[0], c / dims[0]);
+                    let p = lo + (Vec3::new(i as f32, j as f32, k as f32) + 0.5) * spacing;
+                    *d = shape.sdf(p);
+                }
+            });
+        Some(Self {
+            shape,
+            origin: lo,
+            spacing,
+            dims,
+            sdf,
+        })
+    }
+
+    /// The far corner of the samples' cells.
+    pub fn max(&self) -> Vec3 {
+        self.origin
+            + Vec3::new(
+                self.dims[0] as f32,
+                self.dims[1] as f32,
+                self.dims[2] as f32,
+            ) * self.spacing
+    }
+}
+
+/// The solid mask and surfaces the frames of one pose share.
+struct Solids {
+    mask: Arc<Vec<u8>>,
+    surface: Option<Arc<SolidSurface>>,
+}
+
+impl Solids {
+    fn of(exec: &Executor) -> Self {
+        let domain = {
+            let bx = &exec.schedule.setup.grid;
+            (bx.origin, bx.origin + bx.extent())
+        };
+        Self {
+            mask: Arc::new(exec.sim.grid.solid.clone()),
+            surface: exec
+                .posed_obstacles()
+                .and_then(|s| SolidSurface::sample(s, domain, exec.sim.grid_params().dx))
+                .map(Arc::new),
+        }
     }
 }
 
@@ -189,14 +282,10 @@ impl Drop for Session {
     }
 }
 
-fn solid_of(exec: &Executor) -> Arc<Vec<u8>> {
-    Arc::new(exec.sim.grid.solid.clone())
-}
-
 fn worker(schedule: Schedule, commands: Receiver<Command>, sink: SyncSender<Event>, wake: Waker) {
     let events = Notify { sink, wake };
     let mut exec = Executor::new(schedule);
-    let mut solid = solid_of(&exec);
+    let mut solids = Solids::of(&exec);
     // the window the solid mask was taken on (None: the whole box)
     let mut window = None;
     let mut playing = false;
@@ -222,7 +311,7 @@ fn worker(schedule: Schedule, commands: Receiver<Command>, sink: SyncSender<Even
                 Command::Step => step_once = true,
                 Command::Reset(s) => {
                     exec = Executor::new(*s);
-                    solid = solid_of(&exec);
+                    solids = Solids::of(&exec);
                     window = None;
                     step_once = false;
                     if events.send(Event::Reset).is_err() {
@@ -255,11 +344,14 @@ fn worker(schedule: Schedule, commands: Receiver<Command>, sink: SyncSender<Even
                 // a sparse simulation's window moved (or grew), or the obstacles move:
                 // its solid cells are new (the viewport draws them where they are now)
                 let moving = exec.sim.setup.obstacles.as_ref().is_some_and(|s| s.moves());
-                if rep.window != window || moving {
-                    solid = solid_of(&exec);
-                    window = rep.window;
+                if moving {
+                    solids = Solids::of(&exec);
+                } else if rep.window != window {
+                    // a window's mask is new; the surfaces, in world space, are not
+                    solids.mask = Arc::new(exec.sim.grid.solid.clone());
                 }
-                FrameView::capture(&exec, &solid, rep, t.elapsed().as_secs_f64())
+                window = rep.window;
+                FrameView::capture(&exec, &solids, rep, t.elapsed().as_secs_f64())
             })),
             Err(e) => {
                 playing = false;
@@ -543,8 +635,48 @@ mod tests {
         };
         let (a, b) = frames("rocket_body");
         assert_ne!(a.solid, b.solid, "the body rose");
+        let (sa, sb) = (a.surface.as_ref().unwrap(), b.surface.as_ref().unwrap());
+        assert!(sb.origin.y > sa.origin.y, "its surface rose with it");
         let (a, b) = frames("rocket");
         assert!(Arc::ptr_eq(&a.solid, &b.solid));
+        assert!(Arc::ptr_eq(
+            a.surface.as_ref().unwrap(),
+            b.surface.as_ref().unwrap()
+        ));
+    }
+
+    #[test]
+    fn a_surface_samples_the_distance_of_its_shape_inside_the_box() {
+        use crate::sim::shapes::Shape;
+        let ball = Shape::Sphere {
+            center: Vec3::new(0.5, 0.2, 0.5),
+            radius: 0.25,
+        };
+        let domain = (Vec3::ZERO, Vec3::ONE);
+        let s = SolidSurface::sample(ball.clone(), domain, 0.02).unwrap();
+        // clipped by the box's floor, padded by two samples elsewhere
+        assert_eq!(s.origin.y, 0.0);
+        assert!((s.origin.x - (0.25 - 0.04)).abs() < 1e-6);
+        assert!(s.max().x >= 0.75 + 0.04 - 1e-6 && s.max().x <= 0.75 + 0.06 + 1e-6);
+        let [nx, ny, _] = s.dims;
+        for (c, &d) in s.sdf.iter().enumerate().step_by(7) {
+            let (i, j, k) = (c % nx, (c / nx) % ny, c / (nx * ny));
+            let p = s.origin + (Vec3::new(i as f32, j as f32, k as f32) + 0.5) * s.spacing;
+            assert_eq!(d, ball.sdf(p));
+        }
+        // a huge shape is sampled coarser than the grid, never more than the cap an axis
+        let wide = Shape::Box {
+            center: Vec3::splat(0.5),
+            half: Vec3::new(10.0, 0.1, 0.1),
+            rotation_deg: Vec3::ZERO,
+        };
+        let w = SolidSurface::sample(wide, (Vec3::splat(-20.0), Vec3::splat(20.0)), 0.01).unwrap();
+        assert!(w.dims.iter().all(|&n| n <= SURFACE_MAX_SAMPLES) && w.spacing > 0.01);
+        let away = Shape::Sphere {
+            center: Vec3::splat(5.0),
+            radius: 0.5,
+        };
+        assert!(SolidSurface::sample(away, domain, 0.02).is_none());
     }
 
     #[test]
@@ -569,6 +701,7 @@ mod tests {
                 domain: (Vec3::ZERO, Vec3::ONE),
                 density: vec![n as f32; d.len()],
                 solid: Arc::new(vec![0; d.len()]),
+                surface: None,
                 fields: Default::default(),
                 particles: vec![[0.0; 4]; 3],
                 step_seconds: 0.0,

@@ -734,6 +734,71 @@ fn the_gpu_viewport_places_a_sparse_window_in_its_box() {
     );
 }
 
+/// The GPU viewport draws a moving obstacle as a surface where it is at every frame:
+/// the rocket body of `rocket_body.ron` (a capped cylinder that lifts off) is what
+/// differs between the 3D view with the solids shown and hidden, it is a solid column
+/// (its rows are as wide as each other within a few pixels over its middle, as a
+/// cylinder's silhouette is), and by frame 36 it has risen.
+#[test]
+fn the_gpu_viewport_draws_a_moving_obstacle_where_it_is() {
+    if !gpu_available() {
+        return;
+    }
+    let doc = Document::open(Path::new("graphs/rocket_body.ron")).unwrap();
+    let mut h = wgpu_app(doc, 0.5);
+    h.state_mut().viewport.overlays.particles = false;
+    h.state_mut().viewport.overlays.domain = false;
+    h.run();
+    // the rows and columns where the view with the solids differs from the one without
+    let body = |h: &mut Harness<'static, App>, frame: i64| {
+        step_to(h, frame);
+        let mut view = |solids: bool| {
+            h.state_mut().viewport.overlays.solids = solids;
+            h.run();
+            h.run();
+            let img = h.render().expect("wgpu renders the window");
+            image::imageops::crop_imm(&img, 10, 30, 920, 360).to_image()
+        };
+        let (with, without) = (view(true), view(false));
+        let mut rows: std::collections::BTreeMap<u32, (u32, u32)> = Default::default();
+        for (x, y, p) in with.enumerate_pixels() {
+            let q = without.get_pixel(x, y);
+            if (0..3).any(|c| (p.0[c] as i32 - q.0[c] as i32).abs() > 12) {
+                let r = rows.entry(y).or_insert((x, x));
+                *r = (r.0.min(x), r.1.max(x));
+            }
+        }
+        // the launch pad, standing still, spans the width of the box: the rows of the
+        // body are those narrower than a fifth of the view
+        rows.retain(|_, &mut (a, b)| b - a < 180);
+        rows
+    };
+    let early = body(&mut h, 2);
+    let late = body(&mut h, 36);
+    for rows in [&early, &late] {
+        assert!(rows.len() > 20, "the body shows: {} rows", rows.len());
+        // the middle half of its height: one column of steady width
+        let mid: Vec<u32> = rows
+            .values()
+            .skip(rows.len() / 4)
+            .take(rows.len() / 2)
+            .map(|(a, b)| b - a + 1)
+            .collect();
+        let (lo, hi) = (mid.iter().min().unwrap(), mid.iter().max().unwrap());
+        assert!(
+            *lo >= 4 && hi - lo <= 4,
+            "widths {lo}..{hi} over the middle"
+        );
+    }
+    let top = |rows: &std::collections::BTreeMap<u32, (u32, u32)>| *rows.keys().next().unwrap();
+    assert!(
+        top(&late) + 2 < top(&early),
+        "the body rose: its top at row {} by frame 2, {} by frame 36",
+        top(&early),
+        top(&late)
+    );
+}
+
 /// A closed UV sphere of `2 × segments × (rings − 1)` triangles, radius `r` around `c`, as OBJ.
 fn sphere_obj(rings: usize, segments: usize, r: f64, c: [f64; 3]) -> String {
     use std::fmt::Write;
@@ -866,4 +931,5 @@ fn gui_pictures() {
     shot("explosion", 1.0, 13, "fire", "gui_explosion.png");
     shot("flyby", 0.2, 38, "emitter", "gui_keys.png");
     shot("jet_sparse", 0.5, 30, "grid", "gui_sparse.png");
+    shot("rocket_body", 0.5, 40, "lift", "gui_rocket_body.png");
 }

@@ -1,7 +1,9 @@
 //! The 3D viewport: the merged density of the shown frame, ray-marched on the GPU by
 //! `assets/viewport.wgsl` inside an egui paint callback; an orbit camera; overlays of the
-//! domain box, SPH particles coloured by speed, and solid cells. Without a wgpu adapter
-//! the CPU renderer's image of the frame is shown instead.
+//! domain box and SPH particles coloured by speed; the obstacles drawn as surfaces
+//! sphere-traced from their sampled distance (`live::SolidSurface`), where they are at
+//! the frame. Without a wgpu adapter the CPU renderer's image of the frame is shown
+//! instead.
 
 use crate::live::FrameView;
 use crate::render::{self, RenderParams, Volume};
@@ -121,6 +123,11 @@ struct Uniforms {
     /// The flame's table (`render::FlameTable`) every `fire.z` kelvin from 0 K: the
     /// blackbody chromaticity (luminance 1) in xyz, the log of its luminance relative to
     /// 2,000 K in w.
+    /// The obstacles' distance samples: the corner of the first cell (w: their spacing),
+    /// the far corner (w: 1 where there are surfaces to draw), the samples per axis.
+    solid_min: [f32; 4],
+    solid_max: [f32; 4],
+    solid_dims: [f32; 4],
     blackbody: [[f32; 4]; BB_ENTRIES],
 }
 
@@ -134,6 +141,7 @@ struct Gpu {
     layout: wgpu::BindGroupLayout,
     uniforms: wgpu::Buffer,
     volume: Option<VolumeTextures>,
+    solid: Option<SolidTexture>,
     bind: Option<wgpu::BindGroup>,
     format: wgpu::TextureFormat,
     blit: wgpu::RenderPipeline,
@@ -152,12 +160,18 @@ struct VolumeTextures {
     /// burn.
     fire: wgpu::Texture,
     has_fire: bool,
-    solid: wgpu::Texture,
+    views: [wgpu::TextureView; 2],
     size: [u32; 3],
     /// The frame key whose density is loaded.
     key: Option<u64>,
-    /// The solid mask loaded (its `Arc` address: one mask per reset).
-    solid_id: Option<usize>,
+}
+
+/// The obstacles' distance samples on the GPU (R32Float; one far-away texel without
+/// obstacles).
+struct SolidTexture {
+    view: wgpu::TextureView,
+    /// The surface loaded (its `Arc` address: one per pose; 0 for none).
+    id: usize,
 }
 
 fn pipeline(
@@ -236,7 +250,7 @@ pub fn init(cc: &eframe::CreationContext<'_>) -> Option<GpuInfo> {
             fragment_entry(
                 2,
                 wgpu::BindingType::Texture {
-                    sample_type: wgpu::TextureSampleType::Uint,
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
                     view_dimension: wgpu::TextureViewDimension::D3,
                     multisampled: false,
                 },
@@ -300,6 +314,7 @@ pub fn init(cc: &eframe::CreationContext<'_>) -> Option<GpuInfo> {
         layout,
         uniforms,
         volume: None,
+        solid: None,
         bind: None,
         format,
         blit,
@@ -345,18 +360,27 @@ impl Paint {
     }
 
     /// Uploads the frame: the density straight from the frame's array (R32Float), the
-    /// solid mask (R8Uint) only when it changes (once per reset: frames share it).
+    /// obstacles' distance samples (R32Float) only when they change (once per pose:
+    /// frames of still obstacles share them).
     fn upload(&self, gpu: &mut Gpu, device: &wgpu::Device, queue: &wgpu::Queue) {
         let f = &self.frame;
         let size = [f.dims.nx as u32, f.dims.ny as u32, f.dims.nz as u32];
-        let solid_id = Arc::as_ptr(&f.solid) as usize;
-        let extent = wgpu::Extent3d {
-            width: size[0],
-            height: size[1],
-            depth_or_array_layers: size[2],
-        };
         let has_fire = f.fields.has(Channel::Flame);
-        let write = |tex: &wgpu::Texture, bytes: &[u8], texel: u32| {
+        let texture = |label, format, size: [u32; 3]| {
+            let tex = device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: extent(size),
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D3,
+                format,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                view_formats: &[],
+            });
+            let view = tex.create_view(&wgpu::TextureViewDescriptor::default());
+            (tex, view)
+        };
+        let write = |tex: &wgpu::Texture, bytes: &[u8], size: [u32; 3], texel: u32| {
             queue.write_texture(
                 wgpu::TexelCopyTextureInfo {
                     texture: tex,
@@ -370,73 +394,30 @@ impl Paint {
                     bytes_per_row: Some(size[0] * texel),
                     rows_per_image: Some(size[1]),
                 },
-                extent,
+                extent(size),
             );
         };
+        let mut rebind = false;
         if gpu
             .volume
             .as_ref()
             .is_none_or(|v| v.size != size || v.has_fire != has_fire)
         {
-            let make_sized = |label, format, size| {
-                device.create_texture(&wgpu::TextureDescriptor {
-                    label: Some(label),
-                    size,
-                    mip_level_count: 1,
-                    sample_count: 1,
-                    dimension: wgpu::TextureDimension::D3,
-                    format,
-                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                    view_formats: &[],
-                })
-            };
-            let make = |label, format| make_sized(label, format, extent);
-            let density = make("gasfx density", wgpu::TextureFormat::R32Float);
-            let solid = make("gasfx solids", wgpu::TextureFormat::R8Uint);
-            let one = wgpu::Extent3d {
-                width: 1,
-                height: 1,
-                depth_or_array_layers: 1,
-            };
-            let fire = make_sized(
+            let (density, dv) = texture("gasfx density", wgpu::TextureFormat::R32Float, size);
+            let (fire, fv) = texture(
                 "gasfx fire",
                 wgpu::TextureFormat::Rgba32Float,
-                if has_fire { extent } else { one },
+                if has_fire { size } else { [1; 3] },
             );
-            let dv = density.create_view(&wgpu::TextureViewDescriptor::default());
-            let sv = solid.create_view(&wgpu::TextureViewDescriptor::default());
-            let fv = fire.create_view(&wgpu::TextureViewDescriptor::default());
-            gpu.bind = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("gasfx viewport"),
-                layout: &gpu.layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: gpu.uniforms.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::TextureView(&dv),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::TextureView(&sv),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: wgpu::BindingResource::TextureView(&fv),
-                    },
-                ],
-            }));
             gpu.volume = Some(VolumeTextures {
                 density,
                 fire,
                 has_fire,
-                solid,
+                views: [dv, fv],
                 size,
                 key: None,
-                solid_id: None,
             });
+            rebind = true;
         }
         let v = gpu.volume.as_mut().expect("made above");
         if v.key != Some(self.key) {
@@ -444,18 +425,51 @@ impl Paint {
                 // the march's extinction is smoke + soot, as the CPU renderer's
                 Some(soot) => {
                     let ext: Vec<f32> = f.density.iter().zip(soot).map(|(d, s)| d + s).collect();
-                    write(&v.density, bytemuck::cast_slice(&ext), 4);
+                    write(&v.density, bytemuck::cast_slice(&ext), size, 4);
                 }
-                None => write(&v.density, bytemuck::cast_slice(&f.density), 4),
+                None => write(&v.density, bytemuck::cast_slice(&f.density), size, 4),
             }
             if has_fire {
-                write(&v.fire, bytemuck::cast_slice(&fire_texels(f)), 16);
+                write(&v.fire, bytemuck::cast_slice(&fire_texels(f)), size, 16);
             }
             v.key = Some(self.key);
         }
-        if v.solid_id != Some(solid_id) {
-            write(&v.solid, &f.solid, 1);
-            v.solid_id = Some(solid_id);
+        let solid_id = f.surface.as_ref().map_or(0, |s| Arc::as_ptr(s) as usize);
+        if gpu.solid.as_ref().is_none_or(|t| t.id != solid_id) {
+            let (dims, far): ([u32; 3], [f32; 1]) = match &f.surface {
+                Some(s) => (s.dims.map(|n| n as u32), [0.0]),
+                None => ([1; 3], [f32::MAX]),
+            };
+            let (tex, view) = texture("gasfx solids", wgpu::TextureFormat::R32Float, dims);
+            let samples = f.surface.as_ref().map_or(&far[..], |s| &s.sdf[..]);
+            write(&tex, bytemuck::cast_slice(samples), dims, 4);
+            gpu.solid = Some(SolidTexture { view, id: solid_id });
+            rebind = true;
+        }
+        if rebind || gpu.bind.is_none() {
+            let (v, sv) = (
+                gpu.volume.as_ref().expect("made above"),
+                gpu.solid.as_ref().expect("made above"),
+            );
+            let views = [&v.views[0], &sv.view, &v.views[1]];
+            let mut entries = vec![wgpu::BindGroupEntry {
+                binding: 0,
+                resource: gpu.uniforms.as_entire_binding(),
+            }];
+            entries.extend(
+                views
+                    .iter()
+                    .zip(1..)
+                    .map(|(view, binding)| wgpu::BindGroupEntry {
+                        binding,
+                        resource: wgpu::BindingResource::TextureView(view),
+                    }),
+            );
+            gpu.bind = Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("gasfx viewport"),
+                layout: &gpu.layout,
+                entries: &entries,
+            }));
         }
     }
 
@@ -692,6 +706,18 @@ impl Viewport {
                     BB_STEP_K,
                     crate::render::AMBIENT_K,
                 ],
+                solid_min: frame
+                    .surface
+                    .as_ref()
+                    .map_or([0.0; 4], |s| v4(s.origin, s.spacing)),
+                solid_max: frame
+                    .surface
+                    .as_ref()
+                    .map_or([0.0; 4], |s| v4(s.max(), f32::from(self.overlays.solids))),
+                solid_dims: frame.surface.as_ref().map_or([1.0; 4], |s| {
+                    let [x, y, z] = s.dims.map(|n| n as f32);
+                    [x, y, z, crate::render::SOLID_ALBEDO]
+                }),
                 blackbody: {
                     let t = crate::render::FlameTable::new(BB_ENTRIES, BB_STEP_K);
                     std::array::from_fn(|i| {
@@ -760,7 +786,7 @@ impl Viewport {
                     density: &f.density,
                     channels: std::array::from_fn(|k| f.fields.get(CHANNELS[k].channel)),
                     solid: Some(&f.solid),
-                    surface: None,
+                    surface: f.surface.as_ref().map(|s| &s.shape),
                     motion: None,
                 };
                 let img = render::render(&vol, &p);
@@ -854,6 +880,14 @@ fn fire_texels(f: &FrameView) -> Vec<[f32; 4]> {
     (0..t.len())
         .map(|c| [t[c], fl[c], soot.map_or(0.0, |s| s[c]), 0.0])
         .collect()
+}
+
+fn extent(size: [u32; 3]) -> wgpu::Extent3d {
+    wgpu::Extent3d {
+        width: size[0],
+        height: size[1],
+        depth_or_array_layers: size[2],
+    }
 }
 
 fn v4(v: Vec3, w: f32) -> [f32; 4] {

@@ -310,7 +310,8 @@ pub(super) const SKIP_EPS: f32 = 2e-5;
 pub(super) const TAU_MAX: f32 = 11.5;
 /// Camera marches stop once this little of what lies behind remains visible.
 pub(super) const T_MIN: f32 = 1e-4;
-pub(super) const SOLID_ALBEDO: f32 = 0.3;
+/// The obstacles' and the grid's solid cells' albedo (the GPU viewport's too).
+pub const SOLID_ALBEDO: f32 = 0.3;
 
 /// Renders the volume to an 8-bit sRGB image (row-major RGB, top row first).
 pub fn render(vol: &Volume, p: &RenderParams) -> RgbImage {
