@@ -636,7 +636,10 @@ mod tests {
         let (a, b) = frames("rocket_body");
         assert_ne!(a.solid, b.solid, "the body rose");
         let (sa, sb) = (a.surface.as_ref().unwrap(), b.surface.as_ref().unwrap());
-        assert!(sb.origin.y > sa.origin.y, "its surface rose with it");
+        assert!(
+            sa.shape != sb.shape && sa.sdf != sb.sdf,
+            "its surface is sampled where it is"
+        );
         let (a, b) = frames("rocket");
         assert!(Arc::ptr_eq(&a.solid, &b.solid));
         assert!(Arc::ptr_eq(
