@@ -12,10 +12,11 @@ struct Uniforms {
     box_min: vec4<f32>,       // xyz: domain corner, w: octaves of multiple scattering
     box_max: vec4<f32>,       // xyz: opposite corner
     dims: vec4<f32>,          // xyz: cells, w: march step in cells
-    shading: vec4<f32>,       // x: density scale (1/m), y: show solids, z: light intensity, w: ambient
+    shading: vec4<f32>,       // x: density scale (1/m), y: show solids, z: phase normalisation, w: surfaces' per directional light
     light_dir: vec4<f32>,     // xyz: toward the light (normalised), w: exposure
     smoke_color: vec4<f32>,   // rgb, a: albedo
-    light_color: vec4<f32>,
+    light_color: vec4<f32>,   // rgb: the key light's radiance
+    ambient: vec4<f32>,       // rgb: the sky's radiance (render::LightTerms, as the CPU renderer)
     sky_top: vec4<f32>,
     sky_bottom: vec4<f32>,
     rect: vec4<f32>,          // viewport in physical pixels: x, y, width, height
@@ -224,10 +225,10 @@ fn shadow(p: vec3<f32>, dx: f32) -> f32 {
 }
 
 // A point of the obstacles' surface facing `n`, lit as the CPU renderer's `Scene::solid`
-// in gasfx's units: albedo × (the key light through the smoke and past the solids,
-// Lambert, + the sky).
+// in the render node's light units: albedo × (the key light through the smoke and past
+// the solids, Lambert, + the sky).
 fn shade_solid(p: vec3<f32>, n: vec3<f32>, dx: f32) -> vec3<f32> {
-    let lit = u.light_color.rgb * u.shading.z;
+    let lit = u.light_color.rgb;
     let l = u.light_dir.xyz;
     var key = max(dot(n, l), 0.0);
     if key > 0.0 {
@@ -237,7 +238,7 @@ fn shade_solid(p: vec3<f32>, n: vec3<f32>, dx: f32) -> vec3<f32> {
             key = 0.0;
         }
     }
-    return u.solid_dims.w * lit * (key + u.shading.w);
+    return u.solid_dims.w * (lit * (key * u.shading.w) + u.ambient.rgb);
 }
 
 // Octaves of multiple scattering through transmittance t, as the CPU renderer's
@@ -279,6 +280,7 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     var trans = 1.0;
     var color = vec3<f32>(0.0);
     let lit = u.light_color.rgb * u.shading.z;
+    let amb = u.ambient.rgb;
     let albedo = u.smoke_color.a;
     // the gas is marched up to the first surface, which shows through what is left
     var behind = bg;
@@ -314,9 +316,10 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
         if sigma > 1e-4 {
             let a = 1.0 - exp(-sigma * ds);
             let sun = lit * through(shadow(p, dx));
-            let amb = vec3<f32>(u.shading.w);
-            // smoke and soot mix per voxel, each with its own albedo (as the CPU renderer)
-            let smoke = u.smoke_color.rgb * (sun * albedo + amb);
+            // smoke and soot mix per voxel, each with its own albedo (as the CPU renderer;
+            // the sky unshadowed here, where the CPU renderer's reaches in as the smoke
+            // lets it)
+            let smoke = u.smoke_color.rgb * (albedo * (sun + amb));
             let soot = u.soot_color.rgb * (sun + amb);
             color = color + trans * a * mix(smoke, soot, soot_share);
             trans = trans * (1.0 - a);

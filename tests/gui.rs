@@ -484,6 +484,32 @@ fn the_gpu_viewport_scatters_light_by_octaves() {
     );
 }
 
+/// The GPU viewport lights in the render node's light units as the CPU renderer does
+/// (`render::LightTerms`): in Cycles' units the key light's phase is 1/4π of gasfx's and
+/// the sky a world of the backdrop's colour, so the same cloud is darker and no pixel
+/// brighter (the sky behind it is the same).
+#[test]
+fn the_gpu_viewport_lights_in_the_render_nodes_units() {
+    if !gpu_available() {
+        return;
+    }
+    let picture = |units: &str| {
+        explosion_view(
+            &[
+                ("light_units", graph::ParamValue::Text(units.into())),
+                ("flame_intensity", graph::ParamValue::Float(0.0)),
+            ],
+            8,
+        )
+    };
+    let (gasfx, cycles) = (picture("gasfx"), picture("cycles"));
+    let (darker, brighter) = darker_and_brighter(&cycles, &gasfx);
+    assert!(
+        brighter == 0 && darker > 500,
+        "in Cycles' units {darker} pixels darker, {brighter} brighter"
+    );
+}
+
 /// Where the system's file dialog cannot open (no xdg-desktop-portal), the app asks for
 /// the path itself: the prompt takes a typed path and Enter saves the graph there, and
 /// Cancel closes it without doing anything.

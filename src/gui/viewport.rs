@@ -111,7 +111,9 @@ struct Uniforms {
     shading: [f32; 4],
     light_dir: [f32; 4],
     smoke_color: [f32; 4],
+    /// The key light's radiance; the sky's (`render::LightTerms`).
     light_color: [f32; 4],
+    ambient: [f32; 4],
     sky_top: [f32; 4],
     sky_bottom: [f32; 4],
     rect: [f32; 4],
@@ -665,6 +667,7 @@ impl Viewport {
             ];
             let (bmin, bmax) = frame.bounds();
             let ld = look.light_direction.normalize_or_zero();
+            let light = crate::render::LightTerms::of(look);
             let u = Uniforms {
                 inv_view_proj: vp.inverse().to_cols_array_2d(),
                 camera: v4(self.camera.eye(), f32::from(info.encode_srgb)),
@@ -679,8 +682,8 @@ impl Viewport {
                 shading: [
                     look.density_scale,
                     f32::from(self.overlays.solids),
-                    look.light_intensity,
-                    look.ambient,
+                    light.phase_k,
+                    light.lambert_k,
                 ],
                 light_dir: v4(ld, look.exposure),
                 smoke_color: v4(look.smoke_color, look.albedo),
@@ -692,7 +695,8 @@ impl Viewport {
                         0.0
                     },
                 ),
-                light_color: v4(look.light_color, 0.0),
+                light_color: v4(light.light_rad, 0.0),
+                ambient: v4(light.amb_rad, 0.0),
                 sky_top: v4(look.background_top, 0.0),
                 sky_bottom: v4(look.background_bottom, 0.0),
                 rect: [0.0, 0.0, size[0] as f32, size[1] as f32],

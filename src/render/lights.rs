@@ -1,5 +1,5 @@
-//! Light: the coarse shadow volume toward the key light, the ground's shadow, and
-//! the Henyey–Greenstein phase function.
+//! Light: the coarse shadow volume toward the key light, the sky's light through the
+//! smoke, the ground's shadow, and the Henyey–Greenstein phase function.
 
 use super::*;
 
@@ -61,6 +61,61 @@ impl Coarse {
                 let centre = Vec3::new(i as f32, j as f32, k as f32) + 0.5;
                 (-self.optical_depth(self.origin + centre * self.cdx, light)).exp()
             })
+            .collect()
+    }
+
+    /// The sky's light reaching each coarse cell centre through the smoke, per unit of
+    /// the unshadowed sky: the mean over [`SKY_DIRECTIONS`] of the isotropic octaves
+    /// (`Octaves::isotropic`) through the transmittance toward each. 1 in clear air; the
+    /// inside of a dense cloud sees little sky, as it does under a path tracer's world
+    /// light (the frame-40 explosion was lit 1.4× as brightly as Cycles lights it
+    /// without this: BENCHMARKS.md, session 16). Each direction runs along the lattice's
+    /// own points (a running sum of the density from the far side of the grid), so
+    /// the whole volume costs a few adds a cell a direction, not a march.
+    pub(super) fn sky(&self, octaves: u32) -> Vec<f32> {
+        let d = self.dims;
+        let o = Octaves::isotropic(octaves);
+        let lit: Vec<Vec<f32>> = SKY_DIRECTIONS
+            .par_iter()
+            .map(|&s| {
+                let step = Vec3::new(s[0] as f32, s[1] as f32, s[2] as f32).length() * self.cdx;
+                // Σ of the density from the cell on along s (trapezoid: half its own)
+                let mut sum = vec![0.0f32; d.len()];
+                let order = |c: usize, n: usize, s: i32| if s > 0 { n - 1 - c } else { c };
+                let next = |c: usize, n: usize, s: i32| {
+                    let m = c as i64 + i64::from(s);
+                    (0..n as i64).contains(&m).then_some(m as usize)
+                };
+                for kk in 0..d.nz {
+                    let k = order(kk, d.nz, s[2]);
+                    for jj in 0..d.ny {
+                        let j = order(jj, d.ny, s[1]);
+                        for ii in 0..d.nx {
+                            let i = order(ii, d.nx, s[0]);
+                            let c = d.idx(i, j, k);
+                            let beyond = match (
+                                next(i, d.nx, s[0]),
+                                next(j, d.ny, s[1]),
+                                next(k, d.nz, s[2]),
+                            ) {
+                                (Some(a), Some(b), Some(e)) => sum[d.idx(a, b, e)],
+                                _ => 0.0,
+                            };
+                            sum[c] = self.data[c] + beyond;
+                        }
+                    }
+                }
+                sum.iter()
+                    .zip(&self.data)
+                    .map(|(&sm, &rho)| o.through((-(self.sigma * step * (sm - 0.5 * rho))).exp()))
+                    .collect()
+            })
+            .collect();
+        let w = 1.0 / SKY_DIRECTIONS.len() as f32;
+        (0..d.len())
+            .into_par_iter()
+            // summed in the directions' order: the same for any thread count
+            .map(|c| lit.iter().map(|l| l[c]).sum::<f32>() * w)
             .collect()
     }
 
@@ -160,6 +215,61 @@ impl GroundShadow {
     }
 }
 
+/// What the render node's light strengths mean in its `light_units`: one home for the
+/// CPU renderer and the GPU viewport.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LightTerms {
+    /// The key light's radiance (colour × intensity).
+    pub light_rad: Vec3,
+    /// The sky's radiance (unshadowed): a fraction `ambient` of the key light in gasfx's
+    /// units, a world of the backdrop's mean colour at strength `ambient` in Cycles'.
+    pub amb_rad: Vec3,
+    /// The phase function's normalisation (1 in gasfx's units, where it peaks near 1;
+    /// 1/4π in Cycles', where it integrates to 1) and a surface's reflectance per unit
+    /// albedo of directional light (1; 1/π, Lambert's).
+    pub phase_k: f32,
+    pub lambert_k: f32,
+}
+
+impl LightTerms {
+    pub fn of(p: &RenderParams) -> Self {
+        let light_rad = p.light_color * p.light_intensity;
+        let (amb_rad, phase_k, lambert_k) = match p.light_units {
+            LightUnits::Gasfx => (light_rad * p.ambient, 1.0, 1.0),
+            LightUnits::Cycles => (
+                0.5 * (p.background_top + p.background_bottom) * p.ambient,
+                1.0 / (4.0 * std::f32::consts::PI),
+                std::f32::consts::FRAC_1_PI,
+            ),
+        };
+        Self {
+            light_rad,
+            amb_rad,
+            phase_k,
+            lambert_k,
+        }
+    }
+}
+
+/// The directions a coarse cell looks at the sky through: the lattice's 6 faces and 8
+/// corners (each followed exactly along lattice points; equal weights).
+pub(super) const SKY_DIRECTIONS: [[i32; 3]; 14] = [
+    [1, 0, 0],
+    [-1, 0, 0],
+    [0, 1, 0],
+    [0, -1, 0],
+    [0, 0, 1],
+    [0, 0, -1],
+    [1, 1, 1],
+    [1, 1, -1],
+    [1, -1, 1],
+    [1, -1, -1],
+    [-1, 1, 1],
+    [-1, 1, -1],
+    [-1, -1, 1],
+    [-1, -1, -1],
+];
+
 /// Henyey–Greenstein of eccentricity `g`, normalised to a sphere average of 1, so that
 /// g = 0 is the plain isotropic case.
 pub(super) fn henyey_greenstein_g(g: f32, cos: f32) -> f32 {
@@ -191,6 +301,19 @@ impl Octaves {
         let mut f = 1.0;
         for w in weight.iter_mut().take(n) {
             *w = f * henyey_greenstein_g(HG_G * f, cos);
+            f *= OCTAVE_FALLOFF;
+        }
+        Self { n, weight }
+    }
+
+    /// The octaves of light from every direction at once (the sky's): weights 0.5^i, no
+    /// phase (the phase averages to 1 over the sphere).
+    pub(super) fn isotropic(n: u32) -> Self {
+        let n = (n as usize).clamp(1, MAX_OCTAVES);
+        let mut weight = [0.0; MAX_OCTAVES];
+        let mut f = 1.0;
+        for w in weight.iter_mut().take(n) {
+            *w = f;
             f *= OCTAVE_FALLOFF;
         }
         Self { n, weight }

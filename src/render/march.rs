@@ -31,6 +31,10 @@ pub(super) struct Prepared<'a> {
     pub(super) smoke_shadow: Option<Vec<f32>>,
     /// Transmittance toward the fill light, where it is on.
     pub(super) fill_shadow: Option<Vec<f32>>,
+    /// The sky's light through the smoke (`Coarse::sky`) on a grid of its own, at most
+    /// [`MAX_SKY_RES`] cells along an axis (it varies more slowly than the key's
+    /// shadow), where there is an ambient.
+    pub(super) sky: Option<(Coarse, Vec<f32>)>,
     /// The point lights: the render node's and the flame's own light.
     pub(super) points: Vec<PointLight>,
     pub(super) ground_shadow: Option<GroundShadow>,
@@ -149,6 +153,12 @@ impl<'a> Prepared<'a> {
             None => (smoke, None),
         };
         let fill_shadow = fill_light(p).map(|(l, _)| coarse.transmittance(l));
+        let sky = (p.ambient > 0.0).then(|| {
+            let div = div.max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SKY_RES));
+            let grid = Coarse::new(vol, p, div);
+            let light = grid.sky(p.octaves);
+            (grid, light)
+        });
         let mut points: Vec<PointLight> = point_light(p)
             .map(|(at, rad)| PointLight::new(&coarse, at, rad, dx * dx))
             .into_iter()
@@ -182,6 +192,7 @@ impl<'a> Prepared<'a> {
             shadow,
             smoke_shadow,
             fill_shadow,
+            sky,
             points,
             ground_shadow: ground_shadow.flatten(),
             surface,
@@ -198,6 +209,11 @@ impl<'a> Prepared<'a> {
         self.fill_shadow
             .as_ref()
             .map_or(1.0, |s| self.coarse.sample(s, pt))
+    }
+
+    /// The sky's light through the smoke at `pt`, per unit of the unshadowed sky.
+    pub(super) fn sky_at(&self, pt: Vec3) -> f32 {
+        self.sky.as_ref().map_or(1.0, |(g, s)| g.sample(s, pt))
     }
 
     /// The smoke's transmittance toward the light at `pt`, solids left out.
@@ -236,23 +252,15 @@ pub(super) struct Scene<'a> {
 
 impl<'a> Scene<'a> {
     pub(super) fn new(vol: &Volume<'a>, p: &'a RenderParams) -> Self {
-        let light_rad = p.light_color * p.light_intensity;
         let size = vol.box_size;
-        let (amb_rad, phase_k, lambert_k) = match p.light_units {
-            LightUnits::Gasfx => (light_rad * p.ambient, 1.0, 1.0),
-            LightUnits::Cycles => (
-                0.5 * (p.background_top + p.background_bottom) * p.ambient,
-                1.0 / (4.0 * std::f32::consts::PI),
-                std::f32::consts::FRAC_1_PI,
-            ),
-        };
+        let u = LightTerms::of(p);
         Self {
             p,
             light: light_dir(p),
-            light_rad,
-            amb_rad,
-            phase_k,
-            lambert_k,
+            light_rad: u.light_rad,
+            amb_rad: u.amb_rad,
+            phase_k: u.phase_k,
+            lambert_k: u.lambert_k,
             fill: fill_light(p),
             size: if size.is_finite() && size > 0.0 {
                 size
@@ -351,7 +359,8 @@ impl<'a> Scene<'a> {
     }
 
     /// The light reaching world point `q` to scatter toward the eye (along −`rd`): the
-    /// key's `key_light` (shadowed already), the ambient, the fill and the point lights.
+    /// key's `key_light` and the sky's `sky` (each through the smoke already), the fill
+    /// and the point lights.
     #[inline(always)]
     fn lights_at(
         &self,
@@ -360,8 +369,9 @@ impl<'a> Scene<'a> {
         rd: Vec3,
         q: Vec3,
         key_light: Vec3,
+        sky: f32,
     ) -> Vec3 {
-        let mut lights = key_light + self.amb_rad;
+        let mut lights = key_light + self.amb_rad * sky;
         if let Some((o, rad)) = fill {
             lights += *rad * (o.through(v.fill_shadow_at(q)) * self.phase_k);
         }
@@ -400,10 +410,25 @@ impl<'a> Scene<'a> {
         let (g0, gd) = ((ro - v.origin) / v.dx - 0.5, rd / v.dx);
         let (s0, sd) = ((ro - v.origin) / v.coarse.cdx - 0.5, rd / v.coarse.cdx);
         let shadow = Field::new(v.coarse.dims, &v.shadow);
-        // Light transmittance only varies on the coarse grid's scale: look it up at knots a
-        // coarse cell apart along the ray and interpolate linearly in between.
+        let sky = v.sky.as_ref().map(|(g, s)| {
+            let o = (ro - g.origin) / g.cdx - 0.5;
+            (Field::new(g.dims, s), o, rd / g.cdx)
+        });
+        // The key's transmittance and the sky's light only vary on the coarse grid's
+        // scale: look them up at knots a coarse cell apart along the ray and interpolate
+        // linearly in between.
         let knot = v.coarse.cdx;
-        let (mut ka, mut kb) = ((f32::NEG_INFINITY, 0.0f32), (f32::NEG_INFINITY, 0.0f32));
+        let at_knot = |t: f32| {
+            (
+                t,
+                shadow.sample(s0 + sd * t),
+                sky.as_ref().map_or(1.0, |(f, o, d)| f.sample(*o + *d * t)),
+            )
+        };
+        let (mut ka, mut kb) = (
+            (f32::NEG_INFINITY, 0.0f32, 1.0f32),
+            (f32::NEG_INFINITY, 0.0f32, 1.0f32),
+        );
         let (bd, block_w) = (v.bdims, BLOCK as f32 * v.dx);
         let top = Vec3::new(bd.nx as f32, bd.ny as f32, bd.nz as f32) - 1.0;
         // where the ray leaves the block with min corner `lo`: the nearest of the three
@@ -454,14 +479,12 @@ impl<'a> Scene<'a> {
                 continue;
             }
             if ts > kb.0 {
-                ka = if ts <= kb.0 + knot {
-                    kb
-                } else {
-                    (ts, shadow.sample(s0 + sd * ts))
-                };
-                kb = (ka.0 + knot, shadow.sample(s0 + sd * (ka.0 + knot)));
+                ka = if ts <= kb.0 + knot { kb } else { at_knot(ts) };
+                kb = at_knot(ka.0 + knot);
             }
-            let lt = ka.1 + (kb.1 - ka.1) * ((ts - ka.0) / knot);
+            let f = (ts - ka.0) / knot;
+            let lt = ka.1 + (kb.1 - ka.1) * f;
+            let sky_light = ka.2 + (kb.2 - ka.2) * f;
             // rho is smoke + soot; each scatters with its own albedo
             let scattering = match v.soot {
                 Some(sf) => {
@@ -471,7 +494,7 @@ impl<'a> Scene<'a> {
                 None => scatter * rho,
             };
             let key_light = self.light_rad * (key.through(lt) * self.phase_k);
-            let lights = self.lights_at(v, &fill, rd, ro + rd * ts, key_light);
+            let lights = self.lights_at(v, &fill, rd, ro + rd * ts, key_light, sky_light);
             let source = scattering * lights + emit;
             let x = sigma * seg;
             let st = (-x).exp();

@@ -34,6 +34,7 @@ pub use fire::{
     AMBIENT_K, FLAME_REFERENCE_K, FlameTable, GPU_TABLE_ENTRIES, GPU_TABLE_STEP_K,
     blackbody_relative_luminance, blackbody_rgb, blackbody_xyz, luminance,
 };
+pub use lights::LightTerms;
 pub use tone::encode;
 
 /// A read-only view of one frame's volume.
@@ -303,6 +304,8 @@ pub(super) const HG_G: f32 = 0.25;
 pub(super) const BLOCK: usize = 8;
 /// The shadow volume never exceeds this many cells per axis, which bounds its cost.
 pub(super) const MAX_SHADOW_RES: usize = 64;
+/// The most cells of the sky-light volume along an axis.
+pub(super) const MAX_SKY_RES: usize = 32;
 /// A block whose optical depth (or emitted radiance) across its diagonal is below this is
 /// skipped: the error is far below one 8-bit level, and smoke tails no longer cost a march.
 pub(super) const SKIP_EPS: f32 = 2e-5;

@@ -181,7 +181,7 @@ impl<'a> Scene<'a> {
         let outside = pt + n * (0.5 * v.dx);
         SOLID_ALBEDO
             * (self.light_rad * (n.dot(self.light).max(0.0) * lt * self.lambert_k)
-                + self.amb_rad
+                + self.amb_rad * v.sky_at(outside)
                 + self.extra_lights(v, outside, n) * self.lambert_k)
     }
     pub(super) fn ground(&self, pt: Vec3, dist: f32, rd: Vec3) -> Vec3 {

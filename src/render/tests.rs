@@ -188,6 +188,9 @@ fn denser_smoke_hides_more_and_hot_gas_glows() {
     let mut front = p.clone();
     (front.background_top, front.background_bottom) = (Vec3::ZERO, Vec3::ZERO);
     front.light_direction = p.camera_position - p.camera_target;
+    // (the key light alone: the sky lights dense smoke's inside less, see
+    // the_sky_reaches_into_smoke_as_its_transmittance_allows)
+    front.ambient = 0.0;
     let dark = RenderParams {
         light_intensity: 0.0,
         ..p.clone()
@@ -1018,5 +1021,73 @@ fn cycles_units_normalise_the_phase_and_the_ground() {
     assert!(
         dark[..3].iter().all(|&v| v < 2e-3),
         "gasfx's ambient follows the key light: {dark:?}"
+    );
+}
+
+/// The sky lights the smoke through the smoke: in clear air every coarse cell sees all
+/// of it; at the centre of a uniform cube with one octave, the mean over the 14 lattice
+/// directions of exp(−σ·path) to the cube's faces (worked out here by hand: the 6 face
+/// directions cross half the cube, the 8 corners √3 times that); outside the cube more
+/// than inside; and with octaves, dense smoke's inside gets back some of the sky but
+/// never more than clear air's.
+#[test]
+fn the_sky_reaches_into_smoke_as_its_transmittance_allows() {
+    let n = 32;
+    let empty = vec![0.0; n * n * n];
+    let p = crate::nodes::render::defaults();
+    let clear = Coarse::new(&vol(n, &empty), &p, 2).sky(4);
+    assert!(clear.iter().all(|&s| s == 1.0));
+    // a cube of 8 coarse cells a side (16 fine) in the middle, density 1
+    let d = Dims::new(n, n, n);
+    let cube: Vec<f32> = (0..d.len())
+        .map(|c| {
+            let (i, j, k) = d.ijk(c);
+            f32::from(u8::from([i, j, k].iter().all(|&a| (8..24).contains(&a))))
+        })
+        .collect();
+    let sigma = 16.0;
+    let q = RenderParams {
+        density_scale: sigma,
+        ..p.clone()
+    };
+    let coarse = Coarse::new(&vol(n, &cube), &q, 2);
+    let (cd, cdx) = (coarse.dims, coarse.cdx);
+    let one = coarse.sky(1);
+    // the coarse cell (8, 8, 8) is the cube's, next to its centre: 3.5 cells of it lie
+    // toward the low faces, 4.5 toward the high ones (half its own cell, trapezoid)
+    let (lo, hi) = (3.5 * cdx, 4.5 * cdx);
+    let face: f32 = [lo, hi].iter().map(|&l| 3.0 * (-sigma * l).exp()).sum();
+    let corner: f32 = (0..8)
+        .map(|c| {
+            // a corner direction leaves by the nearest of its three faces
+            let l = [c & 1, c & 2, c & 4]
+                .iter()
+                .map(|&b| if b == 0 { lo } else { hi })
+                .fold(f32::INFINITY, f32::min);
+            (-sigma * l * 3f32.sqrt()).exp()
+        })
+        .sum();
+    let want = (face + corner) / 14.0;
+    let got = one[cd.idx(8, 8, 8)];
+    assert!((got / want - 1.0).abs() < 1e-3, "{got} vs {want}");
+    let outside = one[cd.idx(8, 8, 1)];
+    assert!(
+        outside > 0.5 && outside < 1.0 && outside > 4.0 * got,
+        "{outside}"
+    );
+    let four = coarse.sky(4);
+    assert!(four[cd.idx(8, 8, 8)] > 2.0 * got);
+    assert!(four.iter().all(|&s| s <= 1.0 + 1e-6 && s >= 0.0));
+    // and in a picture: with the sky alone, the dense cube's light falls as the sky's
+    // reach does (it was the unshadowed sky on every voxel)
+    let mut r = small(24, 24, false);
+    (r.light_intensity, r.ambient, r.density_scale, r.octaves) = (0.0, 1.0, sigma, 1);
+    r.light_units = LightUnits::Cycles;
+    let dense = render_passes(&vol(n, &cube), &r, false);
+    let centre = dense.rgba[12 * 24 + 12];
+    let sky = 0.5 * (r.background_top + r.background_bottom) * r.smoke_color * r.albedo;
+    assert!(
+        centre[1] < 0.8 * sky.y && centre[1] > 0.05 * sky.y,
+        "{centre:?} vs the unshadowed {sky}"
     );
 }
