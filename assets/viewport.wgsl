@@ -25,6 +25,8 @@ struct Uniforms {
     solid_min: vec4<f32>,     // xyz: corner of the distance samples' first cell, w: their spacing
     solid_max: vec4<f32>,     // xyz: their far corner, w: 1 to draw the obstacles
     solid_dims: vec4<f32>,    // xyz: samples per axis, w: the surfaces' albedo
+    sky_min: vec4<f32>,       // xyz: the sky-light volume's min corner, w: its cell size
+    sky_dims: vec4<f32>,      // xyz: its cells, w: 1 where there is one
     blackbody: array<vec4<f32>, 49>, // blackbody chromaticity (luminance 1) and, in w, ln luminance relative to 2000 K; fire.z kelvin apart
 };
 
@@ -36,6 +38,9 @@ struct Uniforms {
 // temperature above ambient, flame and soot (rgba32float; one texel where the graph does
 // not burn)
 @group(0) @binding(3) var fire: texture_3d<f32>;
+// the share of the sky that reaches each cell of a coarse grid through the smoke
+// (render::SkyLight, as the CPU renderer lights its ambient)
+@group(0) @binding(4) var sky_light: texture_3d<f32>;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
@@ -86,6 +91,27 @@ fn sdf(p: vec3<f32>) -> f32 {
         return max(d, 0.0) + out;
     }
     return d;
+}
+
+fn sky_cell(i: vec3<i32>) -> f32 {
+    let n = vec3<i32>(u.sky_dims.xyz) - vec3<i32>(1);
+    return textureLoad(sky_light, clamp(i, vec3<i32>(0), n), 0).r;
+}
+
+// The share of the sky reaching a world position through the smoke (1 without a volume).
+fn sky_at(p: vec3<f32>) -> f32 {
+    if u.sky_dims.w < 0.5 {
+        return 1.0;
+    }
+    let g = (p - u.sky_min.xyz) / u.sky_min.w - vec3<f32>(0.5);
+    let b = floor(g);
+    let f = g - b;
+    let i = vec3<i32>(b);
+    let c00 = mix(sky_cell(i), sky_cell(i + vec3<i32>(1, 0, 0)), f.x);
+    let c10 = mix(sky_cell(i + vec3<i32>(0, 1, 0)), sky_cell(i + vec3<i32>(1, 1, 0)), f.x);
+    let c01 = mix(sky_cell(i + vec3<i32>(0, 0, 1)), sky_cell(i + vec3<i32>(1, 0, 1)), f.x);
+    let c11 = mix(sky_cell(i + vec3<i32>(0, 1, 1)), sky_cell(i + vec3<i32>(1, 1, 1)), f.x);
+    return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 }
 
 fn has_solids() -> bool {
@@ -238,7 +264,7 @@ fn shade_solid(p: vec3<f32>, n: vec3<f32>, dx: f32) -> vec3<f32> {
             key = 0.0;
         }
     }
-    return u.solid_dims.w * (lit * (key * u.shading.w) + u.ambient.rgb);
+    return u.solid_dims.w * (lit * (key * u.shading.w) + u.ambient.rgb * sky_at(p + n * (0.5 * dx)));
 }
 
 // Octaves of multiple scattering through transmittance t, as the CPU renderer's
@@ -316,11 +342,10 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
         if sigma > 1e-4 {
             let a = 1.0 - exp(-sigma * ds);
             let sun = lit * through(shadow(p, dx));
-            // smoke and soot mix per voxel, each with its own albedo (as the CPU renderer;
-            // the sky unshadowed here, where the CPU renderer's reaches in as the smoke
-            // lets it)
-            let smoke = u.smoke_color.rgb * (albedo * (sun + amb));
-            let soot = u.soot_color.rgb * (sun + amb);
+            let sky = amb * sky_at(p);
+            // smoke and soot mix per voxel, each with its own albedo (as the CPU renderer)
+            let smoke = u.smoke_color.rgb * (albedo * (sun + sky));
+            let soot = u.soot_color.rgb * (sun + sky);
             color = color + trans * a * mix(smoke, soot, soot_share);
             trans = trans * (1.0 - a);
         }

@@ -130,6 +130,10 @@ struct Uniforms {
     solid_min: [f32; 4],
     solid_max: [f32; 4],
     solid_dims: [f32; 4],
+    /// The sky-light volume: its min corner (w: its cell size), its cells (w: 1 where
+    /// there is one).
+    sky_min: [f32; 4],
+    sky_dims: [f32; 4],
     blackbody: [[f32; 4]; BB_ENTRIES],
 }
 
@@ -144,6 +148,7 @@ struct Gpu {
     uniforms: wgpu::Buffer,
     volume: Option<VolumeTextures>,
     solid: Option<SolidTexture>,
+    sky: Option<SkyTexture>,
     bind: Option<wgpu::BindGroup>,
     format: wgpu::TextureFormat,
     blit: wgpu::RenderPipeline,
@@ -166,6 +171,18 @@ struct VolumeTextures {
     size: [u32; 3],
     /// The frame key whose density is loaded.
     key: Option<u64>,
+}
+
+/// The sky's light through the smoke on the GPU (`render::SkyLight`, R32Float; one
+/// texel of 1 without an ambient).
+struct SkyTexture {
+    tex: wgpu::Texture,
+    view: wgpu::TextureView,
+    dims: [u32; 3],
+    key: SkyKey,
+    /// The uniforms' `sky_min` and `sky_dims`.
+    min: [f32; 4],
+    cells: [f32; 4],
 }
 
 /// The obstacles' distance samples on the GPU (R32Float; one far-away texel without
@@ -265,6 +282,14 @@ pub fn init(cc: &eframe::CreationContext<'_>) -> Option<GpuInfo> {
                     multisampled: false,
                 },
             ),
+            fragment_entry(
+                4,
+                wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D3,
+                    multisampled: false,
+                },
+            ),
         ],
     });
     let blit_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -317,6 +342,7 @@ pub fn init(cc: &eframe::CreationContext<'_>) -> Option<GpuInfo> {
         uniforms,
         volume: None,
         solid: None,
+        sky: None,
         bind: None,
         format,
         blit,
@@ -350,7 +376,13 @@ struct Paint {
     key: u64,
     /// Size of the ray-marched image.
     size: [u32; 2],
+    /// The look the sky's light through the smoke depends on.
+    look: RenderParams,
 }
+
+/// What a sky-light volume was made for: the frame key, the density scale's bits and
+/// the octaves (the ambient's strength scales it, and is not part of it).
+type SkyKey = (u64, u32, u32, bool);
 
 impl Paint {
     /// What the image shows: frame, camera and look (re-march only when it changes).
@@ -423,18 +455,61 @@ impl Paint {
         }
         let v = gpu.volume.as_mut().expect("made above");
         if v.key != Some(self.key) {
-            match f.fields.get(Channel::Soot) {
-                // the march's extinction is smoke + soot, as the CPU renderer's
-                Some(soot) => {
-                    let ext: Vec<f32> = f.density.iter().zip(soot).map(|(d, s)| d + s).collect();
-                    write(&v.density, bytemuck::cast_slice(&ext), size, 4);
-                }
-                None => write(&v.density, bytemuck::cast_slice(&f.density), size, 4),
-            }
+            write(&v.density, bytemuck::cast_slice(&extinction(f)), size, 4);
             if has_fire {
                 write(&v.fire, bytemuck::cast_slice(&fire_texels(f)), size, 16);
             }
             v.key = Some(self.key);
+        }
+        let look = &self.look;
+        let sky_key = (
+            self.key,
+            look.density_scale.to_bits(),
+            look.octaves,
+            look.ambient > 0.0,
+        );
+        if gpu.sky.as_ref().is_none_or(|t| t.key != sky_key) {
+            let ext = extinction(f);
+            let vol = Volume {
+                dims: f.dims,
+                dx: f.dx,
+                origin: f.origin,
+                ground: f.domain.0.y,
+                box_size: (f.domain.1 - f.domain.0).max_element(),
+                density: &ext,
+                channels: std::array::from_fn(|_| None),
+                solid: None,
+                surface: None,
+                motion: None,
+            };
+            let sky = render::SkyLight::new(&vol, look);
+            let dims = sky.as_ref().map_or([1; 3], |s| {
+                [s.dims.nx as u32, s.dims.ny as u32, s.dims.nz as u32]
+            });
+            let one = [1.0f32];
+            let texels = sky.as_ref().map_or(&one[..], |s| &s.light[..]);
+            if gpu.sky.as_ref().is_none_or(|t| t.dims != dims) {
+                let (tex, view) = texture("gasfx sky", wgpu::TextureFormat::R32Float, dims);
+                gpu.sky = Some(SkyTexture {
+                    tex,
+                    view,
+                    dims,
+                    key: sky_key,
+                    min: [0.0; 4],
+                    cells: [1.0; 4],
+                });
+                rebind = true;
+            }
+            let t = gpu.sky.as_mut().expect("made above");
+            write(&t.tex, bytemuck::cast_slice(texels), dims, 4);
+            t.key = sky_key;
+            (t.min, t.cells) = match &sky {
+                Some(s) => (
+                    v4(s.origin, s.cell),
+                    [dims[0] as f32, dims[1] as f32, dims[2] as f32, 1.0],
+                ),
+                None => ([0.0; 4], [1.0, 1.0, 1.0, 0.0]),
+            };
         }
         let solid_id = f.surface.as_ref().map_or(0, |s| Arc::as_ptr(s) as usize);
         if gpu.solid.as_ref().is_none_or(|t| t.id != solid_id) {
@@ -453,7 +528,8 @@ impl Paint {
                 gpu.volume.as_ref().expect("made above"),
                 gpu.solid.as_ref().expect("made above"),
             );
-            let views = [&v.views[0], &sv.view, &v.views[1]];
+            let sky = &gpu.sky.as_ref().expect("made above").view;
+            let views = [&v.views[0], &sv.view, &v.views[1], sky];
             let mut entries = vec![wgpu::BindGroupEntry {
                 binding: 0,
                 resource: gpu.uniforms.as_entire_binding(),
@@ -533,7 +609,11 @@ impl CallbackTrait for Paint {
         if gpu.shown.as_ref() == Some(&shows) {
             return Vec::new();
         }
-        queue.write_buffer(&gpu.uniforms, 0, bytemuck::bytes_of(&self.uniforms));
+        let mut uniforms = self.uniforms;
+        if let Some(t) = &gpu.sky {
+            (uniforms.sky_min, uniforms.sky_dims) = (t.min, t.cells);
+        }
+        queue.write_buffer(&gpu.uniforms, 0, bytemuck::bytes_of(&uniforms));
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("gasfx viewport"),
         });
@@ -722,6 +802,9 @@ impl Viewport {
                     let [x, y, z] = s.dims.map(|n| n as f32);
                     [x, y, z, crate::render::SOLID_ALBEDO]
                 }),
+                // (set in `prepare`, once the sky-light volume is made)
+                sky_min: [0.0; 4],
+                sky_dims: [1.0, 1.0, 1.0, 0.0],
                 blackbody: {
                     let t = crate::render::FlameTable::new(BB_ENTRIES, BB_STEP_K);
                     std::array::from_fn(|i| {
@@ -737,6 +820,7 @@ impl Viewport {
                     frame: frame.clone(),
                     key,
                     size,
+                    look: look.clone(),
                 },
             ));
         } else {
@@ -873,6 +957,14 @@ impl Viewport {
                 }
             }
         }
+    }
+}
+
+/// What the viewport's march attenuates by: smoke + soot, as the CPU renderer's.
+fn extinction(f: &FrameView) -> std::borrow::Cow<'_, [f32]> {
+    match f.fields.get(Channel::Soot) {
+        Some(soot) => f.density.iter().zip(soot).map(|(d, s)| d + s).collect(),
+        None => std::borrow::Cow::Borrowed(&f.density[..]),
     }
 }
 

@@ -251,6 +251,43 @@ impl LightTerms {
     }
 }
 
+/// The sky's light through the smoke (`Coarse::sky`) on a grid of its own, at most
+/// [`MAX_SKY_RES`] cells along an axis (it varies more slowly than the key's shadow):
+/// what the CPU renderer and the GPU viewport light the smoke's ambient by.
+pub struct SkyLight {
+    pub dims: Dims,
+    /// The grid's min corner and cell size.
+    pub origin: Vec3,
+    pub cell: f32,
+    /// Per cell, the share of the unshadowed sky that reaches its centre.
+    pub light: Vec<f32>,
+}
+
+impl SkyLight {
+    /// None where there is no sky to shadow (`ambient` 0) or no volume.
+    pub fn new(vol: &Volume, p: &RenderParams) -> Option<Self> {
+        let d = vol.dims;
+        if p.ambient <= 0.0 || d.len() == 0 || vol.density.len() < d.len() {
+            return None;
+        }
+        let div = 2usize
+            .max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SHADOW_RES))
+            .max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SKY_RES));
+        let grid = Coarse::new(vol, p, div);
+        Some(Self {
+            light: grid.sky(p.octaves),
+            dims: grid.dims,
+            origin: grid.origin,
+            cell: grid.cdx,
+        })
+    }
+
+    /// Trilinear at world point `pt`.
+    pub(super) fn at(&self, pt: Vec3) -> f32 {
+        Field::new(self.dims, &self.light).sample((pt - self.origin) / self.cell - 0.5)
+    }
+}
+
 /// The directions a coarse cell looks at the sky through: the lattice's 6 faces and 8
 /// corners (each followed exactly along lattice points; equal weights).
 pub(super) const SKY_DIRECTIONS: [[i32; 3]; 14] = [

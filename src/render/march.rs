@@ -31,10 +31,8 @@ pub(super) struct Prepared<'a> {
     pub(super) smoke_shadow: Option<Vec<f32>>,
     /// Transmittance toward the fill light, where it is on.
     pub(super) fill_shadow: Option<Vec<f32>>,
-    /// The sky's light through the smoke (`Coarse::sky`) on a grid of its own, at most
-    /// [`MAX_SKY_RES`] cells along an axis (it varies more slowly than the key's
-    /// shadow), where there is an ambient.
-    pub(super) sky: Option<(Coarse, Vec<f32>)>,
+    /// The sky's light through the smoke, where there is an ambient.
+    pub(super) sky: Option<SkyLight>,
     /// The point lights: the render node's and the flame's own light.
     pub(super) points: Vec<PointLight>,
     pub(super) ground_shadow: Option<GroundShadow>,
@@ -153,12 +151,7 @@ impl<'a> Prepared<'a> {
             None => (smoke, None),
         };
         let fill_shadow = fill_light(p).map(|(l, _)| coarse.transmittance(l));
-        let sky = (p.ambient > 0.0).then(|| {
-            let div = div.max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SKY_RES));
-            let grid = Coarse::new(vol, p, div);
-            let light = grid.sky(p.octaves);
-            (grid, light)
-        });
+        let sky = SkyLight::new(vol, p);
         let mut points: Vec<PointLight> = point_light(p)
             .map(|(at, rad)| PointLight::new(&coarse, at, rad, dx * dx))
             .into_iter()
@@ -213,7 +206,7 @@ impl<'a> Prepared<'a> {
 
     /// The sky's light through the smoke at `pt`, per unit of the unshadowed sky.
     pub(super) fn sky_at(&self, pt: Vec3) -> f32 {
-        self.sky.as_ref().map_or(1.0, |(g, s)| g.sample(s, pt))
+        self.sky.as_ref().map_or(1.0, |s| s.at(pt))
     }
 
     /// The smoke's transmittance toward the light at `pt`, solids left out.
@@ -410,9 +403,9 @@ impl<'a> Scene<'a> {
         let (g0, gd) = ((ro - v.origin) / v.dx - 0.5, rd / v.dx);
         let (s0, sd) = ((ro - v.origin) / v.coarse.cdx - 0.5, rd / v.coarse.cdx);
         let shadow = Field::new(v.coarse.dims, &v.shadow);
-        let sky = v.sky.as_ref().map(|(g, s)| {
-            let o = (ro - g.origin) / g.cdx - 0.5;
-            (Field::new(g.dims, s), o, rd / g.cdx)
+        let sky = v.sky.as_ref().map(|s| {
+            let o = (ro - s.origin) / s.cell - 0.5;
+            (Field::new(s.dims, &s.light), o, rd / s.cell)
         });
         // The key's transmittance and the sky's light only vary on the coarse grid's
         // scale: look them up at knots a coarse cell apart along the ray and interpolate

@@ -34,7 +34,7 @@ pub use fire::{
     AMBIENT_K, FLAME_REFERENCE_K, FlameTable, GPU_TABLE_ENTRIES, GPU_TABLE_STEP_K,
     blackbody_relative_luminance, blackbody_rgb, blackbody_xyz, luminance,
 };
-pub use lights::LightTerms;
+pub use lights::{LightTerms, SkyLight};
 pub use tone::encode;
 
 /// A read-only view of one frame's volume.
