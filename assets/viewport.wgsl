@@ -49,27 +49,38 @@ fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
     return vec4<f32>(x * 2.0 - 1.0, y * 2.0 - 1.0, 0.0, 1.0);
 }
 
-fn cell(i: vec3<i32>) -> f32 {
-    let n = vec3<i32>(u.dims.xyz) - vec3<i32>(1);
-    return textureLoad(density, clamp(i, vec3<i32>(0), n), 0).r;
+// One texel, clamped to the texture's edge (the fields are r32float or rgba32float,
+// unfilterable, so the shader interpolates by hand).
+fn texel(t: texture_3d<f32>, i: vec3<i32>) -> vec4<f32> {
+    let n = vec3<i32>(textureDimensions(t)) - vec3<i32>(1);
+    return textureLoad(t, clamp(i, vec3<i32>(0), n), 0);
 }
 
-// Trilinear density at a world position (cell centres at (i + 0.5) dx).
-fn sample(p: vec3<f32>) -> f32 {
-    let g = (p - u.box_min.xyz) / (u.box_max.xyz - u.box_min.xyz) * u.dims.xyz - vec3<f32>(0.5);
+// Trilinear at `g` in texel units (texel i's centre at g = i).
+fn trilinear(t: texture_3d<f32>, g: vec3<f32>) -> vec4<f32> {
     let b = floor(g);
     let f = g - b;
     let i = vec3<i32>(b);
-    let c00 = mix(cell(i), cell(i + vec3<i32>(1, 0, 0)), f.x);
-    let c10 = mix(cell(i + vec3<i32>(0, 1, 0)), cell(i + vec3<i32>(1, 1, 0)), f.x);
-    let c01 = mix(cell(i + vec3<i32>(0, 0, 1)), cell(i + vec3<i32>(1, 0, 1)), f.x);
-    let c11 = mix(cell(i + vec3<i32>(0, 1, 1)), cell(i + vec3<i32>(1, 1, 1)), f.x);
+    let c00 = mix(texel(t, i), texel(t, i + vec3<i32>(1, 0, 0)), f.x);
+    let c10 = mix(texel(t, i + vec3<i32>(0, 1, 0)), texel(t, i + vec3<i32>(1, 1, 0)), f.x);
+    let c01 = mix(texel(t, i + vec3<i32>(0, 0, 1)), texel(t, i + vec3<i32>(1, 0, 1)), f.x);
+    let c11 = mix(texel(t, i + vec3<i32>(0, 1, 1)), texel(t, i + vec3<i32>(1, 1, 1)), f.x);
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 }
 
-fn sdf_cell(i: vec3<i32>) -> f32 {
-    let n = vec3<i32>(u.solid_dims.xyz) - vec3<i32>(1);
-    return textureLoad(solid_sdf, clamp(i, vec3<i32>(0), n), 0).r;
+// A world position in the frame's cells (cell centres at (i + 0.5) dx).
+fn to_cells(p: vec3<f32>) -> vec3<f32> {
+    return (p - u.box_min.xyz) / (u.box_max.xyz - u.box_min.xyz) * u.dims.xyz - vec3<f32>(0.5);
+}
+
+// Trilinear density at a world position.
+fn sample(p: vec3<f32>) -> f32 {
+    return trilinear(density, to_cells(p)).r;
+}
+
+// Trilinear (temperature, flame, soot) at a world position.
+fn fire_sample(p: vec3<f32>) -> vec3<f32> {
+    return trilinear(fire, to_cells(p)).rgb;
 }
 
 // The obstacles' distance at a world position: trilinear between the samples inside
@@ -78,24 +89,11 @@ fn sdf_cell(i: vec3<i32>) -> f32 {
 fn sdf(p: vec3<f32>) -> f32 {
     let q = clamp(p, u.solid_min.xyz, u.solid_max.xyz);
     let out = length(p - q);
-    let g = (q - u.solid_min.xyz) / u.solid_min.w - vec3<f32>(0.5);
-    let b = floor(g);
-    let f = g - b;
-    let i = vec3<i32>(b);
-    let c00 = mix(sdf_cell(i), sdf_cell(i + vec3<i32>(1, 0, 0)), f.x);
-    let c10 = mix(sdf_cell(i + vec3<i32>(0, 1, 0)), sdf_cell(i + vec3<i32>(1, 1, 0)), f.x);
-    let c01 = mix(sdf_cell(i + vec3<i32>(0, 0, 1)), sdf_cell(i + vec3<i32>(1, 0, 1)), f.x);
-    let c11 = mix(sdf_cell(i + vec3<i32>(0, 1, 1)), sdf_cell(i + vec3<i32>(1, 1, 1)), f.x);
-    let d = mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+    let d = trilinear(solid_sdf, (q - u.solid_min.xyz) / u.solid_min.w - vec3<f32>(0.5)).r;
     if out > 0.0 {
         return max(d, 0.0) + out;
     }
     return d;
-}
-
-fn sky_cell(i: vec3<i32>) -> f32 {
-    let n = vec3<i32>(u.sky_dims.xyz) - vec3<i32>(1);
-    return textureLoad(sky_light, clamp(i, vec3<i32>(0), n), 0).r;
 }
 
 // The share of the sky reaching a world position through the smoke (1 without a volume).
@@ -103,15 +101,7 @@ fn sky_at(p: vec3<f32>) -> f32 {
     if u.sky_dims.w < 0.5 {
         return 1.0;
     }
-    let g = (p - u.sky_min.xyz) / u.sky_min.w - vec3<f32>(0.5);
-    let b = floor(g);
-    let f = g - b;
-    let i = vec3<i32>(b);
-    let c00 = mix(sky_cell(i), sky_cell(i + vec3<i32>(1, 0, 0)), f.x);
-    let c10 = mix(sky_cell(i + vec3<i32>(0, 1, 0)), sky_cell(i + vec3<i32>(1, 1, 0)), f.x);
-    let c01 = mix(sky_cell(i + vec3<i32>(0, 0, 1)), sky_cell(i + vec3<i32>(1, 0, 1)), f.x);
-    let c11 = mix(sky_cell(i + vec3<i32>(0, 1, 1)), sky_cell(i + vec3<i32>(1, 1, 1)), f.x);
-    return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
+    return trilinear(sky_light, (p - u.sky_min.xyz) / u.sky_min.w - vec3<f32>(0.5)).r;
 }
 
 fn has_solids() -> bool {
@@ -160,24 +150,6 @@ fn solid_normal(p: vec3<f32>) -> vec3<f32> {
         return vec3<f32>(0.0, 1.0, 0.0);
     }
     return n / l;
-}
-
-fn fire_cell(i: vec3<i32>) -> vec3<f32> {
-    let n = vec3<i32>(u.dims.xyz) - vec3<i32>(1);
-    return textureLoad(fire, clamp(i, vec3<i32>(0), n), 0).rgb;
-}
-
-// Trilinear (temperature, flame, soot) at a world position.
-fn fire_sample(p: vec3<f32>) -> vec3<f32> {
-    let g = (p - u.box_min.xyz) / (u.box_max.xyz - u.box_min.xyz) * u.dims.xyz - vec3<f32>(0.5);
-    let b = floor(g);
-    let f = g - b;
-    let i = vec3<i32>(b);
-    let c00 = mix(fire_cell(i), fire_cell(i + vec3<i32>(1, 0, 0)), f.x);
-    let c10 = mix(fire_cell(i + vec3<i32>(0, 1, 0)), fire_cell(i + vec3<i32>(1, 1, 0)), f.x);
-    let c01 = mix(fire_cell(i + vec3<i32>(0, 0, 1)), fire_cell(i + vec3<i32>(1, 0, 1)), f.x);
-    let c11 = mix(fire_cell(i + vec3<i32>(0, 1, 1)), fire_cell(i + vec3<i32>(1, 1, 1)), f.x);
-    return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 }
 
 // Light the flame emits per metre, by Planck's law as the CPU renderer's FlameTable::at:
