@@ -16,6 +16,9 @@
 //! or a burst of 10⁷ particles is accepted and runs, but for minutes. The long run:
 //!
 //!     PARAM_CASES=1000 PARAM_HEAVY=1 cargo test --release --test param_space -- --nocapture
+//!
+//! or in parts, each with its own `PARAM_SEED=1, 2, …` (other random values; the ends
+//! are tried by every part).
 
 mod common;
 
@@ -218,7 +221,10 @@ fn case(
 fn every_accepted_parameter_value_runs_or_is_refused_by_name() {
     let random = env_usize("PARAM_CASES", 1);
     let heavy_on = std::env::var_os("PARAM_HEAVY").is_some();
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(27);
+    // PARAM_SEED draws other random values (the ends are the same): runs with several
+    // seeds add up to the long run in parts
+    let seed = 27 + env_usize("PARAM_SEED", 0) as u64;
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     let graphs = shipped();
     let mut seen = std::collections::BTreeSet::new();
     let (mut ran, mut refused, mut stopped, mut failures) = (0, 0, 0, Vec::new());
@@ -252,7 +258,7 @@ fn every_accepted_parameter_value_runs_or_is_refused_by_name() {
         }
     }
     eprintln!(
-        "{} node kinds; cases: {ran} ran, {refused} refused by name, {stopped} stopped by the solver's check, {} broke the contract; {:.0} s, slowest {:.2} s ({})",
+        "seed {seed}, {random} random values a parameter: {} node kinds; cases: {ran} ran, {refused} refused by name, {stopped} stopped by the solver's check, {} broke the contract; {:.0} s, slowest {:.2} s ({})",
         seen.len(),
         failures.len(),
         start.elapsed().as_secs_f64(),
