@@ -170,9 +170,23 @@ impl App {
 
     /// Takes a finished compile: its error shown, or the simulation told what changed.
     pub(super) fn poll_compiled(&mut self) {
-        let Some(Compiled { graph: g, result }) = self.compiler.poll() else {
+        let Some(Compiled {
+            graph: g,
+            result,
+            last,
+        }) = self.compiler.poll()
+        else {
             return;
         };
+        let cost = match &self.running {
+            Some(old) if self.session.is_some() => compile::change_cost(old, &g),
+            _ => ChangeCost::Reset,
+        };
+        // an interim result (an edit made since is compiling) moves live parameters only:
+        // no error shown that the next edit may mend, no reset the next may redo
+        if !last && (result.is_err() || cost != ChangeCost::Live) {
+            return;
+        }
         let schedule = match result {
             Ok(s) => s,
             Err(e) => {
@@ -190,10 +204,6 @@ impl App {
         if self.compile_error.take().is_some() {
             self.show_errors();
         }
-        let cost = match &self.running {
-            Some(old) if self.session.is_some() => compile::change_cost(old, &g),
-            _ => ChangeCost::Reset,
-        };
         match cost {
             // e.g. the frame range: no parameter changed, but playback must know
             ChangeCost::Nothing if self.running.as_ref().is_some_and(|r| r.frames != g.frames) => {
@@ -226,7 +236,9 @@ impl App {
             }
         }
         self.running = Some(g);
-        self.send_waiting_steps();
+        if last {
+            self.send_waiting_steps();
+        }
     }
 
     pub(super) fn file_name(&self) -> String {
