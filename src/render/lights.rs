@@ -267,7 +267,7 @@ impl SkyLight {
     /// None where there is no sky to shadow (`ambient` 0) or no volume.
     pub fn new(vol: &Volume, p: &RenderParams) -> Option<Self> {
         let d = vol.dims;
-        if p.ambient <= 0.0 || d.len() == 0 || vol.density.len() < d.len() {
+        if p.ambient <= 0.0 || d.is_empty() || vol.density.len() < d.len() {
             return None;
         }
         let div = 2usize

@@ -1077,7 +1077,7 @@ fn the_sky_reaches_into_smoke_as_its_transmittance_allows() {
     );
     let four = coarse.sky(4);
     assert!(four[cd.idx(8, 8, 8)] > 2.0 * got);
-    assert!(four.iter().all(|&s| s <= 1.0 + 1e-6 && s >= 0.0));
+    assert!(four.iter().all(|&s| (0.0..=1.0 + 1e-6).contains(&s)));
     // and in a picture: with the sky alone, the dense cube's light falls as the sky's
     // reach does (it was the unshadowed sky on every voxel)
     let mut r = small(24, 24, false);
