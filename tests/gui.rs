@@ -777,7 +777,17 @@ fn the_gpu_viewport_draws_a_moving_obstacle_where_it_is() {
     h.run();
     // the rows and columns where the view with the solids differs from the one without
     let body = |h: &mut Harness<'static, App>, frame: i64| {
-        step_to(h, frame);
+        // from the frame shown on, one step at a time (no step left in flight while
+        // the two views are drawn)
+        while let Some(next) = h
+            .state()
+            .timeline
+            .latest()
+            .map_or(Some(1), |f| (f.frame < frame).then_some(f.frame + 1))
+        {
+            h.state_mut().step_frame();
+            wait_for_frame(h, next);
+        }
         let mut view = |solids: bool| {
             h.state_mut().viewport.overlays.solids = solids;
             h.run();
