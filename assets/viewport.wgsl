@@ -27,6 +27,8 @@ struct Uniforms {
     solid_dims: vec4<f32>,    // xyz: samples per axis, w: the surfaces' albedo
     sky_min: vec4<f32>,       // xyz: the sky-light volume's min corner, w: its cell size
     sky_dims: vec4<f32>,      // xyz: its cells, w: 1 where there is one
+    flame_point: vec4<f32>,   // xyz: the flame's point light, w: the least d² of its 1/d²
+    flame_rad: vec4<f32>,     // rgb: its intensity at unit scale, w: the scale (0: off)
     blackbody: array<vec4<f32>, 49>, // blackbody chromaticity (luminance 1) and, in w, ln luminance relative to 2000 K; fire.z kelvin apart
 };
 
@@ -207,12 +209,23 @@ fn sky(d: vec3<f32>) -> vec3<f32> {
 // Transmittance toward the light over a few growing steps (0 where a step lands in a
 // solid: the obstacles shadow the smoke).
 fn shadow(p: vec3<f32>, dx: f32) -> f32 {
+    return shadow_along(p, u.light_dir.xyz, 1e30, dx);
+}
+
+// The same along `l` for at most `reach` metres (toward a point light).
+fn shadow_along(p: vec3<f32>, l: vec3<f32>, reach: f32, dx: f32) -> f32 {
     var tau = 0.0;
     var s = 2.0 * dx;
     var q = p;
+    var gone = 0.0;
     let solids = has_solids();
     for (var k = 0; k < 6; k = k + 1) {
-        q = q + u.light_dir.xyz * s;
+        s = min(s, reach - gone);
+        if s <= 0.0 {
+            break;
+        }
+        gone = gone + s;
+        q = q + l * s;
         if solids && sdf(q) < 0.0 {
             return 0.0;
         }
@@ -313,7 +326,15 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
         }
         if sigma > 1e-4 {
             let a = 1.0 - exp(-sigma * ds);
-            let sun = lit * through(shadow(p, dx));
+            var sun = lit * through(shadow(p, dx));
+            if u.flame_rad.w > 0.0 {
+                // the flame lights the smoke around it, as the CPU renderer's point light
+                let to = u.flame_point.xyz - p;
+                let d2 = max(dot(to, to), u.flame_point.w);
+                let dist = sqrt(dot(to, to));
+                let tr = shadow_along(p, to / max(dist, 1e-6), dist, dx);
+                sun = sun + u.flame_rad.rgb * (u.flame_rad.w * through(tr) / d2);
+            }
             let sky = amb * sky_at(p);
             // smoke and soot mix per voxel, each with its own albedo (as the CPU renderer)
             let smoke = u.smoke_color.rgb * (albedo * (sun + sky));

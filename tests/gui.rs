@@ -510,6 +510,31 @@ fn the_gpu_viewport_lights_in_the_render_nodes_units() {
     );
 }
 
+/// The GPU viewport lets the flame light the smoke around it as the CPU renderer does
+/// (`render::flame_point_light`): the fireball's frame with the render node's
+/// flame_light on has smoke brighter than with it off, and nothing darker.
+#[test]
+fn the_gpu_viewport_lets_the_flame_light_its_smoke() {
+    if !gpu_available() {
+        return;
+    }
+    let picture = |light: f64| {
+        explosion_view(
+            &[
+                ("flame_light", graph::ParamValue::Float(light)),
+                ("soot_color", graph::ParamValue::Vec3([0.6; 3])),
+            ],
+            3,
+        )
+    };
+    let (lit, unlit) = (picture(1.0), picture(0.0));
+    let (darker, brighter) = darker_and_brighter(&lit, &unlit);
+    assert!(
+        darker == 0 && brighter > 200,
+        "with the flame's light {brighter} pixels brighter, {darker} darker"
+    );
+}
+
 /// Where the system's file dialog cannot open (no xdg-desktop-portal), the app asks for
 /// the path itself: the prompt takes a typed path and Enter saves the graph there, and
 /// Cancel closes it without doing anything.

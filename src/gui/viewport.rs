@@ -134,6 +134,11 @@ struct Uniforms {
     /// there is one).
     sky_min: [f32; 4],
     sky_dims: [f32; 4],
+    /// The flame's point light (`render::flame_point_light`): where it is (w: the least
+    /// squared distance its 1/d² is taken at), its radiant intensity at unit flame
+    /// scale (w: the look's scale × flame_light × the phase's normalisation; 0: off).
+    flame_point: [f32; 4],
+    flame_rad: [f32; 4],
     blackbody: [[f32; 4]; BB_ENTRIES],
 }
 
@@ -149,6 +154,8 @@ struct Gpu {
     volume: Option<VolumeTextures>,
     solid: Option<SolidTexture>,
     sky: Option<SkyTexture>,
+    /// The flame's light at unit scale for the frame key it was found for.
+    flame: Option<(u64, Option<render::FlamePoint>)>,
     bind: Option<wgpu::BindGroup>,
     format: wgpu::TextureFormat,
     blit: wgpu::RenderPipeline,
@@ -322,6 +329,7 @@ pub fn init(cc: &eframe::CreationContext<'_>) -> Option<GpuInfo> {
         volume: None,
         solid: None,
         sky: None,
+        flame: None,
         bind: None,
         format,
         blit,
@@ -490,6 +498,29 @@ impl Paint {
                 None => ([0.0; 4], [1.0, 1.0, 1.0, 0.0]),
             };
         }
+        if gpu.flame.as_ref().is_none_or(|(k, _)| *k != self.key) {
+            // at unit scale: its place and size do not depend on the look, its strength
+            // is linear in the scale the uniforms carry
+            let unit = RenderParams {
+                flame_intensity: 1.0,
+                flame_exposure: 0.0,
+                flame_light: 1.0,
+                ..look.clone()
+            };
+            let vol = Volume {
+                dims: f.dims,
+                dx: f.dx,
+                origin: f.origin,
+                ground: f.domain.0.y,
+                box_size: (f.domain.1 - f.domain.0).max_element(),
+                density: &f.density,
+                channels: std::array::from_fn(|k| f.fields.get(CHANNELS[k].channel)),
+                solid: None,
+                surface: None,
+                motion: None,
+            };
+            gpu.flame = Some((self.key, render::flame_point_light(&vol, &unit)));
+        }
         let solid_id = f.surface.as_ref().map_or(0, |s| Arc::as_ptr(s) as usize);
         if gpu.solid.as_ref().is_none_or(|t| t.id != solid_id) {
             let (dims, far): ([u32; 3], [f32; 1]) = match &f.surface {
@@ -591,6 +622,12 @@ impl CallbackTrait for Paint {
         let mut uniforms = self.uniforms;
         if let Some(t) = &gpu.sky {
             (uniforms.sky_min, uniforms.sky_dims) = (t.min, t.cells);
+        }
+        if let Some((_, Some(fp))) = &gpu.flame {
+            uniforms.flame_point = v4(fp.at, fp.min_d2);
+            uniforms.flame_rad = v4(fp.rad, uniforms.flame_rad[3]);
+        } else {
+            uniforms.flame_rad[3] = 0.0;
         }
         queue.write_buffer(&gpu.uniforms, 0, bytemuck::bytes_of(&uniforms));
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -781,9 +818,24 @@ impl Viewport {
                     let [x, y, z] = s.dims.map(|n| n as f32);
                     [x, y, z, crate::render::SOLID_ALBEDO]
                 }),
-                // (set in `prepare`, once the sky-light volume is made)
+                // (set in `prepare`, once the sky-light volume and the flame's light are
+                // made)
                 sky_min: [0.0; 4],
                 sky_dims: [1.0, 1.0, 1.0, 0.0],
+                flame_point: [0.0; 4],
+                flame_rad: [
+                    0.0,
+                    0.0,
+                    0.0,
+                    if frame.fields.has(Channel::Flame) {
+                        look.flame_intensity.max(0.0)
+                            * 2f32.powf(look.flame_exposure)
+                            * look.flame_light.max(0.0)
+                            * light.phase_k
+                    } else {
+                        0.0
+                    },
+                ],
                 blackbody: {
                     let t = crate::render::FlameTable::new(BB_ENTRIES, BB_STEP_K);
                     std::array::from_fn(|i| {

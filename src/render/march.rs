@@ -156,12 +156,9 @@ impl<'a> Prepared<'a> {
             .map(|(at, rad)| PointLight::new(&coarse, at, rad, dx * dx))
             .into_iter()
             .collect();
-        if let (Some(f), true) = (flame, p.flame_light > 0.0) {
-            points.extend(
-                flame_light(d, dx, origin, f, temperature, &flame_colour, p)
-                    .map(|(at, rad, r2)| PointLight::new(&coarse, at, rad, r2.max(dx * dx))),
-            );
-        }
+        points.extend(
+            flame_point_light(vol, p).map(|f| PointLight::new(&coarse, f.at, f.rad, f.min_d2)),
+        );
         let ground_shadow = p
             .ground
             .then(|| GroundShadow::new(&coarse, light_dir(p), vol.ground));
@@ -534,6 +531,44 @@ impl PointLight {
     pub(super) fn shadow_at(&self, coarse: &Coarse, pt: Vec3) -> f32 {
         coarse.sample(&self.shadow, pt)
     }
+}
+
+/// The flame's light on the gas around it (see [`flame_light`]): where it is, its
+/// radiant intensity and the least squared distance its 1/d² is taken at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlamePoint {
+    pub at: Vec3,
+    pub rad: Vec3,
+    pub min_d2: f32,
+}
+
+/// The flame's point light as the CPU renderer casts it, None where nothing glows or
+/// `flame_light` is 0; the GPU viewport lights its smoke by the same.
+pub fn flame_point_light(vol: &Volume, p: &RenderParams) -> Option<FlamePoint> {
+    let (d, dx) = (vol.dims, vol.dx);
+    let n = d.len();
+    let colour = FlameColour::new(p);
+    let flame = vol
+        .channel(Channel::Flame)
+        .filter(|f| f.len() >= n && n > 0 && colour.scale > 0.0 && p.flame_light > 0.0)?;
+    let temperature = vol
+        .channel(Channel::Temperature)
+        .filter(|t| t.len() >= n)
+        .map(|t| Field::new(d, t));
+    flame_light(
+        d,
+        dx,
+        vol.origin,
+        Field::new(d, flame),
+        temperature,
+        &colour,
+        p,
+    )
+    .map(|(at, rad, r2)| FlamePoint {
+        at,
+        rad,
+        min_d2: r2.max(dx * dx),
+    })
 }
 
 /// The flame as a light on the gas around it (issue 26: "the fire lights nothing"): one

@@ -35,6 +35,7 @@ pub use fire::{
     blackbody_relative_luminance, blackbody_rgb, blackbody_xyz, luminance,
 };
 pub use lights::{LightTerms, SkyLight};
+pub use march::{FlamePoint, flame_point_light};
 pub use tone::encode;
 
 /// A read-only view of one frame's volume.
