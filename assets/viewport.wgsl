@@ -24,9 +24,8 @@ struct Uniforms {
     fire: vec4<f32>,          // x: flame radiance scale (0: no fire), y: last table entry, z: kelvin per entry, w: ambient K
     solid_min: vec4<f32>,     // xyz: corner of the distance samples' first cell, w: their spacing
     solid_max: vec4<f32>,     // xyz: their far corner, w: 1 to draw the obstacles
-    solid_dims: vec4<f32>,    // xyz: samples per axis, w: the surfaces' albedo
     sky_min: vec4<f32>,       // xyz: the sky-light volume's min corner, w: its cell size
-    sky_dims: vec4<f32>,      // xyz: its cells, w: 1 where there is one
+    extra: vec4<f32>,         // x: the surfaces' albedo, y: 1 where there is a sky-light volume
     flame_point: vec4<f32>,   // xyz: the flame's point light, w: the least d² of its 1/d²
     flame_rad: vec4<f32>,     // rgb: its intensity at unit scale, w: the scale (0: off)
     blackbody: array<vec4<f32>, 49>, // blackbody chromaticity (luminance 1) and, in w, ln luminance relative to 2000 K; fire.z kelvin apart
@@ -34,7 +33,7 @@ struct Uniforms {
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
 // density (smoke + soot; r32float, unfilterable, so we interpolate by hand) and the
-// obstacles' signed distance, metres, at the centres of solid_dims cells from solid_min
+// obstacles' signed distance, metres, at the centres of its cells from solid_min
 @group(0) @binding(1) var density: texture_3d<f32>;
 @group(0) @binding(2) var solid_sdf: texture_3d<f32>;
 // temperature above ambient, flame and soot (rgba32float; one texel where the graph does
@@ -100,7 +99,7 @@ fn sdf(p: vec3<f32>) -> f32 {
 
 // The share of the sky reaching a world position through the smoke (1 without a volume).
 fn sky_at(p: vec3<f32>) -> f32 {
-    if u.sky_dims.w < 0.5 {
+    if u.extra.y < 0.5 {
         return 1.0;
     }
     return trilinear(sky_light, (p - u.sky_min.xyz) / u.sky_min.w - vec3<f32>(0.5)).r;
@@ -249,7 +248,7 @@ fn shade_solid(p: vec3<f32>, n: vec3<f32>, dx: f32) -> vec3<f32> {
             key = 0.0;
         }
     }
-    return u.solid_dims.w * (lit * (key * u.shading.w) + u.ambient.rgb * sky_at(p + n * (0.5 * dx)));
+    return u.extra.x * (lit * (key * u.shading.w) + u.ambient.rgb * sky_at(p + n * (0.5 * dx)));
 }
 
 // Octaves of multiple scattering through transmittance t, as the CPU renderer's

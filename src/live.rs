@@ -40,6 +40,11 @@ pub struct FrameView {
     /// temperature, flame and soot), where the graph burns (without fire the viewport
     /// draws the density alone); none otherwise.
     pub fields: Channels,
+    /// The flame's point light at unit flame scale (`render::flame_point_light` with
+    /// flame_intensity 1, flame_exposure 0, flame_light 1: its place and size do not
+    /// depend on the look, its strength is linear in their product), where it burns:
+    /// found here, on the simulation's thread, not in the viewport's frame.
+    pub flame: Option<crate::render::FlamePoint>,
     /// SPH particles: position and speed.
     pub particles: Vec<[f32; 4]>,
     /// Wall seconds the worker spent on the step.
@@ -50,7 +55,7 @@ impl FrameView {
     fn capture(exec: &Executor, solids: &Solids, report: FrameReport, secs: f64) -> Self {
         let gp = exec.sim.grid_params();
         let p = &exec.sim.particles;
-        Self {
+        let mut view = Self {
             frame: exec.frame(),
             time: exec.sim.time(),
             report,
@@ -81,17 +86,46 @@ impl FrameView {
                 .zip(&p.v)
                 .map(|(x, v)| [x.x, x.y, x.z, v.length()])
                 .collect(),
+            flame: None,
             step_seconds: secs,
+        };
+        if view.fields.has(Channel::Flame) {
+            let unit = crate::render::RenderParams {
+                flame_intensity: 1.0,
+                flame_exposure: 0.0,
+                flame_light: 1.0,
+                ..crate::nodes::render::defaults()
+            };
+            view.flame = crate::render::flame_point_light(&view.volume(&view.density), &unit);
+        }
+        view
+    }
+
+    /// The frame as the renderers read it, with `density` for its density (the merged
+    /// one, or what a march attenuates by).
+    pub fn volume<'a>(&'a self, density: &'a [f32]) -> crate::render::Volume<'a> {
+        crate::render::Volume {
+            dims: self.dims,
+            dx: self.dx,
+            origin: self.origin,
+            ground: self.domain.0.y,
+            box_size: (self.domain.1 - self.domain.0).max_element(),
+            density,
+            channels: std::array::from_fn(|k| {
+                self.fields.get(crate::sim::channels::CHANNELS[k].channel)
+            }),
+            solid: Some(&self.solid),
+            surface: self.surface.as_ref().map(|s| &s.shape),
+            motion: None,
         }
     }
 
     /// Memory the frame holds (the solid mask and surface are shared between frames while
-    /// the obstacles stand still, and not counted).
+    /// the obstacles stand still, and not counted, as neither is while they move).
     pub fn bytes(&self) -> usize {
         self.density.len() * 4
             + self.fields.iter().map(|(_, v)| v.len() * 4).sum::<usize>()
             + self.particles.len() * 16
-            + self.surface.as_ref().map_or(0, |s| s.sdf.len() * 4)
             + std::mem::size_of::<Self>()
     }
 
@@ -706,6 +740,7 @@ mod tests {
                 solid: Arc::new(vec![0; d.len()]),
                 surface: None,
                 fields: Default::default(),
+                flame: None,
                 particles: vec![[0.0; 4]; 3],
                 step_seconds: 0.0,
             })

@@ -6,8 +6,8 @@
 //! instead.
 
 use crate::live::FrameView;
-use crate::render::{self, RenderParams, Volume};
-use crate::sim::channels::{CHANNELS, Channel};
+use crate::render::{self, RenderParams};
+use crate::sim::channels::Channel;
 use eframe::egui::{self, Color32, Pos2, Rect, Sense, Stroke};
 use eframe::egui_wgpu::{self, CallbackTrait, wgpu};
 use glam::{Mat4, Vec3, Vec4};
@@ -126,14 +126,13 @@ struct Uniforms {
     /// blackbody chromaticity (luminance 1) in xyz, the log of its luminance relative to
     /// 2,000 K in w.
     /// The obstacles' distance samples: the corner of the first cell (w: their spacing),
-    /// the far corner (w: 1 where there are surfaces to draw), the samples per axis.
+    /// the far corner (w: 1 where there are surfaces to draw).
     solid_min: [f32; 4],
     solid_max: [f32; 4],
-    solid_dims: [f32; 4],
-    /// The sky-light volume: its min corner (w: its cell size), its cells (w: 1 where
-    /// there is one).
+    /// The sky-light volume's min corner (w: its cell size).
     sky_min: [f32; 4],
-    sky_dims: [f32; 4],
+    /// x: the surfaces' albedo; y: 1 where there is a sky-light volume.
+    extra: [f32; 4],
     /// The flame's point light (`render::flame_point_light`): where it is (w: the least
     /// squared distance its 1/d² is taken at), its radiant intensity at unit flame
     /// scale (w: the look's scale × flame_light × the phase's normalisation; 0: off).
@@ -154,8 +153,6 @@ struct Gpu {
     volume: Option<VolumeTextures>,
     solid: Option<SolidTexture>,
     sky: Option<SkyTexture>,
-    /// The flame's light at unit scale for the frame key it was found for.
-    flame: Option<(u64, Option<render::FlamePoint>)>,
     bind: Option<wgpu::BindGroup>,
     format: wgpu::TextureFormat,
     blit: wgpu::RenderPipeline,
@@ -187,9 +184,9 @@ struct SkyTexture {
     view: wgpu::TextureView,
     dims: [u32; 3],
     key: SkyKey,
-    /// The uniforms' `sky_min` and `sky_dims`.
+    /// The uniforms' `sky_min`; whether there is a volume (else one texel of 1).
     min: [f32; 4],
-    cells: [f32; 4],
+    present: bool,
 }
 
 /// The obstacles' distance samples on the GPU (R32Float; one far-away texel without
@@ -329,7 +326,6 @@ pub fn init(cc: &eframe::CreationContext<'_>) -> Option<GpuInfo> {
         volume: None,
         solid: None,
         sky: None,
-        flame: None,
         bind: None,
         format,
         blit,
@@ -457,19 +453,7 @@ impl Paint {
         );
         if gpu.sky.as_ref().is_none_or(|t| t.key != sky_key) {
             let ext = extinction(f);
-            let vol = Volume {
-                dims: f.dims,
-                dx: f.dx,
-                origin: f.origin,
-                ground: f.domain.0.y,
-                box_size: (f.domain.1 - f.domain.0).max_element(),
-                density: &ext,
-                channels: std::array::from_fn(|_| None),
-                solid: None,
-                surface: None,
-                motion: None,
-            };
-            let sky = render::SkyLight::new(&vol, look);
+            let sky = render::SkyLight::new(&f.volume(&ext), look);
             let dims = sky.as_ref().map_or([1; 3], |s| {
                 [s.dims.nx as u32, s.dims.ny as u32, s.dims.nz as u32]
             });
@@ -483,43 +467,17 @@ impl Paint {
                     dims,
                     key: sky_key,
                     min: [0.0; 4],
-                    cells: [1.0; 4],
+                    present: false,
                 });
                 rebind = true;
             }
             let t = gpu.sky.as_mut().expect("made above");
             write(&t.tex, bytemuck::cast_slice(texels), dims, 4);
             t.key = sky_key;
-            (t.min, t.cells) = match &sky {
-                Some(s) => (
-                    v4(s.origin, s.cell),
-                    [dims[0] as f32, dims[1] as f32, dims[2] as f32, 1.0],
-                ),
-                None => ([0.0; 4], [1.0, 1.0, 1.0, 0.0]),
+            (t.min, t.present) = match &sky {
+                Some(s) => (v4(s.origin, s.cell), true),
+                None => ([0.0; 4], false),
             };
-        }
-        if gpu.flame.as_ref().is_none_or(|(k, _)| *k != self.key) {
-            // at unit scale: its place and size do not depend on the look, its strength
-            // is linear in the scale the uniforms carry
-            let unit = RenderParams {
-                flame_intensity: 1.0,
-                flame_exposure: 0.0,
-                flame_light: 1.0,
-                ..look.clone()
-            };
-            let vol = Volume {
-                dims: f.dims,
-                dx: f.dx,
-                origin: f.origin,
-                ground: f.domain.0.y,
-                box_size: (f.domain.1 - f.domain.0).max_element(),
-                density: &f.density,
-                channels: std::array::from_fn(|k| f.fields.get(CHANNELS[k].channel)),
-                solid: None,
-                surface: None,
-                motion: None,
-            };
-            gpu.flame = Some((self.key, render::flame_point_light(&vol, &unit)));
         }
         let solid_id = f.surface.as_ref().map_or(0, |s| Arc::as_ptr(s) as usize);
         if gpu.solid.as_ref().is_none_or(|t| t.id != solid_id) {
@@ -621,9 +579,10 @@ impl CallbackTrait for Paint {
         }
         let mut uniforms = self.uniforms;
         if let Some(t) = &gpu.sky {
-            (uniforms.sky_min, uniforms.sky_dims) = (t.min, t.cells);
+            uniforms.sky_min = t.min;
+            uniforms.extra[1] = f32::from(u8::from(t.present));
         }
-        if let Some((_, Some(fp))) = &gpu.flame {
+        if let Some(fp) = &self.frame.flame {
             uniforms.flame_point = v4(fp.at, fp.min_d2);
             uniforms.flame_rad = v4(fp.rad, uniforms.flame_rad[3]);
         } else {
@@ -814,14 +773,10 @@ impl Viewport {
                     .surface
                     .as_ref()
                     .map_or([0.0; 4], |s| v4(s.max(), f32::from(self.overlays.solids))),
-                solid_dims: frame.surface.as_ref().map_or([1.0; 4], |s| {
-                    let [x, y, z] = s.dims.map(|n| n as f32);
-                    [x, y, z, crate::render::SOLID_ALBEDO]
-                }),
                 // (set in `prepare`, once the sky-light volume and the flame's light are
                 // made)
                 sky_min: [0.0; 4],
-                sky_dims: [1.0, 1.0, 1.0, 0.0],
+                extra: [crate::render::SOLID_ALBEDO, 0.0, 0.0, 0.0],
                 flame_point: [0.0; 4],
                 flame_rad: [
                     0.0,
@@ -896,19 +851,7 @@ impl Viewport {
             p.ground = false;
             let ctx = ui.ctx().clone();
             std::thread::spawn(move || {
-                let vol = Volume {
-                    dims: f.dims,
-                    dx: f.dx,
-                    origin: f.origin,
-                    ground: f.domain.0.y,
-                    box_size: (f.domain.1 - f.domain.0).max_element(),
-                    density: &f.density,
-                    channels: std::array::from_fn(|k| f.fields.get(CHANNELS[k].channel)),
-                    solid: Some(&f.solid),
-                    surface: f.surface.as_ref().map(|s| &s.shape),
-                    motion: None,
-                };
-                let img = render::render(&vol, &p);
+                let img = render::render(&f.volume(&f.density), &p);
                 let _ = tx.send(egui::ColorImage::from_rgb(
                     [img.width() as usize, img.height() as usize],
                     img.as_raw(),
