@@ -89,7 +89,7 @@ pub(super) fn pixel_sample(x: usize, y: usize, k: u32) -> (f32, f32, f32) {
     let h = pixel_jitter(x, y);
     let h2 = pixel_jitter(y.wrapping_add(7919), x.wrapping_add(104_729));
     let k = k as f32;
-    let fract = |v: f32| v - v.floor();
+    let fract = |v: f32| v - floor(v);
     (
         x as f32 + fract(h + k * A1),
         y as f32 + fract(h2 + k * A2),
@@ -106,7 +106,7 @@ pub(super) fn lens_time_sample(x: usize, y: usize, k: u32) -> ((f32, f32), f32) 
     const LB: f32 = 0.732_050_8; // √3 − 1
     const LT: f32 = 0.236_068; // √5 − 2
     let h = |s: usize| pixel_jitter(x.wrapping_add(s), y.wrapping_mul(31).wrapping_add(s));
-    let fract = |v: f32| v - v.floor();
+    let fract = |v: f32| v - floor(v);
     let k = k as f32;
     let (a, b, t) = (
         fract(h(17) + k * LA),

@@ -55,6 +55,21 @@ impl<'a> Field<'a> {
     }
 }
 
+/// ⌊x⌋ for |x| < 2³¹ (the renderer's coordinates, pixels and cells), without a call:
+/// the baseline x86-64 target has no rounding instruction, and `f32::floor` is a libm
+/// call there (4 % of a 1080p render). A NaN gives 0. Written here: one line, no crate.
+#[inline(always)]
+pub(super) fn floor(x: f32) -> f32 {
+    let t = x as i32 as f32;
+    if t > x { t - 1.0 } else { t }
+}
+
+/// ⌊x⌋ of each component ([`floor`]).
+#[inline(always)]
+pub(super) fn floor3(v: Vec3) -> Vec3 {
+    Vec3::new(floor(v.x), floor(v.y), floor(v.z))
+}
+
 /// Ray against an axis-aligned box: (t_enter, t_exit, axis of the entered face), or None
 /// when the ray misses it or it lies behind the origin.
 pub(super) fn ray_box(ro: Vec3, rd: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32, usize)> {

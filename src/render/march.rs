@@ -19,6 +19,10 @@ pub(super) struct Prepared<'a> {
     pub(super) solid: Option<&'a [u8]>,
     /// Per BLOCK³ block: can a sample inside it see non-negligible gas?
     pub(super) occ: Vec<bool>,
+    /// Per block: 0 where occupied, else its Chebyshev distance in blocks to the nearest
+    /// occupied one (at most 16, `chebyshev_distance`): every block within `d − 1` of it is empty, so a ray
+    /// leaves that whole cube of blocks in one step.
+    pub(super) empty_reach: Vec<u8>,
     pub(super) bdims: Dims,
     pub(super) occ_bounds: Option<(Vec3, Vec3)>,
     pub(super) solid_bounds: Option<(Vec3, Vec3)>,
@@ -82,6 +86,43 @@ fn dilate(occ: &[bool], bd: Dims, r: usize) -> Vec<bool> {
         .collect()
 }
 
+/// Per cell of `on`'s lattice: 0 where on, else the Chebyshev distance (max over the axes
+/// of |Δ|) to the nearest cell that is on, saturated at 16 (16 everywhere when none
+/// is: a ray skips 31 blocks a step at most, and each line's pass looks 16 cells each
+/// way). Separable: the distance along x, then the least over y of max(|Δy|, that), then
+/// over z (a max with a constant commutes with the min). Written here: no crate does
+/// this small transform on our lattice.
+pub(super) fn chebyshev_distance(on: &[bool], d: Dims) -> Vec<u8> {
+    const FAR: u16 = 16;
+    let mut dist: Vec<u16> = on.iter().map(|&o| if o { 0 } else { FAR }).collect();
+    let dims = [d.nx, d.ny, d.nz];
+    let stride = [1, d.nx, d.slab()];
+    for axis in 0..3 {
+        let n = dims[axis];
+        let s = stride[axis];
+        let mut line = vec![FAR; n];
+        // every line along `axis`: its first cell's index over the other two axes
+        let starts: Vec<usize> = (0..d.len())
+            .filter(|&c| [c % d.nx, (c / d.nx) % d.ny, c / d.slab()][axis] == 0)
+            .collect();
+        for c0 in starts {
+            for (i, l) in line.iter_mut().enumerate() {
+                *l = dist[c0 + i * s];
+            }
+            for i in 0..n {
+                // (a cell further than FAR along the line cannot be nearer than FAR)
+                let near = i.saturating_sub(FAR as usize)..(i + FAR as usize + 1).min(n);
+                let best = near
+                    .map(|j| (i.abs_diff(j) as u16).max(line[j]))
+                    .min()
+                    .unwrap_or(FAR);
+                dist[c0 + i * s] = best.min(FAR);
+            }
+        }
+    }
+    dist.into_iter().map(|x| x as u8).collect()
+}
+
 impl<'a> Prepared<'a> {
     pub(super) fn new(vol: &Volume<'a>, p: &RenderParams) -> Self {
         let (d, dx, origin) = (vol.dims, vol.dx, vol.origin);
@@ -139,6 +180,7 @@ impl<'a> Prepared<'a> {
             None => occ,
         };
         let occ_bounds = bounds(bd, BLOCK as f32 * dx, origin, |b| occ[b]);
+        let empty_reach = chebyshev_distance(&occ, bd);
         let solid_bounds = solid.and_then(|s| bounds(d, dx, origin, |c| s[c] != 0));
         let div = 2usize.max(d.nx.max(d.ny).max(d.nz).div_ceil(MAX_SHADOW_RES));
         let coarse = Coarse::new(vol, p, div);
@@ -175,6 +217,7 @@ impl<'a> Prepared<'a> {
             soot,
             solid,
             occ,
+            empty_reach,
             bdims: bd,
             occ_bounds: occ_bounds.map(|(l, h)| (l, h.min(hi))),
             solid_bounds,
@@ -383,6 +426,34 @@ impl<'a> Scene<'a> {
         jitter: f32,
         time: f32,
     ) -> March {
+        // smoke lit by the key and the sky alone (the Jet, the smoke stack): a loop
+        // without the blur's, the fire's, the soot's and the other lights' lookups, which
+        // the compiler then keeps in registers; the same values as the full loop
+        let lean = (v.motion.is_none() || time == 0.0)
+            && v.temperature.is_none()
+            && v.flame.is_none()
+            && self.p.emission <= 0.0
+            && v.soot.is_none()
+            && self.fill.is_none()
+            && v.points.is_empty();
+        if lean {
+            self.march_with::<true>(v, ro, rd, span, jitter, time)
+        } else {
+            self.march_with::<false>(v, ro, rd, span, jitter, time)
+        }
+    }
+
+    /// [`Scene::march`], with `LEAN` where it found only smoke, the key and the sky.
+    #[inline(always)]
+    fn march_with<const LEAN: bool>(
+        &self,
+        v: &Prepared,
+        ro: Vec3,
+        rd: Vec3,
+        span: (f32, f32),
+        jitter: f32,
+        time: f32,
+    ) -> March {
         let p = self.p;
         // several rays a pixel, each with its own jittered start, sample the ray
         // between them: each may step √samples (at most 2×) further for the same
@@ -406,12 +477,13 @@ impl<'a> Scene<'a> {
         });
         // The key's transmittance and the sky's light only vary on the coarse grid's
         // scale: look them up at knots a coarse cell apart along the ray and interpolate
-        // linearly in between.
+        // linearly in between (the key's octaves of it too: three square roots a knot,
+        // not a sample).
         let knot = v.coarse.cdx;
         let at_knot = |t: f32| {
             (
                 t,
-                shadow.sample(s0 + sd * t),
+                key.through(shadow.sample(s0 + sd * t)),
                 sky.as_ref().map_or(1.0, |(f, o, d)| f.sample(*o + *d * t)),
             )
         };
@@ -429,8 +501,9 @@ impl<'a> Scene<'a> {
             rd.recip(),
             Vec3::INFINITY,
         );
-        let block_exit = |lo: Vec3| {
-            let face = Vec3::select(ahead, lo + block_w, lo);
+        // where the ray leaves the box [lo, hi] (it is inside)
+        let box_exit = |lo: Vec3, hi: Vec3| {
+            let face = Vec3::select(ahead, hi, lo);
             let t = (face - ro) * inv;
             let t = Vec3::select(inv.is_finite_mask(), t, Vec3::INFINITY);
             t.min_element()
@@ -442,14 +515,16 @@ impl<'a> Scene<'a> {
         let mut block_end = f32::NEG_INFINITY;
         while t < t1 && trans > T_MIN {
             if t >= block_end {
-                let b = ((ro + rd * t - v.origin) / block_w)
-                    .floor()
-                    .clamp(Vec3::ZERO, top);
+                let b = floor3((ro + rd * t - v.origin) / block_w).clamp(Vec3::ZERO, top);
                 let lo = v.origin + b * block_w;
-                let exit = block_exit(lo);
+                let bi = bd.idx(b.x as usize, b.y as usize, b.z as usize);
+                // an empty block d from the nearest occupied one: the cube of blocks
+                // d − 1 around it is empty too, and the ray leaves it in one step
+                let reach = f32::from(v.empty_reach[bi].max(1) - 1) * block_w;
+                let exit = box_exit(lo - reach, lo + block_w + reach);
                 // The nudge guarantees progress when t sits exactly on a block face.
                 block_end = exit.max(t) + 1e-4 * v.dx;
-                if !v.occ[bd.idx(b.x as usize, b.y as usize, b.z as usize)] {
+                if !v.occ[bi] {
                     t = block_end;
                     continue;
                 }
@@ -458,12 +533,16 @@ impl<'a> Scene<'a> {
             let ts = t + jitter * seg;
             t += seg;
             let mut gc = g0 + gd * ts;
-            if let (Some(([u, w, z], k)), true) = (&v.motion, time != 0.0) {
+            if let (false, Some(([u, w, z], k)), true) = (LEAN, &v.motion, time != 0.0) {
                 // the gas here at shutter time τ was at gc − v·τ at the frame
                 gc -= Vec3::new(u.sample(gc), w.sample(gc), z.sample(gc)) * (time * k);
             }
             let rho = v.density.sample(gc).max(0.0);
-            let emit = self.emission_at(v, gc, inv_te);
+            let emit = if LEAN {
+                Vec3::ZERO
+            } else {
+                self.emission_at(v, gc, inv_te)
+            };
             let sigma = sigma_k * rho;
             if sigma <= 0.0 && emit == Vec3::ZERO {
                 continue;
@@ -473,18 +552,24 @@ impl<'a> Scene<'a> {
                 kb = at_knot(ka.0 + knot);
             }
             let f = (ts - ka.0) / knot;
+            // the key's light scattered here per unit radiance (its octaves through the
+            // transmittance)
             let lt = ka.1 + (kb.1 - ka.1) * f;
             let sky_light = ka.2 + (kb.2 - ka.2) * f;
             // rho is smoke + soot; each scatters with its own albedo
-            let scattering = match v.soot {
+            let scattering = match v.soot.filter(|_| !LEAN) {
                 Some(sf) => {
                     let rs = sf.sample(gc).clamp(0.0, rho);
                     scatter * (rho - rs) + soot_scatter * rs
                 }
                 None => scatter * rho,
             };
-            let key_light = self.light_rad * (key.through(lt) * self.phase_k);
-            let lights = self.lights_at(v, &fill, rd, ro + rd * ts, key_light, sky_light);
+            let key_light = self.light_rad * (lt * self.phase_k);
+            let lights = if LEAN {
+                key_light + self.amb_rad * sky_light
+            } else {
+                self.lights_at(v, &fill, rd, ro + rd * ts, key_light, sky_light)
+            };
             let source = scattering * lights + emit;
             let x = sigma * seg;
             let st = (-x).exp();

@@ -138,7 +138,7 @@ impl<'a> Prepared<'a> {
         let (mut cell, mut step) = ([0i64; 3], [0i64; 3]);
         let (mut t_next, mut t_delta) = ([f32::INFINITY; 3], [f32::INFINITY; 3]);
         for ax in 0..3 {
-            cell[ax] = (g[ax].floor() as i64).clamp(0, n[ax] - 1);
+            cell[ax] = (floor(g[ax]) as i64).clamp(0, n[ax] - 1);
             if rd[ax].abs() > 1e-12 {
                 step[ax] = if rd[ax] > 0.0 { 1 } else { -1 };
                 let edge = (cell[ax] + i64::from(rd[ax] > 0.0)) as f32;
@@ -186,7 +186,8 @@ impl<'a> Scene<'a> {
     }
     pub(super) fn ground(&self, pt: Vec3, dist: f32, rd: Vec3) -> Vec3 {
         let tile = 0.25 * self.size;
-        let odd = ((pt.x / tile).floor() + (pt.z / tile).floor()).rem_euclid(2.0) >= 1.0;
+        // the tiles' parity (far points, past 2³¹ tiles, all count as one colour)
+        let odd = (floor(pt.x / tile) as i64 + floor(pt.z / tile) as i64) & 1 == 1;
         // Far away the checker would alias; let it melt into the plain ground colour.
         let dim = if odd {
             0.18 * (-dist / (8.0 * self.size)).exp()

@@ -1091,3 +1091,31 @@ fn the_sky_reaches_into_smoke_as_its_transmittance_allows() {
         "{centre:?} vs the unshadowed {sky}"
     );
 }
+
+/// The empty-space distance is the Chebyshev distance to the nearest occupied block,
+/// brute force over every pair, saturated at 16.
+#[test]
+fn the_empty_reach_of_a_block_is_its_chebyshev_distance_to_gas() {
+    let d = Dims::new(23, 5, 40);
+    let on: Vec<bool> = (0..d.len()).map(|c| c % 97 == 3 || c == 4000).collect();
+    let got = march::chebyshev_distance(&on, d);
+    for c in 0..d.len() {
+        let (i, j, k) = d.ijk(c);
+        let want = (0..d.len())
+            .filter(|&o| on[o])
+            .map(|o| {
+                let (a, b, e) = d.ijk(o);
+                i.abs_diff(a).max(j.abs_diff(b)).max(k.abs_diff(e))
+            })
+            .min()
+            .unwrap_or(16)
+            .min(16);
+        assert_eq!(got[c] as usize, want, "cell {c}");
+    }
+    // nothing on: the cap everywhere
+    assert!(
+        march::chebyshev_distance(&[false; 8], Dims::new(2, 2, 2))
+            .iter()
+            .all(|&x| x == 16)
+    );
+}
