@@ -256,6 +256,48 @@ impl<'a> Prepared<'a> {
     }
 }
 
+/// The key's scattered light and the sky's at the knots of one pixel's rays (see
+/// `Scene::march`), by knot index, for the pixel's other rays to reuse: a slot per knot
+/// index modulo its length, tagged with the pixel's stamp, so a new pixel starts empty
+/// without clearing anything. Which rays share is the pixel's alone: the same values for
+/// any thread count.
+pub(super) struct Knots {
+    stamp: u64,
+    tags: Vec<(u64, i64)>,
+    values: Vec<(f32, f32)>,
+}
+
+impl Knots {
+    const SLOTS: usize = 256;
+
+    pub(super) fn new() -> Self {
+        Self {
+            stamp: 0,
+            tags: vec![(0, 0); Self::SLOTS],
+            values: vec![(0.0, 0.0); Self::SLOTS],
+        }
+    }
+
+    /// The rays that follow belong to a pixel of their own (stamps start at 1, so no
+    /// slot is valid before its first).
+    pub(super) fn next_pixel(&mut self) {
+        self.stamp += 1;
+    }
+
+    /// Knot `i`'s values, found by `f` unless this pixel's rays found them already.
+    #[inline(always)]
+    fn at(&mut self, i: i64, f: impl FnOnce() -> (f32, f32)) -> (f32, f32) {
+        let slot = i.rem_euclid(Self::SLOTS as i64) as usize;
+        if self.tags[slot] == (self.stamp, i) {
+            return self.values[slot];
+        }
+        let v = f();
+        self.tags[slot] = (self.stamp, i);
+        self.values[slot] = v;
+        v
+    }
+}
+
 /// A camera ray's march through the gas.
 pub(super) struct March {
     pub(super) radiance: Vec3,
@@ -324,6 +366,7 @@ impl<'a> Scene<'a> {
         jitter: f32,
         time: f32,
         backdrop: bool,
+        knots: &mut Knots,
     ) -> Shade {
         let ground_y = self.vol.as_ref().map_or(0.0, |v| v.ground);
         let (mut far, mut t_far) = (self.background(rd), f32::INFINITY);
@@ -359,7 +402,7 @@ impl<'a> Scene<'a> {
         let Some((a, b, _)) = v.occ_bounds.and_then(|(lo, hi)| ray_box(ro, rd, lo, hi)) else {
             return empty(far, far_alpha, far_depth);
         };
-        let m = self.march(v, ro, rd, (t0.max(a), t1.min(b)), jitter, time);
+        let m = self.march(v, ro, rd, (t0.max(a), t1.min(b)), jitter, time, knots);
         let gas_alpha = 1.0 - m.trans;
         Shade {
             beauty: m.radiance + far * m.trans,
@@ -417,6 +460,7 @@ impl<'a> Scene<'a> {
     }
 
     /// Single scattering plus emission over `span` of the ray.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn march(
         &self,
         v: &Prepared,
@@ -425,6 +469,7 @@ impl<'a> Scene<'a> {
         span: (f32, f32),
         jitter: f32,
         time: f32,
+        knots: &mut Knots,
     ) -> March {
         // smoke lit by the key and the sky alone (the Jet, the smoke stack): a loop
         // without the blur's, the fire's, the soot's and the other lights' lookups, which
@@ -437,13 +482,14 @@ impl<'a> Scene<'a> {
             && self.fill.is_none()
             && v.points.is_empty();
         if lean {
-            self.march_with::<true>(v, ro, rd, span, jitter, time)
+            self.march_with::<true>(v, ro, rd, span, jitter, time, knots)
         } else {
-            self.march_with::<false>(v, ro, rd, span, jitter, time)
+            self.march_with::<false>(v, ro, rd, span, jitter, time, knots)
         }
     }
 
     /// [`Scene::march`], with `LEAN` where it found only smoke, the key and the sky.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn march_with<const LEAN: bool>(
         &self,
@@ -453,6 +499,7 @@ impl<'a> Scene<'a> {
         span: (f32, f32),
         jitter: f32,
         time: f32,
+        knots: &mut Knots,
     ) -> March {
         let p = self.p;
         // several rays a pixel, each with its own jittered start, sample the ray
@@ -479,13 +526,19 @@ impl<'a> Scene<'a> {
         // scale: look them up at knots a coarse cell apart along the ray and interpolate
         // linearly in between (the key's octaves of it too: three square roots a knot,
         // not a sample).
+        // The knots lie at whole multiples of a coarse cell along the ray from the eye,
+        // the same for every ray of the pixel, which share them (`Knots`: the rays are a
+        // fraction of a pixel apart where the knots' lookups vary over a coarse cell).
         let knot = v.coarse.cdx;
-        let at_knot = |t: f32| {
-            (
-                t,
-                key.through(shadow.sample(s0 + sd * t)),
-                sky.as_ref().map_or(1.0, |(f, o, d)| f.sample(*o + *d * t)),
-            )
+        let mut at_knot = |i: i64| {
+            let t = i as f32 * knot;
+            let (key_t, sky_t) = knots.at(i, || {
+                (
+                    key.through(shadow.sample(s0 + sd * t)),
+                    sky.as_ref().map_or(1.0, |(f, o, d)| f.sample(*o + *d * t)),
+                )
+            });
+            (t, key_t, sky_t)
         };
         let (mut ka, mut kb) = (
             (f32::NEG_INFINITY, 0.0f32, 1.0f32),
@@ -548,8 +601,9 @@ impl<'a> Scene<'a> {
                 continue;
             }
             if ts > kb.0 {
-                ka = if ts <= kb.0 + knot { kb } else { at_knot(ts) };
-                kb = at_knot(ka.0 + knot);
+                let i = floor(ts / knot) as i64;
+                ka = at_knot(i);
+                kb = at_knot(i + 1);
             }
             let f = (ts - ka.0) / knot;
             // the key's light scattered here per unit radiance (its octaves through the

@@ -330,9 +330,9 @@ pub fn render(vol: &Volume, p: &RenderParams) -> RgbImage {
     // Every pixel depends only on its own coordinates: the image is the same for any split.
     img.par_chunks_mut(p.width as usize * 3)
         .enumerate()
-        .for_each(|(y, row)| {
+        .for_each_init(Knots::new, |knots, (y, row)| {
             for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                let c = pixel(&scene, &cam, p.samples, x, y, true).beauty;
+                let c = pixel(&scene, &cam, p.samples, x, y, true, knots).beauty;
                 px.copy_from_slice(&encode(c * p.exposure));
             }
         });
@@ -371,9 +371,9 @@ pub fn render_passes(vol: &Volume, p: &RenderParams, backdrop: bool) -> Passes {
     let cam = Camera::new(p);
     let px: Vec<Shade> = (0..w * h)
         .into_par_iter()
-        .map(|i| {
+        .map_init(Knots::new, |knots, i| {
             let (x, y) = (i % w, i / w);
-            pixel(&scene, &cam, p.samples, x, y, backdrop)
+            pixel(&scene, &cam, p.samples, x, y, backdrop, knots)
         })
         .collect();
     let e = p.exposure;
@@ -396,12 +396,29 @@ pub fn render_passes(vol: &Volume, p: &RenderParams, backdrop: bool) -> Passes {
 /// What pixel (x, y) sees: one ray through its centre, or the mean of `samples` rays
 /// spread over it ([`pixel_sample`]) in linear radiance, alpha and passes, the depth the
 /// nearest of theirs. Depends only on the pixel: the same for any thread count.
-fn pixel(scene: &Scene, cam: &Camera, samples: u32, x: usize, y: usize, backdrop: bool) -> Shade {
+#[allow(clippy::too_many_arguments)]
+fn pixel(
+    scene: &Scene,
+    cam: &Camera,
+    samples: u32,
+    x: usize,
+    y: usize,
+    backdrop: bool,
+    knots: &mut Knots,
+) -> Shade {
     let n = samples.max(1);
     // a lens or a shutter spreads even one sample over them
     let spread = cam.aperture > 0.0 || scene.blurs();
+    knots.next_pixel();
     if n == 1 && !spread {
-        return scene.shade(cam.pos, cam.ray(x, y), pixel_jitter(x, y), 0.0, backdrop);
+        return scene.shade(
+            cam.pos,
+            cam.ray(x, y),
+            pixel_jitter(x, y),
+            0.0,
+            backdrop,
+            knots,
+        );
     }
     let mut sum = Shade {
         beauty: Vec3::ZERO,
@@ -417,11 +434,13 @@ fn pixel(scene: &Scene, cam: &Camera, samples: u32, x: usize, y: usize, backdrop
             pixel_sample(x, y, k)
         };
         let s = if spread {
+            // rays through other points of the lens or at other moments share no knots
+            knots.next_pixel();
             let (lens, time) = lens_time_sample(x, y, k);
             let (ro, rd) = cam.ray_lens(fx, fy, lens);
-            scene.shade(ro, rd, jitter, time, backdrop)
+            scene.shade(ro, rd, jitter, time, backdrop, knots)
         } else {
-            scene.shade(cam.pos, cam.ray_at(fx, fy), jitter, 0.0, backdrop)
+            scene.shade(cam.pos, cam.ray_at(fx, fy), jitter, 0.0, backdrop, knots)
         };
         sum.beauty += s.beauty;
         sum.alpha += s.alpha;
