@@ -8,7 +8,10 @@ pub fn encode(c: Vec3) -> [u8; 3] {
     let t = thresholds();
     // the level is the count of thresholds at or below the curve's value: the same
     // level as `level_of` gives, found in eight comparisons instead of a powf
-    let f = |x: f32| t.partition_point(|&th| th <= aces(x)) as u8;
+    let f = |x: f32| {
+        let y = aces(x);
+        t.partition_point(|&th| th <= y) as u8
+    };
     [f(c.x), f(c.y), f(c.z)]
 }
 
