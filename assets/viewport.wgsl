@@ -299,9 +299,13 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     if ts >= 0.0 {
         let p = eye + dir * ts;
         var n = solid_normal(p);
-        if sdf(p) < 0.0 {
-            // the ray enters the box inside a solid (one that the box cuts, or around the
-            // eye): the face it enters by is what shows
+        // the ray enters the box inside a solid (one that the box cuts, or around the
+        // eye): the face it enters by is what shows. So too within half a cell of that
+        // face where the surface is no further than that: the sampled distance is
+        // clamped at the box, and its differences there (the edge where a cut face meets
+        // the solid's own surface) would shade a ragged seam
+        let h = 0.5 * u.solid_min.w;
+        if sdf(p) < 0.0 || (ts <= span.x + h && sdf(p) < h) {
             n = entry_normal(eye, dir);
         }
         behind = shade_solid(p, n, dx);
