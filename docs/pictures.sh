@@ -37,8 +37,9 @@ if command -v blender >/dev/null; then
   blender -b --factory-startup --python docs/blender_render.py -- \
     "$W/explosion/volumes/volume.0012.vdb" graphs/explosion.ron assets/explosion_blender_12.png 960 540
 fi
-# moving and mesh obstacles, keyed paths (frames 80, 40 and 60), the sparse Jet at 256³ (960x540)
-for g in rocket_body:80 missile_tube:40 flyby:60 jet_sparse:40; do
+# moving and mesh obstacles, keyed paths (frames 80, 40 and 60), the sparse Jet and two
+# plumes at 256³ (960x540)
+for g in rocket_body:80 missile_tube:40 flyby:60 jet_sparse:40 two_plumes:40; do
   run "${g%%:*}" "${g##*:}" "${g%%:*}" $big
   cp "$(frame "${g%%:*}" "${g##*:}")" "assets/${g%%:*}.png"
 done

@@ -397,29 +397,42 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
     );
     let _ = writeln!(
         out,
-        "| graph | box cells | simulated cells (median) | share | last frame | grid B/cell (state, solver, output) | peak RSS of the run | median s/frame | vs dense 128³ jet | floor s/frame |\n|---|---|---|---|---|---|---|---|---|---|"
+        "| graph | box cells | simulated cells (median) | share | last frame | gas tiles' cells (median) | simulated / gas tiles | grid B/cell (state, solver, output) | peak RSS of the run | median s/frame | vs dense 128³ jet | floor s/frame |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
-    let mut rows = String::from("graph,scale,box_cells,frame,cells,seconds\n");
+    let mut rows = String::from("graph,scale,box_cells,frame,cells,seconds,gas_tile_cells\n");
     let mut dense = None;
+    // two_plumes: two Jets 0.7 m apart, whose window is the box around both (issue 29:
+    // what a pool of tiles would leave out is the air between them)
     for (name, scale) in [
         ("jet", 1.0f32),
         ("jet_sparse", 0.5),
         ("jet_sparse", 0.75),
         ("jet_sparse", 1.0),
+        ("two_plumes", 1.0),
     ] {
         let mut cells = Vec::new();
+        // the cells of the 8³ tiles that hold gas, particles or sources (grown by a
+        // tile: `sim::tiles`), what a pool of tiles would simulate
+        let mut tiles = Vec::new();
         // the process's peak from here on: the run's own (the last run's state is freed)
         let reset = reset_peak_rss();
         let (t, exec) = scene_frames(o, name, scale * o.scale, &[], |f, r, exec| {
             let box_cells = exec.schedule.setup.grid.dims.len();
+            let gas = exec.sim.activity(false).active_cells();
             if f >= 6.min(o.frames) {
                 cells.push(r.cells as f64);
+                tiles.push(gas as f64);
             }
             let secs = r.sph_seconds + r.grid_seconds;
-            let _ = writeln!(rows, "{name},{scale},{box_cells},{f},{},{secs:.4}", r.cells);
+            let _ = writeln!(
+                rows,
+                "{name},{scale},{box_cells},{f},{},{secs:.4},{gas}",
+                r.cells
+            );
         })?;
         let box_cells = exec.schedule.setup.grid.dims.len();
         let c = stats(cells);
+        let g = stats(tiles);
         let last = exec.sim.grid.dims.len();
         let rss = match (reset, peak_rss_mb()) {
             (true, Some(mb)) => format!("{mb:.0} MB"),
@@ -434,9 +447,11 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
         };
         let _ = writeln!(
             out,
-            "| {name} ×{scale} | {box_cells} | {:.0} | {:.1} % | {last} | {:.0} | {rss} | {:.3} | {ratio:.2}× | {:.3} |",
+            "| {name} ×{scale} | {box_cells} | {:.0} | {:.1} % | {last} | {:.0} | {:.2} | {:.0} | {rss} | {:.3} | {ratio:.2}× | {:.3} |",
             c.median,
             100.0 * c.median / box_cells as f64,
+            g.median,
+            c.median / g.median.max(1.0),
             exec.sim.grid_bytes() as f64 / last as f64,
             t.median,
             STEP_BYTES_PER_CELL * c.median / (bw * 1e9),

@@ -81,6 +81,7 @@ golden_test!(rocket_body, 0.25, 5);
 golden_test!(flyby, 0.25, 8);
 golden_test!(missile_tube, 0.5, 5);
 golden_test!(jet_sparse, 0.25, 8);
+golden_test!(two_plumes, 0.25, 8);
 
 #[test]
 fn every_shipped_graph_has_a_golden_test() {
