@@ -1099,7 +1099,7 @@ fn the_empty_reach_of_a_block_is_its_chebyshev_distance_to_gas() {
     let d = Dims::new(23, 5, 40);
     let on: Vec<bool> = (0..d.len()).map(|c| c % 97 == 3 || c == 4000).collect();
     let got = march::chebyshev_distance(&on, d);
-    for c in 0..d.len() {
+    for (c, &g) in got.iter().enumerate() {
         let (i, j, k) = d.ijk(c);
         let want = (0..d.len())
             .filter(|&o| on[o])
@@ -1110,7 +1110,7 @@ fn the_empty_reach_of_a_block_is_its_chebyshev_distance_to_gas() {
             .min()
             .unwrap_or(16)
             .min(16);
-        assert_eq!(got[c] as usize, want, "cell {c}");
+        assert_eq!(g as usize, want, "cell {c}");
     }
     // nothing on: the cap everywhere
     assert!(
