@@ -305,7 +305,8 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
         // clamped at the box, and its differences there (the edge where a cut face meets
         // the solid's own surface) would shade a ragged seam
         let h = 0.5 * u.solid_min.w;
-        if sdf(p) < 0.0 || (ts <= span.x + h && sdf(p) < h) {
+        let dp = sdf(p);
+        if dp < 0.0 || (ts <= span.x + h && dp < h) {
             n = entry_normal(eye, dir);
         }
         behind = shade_solid(p, n, dx);
@@ -333,8 +334,9 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
             if u.flame_rad.w > 0.0 {
                 // the flame lights the smoke around it, as the CPU renderer's point light
                 let to = u.flame_point.xyz - p;
-                let d2 = max(dot(to, to), u.flame_point.w);
-                let dist = sqrt(dot(to, to));
+                let l2 = dot(to, to);
+                let d2 = max(l2, u.flame_point.w);
+                let dist = sqrt(l2);
                 let tr = shadow_along(p, to / max(dist, 1e-6), dist, dx);
                 sun = sun + u.flame_rad.rgb * (u.flame_rad.w * through(tr) / d2);
             }

@@ -759,7 +759,7 @@ impl Viewport {
                     if !frame.fields.has(Channel::Flame) {
                         0.0
                     } else {
-                        look.flame_intensity.max(0.0) * 2f32.powf(look.flame_exposure)
+                        look.flame_scale()
                     },
                     (BB_ENTRIES - 1) as f32,
                     BB_STEP_K,
@@ -783,10 +783,7 @@ impl Viewport {
                     0.0,
                     0.0,
                     if frame.fields.has(Channel::Flame) {
-                        look.flame_intensity.max(0.0)
-                            * 2f32.powf(look.flame_exposure)
-                            * look.flame_light.max(0.0)
-                            * light.phase_k
+                        look.flame_scale() * look.flame_light.max(0.0) * light.phase_k
                     } else {
                         0.0
                     },

@@ -152,7 +152,7 @@ impl FlameColour {
     pub(super) fn new(p: &RenderParams) -> Self {
         Self {
             table: FlameTable::new(BB_STEPS + 1, BB_MAX_K / BB_STEPS as f32),
-            scale: p.flame_intensity.max(0.0) * 2f32.powf(p.flame_exposure),
+            scale: p.flame_scale(),
         }
     }
     /// Emitted radiance per metre of `flame` at `temperature` above ambient: Planck's

@@ -263,8 +263,8 @@ impl<'a> Prepared<'a> {
 /// any thread count.
 pub(super) struct Knots {
     stamp: u64,
-    tags: Vec<(u64, i64)>,
-    values: Vec<(f32, f32)>,
+    /// Per slot: (pixel stamp, knot index) and the knot's values.
+    slots: Vec<((u64, i64), (f32, f32))>,
 }
 
 impl Knots {
@@ -273,8 +273,7 @@ impl Knots {
     pub(super) fn new() -> Self {
         Self {
             stamp: 0,
-            tags: vec![(0, 0); Self::SLOTS],
-            values: vec![(0.0, 0.0); Self::SLOTS],
+            slots: vec![((0, 0), (0.0, 0.0)); Self::SLOTS],
         }
     }
 
@@ -287,14 +286,11 @@ impl Knots {
     /// Knot `i`'s values, found by `f` unless this pixel's rays found them already.
     #[inline(always)]
     fn at(&mut self, i: i64, f: impl FnOnce() -> (f32, f32)) -> (f32, f32) {
-        let slot = i.rem_euclid(Self::SLOTS as i64) as usize;
-        if self.tags[slot] == (self.stamp, i) {
-            return self.values[slot];
+        let slot = &mut self.slots[i.rem_euclid(Self::SLOTS as i64) as usize];
+        if slot.0 != (self.stamp, i) {
+            *slot = ((self.stamp, i), f());
         }
-        let v = f();
-        self.tags[slot] = (self.stamp, i);
-        self.values[slot] = v;
-        v
+        slot.1
     }
 }
 
@@ -323,12 +319,27 @@ pub(super) struct Scene<'a> {
     /// Largest side of the domain, metres: sets the checker size and the ground's fade.
     pub(super) size: f32,
     pub(super) vol: Option<Prepared<'a>>,
+    /// Whether only smoke, the key and the sky are lit (no motion blur, fire, emission,
+    /// soot, fill or point light): the march then runs a loop without their lookups,
+    /// which the compiler keeps in registers.
+    pub(super) lean: bool,
 }
 
 impl<'a> Scene<'a> {
     pub(super) fn new(vol: &Volume<'a>, p: &'a RenderParams) -> Self {
         let size = vol.box_size;
         let u = LightTerms::of(p);
+        let vol = valid(vol).then(|| Prepared::new(vol, p));
+        let fill = fill_light(p);
+        let lean = fill.is_none()
+            && p.emission <= 0.0
+            && vol.as_ref().is_none_or(|v| {
+                v.motion.is_none()
+                    && v.temperature.is_none()
+                    && v.flame.is_none()
+                    && v.soot.is_none()
+                    && v.points.is_empty()
+            });
         Self {
             p,
             light: light_dir(p),
@@ -336,13 +347,14 @@ impl<'a> Scene<'a> {
             amb_rad: u.amb_rad,
             phase_k: u.phase_k,
             lambert_k: u.lambert_k,
-            fill: fill_light(p),
+            fill,
             size: if size.is_finite() && size > 0.0 {
                 size
             } else {
                 1.0
             },
-            vol: valid(vol).then(|| Prepared::new(vol, p)),
+            vol,
+            lean,
         }
     }
 
@@ -402,7 +414,12 @@ impl<'a> Scene<'a> {
         let Some((a, b, _)) = v.occ_bounds.and_then(|(lo, hi)| ray_box(ro, rd, lo, hi)) else {
             return empty(far, far_alpha, far_depth);
         };
-        let m = self.march(v, ro, rd, (t0.max(a), t1.min(b)), jitter, time, knots);
+        let span = (t0.max(a), t1.min(b));
+        let m = if self.lean {
+            self.march::<true>(v, ro, rd, span, jitter, time, knots)
+        } else {
+            self.march::<false>(v, ro, rd, span, jitter, time, knots)
+        };
         let gas_alpha = 1.0 - m.trans;
         Shade {
             beauty: m.radiance + far * m.trans,
@@ -459,39 +476,13 @@ impl<'a> Scene<'a> {
         lights
     }
 
-    /// Single scattering plus emission over `span` of the ray.
+    /// Single scattering plus emission over `span` of the ray; `LEAN` where only smoke,
+    /// the key and the sky are lit (`Scene::lean`: the same values as without it).
+    // (each variant its own function: inlined into `shade`, the two loops crowd its
+    // registers)
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn march(
-        &self,
-        v: &Prepared,
-        ro: Vec3,
-        rd: Vec3,
-        span: (f32, f32),
-        jitter: f32,
-        time: f32,
-        knots: &mut Knots,
-    ) -> March {
-        // smoke lit by the key and the sky alone (the Jet, the smoke stack): a loop
-        // without the blur's, the fire's, the soot's and the other lights' lookups, which
-        // the compiler then keeps in registers; the same values as the full loop
-        let lean = (v.motion.is_none() || time == 0.0)
-            && v.temperature.is_none()
-            && v.flame.is_none()
-            && self.p.emission <= 0.0
-            && v.soot.is_none()
-            && self.fill.is_none()
-            && v.points.is_empty();
-        if lean {
-            self.march_with::<true>(v, ro, rd, span, jitter, time, knots)
-        } else {
-            self.march_with::<false>(v, ro, rd, span, jitter, time, knots)
-        }
-    }
-
-    /// [`Scene::march`], with `LEAN` where it found only smoke, the key and the sky.
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn march_with<const LEAN: bool>(
+    #[inline(never)]
+    pub(super) fn march<const LEAN: bool>(
         &self,
         v: &Prepared,
         ro: Vec3,

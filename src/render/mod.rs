@@ -240,6 +240,12 @@ pub enum LightUnits {
 }
 
 impl RenderParams {
+    /// The flame's brightness: `flame_intensity × 2^flame_exposure` (one home for the CPU
+    /// renderer and the GPU viewport).
+    pub fn flame_scale(&self) -> f32 {
+        self.flame_intensity.max(0.0) * 2f32.powf(self.flame_exposure)
+    }
+
     /// These parameters with the camera aimed at `vol`'s centre from the front (+z) and a
     /// little above, far enough back for the whole box to fit the field of view.
     pub fn framed(mut self, vol: &Volume) -> Self {
