@@ -155,6 +155,7 @@ pub fn stats_record(r: &FrameReport, render_seconds: f64, hash: &str) -> serde_j
         "cancelled_expansion": r.cancelled_expansion,
         "solid_covered": r.solid_covered,
         "solid_stranded": r.solid_stranded,
+        "solid_budget": r.solid_budget,
         "pressure_residual": r.pressure_residual,
         "sph_seconds": r.sph_seconds,
         "grid_seconds": r.grid_seconds,

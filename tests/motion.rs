@@ -54,7 +54,11 @@ fn cube(centre: Vec3, motion: Motion) -> Shape {
 
 /// A grid-only simulation of still air, no forces, open sides but the floor.
 fn setup(obstacle: Shape) -> SimulationSetup {
-    let d = Dims::new(N, N, N);
+    setup_in(Dims::new(N, N, N), obstacle)
+}
+
+/// The same in a box of `d` cells of `DX`.
+fn setup_in(d: Dims, obstacle: Shape) -> SimulationSetup {
     let mut gp = GridParams::new(d, DX);
     gp.buoyancy_temperature = 0.0;
     gp.buoyancy_smoke = 0.0;
@@ -157,20 +161,27 @@ fn a_solid_moving_through_still_air_gives_its_faces_its_normal_velocity() {
     assert!(pushed > 50, "{pushed}");
 }
 
-#[test]
-fn a_solid_sweeping_through_smoke_pushes_it_out_and_none_stays_inside() {
-    // a 10 cm/frame sweep through a slab of smoke
+/// Σ smoke before and after a 10 cm/frame cube sweeps five frames through a slab of
+/// smoke in `steps` grid steps a frame, in a box `nx` cells long (the slab reaching from
+/// cell 9 to 9 short of its end), checking on the way that no smoke is left inside the
+/// solid and that the sweep covered the slab's cells.
+fn sweep(steps: usize, nx: usize) -> (f64, f64) {
     let v = Vec3::new(3.0, 0.0, 0.0);
-    let mut s = setup(cube(
-        Vec3::new(0.2, 0.5, 0.5),
-        moving(v, Track::constant(Vec3::ZERO)),
-    ));
+    let mut s = setup_in(
+        Dims::new(nx, N, N),
+        cube(
+            Vec3::new(0.2, 0.5, 0.5),
+            moving(v, Track::constant(Vec3::ZERO)),
+        ),
+    );
     s.grid.smoke_dissipation = 0.0;
+    s.grid.dt /= steps as f32;
+    s.grid_steps_per_frame = steps;
     let mut sim = Simulation::new(s);
     let d = sim.grid.dims;
     for c in 0..d.len() {
         let (i, j, k) = d.ijk(c);
-        if (9..15).contains(&i) && (6..18).contains(&j) && (6..18).contains(&k) {
+        if (9..nx - 9).contains(&i) && (6..18).contains(&j) && (6..18).contains(&k) {
             sim.grid.scalars[Channel::Smoke][c] = 1.0;
         }
     }
@@ -186,6 +197,7 @@ fn a_solid_sweeping_through_smoke_pushes_it_out_and_none_stays_inside() {
     for frame in 1..=5 {
         let r = sim.step_frame().unwrap();
         assert!(r.solid_stranded <= r.solid_covered, "{r:?}");
+        assert!((0.0..0.5).contains(&r.solid_budget), "{r:?}");
         covered += r.solid_covered;
         let smoke = &sim.grid.scalars[Channel::Smoke];
         let inside: f64 = smoke
@@ -200,16 +212,43 @@ fn a_solid_sweeping_through_smoke_pushes_it_out_and_none_stays_inside() {
             let (i, ..) = d.ijk(c);
             sim.grid.solid[c] != 0 && (9..15).contains(&i)
         });
+        assert!(smoke.iter().all(|&x| x >= 0.0), "frame {frame}");
     }
     assert!(covered_smoke, "the solid crossed the slab");
     // the frames report the cells the sweep covered (a 10 cm/frame cube: hundreds)
     assert!(covered > 100, "covered cells reported: {covered}");
-    let after = total(&sim);
-    eprintln!("Σ smoke {before} → {after}");
-    assert!(
-        (after - before).abs() <= 0.015 * before,
-        "Σ smoke {before} → {after}: a sweep must push the smoke, not delete it"
-    );
+    (before, total(&sim))
+}
+
+#[test]
+fn a_solid_sweeping_through_smoke_pushes_it_out_and_none_stays_inside() {
+    // Without the gas budget next to the moving solid (grid/budget.rs) advection there
+    // lost 0.67 % at one step a frame, 10 % at two and made 17 % at eight; in this box
+    // the budget's zone (8–16 cells around the cube) holds all the slab. In the long box
+    // the zone ends inside the slab, so what crosses its edge is counted (swept
+    // fluxes), not only what it holds: there it lost 0.52 % at one step a frame and
+    // 0.19 % at four, and the smoke far from the solid is advection's alone.
+    let cases = [
+        (1, N, 1e-5),
+        (2, N, 1e-5),
+        (4, N, 1e-5),
+        (8, N, 1e-5),
+        (1, 64, 1e-3),
+        (4, 64, 2.5e-3),
+    ];
+    let runs: Vec<_> = cases
+        .into_iter()
+        .map(|(n, nx, tol)| ((n, nx, tol), sweep(n, nx)))
+        .collect();
+    for &((steps, nx, _), (before, after)) in &runs {
+        eprintln!("{steps} steps a frame, {nx} cells long: Σ smoke {before} → {after}");
+    }
+    for ((steps, _, tol), (before, after)) in runs {
+        assert!(
+            (after - before).abs() <= tol * before,
+            "{steps} steps a frame: Σ smoke {before} → {after}: a sweep must push the smoke, not delete or make it"
+        );
+    }
 }
 
 #[test]

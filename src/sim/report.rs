@@ -52,6 +52,11 @@ pub struct FrameReport {
     /// moving solid this frame (`SolidMove::stranded`).
     #[serde(default)]
     pub solid_stranded: usize,
+    /// The largest fraction of the gas next to the moving solids that their budget added
+    /// or took in one grid step of the frame (`grid/budget.rs`: the advection there is
+    /// not conservative, the budget makes it so; 0 while nothing moves).
+    #[serde(default)]
+    pub solid_budget: f64,
     pub pressure_residual: f64,
     pub sph_seconds: f64,
     pub grid_seconds: f64,

@@ -714,6 +714,7 @@ impl Simulation {
             rep.grid_seconds += stages.add("solids", t);
         }
         rep.cancelled_expansion += g.cancelled_expansion;
+        rep.solid_budget = rep.solid_budget.max(g.solid_budget);
         rep.pressure_iterations = rep.pressure_iterations.max(g.pressure.iterations);
         rep.pressure_residual = rep.pressure_residual.max(g.pressure.relative_residual);
         rep.max_divergence = rep.max_divergence.max(g.max_divergence);

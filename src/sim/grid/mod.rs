@@ -5,9 +5,11 @@
 //! `params.rs` (what the grid is), `state.rs` (what evolves on it), `merged.rs` (the
 //! frame's output fields), `solids.rs` (moving solids), `solver.rs` (the step in order
 //! and the projection), `sources.rs` (burning, reaction drag, buoyancy, vorticity
-//! confinement), `transport.rs` (advection, diffusion, decay), `faces.rs` (face-row
+//! confinement), `transport.rs` (advection, diffusion, decay), `budget.rs` (the gas budget that
+//! keeps advection next to a moving solid conservative), `faces.rs` (face-row
 //! loops and masks).
 
+mod budget;
 mod faces;
 mod merged;
 mod params;

@@ -21,6 +21,9 @@ pub struct GridStepReport {
     /// all of them in a box closed on every side (the solve removes their mean), those
     /// in pockets sealed by solids (which leave the solve).
     pub cancelled_expansion: f64,
+    /// The gas the moving solids' budget added or took next to them this step, as a
+    /// fraction of the gas there (`budget.rs`; 0 while nothing moves).
+    pub solid_budget: f64,
     /// Seconds per stage, in order.
     pub stages: Stages,
 }
@@ -187,7 +190,7 @@ impl GridSolver {
         stage("forces", t);
 
         let t = Instant::now();
-        self.advect(s);
+        rep.solid_budget = self.advect(s);
         zero_blocked(&self.blocked, s);
         for (a, name) in ["u", "v", "w"].iter().enumerate() {
             check_finite("advection", name, s.face_array(a))?;

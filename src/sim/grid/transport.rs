@@ -1,6 +1,7 @@
 //! The grid step's transport: advection of the channels and the velocity, diffusion
 //! and decay.
 
+use super::budget::Budget;
 use super::*;
 use crate::sim::advect::{self, Layout, Velocity};
 use crate::sim::channels::{self, Channel};
@@ -8,7 +9,9 @@ use crate::sim::field::Dims;
 use rayon::prelude::*;
 
 impl GridSolver {
-    pub(super) fn advect(&mut self, s: &mut GridState) {
+    /// Advects the channels and the velocity; returns the change the moving solids'
+    /// gas budget made (`Budget::apply`; 0 while nothing moves).
+    pub(super) fn advect(&mut self, s: &mut GridState) -> f64 {
         let p = &self.params;
         let d = p.dims;
         let dtc = p.dt / p.dx;
@@ -19,6 +22,7 @@ impl GridSolver {
         // cell temporaries (result, scratch)
         let l = Layout::cells(d);
         let (pairs, _) = self.cell_tmp.split_at_mut(2 * channels::COUNT);
+        let budget = Budget::before(s, s.velocity(), dtc);
         {
             let vel = s.velocity();
             let mut f: Vec<advect::Field> = s
@@ -73,6 +77,7 @@ impl GridSolver {
                 f[c as usize] = 0.0;
             }
         }
+        budget.map_or(0.0, |b| b.apply(s))
     }
 
     /// Explicit diffusion of every channel with a coefficient (temperature's k_T, eq 10),
