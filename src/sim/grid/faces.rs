@@ -63,13 +63,31 @@ pub(super) fn blocked_runs(
 ) -> Vec<(u32, u32)> {
     let fd = d.face(axis);
     fit(mask, fd.len(), face_room(d));
-    mask.fill(1.0);
+    mask.par_iter_mut().for_each(|m| *m = 1.0);
     zero_faces(d, axis, mask, solid, closed);
-    let mut runs: Vec<(u32, u32)> = Vec::new();
-    for (f, _) in mask.iter().enumerate().filter(|(_, m)| **m == 0.0) {
+    // the runs of each slab of faces in parallel, then joined where one slab's last run
+    // meets the next one's first: the runs a scan of the whole array finds
+    let slab = fd.slab();
+    let parts: Vec<Vec<(u32, u32)>> = mask
+        .par_chunks(slab)
+        .enumerate()
+        .map(|(k, faces)| {
+            let mut runs: Vec<(u32, u32)> = Vec::new();
+            for (n, _) in faces.iter().enumerate().filter(|(_, m)| **m == 0.0) {
+                let f = (k * slab + n) as u32;
+                match runs.last_mut() {
+                    Some((a, n)) if *a + *n == f => *n += 1,
+                    _ => runs.push((f, 1)),
+                }
+            }
+            runs
+        })
+        .collect();
+    let mut runs: Vec<(u32, u32)> = Vec::with_capacity(parts.iter().map(Vec::len).sum());
+    for (f, len) in parts.into_iter().flatten() {
         match runs.last_mut() {
-            Some((a, n)) if (*a + *n) as usize == f => *n += 1,
-            _ => runs.push((f as u32, 1)),
+            Some((a, n)) if *a + *n == f => *n += len,
+            _ => runs.push((f, len)),
         }
     }
     fit(mask, d.len(), face_room(d));

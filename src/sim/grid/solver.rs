@@ -43,6 +43,22 @@ pub(super) fn fit(v: &mut Vec<f32>, len: usize, room: usize) {
     v.resize(len, 0.0);
 }
 
+/// The solid cells of `solid`, in cell order (each slab's in parallel).
+fn solid_cells(d: Dims, solid: &[u8]) -> Vec<u32> {
+    let parts: Vec<Vec<u32>> = solid
+        .par_chunks(d.slab().max(1))
+        .enumerate()
+        .map(|(k, slab)| {
+            let base = k * d.slab();
+            (0..slab.len())
+                .filter(|&n| slab[n] != 0)
+                .map(|n| (base + n) as u32)
+                .collect()
+        })
+        .collect();
+    parts.concat()
+}
+
 /// How many cell temporaries the solver keeps (at least five; two per channel).
 pub(super) const CELL_TMP: usize = if 2 * channels::COUNT > 5 {
     2 * channels::COUNT
@@ -82,9 +98,7 @@ impl GridSolver {
             fluid: poisson.fluid().to_vec(),
             poisson,
             built_for: state.solid.clone(),
-            solid_cells: (0..d.len() as u32)
-                .filter(|&c| state.solid[c as usize] != 0)
-                .collect(),
+            solid_cells: solid_cells(d, &state.solid),
             bases: vec![0; face_room(d)],
             // two per channel present (absent channels' pairs stay empty), at least five
             cell_tmp: std::array::from_fn(|i| {
@@ -136,10 +150,7 @@ impl GridSolver {
             }
             self.fluid = self.poisson.fluid().to_vec();
             self.built_for.clone_from(&s.solid);
-            self.solid_cells = (0..d.len() as u32)
-                .into_par_iter()
-                .filter(|&c| s.solid[c as usize] != 0)
-                .collect();
+            self.solid_cells = solid_cells(d, &s.solid);
             self.blocked_closed = None;
         }
         self.refresh_blocked();

@@ -3,7 +3,7 @@
 //! prolongation), M⁻¹ of the CG in `cg`.
 
 use super::smoother::{Pass, passes, smooth, smooth_dot};
-use super::system::Level;
+use super::system::{Level, Weights, plain_diag, plain_face_weight, weighted_diag};
 use super::transfer::{Coarse, Transfer, restrict};
 use super::{PoissonSolver, Sides};
 use crate::sim::field::Dims;
@@ -14,48 +14,244 @@ use rayon::prelude::*;
 const SWEEPS: usize = 2;
 const COARSE_SWEEPS: usize = 24;
 
+/// What each level of a hierarchy was made from, kept by a solver that is rebuilt
+/// (a moving solid) so the next rebuild can redo only the cells that changed
+/// (`update`).
+#[derive(Debug, Clone)]
+pub(super) struct Inputs {
+    /// Per level, the cells offered as fluid (before those without an open face leave).
+    pub(super) fluid: Vec<Vec<u8>>,
+    /// Per level, the faces whose fraction differs from the plain operator's (0 on a
+    /// plain level).
+    inexact: Vec<usize>,
+}
+
+impl Inputs {
+    pub(super) fn bytes(&self) -> usize {
+        self.fluid.iter().map(Vec::len).sum::<usize>() + self.inexact.len() * 8
+    }
+}
+
+/// Coarse cell c of `cd`, made from level `f`: whether any of its children is fluid,
+/// and whether all of them are.
+#[inline(always)]
+fn coarsen(f: &Level, cd: Dims, c: usize) -> (u8, u8) {
+    let fd = f.dims;
+    let (ci, cj, ck) = cd.ijk(c);
+    let (mut any, mut all) = (false, true);
+    for k in 2 * ck..(2 * ck + 2).min(fd.nz) {
+        for j in 2 * cj..(2 * cj + 2).min(fd.ny) {
+            for i in 2 * ci..(2 * ci + 2).min(fd.nx) {
+                let fl = f.fluid[fd.idx(i, j, k)] != 0;
+                any |= fl;
+                all &= fl;
+            }
+        }
+    }
+    (u8::from(any), u8::from(all))
+}
+
+/// The dims of the level below `fd`.
+fn coarser(fd: Dims) -> Option<Dims> {
+    (fd.nx.min(fd.ny).min(fd.nz) > 4 && fd.len() > 512)
+        .then(|| Dims::new(fd.nx.div_ceil(2), fd.ny.div_ceil(2), fd.nz.div_ceil(2)))
+}
+
 /// The level hierarchy on `fluid` and the transfer tables between consecutive levels:
 /// each coarse level has half the cells per axis (rounded up), down to a level with 4
 /// cells along an axis or 512 cells in all. The levels have no vectors yet
 /// (`Level::take_vectors`).
-pub(super) fn hierarchy(dims: Dims, fluid: &[u8], open: &Sides) -> (Vec<Level>, Vec<Transfer>) {
+pub(super) fn hierarchy(
+    dims: Dims,
+    fluid: &[u8],
+    open: &Sides,
+) -> (Vec<Level>, Vec<Transfer>, Inputs) {
     let mut levels = vec![Level::new(dims, fluid.to_vec(), open)];
     let mut transfers = Vec::new();
-    loop {
+    let mut inputs = Inputs {
+        fluid: vec![fluid.to_vec()],
+        inexact: vec![0],
+    };
+    while let Some(cd) = coarser(levels.last().unwrap().dims) {
         let f = levels.last().unwrap();
-        let fd = f.dims;
-        if fd.nx.min(fd.ny).min(fd.nz) <= 4 || fd.len() <= 512 {
-            break;
-        }
-        let cd = Dims::new(fd.nx.div_ceil(2), fd.ny.div_ceil(2), fd.nz.div_ceil(2));
-        // A coarse cell is fluid when any of its children is (cell by cell, in parallel:
-        // a moving solid rebuilds the hierarchy every step).
-        // (and `whole` when all of them are)
+        // A coarse cell is fluid when any of its children is (cell by cell, in parallel),
+        // and `whole` when all of them are.
         let (cf, whole): (Vec<u8>, Vec<u8>) = (0..cd.len())
             .into_par_iter()
-            .map(|c| {
-                let (ci, cj, ck) = cd.ijk(c);
-                let (mut any, mut all) = (false, true);
-                for k in 2 * ck..(2 * ck + 2).min(fd.nz) {
-                    for j in 2 * cj..(2 * cj + 2).min(fd.ny) {
-                        for i in 2 * ci..(2 * ci + 2).min(fd.nx) {
-                            let fl = f.fluid[fd.idx(i, j, k)] != 0;
-                            any |= fl;
-                            all &= fl;
-                        }
-                    }
-                }
-                (u8::from(any), u8::from(all))
-            })
+            .map(|c| coarsen(f, cd, c))
             .unzip();
-        transfers.push(Transfer::new(fd, cd));
+        transfers.push(Transfer::new(f.dims, cd));
+        inputs.fluid.push(cf.clone());
         let lv = match f.coarse_weights(cd, &cf, &whole, open) {
-            Some(w) => Level::weighted(cd, cf, w),
-            None => Level::new(cd, cf, open),
+            Some((w, inexact)) => {
+                inputs.inexact.push(inexact);
+                Level::weighted(cd, cf, w)
+            }
+            None => {
+                inputs.inexact.push(0);
+                Level::new(cd, cf, open)
+            }
         };
         levels.push(lv);
     }
-    (levels, transfers)
+    (levels, transfers, inputs)
+}
+
+/// A box of cells: from `lo` to `hi` (exclusive) per axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Region {
+    lo: [usize; 3],
+    hi: [usize; 3],
+}
+
+impl Region {
+    fn grown(self, d: Dims) -> Self {
+        Region {
+            lo: self.lo.map(|x| x.saturating_sub(1)),
+            hi: [0, 1, 2].map(|a| (self.hi[a] + 1).min(d.axis_len(a))),
+        }
+    }
+    /// The cells of the level below (dims `cd`) that hold one of these.
+    fn halved(self, cd: Dims) -> Self {
+        Region {
+            lo: self.lo.map(|x| x / 2),
+            hi: [0, 1, 2].map(|a| self.hi[a].div_ceil(2).min(cd.axis_len(a))),
+        }
+    }
+    fn cells(self, d: Dims) -> impl Iterator<Item = (usize, usize, usize, usize)> {
+        let Region { lo, hi } = self;
+        (lo[2]..hi[2]).flat_map(move |k| {
+            (lo[1]..hi[1]).flat_map(move |j| (lo[0]..hi[0]).map(move |i| (i, j, k, d.idx(i, j, k))))
+        })
+    }
+    /// The faces along `a` of these cells (both sides of each), as indices of `d.face(a)`.
+    fn faces(self, d: Dims, a: usize) -> impl Iterator<Item = ([usize; 3], usize)> {
+        let fd = d.face(a);
+        let mut hi = self.hi;
+        hi[a] += 1;
+        Region { lo: self.lo, hi }
+            .cells(fd)
+            .map(|(i, j, k, f)| ([i, j, k], f))
+    }
+}
+
+/// The box around the cells where `a` and `b` differ, None where they agree.
+fn changed(d: Dims, a: &[u8], b: &[u8]) -> Option<Region> {
+    let per_slab: Vec<Option<Region>> = a
+        .par_chunks(d.slab())
+        .zip(b.par_chunks(d.slab()))
+        .enumerate()
+        .map(|(k, (sa, sb))| {
+            let mut r: Option<Region> = None;
+            for (n, _) in sa.iter().zip(sb).enumerate().filter(|(_, (x, y))| x != y) {
+                let (i, j) = (n % d.nx, n / d.nx);
+                let r = r.get_or_insert(Region {
+                    lo: [i, j, k],
+                    hi: [i + 1, j + 1, k + 1],
+                });
+                r.lo[0] = r.lo[0].min(i);
+                r.lo[1] = r.lo[1].min(j);
+                r.hi[0] = r.hi[0].max(i + 1);
+                r.hi[1] = r.hi[1].max(j + 1);
+            }
+            r
+        })
+        .collect();
+    per_slab.into_iter().flatten().reduce(|a, b| Region {
+        lo: [0, 1, 2].map(|x| a.lo[x].min(b.lo[x])),
+        hi: [0, 1, 2].map(|x| a.hi[x].max(b.hi[x])),
+    })
+}
+
+/// Brings `levels` (made from `inputs`) to the new `fluid` by redoing only what the
+/// cells that changed touch, level by level: a changed box grown by a cell gives the
+/// diagonals and the equations that changed, halved it gives the coarse cells whose
+/// children changed, whose faces and their neighbours' diagonals are redone. The same
+/// per-cell and per-face functions as `hierarchy`, so the same values bit for bit
+/// (tested). False, with the levels part-updated, where a coarse level would change
+/// between the plain and the weighted operator: then the caller builds anew.
+pub(super) fn update(
+    levels: &mut [Level],
+    inputs: &mut Inputs,
+    fluid: Vec<u8>,
+    open: &Sides,
+) -> bool {
+    let d = levels[0].dims;
+    let Some(first) = changed(d, &inputs.fluid[0], &fluid) else {
+        return true;
+    };
+    inputs.fluid[0] = fluid;
+    let mut region = first.grown(d);
+    {
+        let (lv, input) = (&mut levels[0], &inputs.fluid[0]);
+        for (i, j, k, c) in region.cells(d) {
+            let diag = plain_diag(d, input, open, (i, j, k));
+            lv.diag[c] = diag;
+            lv.fluid[c] = u8::from(input[c] == 1 && diag > 0);
+        }
+    }
+    for l in 1..levels.len() {
+        let (fine, coarse) = levels.split_at_mut(l);
+        let (f, lv) = (&fine[l - 1], &mut coarse[0]);
+        let cd = lv.dims;
+        let cells = region.halved(cd);
+        let around = cells.grown(cd);
+        let whole = |c: usize| coarsen(f, cd, c).1 != 0;
+        let input = &mut inputs.fluid[l];
+        // the faces of the changed cells: those that differed from the plain operator
+        let inexact = |input: &[u8], w: &Weights| -> usize {
+            (0..3)
+                .map(|a| {
+                    cells
+                        .faces(cd, a)
+                        .filter(|&(fi, f)| w.w[a][f] != plain_face_weight(cd, input, a, fi, open))
+                        .count()
+                })
+                .sum()
+        };
+        match &mut lv.weights {
+            Some(w) => {
+                let before = inexact(input, w);
+                for (_, _, _, c) in cells.cells(cd) {
+                    input[c] = coarsen(f, cd, c).0;
+                }
+                for a in 0..3 {
+                    for (_, face) in cells.faces(cd, a) {
+                        w.w[a][face] = f.coarse_face_weight(cd, &whole, a, face, open);
+                    }
+                }
+                let now = inexact(input, w);
+                inputs.inexact[l] = inputs.inexact[l] + now - before;
+                if inputs.inexact[l] == 0 {
+                    return false;
+                }
+                for (_, _, _, c) in around.cells(cd) {
+                    w.diag[c] = weighted_diag(cd, &w.w, input, c);
+                    lv.fluid[c] = u8::from(input[c] == 1 && w.diag[c] > 0.0);
+                }
+            }
+            None => {
+                for (_, _, _, c) in cells.cells(cd) {
+                    input[c] = coarsen(f, cd, c).0;
+                }
+                for a in 0..3 {
+                    for (fi, face) in cells.faces(cd, a) {
+                        let w = f.coarse_face_weight(cd, &whole, a, face, open);
+                        if w != plain_face_weight(cd, input, a, fi, open) {
+                            return false;
+                        }
+                    }
+                }
+                for (i, j, k, c) in around.cells(cd) {
+                    let diag = plain_diag(cd, input, open, (i, j, k));
+                    lv.diag[c] = diag;
+                    lv.fluid[c] = u8::from(input[c] == 1 && diag > 0);
+                }
+            }
+        }
+        region = around;
+    }
+    true
 }
 
 impl PoissonSolver {

@@ -21,7 +21,7 @@ mod tests;
 mod transfer;
 
 use super::field::{Dims, SUM_CHUNK, det_dot, det_sum};
-use mg::hierarchy;
+use mg::{Inputs, hierarchy, update};
 use rayon::prelude::*;
 use system::{Level, residual, residual_dot};
 use transfer::Transfer;
@@ -86,13 +86,16 @@ pub struct PoissonSolver {
     /// r·z per `SUM_CHUNK` chunk from the V-cycle's last pass (`smooth_dot`); empty where
     /// the finest slab is not a whole number of chunks (then r·z is its own pass).
     dots: Vec<f64>,
+    /// What the levels were made from, once the solver has been rebuilt (a moving
+    /// solid): the next rebuild redoes only what changed (`mg::update`).
+    inputs: Option<Inputs>,
 }
 
 impl PoissonSolver {
     /// `fluid[c] = 1` for cells that are unknowns (not solid).
     pub fn new(dims: Dims, fluid: &[u8], open: Sides) -> Self {
         let fluid = without_sealed_pockets(dims, fluid, &open);
-        let (mut levels, transfers) = hierarchy(dims, &fluid, &open);
+        let (mut levels, transfers, _) = hierarchy(dims, &fluid, &open);
         // the finest level's b, x and r are the CG's r, z and q, lent for each V-cycle
         // (`precondition`): only the coarse levels have their own
         for l in levels.iter_mut().skip(1) {
@@ -112,22 +115,38 @@ impl PoissonSolver {
             } else {
                 Vec::new()
             },
+            inputs: None,
         }
     }
 
     /// The solver for a new `fluid` mask of the same dims (a moving solid, every step):
     /// the same as [`PoissonSolver::new`], keeping the vectors it has (each pass writes
-    /// them before reading), so the step does not fault in fresh pages for them.
+    /// them before reading), so the step does not fault in fresh pages for them. The
+    /// first rebuild builds anew and keeps what the levels were made from; later ones
+    /// redo only the cells the change touches on each level (`mg::update`: the same
+    /// values, tested), unless a coarse level changes between the plain and the
+    /// weighted operator.
     pub fn rebuild(&mut self, fluid: &[u8]) {
         let dims = self.levels[0].dims;
         let fluid = without_sealed_pockets(dims, fluid, &self.open);
-        let (mut levels, transfers) = hierarchy(dims, &fluid, &self.open);
+        let fluid = match &mut self.inputs {
+            Some(inputs) => {
+                if update(&mut self.levels, inputs, fluid, &self.open) {
+                    return;
+                }
+                // (update keeps the new mask as the finest level's input)
+                std::mem::take(&mut inputs.fluid[0])
+            }
+            None => fluid,
+        };
+        let (mut levels, transfers, inputs) = hierarchy(dims, &fluid, &self.open);
         let mut old = std::mem::take(&mut self.levels);
         for (l, lv) in levels.iter_mut().enumerate().skip(1) {
             lv.take_vectors(old.get_mut(l));
         }
         self.levels = levels;
         self.transfers = transfers;
+        self.inputs = Some(inputs);
     }
 
     /// Bytes of the hierarchy and the CG vectors (not the transfer tables, which are per
@@ -152,6 +171,7 @@ impl PoissonSolver {
             + f(&self.s)
             + f(&self.q)
             + self.dots.len() * 8
+            + self.inputs.as_ref().map_or(0, Inputs::bytes)
     }
 
     /// The grid it solves on.

@@ -42,7 +42,13 @@ pub(super) struct Weights {
 /// Weight of face `fi` (an index triple of `d.face(a)`) in the plain operator on `fluid`:
 /// 1 between two fluid cells and between a fluid cell and an open side, else 0 (the
 /// counts `build_diag` adds up).
-fn plain_face_weight(d: Dims, fluid: &[u8], a: usize, fi: [usize; 3], open: &Sides) -> f32 {
+pub(super) fn plain_face_weight(
+    d: Dims,
+    fluid: &[u8],
+    a: usize,
+    fi: [usize; 3],
+    open: &Sides,
+) -> f32 {
     // the cell `back` layers below the face along a
     let cell = |back: usize| {
         let mut c = fi;
@@ -68,82 +74,87 @@ impl Level {
         }
     }
 
-    /// Face fractions of the level of dims `cd` made from this one, or None when they
-    /// are all 0 or 1 and agree with the plain operator on `cfluid`.
-    /// `whole[c]`: every child of coarse cell c is fluid on this level (on a plain level a
-    /// face between two such cells with all four fine faces under it has them open:
-    /// weight 1, as the plain operator's).
+    /// Face fractions of the level of dims `cd` made from this one, with the count of
+    /// faces whose fraction differs from the plain operator's on `cfluid`; None when
+    /// there are none (every fraction 0 or 1 and as the plain operator has it).
+    /// `whole[c]`: every child of coarse cell c is fluid on this level.
     pub(super) fn coarse_weights(
         &self,
         cd: Dims,
         cfluid: &[u8],
         whole: &[u8],
         open: &Sides,
-    ) -> Option<Weights> {
-        let fd = self.dims;
-        let plain = self.weights.is_none();
+    ) -> Option<(Weights, usize)> {
+        let whole = |c: usize| whole[c] != 0;
         let w: [Vec<f32>; 3] = std::array::from_fn(|a| {
-            let cf = cd.face(a);
-            let (b1, b2) = ((a + 1) % 3, (a + 2) % 3);
-            (0..cf.len())
+            (0..cd.face(a).len())
                 .into_par_iter()
-                .map(|f| {
-                    let (i, j, k) = cf.ijk(f);
-                    let ci = [i, j, k];
-                    // inside the box between two wholly fluid cells (most of the faces)
-                    if plain
-                        && ci[a] > 0
-                        && ci[a] < cd.axis_len(a)
-                        && 2 * ci[b1] + 1 < fd.axis_len(b1)
-                        && 2 * ci[b2] + 1 < fd.axis_len(b2)
-                    {
-                        let hi = cd.idx(i, j, k);
-                        let lo = hi - [1, cd.nx, cd.slab()][a];
-                        if whole[lo] != 0 && whole[hi] != 0 {
-                            return 1.0;
-                        }
-                    }
-                    let mut sum = 0.0f32;
-                    for o1 in 0..2 {
-                        for o2 in 0..2 {
-                            let mut fi = [0; 3];
-                            fi[a] = (2 * ci[a]).min(fd.axis_len(a));
-                            fi[b1] = 2 * ci[b1] + o1;
-                            fi[b2] = 2 * ci[b2] + o2;
-                            if fi[b1] < fd.axis_len(b1) && fi[b2] < fd.axis_len(b2) {
-                                sum += self.face_weight(a, fi, open);
-                            }
-                        }
-                    }
-                    sum / 4.0
-                })
+                .map(|f| self.coarse_face_weight(cd, &whole, a, f, open))
                 .collect()
         });
         let diag: Vec<f32> = (0..cd.len())
             .into_par_iter()
-            .map(|c| {
-                if cfluid[c] == 0 {
-                    return 0.0;
-                }
-                let (i, j, k) = cd.ijk(c);
-                let mut s = 0.0;
-                for (a, wa) in w.iter().enumerate() {
-                    let f = cd.face(a);
-                    let mut hi = [i, j, k];
-                    hi[a] += 1;
-                    s += wa[f.idx(i, j, k)] + wa[f.idx(hi[0], hi[1], hi[2])];
-                }
-                s
-            })
+            .map(|c| weighted_diag(cd, &w, cfluid, c))
             .collect();
-        let exact = (0..3).all(|a| {
-            let cf = cd.face(a);
-            (0..cf.len()).into_par_iter().all(|f| {
-                let (i, j, k) = cf.ijk(f);
-                w[a][f] == plain_face_weight(cd, cfluid, a, [i, j, k], open)
+        let inexact: usize = (0..3)
+            .map(|a| {
+                let cf = cd.face(a);
+                (0..cf.len())
+                    .into_par_iter()
+                    .filter(|&f| {
+                        let (i, j, k) = cf.ijk(f);
+                        w[a][f] != plain_face_weight(cd, cfluid, a, [i, j, k], open)
+                    })
+                    .count()
             })
-        });
-        (!exact).then_some(Weights { w, diag })
+            .sum();
+        (inexact > 0).then_some((Weights { w, diag }, inexact))
+    }
+
+    /// The fraction of the fine faces under face `f` of `cd.face(a)` (the coarse level
+    /// of dims `cd` made from this one) that are open; `whole(c)`: every child of coarse
+    /// cell c is fluid on this level (on a plain level a face between two such cells
+    /// with all four fine faces under it has them open: weight 1, as the plain
+    /// operator's).
+    #[inline(always)]
+    pub(super) fn coarse_face_weight(
+        &self,
+        cd: Dims,
+        whole: &impl Fn(usize) -> bool,
+        a: usize,
+        f: usize,
+        open: &Sides,
+    ) -> f32 {
+        let fd = self.dims;
+        let (b1, b2) = ((a + 1) % 3, (a + 2) % 3);
+        let (i, j, k) = cd.face(a).ijk(f);
+        let ci = [i, j, k];
+        // inside the box between two wholly fluid cells (most of the faces)
+        if self.weights.is_none()
+            && ci[a] > 0
+            && ci[a] < cd.axis_len(a)
+            && 2 * ci[b1] + 1 < fd.axis_len(b1)
+            && 2 * ci[b2] + 1 < fd.axis_len(b2)
+        {
+            let hi = cd.idx(i, j, k);
+            let lo = hi - [1, cd.nx, cd.slab()][a];
+            if whole(lo) && whole(hi) {
+                return 1.0;
+            }
+        }
+        let mut sum = 0.0f32;
+        for o1 in 0..2 {
+            for o2 in 0..2 {
+                let mut fi = [0; 3];
+                fi[a] = (2 * ci[a]).min(fd.axis_len(a));
+                fi[b1] = 2 * ci[b1] + o1;
+                fi[b2] = 2 * ci[b2] + o2;
+                if fi[b1] < fd.axis_len(b1) && fi[b2] < fd.axis_len(b2) {
+                    sum += self.face_weight(a, fi, open);
+                }
+            }
+        }
+        sum / 4.0
     }
 
     pub(super) fn new(dims: Dims, fluid: Vec<u8>, open: &Sides) -> Self {
@@ -245,29 +256,59 @@ fn build_diag(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
         .for_each(|(k, slab)| {
             for j in 0..d.ny {
                 for i in 0..d.nx {
-                    let c = d.idx(i, j, k);
-                    if fluid[c] == 0 {
-                        continue;
-                    }
-                    let mut n = 0u8;
-                    let mut side = |inside: bool, nb: usize, open_side: bool| {
-                        if inside {
-                            n += fluid[nb];
-                        } else if open_side {
-                            n += 1;
-                        }
-                    };
-                    side(i > 0, c.wrapping_sub(1), open[0]);
-                    side(i + 1 < d.nx, c + 1, open[1]);
-                    side(j > 0, c.wrapping_sub(d.nx), open[2]);
-                    side(j + 1 < d.ny, c + d.nx, open[3]);
-                    side(k > 0, c.wrapping_sub(d.slab()), open[4]);
-                    side(k + 1 < d.nz, c + d.slab(), open[5]);
-                    slab[j * d.nx + i] = n;
+                    slab[j * d.nx + i] = plain_diag(d, fluid, open, (i, j, k));
                 }
             }
         });
     diag
+}
+
+/// The plain operator's diagonal at cell (i, j, k) of `fluid`: its fluid neighbours
+/// and open sides (0 outside the fluid).
+#[inline(always)]
+pub(super) fn plain_diag(
+    d: Dims,
+    fluid: &[u8],
+    open: &Sides,
+    (i, j, k): (usize, usize, usize),
+) -> u8 {
+    let c = d.idx(i, j, k);
+    if fluid[c] == 0 {
+        return 0;
+    }
+    let mut n = 0u8;
+    let mut side = |inside: bool, nb: usize, open_side: bool| {
+        if inside {
+            n += fluid[nb];
+        } else if open_side {
+            n += 1;
+        }
+    };
+    side(i > 0, c.wrapping_sub(1), open[0]);
+    side(i + 1 < d.nx, c + 1, open[1]);
+    side(j > 0, c.wrapping_sub(d.nx), open[2]);
+    side(j + 1 < d.ny, c + d.nx, open[3]);
+    side(k > 0, c.wrapping_sub(d.slab()), open[4]);
+    side(k + 1 < d.nz, c + d.slab(), open[5]);
+    n
+}
+
+/// A weighted level's diagonal at cell c: the fractions of its faces (0 outside the
+/// fluid `cfluid`).
+#[inline(always)]
+pub(super) fn weighted_diag(cd: Dims, w: &[Vec<f32>; 3], cfluid: &[u8], c: usize) -> f32 {
+    if cfluid[c] == 0 {
+        return 0.0;
+    }
+    let (i, j, k) = cd.ijk(c);
+    let mut s = 0.0;
+    for (a, wa) in w.iter().enumerate() {
+        let f = cd.face(a);
+        let mut hi = [i, j, k];
+        hi[a] += 1;
+        s += wa[f.idx(i, j, k)] + wa[f.idx(hi[0], hi[1], hi[2])];
+    }
+    s
 }
 
 /// Whether row (j, k) is away from the y and z faces (callers hoist this out of their

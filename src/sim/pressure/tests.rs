@@ -504,3 +504,80 @@ fn a_rebuilt_solver_is_a_new_one() {
     assert!(p.iter().zip(&q).all(|(a, b)| a.to_bits() == b.to_bits()));
     assert!(p != before);
 }
+
+/// A level's equations, diagonal and face fractions (with their diagonal), as bits.
+type LevelBits = (Vec<u8>, Vec<u8>, Option<Vec<u32>>);
+
+/// Every level's [`LevelBits`].
+fn level_bits(s: &PoissonSolver) -> Vec<LevelBits> {
+    s.levels
+        .iter()
+        .map(|l| {
+            let w = l.weights.as_ref().map(|w| {
+                w.w.iter()
+                    .flatten()
+                    .chain(&w.diag)
+                    .map(|x| x.to_bits())
+                    .collect()
+            });
+            (l.fluid.clone(), l.diag.clone(), w)
+        })
+        .collect()
+}
+
+#[test]
+fn a_rebuild_for_a_moved_solid_equals_a_solver_built_anew() {
+    // odd dims (coarse levels round up), a still wall with a slit (weighted coarse
+    // levels), and boxes of random sizes moving 0-3 cells a step each way, through the
+    // wall and the sides
+    let d = Dims::new(37, 30, 21);
+    let wall = |i: usize, j: usize| i == 20 && !(10..12).contains(&j);
+    let r = random_rhs(64, 99);
+    let boxes: Vec<([i64; 3], [i64; 3], [i64; 3])> = (0..5)
+        .map(|n| {
+            let at = |x: f32, m: i64| ((x + 0.5) * m as f32) as i64;
+            let start = [at(r[n], 37), at(r[n + 5], 30), at(r[n + 10], 21)];
+            let size = [0, 1, 2].map(|a| 1 + at(r[n + 15 + a * 5], 6));
+            let step = [0, 1, 2].map(|a| at(r[n + 30 + a * 5], 7) - 3);
+            (start, size, step)
+        })
+        .collect();
+    let mask = |t: i64| -> Vec<u8> {
+        (0..d.len())
+            .map(|c| {
+                let (i, j, k) = d.ijk(c);
+                let p = [i as i64, j as i64, k as i64];
+                let inside = boxes.iter().any(|(s, z, v)| {
+                    (0..3).all(|a| (s[a] + v[a] * t..s[a] + v[a] * t + z[a]).contains(&p[a]))
+                });
+                u8::from(!(wall(i, j) || inside))
+            })
+            .collect()
+    };
+    let mut updates = 0;
+    for open in [[false, false, false, true, false, false], [true; 6]] {
+        let mut s = PoissonSolver::new(d, &mask(0), open);
+        for t in 1..24 {
+            let before = s.inputs.is_some();
+            s.rebuild(&mask(t));
+            updates += usize::from(before);
+            let fresh = PoissonSolver::new(d, &mask(t), open);
+            assert_eq!(s.levels.len(), fresh.levels.len());
+            assert!(
+                level_bits(&s) == level_bits(&fresh),
+                "step {t}, open {open:?}"
+            );
+            // and they solve alike
+            if t % 6 == 0 {
+                let b = random_rhs(d.len(), t as u64);
+                let (mut p, mut q) = (vec![0.0; d.len()], vec![0.0; d.len()]);
+                let mut fresh = fresh;
+                let a = s.solve(&mut b.clone(), &mut p, SolveParams::default());
+                let c = fresh.solve(&mut b.clone(), &mut q, SolveParams::default());
+                assert_eq!(a, c);
+                assert!(p.iter().zip(&q).all(|(x, y)| x.to_bits() == y.to_bits()));
+            }
+        }
+    }
+    assert!(updates > 40, "{updates} rebuilds after the first");
+}
