@@ -5,21 +5,28 @@
 //! them the grid's own channels (`grid.<name>`, for an output that leaves the particles
 //! out) and the face velocities (a VDB with `vel`).
 //!
-//! File layout (little endian): magic `GASFXRC2`, u32 header length, header JSON (frame,
-//! setup hash, cells, the window they cover, the fields in order), the lz4 block (`lz4_flex`, size prepended) of
-//! the fields' raw values (f32; the solids as bytes), then the xxh3-64 of everything
-//! before it. Like checkpoints they are read only by the gasfx build that wrote them.
+//! File layout (little endian): magic `GASFXRC3`, u32 header length, header JSON (frame,
+//! setup hash, cells, the window they cover, the fields in order), then per field (and
+//! last the solids) a u32 length and the lz4 block (`lz4_flex`) of its raw values (f32;
+//! the solids as bytes), then the xxh3-64 of everything before it. A block per field,
+//! so that a render task decompresses each straight into its field, all in parallel
+//! (one block for all, `GASFXRC2`, took a buffer the size of every field and a copy
+//! out of it: 34 % of a small render's time, mostly fresh pages). Like checkpoints they
+//! are read only by the gasfx build that wrote them.
 
-use crate::checkpoint::{CheckpointError, cache_dir, frames_named, open, setup_hash, take_f32};
+use crate::checkpoint::{CheckpointError, cache_dir, frames_named, open, setup_hash};
 use crate::schedule::{Schedule, VolumeFormat};
 use crate::sim::Simulation;
 use crate::sim::channels::{Channel, Channels};
 use crate::sim::grid::Merged;
 use crate::sim::window::Window;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-const MAGIC: &[u8; 8] = b"GASFXRC2";
+const MAGIC: &[u8; 8] = b"GASFXRC3";
+/// Render caches of earlier gasfx builds: refused as written for another version.
+const OLD_MAGICS: [&[u8; 8]; 1] = [b"GASFXRC2"];
 
 #[derive(Debug, Serialize, Deserialize)]
 struct Header {
@@ -80,22 +87,26 @@ fn grid_channel(name: &str) -> Option<Channel> {
 pub fn bytes(schedule: &Schedule, sim: &Simulation) -> Vec<u8> {
     let m = sim.merged();
     let names = fields(schedule, &sim.grid.scalars);
-    let mut raw = Vec::new();
-    for n in &names {
-        let v: &[f32] = match n.as_str() {
-            "u" => &sim.grid.u,
-            "v" => &sim.grid.v,
-            "w" => &sim.grid.w,
+    let values: Vec<&[f32]> = names
+        .iter()
+        .map(|n| match n.as_str() {
+            "u" => &sim.grid.u[..],
+            "v" => &sim.grid.v[..],
+            "w" => &sim.grid.w[..],
             other => match Channel::merged_named(other) {
-                Some(c) => &m.fields[c],
-                None => &sim.grid.scalars[grid_channel(other).expect("fields() names channels")],
+                Some(c) => &m.fields[c][..],
+                None => {
+                    &sim.grid.scalars[grid_channel(other).expect("fields() names channels")][..]
+                }
             },
-        };
-        for x in v {
-            raw.extend_from_slice(&x.to_le_bytes());
-        }
-    }
-    raw.extend_from_slice(&sim.grid.solid);
+        })
+        .collect();
+    // every field's block at once, then the solids'
+    let mut blocks: Vec<Vec<u8>> = values
+        .par_iter()
+        .map(|v| lz4_flex::block::compress(&le_bytes(v)))
+        .collect();
+    blocks.push(lz4_flex::block::compress(&sim.grid.solid));
     let head = serde_json::to_vec(&Header {
         frame: sim.frame,
         setup_hash: setup_hash(sim.identity()),
@@ -104,11 +115,15 @@ pub fn bytes(schedule: &Schedule, sim: &Simulation) -> Vec<u8> {
         fields: names,
     })
     .expect("header serialises");
-    let mut buf = Vec::with_capacity(raw.len() / 4);
+    let mut buf =
+        Vec::with_capacity(16 + head.len() + blocks.iter().map(|b| b.len() + 4).sum::<usize>());
     buf.extend_from_slice(MAGIC);
     buf.extend_from_slice(&(head.len() as u32).to_le_bytes());
     buf.extend_from_slice(&head);
-    buf.extend_from_slice(&lz4_flex::compress_prepend_size(&raw));
+    for b in &blocks {
+        buf.extend_from_slice(&(b.len() as u32).to_le_bytes());
+        buf.extend_from_slice(b);
+    }
     let sum = xxhash_rust::xxh3::xxh3_64(&buf);
     buf.extend_from_slice(&sum.to_le_bytes());
     buf
@@ -134,20 +149,24 @@ pub fn restore(
         message: m.to_string(),
     };
     let buf = std::fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
-    let (header, packed): (Header, &[u8]) = open(&buf, MAGIC, "render cache", path)?;
+    let mismatch = || CheckpointError::Mismatch {
+        path: path.to_path_buf(),
+        cache: cache_dir(
+            path.parent()
+                .and_then(Path::parent)
+                .unwrap_or(Path::new(".")),
+        ),
+    };
+    if buf.len() >= 8 && OLD_MAGICS.iter().any(|m| &buf[..8] == *m) {
+        return Err(mismatch());
+    }
+    let (header, mut packed): (Header, &[u8]) = open(&buf, MAGIC, "render cache", path)?;
     let window = header.window;
     if header.setup_hash != setup_hash(sim.identity())
         || !sim.takes_window(&window)
         || header.cells != window.dims.len()
     {
-        return Err(CheckpointError::Mismatch {
-            path: path.to_path_buf(),
-            cache: cache_dir(
-                path.parent()
-                    .and_then(Path::parent)
-                    .unwrap_or(Path::new(".")),
-            ),
-        });
+        return Err(mismatch());
     }
     // a cache may hold more than these outputs draw (a render with fewer outputs than
     // the run), never less
@@ -159,35 +178,49 @@ pub fn restore(
             "holds no `{missing}`, which this graph's outputs draw and the simulation run's did not: simulate again with these outputs (`gasfx run`)"
         )));
     }
-    let raw =
-        lz4_flex::decompress_size_prepended(packed).map_err(|e| bad(&format!("payload: {e}")))?;
-    let mut rest = raw.as_slice();
-    let mut take = |n: usize| take_f32(&mut rest, n).ok_or_else(|| bad("payload cut short"));
     let wd = window.dims;
     let n = wd.len();
+    // each field's block (a length, then lz4) and its length in values
+    let mut blocks: Vec<(&[u8], usize)> = Vec::with_capacity(header.fields.len() + 1);
+    for name in &header.fields {
+        let len = match name.as_str() {
+            "u" => wd.face(0).len(),
+            "v" => wd.face(1).len(),
+            "w" => wd.face(2).len(),
+            _ => n,
+        };
+        blocks.push((
+            next_block(&mut packed).ok_or_else(|| bad("payload cut short"))?,
+            len,
+        ));
+    }
+    let solid_block = next_block(&mut packed).ok_or_else(|| bad("solids missing"))?;
+    if !packed.is_empty() {
+        return Err(bad("trailing bytes"));
+    }
+    let values: Vec<Vec<f32>> = blocks
+        .into_par_iter()
+        .map(|(block, len)| unpack_f32(block, len))
+        .collect::<Option<_>>()
+        .ok_or_else(|| bad("a field's block is corrupted"))?;
+    let mut solid = vec![0u8; n];
+    if lz4_flex::block::decompress_into(solid_block, &mut solid).ok() != Some(n) {
+        return Err(bad("the solids' block is corrupted"));
+    }
     let mut merged = Merged {
         fields: Channels::with(0, |s| sim.grid.scalars.has(s.channel)),
     };
     let mut grid = Vec::new();
     let mut faces = Vec::new();
-    for name in &header.fields {
+    for (name, v) in header.fields.iter().zip(values) {
         match name.as_str() {
-            "u" => faces.push(take(wd.face(0).len())?),
-            "v" => faces.push(take(wd.face(1).len())?),
-            "w" => faces.push(take(wd.face(2).len())?),
+            "u" | "v" | "w" => faces.push(v),
             other => match Channel::merged_named(other) {
-                Some(c) => merged.fields[c] = take(n)?,
-                None => grid.push((
-                    grid_channel(other).ok_or_else(|| bad("unknown field"))?,
-                    take(n)?,
-                )),
+                Some(c) => merged.fields[c] = v,
+                None => grid.push((grid_channel(other).ok_or_else(|| bad("unknown field"))?, v)),
             },
         }
     }
-    if rest.len() != n {
-        return Err(bad("solids missing or trailing bytes"));
-    }
-    let solid = rest.to_vec();
     sim.restore_window(window, header.frame);
     sim.grid.solid = solid;
     for (c, v) in grid {
@@ -199,4 +232,65 @@ pub fn restore(
     sim.frame = header.frame;
     sim.set_merged(merged);
     Ok(header.frame)
+}
+
+/// `v` as little-endian bytes.
+fn le_bytes(v: &[f32]) -> std::borrow::Cow<'_, [u8]> {
+    if cfg!(target_endian = "little") {
+        std::borrow::Cow::Borrowed(bytemuck::cast_slice(v))
+    } else {
+        std::borrow::Cow::Owned(v.iter().flat_map(|x| x.to_le_bytes()).collect())
+    }
+}
+
+/// The next block of a payload (a u32 length, then that many bytes), advancing it; None
+/// if it is cut short (a corrupted length never reads past the payload).
+fn next_block<'b>(payload: &mut &'b [u8]) -> Option<&'b [u8]> {
+    let len = u32::from_le_bytes(payload.get(..4)?.try_into().ok()?) as usize;
+    let block = payload.get(4..4usize.checked_add(len)?)?;
+    *payload = &payload[4 + len..];
+    Some(block)
+}
+
+/// `len` values from an lz4 block of their little-endian bytes, decompressed straight
+/// into them; None unless it holds exactly that many.
+fn unpack_f32(block: &[u8], len: usize) -> Option<Vec<f32>> {
+    let mut v = vec![0.0f32; len];
+    let out: &mut [u8] = bytemuck::cast_slice_mut(&mut v);
+    (lz4_flex::block::decompress_into(block, out).ok()? == out.len()).then_some(())?;
+    if cfg!(target_endian = "big") {
+        for x in &mut v {
+            *x = f32::from_bits(u32::from_le(x.to_bits()));
+        }
+    }
+    Some(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_field_comes_back_from_its_block_bit_for_bit_and_a_bad_block_is_refused() {
+        let v: Vec<f32> = (0..5000)
+            .map(|i| if i % 7 == 0 { (i as f32).sin() } else { 0.0 })
+            .chain([f32::MIN_POSITIVE, -0.0, 1e-40])
+            .collect();
+        let block = lz4_flex::block::compress(&le_bytes(&v));
+        let back = unpack_f32(&block, v.len()).expect("its own block");
+        assert!(back.iter().zip(&v).all(|(a, b)| a.to_bits() == b.to_bits()));
+        // a block of another length, or cut short, is refused, not read past
+        assert!(unpack_f32(&block, v.len() + 1).is_none());
+        assert!(unpack_f32(&block, v.len() - 1).is_none());
+        assert!(unpack_f32(&block[..block.len() / 2], v.len()).is_none());
+        // a block's length beyond the payload is refused
+        let mut payload: Vec<u8> = (block.len() as u32 + 1).to_le_bytes().to_vec();
+        payload.extend_from_slice(&block);
+        assert!(next_block(&mut payload.as_slice()).is_none());
+        payload[..4].copy_from_slice(&(block.len() as u32).to_le_bytes());
+        let mut rest = payload.as_slice();
+        assert_eq!(next_block(&mut rest), Some(&block[..]));
+        assert!(rest.is_empty());
+        assert!(next_block(&mut rest).is_none());
+    }
 }

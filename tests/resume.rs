@@ -233,6 +233,24 @@ fn render_from_cache_reproduces_the_simulated_frames() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(String::from_utf8_lossy(&o.stderr).contains("checksum"));
+    // one written by an earlier gasfx (one lz4 block for all fields) is refused as such
+    let p = gasfx::render_cache::path_for(&out, 6);
+    let mut b = std::fs::read(&p).unwrap();
+    b[..8].copy_from_slice(b"GASFXRC2");
+    std::fs::write(&p, b).unwrap();
+    let o = run(&[
+        "render",
+        &graph("jet"),
+        "--scale",
+        "0.25",
+        "--frames",
+        "6",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("gasfx version"), "{err}");
     // a frame whose checkpoint is missing is a clear error
     let o = run(&[
         "render",
