@@ -3,7 +3,8 @@
 // shaded and shadowed by the smoke and by themselves, and shadowing the smoke), with
 // Beer–Lambert absorption, a short shadow ray
 // toward the light (lit through octaves of multiple scattering, as the CPU renderer) and
-// the render node's colours. Drawn as one full-rect triangle inside
+// the render node's colours; its fill and point lights and the flame's light the smoke
+// and the surfaces too. Drawn as one full-rect triangle inside
 // the egui paint callback's viewport.
 
 struct Uniforms {
@@ -28,6 +29,10 @@ struct Uniforms {
     extra: vec4<f32>,         // x: the surfaces' albedo, y: 1 where there is a sky-light volume
     flame_point: vec4<f32>,   // xyz: the flame's point light, w: the least d² of its 1/d²
     flame_rad: vec4<f32>,     // rgb: its intensity at unit scale, w: the scale (0: off)
+    fill_dir: vec4<f32>,      // xyz: toward the render node's fill light, w: 1 where on
+    fill_rad: vec4<f32>,      // rgb: its radiance × the phase's normalisation
+    point_at: vec4<f32>,      // xyz: the render node's point light, w: the least d² of its 1/d²
+    point_rad: vec4<f32>,     // rgb: its irradiance at 1 m × the phase's normalisation, w: 1 where on
     blackbody: array<vec4<f32>, 49>, // blackbody chromaticity (luminance 1) and, in w, ln luminance relative to 2000 K; fire.z kelvin apart
 };
 
@@ -248,7 +253,39 @@ fn shade_solid(p: vec3<f32>, n: vec3<f32>, dx: f32) -> vec3<f32> {
             key = 0.0;
         }
     }
-    return u.extra.x * (lit * (key * u.shading.w) + u.ambient.rgb * sky_at(p + n * (0.5 * dx)));
+    let out = p + n * (0.5 * dx);
+    return u.extra.x * ((lit * key + extra_lights(out, n, dx)) * u.shading.w + u.ambient.rgb * sky_at(out));
+}
+
+// The fill and the point lights (the render node's and the flame's) on a surface at `p`
+// facing `n`, through the smoke, as the CPU renderer's `Scene::extra_lights` (the
+// solids' shadows are the key light's only). The lights' phase normalisation is taken
+// back out: a surface takes them per directional light (`shading.w`).
+fn extra_lights(p: vec3<f32>, n: vec3<f32>, dx: f32) -> vec3<f32> {
+    var e = vec3<f32>(0.0);
+    let k = 1.0 / max(u.shading.z, 1e-12);
+    if u.fill_dir.w > 0.5 {
+        let l = u.fill_dir.xyz;
+        e = e + u.fill_rad.rgb * (k * max(dot(n, l), 0.0) * shadow_along(p, l, 1e30, dx));
+    }
+    if u.point_rad.w > 0.5 {
+        e = e + point_on(p, n, u.point_at, u.point_rad.rgb * k, dx);
+    }
+    if u.flame_rad.w > 0.0 {
+        e = e + point_on(p, n, u.flame_point, u.flame_rad.rgb * (u.flame_rad.w * k), dx);
+    }
+    return e;
+}
+
+// A point light at `at.xyz` (its 1/d² taken at no less than `at.w`) of irradiance `rad`
+// at 1 m on a surface at `p` facing `n`, through the smoke.
+fn point_on(p: vec3<f32>, n: vec3<f32>, at: vec4<f32>, rad: vec3<f32>, dx: f32) -> vec3<f32> {
+    let to = at.xyz - p;
+    let l2 = dot(to, to);
+    let dist = sqrt(l2);
+    let l = to / max(dist, 1e-6);
+    let d2 = max(l2, at.w);
+    return rad * (max(dot(n, l), 0.0) * shadow_along(p, l, dist, dx) / d2);
 }
 
 // Octaves of multiple scattering through transmittance t, as the CPU renderer's
@@ -339,6 +376,18 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
                 let dist = sqrt(l2);
                 let tr = shadow_along(p, to / max(dist, 1e-6), dist, dx);
                 sun = sun + u.flame_rad.rgb * (u.flame_rad.w * through(tr) / d2);
+            }
+            if u.fill_dir.w > 0.5 {
+                // the render node's fill light, through the smoke
+                sun = sun + u.fill_rad.rgb * through(shadow_along(p, u.fill_dir.xyz, 1e30, dx));
+            }
+            if u.point_rad.w > 0.5 {
+                // and its point light
+                let to = u.point_at.xyz - p;
+                let l2 = dot(to, to);
+                let dist = sqrt(l2);
+                let tr = shadow_along(p, to / max(dist, 1e-6), dist, dx);
+                sun = sun + u.point_rad.rgb * (through(tr) / max(l2, u.point_at.w));
             }
             let sky = amb * sky_at(p);
             // smoke and soot mix per voxel, each with its own albedo (as the CPU renderer)

@@ -535,6 +535,44 @@ fn the_gpu_viewport_lets_the_flame_light_its_smoke() {
     );
 }
 
+/// The GPU viewport lights the smoke with the render node's fill and point lights as
+/// the CPU renderer does (`Scene::lights_at`): each on makes the smoke brighter than
+/// with the key alone, and nothing darker.
+#[test]
+fn the_gpu_viewport_lights_smoke_with_the_fill_and_the_point_light() {
+    if !gpu_available() {
+        return;
+    }
+    let base = [
+        ("flame_intensity", graph::ParamValue::Float(0.0)),
+        ("soot_color", graph::ParamValue::Vec3([0.7; 3])),
+    ];
+    let picture = |extra: &[(&str, graph::ParamValue)]| {
+        let mut p = base.to_vec();
+        p.extend_from_slice(extra);
+        explosion_view(&p, 8)
+    };
+    let key = picture(&[]);
+    let fill = picture(&[
+        ("fill_intensity", graph::ParamValue::Float(0.6)),
+        ("fill_direction", graph::ParamValue::Vec3([-1.0, 0.3, -0.5])),
+    ]);
+    let (darker, brighter) = darker_and_brighter(&fill, &key);
+    assert!(
+        darker == 0 && brighter > 200,
+        "with the fill {brighter} pixels brighter, {darker} darker"
+    );
+    let point = picture(&[
+        ("point_intensity", graph::ParamValue::Float(2.0)),
+        ("point_position", graph::ParamValue::Vec3([0.5, 0.3, 0.9])),
+    ]);
+    let (darker, brighter) = darker_and_brighter(&point, &key);
+    assert!(
+        darker == 0 && brighter > 200,
+        "with the point light {brighter} pixels brighter, {darker} darker"
+    );
+}
+
 /// Where the system's file dialog cannot open (no xdg-desktop-portal), the app asks for
 /// the path itself: the prompt takes a typed path and Enter saves the graph there, and
 /// Cancel closes it without doing anything.

@@ -507,14 +507,14 @@ fn light_dir(p: &RenderParams) -> Vec3 {
 }
 
 /// The fill light where it is on: (direction toward it, radiance).
-fn fill_light(p: &RenderParams) -> Option<(Vec3, Vec3)> {
+pub(crate) fn fill_light(p: &RenderParams) -> Option<(Vec3, Vec3)> {
     let on = p.fill_intensity > 0.0 && p.fill_intensity.is_finite();
     let l = p.fill_direction.try_normalize().filter(|_| on)?;
     Some((l, p.fill_color * p.fill_intensity))
 }
 
 /// The point light where it is on: (position, irradiance at 1 m).
-fn point_light(p: &RenderParams) -> Option<(Vec3, Vec3)> {
+pub(crate) fn point_light(p: &RenderParams) -> Option<(Vec3, Vec3)> {
     let on = p.point_intensity > 0.0 && p.point_intensity.is_finite();
     (on && p.point_position.is_finite())
         .then(|| (p.point_position, p.point_color * p.point_intensity))
