@@ -537,6 +537,57 @@ fn earlier_stats(path: &Path, first: i64, last: i64) -> Vec<String> {
         .collect()
 }
 
+/// A frame's render cache and checkpoint being written on a thread of their own (at most
+/// one frame's at a time), so that the next frame simulates meanwhile: a 128³ state is
+/// 50 MB, written and synced every frame.
+struct Writer {
+    pending: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+    /// The cache folder, which errors name.
+    dir: PathBuf,
+}
+
+impl Writer {
+    /// Writes `frame`'s render cache (if any) and full state atomically, then prunes the
+    /// states by `policy`; the previous frame's writes must be waited for first.
+    fn start(
+        &mut self,
+        out: &Path,
+        frame: i64,
+        cache: Option<Vec<u8>>,
+        state: Vec<u8>,
+        policy: checkpoint::Retention,
+    ) {
+        debug_assert!(self.pending.is_none(), "one frame's writes at a time");
+        let (out, dir) = (out.to_path_buf(), self.dir.clone());
+        self.pending = Some(std::thread::spawn(move || {
+            std::fs::create_dir_all(&dir)?;
+            if let Some(c) = cache {
+                export::atomic_write(&render_cache::path_for(&out, frame), &c)?;
+            }
+            export::atomic_write(&checkpoint::path_for(&out, frame), &state)?;
+            checkpoint::prune(&out, policy)
+        }));
+    }
+
+    /// Waits for the writes in flight; their error, if any, naming the file.
+    fn wait(&mut self) -> Result<(), JobError> {
+        match self.pending.take().map(|h| h.join()) {
+            None => Ok(()),
+            Some(Ok(done)) => done.map_err(io(&self.dir)),
+            Some(Err(panic)) => std::panic::resume_unwind(panic),
+        }
+    }
+}
+
+impl Drop for Writer {
+    /// A job that ends on an error still lets its last writes finish (each is atomic).
+    fn drop(&mut self) {
+        if let Some(h) = self.pending.take() {
+            let _ = h.join();
+        }
+    }
+}
+
 /// Runs frames up to `job.frames.1`, writing frames `job.frames` and their stats, and a
 /// checkpoint after every frame; with `Resume`, continues from a checkpoint.
 pub fn run_job(
@@ -556,6 +607,11 @@ pub fn run_job(
             lines.push('\n');
         }
     }
+    // (after the lock: dropped before it, so a pending write ends while it is held)
+    let mut writer = Writer {
+        pending: None,
+        dir: checkpoint::cache_dir(&job.out_dir),
+    };
     let mut books = Flipbooks::new(if job.render {
         &exec.schedule.flipbooks
     } else {
@@ -569,6 +625,9 @@ pub fn run_job(
         let report = exec
             .step()
             .map_err(|error| JobError::Sim { frame, error })?;
+        // the previous frame's checkpoint went to disk while this one was simulated:
+        // if it failed, the run stops before this frame's outputs
+        writer.wait()?;
         let mut render_seconds = 0.0;
         let mut record = None;
         if frame >= job.frames.0 {
@@ -586,13 +645,12 @@ pub fn run_job(
             export::atomic_write(&stats_path, lines.as_bytes()).map_err(io(&stats_path))?;
         }
         if let Some(policy) = job.checkpoints {
-            let dir = checkpoint::cache_dir(&job.out_dir);
-            // what `gasfx render` needs of every frame, then the full state resume needs
-            if frame >= job.frames.0 {
-                render_cache::write(&job.out_dir, &exec.schedule, &exec.sim).map_err(io(&dir))?;
-            }
-            checkpoint::write(&job.out_dir, &exec.sim).map_err(io(&dir))?;
-            checkpoint::prune(&job.out_dir, policy).map_err(io(&dir))?;
+            // what `gasfx render` needs of every frame, then the full state resume needs:
+            // made here, written while the next frame is simulated
+            let cache =
+                (frame >= job.frames.0).then(|| render_cache::bytes(&exec.schedule, &exec.sim));
+            let state = checkpoint::bytes(&exec.sim).map_err(io(&writer.dir))?;
+            writer.start(&job.out_dir, exec.sim.frame, cache, state, policy);
         }
         let flow = progress(Progress {
             frame,
@@ -608,6 +666,7 @@ pub fn run_job(
             break;
         }
     }
+    writer.wait()?;
     if summary.stopped_after.is_none() {
         summary.skipped.extend(books.unfinished());
     }
