@@ -60,16 +60,22 @@ fn coarser(fd: Dims) -> Option<Dims> {
 /// The level hierarchy on `fluid` and the transfer tables between consecutive levels:
 /// each coarse level has half the cells per axis (rounded up), down to a level with 4
 /// cells along an axis or 512 cells in all. The levels have no vectors yet
-/// (`Level::take_vectors`).
+/// (`Level::take_vectors`). With `inputs`, also what `update` needs (else their
+/// counts of inexact faces are only 0 or 1: a solver built once need not count).
 pub(super) fn hierarchy(
     dims: Dims,
     fluid: &[u8],
     open: &Sides,
+    inputs_wanted: bool,
 ) -> (Vec<Level>, Vec<Transfer>, Inputs) {
     let mut levels = vec![Level::new(dims, fluid.to_vec(), open)];
     let mut transfers = Vec::new();
     let mut inputs = Inputs {
-        fluid: vec![fluid.to_vec()],
+        fluid: if inputs_wanted {
+            vec![fluid.to_vec()]
+        } else {
+            Vec::new()
+        },
         inexact: vec![0],
     };
     while let Some(cd) = coarser(levels.last().unwrap().dims) {
@@ -81,8 +87,10 @@ pub(super) fn hierarchy(
             .map(|c| coarsen(f, cd, c))
             .unzip();
         transfers.push(Transfer::new(f.dims, cd));
-        inputs.fluid.push(cf.clone());
-        let lv = match f.coarse_weights(cd, &cf, &whole, open) {
+        if inputs_wanted {
+            inputs.fluid.push(cf.clone());
+        }
+        let lv = match f.coarse_weights(cd, &cf, &whole, open, inputs_wanted) {
             Some((w, inexact)) => {
                 inputs.inexact.push(inexact);
                 Level::weighted(cd, cf, w)

@@ -95,7 +95,7 @@ impl PoissonSolver {
     /// `fluid[c] = 1` for cells that are unknowns (not solid).
     pub fn new(dims: Dims, fluid: &[u8], open: Sides) -> Self {
         let fluid = without_sealed_pockets(dims, fluid, &open);
-        let (mut levels, transfers, _) = hierarchy(dims, &fluid, &open);
+        let (mut levels, transfers, _) = hierarchy(dims, &fluid, &open, false);
         // the finest level's b, x and r are the CG's r, z and q, lent for each V-cycle
         // (`precondition`): only the coarse levels have their own
         for l in levels.iter_mut().skip(1) {
@@ -139,7 +139,7 @@ impl PoissonSolver {
             }
             None => fluid,
         };
-        let (mut levels, transfers, inputs) = hierarchy(dims, &fluid, &self.open);
+        let (mut levels, transfers, inputs) = hierarchy(dims, &fluid, &self.open, true);
         let mut old = std::mem::take(&mut self.levels);
         for (l, lv) in levels.iter_mut().enumerate().skip(1) {
             lv.take_vectors(old.get_mut(l));

@@ -75,8 +75,9 @@ impl Level {
     }
 
     /// Face fractions of the level of dims `cd` made from this one, with the count of
-    /// faces whose fraction differs from the plain operator's on `cfluid`; None when
-    /// there are none (every fraction 0 or 1 and as the plain operator has it).
+    /// faces whose fraction differs from the plain operator's on `cfluid` (with `count`;
+    /// else 1 for any); None when there are none (every fraction 0 or 1 and as the plain
+    /// operator has it).
     /// `whole[c]`: every child of coarse cell c is fluid on this level.
     pub(super) fn coarse_weights(
         &self,
@@ -84,6 +85,7 @@ impl Level {
         cfluid: &[u8],
         whole: &[u8],
         open: &Sides,
+        count: bool,
     ) -> Option<(Weights, usize)> {
         let whole = |c: usize| whole[c] != 0;
         let w: [Vec<f32>; 3] = std::array::from_fn(|a| {
@@ -96,18 +98,25 @@ impl Level {
             .into_par_iter()
             .map(|c| weighted_diag(cd, &w, cfluid, c))
             .collect();
-        let inexact: usize = (0..3)
-            .map(|a| {
-                let cf = cd.face(a);
-                (0..cf.len())
-                    .into_par_iter()
-                    .filter(|&f| {
-                        let (i, j, k) = cf.ijk(f);
-                        w[a][f] != plain_face_weight(cd, cfluid, a, [i, j, k], open)
-                    })
-                    .count()
-            })
-            .sum();
+        let differs = |a: usize, f: usize| {
+            let (i, j, k) = cd.face(a).ijk(f);
+            w[a][f] != plain_face_weight(cd, cfluid, a, [i, j, k], open)
+        };
+        let inexact: usize = if count {
+            (0..3)
+                .map(|a| {
+                    (0..cd.face(a).len())
+                        .into_par_iter()
+                        .filter(|&f| differs(a, f))
+                        .count()
+                })
+                .sum()
+        } else {
+            // whether there is one is enough (the search stops at the first)
+            usize::from(
+                (0..3).any(|a| (0..cd.face(a).len()).into_par_iter().any(|f| differs(a, f))),
+            )
+        };
         (inexact > 0).then_some((Weights { w, diag }, inexact))
     }
 
