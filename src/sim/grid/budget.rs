@@ -105,10 +105,12 @@ impl Budget {
                 )
             })
             .fold(0.0f32, f32::max);
-        let reach = (air * dt_cells).ceil() as usize + MARGIN;
-        if reach > MAX_REACH {
+        // (in f32: a huge speed must not overflow the count of cells)
+        let crossed = (air * dt_cells).ceil();
+        if !(crossed <= (MAX_REACH - MARGIN) as f32) {
             return None;
         }
+        let reach = crossed as usize + MARGIN;
         let mut ext = [0usize; 3];
         for a in 0..3 {
             let (from, to) = near(a, reach);

@@ -229,9 +229,10 @@ pub(super) fn update(
                     }
                 }
                 let now = inexact(input, w);
-                inputs.inexact[l] = inputs.inexact[l] + now - before;
-                if inputs.inexact[l] == 0 {
-                    return false;
+                // (a count that would go below zero cannot happen; were it to, build anew)
+                match (inputs.inexact[l] + now).checked_sub(before) {
+                    Some(n) if n > 0 => inputs.inexact[l] = n,
+                    _ => return false,
                 }
                 for (_, _, _, c) in around.cells(cd) {
                     w.diag[c] = weighted_diag(cd, &w.w, input, c);
