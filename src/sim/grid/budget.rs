@@ -107,7 +107,7 @@ impl Budget {
             .fold(0.0f32, f32::max);
         // (in f32: a huge speed must not overflow the count of cells)
         let crossed = (air * dt_cells).ceil();
-        if !(crossed <= (MAX_REACH - MARGIN) as f32) {
+        if crossed.is_nan() || crossed > (MAX_REACH - MARGIN) as f32 {
             return None;
         }
         let reach = crossed as usize + MARGIN;
