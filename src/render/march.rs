@@ -86,41 +86,13 @@ fn dilate(occ: &[bool], bd: Dims, r: usize) -> Vec<bool> {
         .collect()
 }
 
-/// Per cell of `on`'s lattice: 0 where on, else the Chebyshev distance (max over the axes
-/// of |Δ|) to the nearest cell that is on, saturated at 16 (16 everywhere when none
-/// is: a ray skips 31 blocks a step at most, and each line's pass looks 16 cells each
-/// way). Separable: the distance along x, then the least over y of max(|Δy|, that), then
-/// over z (a max with a constant commutes with the min). Written here: no crate does
-/// this small transform on our lattice.
+/// How far [`chebyshev_distance`] looks: a ray skips 31 blocks a step at most.
+pub(super) const EMPTY_REACH: u8 = 16;
+
+/// Per 8³ block: 0 where occupied, else its Chebyshev distance to the nearest occupied
+/// block, saturated at [`EMPTY_REACH`] (`field::chebyshev_distance`).
 pub(super) fn chebyshev_distance(on: &[bool], d: Dims) -> Vec<u8> {
-    const FAR: u16 = 16;
-    let mut dist: Vec<u16> = on.iter().map(|&o| if o { 0 } else { FAR }).collect();
-    let dims = [d.nx, d.ny, d.nz];
-    let stride = [1, d.nx, d.slab()];
-    for axis in 0..3 {
-        let n = dims[axis];
-        let s = stride[axis];
-        let mut line = vec![FAR; n];
-        // every line along `axis`: its first cell's index over the other two axes
-        let starts: Vec<usize> = (0..d.len())
-            .filter(|&c| [c % d.nx, (c / d.nx) % d.ny, c / d.slab()][axis] == 0)
-            .collect();
-        for c0 in starts {
-            for (i, l) in line.iter_mut().enumerate() {
-                *l = dist[c0 + i * s];
-            }
-            for i in 0..n {
-                // (a cell further than FAR along the line cannot be nearer than FAR)
-                let near = i.saturating_sub(FAR as usize)..(i + FAR as usize + 1).min(n);
-                let best = near
-                    .map(|j| (i.abs_diff(j) as u16).max(line[j]))
-                    .min()
-                    .unwrap_or(FAR);
-                dist[c0 + i * s] = best.min(FAR);
-            }
-        }
-    }
-    dist.into_iter().map(|x| x as u8).collect()
+    crate::sim::field::chebyshev_distance(on, d, EMPTY_REACH)
 }
 
 impl<'a> Prepared<'a> {

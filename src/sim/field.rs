@@ -117,6 +117,43 @@ where
 /// `chunk_sum` (or `chunk_dot`) over these chunks, and adds them in order, gets `det_sum`'s bits.
 pub const SUM_CHUNK: usize = 4096;
 
+/// Per cell of `on`'s lattice: 0 where on, else the Chebyshev distance (max over the axes
+/// of |Δ|) to the nearest cell that is on, saturated at `far` (`far` everywhere when none
+/// is; each line's pass looks `far` cells each way). Separable: the distance along x,
+/// then the least over y of max(|Δy|, that), then over z (a max with a constant commutes
+/// with the min). The renderer's empty-space skips and the grid's gas budget around
+/// moving solids use it. Written here: no crate does this small transform on our lattice.
+pub fn chebyshev_distance(on: &[bool], d: Dims, far: u8) -> Vec<u8> {
+    let mut dist: Vec<u8> = on.iter().map(|&o| if o { 0 } else { far }).collect();
+    let dims = [d.nx, d.ny, d.nz];
+    let stride = [1, d.nx, d.slab()];
+    let reach = far as usize;
+    for axis in 0..3 {
+        let n = dims[axis];
+        let s = stride[axis];
+        let mut line = vec![far; n];
+        // every line along `axis`: its first cell's index over the other two axes
+        let starts: Vec<usize> = (0..d.len())
+            .filter(|&c| [c % d.nx, (c / d.nx) % d.ny, c / d.slab()][axis] == 0)
+            .collect();
+        for c0 in starts {
+            for (i, l) in line.iter_mut().enumerate() {
+                *l = dist[c0 + i * s];
+            }
+            for i in 0..n {
+                // (a cell further than `far` along the line cannot be nearer than `far`)
+                let near = i.saturating_sub(reach)..(i + reach + 1).min(n);
+                let best = near
+                    .map(|j| (i.abs_diff(j).min(reach) as u8).max(line[j]))
+                    .min()
+                    .unwrap_or(far);
+                dist[c0 + i * s] = best.min(far);
+            }
+        }
+    }
+    dist
+}
+
 /// `det_sum(n, |i| a[i] as f64 * b[i] as f64)` with `chunk_dot` per chunk (same bits).
 pub fn det_dot(a: &[f32], b: &[f32]) -> f64 {
     assert_eq!(a.len(), b.len(), "det_dot: slices of different lengths");
@@ -195,5 +232,30 @@ mod tests {
         assert_eq!(det_dot(&a, &a).to_bits(), sq.to_bits());
         let total = det_sum(n, |i| a[i] as f64);
         assert_eq!(det_total(&a).to_bits(), total.to_bits());
+    }
+
+    #[test]
+    fn chebyshev_distances_equal_brute_force_up_to_their_cap() {
+        let d = Dims::new(13, 9, 11);
+        let seeds = [[2usize, 3, 4], [10, 1, 9], [6, 8, 0]];
+        let mut on = vec![false; d.len()];
+        for s in &seeds {
+            on[d.idx(s[0], s[1], s[2])] = true;
+        }
+        let dist = chebyshev_distance(&on, d, 4);
+        for (c, &got) in dist.iter().enumerate() {
+            let (i, j, k) = d.ijk(c);
+            let brute = seeds
+                .iter()
+                .map(|s| {
+                    (i as i64 - s[0] as i64)
+                        .abs()
+                        .max((j as i64 - s[1] as i64).abs())
+                        .max((k as i64 - s[2] as i64).abs())
+                })
+                .min()
+                .unwrap();
+            assert_eq!(got as i64, brute.min(4), "cell {:?}", (i, j, k));
+        }
     }
 }

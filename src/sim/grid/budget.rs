@@ -14,7 +14,7 @@
 
 use super::*;
 use crate::sim::advect::Velocity;
-use crate::sim::field::Dims;
+use crate::sim::field::{self, Dims};
 
 /// Cells of the zone beyond what the air near the solid crosses in a step: the flow a moving solid
 /// bends reaches about the solid's size around it, and the zone's edge must lie where
@@ -32,9 +32,9 @@ const MAX_GAIN: f64 = 1.0;
 
 /// One step's budget for the zone around the moving solids.
 pub(super) struct Budget {
-    /// The zone's bounding box in cells: its low corner and extent.
+    /// The zone's bounding box in cells: its low corner and its dims.
     lo: [usize; 3],
-    ext: [usize; 3],
+    bd: Dims,
     /// Per cell of the box, its Chebyshev distance to the nearest cell by a moving face
     /// (0..=reach), or `OUT` outside the zone.
     dist: Vec<u8>,
@@ -51,10 +51,11 @@ const OUT: u8 = u8::MAX;
 const EXPANSION: f64 = 0.01;
 
 impl Budget {
-    /// The budget of this step's advection through `vel` (displacement `vel × dt_cells`,
-    /// cells), before it runs; None when no solid moves.
-    pub(super) fn before(s: &GridState, vel: Velocity, dt_cells: f32) -> Option<Self> {
+    /// The budget of this step's advection through `s`'s velocity (displacement
+    /// velocity × `dt_cells`, cells), before it runs; None when no solid moves.
+    pub(super) fn before(s: &GridState, dt_cells: f32) -> Option<Self> {
         let d = s.dims;
+        let vel = s.velocity();
         let dims = [d.nx, d.ny, d.nz];
         // the cells on each side of the moving faces seed the zone
         let mut lo = dims;
@@ -117,14 +118,18 @@ impl Budget {
             (lo[a], ext[a]) = (from, to - from);
         }
         let bd = Dims::new(ext[0], ext[1], ext[2]);
-        let mut dist = vec![OUT; bd.len()];
+        let mut on = vec![false; bd.len()];
         for c in &seeds {
-            dist[bd.idx(c[0] - lo[0], c[1] - lo[1], c[2] - lo[2])] = 0;
+            on[bd.idx(c[0] - lo[0], c[1] - lo[1], c[2] - lo[2])] = true;
         }
-        chebyshev(&mut dist, bd, reach);
+        // (saturated one beyond the reach: those cells are outside)
+        let dist = field::chebyshev_distance(&on, bd, reach as u8 + 1)
+            .into_iter()
+            .map(|x| if x as usize > reach { OUT } else { x })
+            .collect();
         let mut b = Budget {
             lo,
-            ext,
+            bd,
             dist,
             reach,
             targets: Vec::new(),
@@ -196,7 +201,7 @@ impl Budget {
     /// Calls `f(cell, distance to the moving faces)` for every cell of the zone, in cell
     /// order.
     fn each(&self, d: Dims, mut f: impl FnMut(usize, u8)) {
-        let bd = Dims::new(self.ext[0], self.ext[1], self.ext[2]);
+        let bd = self.bd;
         for k in 0..bd.nz {
             for j in 0..bd.ny {
                 for i in 0..bd.nx {
@@ -210,10 +215,10 @@ impl Budget {
     }
 
     fn inside(&self, c: [i64; 3]) -> bool {
-        (0..3).all(|a| c[a] >= self.lo[a] as i64 && c[a] < (self.lo[a] + self.ext[a]) as i64) && {
-            let bd = Dims::new(self.ext[0], self.ext[1], self.ext[2]);
+        let ext = [self.bd.nx, self.bd.ny, self.bd.nz];
+        (0..3).all(|a| c[a] >= self.lo[a] as i64 && c[a] < (self.lo[a] + ext[a]) as i64) && {
             let l = |a: usize| c[a] as usize - self.lo[a];
-            self.dist[bd.idx(l(0), l(1), l(2))] != OUT
+            self.dist[self.bd.idx(l(0), l(1), l(2))] != OUT
         }
     }
 
@@ -288,44 +293,6 @@ fn max_speed(d: Dims, comp: &[f32], axis: usize, range: [(usize, usize); 3]) -> 
     m
 }
 
-/// Chebyshev distance (in cells, up to `reach`) to the cells at 0, in place; cells
-/// farther stay `OUT`. Separable: along x the distance to a seed in the row, then along
-/// y and z the least of max(that, the offset).
-fn chebyshev(dist: &mut [u8], d: Dims, reach: usize) {
-    let dims = [d.nx, d.ny, d.nz];
-    let stride = [1, d.nx, d.slab()];
-    let r = reach as i64;
-    let mut line = Vec::new();
-    for axis in 0..3 {
-        let n = dims[axis];
-        // every line along `axis`: its first cell's index
-        let starts: Vec<usize> = (0..d.len())
-            .filter(|&c| {
-                let (i, j, k) = d.ijk(c);
-                [i, j, k][axis] == 0
-            })
-            .collect();
-        for s0 in starts {
-            line.clear();
-            line.extend((0..n).map(|m| dist[s0 + m * stride[axis]]));
-            for m in 0..n as i64 {
-                let mut best = OUT;
-                for o in -r..=r {
-                    let at = m + o;
-                    if at < 0 || at >= n as i64 {
-                        continue;
-                    }
-                    let v = line[at as usize];
-                    if v != OUT {
-                        best = best.min(v.max(o.unsigned_abs() as u8));
-                    }
-                }
-                dist[s0 + m as usize * stride[axis]] = best;
-            }
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -351,13 +318,13 @@ mod tests {
             // along x, so more enters the zone than leaves
             *q = 5.0 - 0.1 * i as f32 + ((i * 7 + j * 3 + k * 5) % 11) as f32 / 11.0;
         }
-        let b = Budget::before(&s, s.velocity(), dtc).expect("a moving face");
+        let b = Budget::before(&s, dtc).expect("a moving face");
         // the zone ends inside the box along x: gas crosses its faces
         assert!(
-            b.lo[0] > 0 && b.lo[0] + b.ext[0] < d.nx,
+            b.lo[0] > 0 && b.lo[0] + b.bd.nx < d.nx,
             "{:?} {:?}",
             b.lo,
-            b.ext
+            b.bd
         );
         let src = s.scalars[Channel::Smoke].clone();
         let (mut dst, mut scratch) = (vec![0.0; d.len()], vec![0.0; d.len()]);
@@ -381,31 +348,5 @@ mod tests {
         assert!((now - target).abs() < 1e-5 * held, "{now} vs {target}");
         s.scalars[Channel::Smoke] = dst;
         assert!(b.apply(&mut s) < 1e-6);
-    }
-
-    #[test]
-    fn chebyshev_distances_equal_brute_force() {
-        let d = Dims::new(13, 9, 11);
-        let seeds = [[2usize, 3, 4], [10, 1, 9], [6, 8, 0]];
-        let mut dist = vec![OUT; d.len()];
-        for s in &seeds {
-            dist[d.idx(s[0], s[1], s[2])] = 0;
-        }
-        chebyshev(&mut dist, d, 3);
-        for (c, &got) in dist.iter().enumerate() {
-            let (i, j, k) = d.ijk(c);
-            let brute = seeds
-                .iter()
-                .map(|s| {
-                    (i as i64 - s[0] as i64)
-                        .abs()
-                        .max((j as i64 - s[1] as i64).abs())
-                        .max((k as i64 - s[2] as i64).abs())
-                })
-                .min()
-                .unwrap();
-            let want = if brute <= 3 { brute as u8 } else { OUT };
-            assert_eq!(got, want, "cell {:?}", (i, j, k));
-        }
     }
 }

@@ -22,7 +22,7 @@ impl GridSolver {
         // cell temporaries (result, scratch)
         let l = Layout::cells(d);
         let (pairs, _) = self.cell_tmp.split_at_mut(2 * channels::COUNT);
-        let budget = Budget::before(s, s.velocity(), dtc);
+        let budget = Budget::before(s, dtc);
         {
             let vel = s.velocity();
             let mut f: Vec<advect::Field> = s
