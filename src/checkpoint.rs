@@ -88,10 +88,14 @@ fn push_vec3(buf: &mut Vec<u8>, v: &[Vec3]) {
 
 /// Writes the state after the current frame; returns the file written.
 pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
+    write_bytes(out, sim.frame, &bytes(sim)?)
+}
+
+/// Writes the checkpoint `buf` (from [`bytes`]) of `frame` atomically.
+pub fn write_bytes(out: &Path, frame: i64, buf: &[u8]) -> std::io::Result<PathBuf> {
     std::fs::create_dir_all(cache_dir(out))?;
-    let buf = bytes(sim)?;
-    let path = path_for(out, sim.frame);
-    crate::export::atomic_write(&path, &buf)?;
+    let path = path_for(out, frame);
+    crate::export::atomic_write(&path, buf)?;
     Ok(path)
 }
 

@@ -129,11 +129,12 @@ pub fn bytes(schedule: &Schedule, sim: &Simulation) -> Vec<u8> {
     buf
 }
 
-/// Writes the current frame's cache atomically.
-pub fn write(out: &Path, schedule: &Schedule, sim: &Simulation) -> std::io::Result<PathBuf> {
-    let path = path_for(out, sim.frame);
+/// Writes the cache `buf` (from [`bytes`]) of `frame` atomically (`gasfx run` makes it
+/// after the frame and writes it on its writer thread).
+pub fn write_bytes(out: &Path, frame: i64, buf: &[u8]) -> std::io::Result<PathBuf> {
+    let path = path_for(out, frame);
     std::fs::create_dir_all(cache_dir(out))?;
-    crate::export::atomic_write(&path, &bytes(schedule, sim))?;
+    crate::export::atomic_write(&path, buf)?;
     Ok(path)
 }
 

@@ -558,13 +558,12 @@ impl Writer {
         policy: checkpoint::Retention,
     ) {
         debug_assert!(self.pending.is_none(), "one frame's writes at a time");
-        let (out, dir) = (out.to_path_buf(), self.dir.clone());
+        let out = out.to_path_buf();
         self.pending = Some(std::thread::spawn(move || {
-            std::fs::create_dir_all(&dir)?;
             if let Some(c) = cache {
-                export::atomic_write(&render_cache::path_for(&out, frame), &c)?;
+                render_cache::write_bytes(&out, frame, &c)?;
             }
-            export::atomic_write(&checkpoint::path_for(&out, frame), &state)?;
+            checkpoint::write_bytes(&out, frame, &state)?;
             checkpoint::prune(&out, policy)
         }));
     }
