@@ -30,9 +30,9 @@ struct Uniforms {
     flame_point: vec4<f32>,   // xyz: the flame's point light, w: the least d² of its 1/d²
     flame_rad: vec4<f32>,     // rgb: its intensity at unit scale, w: the scale (0: off)
     fill_dir: vec4<f32>,      // xyz: toward the render node's fill light, w: 1 where on
-    fill_rad: vec4<f32>,      // rgb: its radiance × the phase's normalisation
+    fill_rad: vec4<f32>,      // rgb: its radiance
     point_at: vec4<f32>,      // xyz: the render node's point light, w: the least d² of its 1/d²
-    point_rad: vec4<f32>,     // rgb: its irradiance at 1 m × the phase's normalisation, w: 1 where on
+    point_rad: vec4<f32>,     // rgb: its irradiance at 1 m, w: 1 where on
     blackbody: array<vec4<f32>, 49>, // blackbody chromaticity (luminance 1) and, in w, ln luminance relative to 2000 K; fire.z kelvin apart
 };
 
@@ -259,33 +259,42 @@ fn shade_solid(p: vec3<f32>, n: vec3<f32>, dx: f32) -> vec3<f32> {
 
 // The fill and the point lights (the render node's and the flame's) on a surface at `p`
 // facing `n`, through the smoke, as the CPU renderer's `Scene::extra_lights` (the
-// solids' shadows are the key light's only). The lights' phase normalisation is taken
-// back out: a surface takes them per directional light (`shading.w`).
+// solids' shadows are the key light's only). The flame's intensity carries the phase's
+// normalisation (`flame_rad.w`), which a surface, lit per directional light
+// (`shading.w`), takes back out.
 fn extra_lights(p: vec3<f32>, n: vec3<f32>, dx: f32) -> vec3<f32> {
     var e = vec3<f32>(0.0);
-    let k = 1.0 / max(u.shading.z, 1e-12);
     if u.fill_dir.w > 0.5 {
         let l = u.fill_dir.xyz;
-        e = e + u.fill_rad.rgb * (k * max(dot(n, l), 0.0) * shadow_along(p, l, 1e30, dx));
+        e = e + u.fill_rad.rgb * (max(dot(n, l), 0.0) * shadow_along(p, l, 1e30, dx));
     }
     if u.point_rad.w > 0.5 {
-        e = e + point_on(p, n, u.point_at, u.point_rad.rgb * k, dx);
+        let t = toward(p, u.point_at, dx);
+        e = e + u.point_rad.rgb * (max(dot(n, t.l), 0.0) * t.tr / t.d2);
     }
     if u.flame_rad.w > 0.0 {
-        e = e + point_on(p, n, u.flame_point, u.flame_rad.rgb * (u.flame_rad.w * k), dx);
+        let t = toward(p, u.flame_point, dx);
+        let k = u.flame_rad.w / max(u.shading.z, 1e-12);
+        e = e + u.flame_rad.rgb * (k * max(dot(n, t.l), 0.0) * t.tr / t.d2);
     }
     return e;
 }
 
-// A point light at `at.xyz` (its 1/d² taken at no less than `at.w`) of irradiance `rad`
-// at 1 m on a surface at `p` facing `n`, through the smoke.
-fn point_on(p: vec3<f32>, n: vec3<f32>, at: vec4<f32>, rad: vec3<f32>, dx: f32) -> vec3<f32> {
+// A point light at `at.xyz` seen from `p`: the direction toward it, the transmittance
+// of the smoke on the way and the squared distance its 1/d² is taken at (no less than
+// `at.w`, its size).
+struct Toward {
+    l: vec3<f32>,
+    tr: f32,
+    d2: f32,
+};
+
+fn toward(p: vec3<f32>, at: vec4<f32>, dx: f32) -> Toward {
     let to = at.xyz - p;
     let l2 = dot(to, to);
     let dist = sqrt(l2);
     let l = to / max(dist, 1e-6);
-    let d2 = max(l2, at.w);
-    return rad * (max(dot(n, l), 0.0) * shadow_along(p, l, dist, dx) / d2);
+    return Toward(l, shadow_along(p, l, dist, dx), max(l2, at.w));
 }
 
 // Octaves of multiple scattering through transmittance t, as the CPU renderer's
@@ -370,24 +379,18 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
             var sun = lit * through(shadow(p, dx));
             if u.flame_rad.w > 0.0 {
                 // the flame lights the smoke around it, as the CPU renderer's point light
-                let to = u.flame_point.xyz - p;
-                let l2 = dot(to, to);
-                let d2 = max(l2, u.flame_point.w);
-                let dist = sqrt(l2);
-                let tr = shadow_along(p, to / max(dist, 1e-6), dist, dx);
-                sun = sun + u.flame_rad.rgb * (u.flame_rad.w * through(tr) / d2);
+                let t = toward(p, u.flame_point, dx);
+                sun = sun + u.flame_rad.rgb * (u.flame_rad.w * through(t.tr) / t.d2);
             }
             if u.fill_dir.w > 0.5 {
                 // the render node's fill light, through the smoke
-                sun = sun + u.fill_rad.rgb * through(shadow_along(p, u.fill_dir.xyz, 1e30, dx));
+                let tr = shadow_along(p, u.fill_dir.xyz, 1e30, dx);
+                sun = sun + u.fill_rad.rgb * (u.shading.z * through(tr));
             }
             if u.point_rad.w > 0.5 {
                 // and its point light
-                let to = u.point_at.xyz - p;
-                let l2 = dot(to, to);
-                let dist = sqrt(l2);
-                let tr = shadow_along(p, to / max(dist, 1e-6), dist, dx);
-                sun = sun + u.point_rad.rgb * (through(tr) / max(l2, u.point_at.w));
+                let t = toward(p, u.point_at, dx);
+                sun = sun + u.point_rad.rgb * (u.shading.z * through(t.tr) / t.d2);
             }
             let sky = amb * sky_at(p);
             // smoke and soot mix per voxel, each with its own albedo (as the CPU renderer)

@@ -139,13 +139,12 @@ struct Uniforms {
     flame_point: [f32; 4],
     flame_rad: [f32; 4],
     /// The render node's fill light (`render::fill_light`): toward it (w: 1 where on),
-    /// its radiance × the phase's normalisation (w: its radiance × the surfaces' per
-    /// directional light, as a fraction of the first: 1 or 1/π over 1/4π).
+    /// its radiance (the shader applies the phase's normalisation `shading.z` in the gas
+    /// and the surfaces' `shading.w` on them, as for the key light).
     fill_dir: [f32; 4],
     fill_rad: [f32; 4],
     /// Its point light (`render::point_light`): where it is (w: the least squared
-    /// distance its 1/d² is taken at, a cell's), its irradiance at 1 m × the phase's
-    /// normalisation (w: 1 where on).
+    /// distance its 1/d² is taken at, a cell's), its irradiance at 1 m (w: 1 where on).
     point_at: [f32; 4],
     point_rad: [f32; 4],
     blackbody: [[f32; 4]; BB_ENTRIES],
@@ -733,6 +732,10 @@ impl Viewport {
             let (bmin, bmax) = frame.bounds();
             let ld = look.light_direction.normalize_or_zero();
             let light = crate::render::LightTerms::of(look);
+            let (fill, point) = (
+                crate::render::fill_light(look),
+                crate::render::point_light(look),
+            );
             let u = Uniforms {
                 inv_view_proj: vp.inverse().to_cols_array_2d(),
                 camera: v4(self.camera.eye(), f32::from(info.encode_srgb)),
@@ -787,15 +790,13 @@ impl Viewport {
                 // made)
                 sky_min: [0.0; 4],
                 extra: [crate::render::SOLID_ALBEDO, 0.0, 0.0, 0.0],
-                fill_dir: crate::render::fill_light(look).map_or([0.0; 4], |(l, _)| v4(l, 1.0)),
-                fill_rad: crate::render::fill_light(look)
-                    .map_or([0.0; 4], |(_, rad)| v4(rad * light.phase_k, 0.0)),
-                point_at: crate::render::point_light(look).map_or([0.0; 4], |(at, _)| {
+                fill_dir: fill.map_or([0.0; 4], |(l, _)| v4(l, 1.0)),
+                fill_rad: fill.map_or([0.0; 4], |(_, rad)| v4(rad, 0.0)),
+                point_at: point.map_or([0.0; 4], |(at, _)| {
                     let dx = (bmax.x - bmin.x) / frame.dims.nx.max(1) as f32;
                     v4(at, dx * dx)
                 }),
-                point_rad: crate::render::point_light(look)
-                    .map_or([0.0; 4], |(_, rad)| v4(rad * light.phase_k, 1.0)),
+                point_rad: point.map_or([0.0; 4], |(_, rad)| v4(rad, 1.0)),
                 flame_point: [0.0; 4],
                 flame_rad: [
                     0.0,
