@@ -187,17 +187,15 @@ fn render_from_cache_reproduces_the_simulated_frames() {
     );
     let simulated = frames(&out);
     std::fs::remove_dir_all(out.join("frames")).unwrap();
-    let o = run(&[
-        "render",
-        &graph("jet"),
-        "--scale",
-        "0.25",
-        "--frames",
-        FRAMES,
-        "--quiet",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    // `gasfx render` of the run's graph and proxy scale into its folder
+    let jet = graph("jet");
+    let render = |frames: &str, more: &[&str]| {
+        let mut a = vec!["render", &jet, "--scale", "0.25", "--frames", frames];
+        a.extend_from_slice(more);
+        a.extend(["--out", out.to_str().unwrap()]);
+        run(&a)
+    };
+    let o = render(FRAMES, &["--quiet"]);
     assert_success(&o);
     assert_eq!(frames(&out), simulated);
     // a render cache is much smaller than the full state of its frame
@@ -216,16 +214,7 @@ fn render_from_cache_reproduces_the_simulated_frames() {
     let at = b.len() / 2;
     b[at] ^= 0x40;
     std::fs::write(&p, b).unwrap();
-    let o = run(&[
-        "render",
-        &graph("jet"),
-        "--scale",
-        "0.25",
-        "--frames",
-        "5",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = render("5", &[]);
     assert_eq!(
         o.status.code(),
         Some(2),
@@ -238,30 +227,12 @@ fn render_from_cache_reproduces_the_simulated_frames() {
     let mut b = std::fs::read(&p).unwrap();
     b[..8].copy_from_slice(b"GASFXRC2");
     std::fs::write(&p, b).unwrap();
-    let o = run(&[
-        "render",
-        &graph("jet"),
-        "--scale",
-        "0.25",
-        "--frames",
-        "6",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = render("6", &[]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("gasfx version"), "{err}");
     // a frame whose checkpoint is missing is a clear error
-    let o = run(&[
-        "render",
-        &graph("jet"),
-        "--scale",
-        "0.25",
-        "--frames",
-        "17",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = render("17", &[]);
     assert_eq!(o.status.code(), Some(2), "bad input");
     assert!(String::from_utf8_lossy(&o.stderr).contains("no checkpoint for frame 17"));
 }
