@@ -295,6 +295,9 @@ pub(super) struct Scene<'a> {
     /// soot, fill or point light): the march then runs a loop without their lookups,
     /// which the compiler keeps in registers.
     pub(super) lean: bool,
+    /// Whether the march keeps the passes (emission, direct, depth) beside the beauty:
+    /// `render`, which writes the beauty alone, turns them off.
+    pub(super) passes: bool,
 }
 
 impl<'a> Scene<'a> {
@@ -327,6 +330,7 @@ impl<'a> Scene<'a> {
             },
             vol,
             lean,
+            passes: true,
         }
     }
 
@@ -387,10 +391,11 @@ impl<'a> Scene<'a> {
             return empty(far, far_alpha, far_depth);
         };
         let span = (t0.max(a), t1.min(b));
-        let m = if self.lean {
-            self.march::<true>(v, ro, rd, span, jitter, time, knots)
-        } else {
-            self.march::<false>(v, ro, rd, span, jitter, time, knots)
+        let m = match (self.lean, self.passes) {
+            (true, false) => self.march::<true, false>(v, ro, rd, span, jitter, time, knots),
+            (true, true) => self.march::<true, true>(v, ro, rd, span, jitter, time, knots),
+            (false, false) => self.march::<false, false>(v, ro, rd, span, jitter, time, knots),
+            (false, true) => self.march::<false, true>(v, ro, rd, span, jitter, time, knots),
         };
         let gas_alpha = 1.0 - m.trans;
         Shade {
@@ -449,12 +454,14 @@ impl<'a> Scene<'a> {
     }
 
     /// Single scattering plus emission over `span` of the ray; `LEAN` where only smoke,
-    /// the key and the sky are lit (`Scene::lean`: the same values as without it).
+    /// the key and the sky are lit (`Scene::lean`: the same values as without it); the
+    /// passes (emission, direct, depth) only with `PASSES` (else left 0: the radiance and
+    /// the transmittance are the same).
     // (each variant its own function: inlined into `shade`, the two loops crowd its
     // registers)
     #[allow(clippy::too_many_arguments)]
     #[inline(never)]
-    pub(super) fn march<const LEAN: bool>(
+    pub(super) fn march<const LEAN: bool, const PASSES: bool>(
         &self,
         v: &Prepared,
         ro: Vec3,
@@ -587,17 +594,23 @@ impl<'a> Scene<'a> {
             } else {
                 self.lights_at(v, &fill, rd, ro + rd * ts, key_light, sky_light)
             };
-            let source = scattering * lights + emit;
+            let source = if LEAN {
+                scattering * lights
+            } else {
+                scattering * lights + emit
+            };
             let x = sigma * seg;
             let st = (-x).exp();
             // Exact integral of a constant source over the segment: (1 − e^{−σs}) / σ.
             let w = if x > 1e-5 { (1.0 - st) / sigma } else { seg };
             l += source * (trans * w);
-            emission += emit * (trans * w);
-            direct += scattering * key_light * (trans * w);
-            let absorbed = trans * (1.0 - st);
-            depth_sum += absorbed * ts;
-            opacity += absorbed;
+            if PASSES {
+                emission += emit * (trans * w);
+                direct += scattering * key_light * (trans * w);
+                let absorbed = trans * (1.0 - st);
+                depth_sum += absorbed * ts;
+                opacity += absorbed;
+            }
             trans *= st;
         }
         March {

@@ -331,7 +331,8 @@ pub fn render(vol: &Volume, p: &RenderParams) -> RgbImage {
     }
     let ext = extinction(vol);
     let vol = marched(vol, &ext);
-    let scene = Scene::new(&vol, p);
+    let mut scene = Scene::new(&vol, p);
+    scene.passes = false;
     let cam = Camera::new(p);
     // Every pixel depends only on its own coordinates: the image is the same for any split.
     img.par_chunks_mut(p.width as usize * 3)
