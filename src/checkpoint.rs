@@ -3,13 +3,14 @@
 //! under `DIR/cache/`, verified by checksum on load, and refused when they come from a
 //! different graph, resolution or program version.
 //!
-//! File layout (little endian): magic `GASFXCK4`, u32 header length, header JSON (with
+//! File layout (little endian): magic `GASFXCK6`, u32 header length, header JSON (with
 //! the names of the grid's channels present and the window the state covers), the raw f32 payload (grid u, v, w,
-//! pressure, then each channel present in `sim::channels::CHANNELS` order; particle x, v,
+//! pressure, then each channel present in `sim::channels::CHANNELS` order, then a sparse
+//! window's far air (its coarse u, v, w, where the header says so); particle x, v,
 //! density, ref_density, radius, temperature, age, ambient, then the channels they carry
 //! (also in `CHANNELS` order, named in the header): the order of `Particles::scalars`),
 //! then the xxh3-64 of everything before it. A file of an earlier layout (`GASFXCK1` to
-//! `GASFXCK4`)
+//! `GASFXCK5`)
 //! is refused as another version's, not skipped as corrupt. The
 //! format is ours because it is only ever read back by the same gasfx build; volumes for
 //! other programs go through the VDB/Mitsuba writers.
@@ -24,11 +25,18 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-const MAGIC: &[u8; 8] = b"GASFXCK5";
+const MAGIC: &[u8; 8] = b"GASFXCK6";
 /// The layouts before the channel list and the particles' `ambient` (1), and before
 /// the fire channels and the particles' fuel and flame (2), before the window (3), and
-/// before the particles carried only the channels of their simulation, soot among them (4).
-const OLD_MAGICS: [&[u8; 8]; 4] = [b"GASFXCK1", b"GASFXCK2", b"GASFXCK3", b"GASFXCK4"];
+/// before the particles carried only the channels of their simulation, soot among them (4),
+/// and before a sparse window's far air (5).
+const OLD_MAGICS: [&[u8; 8]; 5] = [
+    b"GASFXCK1",
+    b"GASFXCK2",
+    b"GASFXCK3",
+    b"GASFXCK4",
+    b"GASFXCK5",
+];
 
 #[derive(Debug, Error)]
 pub enum CheckpointError {
@@ -57,6 +65,8 @@ struct Header {
     /// The part of the box the state covers (a sparse simulation's window; the whole
     /// box otherwise).
     window: Window,
+    /// Whether the far air's coarse velocity (`grid::FarField`) follows the channels.
+    far: bool,
 }
 
 /// Identifies the simulation a checkpoint belongs to: every solver parameter, the
@@ -113,6 +123,7 @@ pub fn bytes(sim: &Simulation) -> std::io::Result<Vec<u8>> {
         particle_channels: ps.carried.iter().map(|(c, _)| c.name.to_string()).collect(),
         rngs: sim.emitters.iter().map(|e| e.rng.clone()).collect(),
         window: *sim.window(),
+        far: sim.far_velocity().is_some(),
     };
     let head = serde_json::to_vec(&header).map_err(std::io::Error::other)?;
     let mut buf = Vec::with_capacity(
@@ -130,6 +141,9 @@ pub fn bytes(sim: &Simulation) -> std::io::Result<Vec<u8>> {
         push_f32(&mut buf, f);
     }
     for (_, f) in g.scalars.iter() {
+        push_f32(&mut buf, f);
+    }
+    for f in sim.far_velocity().into_iter().flatten() {
         push_f32(&mut buf, f);
     }
     push_vec3(&mut buf, &ps.x);
@@ -244,6 +258,11 @@ pub fn restore_bytes(
     for (_, f) in scalars.iter_mut() {
         *f = take(nc)?;
     }
+    let far = match (header.far, sim.far_lengths(&window)) {
+        (true, Some(n)) => Some([take(n[0])?, take(n[1])?, take(n[2])?]),
+        (false, None) => None,
+        _ => return Err(bad("the far air does not match the window")),
+    };
     let to_vec3 = |v: Vec<f32>| {
         v.chunks_exact(3)
             .map(|c| Vec3::new(c[0], c[1], c[2]))
@@ -266,7 +285,10 @@ pub fn restore_bytes(
     // written (non-finite values, particles outside the domain or with an impossible
     // radius) is refused too, so a forged or miscomputed file cannot crash a resume.
     let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
-    if !fields.iter().all(|f| finite(f)) || !scalars.iter().all(|(_, f)| finite(f)) {
+    if !fields.iter().all(|f| finite(f))
+        || !scalars.iter().all(|(_, f)| finite(f))
+        || !far.iter().flatten().all(|f| finite(f))
+    {
         return Err(bad("non-finite grid values"));
     }
     let gp = &sim.setup.grid;
@@ -283,6 +305,7 @@ pub fn restore_bytes(
     }
     let [u, vv, w, pressure] = fields;
     sim.restore_window(window, header.frame);
+    sim.set_far_velocity(far);
     let g = &mut sim.grid;
     (g.u, g.v, g.w, g.pressure, g.scalars) = (u, vv, w, pressure, scalars);
     g.effective_pressure.iter_mut().for_each(|x| *x = 0.0);

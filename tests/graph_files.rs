@@ -305,3 +305,27 @@ fn a_camera_node_sets_the_render_and_its_keys_move_it() {
         "an image wired into render.camera"
     );
 }
+
+/// A version-6 sparse file (before the window's far field) keeps its window open onto
+/// still air; the shipped version-7 file has the far field on, and a version-6 dense
+/// file takes the default (it has no window for it to change).
+#[test]
+fn version_6_sparse_files_keep_their_still_air() {
+    let src = std::fs::read_to_string(common::repo_path("graphs/jet_sparse.ron")).unwrap();
+    let old = src
+        .replace(&format!("version: {}", graph::FORMAT_VERSION), "version: 6")
+        .replace("                \"sparse_far_field\": true,\n", "");
+    assert_ne!(old, src);
+    let far = |g: &graph::Graph| {
+        let n = g.nodes.iter().find(|n| n.kind == "grid").unwrap();
+        n.bool("sparse_far_field")
+    };
+    let g = graph::load_str(&old, "jet_sparse_v6.ron").unwrap_or_else(|e| panic!("{e}"));
+    assert!(!far(&g));
+    assert!(far(&graph::load_str(&src, "jet_sparse.ron").unwrap()));
+    let dense = std::fs::read_to_string(common::repo_path("graphs/jet.ron"))
+        .unwrap()
+        .replace(&format!("version: {}", graph::FORMAT_VERSION), "version: 6")
+        .replace("                \"sparse_far_field\": true,\n", "");
+    assert!(far(&graph::load_str(&dense, "jet_v6.ron").unwrap()));
+}

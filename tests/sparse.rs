@@ -138,18 +138,62 @@ fn on_box(exec: &Executor) -> Vec<f32> {
     out
 }
 
-/// The shipped graph `name` with the grid's `sparse` and `sparse_padding` set.
+/// The shipped graph `name` with the grid's `sparse` and `sparse_padding` set (and its
+/// far field, `sparse_far_field`, as shipped: on).
 fn scene(name: &str, sparse: bool, padding: i64, scale: f32) -> Executor {
+    scene_far(name, sparse, padding, scale, true)
+}
+
+/// `scene` with the sparse window's far field on or off.
+fn scene_far(name: &str, sparse: bool, padding: i64, scale: f32, far: bool) -> Executor {
     let mut g = doc::load_file(&common::graph_path(name)).unwrap();
     let grid = g.nodes.iter_mut().find(|n| n.kind == "grid").unwrap();
     for (param, v) in grid.params.iter_mut() {
         match param.as_str() {
             "sparse" => *v = doc::ParamValue::Bool(sparse),
             "sparse_padding" => *v = doc::ParamValue::Int(padding),
+            "sparse_far_field" => *v = doc::ParamValue::Bool(far),
             _ => {}
         }
     }
     Executor::new(compile::compile(&g, name, scale).unwrap())
+}
+
+/// The air outside a sparse window keeps its motion on the far field's coarse grid
+/// (`grid::FarField`), and its momentum counts: at a quarter scale the smokestack's wind
+/// drags the whole box's air, the Missile's exhaust pushes the air around it. Measured
+/// (the largest relative difference from the dense run over the frames, from frame 5):
+/// the smokestack's downwind momentum (20 frames) 2.3 % with the far field, 39 % without
+/// it (the still air beyond the window never feels the wind); the Missile's momentum
+/// along its flight (24 frames) 0.6 % with it, 4.6 % without. Tolerances: 5 % and 2 %;
+/// without the far field both fail them.
+#[test]
+fn the_air_outside_a_sparse_window_keeps_its_momentum() {
+    let rel = |x: f64, y: f64| (x - y).abs() / x.abs().max(1e-30);
+    for (name, frames, axis, tolerance) in [("smokestack", 20, 0, 0.05), ("missile", 24, 1, 0.02)] {
+        let worst = |far: bool| {
+            let (mut dense, mut sparse) = (
+                scene_far(name, false, 8, 0.25, far),
+                scene_far(name, true, 8, 0.25, far),
+            );
+            let mut worst = 0.0f64;
+            for _ in 0..frames {
+                let (a, b) = (dense.step().unwrap(), sparse.step().unwrap());
+                assert!(b.cells < a.cells, "{name}: the window is the box");
+                if a.frame >= 5 {
+                    worst = worst.max(rel(a.momentum[axis], b.momentum[axis]));
+                }
+            }
+            worst
+        };
+        let (on, off) = (worst(true), worst(false));
+        eprintln!("{name}: momentum {on:e} with the far field, {off:e} without");
+        assert!(
+            on < tolerance,
+            "{name}: momentum {on:e} from the dense run's"
+        );
+        assert!(off > tolerance, "{name}: {off:e} without the far field");
+    }
 }
 
 fn jet(sparse: bool, scale: f32) -> Executor {
@@ -187,20 +231,18 @@ fn a_window_as_large_as_the_box_gives_the_dense_bits() {
 }
 
 /// The Jet on a sparse grid against the dense one, at its full 128³ for 30 frames.
-/// Measured (session 15, largest over the frames): smoke total 6.9e-3 apart, upward
-/// momentum 19.6 % (the dense box's still air takes part in the projection and carries
-/// some of the jet's push back down; the window's open sides, 8–16 cells beyond the gas,
-/// are at ambient pressure instead), and at frame 30 the density's L1 difference is
-/// 18.3 % of its norm (the plume's eddies drift apart; 7.7 % in session 9, before the
-/// converter held its threshold against the speed through the gas, which hands more of
-/// the column to the grid) and the graph's 480×270 pictures are 56.0 dB PSNR apart.
-/// Tolerances: about twice those (for the L1 difference 0.3; the PSNR above 40 dB).
+/// Measured (session 21, largest over the frames): smoke total 3.3e-3 apart, upward
+/// momentum 1.1 %, and at frame 30 the density's L1 difference is 9.9 % of its norm (the
+/// plume's eddies drift apart) and the graph's 480×270 pictures are 65.2 dB PSNR apart.
+/// Before the window's far field (session 15: its open sides at ambient pressure, the
+/// still air beyond taking no part in the projection) they were 6.9e-3, 19.6 %, 18.3 %
+/// and 56.0 dB. Tolerances: about twice those measured (the PSNR above 55 dB).
 #[test]
 fn the_sparse_jet_matches_the_dense_one() {
-    const SMOKE: f64 = 1.2e-2;
-    const MOMENTUM: f64 = 0.4;
-    const DENSITY: f64 = 0.3;
-    const PSNR_DB: f64 = 40.0;
+    const SMOKE: f64 = 7e-3;
+    const MOMENTUM: f64 = 0.025;
+    const DENSITY: f64 = 0.2;
+    const PSNR_DB: f64 = 55.0;
     let (mut dense, mut sparse) = (jet(false, 1.0), jet(true, 1.0));
     let rel = |x: f64, y: f64| (x - y).abs() / x.abs().max(1e-30);
     let (mut smoke, mut momentum) = (0.0f64, 0.0f64);
@@ -239,22 +281,20 @@ fn the_sparse_jet_matches_the_dense_one() {
 
 /// The shipped plume, explosion and missile scenes against their dense runs at half
 /// scale (64³-odd boxes), 24 frames: the largest relative difference of the smoke total
-/// over the frames, and fewer cells simulated over the run. Measured (session 10, the
-/// CLI with `--set grid.sparse=true`): smokestack 0.38 %, explosion 0.65 % (its window
-/// grows to the whole box), missile 6.2 % (the window's open sides, a tile beyond the
-/// exhaust, change the flow it meets: docs/sparse.md). Tolerances about twice those.
-/// The explosion's rose to 1.49 % (session 14) when the fuel its particles burn began to
-/// make smoke on the grid (as grid burning does), in the first frames, while its window
-/// is still growing around the fireball: the far field of issue 29 is what closes it.
-/// The Rockets are left out: a 20 % change of the pressure tolerance alone moves their
-/// smoke total by 10–42 % (BENCHMARKS.md, session 9).
+/// over the frames, and fewer cells simulated over the run. Measured (session 21, with the
+/// window's far field): smokestack 0.61 %, explosion 0.28 %, missile 1.02 %. Before it
+/// (sessions 10–14, the window's open sides at ambient pressure): 0.38 %, 1.49 % (the
+/// fuel its particles burn makes smoke while its window is still growing) and 6.2 % (the
+/// open sides, a tile beyond the exhaust, changed the flow it meets: docs/sparse.md).
+/// Tolerances about twice those. The Rockets are left out: a 20 % change of the pressure
+/// tolerance alone moves their smoke total by 10–42 % (BENCHMARKS.md, session 9).
 #[test]
 fn the_shipped_scenes_match_their_dense_runs() {
     let rel = |x: f64, y: f64| (x - y).abs() / x.abs().max(1e-30);
     for (name, tolerance) in [
-        ("smokestack", 0.008),
-        ("explosion", 0.03),
-        ("missile", 0.12),
+        ("smokestack", 0.012),
+        ("explosion", 0.006),
+        ("missile", 0.02),
     ] {
         let (mut dense, mut sparse) = (scene(name, false, 8, 0.5), scene(name, true, 8, 0.5));
         let (mut worst, mut cells_dense, mut cells_sparse) = (0.0f64, 0, 0);

@@ -6,7 +6,7 @@ use super::spec::{ParamValue, find_spec};
 use super::values::integer;
 
 /// The newest file format this program reads and writes.
-pub const FORMAT_VERSION: u32 = 6;
+pub const FORMAT_VERSION: u32 = 7;
 
 /// Parameters version 3 added (fire, EXR and sparse VDB): a file of an older version
 /// gets each one's default, which is what the older program did (no fuel, no flame
@@ -57,6 +57,10 @@ pub(super) const ADDED_IN_5: &[(&str, &str)] = &[
 /// gasfx's own units, which older files had.
 pub(super) const ADDED_IN_6: &[(&str, &str)] = &[("render", "light_units")];
 
+/// Parameters version 7 added (the sparse window's far field): `migrate` sets it off
+/// for older files' sparse grids, whose windows opened onto still air.
+pub(super) const ADDED_IN_7: &[(&str, &str)] = &[("grid", "sparse_far_field")];
+
 /// A parameter value as it stands in a file.
 pub(super) fn to_ron(v: &ParamValue) -> ron::Value {
     let num = |x: f64| ron::Value::Number(x.into());
@@ -98,6 +102,7 @@ pub(super) fn migrate(fg: &mut FileGraph) {
             (4, ADDED_IN_4),
             (5, ADDED_IN_5),
             (6, ADDED_IN_6),
+            (7, ADDED_IN_7),
         ]
         .into_iter()
         .filter(|(v, _)| fg.version < *v)
@@ -107,6 +112,16 @@ pub(super) fn migrate(fg: &mut FileGraph) {
                 n.params
                     .entry(name.to_string())
                     .or_insert_with(|| to_ron(&p.default));
+            }
+        }
+    }
+    if fg.version < 7 {
+        // older files' sparse windows opened onto still air (a dense grid has no window:
+        // it takes the default, which changes nothing for it)
+        for n in fg.nodes.iter_mut().filter(|n| n.kind == "grid") {
+            if n.params.get("sparse") == Some(&ron::Value::Bool(true)) {
+                n.params
+                    .insert("sparse_far_field".into(), ron::Value::Bool(false));
             }
         }
     }

@@ -151,7 +151,8 @@ impl Simulation {
             (Some(_), None) => vec![0; wp.dims.len()],
             _ => Vec::new(),
         };
-        let solver = GridSolver::new(wp, &grid);
+        let mut solver = GridSolver::new(wp, &grid);
+        solver.far = far_field(&setup.grid, &window);
         let emitters = setup.emitters.iter().cloned().map(Emitter::new).collect();
         let mut sim = Self {
             grid,
@@ -325,12 +326,20 @@ impl Simulation {
             offset: [0; 3],
             dims: Dims::new(b.nx.min(TILE), b.ny.min(TILE), b.nz.min(TILE)),
         };
+        let far = self.solver.far.take();
         self.solver = GridSolver::new(tile.params(&base), &GridState::new(tile.dims));
         // the output too (the last frame's, or this frame's zeroed splat: a window is
         // fitted at the start of a cycle, before the last cycle splats the particles)
         self.merged = Merged::default();
         let old = std::mem::replace(&mut self.grid, GridState::new(Dims::new(0, 0, 0)));
         self.grid = window::resize(old, &self.window, &to);
+        if let Some(f) = &far {
+            f.fill_new(
+                &mut self.grid,
+                (self.window.offset, self.window.dims),
+                (to.offset, to.dims),
+            );
+        }
         match &self.setup.obstacles {
             Some(shape) if self.mover.is_some() => {
                 // the still part; the moving one is placed where it is now below
@@ -344,6 +353,10 @@ impl Simulation {
             None => {}
         }
         self.solver = GridSolver::new(wp.clone(), &self.grid);
+        self.solver.far = match far {
+            Some(f) => f.retarget(&base, to.offset, to.dims),
+            None => far_field(&base, &to),
+        };
         self.window = to;
         self.reset_output();
         if self.mover.is_some() {
@@ -406,6 +419,26 @@ impl Simulation {
 
     /// Puts the simulation on window `w` for a state saved at the end of frame `frame`
     /// (a restore; nothing where it is there already).
+    /// The far air's coarse velocity (`grid::FarField`), where the window has one.
+    pub fn far_velocity(&self) -> Option<[&[f32]; 3]> {
+        self.solver.far.as_ref().map(|f| f.velocity())
+    }
+
+    /// The lengths of the far air's velocity arrays around window `w`, where it would
+    /// have one (a checkpoint's are checked against them).
+    pub fn far_lengths(&self, w: &Window) -> Option<[usize; 3]> {
+        let g = &self.setup.grid;
+        g.sparse.filter(|s| s.far_field)?;
+        super::grid::FarField::lengths(g, w.offset, w.dims)
+    }
+
+    /// Sets the far air's velocity (a checkpoint's, of the lengths `far_lengths` gives).
+    pub fn set_far_velocity(&mut self, v: Option<[Vec<f32>; 3]>) {
+        if let (Some(f), Some(v)) = (&mut self.solver.far, v) {
+            f.set_velocity(v);
+        }
+    }
+
     pub fn restore_window(&mut self, w: Window, frame: i64) {
         if w != self.window {
             self.set_window(w, self.steps_by(frame));
@@ -553,7 +586,8 @@ impl Simulation {
         rep.kinetic_energy = self.grid.kinetic_energy(mg) + self.particles.kinetic_energy(mass);
         let pg = self.grid.momentum(mg);
         let pp = self.particles.momentum(mass);
-        rep.momentum = [pg[0] + pp[0], pg[1] + pp[1], pg[2] + pp[2]];
+        let far = self.solver.far.as_ref().map_or([0.0; 3], |f| f.outside);
+        rep.momentum = [0, 1, 2].map(|a| pg[a] + pp[a] + far[a] * mg);
         rep.particles = self.particles.len();
         rep.cells = self.grid.dims.len();
         rep.grid_bytes = self.grid_bytes();
@@ -609,6 +643,9 @@ impl Simulation {
         if !self.setup.forces.is_empty() {
             for f in &self.setup.forces {
                 f.apply(&mut self.grid, gp, t0);
+                if let (super::forces::Force::Wind(w), Some(far)) = (f, &mut self.solver.far) {
+                    far.wind(w, gp.dt, t0);
+                }
             }
             // the particles' drag and conversion read these faces before the grid step
             self.grid.zero_solid_faces(gp);
@@ -1012,4 +1049,12 @@ mod tests {
             assert_eq!(sim.particles.len(), 1 - converted);
         }
     }
+}
+
+/// The far field of a sparse simulation's window (`grid::FarField`), where it is on and
+/// the window leaves some of the box out.
+fn far_field(box_: &GridParams, w: &Window) -> Option<super::grid::FarField> {
+    let on = box_.sparse.is_some_and(|s| s.far_field);
+    on.then(|| super::grid::FarField::new(box_, w.offset, w.dims))
+        .flatten()
 }

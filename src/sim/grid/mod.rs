@@ -11,6 +11,7 @@
 
 mod budget;
 mod faces;
+mod far;
 mod merged;
 mod params;
 mod solids;
@@ -27,6 +28,7 @@ use faces::*;
 use solver::{face_room, fit};
 use transport::*;
 
+pub use far::FarField;
 pub use merged::Merged;
 pub use params::{Boundary, Combustion, GridParams, Sparse};
 pub use solids::SolidMove;

@@ -187,6 +187,10 @@ pub struct Sparse {
     /// keeps the window's open sides farther from the gas, closer to what a dense box
     /// gives, for more cells.
     pub padding: usize,
+    /// Whether the air outside the window takes part on a coarse grid over the whole box
+    /// (`grid::FarField`: it keeps its motion, feels the walls and the wind); without it
+    /// the window's sides inside the box open onto still air at ambient pressure.
+    pub far_field: bool,
 }
 
 impl Sparse {
@@ -201,6 +205,7 @@ impl Default for Sparse {
         Self {
             tolerance: Self::DEFAULT_TOLERANCE as f32,
             padding: crate::sim::window::PADDING,
+            far_field: true,
         }
     }
 }

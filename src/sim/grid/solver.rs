@@ -87,6 +87,9 @@ pub struct GridSolver {
     /// `built_for` and the closed sides `blocked_closed` (None: not yet found).
     pub(super) blocked: [Vec<(u32, u32)>; 3],
     pub(super) blocked_closed: Option<[bool; 6]>,
+    /// A sparse window's far field (`far.rs`): the ghost pressures of its sides inside
+    /// the box; None for the whole box, or where it is off (`Sparse::far_field`).
+    pub far: Option<FarField>,
 }
 
 impl GridSolver {
@@ -113,6 +116,7 @@ impl GridSolver {
             }),
             blocked: Default::default(),
             blocked_closed: None,
+            far: None,
             params,
         }
     }
@@ -131,6 +135,7 @@ impl GridSolver {
                 * face_room(self.params.dims)
                 * 4
             + self.blocked.iter().map(|b| b.len() * 8).sum::<usize>()
+            + self.far.as_ref().map_or(0, FarField::bytes)
     }
 
     /// Rebuilds the solver for a changed solid mask, and the blocked-face runs for
@@ -248,10 +253,17 @@ impl GridSolver {
     pub(super) fn project_built(&mut self, s: &mut GridState) -> (SolveStats, f64) {
         self.projection_rhs(s);
         let [rhs, ..] = &mut self.cell_tmp;
+        if let Some(far) = &mut self.far {
+            let p = &self.params;
+            far.apply(rhs, s, &self.fluid, (p.dx, p.dt), p.pressure);
+        }
         let stats = self
             .poisson
             .solve(rhs, &mut s.pressure, self.params.pressure);
         self.subtract_gradient(s);
+        if let Some(far) = &mut self.far {
+            far.after(s);
+        }
         (stats, self.max_divergence(s))
     }
 
@@ -325,6 +337,7 @@ impl GridSolver {
         let total = &*total;
         let scale = dt / dx;
         let open = p.open_sides();
+        let far = self.far.as_ref();
         for axis in 0..3 {
             for_each_face_row(
                 d,
@@ -348,11 +361,14 @@ impl GridSolver {
                     }
                 },
                 |o, c, upper| {
-                    if open[2 * axis + usize::from(upper)] && fluid[c] != 0 {
+                    let side = 2 * axis + usize::from(upper);
+                    if open[side] && fluid[c] != 0 {
+                        // the pressure beyond: ambient (0), or the far field's
+                        let beyond = far.map_or(0.0, |f| f.ghost(side, c));
                         if upper {
-                            *o += scale * total[c];
+                            *o += scale * (total[c] - beyond);
                         } else {
-                            *o -= scale * total[c];
+                            *o -= scale * (total[c] - beyond);
                         }
                     }
                 },
