@@ -56,6 +56,8 @@ pub struct FarField {
     box_open: [bool; 6],
     /// Momentum of the air outside the window per unit cell mass, after the last step.
     pub outside: [f64; 3],
+    /// Seconds the last projection spent on it (its share of the `projection` stage).
+    pub seconds: f64,
 }
 
 impl FarField {
@@ -82,6 +84,7 @@ impl FarField {
             bases: vec![0; (0..3).map(|a| coarse.face(a).len()).max().unwrap_or(0)],
             box_open: box_.open_sides(),
             outside: [0.0; 3],
+            seconds: 0.0,
         })
     }
 

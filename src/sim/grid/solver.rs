@@ -233,7 +233,12 @@ impl GridSolver {
         for (a, name) in ["u", "v", "w"].iter().enumerate() {
             check_finite("projection", name, s.face_array(a))?;
         }
-        stage("projection", t);
+        // a sparse window's far field on a line of its own, out of the projection's time
+        let far = self.far.as_ref().map_or(0.0, |f| f.seconds);
+        rep.stages.push("projection", t.elapsed().as_secs_f64() - far);
+        if far > 0.0 {
+            rep.stages.push("far_field", far);
+        }
         rep.pressure = solve;
         rep.max_divergence = maxdiv;
         s.effective_pressure.par_iter_mut().for_each(|p| *p = 0.0);
@@ -254,15 +259,18 @@ impl GridSolver {
         self.projection_rhs(s);
         let [rhs, ..] = &mut self.cell_tmp;
         if let Some(far) = &mut self.far {
-            let p = &self.params;
+            let (p, t) = (&self.params, Instant::now());
             far.apply(rhs, s, &self.fluid, (p.dx, p.dt), p.pressure);
+            far.seconds = t.elapsed().as_secs_f64();
         }
         let stats = self
             .poisson
             .solve(rhs, &mut s.pressure, self.params.pressure);
         self.subtract_gradient(s);
         if let Some(far) = &mut self.far {
+            let t = Instant::now();
             far.after(s);
+            far.seconds += t.elapsed().as_secs_f64();
         }
         (stats, self.max_divergence(s))
     }
