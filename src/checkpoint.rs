@@ -22,6 +22,7 @@ use crate::sim::{Simulation, SimulationSetup};
 use glam::Vec3;
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -84,21 +85,48 @@ pub fn path_for(out: &Path, frame: i64) -> PathBuf {
     cache_dir(out).join(format!("state.{frame:04}.gfxc"))
 }
 
-fn push_f32(buf: &mut Vec<u8>, v: &[f32]) {
-    for x in v {
-        buf.extend_from_slice(&x.to_le_bytes());
+/// A writer that hashes (xxh3-64) what passes through it: the checksum of a file written
+/// as it is made, the same as `xxh3_64` of the whole.
+struct Hashing<W> {
+    inner: W,
+    hash: xxhash_rust::xxh3::Xxh3,
+}
+
+impl<W: std::io::Write> std::io::Write for Hashing<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.hash.update(&buf[..n]);
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
     }
 }
 
-fn push_vec3(buf: &mut Vec<u8>, v: &[Vec3]) {
-    for p in v {
-        push_f32(buf, &p.to_array());
+/// The values' little-endian bytes (on a little-endian machine the values themselves,
+/// without a copy).
+fn put_f32(w: &mut impl std::io::Write, v: &[f32]) -> std::io::Result<()> {
+    if cfg!(target_endian = "little") {
+        w.write_all(bytemuck::cast_slice(v))
+    } else {
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        w.write_all(&bytes)
     }
 }
 
-/// Writes the state after the current frame; returns the file written.
+fn put_vec3(w: &mut impl std::io::Write, v: &[Vec3]) -> std::io::Result<()> {
+    // (glam's Vec3 is three packed f32)
+    let flat: &[f32] = bytemuck::cast_slice(v);
+    put_f32(w, flat)
+}
+
+/// Writes the state after the current frame; returns the file written. The file is made
+/// as it is written, with no copy of the state in memory (a 256³ window's is 125 MB).
 pub fn write(out: &Path, sim: &Simulation) -> std::io::Result<PathBuf> {
-    write_bytes(out, sim.frame, &bytes(sim)?)
+    std::fs::create_dir_all(cache_dir(out))?;
+    let path = path_for(out, sim.frame);
+    crate::export::atomic_write_with(&path, |w| emit(sim, w))?;
+    Ok(path)
 }
 
 /// Writes the checkpoint `buf` (from [`bytes`]) of `frame` atomically.
@@ -111,9 +139,15 @@ pub fn write_bytes(out: &Path, frame: i64, buf: &[u8]) -> std::io::Result<PathBu
 
 /// The checkpoint of `sim`'s current frame, in memory.
 pub fn bytes(sim: &Simulation) -> std::io::Result<Vec<u8>> {
-    let g = &sim.grid;
-    let ps = &sim.particles;
-    let header = Header {
+    let mut buf = Vec::with_capacity(size(sim));
+    emit(sim, &mut buf)?;
+    Ok(buf)
+}
+
+/// The header of `sim`'s checkpoint.
+fn header(sim: &Simulation) -> Header {
+    let (g, ps) = (&sim.grid, &sim.particles);
+    Header {
         program: env!("CARGO_PKG_VERSION").into(),
         setup_hash: setup_hash(sim.identity()),
         frame: sim.frame,
@@ -124,36 +158,51 @@ pub fn bytes(sim: &Simulation) -> std::io::Result<Vec<u8>> {
         rngs: sim.emitters.iter().map(|e| e.rng.clone()).collect(),
         window: *sim.window(),
         far: sim.far_velocity().is_some(),
+    }
+}
+
+/// Bytes of `sim`'s checkpoint, about (its header's length aside, within a few hundred).
+pub fn size(sim: &Simulation) -> usize {
+    let (g, ps) = (&sim.grid, &sim.particles);
+    let far: usize = sim
+        .far_velocity()
+        .map_or(0, |f| f.iter().map(|v| v.len()).sum());
+    1024 + 4
+        * (g.u.len()
+            + g.v.len()
+            + g.w.len()
+            + (1 + g.scalars.count()) * g.dims.len()
+            + far
+            + (2 * 3 + ps.scalars().len()) * ps.len())
+}
+
+/// `sim`'s checkpoint into `w`, in the layout of the module's doc, the checksum last.
+fn emit(sim: &Simulation, w: &mut dyn std::io::Write) -> std::io::Result<()> {
+    let (g, ps) = (&sim.grid, &sim.particles);
+    let head = serde_json::to_vec(&header(sim)).map_err(std::io::Error::other)?;
+    let mut w = Hashing {
+        inner: w,
+        hash: xxhash_rust::xxh3::Xxh3::new(),
     };
-    let head = serde_json::to_vec(&header).map_err(std::io::Error::other)?;
-    let mut buf = Vec::with_capacity(
-        16 + head.len()
-            + 4 * (g.u.len()
-                + g.v.len()
-                + g.w.len()
-                + (1 + g.scalars.count()) * g.dims.len()
-                + (2 * 3 + ps.scalars().len()) * ps.len()),
-    );
-    buf.extend_from_slice(MAGIC);
-    buf.extend_from_slice(&(head.len() as u32).to_le_bytes());
-    buf.extend_from_slice(&head);
+    w.write_all(MAGIC)?;
+    w.write_all(&(head.len() as u32).to_le_bytes())?;
+    w.write_all(&head)?;
     for f in [&g.u, &g.v, &g.w, &g.pressure] {
-        push_f32(&mut buf, f);
+        put_f32(&mut w, f)?;
     }
     for (_, f) in g.scalars.iter() {
-        push_f32(&mut buf, f);
+        put_f32(&mut w, f)?;
     }
     for f in sim.far_velocity().into_iter().flatten() {
-        push_f32(&mut buf, f);
+        put_f32(&mut w, f)?;
     }
-    push_vec3(&mut buf, &ps.x);
-    push_vec3(&mut buf, &ps.v);
+    put_vec3(&mut w, &ps.x)?;
+    put_vec3(&mut w, &ps.v)?;
     for f in ps.scalars() {
-        push_f32(&mut buf, f);
+        put_f32(&mut w, f)?;
     }
-    let sum = xxhash_rust::xxh3::xxh3_64(&buf);
-    buf.extend_from_slice(&sum.to_le_bytes());
-    Ok(buf)
+    let sum = w.hash.digest();
+    w.inner.write_all(&sum.to_le_bytes())
 }
 
 /// Reads `path` into `sim` (built from the same setup). Nothing is changed on error.

@@ -27,11 +27,23 @@ fn injected_failure(path: &Path) -> bool {
 
 /// Writes `bytes` to `path` atomically; an error names the file.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    write_atomically(path, bytes)
+    atomic_write_with(path, |w| w.write_all(bytes))
+}
+
+/// `atomic_write` of what `fill` writes (through a buffer), for files made as they are
+/// written rather than from a copy in memory (a large checkpoint).
+pub fn atomic_write_with(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    write_atomically(path, fill)
         .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
 }
 
-fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+fn write_atomically(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> std::io::Result<()> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -40,12 +52,20 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         .prefix(".gasfx-")
         .suffix(".tmp")
         .tempfile_in(dir)?;
-    if injected_failure(path) {
-        tmp.write_all(&bytes[..bytes.len() / 2])?;
-        // the temporary file is removed when `tmp` drops, as after a real failure
-        return Err(std::io::Error::from_raw_os_error(28)); // ENOSPC
+    {
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, tmp.as_file_mut());
+        if injected_failure(path) {
+            // a disk that fills up part-way: some of the file, then the error (the
+            // temporary file is removed when `tmp` drops, as after a real failure)
+            let mut half = Vec::new();
+            fill(&mut half)?;
+            w.write_all(&half[..half.len() / 2])?;
+            w.flush()?;
+            return Err(std::io::Error::from_raw_os_error(28)); // ENOSPC
+        }
+        fill(&mut w)?;
+        w.flush()?;
     }
-    tmp.write_all(bytes)?;
     // temporary files are created 0600; outputs are for the farm's other users too
     #[cfg(unix)]
     {

@@ -537,6 +537,11 @@ fn earlier_stats(path: &Path, first: i64, last: i64) -> Vec<String> {
         .collect()
 }
 
+/// Checkpoints above this many bytes are written as they are made, after their frame,
+/// rather than copied for the writer thread: the copy of a 256³ window's state (125 MB)
+/// raised the run's peak memory by its size (BENCHMARKS.md, session 21).
+const STREAM_ABOVE: usize = 64 << 20;
+
 /// A frame's render cache and checkpoint being written on a thread of their own (at most
 /// one frame's at a time), so that the next frame simulates meanwhile: a 128³ state is
 /// 50 MB, written and synced every frame.
@@ -648,8 +653,19 @@ pub fn run_job(
             // made here, written while the next frame is simulated
             let cache =
                 (frame >= job.frames.0).then(|| render_cache::bytes(&exec.schedule, &exec.sim));
-            let state = checkpoint::bytes(&exec.sim).map_err(io(&writer.dir))?;
-            writer.start(&job.out_dir, exec.sim.frame, cache, state, policy);
+            if checkpoint::size(&exec.sim) > STREAM_ABOVE {
+                // a large state is written now, as it is made, not copied for the thread
+                // (the copy would add its size to the run's peak memory)
+                let dir = &writer.dir;
+                if let Some(c) = &cache {
+                    render_cache::write_bytes(&job.out_dir, frame, c).map_err(io(dir))?;
+                }
+                checkpoint::write(&job.out_dir, &exec.sim).map_err(io(dir))?;
+                checkpoint::prune(&job.out_dir, policy).map_err(io(dir))?;
+            } else {
+                let state = checkpoint::bytes(&exec.sim).map_err(io(&writer.dir))?;
+                writer.start(&job.out_dir, exec.sim.frame, cache, state, policy);
+            }
         }
         let flow = progress(Progress {
             frame,

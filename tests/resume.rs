@@ -292,3 +292,33 @@ fn sigterm_stops_at_a_frame_boundary_and_resume_finishes_with_the_same_bits() {
     assert_eq!(hash(&cut), hash(&whole));
     assert_eq!(common::stats_lines(&cut).len(), 40);
 }
+
+/// A checkpoint written as it is made (`checkpoint::write`, what `gasfx run` does for a
+/// state over 64 MB) is the same file, byte for byte, as the one made in memory for the
+/// writer thread (`checkpoint::bytes`), far air included; `checkpoint::size` bounds it.
+#[test]
+fn a_streamed_checkpoint_is_the_one_made_in_memory() {
+    let g = gasfx::graph::load_file(&common::graph_path("jet_sparse")).unwrap();
+    let mut exec =
+        gasfx::runtime::Executor::new(gasfx::compile::compile(&g, "jet_sparse", 0.25).unwrap());
+    for _ in 0..3 {
+        exec.step().unwrap();
+    }
+    assert!(exec.sim.far_velocity().is_some(), "a window with far air");
+    let dir = tempfile::tempdir().unwrap();
+    let path = gasfx::checkpoint::write(dir.path(), &exec.sim).unwrap();
+    let streamed = std::fs::read(&path).unwrap();
+    let made = gasfx::checkpoint::bytes(&exec.sim).unwrap();
+    assert!(
+        streamed == made,
+        "{} against {} bytes",
+        streamed.len(),
+        made.len()
+    );
+    let size = gasfx::checkpoint::size(&exec.sim);
+    assert!(
+        size >= made.len() && size - made.len() < 1024,
+        "{size} for {}",
+        made.len()
+    );
+}

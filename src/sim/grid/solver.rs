@@ -235,7 +235,8 @@ impl GridSolver {
         }
         // a sparse window's far field on a line of its own, out of the projection's time
         let far = self.far.as_ref().map_or(0.0, |f| f.seconds);
-        rep.stages.push("projection", t.elapsed().as_secs_f64() - far);
+        rep.stages
+            .push("projection", t.elapsed().as_secs_f64() - far);
         if far > 0.0 {
             rep.stages.push("far_field", far);
         }
