@@ -165,7 +165,7 @@ fn scene_far(name: &str, sparse: bool, padding: i64, scale: f32, far: bool) -> E
 /// (the largest relative difference from the dense run over the frames, from frame 5):
 /// the smokestack's downwind momentum (20 frames) 2.3 % with the far field, 39 % without
 /// it (the still air beyond the window never feels the wind); the Missile's momentum
-/// along its flight (24 frames) 0.6 % with it, 4.6 % without. Tolerances: 5 % and 2 %;
+/// along its flight (24 frames) 0.4 % with it, 4.6 % without. Tolerances: 5 % and 2 %;
 /// without the far field both fail them.
 #[test]
 fn the_air_outside_a_sparse_window_keeps_its_momentum() {
@@ -282,7 +282,7 @@ fn the_sparse_jet_matches_the_dense_one() {
 /// The shipped plume, explosion and missile scenes against their dense runs at half
 /// scale (64³-odd boxes), 24 frames: the largest relative difference of the smoke total
 /// over the frames, and fewer cells simulated over the run. Measured (session 21, with the
-/// window's far field): smokestack 0.61 %, explosion 0.28 %, missile 1.02 %. Before it
+/// window's far field): smokestack 0.70 %, explosion 0.28 %, missile 1.01 %. Before it
 /// (sessions 10–14, the window's open sides at ambient pressure): 0.38 %, 1.49 % (the
 /// fuel its particles burn makes smoke while its window is still growing) and 6.2 % (the
 /// open sides, a tile beyond the exhaust, changed the flow it meets: docs/sparse.md).

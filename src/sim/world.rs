@@ -152,7 +152,7 @@ impl Simulation {
             _ => Vec::new(),
         };
         let mut solver = GridSolver::new(wp, &grid);
-        solver.far = far_field(&setup.grid, &window);
+        solver.far = far_field(&setup.grid, &window, setup.obstacles.as_ref());
         let emitters = setup.emitters.iter().cloned().map(Emitter::new).collect();
         let mut sim = Self {
             grid,
@@ -355,7 +355,7 @@ impl Simulation {
         self.solver = GridSolver::new(wp.clone(), &self.grid);
         self.solver.far = match far {
             Some(f) => f.retarget(&base, to.offset, to.dims),
-            None => far_field(&base, &to),
+            None => far_field(&base, &to, self.setup.obstacles.as_ref()),
         };
         self.window = to;
         self.reset_output();
@@ -1053,8 +1053,20 @@ mod tests {
 
 /// The far field of a sparse simulation's window (`grid::FarField`), where it is on and
 /// the window leaves some of the box out.
-fn far_field(box_: &GridParams, w: &Window) -> Option<super::grid::FarField> {
+fn far_field(
+    box_: &GridParams,
+    w: &Window,
+    obstacles: Option<&Shape>,
+) -> Option<super::grid::FarField> {
     let on = box_.sparse.is_some_and(|s| s.far_field);
-    on.then(|| super::grid::FarField::new(box_, w.offset, w.dims))
+    // the still obstacles (a moving one is left out of the far air)
+    let still = obstacles.and_then(|o| {
+        if o.moves() {
+            o.split_moving().0
+        } else {
+            Some(o.clone())
+        }
+    });
+    on.then(|| super::grid::FarField::new(box_, w.offset, w.dims, still.as_ref()))
         .flatten()
 }

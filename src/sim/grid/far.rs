@@ -11,8 +11,9 @@
 //! has to make room in the box, and keeps moving, as in a dense run, instead of
 //! vanishing into a reservoir of still air at ambient pressure; cells a growing window
 //! takes in start from the far air's velocity there (`fill_new`), and the far air's
-//! momentum counts in the frame's stats. Left out: solids and turbulence outside the
-//! window, and detail finer than a coarse cell (the window's padding keeps its sides a
+//! momentum counts in the frame's stats; it flows around the box's still obstacles (a
+//! coarse cell whose centre lies in one is solid). Left out: moving solids and
+//! turbulence outside the window, and detail finer than a coarse cell (the window's padding keeps its sides a
 //! tile or more from the gas). Every loop is serial or split into fixed chunks summed in
 //! order: the same bits for any thread count; the coarse pressure is solved from zero
 //! each step and the coarse velocity is part of a checkpoint, so a resumed run is the
@@ -22,6 +23,7 @@ use super::*;
 use crate::sim::advect::{Layout, sample};
 use crate::sim::field::Dims;
 use crate::sim::pressure::{PoissonSolver, SolveParams, SolveStats};
+use crate::sim::shapes::Shape;
 
 /// The coarse grid's longest axis is at most this many cells.
 const MAX_COARSE: usize = 48;
@@ -54,6 +56,9 @@ pub struct FarField {
     bases: Vec<u32>,
     /// Which of the box's sides are open (p = 0) and which closed (no flow).
     box_open: [bool; 6],
+    /// Per axis, the coarse faces that carry no flow: on the box's closed sides and
+    /// against its still obstacles.
+    blocked: [Vec<u32>; 3],
     /// Momentum of the air outside the window per unit cell mass, after the last step.
     pub outside: [f64; 3],
     /// Seconds the last projection spent on it (its share of the `projection` stage).
@@ -63,10 +68,27 @@ pub struct FarField {
 impl FarField {
     /// For a window of `window` cells from cell `offset` of the box of `box_`; None when
     /// the window is the whole box (no side of it lies inside the box).
-    pub fn new(box_: &GridParams, offset: [usize; 3], window: Dims) -> Option<Self> {
+    /// `still`: the box's obstacles that do not move, which the far air flows around (a
+    /// coarse cell whose centre lies in one is solid).
+    pub fn new(
+        box_: &GridParams,
+        offset: [usize; 3],
+        window: Dims,
+        still: Option<&Shape>,
+    ) -> Option<Self> {
         let inner = inner_sides(box_.dims, offset, window)?;
         let (factor, coarse) = coarse_grid(box_.dims);
-        let solver = PoissonSolver::new(coarse, &vec![1; coarse.len()], box_.open_sides());
+        let solid = match still {
+            Some(shape) => {
+                let mut cp = GridParams::new(coarse, box_.dx * factor as f32);
+                cp.origin = box_.origin;
+                solid_mask(&cp, shape)
+            }
+            None => vec![0; coarse.len()],
+        };
+        let fluid: Vec<u8> = solid.iter().map(|&s| u8::from(s == 0)).collect();
+        let solver = PoissonSolver::new(coarse, &fluid, box_.open_sides());
+        let blocked = blocked_faces(coarse, &solid, box_.open_sides());
         let ghosts = ghost_arrays(window, inner);
         Some(Self {
             factor,
@@ -83,6 +105,7 @@ impl FarField {
             tmp: std::array::from_fn(|_| Vec::new()),
             bases: vec![0; (0..3).map(|a| coarse.face(a).len()).max().unwrap_or(0)],
             box_open: box_.open_sides(),
+            blocked,
             outside: [0.0; 3],
             seconds: 0.0,
         })
@@ -209,6 +232,31 @@ impl FarField {
     }
 }
 
+/// Per axis, the faces of a grid of `cd` cells that carry no flow: on its closed sides
+/// (`open` false) and next to a `solid` cell.
+fn blocked_faces(cd: Dims, solid: &[u8], open: [bool; 6]) -> [Vec<u32>; 3] {
+    [0, 1, 2].map(|a| {
+        let fd = cd.face(a);
+        let n = cd.axis_len(a);
+        (0..fd.len())
+            .filter(|&c| {
+                let (i, j, k) = fd.ijk(c);
+                let at = [i, j, k][a];
+                let cell = |m: usize| {
+                    let mut q = [i, j, k];
+                    q[a] = m;
+                    solid[cd.idx(q[0], q[1], q[2])] != 0
+                };
+                (at == 0 && !open[2 * a])
+                    || (at == n && !open[2 * a + 1])
+                    || (at > 0 && cell(at - 1))
+                    || (at < n && cell(at))
+            })
+            .map(|c| c as u32)
+            .collect()
+    })
+}
+
 /// Which of a window's sides (−x, +x, −y, +y, −z, +z) lie inside the box of `bd` cells;
 /// None where none does (the window is the whole box).
 fn inner_sides(bd: Dims, offset: [usize; 3], window: Dims) -> Option<[bool; 6]> {
@@ -319,22 +367,11 @@ impl FarField {
         self.close_walls();
     }
 
-    /// No flow through the box's closed sides.
+    /// No flow through the box's closed sides and its still obstacles.
     fn close_walls(&mut self) {
-        let cd = self.coarse;
-        for a in 0..3 {
-            let fd = cd.face(a);
-            let n = cd.axis_len(a);
-            for (side, at) in [(2 * a, 0), (2 * a + 1, n)] {
-                if self.box_open[side] {
-                    continue;
-                }
-                for c in 0..fd.len() {
-                    let (i, j, k) = fd.ijk(c);
-                    if [i, j, k][a] == at {
-                        self.vel[a][c] = 0.0;
-                    }
-                }
+        for (v, faces) in self.vel.iter_mut().zip(&self.blocked) {
+            for &c in faces {
+                v[c as usize] = 0.0;
             }
         }
     }
@@ -381,6 +418,7 @@ impl FarField {
             outside[a] = out * f as f64;
         }
         self.outside = outside;
+        self.close_walls();
     }
 
     /// The coarse right-hand side: −(Dx/Δt)(outflow − T·Dx) per coarse cell, T the mean
@@ -434,6 +472,7 @@ impl FarField {
                 }
             }
         }
+        self.close_walls();
     }
 
     /// After the window's projection: its velocity onto the coarse faces again.
@@ -504,7 +543,7 @@ mod tests {
     fn blending_a_window_in_takes_the_mean_of_its_faces() {
         let p = closed_box(48);
         let (off, wd) = ([8, 9, 8], Dims::new(16, 16, 16));
-        let mut far = FarField::new(&p, off, wd).unwrap();
+        let mut far = FarField::new(&p, off, wd, None).unwrap();
         assert_eq!((far.factor, far.coarse), (2, Dims::new(24, 24, 24)));
         far.vel[0].iter_mut().for_each(|v| *v = 0.5);
         let mut s = GridState::new(wd);
@@ -527,12 +566,28 @@ mod tests {
         assert!(outside > 0.0 && far.outside[0] > 0.0);
     }
 
-    /// After the far air's projection, a random coarse flow in a closed box has no
-    /// divergence left (to the solve's tolerance) and no flow through the walls.
+    /// After the far air's projection, a random coarse flow in a closed box with a still
+    /// obstacle in it has no divergence left (to the solve's tolerance) and no flow
+    /// through the walls or into the obstacle.
     #[test]
     fn the_far_air_is_projected_and_kept_off_the_walls() {
         let p = closed_box(64);
-        let mut far = FarField::new(&p, [16, 0, 16], Dims::new(16, 64, 16)).unwrap();
+        // a cube of 16 box cells (8 coarse ones a side) beside the window
+        let cube = Shape::Box {
+            center: glam::Vec3::splat(0.16),
+            half: glam::Vec3::splat(0.08),
+            rotation_deg: glam::Vec3::ZERO,
+        };
+        let mut far = FarField::new(&p, [32, 0, 32], Dims::new(16, 64, 16), Some(&cube)).unwrap();
+        let into_cube = far.blocked.iter().map(Vec::len).sum::<usize>()
+            - FarField::new(&p, [32, 0, 32], Dims::new(16, 64, 16), None)
+                .unwrap()
+                .blocked
+                .iter()
+                .map(Vec::len)
+                .sum::<usize>();
+        // 8³ coarse cells: 3 axes × 8² rows × 9 faces
+        assert_eq!(into_cube, 3 * 64 * 9);
         let mut h = 0x9E37_79B9u32;
         for a in 0..3 {
             for v in far.vel[a].iter_mut() {
@@ -566,6 +621,9 @@ mod tests {
         far.subtract_gradient(0.01 / p.dx);
         let after = div(&far);
         assert!(before > 0.5 && after < 1e-3 * before, "{before} → {after}");
+        for (v, faces) in far.vel.iter().zip(&far.blocked) {
+            assert!(faces.iter().all(|&c| v[c as usize] == 0.0));
+        }
         let cd = far.coarse;
         for a in 0..3 {
             let fd = cd.face(a);
