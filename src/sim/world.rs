@@ -1003,6 +1003,26 @@ impl Simulation {
     }
 }
 
+/// The far field of a sparse simulation's window (`grid::FarField`), where it is on and
+/// the window leaves some of the box out.
+fn far_field(
+    box_: &GridParams,
+    w: &Window,
+    obstacles: Option<&Shape>,
+) -> Option<super::grid::FarField> {
+    let on = box_.sparse.is_some_and(|s| s.far_field);
+    // the still obstacles (a moving one is left out of the far air)
+    let still = obstacles.and_then(|o| {
+        if o.moves() {
+            o.split_moving().0
+        } else {
+            Some(o.clone())
+        }
+    });
+    on.then(|| super::grid::FarField::new(box_, w.offset, w.dims, still.as_ref()))
+        .flatten()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1049,24 +1069,4 @@ mod tests {
             assert_eq!(sim.particles.len(), 1 - converted);
         }
     }
-}
-
-/// The far field of a sparse simulation's window (`grid::FarField`), where it is on and
-/// the window leaves some of the box out.
-fn far_field(
-    box_: &GridParams,
-    w: &Window,
-    obstacles: Option<&Shape>,
-) -> Option<super::grid::FarField> {
-    let on = box_.sparse.is_some_and(|s| s.far_field);
-    // the still obstacles (a moving one is left out of the far air)
-    let still = obstacles.and_then(|o| {
-        if o.moves() {
-            o.split_moving().0
-        } else {
-            Some(o.clone())
-        }
-    });
-    on.then(|| super::grid::FarField::new(box_, w.offset, w.dims, still.as_ref()))
-        .flatten()
 }

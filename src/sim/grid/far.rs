@@ -436,12 +436,12 @@ impl FarField {
         let (big, k) = (f as f32 * dx, f as f32 * dx / dt);
         let (u, v, ww) = (&self.vel[0], &self.vel[1], &self.vel[2]);
         let (fu, fv, fw) = (cd.face(0), cd.face(1), cd.face(2));
-        for c in 0..cd.len() {
+        for (c, (r, t)) in self.rhs.iter_mut().zip(&target).enumerate() {
             let (i, j, kk) = cd.ijk(c);
             let flux = (u[fu.idx(i + 1, j, kk)] - u[fu.idx(i, j, kk)])
                 + (v[fv.idx(i, j + 1, kk)] - v[fv.idx(i, j, kk)])
                 + (ww[fw.idx(i, j, kk + 1)] - ww[fw.idx(i, j, kk)]);
-            self.rhs[c] = -k * (flux - target[c] / f3 * big);
+            *r = -k * (flux - t / f3 * big);
         }
     }
 
