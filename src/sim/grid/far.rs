@@ -24,6 +24,7 @@ use crate::sim::advect::{Layout, sample};
 use crate::sim::field::Dims;
 use crate::sim::pressure::{PoissonSolver, SolveParams, SolveStats};
 use crate::sim::shapes::Shape;
+use rayon::prelude::*;
 
 /// The coarse grid's longest axis is at most this many cells.
 const MAX_COARSE: usize = 48;
@@ -507,22 +508,33 @@ impl FarField {
             let l = Layout::face(self.coarse, a);
             let fd = to.1.face(a);
             let u = &self.vel[a];
-            let faces = s.face_array_mut(a);
-            for (c, o) in faces.iter_mut().enumerate() {
-                let (i, j, k) = fd.ijk(c);
-                let b = [to.0[0] + i, to.0[1] + j, to.0[2] + k];
-                let held = (0..3).all(|x| {
-                    let hi = from.0[x] + from.1.axis_len(x) + usize::from(x == a);
-                    b[x] >= from.0[x] && b[x] < hi
+            // the old window's faces, in box indices: [lo, hi) per axis
+            let (lo, hi): ([usize; 3], [usize; 3]) = (
+                from.0,
+                std::array::from_fn(|x| from.0[x] + from.1.axis_len(x) + usize::from(x == a)),
+            );
+            // slab by slab in parallel: each face's value is its own
+            s.face_array_mut(a)
+                .par_chunks_mut(fd.slab())
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    let bk = to.0[2] + k;
+                    let slab_held = bk >= lo[2] && bk < hi[2];
+                    for j in 0..fd.ny {
+                        let bj = to.0[1] + j;
+                        let row_held = slab_held && bj >= lo[1] && bj < hi[1];
+                        for (i, o) in slab[j * fd.nx..(j + 1) * fd.nx].iter_mut().enumerate() {
+                            let bi = to.0[0] + i;
+                            if row_held && bi >= lo[0] && bi < hi[0] {
+                                continue;
+                            }
+                            let mut at =
+                                glam::Vec3::new(bi as f32 + 0.5, bj as f32 + 0.5, bk as f32 + 0.5);
+                            at[a] -= 0.5;
+                            *o = sample(u, l, at / f);
+                        }
+                    }
                 });
-                if held {
-                    continue;
-                }
-                let mut at =
-                    glam::Vec3::new(b[0] as f32 + 0.5, b[1] as f32 + 0.5, b[2] as f32 + 0.5);
-                at[a] -= 0.5;
-                *o = sample(u, l, at / f);
-            }
         }
     }
 }
@@ -564,6 +576,29 @@ mod tests {
             .map(|c| (far.vel[0][c] as f64 - 1.0).abs() * 2.0 * 8.0)
             .sum();
         assert!(outside > 0.0 && far.outside[0] > 0.0);
+    }
+
+    /// A window that grows takes the far air's velocity in the faces it did not hold
+    /// and keeps its own in those it did.
+    #[test]
+    fn a_grown_window_starts_from_the_far_airs_velocity() {
+        let p = closed_box(48);
+        let mut far = FarField::new(&p, [8, 8, 8], Dims::new(16, 16, 16), None).unwrap();
+        far.vel[1].iter_mut().for_each(|v| *v = 0.25);
+        let (from, to) = (
+            ([16, 8, 8], Dims::new(8, 16, 16)),
+            ([8, 8, 8], Dims::new(16, 16, 16)),
+        );
+        let mut s = GridState::new(to.1);
+        s.v.iter_mut().for_each(|v| *v = -1.0);
+        far.fill_new(&mut s, from, to);
+        let fd = to.1.face(1);
+        for c in 0..fd.len() {
+            let (i, j, k) = fd.ijk(c);
+            // the old window held box x 16..24, here 8.. : i ≥ 8
+            let want = if i >= 8 { -1.0 } else { 0.25 };
+            assert_eq!(s.v[c], want, "face ({i}, {j}, {k})");
+        }
     }
 
     /// After the far air's projection, a random coarse flow in a closed box with a still
