@@ -59,11 +59,11 @@ fn solid_cells(d: Dims, solid: &[u8]) -> Vec<u32> {
     parts.concat()
 }
 
-/// How many cell temporaries the solver keeps (at least five; two per channel).
-pub(super) const CELL_TMP: usize = if 2 * channels::COUNT > 5 {
+/// How many cell temporaries the solver keeps (at least four; two per channel).
+pub(super) const CELL_TMP: usize = if 2 * channels::COUNT > 4 {
     2 * channels::COUNT
 } else {
-    5
+    4
 };
 
 /// The grid solver: owns its parameters, the Poisson hierarchy and scratch arrays only.
@@ -81,8 +81,10 @@ pub struct GridSolver {
     pub(super) bases: Vec<u32>,
     /// Cell temporaries, each with room for a face array: two per channel for
     /// advection, which then holds the new velocity in them; the curl; the projection's
-    /// right-hand side, total pressure and divergence targets.
+    /// right-hand side and total pressure.
     pub(super) cell_tmp: [Vec<f32>; CELL_TMP],
+    /// The step's divergence targets summed per cell, by cell (`projection_rhs`).
+    pub(super) targets: Vec<(u32, f32)>,
     /// The faces `zero_solid_faces` zeroes, per axis (`blocked_runs`), for the solid mask
     /// `built_for` and the closed sides `blocked_closed` (None: not yet found).
     pub(super) blocked: [Vec<(u32, u32)>; 3],
@@ -103,9 +105,9 @@ impl GridSolver {
             built_for: state.solid.clone(),
             solid_cells: solid_cells(d, &state.solid),
             bases: vec![0; face_room(d)],
-            // two per channel present (absent channels' pairs stay empty), at least five
+            // two per channel present (absent channels' pairs stay empty), at least four
             cell_tmp: std::array::from_fn(|i| {
-                if i < (2 * state.scalars.count()).max(5) {
+                if i < (2 * state.scalars.count()).max(4) {
                     // a zeroed allocation (pages zeroed when first touched) with room
                     let mut t = vec![0.0; face_room(d)];
                     t.truncate(d.len());
@@ -117,6 +119,7 @@ impl GridSolver {
             blocked: Default::default(),
             blocked_closed: None,
             far: None,
+            targets: Vec::new(),
             params,
         }
     }
@@ -295,38 +298,52 @@ impl GridSolver {
             .sum()
     }
 
-    /// The divergence targets per cell into the fifth cell temporary, and the pressure
-    /// system's right-hand side into the first (free until the next step).
+    /// The divergence targets summed per cell (`targets`, by cell), and the pressure
+    /// system's right-hand side into the first cell temporary (free until the next step).
     fn projection_rhs(&mut self, s: &GridState) {
         let p = &self.params;
         let d = p.dims;
         let (dx, dt) = (p.dx, p.dt);
         let fluid = &self.fluid;
-        let [rhs, _, _, _, div_target, ..] = &mut self.cell_tmp;
-        div_target.par_iter_mut().for_each(|x| *x = 0.0);
-        for &(c, dv) in &s.divergence_target {
-            div_target[c as usize] += dv;
+        // each cell's targets summed in the list's order (a stable sort keeps it), from
+        // 0 as a zeroed array would be: a few cells, not an array the grid's size
+        self.targets.clear();
+        self.targets.extend_from_slice(&s.divergence_target);
+        self.targets.sort_by_key(|&(c, _)| c);
+        self.targets.dedup_by(|next, kept| {
+            let same = next.0 == kept.0;
+            if same {
+                kept.1 += next.1;
+            }
+            same
+        });
+        for t in self.targets.iter_mut() {
+            t.1 += 0.0;
         }
-        {
-            let (u, v, w) = (&s.u, &s.v, &s.w);
-            let div_target = &*div_target;
-            rhs.par_chunks_mut(d.slab())
-                .enumerate()
-                .for_each(|(k, slab)| {
-                    for j in 0..d.ny {
-                        let flux_out = flux_row(d, u, v, w, j, k);
-                        for i in 0..d.nx {
-                            let c = d.idx(i, j, k);
-                            let flux = flux_out(i);
-                            // A p = −(dx/Δt)(flux − div_target·dx)
-                            slab[j * d.nx + i] = if fluid[c] != 0 {
-                                -(dx / dt) * (flux - div_target[c] * dx)
-                            } else {
-                                0.0
-                            };
-                        }
+        let [rhs, ..] = &mut self.cell_tmp;
+        let (u, v, w) = (&s.u, &s.v, &s.w);
+        rhs.par_chunks_mut(d.slab())
+            .enumerate()
+            .for_each(|(k, slab)| {
+                for j in 0..d.ny {
+                    let flux_out = flux_row(d, u, v, w, j, k);
+                    for i in 0..d.nx {
+                        let c = d.idx(i, j, k);
+                        // A p = −(dx/Δt)(flux − target·dx), the targets' cells below
+                        slab[j * d.nx + i] = if fluid[c] != 0 {
+                            -(dx / dt) * flux_out(i)
+                        } else {
+                            0.0
+                        };
                     }
-                });
+                }
+            });
+        for &(c, t) in &self.targets {
+            let c = c as usize;
+            if fluid[c] != 0 {
+                let (i, j, k) = d.ijk(c);
+                rhs[c] = -(dx / dt) * (flux_row(d, u, v, w, j, k)(i) - t * dx);
+            }
         }
     }
 
@@ -387,13 +404,13 @@ impl GridSolver {
     }
 
     /// max |∇·u| (1/s) over the fluid cells that neither carry effective pressure or a
-    /// divergence target (the fifth cell temporary) nor have a face neighbour that does.
+    /// divergence target (`targets`) nor have a face neighbour that does.
     fn max_divergence(&mut self, s: &GridState) -> f64 {
         let d = self.params.dims;
         let dx = self.params.dx;
         let fluid = &self.fluid;
         let (u, v, w) = (&s.u, &s.v, &s.w);
-        let (eff, dtg) = (&s.effective_pressure, &self.cell_tmp[4]);
+        let eff = &s.effective_pressure;
         // Δp in a cell also changes the flux of its six neighbours (u −= Δt/dx ∇Δp), so a
         // cell is excluded when it or a face neighbour carries effective pressure or a
         // divergence target: the touched cells as 0/1 into the advection's base scratch,
@@ -401,9 +418,14 @@ impl GridSolver {
         let touched = &mut self.bases[..d.len()];
         touched
             .par_iter_mut()
-            .zip(eff.par_iter().zip(dtg.par_iter()))
+            .zip(eff.par_iter())
             .with_min_len(4096)
-            .for_each(|(t, (&e, &g))| *t = u32::from(e != 0.0 || g != 0.0));
+            .for_each(|(t, &e)| *t = u32::from(e != 0.0));
+        for &(c, g) in &self.targets {
+            if g != 0.0 {
+                touched[c as usize] = 1;
+            }
+        }
         let touched = &*touched;
         let nx = d.nx;
         // by rows (max is order independent, so any split gives the same value; the max
