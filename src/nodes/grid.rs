@@ -46,7 +46,7 @@ params! {
         boundary_y_max: Side = choice(Side::Open, RESET, "the +y side"),
         boundary_z_min: Side = choice(Side::Open, RESET, "the −z side"),
         boundary_z_max: Side = choice(Side::Open, RESET, "the +z side"),
-        sparse: bool = b(false, RESET, "simulate only the part of the box that holds gas: a window of 8³ tiles that follows the gas, particles, sources and emitters; the box may then be far larger (up to 1024³) and costs what the window holds; outside it the air is still at ambient pressure"),
+        sparse: bool = b(false, RESET, "simulate only the part of the box that holds gas: a window of 8³ tiles that follows the gas, particles, sources and emitters; the box may then be far larger (up to 1024³) and costs what the window holds; outside it the air moves on a coarse grid over the box (sparse_far_field) or, without that, is still at ambient pressure"),
         sparse_tolerance: f32 = f(Sparse::DEFAULT_TOLERANCE, 1e-9, 0.1, "", RESET, "with sparse: a cell holds gas where a channel exceeds this fraction of its maximum"),
         sparse_padding: i64 = i(crate::sim::window::PADDING as i64, 1, 256, "cells", RESET, "with sparse: still air kept around what is simulated (beyond a margin of a tile, or what the air crosses in a step; at least a sixteenth of the extent wanted along the axis as it grows); more keeps the window's open sides farther from the gas, closer to the dense result, for more cells"),
         sparse_far_field: bool = b(true, RESET, "with sparse: the air outside the window moves on a coarse grid over the whole box (it keeps its motion, feels the walls and the wind, and its momentum counts in the stats); off, the window's sides open onto still air at ambient pressure, as before format 7"),

@@ -75,8 +75,21 @@ pub fn window(
     to_cells: usize,
     max: Option<u64>,
 ) -> Option<Shortfall> {
-    let per_cell = held as f64 / held_cells.max(1) as f64;
-    let need = (per_cell * to_cells as f64) as u64;
+    window_with_fixed(held, 0, held_cells, to_cells, max)
+}
+
+/// [`window`] where `fixed` of the `held` bytes do not grow with the window (a sparse
+/// window's far field, the same coarse grid over the box whatever the window's size).
+pub fn window_with_fixed(
+    held: u64,
+    fixed: u64,
+    held_cells: usize,
+    to_cells: usize,
+    max: Option<u64>,
+) -> Option<Shortfall> {
+    let fixed = fixed.min(held);
+    let per_cell = (held - fixed) as f64 / held_cells.max(1) as f64;
+    let need = (per_cell * to_cells as f64) as u64 + fixed;
     let words = [
         "the job's --max-memory",
         "what this machine has available plus what the grid holds now",
@@ -100,5 +113,23 @@ mod tests {
         let s = window(10_000, 100, 1001, Some(100_000)).unwrap();
         assert_eq!((s.need, s.limit), (100_100, 100_000));
         assert_eq!(s.limit_from, "the job's --max-memory");
+    }
+
+    /// Bytes that do not grow with the window (a far field's) are counted once: a
+    /// tile-sized first window holding a 6 MB far field does not make a larger one look
+    /// like gigabytes.
+    #[test]
+    fn fixed_bytes_do_not_scale_with_the_window() {
+        // 512 cells of 100 bytes and 6 MB fixed: 400 000 cells need 40 MB + 6 MB
+        let held = 51_200 + 6_000_000;
+        assert_eq!(
+            window_with_fixed(held, 6_000_000, 512, 400_000, Some(46_000_000)),
+            None
+        );
+        let s = window_with_fixed(held, 6_000_000, 512, 400_001, Some(46_000_000)).unwrap();
+        assert_eq!(s.need, 46_000_100);
+        // counted per cell it would be some 4.7 GB
+        let s = window(held, 512, 400_000, Some(46_000_000)).unwrap();
+        assert!(s.need > 4_000_000_000);
     }
 }

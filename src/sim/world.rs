@@ -297,7 +297,9 @@ impl Simulation {
     fn check_memory(&self, to: &Window) -> Result<(), SimError> {
         let held = self.grid_bytes() as u64;
         let cells = self.grid.dims.len();
-        match memory::window(held, cells, to.dims.len(), self.memory_limit) {
+        // the far field's coarse grid is the box's, whatever the window's size
+        let far = self.solver.far.as_ref().map_or(0, |f| f.bytes()) as u64;
+        match memory::window_with_fixed(held, far, cells, to.dims.len(), self.memory_limit) {
             Some(s) => {
                 let d = to.dims;
                 Err(SimError::Memory {
@@ -417,8 +419,6 @@ impl Simulation {
         w.fits(bx) && (self.setup.grid.sparse.is_some() || *w == Window::full(bx))
     }
 
-    /// Puts the simulation on window `w` for a state saved at the end of frame `frame`
-    /// (a restore; nothing where it is there already).
     /// The far air's coarse velocity (`grid::FarField`), where the window has one.
     pub fn far_velocity(&self) -> Option<[&[f32]; 3]> {
         self.solver.far.as_ref().map(|f| f.velocity())
@@ -439,6 +439,8 @@ impl Simulation {
         }
     }
 
+    /// Puts the simulation on window `w` for a state saved at the end of frame `frame`
+    /// (a restore; nothing where it is there already).
     pub fn restore_window(&mut self, w: Window, frame: i64) {
         if w != self.window {
             self.set_window(w, self.steps_by(frame));

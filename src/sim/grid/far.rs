@@ -144,14 +144,17 @@ impl FarField {
         self.vel = v;
     }
 
-    /// Bytes it holds.
+    /// Bytes it holds, its advection's temporaries counted at the size they take (they
+    /// are made at the first step): the same count whatever the run's history.
     pub fn bytes(&self) -> usize {
         let floats = |v: &[Vec<f32>]| 4 * v.iter().map(Vec::len).sum::<usize>();
+        let faces = |a: usize| self.coarse.face(a).len();
+        let tmp = 4 * (faces(0) + faces(1) + faces(2) + self.bases.len());
         self.solver.bytes()
             + 4 * (self.rhs.len() + self.p.len() + self.bases.len())
             + floats(&self.ghosts)
             + floats(&self.vel)
-            + floats(&self.tmp)
+            + tmp
     }
 
     /// The far air's step up to the window's projection: advected, the window's velocity
