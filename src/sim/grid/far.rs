@@ -22,7 +22,7 @@
 use super::*;
 use crate::sim::advect::{Layout, sample};
 use crate::sim::field::Dims;
-use crate::sim::pressure::{PoissonSolver, SolveParams, SolveStats};
+use crate::sim::pressure::{PoissonSolver, SolveParams};
 use crate::sim::shapes::Shape;
 use rayon::prelude::*;
 
@@ -46,8 +46,6 @@ pub struct FarField {
     /// Per side, the ghost pressure beyond each of its cells, row-major over the side's
     /// two other axes (the lower one fastest); empty for sides on the box.
     ghosts: [Vec<f32>; 6],
-    /// The last coarse solve's statistics.
-    pub stats: SolveStats,
     /// The coarse air's velocity over the whole box (face arrays), kept from step to
     /// step: outside the window it is the far air's own (its inertia), inside it the
     /// window's, restricted.
@@ -57,9 +55,9 @@ pub struct FarField {
     bases: Vec<u32>,
     /// Which of the box's sides are open (p = 0) and which closed (no flow).
     box_open: [bool; 6],
-    /// Per axis, the coarse faces that carry no flow: on the box's closed sides and
-    /// against its still obstacles.
-    blocked: [Vec<u32>; 3],
+    /// Per axis, the coarse faces that carry no flow, on the box's closed sides and
+    /// against its still obstacles, as runs (first face, count: `faces::blocked_runs`).
+    blocked: [Vec<(u32, u32)>; 3],
     /// Momentum of the air outside the window per unit cell mass, after the last step.
     pub outside: [f64; 3],
     /// Seconds the last projection spent on it (its share of the `projection` stage).
@@ -89,7 +87,9 @@ impl FarField {
         };
         let fluid: Vec<u8> = solid.iter().map(|&s| u8::from(s == 0)).collect();
         let solver = PoissonSolver::new(coarse, &fluid, box_.open_sides());
-        let blocked = blocked_faces(coarse, &solid, box_.open_sides());
+        let closed = box_.open_sides().map(|o| !o);
+        let mut scratch = Vec::new();
+        let blocked = [0, 1, 2].map(|a| blocked_runs(coarse, a, &solid, closed, &mut scratch));
         let ghosts = ghost_arrays(window, inner);
         Some(Self {
             factor,
@@ -101,7 +101,6 @@ impl FarField {
             rhs: vec![0.0; coarse.len()],
             p: vec![0.0; coarse.len()],
             ghosts,
-            stats: SolveStats::default(),
             vel: [0, 1, 2].map(|a| vec![0.0; coarse.face(a).len()]),
             tmp: std::array::from_fn(|_| Vec::new()),
             bases: vec![0; (0..3).map(|a| coarse.face(a).len()).max().unwrap_or(0)],
@@ -177,7 +176,7 @@ impl FarField {
         self.coarse_rhs(&s.divergence_target, dx, dt);
         // cold: the same ghosts whatever the run's history (a resumed run's too)
         self.p.iter_mut().for_each(|v| *v = 0.0);
-        self.stats = self.solver.solve(&mut self.rhs, &mut self.p, solve);
+        self.solver.solve(&mut self.rhs, &mut self.p, solve);
         self.subtract_gradient(scale);
         self.fill_ghosts();
         let d = self.window;
@@ -234,31 +233,6 @@ impl FarField {
             });
         }
     }
-}
-
-/// Per axis, the faces of a grid of `cd` cells that carry no flow: on its closed sides
-/// (`open` false) and next to a `solid` cell.
-fn blocked_faces(cd: Dims, solid: &[u8], open: [bool; 6]) -> [Vec<u32>; 3] {
-    [0, 1, 2].map(|a| {
-        let fd = cd.face(a);
-        let n = cd.axis_len(a);
-        (0..fd.len())
-            .filter(|&c| {
-                let (i, j, k) = fd.ijk(c);
-                let at = [i, j, k][a];
-                let cell = |m: usize| {
-                    let mut q = [i, j, k];
-                    q[a] = m;
-                    solid[cd.idx(q[0], q[1], q[2])] != 0
-                };
-                (at == 0 && !open[2 * a])
-                    || (at == n && !open[2 * a + 1])
-                    || (at > 0 && cell(at - 1))
-                    || (at < n && cell(at))
-            })
-            .map(|c| c as u32)
-            .collect()
-    })
 }
 
 /// Which of a window's sides (−x, +x, −y, +y, −z, +z) lie inside the box of `bd` cells;
@@ -373,9 +347,9 @@ impl FarField {
 
     /// No flow through the box's closed sides and its still obstacles.
     fn close_walls(&mut self) {
-        for (v, faces) in self.vel.iter_mut().zip(&self.blocked) {
-            for &c in faces {
-                v[c as usize] = 0.0;
+        for (v, runs) in self.vel.iter_mut().zip(&self.blocked) {
+            for &(a, n) in runs {
+                v[a as usize..(a + n) as usize].fill(0.0);
             }
         }
     }
@@ -573,12 +547,13 @@ mod tests {
         assert_eq!(far.vel[0][fd.idx(8, 12, 6)], 0.75);
         assert_eq!(far.vel[0][fd.idx(3, 6, 6)], 0.5);
         assert_eq!(far.vel[0][fd.idx(8, 6, 12)], 0.5);
-        // what lies outside the window: the faces not (fully) covered, at 0.5 a face's
-        // cell mass
-        let outside: f64 = (0..fd.len())
-            .map(|c| (far.vel[0][c] as f64 - 1.0).abs() * 2.0 * 8.0)
-            .sum();
-        assert!(outside > 0.0 && far.outside[0] > 0.0);
+        // what lies outside the window: each coarse face's old 0.5 over the fine faces
+        // the window does not hold, a plane standing for `factor` fine layers: 25·24²
+        // coarse faces of 4 fine ones, less the window's 9 planes of 16² faces, × 0.5 × 2
+        assert_eq!(
+            far.outside[0],
+            (25.0 * 576.0 * 4.0 - 9.0 * 256.0) * 0.5 * 2.0
+        );
     }
 
     /// A window that grows takes the far air's velocity in the faces it did not hold
@@ -617,13 +592,9 @@ mod tests {
             rotation_deg: glam::Vec3::ZERO,
         };
         let mut far = FarField::new(&p, [32, 0, 32], Dims::new(16, 64, 16), Some(&cube)).unwrap();
-        let into_cube = far.blocked.iter().map(Vec::len).sum::<usize>()
-            - FarField::new(&p, [32, 0, 32], Dims::new(16, 64, 16), None)
-                .unwrap()
-                .blocked
-                .iter()
-                .map(Vec::len)
-                .sum::<usize>();
+        let count = |far: &FarField| -> u32 { far.blocked.iter().flatten().map(|r| r.1).sum() };
+        let plain = FarField::new(&p, [32, 0, 32], Dims::new(16, 64, 16), None).unwrap();
+        let into_cube = (count(&far) - count(&plain)) as usize;
         // 8³ coarse cells: 3 axes × 8² rows × 9 faces
         assert_eq!(into_cube, 3 * 64 * 9);
         let mut h = 0x9E37_79B9u32;
@@ -653,14 +624,15 @@ mod tests {
         let before = div(&far);
         far.coarse_rhs(&[], p.dx, 0.01);
         far.p.iter_mut().for_each(|v| *v = 0.0);
-        far.stats = far
-            .solver
+        far.solver
             .solve(&mut far.rhs, &mut far.p, SolveParams::default());
         far.subtract_gradient(0.01 / p.dx);
         let after = div(&far);
         assert!(before > 0.5 && after < 1e-3 * before, "{before} → {after}");
-        for (v, faces) in far.vel.iter().zip(&far.blocked) {
-            assert!(faces.iter().all(|&c| v[c as usize] == 0.0));
+        for (v, runs) in far.vel.iter().zip(&far.blocked) {
+            for &(a, n) in runs {
+                assert!(v[a as usize..(a + n) as usize].iter().all(|&x| x == 0.0));
+            }
         }
         let cd = far.coarse;
         for a in 0..3 {
