@@ -103,15 +103,9 @@ impl<W: std::io::Write> std::io::Write for Hashing<W> {
     }
 }
 
-/// The values' little-endian bytes (on a little-endian machine the values themselves,
-/// without a copy).
+/// The values' little-endian bytes into `w`.
 fn put_f32(w: &mut impl std::io::Write, v: &[f32]) -> std::io::Result<()> {
-    if cfg!(target_endian = "little") {
-        w.write_all(bytemuck::cast_slice(v))
-    } else {
-        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-        w.write_all(&bytes)
-    }
+    w.write_all(&crate::render_cache::le_bytes(v))
 }
 
 fn put_vec3(w: &mut impl std::io::Write, v: &[Vec3]) -> std::io::Result<()> {

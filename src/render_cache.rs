@@ -235,8 +235,9 @@ pub fn restore(
     Ok(header.frame)
 }
 
-/// `v` as little-endian bytes.
-fn le_bytes(v: &[f32]) -> std::borrow::Cow<'_, [u8]> {
+/// `v` as little-endian bytes (on a little-endian machine the values themselves, without
+/// a copy): render caches' and checkpoints' payloads.
+pub(crate) fn le_bytes(v: &[f32]) -> std::borrow::Cow<'_, [u8]> {
     if cfg!(target_endian = "little") {
         std::borrow::Cow::Borrowed(bytemuck::cast_slice(v))
     } else {

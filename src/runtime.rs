@@ -542,6 +542,23 @@ fn earlier_stats(path: &Path, first: i64, last: i64) -> Vec<String> {
 /// raised the run's peak memory by its size (BENCHMARKS.md, session 21).
 const STREAM_ABOVE: usize = 64 << 20;
 
+/// A frame's render cache (if any), then its checkpoint (`state` writes it), then the
+/// pruning of older checkpoints by `policy`: on the writer thread, or at once for a large
+/// state.
+fn write_frame(
+    out: &Path,
+    frame: i64,
+    cache: Option<&[u8]>,
+    policy: checkpoint::Retention,
+    state: impl FnOnce(&Path) -> std::io::Result<PathBuf>,
+) -> std::io::Result<()> {
+    if let Some(c) = cache {
+        render_cache::write_bytes(out, frame, c)?;
+    }
+    state(out)?;
+    checkpoint::prune(out, policy)
+}
+
 /// A frame's render cache and checkpoint being written on a thread of their own (at most
 /// one frame's at a time), so that the next frame simulates meanwhile: a 128³ state is
 /// 50 MB, written and synced every frame.
@@ -565,11 +582,9 @@ impl Writer {
         debug_assert!(self.pending.is_none(), "one frame's writes at a time");
         let out = out.to_path_buf();
         self.pending = Some(std::thread::spawn(move || {
-            if let Some(c) = cache {
-                render_cache::write_bytes(&out, frame, &c)?;
-            }
-            checkpoint::write_bytes(&out, frame, &state)?;
-            checkpoint::prune(&out, policy)
+            write_frame(&out, frame, cache.as_deref(), policy, |out| {
+                checkpoint::write_bytes(out, frame, &state)
+            })
         }));
     }
 
@@ -656,12 +671,11 @@ pub fn run_job(
             if checkpoint::size(&exec.sim) > STREAM_ABOVE {
                 // a large state is written now, as it is made, not copied for the thread
                 // (the copy would add its size to the run's peak memory)
-                let dir = &writer.dir;
-                if let Some(c) = &cache {
-                    render_cache::write_bytes(&job.out_dir, frame, c).map_err(io(dir))?;
-                }
-                checkpoint::write(&job.out_dir, &exec.sim).map_err(io(dir))?;
-                checkpoint::prune(&job.out_dir, policy).map_err(io(dir))?;
+                let sim = &exec.sim;
+                write_frame(&job.out_dir, frame, cache.as_deref(), policy, |out| {
+                    checkpoint::write(out, sim)
+                })
+                .map_err(io(&writer.dir))?;
             } else {
                 let state = checkpoint::bytes(&exec.sim).map_err(io(&writer.dir))?;
                 writer.start(&job.out_dir, exec.sim.frame, cache, state, policy);
