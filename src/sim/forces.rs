@@ -66,20 +66,26 @@ impl Wind {
     }
 
     fn apply(&self, grid: &mut GridState, gp: &GridParams, t: f32) {
+        self.relax([&mut grid.u, &mut grid.v, &mut grid.w], gp.dt, t);
+    }
+
+    /// The relaxation toward the wind over a step `dt` at time `t`, on face arrays u, v,
+    /// w (the grid's, or a sparse window's far air's); false where the wind does not blow
+    /// then.
+    pub fn relax(&self, faces: [&mut Vec<f32>; 3], dt: f32, t: f32) -> bool {
         if !active(t, self.start, self.end) || self.strength <= 0.0 {
-            return;
+            return false;
         }
         let target = self.velocity_at(t);
-        let k = 1.0 - (-self.strength * gp.dt).exp();
-        for axis in 0..3 {
+        let k = 1.0 - (-self.strength * dt).exp();
+        for (axis, f) in faces.into_iter().enumerate() {
             if self.velocity[axis] == 0.0 {
                 continue;
             }
             let goal = target[axis];
-            grid.face_array_mut(axis)
-                .par_iter_mut()
-                .for_each(|u| *u += (goal - *u) * k);
+            f.par_iter_mut().for_each(|u| *u += (goal - *u) * k);
         }
+        true
     }
 }
 

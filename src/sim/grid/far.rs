@@ -463,18 +463,10 @@ impl FarField {
     /// The wind's drag on the far air (`forces::Wind`: each axis it blows along relaxes
     /// toward it).
     pub fn wind(&mut self, w: &crate::sim::forces::Wind, dt: f32, t: f32) {
-        if !crate::sim::active(t, w.start, w.end) || w.strength <= 0.0 {
-            return;
+        let [u, v, ww] = &mut self.vel;
+        if w.relax([u, v, ww], dt, t) {
+            self.close_walls();
         }
-        let target = w.velocity_at(t);
-        let k = 1.0 - (-w.strength * dt).exp();
-        for a in 0..3 {
-            if w.velocity[a] != 0.0 {
-                let goal = target[a];
-                self.vel[a].iter_mut().for_each(|u| *u += (goal - *u) * k);
-            }
-        }
-        self.close_walls();
     }
 
     /// The faces of a new window (`to`: offset, cells) that the old one (`from`) did not
