@@ -92,7 +92,9 @@ fn effective_pressure_produces_the_divergence_it_should() {
     let mut s = GridState::new(d);
     let c = d.idx(12, 12, 12);
     let q = 0.05f32;
-    s.effective_pressure[c] = q;
+    // two conversions' shares in one cell: the projection sums them
+    s.effective_pressure.push((c as u32, 0.25 * q));
+    s.effective_pressure.push((c as u32, 0.75 * q));
     let mut solver = GridSolver::new(p.clone(), &s);
     solver.project(&mut s);
     // u −= Δt/dx ∇Δp on a field that was divergence free: the cell gets a source of

@@ -343,7 +343,7 @@ pub fn convert_particle(
         let left = mj * gp.deposit;
         let uj = cell_velocity(grid, c);
         let du = (vi - uj) * (mj / (cell_mass + mj)); // eq 12
-        grid.effective_pressure[c] += cp.beta * mj; // eq 13
+        grid.effective_pressure.push((c as u32, cp.beta * mj)); // eq 13
         grid.scalars[Channel::Smoke][c] += cp.alpha * left; // eq 14
         let t = &mut grid.scalars[Channel::Temperature][c];
         *t += mj * (ti - *t) / (cell_mass + mj); // eq 15
@@ -636,7 +636,7 @@ mod tests {
         }
         let smoke1: f64 = g.scalars[Channel::Smoke].iter().map(|&s| s as f64).sum();
         assert!((smoke1 - smoke0 - (cp.alpha * mass) as f64).abs() < 1e-6);
-        let eff: f64 = g.effective_pressure.iter().map(|&s| s as f64).sum();
+        let eff: f64 = g.effective_pressure.iter().map(|&(_, s)| s as f64).sum();
         assert!((eff - (cp.beta * mass) as f64).abs() < 1e-6);
     }
 

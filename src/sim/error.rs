@@ -47,6 +47,22 @@ pub fn size(bytes: u64) -> String {
 }
 
 /// Returns an error naming `stage` and `field` if any value is NaN or infinite.
+/// [`check_finite`] for a list of (cell, value): the first non-finite value's cell.
+pub fn check_finite_cells(
+    stage: &'static str,
+    field: &'static str,
+    v: &[(u32, f32)],
+) -> Result<(), SimError> {
+    match v.iter().find(|(_, x)| !x.is_finite()) {
+        None => Ok(()),
+        Some(&(c, _)) => Err(SimError::NonFinite {
+            stage,
+            field,
+            index: c as usize,
+        }),
+    }
+}
+
 pub fn check_finite(stage: &'static str, field: &'static str, v: &[f32]) -> Result<(), SimError> {
     use rayon::prelude::*;
     // Chunks scanned in parallel without early exit inside a chunk (a loop the compiler

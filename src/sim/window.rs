@@ -297,7 +297,9 @@ pub fn resize(mut s: GridState, from: &Window, to: &Window) -> GridState {
         *src = Vec::new();
     };
     cells(&mut s.pressure, &mut n.pressure);
-    cells(&mut s.effective_pressure, &mut n.effective_pressure);
+    // (the step's lists of cells, effective pressure and divergence targets, are empty
+    // between steps, where a window changes)
+    debug_assert!(s.effective_pressure.is_empty() && s.divergence_target.is_empty());
     for ((_, a), (_, b)) in s.scalars.iter_mut().zip(n.scalars.iter_mut()) {
         cells(a, b);
     }

@@ -195,7 +195,8 @@ impl Simulation {
         let m = &self.merged;
         self.grid.bytes()
             + self.solver.bytes()
-            + 4 * m.fields.iter().map(|(_, v)| v.len()).sum::<usize>()
+            // (the output's arrays are the solver's cell temporaries, lent: their room)
+            + 4 * m.fields.iter().map(|(_, v)| v.capacity()).sum::<usize>()
             + self.fixed_solid.len()
     }
 
@@ -563,10 +564,12 @@ impl Simulation {
         let gp = self.solver.params.clone();
         let t0 = self.time() as f32;
         let mut stages = Stages::default();
-        self.reset_output();
+        // the last frame's output arrays back to the solver's cell temporaries, which
+        // the frame's last step lends again (`GridSolver::lend_output`)
+        self.solver.reclaim_output(&mut self.merged);
         let cycles = self.setup.grid_steps_per_frame.max(1);
         for c in 0..cycles {
-            self.cycle(
+            let step = self.cycle(
                 self.frame.max(0) as u64 * cycles as u64 + c as u64,
                 t0 + c as f32 * gp.dt,
                 c == 0,
@@ -574,7 +577,12 @@ impl Simulation {
                 &mut rep,
                 &mut stages,
                 animate,
-            )?;
+            );
+            if let Err(e) = step {
+                // a failed frame leaves zeroed outputs of the window, not none
+                self.reset_output();
+                return Err(e);
+            }
         }
 
         // (4) output
@@ -654,20 +662,18 @@ impl Simulation {
         }
         rep.grid_seconds += stages.add("sources", t);
         if self.setup.sph.is_some() {
-            self.particle_phase(gp, t0, first, last, rep, stages, animate)?;
+            self.particle_phase(gp, t0, first, rep, stages, animate)?;
         }
-        self.grid_phase(gp, step, t0, rep, stages)
+        self.grid_phase(gp, step, t0, last, rep, stages)
     }
 
     /// The grid step's K particle substeps (§3.4 steps 1–2): SPH iterations, emission,
-    /// burning, conversion; then the particles' render splat after the frame's last step.
-    #[allow(clippy::too_many_arguments)]
+    /// burning, conversion.
     fn particle_phase(
         &mut self,
         gp: &GridParams,
         t0: f32,
         first: bool,
-        last: bool,
         rep: &mut FrameReport,
         stages: &mut Stages,
         animate: Option<&Animate<'_>>,
@@ -699,32 +705,19 @@ impl Simulation {
                     });
                 }
             }
-            if last {
-                // the render splat shows the particles alive at the end of the frame
-                let t = Instant::now();
-                if let Some(cp) = self.setup.coupling.convert {
-                    coupling::splat_render_density(
-                        &self.particles,
-                        &self.grid,
-                        &mut self.merged,
-                        gp,
-                        cp.alpha,
-                        sp.mass,
-                        &mut self.splat_lists,
-                    );
-                }
-                rep.sph_seconds += stages.add("splat", t);
-            }
         }
         Ok(())
     }
 
     /// The grid step (§3.4 step 3): divergence sources, the solver, then moving solids.
+    /// After the frame's `last` step, the output fields and the particles' render splat
+    /// into them, before the solids move (the splat sees the mask the particles did).
     fn grid_phase(
         &mut self,
         gp: &GridParams,
         step: u64,
         t0: f32,
+        last: bool,
         rep: &mut FrameReport,
         stages: &mut Stages,
     ) -> Result<(), SimError> {
@@ -745,6 +738,26 @@ impl Simulation {
             .step(&mut self.grid, self.setup.coupling.cell_mass)?;
         rep.grid_seconds += t.elapsed().as_secs_f64();
         stages.merge(&g.stages);
+        if last {
+            let fire = self.setup.grid.combustion.is_some();
+            self.solver.lend_output(&mut self.merged, fire);
+            if let Some(sp) = self.setup.sph {
+                // the render splat shows the particles alive at the end of the frame
+                let t = Instant::now();
+                if let Some(cp) = self.setup.coupling.convert {
+                    coupling::splat_render_density(
+                        &self.particles,
+                        &self.grid,
+                        &mut self.merged,
+                        gp,
+                        cp.alpha,
+                        sp.mass,
+                        &mut self.splat_lists,
+                    );
+                }
+                rep.sph_seconds += stages.add("splat", t);
+            }
+        }
         if self.mover.is_some() {
             let t = Instant::now();
             let moved = self.move_solids(gp, step + 1, true);

@@ -18,12 +18,27 @@ impl Merged {
     /// splat_render_density`), then `GridState::merge_splat` adds the grid, so the state
     /// keeps no splat arrays of its own.
     pub fn reset(&mut self, n: usize, fire: bool) {
+        self.reset_with(n, fire, &mut []);
+    }
+
+    /// [`Merged::reset`] on the arrays of `pool` first (each one taken leaves an empty
+    /// slot), then its own: the grid solver lends its cell temporaries, free from the
+    /// end of a step to the start of the next (`GridSolver::lend_output`).
+    pub fn reset_with(&mut self, n: usize, fire: bool, pool: &mut [Vec<f32>]) {
         let mut old = std::mem::take(&mut self.fields);
         let mut fields = Channels::with(0, |s| s.present(fire));
+        let mut pool = pool.iter_mut().filter(|t| !t.is_empty());
         for (spec, v) in fields.iter_mut() {
-            let mut kept = std::mem::take(&mut old[spec.channel]);
+            let mut kept = match pool.next() {
+                Some(t) => std::mem::take(t),
+                None => std::mem::take(&mut old[spec.channel]),
+            };
             if kept.len() == n {
                 kept.par_iter_mut().for_each(|x| *x = 0.0);
+                *v = kept;
+            } else if kept.capacity() >= n {
+                kept.clear();
+                kept.resize(n, 0.0);
                 *v = kept;
             } else {
                 // a zeroed allocation, not a pass of writes, for a new size; the old

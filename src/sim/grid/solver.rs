@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::sim::channels;
-use crate::sim::error::{SimError, check_finite};
+use crate::sim::error::{SimError, check_finite, check_finite_cells};
 use crate::sim::field::Dims;
 use crate::sim::pressure::{PoissonSolver, SolveStats};
 use crate::sim::stages::Stages;
@@ -43,6 +43,25 @@ pub(super) fn fit(v: &mut Vec<f32>, len: usize, room: usize) {
     v.resize(len, 0.0);
 }
 
+/// `list`'s values summed per cell into `out`, by cell: each cell's in the list's order
+/// (a stable sort keeps it) from 0, as an array zeroed and added to in that order would
+/// hold them. A step's lists are a few cells, not an array the grid's size.
+fn sum_by_cell(out: &mut Vec<(u32, f32)>, list: &[(u32, f32)]) {
+    out.clear();
+    out.extend_from_slice(list);
+    out.sort_by_key(|&(c, _)| c);
+    out.dedup_by(|next, kept| {
+        let same = next.0 == kept.0;
+        if same {
+            kept.1 += next.1;
+        }
+        same
+    });
+    for t in out.iter_mut() {
+        t.1 += 0.0;
+    }
+}
+
 /// The solid cells of `solid`, in cell order (each slab's in parallel).
 fn solid_cells(d: Dims, solid: &[u8]) -> Vec<u32> {
     let parts: Vec<Vec<u32>> = solid
@@ -59,6 +78,21 @@ fn solid_cells(d: Dims, solid: &[u8]) -> Vec<u32> {
     parts.concat()
 }
 
+/// Whether the cells nonzero in `solid` are `cells` (sorted): the same count and every
+/// listed cell nonzero, slab by slab in parallel.
+pub(super) fn same_solids(d: Dims, solid: &[u8], cells: &[u32]) -> bool {
+    let slab = d.slab().max(1);
+    let counts_match = solid.par_chunks(slab).enumerate().all(|(k, s)| {
+        let base = k * slab;
+        let lo = cells.partition_point(|&c| (c as usize) < base);
+        let hi = cells.partition_point(|&c| (c as usize) < base + s.len());
+        let listed = &cells[lo..hi];
+        let count = s.iter().map(|&v| usize::from(v != 0)).sum::<usize>();
+        count == listed.len() && listed.iter().all(|&c| s[c as usize - base] != 0)
+    });
+    counts_match && cells.last().is_none_or(|&c| (c as usize) < solid.len())
+}
+
 /// How many cell temporaries the solver keeps (at least four; two per channel).
 pub(super) const CELL_TMP: usize = if 2 * channels::COUNT > 4 {
     2 * channels::COUNT
@@ -71,22 +105,26 @@ pub(super) const CELL_TMP: usize = if 2 * channels::COUNT > 4 {
 pub struct GridSolver {
     pub params: GridParams,
     pub(super) poisson: PoissonSolver,
-    /// Solid mask the hierarchy was built for.
-    pub(super) built_for: Vec<u8>,
-    /// The solid cells of `built_for`, where advection's results are cleared.
+    /// The solid cells of the mask the hierarchy was built for (cells nonzero in it: all
+    /// the build depends on; `same_solids` holds a mask to it instead of a copy of the
+    /// mask), where advection's results are cleared.
     pub(super) solid_cells: Vec<u32>,
-    /// Unknowns of the pressure system (fluid cells), as the hierarchy sees them.
-    pub(super) fluid: Vec<u8>,
-    /// Stencil base of each backtraced point, one per sample of the largest layout.
-    pub(super) bases: Vec<u32>,
+    /// Stencil base of each backtraced point (u32, seen through `bytemuck`), one per
+    /// sample of the largest layout; f32 so that it can be lent to the pressure solve
+    /// as one of its CG vectors (`project_built`).
+    pub(super) bases: Vec<f32>,
     /// Cell temporaries, each with room for a face array: two per channel for
     /// advection, which then holds the new velocity in them; the curl; the projection's
     /// right-hand side and total pressure.
     pub(super) cell_tmp: [Vec<f32>; CELL_TMP],
+    /// How many of `cell_tmp` are in use (two per channel present, at least four).
+    temps: usize,
     /// The step's divergence targets summed per cell, by cell (`projection_rhs`).
     pub(super) targets: Vec<(u32, f32)>,
+    /// The step's effective pressure (eq 13) summed per cell, by cell (`projection_rhs`).
+    pub(super) effective: Vec<(u32, f32)>,
     /// The faces `zero_solid_faces` zeroes, per axis (`blocked_runs`), for the solid mask
-    /// `built_for` and the closed sides `blocked_closed` (None: not yet found).
+    /// `solid_cells` and the closed sides `blocked_closed` (None: not yet found).
     pub(super) blocked: [Vec<(u32, u32)>; 3],
     pub(super) blocked_closed: Option<[bool; 6]>,
     /// A sparse window's far field (`far.rs`): the ghost pressures of its sides inside
@@ -98,16 +136,17 @@ impl GridSolver {
     pub fn new(params: GridParams, state: &GridState) -> Self {
         let d = params.dims;
         let fluid: Vec<u8> = state.solid.iter().map(|&s| u8::from(s == 0)).collect();
-        let poisson = PoissonSolver::new(d, &fluid, params.open_sides());
+        // its CG vectors are lent by the solver's scratch at each solve (`project_built`)
+        let poisson = PoissonSolver::lent(d, &fluid, params.open_sides());
+        let temps = (2 * state.scalars.count()).max(4);
         Self {
-            fluid: poisson.fluid().to_vec(),
             poisson,
-            built_for: state.solid.clone(),
             solid_cells: solid_cells(d, &state.solid),
-            bases: vec![0; face_room(d)],
+            bases: vec![0.0; face_room(d)],
             // two per channel present (absent channels' pairs stay empty), at least four
+            temps,
             cell_tmp: std::array::from_fn(|i| {
-                if i < (2 * state.scalars.count()).max(4) {
+                if i < temps {
                     // a zeroed allocation (pages zeroed when first touched) with room
                     let mut t = vec![0.0; face_room(d)];
                     t.truncate(d.len());
@@ -120,16 +159,47 @@ impl GridSolver {
             blocked_closed: None,
             far: None,
             targets: Vec::new(),
+            effective: Vec::new(),
             params,
+        }
+    }
+
+    /// Makes the frame's output fields (`Merged::reset_with`) on the cell temporaries,
+    /// free from the end of a step until the next, which takes them back
+    /// (`reclaim_output`): the output holds no arrays of its own (8 bytes a cell for
+    /// the Jet's two channels).
+    pub fn lend_output(&mut self, merged: &mut Merged, fire: bool) {
+        merged.reset_with(self.params.dims.len(), fire, &mut self.cell_tmp);
+    }
+
+    /// Takes back what `lend_output` lent, before a step: the output's arrays fill the
+    /// empty cell temporaries (fresh ones where the output was replaced), and the
+    /// output is left empty until the step's end makes it again.
+    pub fn reclaim_output(&mut self, merged: &mut Merged) {
+        let d = self.params.dims;
+        let (n, room) = (d.len(), face_room(d));
+        let mut back = std::mem::take(&mut merged.fields);
+        let mut given = back
+            .iter_mut()
+            .map(|(_, v)| std::mem::take(v))
+            .filter(|v| !v.is_empty());
+        for t in self.cell_tmp.iter_mut().take(self.temps) {
+            if t.is_empty() {
+                *t = given.next().unwrap_or_else(|| {
+                    // a zeroed allocation with room, as `new` makes them
+                    let mut t = vec![0.0; room];
+                    t.truncate(n);
+                    t
+                });
+                fit(t, n, room);
+            }
         }
     }
 
     /// Bytes of the solver's hierarchy and scratch.
     pub fn bytes(&self) -> usize {
         self.poisson.bytes()
-            + self.built_for.len()
             + self.solid_cells.len() * 4
-            + self.fluid.len()
             + self.bases.len() * 4
             // the room each temporary is given (`face_room`), not its capacity, which a
             // restored state's arrays lack until their first step: the same count
@@ -145,33 +215,32 @@ impl GridSolver {
     /// changed closed sides.
     /// Whether it rebuilt.
     pub(super) fn ensure_built(&mut self, s: &GridState) -> bool {
-        let rebuild = s.solid != self.built_for;
+        let d = self.params.dims;
+        let rebuild = s.solid.len() != d.len() || !same_solids(d, &s.solid, &self.solid_cells);
         if rebuild {
             // what depends on the mask; the scratch buffers are kept (each pass writes
             // them before reading), so a moving solid does not reallocate them each step
-            let d = self.params.dims;
             let fluid: Vec<u8> = s.solid.par_iter().map(|&c| u8::from(c == 0)).collect();
             if self.poisson.dims() == d && self.poisson.open() == self.params.open_sides() {
                 self.poisson.rebuild(&fluid);
             } else {
-                self.poisson = PoissonSolver::new(d, &fluid, self.params.open_sides());
+                self.poisson = PoissonSolver::lent(d, &fluid, self.params.open_sides());
             }
-            self.fluid = self.poisson.fluid().to_vec();
-            self.built_for.clone_from(&s.solid);
             self.solid_cells = solid_cells(d, &s.solid);
             self.blocked_closed = None;
         }
-        self.refresh_blocked();
+        self.refresh_blocked(&s.solid);
         rebuild
     }
 
-    /// Finds `blocked` where the solid mask or the closed sides changed.
-    pub(super) fn refresh_blocked(&mut self) {
+    /// Finds `blocked` where the solid mask (`solid`, the one built for) or the closed
+    /// sides changed.
+    pub(super) fn refresh_blocked(&mut self, solid: &[u8]) {
         let closed = self.params.boundary.map(|b| b == Boundary::Closed);
         if self.blocked_closed != Some(closed) {
             let d = self.params.dims;
             let mask = &mut self.cell_tmp[0];
-            self.blocked = [0, 1, 2].map(|a| blocked_runs(d, a, &self.built_for, closed, mask));
+            self.blocked = [0, 1, 2].map(|a| blocked_runs(d, a, solid, closed, mask));
             self.blocked_closed = Some(closed);
         }
     }
@@ -200,7 +269,7 @@ impl GridSolver {
         for (c, f) in s.scalars.iter() {
             check_finite("forces", c.name, f)?;
         }
-        check_finite("forces", "effective_pressure", &s.effective_pressure)?;
+        check_finite_cells("forces", "effective_pressure", &s.effective_pressure)?;
         self.body_forces(s);
         zero_blocked(&self.blocked, s);
         for (a, name) in ["u", "v", "w"].iter().enumerate() {
@@ -245,7 +314,7 @@ impl GridSolver {
         }
         rep.pressure = solve;
         rep.max_divergence = maxdiv;
-        s.effective_pressure.par_iter_mut().for_each(|p| *p = 0.0);
+        s.effective_pressure.clear();
         s.divergence_target.clear();
         Ok(rep)
     }
@@ -261,15 +330,26 @@ impl GridSolver {
     /// `project` once the solver is built for `s`'s solids (`ensure_built`).
     pub(super) fn project_built(&mut self, s: &mut GridState) -> (SolveStats, f64) {
         self.projection_rhs(s);
-        let [rhs, ..] = &mut self.cell_tmp;
+        // the CG's vectors: the three other cell temporaries and the advection's bases,
+        // all free until the next step (the gradient's total is written after the solve)
+        let [rhs, t1, t2, t3, ..] = &mut self.cell_tmp;
         if let Some(far) = &mut self.far {
             let (p, t) = (&self.params, Instant::now());
-            far.apply(rhs, s, &self.fluid, (p.dx, p.dt), p.pressure);
+            far.apply(rhs, s, self.poisson.fluid(), (p.dx, p.dt), p.pressure);
             far.seconds = t.elapsed().as_secs_f64();
         }
-        let stats = self
-            .poisson
-            .solve(rhs, &mut s.pressure, self.params.pressure);
+        let d = self.params.dims;
+        let (n, room) = (d.len(), face_room(d));
+        for t in [&mut *t1, &mut *t2, &mut *t3, &mut self.bases] {
+            fit(t, n, room);
+        }
+        let stats = self.poisson.solve_lent(
+            rhs,
+            &mut s.pressure,
+            self.params.pressure,
+            [t1, t2, t3, &mut self.bases],
+        );
+        fit(&mut self.bases, room, room);
         self.subtract_gradient(s);
         if let Some(far) = &mut self.far {
             let t = Instant::now();
@@ -291,8 +371,9 @@ impl GridSolver {
             .iter()
             .filter(|&&(c, _)| {
                 let c = c as usize;
-                let sealed = self.fluid[c] == 0 && s.solid[c] == 0;
-                sealed || (all_closed && self.fluid[c] != 0)
+                let fluid = self.poisson.fluid()[c] != 0;
+                let sealed = !fluid && s.solid[c] == 0;
+                sealed || (all_closed && fluid)
             })
             .map(|&(_, dv)| dv as f64 * volume)
             .sum()
@@ -304,22 +385,9 @@ impl GridSolver {
         let p = &self.params;
         let d = p.dims;
         let (dx, dt) = (p.dx, p.dt);
-        let fluid = &self.fluid;
-        // each cell's targets summed in the list's order (a stable sort keeps it), from
-        // 0 as a zeroed array would be: a few cells, not an array the grid's size
-        self.targets.clear();
-        self.targets.extend_from_slice(&s.divergence_target);
-        self.targets.sort_by_key(|&(c, _)| c);
-        self.targets.dedup_by(|next, kept| {
-            let same = next.0 == kept.0;
-            if same {
-                kept.1 += next.1;
-            }
-            same
-        });
-        for t in self.targets.iter_mut() {
-            t.1 += 0.0;
-        }
+        let fluid = self.poisson.fluid();
+        sum_by_cell(&mut self.targets, &s.divergence_target);
+        sum_by_cell(&mut self.effective, &s.effective_pressure);
         let [rhs, ..] = &mut self.cell_tmp;
         let (u, v, w) = (&s.u, &s.v, &s.w);
         rhs.par_chunks_mut(d.slab())
@@ -353,13 +421,22 @@ impl GridSolver {
         let p = &self.params;
         let d = p.dims;
         let (dx, dt) = (p.dx, p.dt);
-        let fluid = &self.fluid;
+        let fluid = self.poisson.fluid();
         let [_, _, _, total, ..] = &mut self.cell_tmp;
+        // p + Δp: Δp is zero but in the few cells of `effective` (p + 0.0 is what an
+        // array of zeros gave)
         total
             .par_iter_mut()
-            .zip(s.pressure.par_iter().zip(s.effective_pressure.par_iter()))
+            .zip(s.pressure.par_iter())
             .zip(fluid.par_iter())
-            .for_each(|((t, (a, b)), &f)| *t = if f != 0 { a + b } else { 0.0 });
+            .with_min_len(4096)
+            .for_each(|((t, a), &f)| *t = if f != 0 { a + 0.0 } else { 0.0 });
+        for &(c, e) in &self.effective {
+            let c = c as usize;
+            if fluid[c] != 0 {
+                total[c] = s.pressure[c] + e;
+            }
+        }
         let total = &*total;
         let scale = dt / dx;
         let open = p.open_sides();
@@ -408,20 +485,18 @@ impl GridSolver {
     fn max_divergence(&mut self, s: &GridState) -> f64 {
         let d = self.params.dims;
         let dx = self.params.dx;
-        let fluid = &self.fluid;
+        let fluid = self.poisson.fluid();
         let (u, v, w) = (&s.u, &s.v, &s.w);
-        let eff = &s.effective_pressure;
         // Δp in a cell also changes the flux of its six neighbours (u −= Δt/dx ∇Δp), so a
         // cell is excluded when it or a face neighbour carries effective pressure or a
         // divergence target: the touched cells as 0/1 into the advection's base scratch,
         // then per row their union with the neighbours' (row loops that vectorise)
-        let touched = &mut self.bases[..d.len()];
+        let touched: &mut [u32] = bytemuck::cast_slice_mut(&mut self.bases[..d.len()]);
         touched
             .par_iter_mut()
-            .zip(eff.par_iter())
             .with_min_len(4096)
-            .for_each(|(t, &e)| *t = u32::from(e != 0.0));
-        for &(c, g) in &self.targets {
+            .for_each(|t| *t = 0);
+        for &(c, g) in self.effective.iter().chain(&self.targets) {
             if g != 0.0 {
                 touched[c as usize] = 1;
             }

@@ -24,8 +24,11 @@ pub struct GridState {
     pub scalars: Channels,
     /// 1 where a cell is solid.
     pub solid: Vec<u8>,
-    /// Effective pressure of eq 13 accumulated this frame, m²/s².
-    pub effective_pressure: Vec<f32>,
+    /// Effective pressure of eq 13 (m²/s²) that this step's conversions leave, as
+    /// (cell, amount) in the order they were made: the few cells converted particles
+    /// reach, not an array the grid's size (the projection sums them per cell in this
+    /// order, as an array starting from zero would).
+    pub effective_pressure: Vec<(u32, f32)>,
     /// Divergence (1/s) imposed on cells this step by divergence sources.
     pub divergence_target: Vec<(u32, f32)>,
     /// Fuel burnt this step per cell, by the particles and the grid (combustion only):
@@ -84,7 +87,7 @@ impl GridState {
             pressure: vec![0.0; n],
             scalars: Channels::with_fire(n, fire),
             solid: vec![0; n],
-            effective_pressure: vec![0.0; n],
+            effective_pressure: Vec::new(),
             divergence_target: Vec::new(),
             burnt: if fire { vec![0.0; n] } else { Vec::new() },
             solid_faces: [Vec::new(), Vec::new(), Vec::new()],
@@ -101,7 +104,8 @@ impl GridState {
             + f(&self.pressure)
             + self.scalars.iter().map(|(_, v)| v.len() * 4).sum::<usize>()
             + self.solid.len()
-            + f(&self.effective_pressure)
+            + self.effective_pressure.len() * 8
+            + self.divergence_target.len() * 8
             + f(&self.burnt)
     }
 

@@ -59,7 +59,7 @@ fn blocked_runs_and_zero_solid_faces_zero_exactly_the_faces_touching_solids_or_w
     ones(&mut by_runs);
     let solver = {
         let mut s = GridSolver::new(params.clone(), &state);
-        s.refresh_blocked();
+        s.refresh_blocked(&state.solid);
         s
     };
     zero_blocked(&solver.blocked, &mut by_runs);
@@ -163,4 +163,38 @@ fn the_solid_mask_in_the_bounds_is_the_mask_everywhere() {
     assert_eq!(lo.y, hi.y);
     let m = solid_mask(&p, &shapes[2]);
     assert!(m.iter().filter(|&&x| x != 0).count() > 20);
+}
+
+/// The solver holds a solid mask to its list of solid cells instead of a copy of the
+/// mask: any cell that turns solid or fluid, in any slab, must read as a change, and
+/// another nonzero value in a solid cell must not (the build sees only zero/nonzero).
+#[test]
+fn a_changed_solid_mask_is_seen_by_its_cell_list() {
+    let d = Dims::new(7, 5, 6);
+    let mut solid = vec![0u8; d.len()];
+    for c in [0, 3, 40, 41, d.slab() * 2 + 4, d.len() - 1] {
+        solid[c] = 1;
+    }
+    let cells: Vec<u32> = (0..d.len() as u32)
+        .filter(|&c| solid[c as usize] != 0)
+        .collect();
+    use super::solver::same_solids;
+    assert!(same_solids(d, &solid, &cells));
+    let mut other = solid.clone();
+    other[3] = 2;
+    assert!(
+        same_solids(d, &other, &cells),
+        "the value of a solid cell is not a change"
+    );
+    for c in [0, 1, 40, d.slab() * 3, d.len() - 1, d.len() - 2] {
+        let mut changed = solid.clone();
+        changed[c] = u8::from(changed[c] == 0);
+        assert!(!same_solids(d, &changed, &cells), "cell {c} flipped");
+    }
+    // one solid cell moved to another slab: the same count, another place
+    let mut moved = solid.clone();
+    moved[40] = 0;
+    moved[d.slab() * 4 + 1] = 1;
+    assert!(!same_solids(d, &moved, &cells));
+    assert!(!same_solids(d, &vec![0u8; d.len()], &cells));
 }

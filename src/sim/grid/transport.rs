@@ -17,7 +17,7 @@ impl GridSolver {
         let dtc = p.dt / p.dx;
         let scheme = p.advection;
         let (n, room) = (d.len(), face_room(d));
-        let bases = &mut self.bases;
+        let bases: &mut [u32] = bytemuck::cast_slice_mut(&mut self.bases);
         // every channel through the old velocity, sharing one backtrace; each takes two
         // cell temporaries (result, scratch)
         let l = Layout::cells(d);

@@ -94,6 +94,19 @@ pub struct PoissonSolver {
 impl PoissonSolver {
     /// `fluid[c] = 1` for cells that are unknowns (not solid).
     pub fn new(dims: Dims, fluid: &[u8], open: Sides) -> Self {
+        let mut s = Self::lent(dims, fluid, open);
+        let n = dims.len();
+        for v in [&mut s.r, &mut s.z, &mut s.s, &mut s.q] {
+            *v = vec![0.0; n];
+        }
+        s
+    }
+
+    /// The solver of [`PoissonSolver::new`] without CG vectors of its own: each solve
+    /// is lent four arrays of the grid's length by its caller (`solve_lent`), whose
+    /// scratch is free while it runs (the grid solver's cell temporaries: 16 bytes a
+    /// cell less). A plain `solve` on it makes four for that solve.
+    pub fn lent(dims: Dims, fluid: &[u8], open: Sides) -> Self {
         let fluid = without_sealed_pockets(dims, fluid, &open);
         let (mut levels, transfers, _) = hierarchy(dims, &fluid, &open, false);
         // the finest level's b, x and r are the CG's r, z and q, lent for each V-cycle
@@ -106,10 +119,10 @@ impl PoissonSolver {
             levels,
             transfers,
             open,
-            r: vec![0.0; n],
-            z: vec![0.0; n],
-            s: vec![0.0; n],
-            q: vec![0.0; n],
+            r: Vec::new(),
+            z: Vec::new(),
+            s: Vec::new(),
+            q: Vec::new(),
             dots: if dims.slab().is_multiple_of(SUM_CHUNK) {
                 vec![0.0; n / SUM_CHUNK]
             } else {
@@ -204,6 +217,49 @@ impl PoissonSolver {
     /// `b` is used as scratch: it is masked to the fluid (and, for a closed box, made
     /// mean-free) in place, which saves a copy of the right-hand side per solve.
     pub fn solve(&mut self, b: &mut [f32], p: &mut [f32], params: SolveParams) -> SolveStats {
+        let n = self.dims().len();
+        if self.r.len() != n {
+            // a solver that is lent its vectors, asked to solve on its own
+            let mut own: [Vec<f32>; 4] = std::array::from_fn(|_| vec![0.0; n]);
+            let [r, z, s, q] = &mut own;
+            return self.solve_lent(b, p, params, [r, z, s, q]);
+        }
+        self.solve_owned(b, p, params)
+    }
+
+    /// [`PoissonSolver::solve`] with the CG's four vectors lent by the caller (each of
+    /// the grid's length; what they hold is overwritten, and they come back holding
+    /// scratch). The same arithmetic as with its own: the same bits.
+    pub fn solve_lent(
+        &mut self,
+        b: &mut [f32],
+        p: &mut [f32],
+        params: SolveParams,
+        lent: [&mut Vec<f32>; 4],
+    ) -> SolveStats {
+        let n = self.dims().len();
+        assert!(
+            lent.iter().all(|v| v.len() == n),
+            "solve_lent: each lent vector must have one value per cell ({n})"
+        );
+        let [r, z, s, q] = lent;
+        let swap = |me: &mut Self,
+                    r: &mut Vec<f32>,
+                    z: &mut Vec<f32>,
+                    s: &mut Vec<f32>,
+                    q: &mut Vec<f32>| {
+            std::mem::swap(&mut me.r, r);
+            std::mem::swap(&mut me.z, z);
+            std::mem::swap(&mut me.s, s);
+            std::mem::swap(&mut me.q, q);
+        };
+        swap(self, r, z, s, q);
+        let stats = self.solve_owned(b, p, params);
+        swap(self, r, z, s, q);
+        stats
+    }
+
+    fn solve_owned(&mut self, b: &mut [f32], p: &mut [f32], params: SolveParams) -> SolveStats {
         let d = self.levels[0].dims;
         assert!(
             b.len() == d.len() && p.len() == d.len(),
