@@ -433,14 +433,14 @@ fn a_farm_log_has_a_line_per_frame_and_the_exit_status_says_what_failed() {
 
 #[test]
 fn a_grid_larger_than_the_memory_is_refused_up_front_with_what_it_needs() {
-    // 1024³ cells need about 129 GB; where a machine has that much free, it may run
+    // 1024³ cells need about 75 GB; where a machine has that much free, it may run
     let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap_or_default();
     let available_kb: f64 = meminfo
         .lines()
         .find(|l| l.starts_with("MemAvailable:"))
         .and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
         .unwrap_or(f64::INFINITY);
-    if available_kb * 1024.0 > 108e9 {
+    if available_kb * 1024.0 > 76e9 {
         return;
     }
     let o = run(&[
@@ -455,11 +455,11 @@ fn a_grid_larger_than_the_memory_is_refused_up_front_with_what_it_needs() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("1024x1024x1024 grid needs about 107.37 GB"),
+        err.contains("1024x1024x1024 grid needs about 75.16 GB"),
         "{err}"
     );
     assert!(err.contains("--scale"), "{err}");
-    // and against --max-memory, on any machine (the arch's 64³ grid needs 26 MB)
+    // and against --max-memory, on any machine (the arch's 64³ grid needs 18 MB)
     let dir = tempfile::tempdir().unwrap();
     let o = run(&[
         "run",
@@ -475,7 +475,7 @@ fn a_grid_larger_than_the_memory_is_refused_up_front_with_what_it_needs() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("needs about 26 MB and --max-memory allows 10 MB"),
+        err.contains("needs about 18 MB and --max-memory allows 10 MB"),
         "{err}"
     );
     assert!(

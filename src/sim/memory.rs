@@ -7,13 +7,12 @@
 use super::setup::SimulationSetup;
 
 /// Bytes a running dense simulation holds per grid cell (fields, the pressure
-/// hierarchy, scratch), rounded up from peak RSS (BENCHMARKS.md, session 11): 90 for the
-/// Jet (83 grid bytes).
-pub const BYTES_PER_CELL: f64 = 100.0;
-/// With combustion's fuel, flame, soot and their temporaries: 140 measured (the
-/// explosion, 8 frames: 165 MB for 1.18 M cells; 132 grid bytes; 124 before the soot
-/// channel).
-pub const BYTES_PER_CELL_FIRE: f64 = 150.0;
+/// hierarchy, scratch), rounded up from peak RSS (BENCHMARKS.md, session 22): 57 for the
+/// Jet (120 MB for 2.10 M cells over 40 frames; 49 grid bytes).
+pub const BYTES_PER_CELL: f64 = 70.0;
+/// With combustion's fuel, flame, soot and their temporaries: 101 measured (the
+/// explosion, 20 frames: 119 MB for 1.18 M cells; 90 grid bytes).
+pub const BYTES_PER_CELL_FIRE: f64 = 115.0;
 
 /// A grid that does not fit: what it needs, the limit and where the limit comes from.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -86,7 +86,8 @@ impl FarField {
             None => vec![0; coarse.len()],
         };
         let fluid: Vec<u8> = solid.iter().map(|&s| u8::from(s == 0)).collect();
-        let solver = PoissonSolver::new(coarse, &fluid, box_.open_sides());
+        // its CG vectors are lent by the advection's temporaries at each solve (`apply`)
+        let solver = PoissonSolver::lent(coarse, &fluid, box_.open_sides());
         let closed = box_.open_sides().map(|o| !o);
         let mut scratch = Vec::new();
         let blocked = [0, 1, 2].map(|a| blocked_runs(coarse, a, &solid, closed, &mut scratch));
@@ -148,9 +149,11 @@ impl FarField {
     pub fn bytes(&self) -> usize {
         let floats = |v: &[Vec<f32>]| 4 * v.iter().map(Vec::len).sum::<usize>();
         let faces = |a: usize| self.coarse.face(a).len();
-        let tmp = 4 * (faces(0) + faces(1) + faces(2) + self.bases.len());
+        // the three new components, the scratch (the largest face array) and the bases
+        let room = faces(0).max(faces(1)).max(faces(2));
+        let tmp = 4 * (faces(0) + faces(1) + faces(2) + room + self.bases.len());
         self.solver.bytes()
-            + 4 * (self.rhs.len() + self.p.len() + self.bases.len())
+            + 4 * (self.rhs.len() + self.p.len())
             + floats(&self.ghosts)
             + floats(&self.vel)
             + tmp
@@ -176,7 +179,15 @@ impl FarField {
         self.coarse_rhs(&s.divergence_target, dx, dt);
         // cold: the same ghosts whatever the run's history (a resumed run's too)
         self.p.iter_mut().for_each(|v| *v = 0.0);
-        self.solver.solve(&mut self.rhs, &mut self.p, solve);
+        // the advection's temporaries hold the old velocity, free until the next step:
+        // the solve's CG vectors
+        let n = self.coarse.len();
+        let [t0, t1, t2, t3] = &mut self.tmp;
+        for t in [&mut *t0, &mut *t1, &mut *t2, &mut *t3] {
+            t.resize(n, 0.0);
+        }
+        self.solver
+            .solve_lent(&mut self.rhs, &mut self.p, solve, [t0, t1, t2, t3]);
         self.subtract_gradient(scale);
         self.fill_ghosts();
         let d = self.window;
