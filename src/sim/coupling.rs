@@ -212,7 +212,9 @@ pub fn drag(
 /// One cell's share of a converted particle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Transfer {
-    pub cell: usize,
+    /// The cell's index (u32: a render splat's lists hold millions of these, and half
+    /// the bytes is half the memory traffic between forming and adding them).
+    pub cell: u32,
     /// m_j of eq 11.
     pub mass: f32,
 }
@@ -289,7 +291,10 @@ pub fn transfer_weights(
                     w = 1e-30; // r_t smaller than the distance to the nearest centre
                 }
                 if w > 0.0 {
-                    out.push(Transfer { cell: c, mass: w });
+                    out.push(Transfer {
+                        cell: c as u32,
+                        mass: w,
+                    });
                     total += w as f64;
                 }
             }
@@ -298,7 +303,7 @@ pub fn transfer_weights(
     if out.is_empty() {
         // the holding cell is solid: give it all anyway rather than losing the mass
         out.push(Transfer {
-            cell: home_idx,
+            cell: home_idx as u32,
             mass: 1.0,
         });
         total = 1.0;
@@ -337,7 +342,7 @@ pub fn convert_particle(
     let mut impulses = Vec::with_capacity(scratch.len() * 3);
     let (vi, ti) = (ps.v[i], ps.temperature[i]);
     for t in scratch.iter() {
-        let c = t.cell;
+        let c = t.cell as usize;
         let mj = t.mass;
         // what the particle leaves per unit volume (eqs 14 and the carried channels)
         let left = mj * gp.deposit;
@@ -432,10 +437,10 @@ pub fn splat_render_density(
                 for (o, list) in batch.iter().enumerate() {
                     let i = start + o;
                     let t_i = ps.temperature[i];
-                    let a = list.partition_point(|t| t.cell < lo);
-                    let b = list.partition_point(|t| t.cell < hi);
+                    let a = list.partition_point(|t| (t.cell as usize) < lo);
+                    let b = list.partition_point(|t| (t.cell as usize) < hi);
                     for t in &list[a..b] {
-                        let c = t.cell - lo;
+                        let c = t.cell as usize - lo;
                         let left = t.mass * gp.deposit;
                         slab[c] += alpha * left;
                         heat[c] += alpha * left * t_i;
@@ -510,7 +515,7 @@ mod tests {
             let total: f64 = want.iter().map(|w| w.1).sum();
             assert_eq!(list.len(), want.len(), "r_t {rt}: cells");
             for (t, &(c, w)) in list.iter().zip(&want) {
-                assert_eq!(t.cell, c);
+                assert_eq!(t.cell as usize, c);
                 let m = 2.0 * w / total;
                 assert!(
                     (t.mass as f64 - m).abs() <= 1e-5 * m,
@@ -533,7 +538,7 @@ mod tests {
         for i in 0..ps.len() {
             transfer_weights(&g, &gp, ps.x[i], 1.5 * ps.radius[i], 0.3, &mut list);
             for t in &list {
-                want[t.cell] += 0.7 * t.mass;
+                want[t.cell as usize] += 0.7 * t.mass;
             }
         }
         for threads in [1, 3] {
@@ -608,7 +613,7 @@ mod tests {
         let smoke0: f64 = g.scalars[Channel::Smoke].iter().map(|&s| s as f64).sum();
         let mut scratch = Vec::new();
         // eq 12 per cell: record the increments the converter computes and applies
-        let u_before: Vec<Vec3> = w.iter().map(|t| cell_velocity(&g, t.cell)).collect();
+        let u_before: Vec<Vec3> = w.iter().map(|t| cell_velocity(&g, t.cell as usize)).collect();
         let mom0 = g.momentum(m_g as f64);
         convert_particle(
             &ps,
@@ -684,8 +689,8 @@ mod tests {
         let d = g.dims;
         let mut du = vec![Vec3::ZERO; d.len()];
         for t in &w {
-            let uj = cell_velocity(&g, t.cell);
-            du[t.cell] = (ps.v[7] - uj) * (t.mass / (m.cell + t.mass));
+            let uj = cell_velocity(&g, t.cell as usize);
+            du[t.cell as usize] = (ps.v[7] - uj) * (t.mass / (m.cell + t.mass));
         }
         let before = g.clone();
         let mut scratch = Vec::new();
@@ -797,7 +802,7 @@ mod tests {
         let mut w = Vec::new();
         transfer_weights(&g, &gp, Vec3::new(0.0512, 0.0577, 0.05), 0.001, 2.0, &mut w);
         assert_eq!(w.len(), 1);
-        assert_eq!(w[0].cell, g.dims.idx(5, 5, 5));
+        assert_eq!(w[0].cell as usize, g.dims.idx(5, 5, 5));
         assert!((w[0].mass - 2.0).abs() < 1e-6);
     }
 }
