@@ -613,7 +613,10 @@ mod tests {
         let smoke0: f64 = g.scalars[Channel::Smoke].iter().map(|&s| s as f64).sum();
         let mut scratch = Vec::new();
         // eq 12 per cell: record the increments the converter computes and applies
-        let u_before: Vec<Vec3> = w.iter().map(|t| cell_velocity(&g, t.cell as usize)).collect();
+        let u_before: Vec<Vec3> = w
+            .iter()
+            .map(|t| cell_velocity(&g, t.cell as usize))
+            .collect();
         let mom0 = g.momentum(m_g as f64);
         convert_particle(
             &ps,

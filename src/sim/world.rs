@@ -1084,4 +1084,36 @@ mod tests {
             assert_eq!(sim.particles.len(), 1 - converted);
         }
     }
+
+    /// The frame's output fields are made in the solver's cell temporaries (lent from the
+    /// end of the frame's last step to the start of the next): whole after every frame,
+    /// holding no memory of their own, and zeroed, not missing, after a failed frame.
+    #[test]
+    fn the_outputs_live_in_the_solvers_temporaries_between_frames() {
+        let d = Dims::new(12, 10, 8);
+        let mut gp = GridParams::new(d, 0.01);
+        // (open sides and no solids: no blocked faces, whose runs the first step finds)
+        gp.boundary = [Boundary::Open; 6];
+        let mut sim = Simulation::new(SimulationSetup::grid_only(gp));
+        let n = d.len();
+        let fresh = sim.grid_bytes();
+        for c in [5, 200, 700] {
+            sim.grid.scalars[Channel::Smoke][c] = 1.0;
+        }
+        for _ in 0..3 {
+            sim.step_frame().unwrap();
+            // smoke and temperature: 4 bytes a cell each no longer held twice
+            assert_eq!(fresh - sim.grid_bytes(), 8 * n);
+            let m = sim.merged();
+            assert_eq!(m.density().len(), n);
+            // no particles: the output density is the grid's smoke
+            assert_eq!(m.density(), &sim.grid.scalars[Channel::Smoke][..]);
+            assert_eq!(m.channel(Channel::Temperature).map(<[f32]>::len), Some(n));
+        }
+        sim.grid.scalars[Channel::Smoke][17] = f32::NAN;
+        assert!(sim.step_frame().is_err());
+        let m = sim.merged();
+        assert_eq!(m.density().len(), n);
+        assert!(m.density().iter().all(|&v| v == 0.0));
+    }
 }
