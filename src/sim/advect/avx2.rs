@@ -378,21 +378,22 @@ fn lattice(l: Layout, i: usize, j: usize, k: usize) -> V3 {
     }
 }
 
-/// Forward samples of row (j, k) in blocks of 8; `row` receives the stencil bases.
-/// Returns the first i left for the scalar code.
+/// Forward samples i0 .. i1 of row (j, k) in blocks of 8 (i0 a multiple of 8); `row`
+/// receives the stencil bases. Returns the first i left for the scalar code.
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn forward_row<const LOADS: bool>(
     ctx: Ctx,
     outs: &[(&[f32], SharedMut)],
     row: &mut [u32],
+    (i0, i1): (usize, usize),
     j: usize,
     k: usize,
 ) -> usize {
     let l = ctx.l;
     let d = l.dims;
     let offs = corner_offsets([1, d.nx, d.nx * d.ny]);
-    let mut i = 0;
-    while i + 8 <= d.nx {
+    let mut i = i0;
+    while i + 8 <= i1 {
         unsafe {
             let p = backtrace::<LOADS>(ctx, i, j, k, ctx.dt_cells);
             let (b, t) = stencil(l, p);
@@ -408,20 +409,22 @@ pub(super) unsafe fn forward_row<const LOADS: bool>(
     i
 }
 
-/// MacCormack corrections of row (j, k) in blocks of 8; returns the first i left.
+/// MacCormack corrections of samples i0 .. i1 of row (j, k) in blocks of 8 (i0 a
+/// multiple of 8); returns the first i left.
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn backward_row<const LOADS: bool>(
     ctx: Ctx,
     views: &[(&[f32], &[f32], SharedMut)],
     bases: &[u32],
+    (i0, i1): (usize, usize),
     j: usize,
     k: usize,
 ) -> usize {
     let l = ctx.l;
     let d = l.dims;
     let offs = corner_offsets([1, d.nx, d.nx * d.ny]);
-    let mut i = 0;
-    while i + 8 <= d.nx {
+    let mut i = i0;
+    while i + 8 <= i1 {
         unsafe {
             let c = d.idx(i, j, k);
             let p = backtrace::<LOADS>(ctx, i, j, k, -ctx.dt_cells);
@@ -530,7 +533,7 @@ mod tests {
                                 scratch: &mut s1[0],
                             },
                         ];
-                        advect_with(scheme, &mut fields, l, vel, 0.9, &mut bases, kernel);
+                        advect_with(scheme, &mut fields, l, vel, 0.9, &mut bases, kernel, None);
                     }
                     (dst, bases)
                 };

@@ -254,7 +254,201 @@ pub fn advect(
     dt_cells: f32,
     bases: &mut [u32],
 ) {
-    advect_with(scheme, fields, l, vel, dt_cells, bases, choice().kernel);
+    advect_with(
+        scheme,
+        fields,
+        l,
+        vel,
+        dt_cells,
+        bases,
+        choice().kernel,
+        None,
+    );
+}
+
+/// [`advect`] for fields that are +0 outside the gas (smoke, temperature above ambient,
+/// the fire channels): blocks of 8 samples along a row whose every field is +0 as far
+/// around as two backtraces can reach (`Skip`) are written +0 without being traced, the
+/// value the trace would give there (an interpolation of +0 corners is +0, and so is
+/// MacCormack's correction of it). The same bits as `advect`, in less time where the
+/// gas fills a small part of the grid.
+pub fn advect_gas(
+    scheme: Scheme,
+    fields: &mut [Field],
+    l: Layout,
+    vel: Velocity,
+    dt_cells: f32,
+    bases: &mut [u32],
+) {
+    let skip = Skip::new(fields, l, vel, dt_cells);
+    advect_with(
+        scheme,
+        fields,
+        l,
+        vel,
+        dt_cells,
+        bases,
+        choice().kernel,
+        skip.as_ref(),
+    );
+}
+
+/// The blocks of 8 samples along x (per row, the last one short where the row is) that
+/// advection leaves at +0: every field's source is +0 (its bits zero) within twice the
+/// farthest a backtrace moves, plus the stencil's cell and one of slack, along each axis.
+/// A block's forward value reads sources within one reach, and its MacCormack
+/// correction reads forward values within one reach of it, so both are +0 there.
+/// Written here: the mask is this solver's own (no crate does sparse blocks of a dense
+/// array).
+struct Skip {
+    /// Blocks per row.
+    blocks: usize,
+    /// By block, then row j, then slab k: whether the block is left at +0.
+    empty: Vec<bool>,
+}
+
+impl Skip {
+    /// None where no block can be skipped (or the velocity is not finite).
+    fn new(fields: &[Field], l: Layout, vel: Velocity, dt_cells: f32) -> Option<Self> {
+        let d = l.dims;
+        let nb = d.nx.div_ceil(8);
+        // the farthest |component|: the largest of the bits without the sign (as u32 they
+        // order as the magnitudes do, and NaN and ∞ above every finite value), a loop
+        // of integer maxima
+        let most = |f: &[f32]| {
+            let bits = f
+                .par_chunks(1 << 14)
+                .map(|c| c.iter().fold(0u32, |m, v| m.max(v.to_bits() & 0x7fff_ffff)))
+                .max()
+                .unwrap_or(0);
+            f32::from_bits(bits)
+        };
+        let mut reach = [0usize; 3];
+        for (r, f) in reach.iter_mut().zip([vel.u, vel.v, vel.w]) {
+            let cells = most(f) * dt_cells.abs();
+            if !cells.is_finite() || cells > (1 << 20) as f32 {
+                return None;
+            }
+            // twice (the forward value, then its correction) the move, the stencil's
+            // second cell and a cell of slack for rounding
+            *r = 2 * (cells.ceil() as usize + 2);
+        }
+        // occupied: some field's source is not +0 in the block
+        let mut occ = vec![false; nb * d.ny * d.nz];
+        occ.par_chunks_mut(nb * d.ny)
+            .enumerate()
+            .for_each(|(k, slab)| {
+                for j in 0..d.ny {
+                    let c0 = d.idx(0, j, k);
+                    for (b, o) in slab[j * nb..(j + 1) * nb].iter_mut().enumerate() {
+                        let (i0, i1) = (8 * b, (8 * b + 8).min(d.nx));
+                        *o = fields.iter().any(|f| {
+                            f.src[c0 + i0..c0 + i1]
+                                .iter()
+                                .fold(0u32, |a, v| a | v.to_bits())
+                                != 0
+                        });
+                    }
+                }
+            });
+        // grown by the reach: along x in blocks, along y and z in rows
+        let grown = grow(
+            &occ,
+            [nb, d.ny, d.nz],
+            [reach[0].div_ceil(8), reach[1], reach[2]],
+        );
+        if grown.iter().all(|&g| g) {
+            return None;
+        }
+        Some(Self {
+            blocks: nb,
+            empty: grown.into_iter().map(|g| !g).collect(),
+        })
+    }
+
+    /// The runs of row (j, k): (first sample, end, whether left at +0), covering the row.
+    fn runs(&self, d: Dims, j: usize, k: usize) -> Vec<(usize, usize, bool)> {
+        let row = &self.empty[(j + d.ny * k) * self.blocks..][..self.blocks];
+        let mut runs: Vec<(usize, usize, bool)> = Vec::new();
+        for (b, &e) in row.iter().enumerate() {
+            let (i0, i1) = (8 * b, (8 * b + 8).min(d.nx));
+            match runs.last_mut() {
+                Some(last) if last.2 == e => last.1 = i1,
+                _ => runs.push((i0, i1, e)),
+            }
+        }
+        runs
+    }
+}
+
+/// `on` (dims `n`, x fastest) grown by `r[a]` entries along each axis a: an entry is set
+/// where any within that many along each axis is. Along x line by line; along y and z a
+/// count per entry of a row kept as the window of rows slides (`slide_rows`), so each
+/// pass reads its rows in order; slab by slab (y) and row by row (z) in parallel.
+fn grow(on: &[bool], n: [usize; 3], r: [usize; 3]) -> Vec<bool> {
+    let [nx, ny, nz] = n;
+    let slab = nx * ny;
+    let mut a = vec![false; on.len()];
+    a.par_chunks_mut(nx)
+        .zip(on.par_chunks(nx))
+        .for_each(|(dst, src)| {
+            let src: Vec<&[bool]> = src.chunks(1).collect();
+            slide_rows(&src, r[0], |i, c| dst[i] = c[0] > 0);
+        });
+    let mut b = vec![false; on.len()];
+    b.par_chunks_mut(slab)
+        .zip(a.par_chunks(slab))
+        .for_each(|(dst, src)| {
+            let rows: Vec<&[bool]> = src.chunks(nx).collect();
+            slide_rows(&rows, r[1], |j, c| {
+                for (d, &n) in dst[j * nx..(j + 1) * nx].iter_mut().zip(c) {
+                    *d = n > 0;
+                }
+            });
+        });
+    let mut c = vec![false; on.len()];
+    let out = crate::sim::field::SharedMut(c.as_mut_ptr());
+    (0..ny).into_par_iter().for_each(|j| {
+        let rows: Vec<&[bool]> = (0..nz).map(|k| &b[k * slab + j * nx..][..nx]).collect();
+        slide_rows(&rows, r[2], |k, c| {
+            for (i, &n) in c.iter().enumerate() {
+                // SAFETY: entry (i, j, k) lies in c and is written by row j's task alone
+                unsafe { *out.at(k * slab + j * nx + i) = n > 0 };
+            }
+        });
+    });
+    c
+}
+
+/// Slides a window of 2r + 1 rows over `rows` (equal lengths): `set(l, count)` gets, per
+/// entry, how many of rows l − r ..= l + r have it set.
+fn slide_rows(rows: &[&[bool]], r: usize, mut set: impl FnMut(usize, &[u32])) {
+    let Some(first) = rows.first() else {
+        return;
+    };
+    let mut count = vec![0u32; first.len()];
+    let add = |count: &mut [u32], row: &[bool]| {
+        for (c, &v) in count.iter_mut().zip(row) {
+            *c += u32::from(v);
+        }
+    };
+    let sub = |count: &mut [u32], row: &[bool]| {
+        for (c, &v) in count.iter_mut().zip(row) {
+            *c -= u32::from(v);
+        }
+    };
+    for row in rows.iter().take(r) {
+        add(&mut count, row);
+    }
+    for l in 0..rows.len() {
+        if let Some(row) = rows.get(l + r) {
+            add(&mut count, row);
+        }
+        set(l, &count);
+        if l >= r {
+            sub(&mut count, rows[l - r]);
+        }
+    }
 }
 
 /// Which row kernels advection runs. All give the same bits (the tests compare them);
@@ -368,9 +562,9 @@ fn calibrate() -> (f64, f64) {
                     // written one at a time
                     unsafe {
                         if loads {
-                            avx2::forward_row::<true>(ctx, &outs, row, j, k);
+                            avx2::forward_row::<true>(ctx, &outs, row, (0, d.nx), j, k);
                         } else {
-                            avx2::forward_row::<false>(ctx, &outs, row, j, k);
+                            avx2::forward_row::<false>(ctx, &outs, row, (0, d.nx), j, k);
                         }
                     }
                     #[cfg(not(target_arch = "x86_64"))]
@@ -392,6 +586,7 @@ fn advect_with(
     dt_cells: f32,
     bases: &mut [u32],
     kernel: Kernel,
+    skip: Option<&Skip>,
 ) {
     let d = l.dims;
     let n = d.len();
@@ -447,21 +642,31 @@ fn advect_with(
             .for_each(|(k, slab)| {
                 for j in 0..d.ny {
                     let row = &mut slab[j * d.nx..(j + 1) * d.nx];
-                    let mut i = 0;
-                    // SAFETY: AVX2 is present (`choice`, or the tests' check); the
-                    // kernel writes only samples of this row.
-                    #[cfg(target_arch = "x86_64")]
-                    match kernel {
-                        Kernel::Portable => {}
-                        Kernel::Gathers => {
-                            i = unsafe { avx2::forward_row::<false>(ctx, &outs, row, j, k) }
+                    for &(i0, i1, empty) in &runs_of(skip, d, j, k) {
+                        if empty {
+                            zero(&outs, d.idx(i0, j, k), i1 - i0);
+                            continue;
                         }
-                        Kernel::Loads => {
-                            i = unsafe { avx2::forward_row::<true>(ctx, &outs, row, j, k) }
+                        let mut i = i0;
+                        // SAFETY: AVX2 is present (`choice`, or the tests' check); the
+                        // kernel writes only samples i0..i1 of this row.
+                        #[cfg(target_arch = "x86_64")]
+                        match kernel {
+                            Kernel::Portable => {}
+                            Kernel::Gathers => {
+                                i = unsafe {
+                                    avx2::forward_row::<false>(ctx, &outs, row, (i0, i1), j, k)
+                                }
+                            }
+                            Kernel::Loads => {
+                                i = unsafe {
+                                    avx2::forward_row::<true>(ctx, &outs, row, (i0, i1), j, k)
+                                }
+                            }
                         }
-                    }
-                    for (i, b) in row.iter_mut().enumerate().skip(i) {
-                        *b = forward_sample(ctx, &outs, i, j, k);
+                        for (i, b) in row.iter_mut().enumerate().take(i1).skip(i) {
+                            *b = forward_sample(ctx, &outs, i, j, k);
+                        }
                     }
                 }
             });
@@ -478,25 +683,56 @@ fn advect_with(
             .iter_mut()
             .map(|f| (f.src, &*f.scratch, SharedMut(f.dst.as_mut_ptr())))
             .collect();
+        let outs: Vec<(&[f32], SharedMut)> = views.iter().map(|v| (v.0, v.2)).collect();
         (0..d.nz).into_par_iter().for_each(|k| {
             for j in 0..d.ny {
-                let mut i = 0;
-                // SAFETY: as for the forward row
-                #[cfg(target_arch = "x86_64")]
-                match kernel {
-                    Kernel::Portable => {}
-                    Kernel::Gathers => {
-                        i = unsafe { avx2::backward_row::<false>(ctx, &views, bases, j, k) }
+                for &(i0, i1, empty) in &runs_of(skip, d, j, k) {
+                    if empty {
+                        zero(&outs, d.idx(i0, j, k), i1 - i0);
+                        continue;
                     }
-                    Kernel::Loads => {
-                        i = unsafe { avx2::backward_row::<true>(ctx, &views, bases, j, k) }
+                    let mut i = i0;
+                    // SAFETY: as for the forward row
+                    #[cfg(target_arch = "x86_64")]
+                    match kernel {
+                        Kernel::Portable => {}
+                        Kernel::Gathers => {
+                            i = unsafe {
+                                avx2::backward_row::<false>(ctx, &views, bases, (i0, i1), j, k)
+                            }
+                        }
+                        Kernel::Loads => {
+                            i = unsafe {
+                                avx2::backward_row::<true>(ctx, &views, bases, (i0, i1), j, k)
+                            }
+                        }
                     }
-                }
-                for i in i..d.nx {
-                    backward_sample(ctx, &views, bases, i, j, k);
+                    for i in i..i1 {
+                        backward_sample(ctx, &views, bases, i, j, k);
+                    }
                 }
             }
         });
+    }
+}
+
+/// The runs of row (j, k) to trace and to leave at +0: the whole row traced without a
+/// mask.
+#[inline]
+fn runs_of(skip: Option<&Skip>, d: Dims, j: usize, k: usize) -> Vec<(usize, usize, bool)> {
+    match skip {
+        Some(s) => s.runs(d, j, k),
+        None => vec![(0, d.nx, false)],
+    }
+}
+
+/// Writes +0 to samples c .. c + len of every output.
+#[inline]
+fn zero(outs: &[(&[f32], SharedMut)], c: usize, len: usize) {
+    for (_, out) in outs {
+        // SAFETY: the samples lie in one row of the output, written only by this row's
+        // task in this pass; all-zero bits are +0.0
+        unsafe { std::ptr::write_bytes(out.at(c), 0, len) };
     }
 }
 
@@ -709,6 +945,123 @@ mod tests {
         assert!(
             peaks[1] > peaks[0] + 0.05,
             "MacCormack is less diffusive: {peaks:?}"
+        );
+    }
+
+    /// Leaving the blocks far from any gas at +0 (`advect_gas`) gives the bits of tracing
+    /// them, with every kernel and scheme, for drifts slow and fast along each axis (the
+    /// reach the mask grows by follows the velocity) and for sources with -0 and tiny
+    /// values at the gas's edge; and the mask does leave blocks out (the test is not
+    /// vacuous).
+    #[test]
+    fn leaving_empty_blocks_at_zero_gives_the_traced_bits() {
+        let d = Dims::new(37, 30, 26);
+        let mut seed = 5u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+        };
+        let l = Layout::cells(d);
+        let n = d.len();
+        // two fields: gas in a box off-centre, zero elsewhere but for a -0 and a
+        // denormal at its edge
+        let gas = |i: usize, j: usize, k: usize| {
+            (5..14).contains(&i) && (8..16).contains(&j) && (4..11).contains(&k)
+        };
+        let mut src: Vec<Vec<f32>> = (0..2)
+            .map(|_| {
+                (0..n)
+                    .map(|c| {
+                        let (i, j, k) = d.ijk(c);
+                        let r = rnd();
+                        if gas(i, j, k) { r.abs() + 0.01 } else { 0.0 }
+                    })
+                    .collect()
+            })
+            .collect();
+        src[0][d.idx(14, 8, 4)] = -0.0;
+        src[1][d.idx(4, 16, 11)] = f32::MIN_POSITIVE * 0.5;
+        let mut kernels = vec![Kernel::Portable];
+        if crate::sim::simd::avx2() {
+            kernels.extend([Kernel::Gathers, Kernel::Loads]);
+        }
+        let mut skipped_some = false;
+        for (drift, swirl) in [
+            (Vec3::new(0.3, -0.2, 0.1), 0.8),
+            (Vec3::new(-2.4, 0.7, 0.0), 0.8),
+            (Vec3::new(0.2, 3.1, -1.3), 1.0),
+            // backtraces every way, as far as the mask's reach allows
+            (Vec3::ZERO, 5.0),
+        ] {
+            // a drift with a random swirl on top
+            let f: Vec<Vec<f32>> = (0..3)
+                .map(|a| {
+                    (0..d.face(a).len())
+                        .map(|_| drift[a] + swirl * rnd())
+                        .collect()
+                })
+                .collect();
+            let vel = Velocity {
+                dims: d,
+                u: &f[0],
+                v: &f[1],
+                w: &f[2],
+            };
+            for scheme in [Scheme::SemiLagrangian, Scheme::MacCormack] {
+                for &kernel in &kernels {
+                    let run = |gas: bool| {
+                        let mut dst = vec![vec![7.0; n]; 2];
+                        let mut scratch = vec![vec![7.0; n]; 2];
+                        let mut bases = vec![0u32; n];
+                        let (d0, d1) = dst.split_at_mut(1);
+                        let (s0, s1) = scratch.split_at_mut(1);
+                        let mut fields = [
+                            Field {
+                                src: &src[0],
+                                dst: &mut d0[0],
+                                scratch: &mut s0[0],
+                            },
+                            Field {
+                                src: &src[1],
+                                dst: &mut d1[0],
+                                scratch: &mut s1[0],
+                            },
+                        ];
+                        let skip = gas.then(|| Skip::new(&fields, l, vel, 0.9)).flatten();
+                        let skipping = skip.is_some();
+                        advect_with(
+                            scheme,
+                            &mut fields,
+                            l,
+                            vel,
+                            0.9,
+                            &mut bases,
+                            kernel,
+                            skip.as_ref(),
+                        );
+                        (dst, skipping)
+                    };
+                    let (traced, _) = run(false);
+                    let (left, skipping) = run(true);
+                    skipped_some |= skipping;
+                    for (a, b) in traced.iter().zip(&left) {
+                        for (c, (x, y)) in a.iter().zip(b).enumerate() {
+                            assert_eq!(
+                                x.to_bits(),
+                                y.to_bits(),
+                                "{scheme:?} {kernel:?} drift {drift} swirl {swirl} at {:?}",
+                                d.ijk(c)
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            skipped_some,
+            "no block was left out: the test would prove nothing"
         );
     }
 }

@@ -39,7 +39,8 @@ impl GridSolver {
                     }
                 })
                 .collect();
-            advect::advect(scheme, &mut f, l, vel, dtc, bases);
+            // the channels are +0 outside the gas: blocks far from it are left at +0
+            advect::advect_gas(scheme, &mut f, l, vel, dtc, bases);
         }
         for ((_, f), pair) in s.scalars.iter_mut().zip(pairs.chunks_exact_mut(2)) {
             std::mem::swap(f, &mut pair[0]);
