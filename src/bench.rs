@@ -8,7 +8,7 @@ use crate::graph;
 use crate::runtime::Executor;
 use crate::schedule::{VolumeFormat, VolumeOutput};
 use crate::sim::channels::Channel;
-use crate::sim::grid::{GridParams, GridSolver, GridState};
+use crate::sim::grid::{Boundary, GridParams, GridSolver, GridState};
 use crate::sim::pressure::{PoissonSolver, SolveParams, SolveStats};
 use crate::sim::{Dims, FrameReport};
 use crate::volume::Clip;
@@ -200,7 +200,70 @@ pub fn solver_figures(reps: usize) -> String {
             t.max
         );
     }
+    for n in [64usize, 128] {
+        let (t, split, it) = peer_scene(n);
+        let _ = writeln!(
+            out,
+            "| the peer's smoke scene {n}³, steps 4-13 ({split}) | {} | {:.4} | {:.4} | {:.4} | {it} | |",
+            n * n * n,
+            t.median,
+            t.min,
+            t.max
+        );
+    }
     out
+}
+
+/// The Taichi peer's own scene (`taichi_smoke.py smoke`): a 1 m box of n³ cells, closed
+/// but for an open top, still air, smoke and temperature held at 1 in a box at the
+/// bottom centre (|x − ½|, |z − ½| < 0.1 m, y < 0.08 m) before every step, buoyancy
+/// 1 m/s² per unit of temperature less 0.1 per unit of smoke, vorticity confinement 0.5,
+/// Δt = 1/30 s, the solve to 1e-5. As the peer times it: 3 warm-up steps, then the
+/// medians of the next 10 (each step its own, as the plume rises). gasfx advects by
+/// MacCormack (its default), the peer semi-Lagrangian.
+fn peer_scene(n: usize) -> (Times, String, usize) {
+    let d = Dims::new(n, n, n);
+    let mut p = GridParams::new(d, 1.0 / n as f32);
+    p.boundary = [Boundary::Closed; 6];
+    p.boundary[3] = Boundary::Open;
+    (p.buoyancy_temperature, p.buoyancy_smoke, p.vorticity) = (1.0, 0.1, 0.5);
+    let mut s = GridState::new(d);
+    let mut solver = GridSolver::new(p, &s);
+    let source: Vec<usize> = (0..d.len())
+        .filter(|&c| {
+            let (i, j, k) = d.ijk(c);
+            let at = |i: usize| (i as f32 + 0.5) / n as f32;
+            (at(i) - 0.5).abs() < 0.1 && (at(k) - 0.5).abs() < 0.1 && at(j) < 0.08
+        })
+        .collect();
+    let (mut t, mut stages, mut it) = (Vec::new(), Vec::new(), 0);
+    for step in 0..13 {
+        for &c in &source {
+            s.scalars[Channel::Smoke][c] = 1.0;
+            s.scalars[Channel::Temperature][c] = 1.0;
+        }
+        let t0 = Instant::now();
+        let rep = solver
+            .step(&mut s, 1.0)
+            .expect("the peer's scene stays finite");
+        if step >= 3 {
+            t.push(t0.elapsed().as_secs_f64());
+            stages.push(rep.stages.as_slice().to_vec());
+            it = it.max(rep.pressure.iterations);
+        }
+    }
+    let split: Vec<String> = stages[0]
+        .iter()
+        .enumerate()
+        .map(|(i, (name, _))| {
+            let v: Vec<f64> = stages
+                .iter()
+                .map(|s| s.get(i).map_or(0.0, |x| x.1))
+                .collect();
+            format!("{name} {:.3}", stats(v).median)
+        })
+        .collect();
+    (stats(t), split.join(", "), it)
 }
 
 struct Times {
