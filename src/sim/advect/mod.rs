@@ -578,6 +578,9 @@ fn calibrate() -> (f64, f64) {
     (best[0], best[1])
 }
 
+// (the kernel and the mask are what the callers vary: `advect`, `advect_gas`, the tests
+// and the calibration)
+#[allow(clippy::too_many_arguments)]
 fn advect_with(
     scheme: Scheme,
     fields: &mut [Field],
