@@ -347,6 +347,9 @@ pub fn restore_bytes(
         return Err(bad("particles with non-finite or out-of-range values"));
     }
     let [u, vv, w, pressure] = fields;
+    // the step's lists by cell belong to the running window, not the restored one
+    sim.grid.effective_pressure.clear();
+    sim.grid.divergence_target.clear();
     sim.restore_window(window, header.frame);
     sim.set_far_velocity(far);
     let g = &mut sim.grid;

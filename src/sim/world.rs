@@ -579,8 +579,12 @@ impl Simulation {
                 animate,
             );
             if let Err(e) = step {
-                // a failed frame leaves zeroed outputs of the window, not none
+                // a failed frame leaves zeroed outputs of the window, not none, and none
+                // of its step's effective pressure or divergence targets (lists by cell
+                // of this window) for a frame tried again, which may move the window
                 self.reset_output();
+                self.grid.effective_pressure.clear();
+                self.grid.divergence_target.clear();
                 return Err(e);
             }
         }
@@ -1111,9 +1115,14 @@ mod tests {
             assert_eq!(m.channel(Channel::Temperature).map(<[f32]>::len), Some(n));
         }
         sim.grid.scalars[Channel::Smoke][17] = f32::NAN;
+        // what a conversion and a divergence source would have left for the step
+        sim.grid.effective_pressure.push((3, 0.5));
+        sim.grid.divergence_target.push((4, 0.5));
         assert!(sim.step_frame().is_err());
         let m = sim.merged();
         assert_eq!(m.density().len(), n);
         assert!(m.density().iter().all(|&v| v == 0.0));
+        // nor does the failed step's list by cell outlive it (a window may move)
+        assert!(sim.grid.effective_pressure.is_empty() && sim.grid.divergence_target.is_empty());
     }
 }
