@@ -411,10 +411,13 @@ impl FarField {
     }
 
     /// The coarse right-hand side: −(Dx/Δt)(outflow − T·Dx) per coarse cell, T the mean
-    /// of the window's divergence targets over the cell (`targets`: window cell, 1/s).
+    /// of the window's divergence targets over the cell (`targets`: window cell, 1/s),
+    /// summed in the coarse pressure's array (the solve after it starts from zero anyway:
+    /// no array of its own per step).
     fn coarse_rhs(&mut self, targets: &[(u32, f32)], dx: f32, dt: f32) {
         let (f, cd, w, off) = (self.factor, self.coarse, self.window, self.offset);
-        let mut target = vec![0.0f32; cd.len()];
+        let target = &mut self.p;
+        target.iter_mut().for_each(|v| *v = 0.0);
         for &(c, t) in targets {
             let (i, j, k) = w.ijk(c as usize);
             target[cd.idx((off[0] + i) / f, (off[1] + j) / f, (off[2] + k) / f)] += t;
@@ -425,7 +428,7 @@ impl FarField {
         let (big, k) = (f as f32 * dx, f as f32 * dx / dt);
         let (u, v, ww) = (&self.vel[0], &self.vel[1], &self.vel[2]);
         let (fu, fv, fw) = (cd.face(0), cd.face(1), cd.face(2));
-        for (c, (r, t)) in self.rhs.iter_mut().zip(&target).enumerate() {
+        for (c, (r, t)) in self.rhs.iter_mut().zip(&self.p).enumerate() {
             let (i, j, kk) = cd.ijk(c);
             let flux = (u[fu.idx(i + 1, j, kk)] - u[fu.idx(i, j, kk)])
                 + (v[fv.idx(i, j + 1, kk)] - v[fv.idx(i, j, kk)])
