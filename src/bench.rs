@@ -460,7 +460,7 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
     );
     let _ = writeln!(
         out,
-        "| graph | box cells | simulated cells (median) | share | last frame | gas tiles' cells (median) | simulated / gas tiles | grid B/cell (state, solver, output) | peak RSS of the run | median s/frame | vs dense 128³ jet | floor s/frame |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| graph | box cells | simulated cells (median) | share | last frame | gas tiles' cells (median) | simulated / gas tiles | grid B/cell (state + scratch + Poisson + far field + output) | peak RSS of the run | median s/frame | vs dense 128³ jet | floor s/frame |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     let mut rows = String::from("graph,scale,box_cells,frame,cells,seconds,gas_tile_cells\n");
     let mut dense = None;
@@ -510,12 +510,16 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
         };
         let _ = writeln!(
             out,
-            "| {name} ×{scale} | {box_cells} | {:.0} | {:.1} % | {last} | {:.0} | {:.2} | {:.0} | {rss} | {:.3} | {ratio:.2}× | {:.3} |",
+            "| {name} ×{scale} | {box_cells} | {:.0} | {:.1} % | {last} | {:.0} | {:.2} | {:.1} ({}) | {rss} | {:.3} | {ratio:.2}× | {:.3} |",
             c.median,
             100.0 * c.median / box_cells as f64,
             g.median,
             c.median / g.median.max(1.0),
             exec.sim.grid_bytes() as f64 / last as f64,
+            exec.sim
+                .grid_bytes_by_part()
+                .map(|(_, b)| format!("{:.1}", b as f64 / last as f64))
+                .join(" + "),
             t.median,
             STEP_BYTES_PER_CELL * c.median / (bw * 1e9),
         );

@@ -192,12 +192,31 @@ impl Simulation {
     /// Bytes the grid side holds: the state, the solver's hierarchy and scratch, and the
     /// merged output fields (not the particles, a few MB at most in the shipped scenes).
     pub fn grid_bytes(&self) -> usize {
+        self.grid_bytes_by_part().iter().map(|(_, b)| b).sum()
+    }
+
+    /// [`Simulation::grid_bytes`] by part: the state (with a moving solid's fixed mask),
+    /// the solver's scratch and masks, its Poisson levels, a sparse window's far field,
+    /// and the output fields (between frames held in the solver's lent temporaries).
+    pub fn grid_bytes_by_part(&self) -> [(&'static str, usize); 5] {
         let m = &self.merged;
-        self.grid.bytes()
-            + self.solver.bytes()
+        let poisson = self.solver.poisson_bytes();
+        let far = self
+            .solver
+            .far
+            .as_ref()
+            .map_or(0, super::grid::FarField::bytes);
+        [
+            ("state", self.grid.bytes() + self.fixed_solid.len()),
+            ("scratch", self.solver.bytes() - poisson - far),
+            ("poisson", poisson),
+            ("far field", far),
             // (the output's arrays are the solver's cell temporaries, lent: their room)
-            + 4 * m.fields.iter().map(|(_, v)| v.capacity()).sum::<usize>()
-            + self.fixed_solid.len()
+            (
+                "output",
+                4 * m.fields.iter().map(|(_, v)| v.capacity()).sum::<usize>(),
+            ),
+        ]
     }
 
     /// The part of the box being simulated (the whole box unless the grid is sparse).

@@ -196,6 +196,11 @@ impl GridSolver {
         }
     }
 
+    /// Bytes of its Poisson solver's levels (part of `bytes`).
+    pub fn poisson_bytes(&self) -> usize {
+        self.poisson.bytes()
+    }
+
     /// Bytes of the solver's hierarchy and scratch.
     pub fn bytes(&self) -> usize {
         self.poisson.bytes()
