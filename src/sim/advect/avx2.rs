@@ -515,26 +515,8 @@ mod tests {
             let src: Vec<Vec<f32>> = (0..2).map(|_| (0..n).map(|_| rnd(2.0)).collect()).collect();
             for scheme in [Scheme::SemiLagrangian, Scheme::MacCormack] {
                 let run = |kernel: Kernel| {
-                    let mut dst = vec![vec![0.0; n]; 2];
-                    let mut scratch = vec![vec![0.0; n]; 2];
-                    let mut bases = vec![0u32; n];
-                    {
-                        let (d0, d1) = dst.split_at_mut(1);
-                        let (s0, s1) = scratch.split_at_mut(1);
-                        let mut fields = [
-                            Field {
-                                src: &src[0],
-                                dst: &mut d0[0],
-                                scratch: &mut s0[0],
-                            },
-                            Field {
-                                src: &src[1],
-                                dst: &mut d1[0],
-                                scratch: &mut s1[0],
-                            },
-                        ];
-                        advect_with(scheme, &mut fields, l, vel, 0.9, &mut bases, kernel, None);
-                    }
+                    let (dst, bases, _) =
+                        super::super::tests::advect_two(scheme, &src, l, vel, kernel, false);
                     (dst, bases)
                 };
                 let (a, ab) = run(Kernel::Portable);

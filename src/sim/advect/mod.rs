@@ -365,20 +365,6 @@ impl Skip {
             empty: grown.into_iter().map(|g| !g).collect(),
         })
     }
-
-    /// The runs of row (j, k): (first sample, end, whether left at +0), covering the row.
-    fn runs(&self, d: Dims, j: usize, k: usize) -> Vec<(usize, usize, bool)> {
-        let row = &self.empty[(j + d.ny * k) * self.blocks..][..self.blocks];
-        let mut runs: Vec<(usize, usize, bool)> = Vec::new();
-        for (b, &e) in row.iter().enumerate() {
-            let (i0, i1) = (8 * b, (8 * b + 8).min(d.nx));
-            match runs.last_mut() {
-                Some(last) if last.2 == e => last.1 = i1,
-                _ => runs.push((i0, i1, e)),
-            }
-        }
-        runs
-    }
 }
 
 /// `on` (dims `n`, x fastest) grown by `r[a]` entries along each axis a: an entry is set
@@ -388,45 +374,56 @@ impl Skip {
 fn grow(on: &[bool], n: [usize; 3], r: [usize; 3]) -> Vec<bool> {
     let [nx, ny, nz] = n;
     let slab = nx * ny;
+    // along x: each line of nx, its entries the rows (of one)
     let mut a = vec![false; on.len()];
-    a.par_chunks_mut(nx)
-        .zip(on.par_chunks(nx))
-        .for_each(|(dst, src)| {
-            let src: Vec<&[bool]> = src.chunks(1).collect();
-            slide_rows(&src, r[0], |i, c| dst[i] = c[0] > 0);
-        });
+    a.par_chunks_mut(nx).zip(on.par_chunks(nx)).for_each_init(
+        || [0u32],
+        |count, (dst, src)| slide_rows(nx, r[0], |i| &src[i..=i], count, |i, c| dst[i] = c[0] > 0),
+    );
+    // along y: in each slab, its rows of nx
     let mut b = vec![false; on.len()];
     b.par_chunks_mut(slab)
         .zip(a.par_chunks(slab))
-        .for_each(|(dst, src)| {
-            let rows: Vec<&[bool]> = src.chunks(nx).collect();
-            slide_rows(&rows, r[1], |j, c| {
-                for (d, &n) in dst[j * nx..(j + 1) * nx].iter_mut().zip(c) {
-                    *d = n > 0;
-                }
-            });
-        });
+        .for_each_init(
+            || vec![0u32; nx],
+            |count, (dst, src)| {
+                let row = |j: usize| &src[j * nx..(j + 1) * nx];
+                slide_rows(ny, r[1], row, count, |j, c| {
+                    for (d, &n) in dst[j * nx..(j + 1) * nx].iter_mut().zip(c) {
+                        *d = n > 0;
+                    }
+                });
+            },
+        );
+    // along z: for each row j, the rows j of every slab
     let mut c = vec![false; on.len()];
     let out = crate::sim::field::SharedMut(c.as_mut_ptr());
-    (0..ny).into_par_iter().for_each(|j| {
-        let rows: Vec<&[bool]> = (0..nz).map(|k| &b[k * slab + j * nx..][..nx]).collect();
-        slide_rows(&rows, r[2], |k, c| {
-            for (i, &n) in c.iter().enumerate() {
-                // SAFETY: entry (i, j, k) lies in c and is written by row j's task alone
-                unsafe { *out.at(k * slab + j * nx + i) = n > 0 };
-            }
-        });
-    });
+    (0..ny).into_par_iter().for_each_init(
+        || vec![0u32; nx],
+        |count, j| {
+            let row = |k: usize| &b[k * slab + j * nx..][..nx];
+            slide_rows(nz, r[2], row, count, |k, c| {
+                for (i, &n) in c.iter().enumerate() {
+                    // SAFETY: entry (i, j, k) lies in c and is written by row j's task alone
+                    unsafe { *out.at(k * slab + j * nx + i) = n > 0 };
+                }
+            });
+        },
+    );
     c
 }
 
-/// Slides a window of 2r + 1 rows over `rows` (equal lengths): `set(l, count)` gets, per
-/// entry, how many of rows l − r ..= l + r have it set.
-fn slide_rows(rows: &[&[bool]], r: usize, mut set: impl FnMut(usize, &[u32])) {
-    let Some(first) = rows.first() else {
-        return;
-    };
-    let mut count = vec![0u32; first.len()];
+/// Slides a window of 2r + 1 rows over rows `row(0) .. row(lines)` (each as long as
+/// `count`, the caller's scratch, so no pass allocates per line): `set(l, count)` gets,
+/// per entry, how many of rows l − r ..= l + r have it set.
+fn slide_rows<'a>(
+    lines: usize,
+    r: usize,
+    row: impl Fn(usize) -> &'a [bool],
+    count: &mut [u32],
+    mut set: impl FnMut(usize, &[u32]),
+) {
+    count.fill(0);
     let add = |count: &mut [u32], row: &[bool]| {
         for (c, &v) in count.iter_mut().zip(row) {
             *c += u32::from(v);
@@ -437,16 +434,16 @@ fn slide_rows(rows: &[&[bool]], r: usize, mut set: impl FnMut(usize, &[u32])) {
             *c -= u32::from(v);
         }
     };
-    for row in rows.iter().take(r) {
-        add(&mut count, row);
+    for l in 0..lines.min(r) {
+        add(count, row(l));
     }
-    for l in 0..rows.len() {
-        if let Some(row) = rows.get(l + r) {
-            add(&mut count, row);
+    for l in 0..lines {
+        if l + r < lines {
+            add(count, row(l + r));
         }
-        set(l, &count);
+        set(l, count);
         if l >= r {
-            sub(&mut count, rows[l - r]);
+            sub(count, row(l - r));
         }
     }
 }
@@ -645,11 +642,7 @@ fn advect_with(
             .for_each(|(k, slab)| {
                 for j in 0..d.ny {
                     let row = &mut slab[j * d.nx..(j + 1) * d.nx];
-                    for &(i0, i1, empty) in &runs_of(skip, d, j, k) {
-                        if empty {
-                            zero(&outs, d.idx(i0, j, k), i1 - i0);
-                            continue;
-                        }
+                    row_runs(skip, d, j, k, &outs, |i0, i1| {
                         let mut i = i0;
                         // SAFETY: AVX2 is present (`choice`, or the tests' check); the
                         // kernel writes only samples i0..i1 of this row.
@@ -670,7 +663,7 @@ fn advect_with(
                         for (i, b) in row.iter_mut().enumerate().take(i1).skip(i) {
                             *b = forward_sample(ctx, &outs, i, j, k);
                         }
-                    }
+                    });
                 }
             });
     }
@@ -689,11 +682,7 @@ fn advect_with(
         let outs: Vec<(&[f32], SharedMut)> = views.iter().map(|v| (v.0, v.2)).collect();
         (0..d.nz).into_par_iter().for_each(|k| {
             for j in 0..d.ny {
-                for &(i0, i1, empty) in &runs_of(skip, d, j, k) {
-                    if empty {
-                        zero(&outs, d.idx(i0, j, k), i1 - i0);
-                        continue;
-                    }
+                row_runs(skip, d, j, k, &outs, |i0, i1| {
                     let mut i = i0;
                     // SAFETY: as for the forward row
                     #[cfg(target_arch = "x86_64")]
@@ -713,19 +702,39 @@ fn advect_with(
                     for i in i..i1 {
                         backward_sample(ctx, &views, bases, i, j, k);
                     }
-                }
+                });
             }
         });
     }
 }
 
-/// The runs of row (j, k) to trace and to leave at +0: the whole row traced without a
-/// mask.
+/// Row (j, k) by runs of blocks: those `skip` leaves at +0 written +0 into `outs`, the
+/// others traced by `trace(i0, i1)` (samples i0 .. i1, i0 a multiple of 8); without a
+/// mask the whole row is one run. No allocation: it runs for every row of every pass.
 #[inline]
-fn runs_of(skip: Option<&Skip>, d: Dims, j: usize, k: usize) -> Vec<(usize, usize, bool)> {
-    match skip {
-        Some(s) => s.runs(d, j, k),
-        None => vec![(0, d.nx, false)],
+fn row_runs(
+    skip: Option<&Skip>,
+    d: Dims,
+    j: usize,
+    k: usize,
+    outs: &[(&[f32], SharedMut)],
+    mut trace: impl FnMut(usize, usize),
+) {
+    let Some(s) = skip else {
+        return trace(0, d.nx);
+    };
+    let row = &s.empty[(j + d.ny * k) * s.blocks..][..s.blocks];
+    let mut b = 0;
+    while b < row.len() {
+        let empty = row[b];
+        let end = b + row[b..].iter().take_while(|&&e| e == empty).count();
+        let (i0, i1) = (8 * b, (8 * end).min(d.nx));
+        if empty {
+            zero(outs, d.idx(i0, j, k), i1 - i0);
+        } else {
+            trace(i0, i1);
+        }
+        b = end;
     }
 }
 
@@ -808,6 +817,51 @@ fn backtrace(vel: Velocity, g: Vec3, dt_cells: f32) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two fields `src` advected through `vel` over 0.9 cells a unit of velocity by
+    /// `kernel`, with the gas mask where `masked` (`advect_gas`'s): their outputs (which
+    /// start at 7, so a sample left unwritten shows), the stencil bases, and whether the
+    /// mask left any block out.
+    pub(super) fn advect_two(
+        scheme: Scheme,
+        src: &[Vec<f32>],
+        l: Layout,
+        vel: Velocity,
+        kernel: Kernel,
+        masked: bool,
+    ) -> (Vec<Vec<f32>>, Vec<u32>, bool) {
+        let n = l.dims.len();
+        let mut dst = vec![vec![7.0; n]; 2];
+        let mut scratch = vec![vec![7.0; n]; 2];
+        let mut bases = vec![0u32; n];
+        let (d0, d1) = dst.split_at_mut(1);
+        let (s0, s1) = scratch.split_at_mut(1);
+        let mut fields = [
+            Field {
+                src: &src[0],
+                dst: &mut d0[0],
+                scratch: &mut s0[0],
+            },
+            Field {
+                src: &src[1],
+                dst: &mut d1[0],
+                scratch: &mut s1[0],
+            },
+        ];
+        let skip = masked.then(|| Skip::new(&fields, l, vel, 0.9)).flatten();
+        let skipping = skip.is_some();
+        advect_with(
+            scheme,
+            &mut fields,
+            l,
+            vel,
+            0.9,
+            &mut bases,
+            kernel,
+            skip.as_ref(),
+        );
+        (dst, bases, skipping)
+    }
 
     fn uniform_velocity(d: Dims, v: Vec3) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
         (
@@ -1015,35 +1069,7 @@ mod tests {
             for scheme in [Scheme::SemiLagrangian, Scheme::MacCormack] {
                 for &kernel in &kernels {
                     let run = |gas: bool| {
-                        let mut dst = vec![vec![7.0; n]; 2];
-                        let mut scratch = vec![vec![7.0; n]; 2];
-                        let mut bases = vec![0u32; n];
-                        let (d0, d1) = dst.split_at_mut(1);
-                        let (s0, s1) = scratch.split_at_mut(1);
-                        let mut fields = [
-                            Field {
-                                src: &src[0],
-                                dst: &mut d0[0],
-                                scratch: &mut s0[0],
-                            },
-                            Field {
-                                src: &src[1],
-                                dst: &mut d1[0],
-                                scratch: &mut s1[0],
-                            },
-                        ];
-                        let skip = gas.then(|| Skip::new(&fields, l, vel, 0.9)).flatten();
-                        let skipping = skip.is_some();
-                        advect_with(
-                            scheme,
-                            &mut fields,
-                            l,
-                            vel,
-                            0.9,
-                            &mut bases,
-                            kernel,
-                            skip.as_ref(),
-                        );
+                        let (dst, _, skipping) = advect_two(scheme, &src, l, vel, kernel, gas);
                         (dst, skipping)
                     };
                     let (traced, _) = run(false);
