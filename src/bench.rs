@@ -179,21 +179,11 @@ pub fn solver_figures(reps: usize) -> String {
                 it = rep.pressure.iterations;
             }
         }
-        let split: Vec<String> = stages[0]
-            .iter()
-            .enumerate()
-            .map(|(i, (name, _))| {
-                format!(
-                    "{name} {:.3}",
-                    stats(stages.iter().map(|s| s[i].1).collect()).median
-                )
-            })
-            .collect();
         let t = stats(t);
         let _ = writeln!(
             out,
             "| grid step {n}³ ({}) | {} | {:.4} | {:.4} | {:.4} | {it} | |",
-            split.join(", "),
+            stage_split(&stages),
             d.len(),
             t.median,
             t.min,
@@ -252,6 +242,12 @@ fn peer_scene(n: usize) -> (Times, String, usize) {
             it = it.max(rep.pressure.iterations);
         }
     }
+    (stats(t), stage_split(&stages), it)
+}
+
+/// "name median, …" of the stages of several grid steps (by the first step's stages; a
+/// stage a step lacks counts 0 s there).
+fn stage_split(stages: &[Vec<(&str, f64)>]) -> String {
     let split: Vec<String> = stages[0]
         .iter()
         .enumerate()
@@ -263,7 +259,7 @@ fn peer_scene(n: usize) -> (Times, String, usize) {
             format!("{name} {:.3}", stats(v).median)
         })
         .collect();
-    (stats(t), split.join(", "), it)
+    split.join(", ")
 }
 
 struct Times {

@@ -354,8 +354,6 @@ pub fn restore_bytes(
     sim.set_far_velocity(far);
     let g = &mut sim.grid;
     (g.u, g.v, g.w, g.pressure, g.scalars) = (u, vv, w, pressure, scalars);
-    g.effective_pressure.clear();
-    g.divergence_target.clear();
     let ps = &mut sim.particles;
     (ps.x, ps.v) = (x, v);
     for (f, values) in ps.scalars_mut().into_iter().zip(rest) {

@@ -46,7 +46,6 @@ pub fn size(bytes: u64) -> String {
     }
 }
 
-/// Returns an error naming `stage` and `field` if any value is NaN or infinite.
 /// [`check_finite`] for a list of (cell, value): the first non-finite value's cell.
 pub fn check_finite_cells(
     stage: &'static str,
@@ -63,6 +62,7 @@ pub fn check_finite_cells(
     }
 }
 
+/// Returns an error naming `stage` and `field` if any value is NaN or infinite.
 pub fn check_finite(stage: &'static str, field: &'static str, v: &[f32]) -> Result<(), SimError> {
     use rayon::prelude::*;
     // Chunks scanned in parallel without early exit inside a chunk (a loop the compiler

@@ -67,19 +67,10 @@ pub fn dense(setup: &SimulationSetup, max: Option<u64>) -> Option<Shortfall> {
 }
 
 /// Whether a sparse window of `to_cells` cells fits, from the `held` bytes of the
-/// `held_cells` cells of the window now: None if it does or the limit is unknown.
+/// `held_cells` cells of the window now, of which `fixed` do not grow with the window (a
+/// sparse window's far field, the same coarse grid over the box whatever the window's
+/// size): None if it does or the limit is unknown.
 pub fn window(
-    held: u64,
-    held_cells: usize,
-    to_cells: usize,
-    max: Option<u64>,
-) -> Option<Shortfall> {
-    window_with_fixed(held, 0, held_cells, to_cells, max)
-}
-
-/// [`window`] where `fixed` of the `held` bytes do not grow with the window (a sparse
-/// window's far field, the same coarse grid over the box whatever the window's size).
-pub fn window_with_fixed(
     held: u64,
     fixed: u64,
     held_cells: usize,
@@ -108,8 +99,8 @@ mod tests {
     #[test]
     fn a_window_is_refused_past_the_limit_from_the_bytes_a_cell_holds_now() {
         // 100 bytes a cell now: 1000 cells need 100 000 bytes
-        assert_eq!(window(10_000, 100, 1000, Some(100_000)), None);
-        let s = window(10_000, 100, 1001, Some(100_000)).unwrap();
+        assert_eq!(window(10_000, 0, 100, 1000, Some(100_000)), None);
+        let s = window(10_000, 0, 100, 1001, Some(100_000)).unwrap();
         assert_eq!((s.need, s.limit), (100_100, 100_000));
         assert_eq!(s.limit_from, "the job's --max-memory");
     }
@@ -122,13 +113,13 @@ mod tests {
         // 512 cells of 100 bytes and 6 MB fixed: 400 000 cells need 40 MB + 6 MB
         let held = 51_200 + 6_000_000;
         assert_eq!(
-            window_with_fixed(held, 6_000_000, 512, 400_000, Some(46_000_000)),
+            window(held, 6_000_000, 512, 400_000, Some(46_000_000)),
             None
         );
-        let s = window_with_fixed(held, 6_000_000, 512, 400_001, Some(46_000_000)).unwrap();
+        let s = window(held, 6_000_000, 512, 400_001, Some(46_000_000)).unwrap();
         assert_eq!(s.need, 46_000_100);
         // counted per cell it would be some 4.7 GB
-        let s = window(held, 512, 400_000, Some(46_000_000)).unwrap();
+        let s = window(held, 0, 512, 400_000, Some(46_000_000)).unwrap();
         assert!(s.need > 4_000_000_000);
     }
 }

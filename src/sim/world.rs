@@ -315,11 +315,12 @@ impl Simulation {
     /// solver array), against the limit, or what the system has available plus what the
     /// current window frees when it is replaced.
     fn check_memory(&self, to: &Window) -> Result<(), SimError> {
-        let held = self.grid_bytes() as u64;
+        let parts = self.grid_bytes_by_part();
+        let held = parts.iter().map(|(_, b)| b).sum::<usize>() as u64;
         let cells = self.grid.dims.len();
         // the far field's coarse grid is the box's, whatever the window's size
-        let far = self.solver.far.as_ref().map_or(0, |f| f.bytes()) as u64;
-        match memory::window_with_fixed(held, far, cells, to.dims.len(), self.memory_limit) {
+        let far = parts[3].1 as u64;
+        match memory::window(held, far, cells, to.dims.len(), self.memory_limit) {
             Some(s) => {
                 let d = to.dims;
                 Err(SimError::Memory {

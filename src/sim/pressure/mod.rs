@@ -242,20 +242,18 @@ impl PoissonSolver {
             lent.iter().all(|v| v.len() == n),
             "solve_lent: each lent vector must have one value per cell ({n})"
         );
-        let [r, z, s, q] = lent;
-        let swap = |me: &mut Self,
-                    r: &mut Vec<f32>,
-                    z: &mut Vec<f32>,
-                    s: &mut Vec<f32>,
-                    q: &mut Vec<f32>| {
-            std::mem::swap(&mut me.r, r);
-            std::mem::swap(&mut me.z, z);
-            std::mem::swap(&mut me.s, s);
-            std::mem::swap(&mut me.q, q);
+        let mut lent = lent;
+        let swap = |me: &mut Self, lent: &mut [&mut Vec<f32>; 4]| {
+            for (mine, theirs) in [&mut me.r, &mut me.z, &mut me.s, &mut me.q]
+                .into_iter()
+                .zip(lent.iter_mut())
+            {
+                std::mem::swap(mine, *theirs);
+            }
         };
-        swap(self, r, z, s, q);
+        swap(self, &mut lent);
         let stats = self.solve_owned(b, p, params);
-        swap(self, r, z, s, q);
+        swap(self, &mut lent);
         stats
     }
 
