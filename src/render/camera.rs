@@ -77,24 +77,42 @@ impl Camera {
     }
 }
 
-/// Sample `k` of pixel (x, y): the image point (in pixels) and the march's start offset.
+/// The samples of pixel (x, y); sample `k`'s image point (in pixels) and the march's start offset.
 /// The points follow Roberts' R2 sequence (the plastic number's additive recurrence: any
 /// run of consecutive samples covers the pixel evenly), shifted per pixel by a hash so
 /// that neighbours do not share a pattern; the march offsets follow the golden ratio's.
 /// Written here: a dozen lines, no crate needed.
-pub(super) fn pixel_sample(x: usize, y: usize, k: u32) -> (f32, f32, f32) {
-    const A1: f32 = 0.754_877_7; // 1/g, 1/g² for the plastic number g
-    const A2: f32 = 0.569_840_3;
-    const PHI: f32 = 0.618_034;
-    let h = pixel_jitter(x, y);
-    let h2 = pixel_jitter(y.wrapping_add(7919), x.wrapping_add(104_729));
-    let k = k as f32;
-    let fract = |v: f32| v - floor(v);
-    (
-        x as f32 + fract(h + k * A1),
-        y as f32 + fract(h2 + k * A2),
-        fract(h + k * PHI).clamp(1e-6, 1.0 - 1e-6),
-    )
+pub(super) struct PixelSamples {
+    x: f32,
+    y: f32,
+    /// The pixel's two hashes (the same for all its samples: found once a pixel).
+    h: f32,
+    h2: f32,
+}
+
+impl PixelSamples {
+    pub(super) fn new(x: usize, y: usize) -> Self {
+        Self {
+            x: x as f32,
+            y: y as f32,
+            h: pixel_jitter(x, y),
+            h2: pixel_jitter(y.wrapping_add(7919), x.wrapping_add(104_729)),
+        }
+    }
+
+    #[inline(always)]
+    pub(super) fn at(&self, k: u32) -> (f32, f32, f32) {
+        const A1: f32 = 0.754_877_7; // 1/g, 1/g² for the plastic number g
+        const A2: f32 = 0.569_840_3;
+        const PHI: f32 = 0.618_034;
+        let k = k as f32;
+        let fract = |v: f32| v - floor(v);
+        (
+            self.x + fract(self.h + k * A1),
+            self.y + fract(self.h2 + k * A2),
+            fract(self.h + k * PHI).clamp(1e-6, 1.0 - 1e-6),
+        )
+    }
 }
 
 /// The lens point (in the unit disc) and shutter time (in [-0.5, 0.5]) of sample `k`

@@ -231,10 +231,15 @@ impl<'a> Prepared<'a> {
 /// The key's scattered light and the sky's at the knots of one pixel's rays (see
 /// `Scene::march`), by knot index, for the pixel's other rays to reuse: a slot per knot
 /// index modulo its length, tagged with the pixel's stamp, so a new pixel starts empty
-/// without clearing anything. Which rays share is the pixel's alone: the same values for
-/// any thread count.
+/// without clearing anything. A knot's values are looked up along the pixel's first ray
+/// (`ro`, `rd`) whichever of its rays needs it first, so they are its index's alone: the
+/// same whatever order the rays are marched in (one after the other, or four side by
+/// side) and for any thread count.
 pub(super) struct Knots {
     stamp: u64,
+    /// The pixel's first ray.
+    ro: Vec3,
+    rd: Vec3,
     /// Per slot: (pixel stamp, knot index) and the knot's values.
     slots: Vec<((u64, i64), (f32, f32))>,
 }
@@ -245,14 +250,17 @@ impl Knots {
     pub(super) fn new() -> Self {
         Self {
             stamp: 0,
+            ro: Vec3::ZERO,
+            rd: Vec3::Z,
             slots: vec![((0, 0), (0.0, 0.0)); Self::SLOTS],
         }
     }
 
-    /// The rays that follow belong to a pixel of their own (stamps start at 1, so no
-    /// slot is valid before its first).
-    pub(super) fn next_pixel(&mut self) {
+    /// The rays that follow belong to a pixel of their own, whose first ray is (`ro`,
+    /// `rd`) (stamps start at 1, so no slot is valid before its first).
+    pub(super) fn next_pixel(&mut self, ro: Vec3, rd: Vec3) {
         self.stamp += 1;
+        (self.ro, self.rd) = (ro, rd);
     }
 
     /// Knot `i`'s values, found by `f` unless this pixel's rays found them already.
@@ -266,6 +274,124 @@ impl Knots {
     }
 }
 
+/// How a pixel's knots are looked up (`Knots`): along its first ray, the key's octaves
+/// and the coarse grids' coordinates linear in t.
+struct KnotRay<'v> {
+    key: Octaves,
+    s0: Vec3,
+    sd: Vec3,
+    shadow: Field<'v>,
+    sky: Option<(Field<'v>, Vec3, Vec3)>,
+    /// The knots' spacing along the ray: a coarse cell.
+    knot: f32,
+}
+
+impl<'v> KnotRay<'v> {
+    fn new(scene: &Scene, v: &'v Prepared, knots: &Knots) -> Self {
+        let (ro, rd) = (knots.ro, knots.rd);
+        Self {
+            key: Octaves::new(scene.p.octaves, rd.dot(scene.light)),
+            s0: (ro - v.origin) / v.coarse.cdx - 0.5,
+            sd: rd / v.coarse.cdx,
+            shadow: Field::new(v.coarse.dims, &v.shadow),
+            sky: v.sky.as_ref().map(|s| {
+                let o = (ro - s.origin) / s.cell - 0.5;
+                (Field::new(s.dims, &s.light), o, rd / s.cell)
+            }),
+            knot: v.coarse.cdx,
+        }
+    }
+
+    /// Knot `i`: its distance along the ray, the key's light through the smoke there
+    /// (its octaves) and the sky's.
+    #[inline(always)]
+    fn at(&self, knots: &mut Knots, i: i64) -> (f32, f32, f32) {
+        let t = i as f32 * self.knot;
+        let (key_t, sky_t) = knots.at(i, || {
+            (
+                self.key.through(self.shadow.sample(self.s0 + self.sd * t)),
+                self.sky
+                    .as_ref()
+                    .map_or(1.0, |(f, o, d)| f.sample(*o + *d * t)),
+            )
+        });
+        (t, key_t, sky_t)
+    }
+}
+
+/// A camera ray's walk through the gas's blocks: where it is, where its stretch of the
+/// gas ends, and where it leaves the occupied block it is in (only then is the test
+/// redone).
+struct Walk {
+    ro: Vec3,
+    rd: Vec3,
+    /// Which way the ray heads on each axis, and 1/rd (∞ where it runs parallel).
+    ahead: glam::BVec3,
+    inv: Vec3,
+    t: f32,
+    t1: f32,
+    block_end: f32,
+    /// Where in its segment each sample lies, and the segments' length.
+    jitter: f32,
+    h: f32,
+}
+
+impl Walk {
+    #[inline(always)]
+    fn new(ro: Vec3, rd: Vec3, span: (f32, f32), jitter: f32, h: f32) -> Self {
+        Self {
+            ro,
+            rd,
+            ahead: rd.cmpgt(Vec3::ZERO),
+            inv: Vec3::select(
+                rd.abs().cmpge(Vec3::splat(1e-12)),
+                rd.recip(),
+                Vec3::INFINITY,
+            ),
+            t: span.0,
+            t1: span.1,
+            block_end: f32::NEG_INFINITY,
+            jitter,
+            h,
+        }
+    }
+
+    /// The next sample's distance along the ray and its segment's length, skipping the
+    /// empty blocks; None once the ray leaves its stretch or the gas before it lets
+    /// less than `T_MIN` through (`trans`).
+    #[inline(always)]
+    fn next(&mut self, v: &Prepared, trans: f32) -> Option<(f32, f32)> {
+        let (bd, block_w) = (v.bdims, BLOCK as f32 * v.dx);
+        while self.t < self.t1 && trans > T_MIN {
+            let t = self.t;
+            if t >= self.block_end {
+                let top = Vec3::new(bd.nx as f32, bd.ny as f32, bd.nz as f32) - 1.0;
+                let b = floor3((self.ro + self.rd * t - v.origin) / block_w).clamp(Vec3::ZERO, top);
+                let lo = v.origin + b * block_w;
+                let bi = bd.idx(b.x as usize, b.y as usize, b.z as usize);
+                // an empty block d from the nearest occupied one: the cube of blocks
+                // d − 1 around it is empty too, and the ray leaves it in one step
+                let reach = f32::from(v.empty_reach[bi].max(1) - 1) * block_w;
+                // where the ray leaves that cube: the nearest of the three faces it
+                // heads for (an axis it runs parallel to never ends it)
+                let face = Vec3::select(self.ahead, lo + block_w + reach, lo - reach);
+                let exit = (face - self.ro) * self.inv;
+                let exit = Vec3::select(self.inv.is_finite_mask(), exit, Vec3::INFINITY);
+                // The nudge guarantees progress when t sits exactly on a block face.
+                self.block_end = exit.min_element().max(t) + 1e-4 * v.dx;
+                if !v.occ[bi] {
+                    self.t = self.block_end;
+                    continue;
+                }
+            }
+            let seg = self.h.min(self.t1 - t);
+            self.t += seg;
+            return Some((t + self.jitter * seg, seg));
+        }
+        None
+    }
+}
+
 /// A camera ray's march through the gas.
 pub(super) struct March {
     pub(super) radiance: Vec3,
@@ -275,6 +401,29 @@ pub(super) struct March {
     /// Σ (opacity added) × distance, and Σ opacity added.
     pub(super) depth_sum: f32,
     pub(super) opacity: f32,
+}
+
+/// What a camera ray meets behind the gas ([`Scene::behind`]): the radiance, alpha and
+/// depth there, and the stretch of the ray to march (None: it misses the gas's blocks).
+pub(super) struct Behind {
+    pub(super) far: Vec3,
+    pub(super) alpha: f32,
+    pub(super) depth: f32,
+    pub(super) span: Option<(f32, f32)>,
+}
+
+impl Behind {
+    /// The ray's shade where no gas lies before it.
+    #[inline(always)]
+    fn alone(&self) -> Shade {
+        Shade {
+            beauty: self.far,
+            alpha: self.alpha,
+            emission: Vec3::ZERO,
+            direct: Vec3::ZERO,
+            depth: self.depth,
+        }
+    }
 }
 
 pub(super) struct Scene<'a> {
@@ -346,7 +495,72 @@ impl<'a> Scene<'a> {
         self.vol.as_ref().is_some_and(|v| v.motion.is_some())
     }
 
-    /// `time`: the ray's moment of the shutter, in [-0.5, 0.5] (0 without motion blur).
+    /// What ray (`ro`, `rd`) meets behind the gas (the backdrop, or the solid it hits
+    /// first) and the stretch of it the gas may fill; without `backdrop`, sky and ground
+    /// are left out (transparent).
+    #[inline(always)]
+    pub(super) fn behind(&self, ro: Vec3, rd: Vec3, backdrop: bool) -> Behind {
+        let ground_y = self.vol.as_ref().map_or(0.0, |v| v.ground);
+        let (mut far, mut t_far) = (self.background(rd), f32::INFINITY);
+        if self.p.ground && rd.y < 0.0 && ro.y > ground_y {
+            t_far = (ground_y - ro.y) / rd.y;
+            far = self.ground(ro + rd * t_far, t_far, rd);
+        }
+        let (mut alpha, mut depth) = if backdrop {
+            (1.0, if t_far.is_finite() { t_far } else { FAR_DEPTH })
+        } else {
+            far = Vec3::ZERO;
+            (0.0, FAR_DEPTH)
+        };
+        let mut b = Behind {
+            far,
+            alpha,
+            depth,
+            span: None,
+        };
+        let Some(v) = &self.vol else {
+            return b;
+        };
+        let Some((t0, t1, axis)) = ray_box(ro, rd, v.origin, v.hi) else {
+            return b;
+        };
+        let (t0, mut t1) = (t0.max(0.0), t1.min(t_far));
+        if let Some((ts, n)) = v.first_solid(ro, rd, t0, t1, axis) {
+            t1 = ts;
+            far = self.solid(v, ro + rd * ts, n);
+            (alpha, depth) = (1.0, ts);
+            b = Behind {
+                far,
+                alpha,
+                depth,
+                span: None,
+            };
+        }
+        if let Some((a, c, _)) = v.occ_bounds.and_then(|(lo, hi)| ray_box(ro, rd, lo, hi)) {
+            b.span = Some((t0.max(a), t1.min(c)));
+        }
+        b
+    }
+
+    /// The gas's march `m` over what lies behind it.
+    #[inline(always)]
+    pub(super) fn over(b: &Behind, m: &March) -> Shade {
+        let gas_alpha = 1.0 - m.trans;
+        Shade {
+            beauty: m.radiance + b.far * m.trans,
+            alpha: gas_alpha + b.alpha * m.trans,
+            emission: m.emission,
+            direct: m.direct,
+            depth: if m.opacity > 1e-6 {
+                m.depth_sum / m.opacity
+            } else {
+                b.depth
+            },
+        }
+    }
+
+    /// What arrives at `ro` from direction `rd` (see [`Scene::behind`]). `time`: the
+    /// ray's moment of the shutter, in [-0.5, 0.5] (0 without motion blur).
     pub(super) fn shade(
         &self,
         ro: Vec3,
@@ -356,59 +570,47 @@ impl<'a> Scene<'a> {
         backdrop: bool,
         knots: &mut Knots,
     ) -> Shade {
-        let ground_y = self.vol.as_ref().map_or(0.0, |v| v.ground);
-        let (mut far, mut t_far) = (self.background(rd), f32::INFINITY);
-        if self.p.ground && rd.y < 0.0 && ro.y > ground_y {
-            t_far = (ground_y - ro.y) / rd.y;
-            far = self.ground(ro + rd * t_far, t_far, rd);
-        }
-        let (mut far_alpha, mut far_depth) = if backdrop {
-            (1.0, if t_far.is_finite() { t_far } else { FAR_DEPTH })
-        } else {
-            far = Vec3::ZERO;
-            (0.0, FAR_DEPTH)
+        let b = self.behind(ro, rd, backdrop);
+        let (Some(v), Some(span)) = (&self.vol, b.span) else {
+            return Behind::alone(&b);
         };
-        let empty = |far: Vec3, alpha: f32, depth: f32| Shade {
-            beauty: far,
-            alpha,
-            emission: Vec3::ZERO,
-            direct: Vec3::ZERO,
-            depth,
-        };
-        let Some(v) = &self.vol else {
-            return empty(far, far_alpha, far_depth);
-        };
-        let Some((t0, t1, axis)) = ray_box(ro, rd, v.origin, v.hi) else {
-            return empty(far, far_alpha, far_depth);
-        };
-        let (t0, mut t1) = (t0.max(0.0), t1.min(t_far));
-        if let Some((ts, n)) = v.first_solid(ro, rd, t0, t1, axis) {
-            t1 = ts;
-            far = self.solid(v, ro + rd * ts, n);
-            (far_alpha, far_depth) = (1.0, ts);
-        }
-        let Some((a, b, _)) = v.occ_bounds.and_then(|(lo, hi)| ray_box(ro, rd, lo, hi)) else {
-            return empty(far, far_alpha, far_depth);
-        };
-        let span = (t0.max(a), t1.min(b));
         let m = match (self.lean, self.passes) {
             (true, false) => self.march::<true, false>(v, ro, rd, span, jitter, time, knots),
             (true, true) => self.march::<true, true>(v, ro, rd, span, jitter, time, knots),
             (false, false) => self.march::<false, false>(v, ro, rd, span, jitter, time, knots),
             (false, true) => self.march::<false, true>(v, ro, rd, span, jitter, time, knots),
         };
-        let gas_alpha = 1.0 - m.trans;
-        Shade {
-            beauty: m.radiance + far * m.trans,
-            alpha: gas_alpha + far_alpha * m.trans,
-            emission: m.emission,
-            direct: m.direct,
-            depth: if m.opacity > 1e-6 {
-                m.depth_sum / m.opacity
-            } else {
-                far_depth
-            },
-        }
+        Self::over(&b, &m)
+    }
+
+    /// Whether [`Scene::shade4`] may march a pixel's rays four at a time: only smoke,
+    /// the key and the sky lit, the beauty alone, no shutter.
+    pub(super) fn packs(&self) -> bool {
+        self.lean && !self.passes && !self.blurs()
+    }
+
+    /// Four rays from `ro` at once, each as [`Scene::shade`] shades it (time 0), their
+    /// marches side by side ([`Scene::march4`]); only where [`Scene::packs`].
+    pub(super) fn shade4(
+        &self,
+        ro: Vec3,
+        rays: &[(Vec3, f32); 4],
+        backdrop: bool,
+        knots: &mut Knots,
+    ) -> [Shade; 4] {
+        let b = rays.map(|(rd, _)| self.behind(ro, rd, backdrop));
+        let Some(v) = self
+            .vol
+            .as_ref()
+            .filter(|_| b.iter().any(|b| b.span.is_some()))
+        else {
+            return [0, 1, 2, 3].map(|i| Behind::alone(&b[i]));
+        };
+        let m = self.march4(v, ro, rays, [0, 1, 2, 3].map(|i| b[i].span), knots);
+        [0, 1, 2, 3].map(|i| match b[i].span {
+            Some(_) => Self::over(&b[i], &m[i]),
+            None => Behind::alone(&b[i]),
+        })
     }
 
     /// The light a sample emits at grid point `gc`: blackbody by temperature (the
@@ -479,82 +681,33 @@ impl<'a> Scene<'a> {
         let sigma_k = p.density_scale.max(0.0);
         let scatter = p.smoke_color * p.albedo * sigma_k;
         let soot_scatter = p.soot_color * sigma_k;
-        let key = Octaves::new(p.octaves, rd.dot(self.light));
         let fill = self
             .fill
             .map(|(l, rad)| (Octaves::new(p.octaves, rd.dot(l)), rad));
         let inv_te = 1.0 / p.emission_temperature.max(1e-6);
-        // Sample positions in fine and coarse cell-centre units are linear in t.
+        // Sample positions in fine cell-centre units are linear in t.
         let (g0, gd) = ((ro - v.origin) / v.dx - 0.5, rd / v.dx);
-        let (s0, sd) = ((ro - v.origin) / v.coarse.cdx - 0.5, rd / v.coarse.cdx);
-        let shadow = Field::new(v.coarse.dims, &v.shadow);
-        let sky = v.sky.as_ref().map(|s| {
-            let o = (ro - s.origin) / s.cell - 0.5;
-            (Field::new(s.dims, &s.light), o, rd / s.cell)
-        });
         // The key's transmittance and the sky's light only vary on the coarse grid's
         // scale: look them up at knots a coarse cell apart along the ray and interpolate
         // linearly in between (the key's octaves of it too: three square roots a knot,
         // not a sample).
-        // The knots lie at whole multiples of a coarse cell along the ray from the eye,
-        // the same for every ray of the pixel, which share them (`Knots`: the rays are a
-        // fraction of a pixel apart where the knots' lookups vary over a coarse cell).
-        let knot = v.coarse.cdx;
-        let mut at_knot = |i: i64| {
-            let t = i as f32 * knot;
-            let (key_t, sky_t) = knots.at(i, || {
-                (
-                    key.through(shadow.sample(s0 + sd * t)),
-                    sky.as_ref().map_or(1.0, |(f, o, d)| f.sample(*o + *d * t)),
-                )
-            });
-            (t, key_t, sky_t)
-        };
+        // The knots lie at whole multiples of a coarse cell along the pixel's first ray
+        // from the eye, which all its rays share (`Knots`: the rays are a fraction of a
+        // pixel apart where the knots' lookups vary over a coarse cell).
+        let kr = KnotRay::new(self, v, knots);
+        let knot = kr.knot;
+        let mut at_knot = |i: i64| kr.at(knots, i);
         let (mut ka, mut kb) = (
             (f32::NEG_INFINITY, 0.0f32, 1.0f32),
             (f32::NEG_INFINITY, 0.0f32, 1.0f32),
         );
-        let (bd, block_w) = (v.bdims, BLOCK as f32 * v.dx);
-        let top = Vec3::new(bd.nx as f32, bd.ny as f32, bd.nz as f32) - 1.0;
-        // where the ray leaves the block with min corner `lo`: the nearest of the three
-        // faces it heads for (an axis it runs parallel to never ends the block)
-        let ahead = rd.cmpgt(Vec3::ZERO);
-        let inv = Vec3::select(
-            rd.abs().cmpge(Vec3::splat(1e-12)),
-            rd.recip(),
-            Vec3::INFINITY,
-        );
-        // where the ray leaves the box [lo, hi] (it is inside)
-        let box_exit = |lo: Vec3, hi: Vec3| {
-            let face = Vec3::select(ahead, hi, lo);
-            let t = (face - ro) * inv;
-            let t = Vec3::select(inv.is_finite_mask(), t, Vec3::INFINITY);
-            t.min_element()
-        };
-        let (mut l, mut trans, mut t, t1) = (Vec3::ZERO, 1.0f32, span.0, span.1);
+        // kb's knot index (none yet)
+        let mut kb_i = i64::MIN;
+        let (mut l, mut trans) = (Vec3::ZERO, 1.0f32);
         let (mut emission, mut direct) = (Vec3::ZERO, Vec3::ZERO);
         let (mut depth_sum, mut opacity) = (0.0f32, 0.0f32);
-        // Where the ray leaves the occupied block it is in; only then is the test redone.
-        let mut block_end = f32::NEG_INFINITY;
-        while t < t1 && trans > T_MIN {
-            if t >= block_end {
-                let b = floor3((ro + rd * t - v.origin) / block_w).clamp(Vec3::ZERO, top);
-                let lo = v.origin + b * block_w;
-                let bi = bd.idx(b.x as usize, b.y as usize, b.z as usize);
-                // an empty block d from the nearest occupied one: the cube of blocks
-                // d − 1 around it is empty too, and the ray leaves it in one step
-                let reach = f32::from(v.empty_reach[bi].max(1) - 1) * block_w;
-                let exit = box_exit(lo - reach, lo + block_w + reach);
-                // The nudge guarantees progress when t sits exactly on a block face.
-                block_end = exit.max(t) + 1e-4 * v.dx;
-                if !v.occ[bi] {
-                    t = block_end;
-                    continue;
-                }
-            }
-            let seg = h.min(t1 - t);
-            let ts = t + jitter * seg;
-            t += seg;
+        let mut walk = Walk::new(ro, rd, span, jitter, h);
+        while let Some((ts, seg)) = walk.next(v, trans) {
             let mut gc = g0 + gd * ts;
             if let (false, Some(([u, w, z], k)), true) = (LEAN, &v.motion, time != 0.0) {
                 // the gas here at shutter time τ was at gc − v·τ at the frame
@@ -572,8 +725,11 @@ impl<'a> Scene<'a> {
             }
             if ts > kb.0 {
                 let i = floor(ts / knot) as i64;
-                ka = at_knot(i);
+                // the next knot along is the last one's end (the same values: a knot's
+                // are its index's alone)
+                ka = if i == kb_i { kb } else { at_knot(i) };
                 kb = at_knot(i + 1);
+                kb_i = i + 1;
             }
             let f = (ts - ka.0) / knot;
             // the key's light scattered here per unit radiance (its octaves through the
@@ -621,6 +777,97 @@ impl<'a> Scene<'a> {
             depth_sum,
             opacity,
         }
+    }
+
+    /// Four rays from `ro` (direction, jitter) marched side by side, each over its
+    /// stretch (None: not marched), as `march::<true, false>` marches each alone (time 0):
+    /// the same operations on each ray's numbers, a ray a lane, so the same values
+    /// (`four_rays_side_by_side_give_each_rays_own_values`). The lanes' loads and
+    /// exponentials overlap where one ray's wait on each other; the walks through the
+    /// blocks and the knots stay a ray at a time.
+    #[inline(never)]
+    pub(super) fn march4(
+        &self,
+        v: &Prepared,
+        ro: Vec3,
+        rays: &[(Vec3, f32); 4],
+        spans: [Option<(f32, f32)>; 4],
+        knots: &mut Knots,
+    ) -> [March; 4] {
+        use glam::Vec4;
+        let p = self.p;
+        let h = p.step.max(0.05) * v.dx * (p.samples.clamp(1, 4) as f32).sqrt();
+        let sigma_k = p.density_scale.max(0.0);
+        let scatter = p.smoke_color * p.albedo * sigma_k;
+        let g0 = (ro - v.origin) / v.dx - 0.5;
+        let gd = rays.map(|(rd, _)| rd / v.dx);
+        let kr = KnotRay::new(self, v, knots);
+        let knot = kr.knot;
+        let mut walks = [0, 1, 2, 3].map(|i| {
+            // a ray without a stretch ends before its first step
+            let span = spans[i].unwrap_or((0.0, 0.0));
+            Walk::new(ro, rays[i].0, span, rays[i].1, h)
+        });
+        let none = (f32::NEG_INFINITY, 0.0f32, 1.0f32);
+        let (mut ka, mut kb, mut kb_i) = ([none; 4], [none; 4], [i64::MIN; 4]);
+        let mut l = [Vec4::ZERO; 3];
+        let mut trans = Vec4::ONE;
+        let amb = self.amb_rad;
+        loop {
+            let (mut ts, mut seg, mut rho) = ([0.0f32; 4], [0.0f32; 4], [0.0f32; 4]);
+            let mut on = [false; 4];
+            let mut walking = false;
+            for i in 0..4 {
+                let Some((t, sg)) = walks[i].next(v, trans[i]) else {
+                    continue;
+                };
+                walking = true;
+                let r = v.density.sample(g0 + gd[i] * t).max(0.0);
+                (ts[i], seg[i], rho[i]) = (t, sg, r);
+                on[i] = sigma_k * r > 0.0;
+            }
+            if !walking {
+                break;
+            }
+            for i in (0..4).filter(|&i| on[i]) {
+                if ts[i] > kb[i].0 {
+                    let k = floor(ts[i] / knot) as i64;
+                    ka[i] = if k == kb_i[i] { kb[i] } else { kr.at(knots, k) };
+                    kb[i] = kr.at(knots, k + 1);
+                    kb_i[i] = k + 1;
+                }
+            }
+            let lane = |f: &dyn Fn(usize) -> f32| Vec4::new(f(0), f(1), f(2), f(3));
+            let (ts, seg, rho) = (Vec4::from(ts), Vec4::from(seg), Vec4::from(rho));
+            let f = (ts - lane(&|i| ka[i].0)) / knot;
+            let (ka1, kb1) = (lane(&|i| ka[i].1), lane(&|i| kb[i].1));
+            let (ka2, kb2) = (lane(&|i| ka[i].2), lane(&|i| kb[i].2));
+            let lt = ka1 + (kb1 - ka1) * f;
+            let sky_light = ka2 + (kb2 - ka2) * f;
+            let sigma = sigma_k * rho;
+            let x = sigma * seg;
+            let st = lane(&|i| if on[i] { (-x[i]).exp() } else { 1.0 });
+            // exact integral of a constant source over the segment, as `march`
+            let w = Vec4::select(x.cmpgt(Vec4::splat(1e-5)), (1.0 - st) / sigma, seg);
+            let tw = trans * w;
+            let mask = glam::BVec4A::from_array(on);
+            for (c, lc) in l.iter_mut().enumerate() {
+                let scattering = scatter[c] * rho;
+                let key_light = self.light_rad[c] * (lt * self.phase_k);
+                let lights = key_light + amb[c] * sky_light;
+                let source = scattering * lights;
+                *lc = Vec4::select(mask, *lc + source * tw, *lc);
+            }
+            trans = Vec4::select(mask, trans * st, trans);
+        }
+        [0, 1, 2, 3].map(|i| March {
+            radiance: Vec3::new(l[0][i], l[1][i], l[2][i]),
+            trans: trans[i],
+            emission: Vec3::ZERO,
+            direct: Vec3::ZERO,
+            depth_sum: 0.0,
+            opacity: 0.0,
+        })
     }
 }
 

@@ -401,7 +401,7 @@ pub fn render_passes(vol: &Volume, p: &RenderParams, backdrop: bool) -> Passes {
 }
 
 /// What pixel (x, y) sees: one ray through its centre, or the mean of `samples` rays
-/// spread over it ([`pixel_sample`]) in linear radiance, alpha and passes, the depth the
+/// spread over it ([`PixelSamples`]) in linear radiance, alpha and passes, the depth the
 /// nearest of theirs. Depends only on the pixel: the same for any thread count.
 #[allow(clippy::too_many_arguments)]
 fn pixel(
@@ -416,16 +416,10 @@ fn pixel(
     let n = samples.max(1);
     // a lens or a shutter spreads even one sample over them
     let spread = cam.aperture > 0.0 || scene.blurs();
-    knots.next_pixel();
     if n == 1 && !spread {
-        return scene.shade(
-            cam.pos,
-            cam.ray(x, y),
-            pixel_jitter(x, y),
-            0.0,
-            backdrop,
-            knots,
-        );
+        let rd = cam.ray(x, y);
+        knots.next_pixel(cam.pos, rd);
+        return scene.shade(cam.pos, rd, pixel_jitter(x, y), 0.0, backdrop, knots);
     }
     let mut sum = Shade {
         beauty: Vec3::ZERO,
@@ -434,26 +428,53 @@ fn pixel(
         direct: Vec3::ZERO,
         depth: FAR_DEPTH,
     };
-    for k in 0..n {
-        let (fx, fy, jitter) = if n == 1 {
+    let samples = PixelSamples::new(x, y);
+    let point = |k: u32| {
+        if n == 1 {
             (x as f32 + 0.5, y as f32 + 0.5, pixel_jitter(x, y))
         } else {
-            pixel_sample(x, y, k)
-        };
-        let s = if spread {
-            // rays through other points of the lens or at other moments share no knots
-            knots.next_pixel();
-            let (lens, time) = lens_time_sample(x, y, k);
-            let (ro, rd) = cam.ray_lens(fx, fy, lens);
-            scene.shade(ro, rd, jitter, time, backdrop, knots)
-        } else {
-            scene.shade(cam.pos, cam.ray_at(fx, fy), jitter, 0.0, backdrop, knots)
-        };
+            samples.at(k)
+        }
+    };
+    let mut add = |s: Shade| {
         sum.beauty += s.beauty;
         sum.alpha += s.alpha;
         sum.emission += s.emission;
         sum.direct += s.direct;
         sum.depth = sum.depth.min(s.depth);
+    };
+    if spread {
+        for k in 0..n {
+            let (fx, fy, jitter) = point(k);
+            let (lens, time) = lens_time_sample(x, y, k);
+            let (ro, rd) = cam.ray_lens(fx, fy, lens);
+            // rays through other points of the lens or at other moments share no knots
+            knots.next_pixel(ro, rd);
+            add(scene.shade(ro, rd, jitter, time, backdrop, knots));
+        }
+    } else {
+        // the rays' directions four at a time before their marches: their divisions and
+        // square roots then overlap (one after each march, they wait on each other)
+        for k0 in (0..n).step_by(4) {
+            let m = (n - k0).min(4) as usize;
+            let mut rays = [(Vec3::ZERO, 0.0f32); 4];
+            for (k, r) in (k0..).zip(&mut rays[..m]) {
+                let (fx, fy, jitter) = point(k);
+                *r = (cam.ray_at(fx, fy), jitter);
+            }
+            if k0 == 0 {
+                knots.next_pixel(cam.pos, rays[0].0);
+            }
+            if m == 4 && scene.packs() {
+                for s in scene.shade4(cam.pos, &rays, backdrop, knots) {
+                    add(s);
+                }
+            } else {
+                for &(rd, jitter) in &rays[..m] {
+                    add(scene.shade(cam.pos, rd, jitter, 0.0, backdrop, knots));
+                }
+            }
+        }
     }
     let w = 1.0 / n as f32;
     Shade {

@@ -1119,3 +1119,94 @@ fn the_empty_reach_of_a_block_is_its_chebyshev_distance_to_gas() {
             .all(|&x| x == 16)
     );
 }
+
+#[test]
+fn the_three_slab_ray_box_gives_the_loops_values() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(26);
+    let (lo, hi) = (Vec3::new(-0.5, 0.0, 0.25), Vec3::new(1.0, 2.0, 0.75));
+    let mut hits = 0;
+    for case in 0..20_000 {
+        let mut v = || {
+            Vec3::new(
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+            )
+        };
+        let mut ro = v();
+        let mut rd = v().normalize();
+        // axis-parallel rays, rays from a corner or a face plane, an eye inside
+        match case % 6 {
+            1 => rd[case / 6 % 3] = 0.0,
+            2 => {
+                rd[case / 6 % 3] = 0.0;
+                rd[(case / 6 + 1) % 3] = 0.0;
+            }
+            3 => ro = lo,
+            4 => ro.x = hi.x,
+            5 => ro = (lo + hi) * 0.5,
+            _ => {}
+        }
+        let (a, b) = (ray_box(ro, rd, lo, hi), ray_box_axes(ro, rd, lo, hi));
+        // equal as numbers (a face plane through the eye may give −0 for +0)
+        assert_eq!(a, b, "ray {ro} {rd}");
+        hits += usize::from(a.is_some());
+    }
+    // both outcomes are exercised
+    assert!((2000..18_000).contains(&hits), "{hits} hits");
+}
+
+/// A pixel's four rays marched side by side (`Scene::shade4`) give each ray the bits
+/// it gets marched alone, and after it in any order (the knots are their index's
+/// alone): dense and thin smoke, rays that end early in it, rays that miss it, the
+/// ground, the sky light and the octaves of multiple scattering.
+#[test]
+fn four_rays_side_by_side_give_each_rays_own_values() {
+    let n = 32;
+    // a dense core in thin haze, off centre, and a second blob that some rays miss
+    let mut d = blob(n, Vec3::new(0.45, 0.5, 0.5), 0.15, 3.0, false);
+    for (a, b) in d
+        .iter_mut()
+        .zip(blob(n, Vec3::new(0.8, 0.3, 0.4), 0.06, 0.5, true))
+    {
+        *a += b + 0.002;
+    }
+    let v = vol(n, &d);
+    let p = RenderParams {
+        samples: 4,
+        ambient: 0.4,
+        octaves: 4,
+        camera_position: Vec3::new(0.5, 0.6, 2.2),
+        camera_target: Vec3::new(0.5, 0.45, 0.5),
+        ..small(48, 32, true)
+    };
+    let mut scene = Scene::new(&v, &p);
+    scene.passes = false;
+    assert!(scene.packs(), "the scene is lean");
+    let cam = Camera::new(&p);
+    let (mut knots, mut marched) = (Knots::new(), 0);
+    let bits = |s: &Shade| (s.beauty.to_array().map(f32::to_bits), s.alpha.to_bits());
+    for y in 0..p.height as usize {
+        for x in 0..p.width as usize {
+            let samples = PixelSamples::new(x, y);
+            let rays = [0, 1, 2, 3].map(|k| {
+                let (fx, fy, jitter) = samples.at(k);
+                (cam.ray_at(fx, fy), jitter)
+            });
+            knots.next_pixel(cam.pos, rays[0].0);
+            let four = scene.shade4(cam.pos, &rays, true, &mut knots);
+            // alone, last ray first, each in a fresh pixel's knots but for the first ray
+            for k in [3, 2, 1, 0] {
+                knots.next_pixel(cam.pos, rays[0].0);
+                let (rd, jitter) = rays[k];
+                let one = scene.shade(cam.pos, rd, jitter, 0.0, true, &mut knots);
+                assert_eq!(bits(&four[k]), bits(&one), "pixel ({x}, {y}) ray {k}");
+                let behind = scene.behind(cam.pos, rd, true);
+                marched += usize::from(behind.span.is_some() && one.beauty != behind.far);
+            }
+        }
+    }
+    // not vacuous: many rays cross the gas
+    assert!(marched > 500, "{marched} rays marched");
+}
