@@ -27,6 +27,17 @@ impl<'a> Field<'a> {
     /// cells to the domain faces; callers never sample outside the domain.
     #[inline(always)]
     pub(super) fn sample(&self, g: Vec3) -> f32 {
+        let (c, f) = self.corners(g);
+        let lx = |a: f32, b: f32| a + (b - a) * f.x;
+        let y0 = lx(c[0], c[1]) + (lx(c[2], c[3]) - lx(c[0], c[1])) * f.y;
+        let y1 = lx(c[4], c[5]) + (lx(c[6], c[7]) - lx(c[4], c[5])) * f.y;
+        y0 + (y1 - y0) * f.z
+    }
+
+    /// The eight samples around `g` (x fastest, then y, then z) and `g`'s fraction
+    /// between them, as [`Field::sample`] interpolates them.
+    #[inline(always)]
+    pub(super) fn corners(&self, g: Vec3) -> ([f32; 8], Vec3) {
         let d = self.dims;
         // max() before min() also sends a NaN coordinate to 0, keeping indices in range.
         let g = g.max(Vec3::ZERO).min(self.top);
@@ -49,10 +60,17 @@ impl<'a> Field<'a> {
         // (asserted by `new`). Unchecked: this is the ray march's innermost load, eight
         // bounds checks a sample.
         let at = |o: usize| unsafe { *a.get_unchecked(o) };
-        let lx = |o: usize| at(o) + (at(o + si) - at(o)) * f.x;
-        let y0 = lx(0) + (lx(sj) - lx(0)) * f.y;
-        let y1 = lx(sk) + (lx(sk + sj) - lx(sk)) * f.y;
-        y0 + (y1 - y0) * f.z
+        let c = [
+            at(0),
+            at(si),
+            at(sj),
+            at(sj + si),
+            at(sk),
+            at(sk + si),
+            at(sk + sj),
+            at(sk + sj + si),
+        ];
+        (c, f)
     }
 }
 

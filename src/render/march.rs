@@ -814,21 +814,33 @@ impl<'a> Scene<'a> {
         let mut trans = Vec4::ONE;
         let amb = self.amb_rad;
         loop {
-            let (mut ts, mut seg, mut rho) = ([0.0f32; 4], [0.0f32; 4], [0.0f32; 4]);
-            let mut on = [false; 4];
-            let mut walking = false;
+            let (mut ts, mut seg) = ([0.0f32; 4], [0.0f32; 4]);
+            let (mut c, mut fr) = ([[0.0f32; 4]; 8], [[0.0f32; 4]; 3]);
+            let mut walking = [false; 4];
             for i in 0..4 {
                 let Some((t, sg)) = walks[i].next(v, trans[i]) else {
                     continue;
                 };
-                walking = true;
-                let r = v.density.sample(g0 + gd[i] * t).max(0.0);
-                (ts[i], seg[i], rho[i]) = (t, sg, r);
-                on[i] = sigma_k * r > 0.0;
+                let (ci, fi) = v.density.corners(g0 + gd[i] * t);
+                for (cc, x) in c.iter_mut().zip(ci) {
+                    cc[i] = x;
+                }
+                for (ff, x) in fr.iter_mut().zip(fi.to_array()) {
+                    ff[i] = x;
+                }
+                (ts[i], seg[i], walking[i]) = (t, sg, true);
             }
-            if !walking {
+            if !walking.contains(&true) {
                 break;
             }
+            // `Field::sample`'s interpolation, a ray a lane
+            let c = c.map(Vec4::from);
+            let [fx, fy, fz] = fr.map(Vec4::from);
+            let lx = |a: Vec4, b: Vec4| a + (b - a) * fx;
+            let y0 = lx(c[0], c[1]) + (lx(c[2], c[3]) - lx(c[0], c[1])) * fy;
+            let y1 = lx(c[4], c[5]) + (lx(c[6], c[7]) - lx(c[4], c[5])) * fy;
+            let rho = (y0 + (y1 - y0) * fz).max(Vec4::ZERO);
+            let on = [0, 1, 2, 3].map(|i| walking[i] && sigma_k * rho[i] > 0.0);
             for i in (0..4).filter(|&i| on[i]) {
                 if ts[i] > kb[i].0 {
                     let k = floor(ts[i] / knot) as i64;
@@ -838,7 +850,7 @@ impl<'a> Scene<'a> {
                 }
             }
             let lane = |f: &dyn Fn(usize) -> f32| Vec4::new(f(0), f(1), f(2), f(3));
-            let (ts, seg, rho) = (Vec4::from(ts), Vec4::from(seg), Vec4::from(rho));
+            let (ts, seg) = (Vec4::from(ts), Vec4::from(seg));
             let f = (ts - lane(&|i| ka[i].0)) / knot;
             let (ka1, kb1) = (lane(&|i| ka[i].1), lane(&|i| kb[i].1));
             let (ka2, kb2) = (lane(&|i| ka[i].2), lane(&|i| kb[i].2));
