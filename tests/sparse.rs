@@ -163,7 +163,8 @@ fn scene_far(name: &str, sparse: bool, padding: i64, scale: f32, far: bool) -> E
 /// (`grid::FarField`), and its momentum counts: at a quarter scale the smokestack's wind
 /// drags the whole box's air, the Missile's exhaust pushes the air around it. Measured
 /// (the largest relative difference from the dense run over the frames, from frame 5):
-/// the smokestack's downwind momentum (20 frames) 2.3 % with the far field, 39 % without
+/// the smokestack's downwind momentum (20 frames) 0.55 % with the far field (2.3 % before
+/// session 23, when the turbulence pushed only the window's air), 39 % without
 /// it (the still air beyond the window never feels the wind); the Missile's momentum
 /// along its flight (24 frames) 0.4 % with it, 4.6 % without. Tolerances: 5 % and 2 %;
 /// without the far field both fail them.
@@ -282,7 +283,8 @@ fn the_sparse_jet_matches_the_dense_one() {
 /// The shipped plume, explosion and missile scenes against their dense runs at half
 /// scale (64³-odd boxes), 24 frames: the largest relative difference of the smoke total
 /// over the frames, and fewer cells simulated over the run. Measured (session 21, with the
-/// window's far field): smokestack 0.70 %, explosion 0.28 %, missile 1.01 %. Before it
+/// window's far field): smokestack 0.70 % (0.24 % since session 23, the turbulence
+/// pushing the far air too), explosion 0.28 %, missile 1.01 %. Before it
 /// (sessions 10–14, the window's open sides at ambient pressure): 0.38 %, 1.49 % (the
 /// fuel its particles burn makes smoke while its window is still growing) and 6.2 % (the
 /// open sides, a tile beyond the exhaust, changed the flow it meets: docs/sparse.md).

@@ -3,6 +3,7 @@
 //! here and a variant of [`Force`]; its node module compiles it into one.
 
 use super::active;
+use super::field::Dims;
 use super::grid::{GridParams, GridState};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -158,13 +159,30 @@ impl Turbulence {
     }
 
     fn apply(&self, grid: &mut GridState, gp: &GridParams, t: f32) {
+        let faces = [&mut grid.u[..], &mut grid.v[..], &mut grid.w[..]];
+        self.accelerate(faces, (gp.dims, gp.dx, gp.origin), 1, gp.dt, t);
+    }
+
+    /// The acceleration over a step `dt` at time `t` on the face arrays u, v, w of a MAC
+    /// grid of `dims` cells of side `dx` from `origin` (the grid's, or a sparse window's
+    /// far air's: the same field in world space, so the two agree where they meet), each
+    /// face taking the mean over the `sub`² fine faces of side dx / `sub` it covers (1:
+    /// the grid's own; a far field's coarse face is the mean of the box's faces on it);
+    /// false where it does not act then.
+    pub fn accelerate(
+        &self,
+        faces: [&mut [f32]; 3],
+        (dims, dx, o): (Dims, f32, Vec3),
+        sub: usize,
+        dt: f32,
+        t: f32,
+    ) -> bool {
         if !active(t, self.start, self.end) || self.amplitude == 0.0 {
-            return;
+            return false;
         }
         let modes = self.modes();
-        let (dt, dx, o) = (gp.dt, gp.dx, gp.origin);
-        for axis in 0..3 {
-            let fd = gp.dims.face(axis);
+        for (axis, face) in faces.into_iter().enumerate() {
+            let fd = dims.face(axis);
             let n = [fd.nx, fd.ny, fd.nz];
             // per mode and axis, cos and sin of k_b · p_b at every position along b (faces
             // of `axis` sit on cell boundaries along it, at cell centres across it); the
@@ -177,8 +195,36 @@ impl Turbulence {
                         let extra = if b == 0 { m.omega * t + m.phase } else { 0.0 };
                         (0..n[b])
                             .map(|i| {
-                                let x = o[b] + (i as f32 + shift) * dx;
-                                (m.k[b] * x + extra).sin_cos()
+                                if sub == 1 {
+                                    let x = o[b] + (i as f32 + shift) * dx;
+                                    return (m.k[b] * x + extra).sin_cos();
+                                }
+                                // the mean over the fine faces a coarse face stands
+                                // for (the mean of a product of waves along the axes
+                                // is the product of their means): across it the `sub`
+                                // fine cells it covers, along it a tent a coarse cell
+                                // wide about its plane (full weighting)
+                                let f = dx / sub as f32;
+                                let (mut ss, mut cs) = (0.0f32, 0.0f32);
+                                let r = sub as i64 - 1;
+                                let taps: Vec<(f32, f32)> = if b == axis {
+                                    (-r..=r)
+                                        .map(|q| {
+                                            let w =
+                                                (sub as i64 - q.abs()) as f32 / (sub * sub) as f32;
+                                            ((i * sub) as f32 + q as f32, w)
+                                        })
+                                        .collect()
+                                } else {
+                                    (0..sub)
+                                        .map(|q| ((i * sub + q) as f32 + 0.5, 1.0 / sub as f32))
+                                        .collect()
+                                };
+                                for (at, w) in taps {
+                                    let (s, c) = (m.k[b] * (o[b] + at * f) + extra).sin_cos();
+                                    (ss, cs) = (ss + w * s, cs + w * c);
+                                }
+                                (ss, cs)
                             })
                             .map(|(s, c)| (c, s))
                             .unzip()
@@ -186,8 +232,7 @@ impl Turbulence {
                 })
                 .collect();
             let amps: Vec<f32> = modes.iter().map(|m| m.amp[axis] * dt).collect();
-            grid.face_array_mut(axis)
-                .par_chunks_mut(fd.nx * fd.ny)
+            face.par_chunks_mut(fd.nx * fd.ny)
                 .enumerate()
                 .for_each(|(k, slab)| {
                     for (j, row) in slab.chunks_exact_mut(fd.nx).enumerate() {
@@ -203,6 +248,7 @@ impl Turbulence {
                     }
                 });
         }
+        true
     }
 }
 
@@ -323,5 +369,62 @@ mod tests {
         w.gust_period = 4.0;
         assert!((w.velocity_at(1.0).x - 3.0).abs() < 1e-5); // a quarter period: +50 %
         assert!((w.velocity_at(3.0).x - 1.0).abs() < 1e-5);
+    }
+
+    /// A coarse grid's faces (a sparse window's far air) take the mean of the
+    /// turbulence over the box's faces each stands for: across it the fine cells it
+    /// covers, along it a tent a coarse cell wide (full weighting), found here from the
+    /// box's faces themselves. Point samples (the coarse grid's own faces) miss it by
+    /// far more at swirls three coarse cells across.
+    #[test]
+    fn a_coarse_face_takes_the_turbulence_of_the_fine_faces_it_stands_for() {
+        let n = Turbulence {
+            scale: 0.12,
+            ..turbulence(5)
+        };
+        let (f, dx, o) = (2usize, 0.02f32, Vec3::new(-0.3, 0.1, 0.05));
+        let (fine, coarse) = (Dims::new(48, 32, 24), Dims::new(24, 16, 12));
+        let faces = |d: Dims| [0, 1, 2].map(|a| vec![0.0f32; d.face(a).len()]);
+        let (mut fv, mut cv, mut pv) = (faces(fine), faces(coarse), faces(coarse));
+        let push = |v: &mut [Vec<f32>; 3], d: Dims, dx: f32, sub: usize| {
+            let [a, b, c] = v;
+            assert!(n.accelerate([a, b, c], (d, dx, o), sub, 1.0, 0.3));
+        };
+        push(&mut fv, fine, dx, 1);
+        push(&mut cv, coarse, f as f32 * dx, f);
+        push(&mut pv, coarse, f as f32 * dx, 1);
+        let (mut worst, mut point, mut rms) = (0.0f32, 0.0f32, 0.0f32);
+        for a in 0..3 {
+            let (fd, cd) = (fine.face(a), coarse.face(a));
+            for c in 0..cd.len() {
+                let (i, j, k) = cd.ijk(c);
+                let at = [i * f, j * f, k * f];
+                // interior faces only: the tent reaches a fine face either side
+                if at[a] == 0 || at[a] + 1 >= [fd.nx, fd.ny, fd.nz][a] {
+                    continue;
+                }
+                // (the tent of f = 2: ¼, ½, ¼)
+                let mut mean = 0.0f32;
+                for q in [-1i64, 0, 1] {
+                    let w = (2 - q.abs()) as f32 / 4.0;
+                    for m in 0..f {
+                        for l in 0..f {
+                            let mut x = at;
+                            x[a] = (at[a] as i64 + q) as usize;
+                            let (b1, b2) = ((a + 1) % 3, (a + 2) % 3);
+                            x[b1] += m;
+                            x[b2] += l;
+                            mean += w / 4.0 * fv[a][fd.idx(x[0], x[1], x[2])];
+                        }
+                    }
+                }
+                worst = worst.max((cv[a][c] - mean).abs());
+                point = point.max((pv[a][c] - mean).abs());
+                rms = rms.max(mean.abs());
+            }
+        }
+        assert!(rms > 0.1, "not vacuous: {rms}");
+        assert!(worst < 1e-4 * rms, "{worst} of {rms}");
+        assert!(point > 0.05 * rms, "point samples: {point} of {rms}");
     }
 }

@@ -12,9 +12,9 @@
 //! vanishing into a reservoir of still air at ambient pressure; cells a growing window
 //! takes in start from the far air's velocity there (`fill_new`), and the far air's
 //! momentum counts in the frame's stats; it flows around the box's still obstacles (a
-//! coarse cell whose centre lies in one is solid). Left out: moving solids and
-//! turbulence outside the window, and detail finer than a coarse cell (the window's padding keeps its sides a
-//! tile or more from the gas). Every loop is serial or split into fixed chunks summed in
+//! coarse cell whose centre lies in one is solid); the turbulence pushes it as it does
+//! the window's air. Left out: moving solids outside the window, and detail finer than
+//! a coarse cell (the window's padding keeps its sides a tile or more from the gas). Every loop is serial or split into fixed chunks summed in
 //! order: the same bits for any thread count; the coarse pressure is solved from zero
 //! each step and the coarse velocity is part of a checkpoint, so a resumed run is the
 //! same run.
@@ -34,6 +34,10 @@ pub struct FarField {
     /// Box cells per coarse cell, along every axis.
     factor: usize,
     coarse: Dims,
+    /// The box's min corner and the coarse cells' side, metres (where the force
+    /// fields, which are the box's, act on the far air).
+    origin: glam::Vec3,
+    cdx: f32,
     /// The window: its first cell in the box and its cells.
     offset: [usize; 3],
     window: Dims,
@@ -95,6 +99,8 @@ impl FarField {
         Some(Self {
             factor,
             coarse,
+            origin: box_.origin,
+            cdx: box_.dx * factor as f32,
             offset,
             window,
             inner,
@@ -479,6 +485,16 @@ impl FarField {
     pub fn wind(&mut self, w: &crate::sim::forces::Wind, dt: f32, t: f32) {
         let [u, v, ww] = &mut self.vel;
         if w.relax([u, v, ww], dt, t) {
+            self.close_walls();
+        }
+    }
+
+    /// The turbulence's acceleration of the far air (`forces::Turbulence`, the same
+    /// field in world space as the window's air feels).
+    pub fn turbulence(&mut self, n: &crate::sim::forces::Turbulence, dt: f32, t: f32) {
+        let [u, v, w] = &mut self.vel;
+        let grid = (self.coarse, self.cdx, self.origin);
+        if n.accelerate([u, v, w], grid, self.factor, dt, t) {
             self.close_walls();
         }
     }
