@@ -93,7 +93,9 @@ pub(super) fn floor3(v: Vec3) -> Vec3 {
 /// when the ray misses it or it lies behind the origin.
 pub(super) fn ray_box(ro: Vec3, rd: Vec3, lo: Vec3, hi: Vec3) -> Option<(f32, f32, usize)> {
     // The three slabs at once (a call per camera ray, twice: 8 % of a 1080p frame as a
-    // loop of branches); the same values as the per-axis loop `ray_box_axes` (tested).
+    // loop of branches); the same values as the per-axis loop `ray_box_axes` for rays
+    // of finite numbers (tested), but for the sign of a zero entry or exit where the
+    // eye lies on a face plane.
     let (ro, rd, lo, hi) = (
         Vec3A::from(ro),
         Vec3A::from(rd),

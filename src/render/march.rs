@@ -322,7 +322,7 @@ impl<'v> KnotRay<'v> {
 /// A camera ray's walk through the gas's blocks: where it is, where its stretch of the
 /// gas ends, and where it leaves the occupied block it is in (only then is the test
 /// redone).
-struct Walk {
+pub(super) struct Walk {
     ro: Vec3,
     rd: Vec3,
     /// Which way the ray heads on each axis, and 1/rd (∞ where it runs parallel).
@@ -338,7 +338,7 @@ struct Walk {
 
 impl Walk {
     #[inline(always)]
-    fn new(ro: Vec3, rd: Vec3, span: (f32, f32), jitter: f32, h: f32) -> Self {
+    pub(super) fn new(ro: Vec3, rd: Vec3, span: (f32, f32), jitter: f32, h: f32) -> Self {
         Self {
             ro,
             rd,
@@ -360,7 +360,7 @@ impl Walk {
     /// empty blocks; None once the ray leaves its stretch or the gas before it lets
     /// less than `T_MIN` through (`trans`).
     #[inline(always)]
-    fn next(&mut self, v: &Prepared, trans: f32) -> Option<(f32, f32)> {
+    pub(super) fn next(&mut self, v: &Prepared, trans: f32) -> Option<(f32, f32)> {
         let (bd, block_w) = (v.bdims, BLOCK as f32 * v.dx);
         while self.t < self.t1 && trans > T_MIN {
             let t = self.t;
@@ -488,8 +488,6 @@ impl<'a> Scene<'a> {
         self.p.background_bottom.lerp(self.p.background_top, t)
     }
 
-    /// What arrives at `ro` from direction `rd`; without `backdrop`, sky and ground are
-    /// left out (transparent).
     /// Whether the march blurs the gas over a shutter (`Prepared::motion`).
     pub(super) fn blurs(&self) -> bool {
         self.vol.as_ref().is_some_and(|v| v.motion.is_some())
@@ -840,7 +838,8 @@ impl<'a> Scene<'a> {
             let y0 = lx(c[0], c[1]) + (lx(c[2], c[3]) - lx(c[0], c[1])) * fy;
             let y1 = lx(c[4], c[5]) + (lx(c[6], c[7]) - lx(c[4], c[5])) * fy;
             let rho = (y0 + (y1 - y0) * fz).max(Vec4::ZERO);
-            let on = [0, 1, 2, 3].map(|i| walking[i] && sigma_k * rho[i] > 0.0);
+            // `march` skips a sample where σ ≤ 0 (a NaN goes on, as there)
+            let on = [0, 1, 2, 3].map(|i| walking[i] && !(sigma_k * rho[i] <= 0.0));
             for i in (0..4).filter(|&i| on[i]) {
                 if ts[i] > kb[i].0 {
                     let k = floor(ts[i] / knot) as i64;

@@ -1159,18 +1159,25 @@ fn the_three_slab_ray_box_gives_the_loops_values() {
 
 /// A pixel's four rays marched side by side (`Scene::shade4`) give each ray the bits
 /// it gets marched alone, and after it in any order (the knots are their index's
-/// alone): dense and thin smoke, rays that end early in it, rays that miss it, the
-/// ground, the sky light and the octaves of multiple scattering.
+/// alone): dense smoke that stops rays (T_MIN) and thin smoke, a hard-edged blob whose
+/// occupied blocks hold samples of no smoke, empty blocks skipped, pixels whose rays
+/// partly miss the gas, the ground, the sky light and the octaves of multiple
+/// scattering.
 #[test]
 fn four_rays_side_by_side_give_each_rays_own_values() {
     let n = 32;
-    // a dense core in thin haze, off centre, and a second blob that some rays miss
-    let mut d = blob(n, Vec3::new(0.45, 0.5, 0.5), 0.15, 3.0, false);
-    for (a, b) in d
+    // a dense core in thin haze (over part of the box only), and a hard-edged blob
+    let mut d = blob(n, Vec3::new(0.45, 0.5, 0.5), 0.15, 8.0, false);
+    // cut off at 1 % of its peak: the blocks about its edge hold samples of no smoke
+    d.iter_mut().for_each(|x| *x = if *x < 0.08 { 0.0 } else { *x });
+    let dims = Dims::new(n, n, n);
+    for (c, (a, b)) in d
         .iter_mut()
         .zip(blob(n, Vec3::new(0.8, 0.3, 0.4), 0.06, 0.5, true))
+        .enumerate()
     {
-        *a += b + 0.002;
+        let haze = dims.ijk(c).0 < n / 2;
+        *a += b + if haze { 0.002 } else { 0.0 };
     }
     let v = vol(n, &d);
     let p = RenderParams {
@@ -1184,9 +1191,12 @@ fn four_rays_side_by_side_give_each_rays_own_values() {
     let mut scene = Scene::new(&v, &p);
     scene.passes = false;
     assert!(scene.packs(), "the scene is lean");
+    let prep = scene.vol.as_ref().unwrap();
     let cam = Camera::new(&p);
-    let (mut knots, mut marched) = (Knots::new(), 0);
+    let mut knots = Knots::new();
+    let (mut marched, mut stopped, mut mixed, mut empty_samples) = (0, 0, 0, 0);
     let bits = |s: &Shade| (s.beauty.to_array().map(f32::to_bits), s.alpha.to_bits());
+    let h = p.step.max(0.05) * prep.dx * 2.0;
     for y in 0..p.height as usize {
         for x in 0..p.width as usize {
             let samples = PixelSamples::new(x, y);
@@ -1196,17 +1206,32 @@ fn four_rays_side_by_side_give_each_rays_own_values() {
             });
             knots.next_pixel(cam.pos, rays[0].0);
             let four = scene.shade4(cam.pos, &rays, true, &mut knots);
+            let spans = rays.map(|(rd, _)| scene.behind(cam.pos, rd, true).span);
+            mixed +=
+                usize::from(spans.iter().any(Option::is_some) && spans.iter().any(Option::is_none));
             // alone, last ray first, each in a fresh pixel's knots but for the first ray
             for k in [3, 2, 1, 0] {
                 knots.next_pixel(cam.pos, rays[0].0);
                 let (rd, jitter) = rays[k];
                 let one = scene.shade(cam.pos, rd, jitter, 0.0, true, &mut knots);
                 assert_eq!(bits(&four[k]), bits(&one), "pixel ({x}, {y}) ray {k}");
-                let behind = scene.behind(cam.pos, rd, true);
-                marched += usize::from(behind.span.is_some() && one.beauty != behind.far);
+                let Some(span) = spans[k] else { continue };
+                marched += usize::from(one.beauty != scene.behind(cam.pos, rd, true).far);
+                let m =
+                    scene.march::<true, false>(prep, cam.pos, rd, span, jitter, 0.0, &mut knots);
+                stopped += usize::from(m.trans <= T_MIN);
+                // samples the walk takes where there is no smoke (σ = 0: skipped)
+                let (g0, gd) = ((cam.pos - prep.origin) / prep.dx - 0.5, rd / prep.dx);
+                let mut walk = Walk::new(cam.pos, rd, span, jitter, h);
+                while let Some((ts, _)) = walk.next(prep, 1.0) {
+                    empty_samples += usize::from(prep.density.sample(g0 + gd * ts) <= 0.0);
+                }
             }
         }
     }
-    // not vacuous: many rays cross the gas
+    // not vacuous: every path of the side-by-side march is taken
     assert!(marched > 500, "{marched} rays marched");
+    assert!(stopped > 20, "{stopped} rays stopped by the smoke");
+    assert!(mixed > 5, "{mixed} pixels whose rays partly miss the gas");
+    assert!(empty_samples > 100, "{empty_samples} samples without smoke");
 }

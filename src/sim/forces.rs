@@ -165,10 +165,12 @@ impl Turbulence {
 
     /// The acceleration over a step `dt` at time `t` on the face arrays u, v, w of a MAC
     /// grid of `dims` cells of side `dx` from `origin` (the grid's, or a sparse window's
-    /// far air's: the same field in world space, so the two agree where they meet), each
-    /// face taking the mean over the `sub`² fine faces of side dx / `sub` it covers (1:
-    /// the grid's own; a far field's coarse face is the mean of the box's faces on it);
-    /// false where it does not act then.
+    /// far air's: the same field in world space, so the two agree where they meet). With
+    /// `sub` > 1 each face takes the mean over the box's faces of side dx / `sub` it
+    /// stands for: across it the `sub`² it covers, along its normal a tent of weights
+    /// (sub − |q|) / sub² over the planes q fine cells away (full weighting: the tent
+    /// reaches a coarse cell either side); 1: the grid's own faces. False where it does
+    /// not act then.
     pub fn accelerate(
         &self,
         faces: [&mut [f32]; 3],
@@ -202,8 +204,8 @@ impl Turbulence {
                                 // the mean over the fine faces a coarse face stands
                                 // for (the mean of a product of waves along the axes
                                 // is the product of their means): across it the `sub`
-                                // fine cells it covers, along it a tent a coarse cell
-                                // wide about its plane (full weighting)
+                                // fine cells it covers, along it a tent reaching a
+                                // coarse cell either side of its plane (full weighting)
                                 let f = dx / sub as f32;
                                 let (mut ss, mut cs) = (0.0f32, 0.0f32);
                                 let r = sub as i64 - 1;
@@ -373,58 +375,67 @@ mod tests {
 
     /// A coarse grid's faces (a sparse window's far air) take the mean of the
     /// turbulence over the box's faces each stands for: across it the fine cells it
-    /// covers, along it a tent a coarse cell wide (full weighting), found here from the
-    /// box's faces themselves. Point samples (the coarse grid's own faces) miss it by
-    /// far more at swirls three coarse cells across.
+    /// covers, along it a tent reaching a coarse cell either side (full weighting), found
+    /// here from the box's faces themselves, for coarse cells of 2 and 3 box cells. Point
+    /// samples (the coarse grid's own faces) miss it by far more at swirls three coarse
+    /// cells across.
     #[test]
     fn a_coarse_face_takes_the_turbulence_of_the_fine_faces_it_stands_for() {
         let n = Turbulence {
             scale: 0.12,
             ..turbulence(5)
         };
-        let (f, dx, o) = (2usize, 0.02f32, Vec3::new(-0.3, 0.1, 0.05));
-        let (fine, coarse) = (Dims::new(48, 32, 24), Dims::new(24, 16, 12));
-        let faces = |d: Dims| [0, 1, 2].map(|a| vec![0.0f32; d.face(a).len()]);
-        let (mut fv, mut cv, mut pv) = (faces(fine), faces(coarse), faces(coarse));
-        let push = |v: &mut [Vec<f32>; 3], d: Dims, dx: f32, sub: usize| {
-            let [a, b, c] = v;
-            assert!(n.accelerate([a, b, c], (d, dx, o), sub, 1.0, 0.3));
-        };
-        push(&mut fv, fine, dx, 1);
-        push(&mut cv, coarse, f as f32 * dx, f);
-        push(&mut pv, coarse, f as f32 * dx, 1);
-        let (mut worst, mut point, mut rms) = (0.0f32, 0.0f32, 0.0f32);
-        for a in 0..3 {
-            let (fd, cd) = (fine.face(a), coarse.face(a));
-            for c in 0..cd.len() {
-                let (i, j, k) = cd.ijk(c);
-                let at = [i * f, j * f, k * f];
-                // interior faces only: the tent reaches a fine face either side
-                if at[a] == 0 || at[a] + 1 >= [fd.nx, fd.ny, fd.nz][a] {
-                    continue;
-                }
-                // (the tent of f = 2: ¼, ½, ¼)
-                let mut mean = 0.0f32;
-                for q in [-1i64, 0, 1] {
-                    let w = (2 - q.abs()) as f32 / 4.0;
-                    for m in 0..f {
-                        for l in 0..f {
-                            let mut x = at;
-                            x[a] = (at[a] as i64 + q) as usize;
-                            let (b1, b2) = ((a + 1) % 3, (a + 2) % 3);
-                            x[b1] += m;
-                            x[b2] += l;
-                            mean += w / 4.0 * fv[a][fd.idx(x[0], x[1], x[2])];
+        let o = Vec3::new(-0.3, 0.1, 0.05);
+        for (f, dx) in [(2usize, 0.02f32), (3, 0.04 / 3.0)] {
+            let coarse = Dims::new(24, 16, 12);
+            let fine = Dims::new(24 * f, 16 * f, 12 * f);
+            let faces = |d: Dims| [0, 1, 2].map(|a| vec![0.0f32; d.face(a).len()]);
+            let (mut fv, mut cv, mut pv) = (faces(fine), faces(coarse), faces(coarse));
+            let push = |v: &mut [Vec<f32>; 3], d: Dims, dx: f32, sub: usize| {
+                let [a, b, c] = v;
+                assert!(n.accelerate([a, b, c], (d, dx, o), sub, 1.0, 0.3));
+            };
+            push(&mut fv, fine, dx, 1);
+            push(&mut cv, coarse, f as f32 * dx, f);
+            push(&mut pv, coarse, f as f32 * dx, 1);
+            let (mut worst, mut point, mut largest) = (0.0f32, 0.0f32, 0.0f32);
+            let r = f as i64 - 1;
+            for a in 0..3 {
+                let (fd, cd) = (fine.face(a), coarse.face(a));
+                for c in 0..cd.len() {
+                    let (i, j, k) = cd.ijk(c);
+                    let at = [i * f, j * f, k * f];
+                    // interior faces only: the tent reaches f − 1 fine faces either side
+                    if (at[a] as i64) < r || at[a] as i64 + r >= [fd.nx, fd.ny, fd.nz][a] as i64 {
+                        continue;
+                    }
+                    let mut mean = 0.0f32;
+                    for q in -r..=r {
+                        let w = (f as i64 - q.abs()) as f32 / (f * f) as f32;
+                        for m in 0..f {
+                            for l in 0..f {
+                                let mut x = at;
+                                x[a] = (at[a] as i64 + q) as usize;
+                                x[(a + 1) % 3] += m;
+                                x[(a + 2) % 3] += l;
+                                mean += w / (f * f) as f32 * fv[a][fd.idx(x[0], x[1], x[2])];
+                            }
                         }
                     }
+                    worst = worst.max((cv[a][c] - mean).abs());
+                    point = point.max((pv[a][c] - mean).abs());
+                    largest = largest.max(mean.abs());
                 }
-                worst = worst.max((cv[a][c] - mean).abs());
-                point = point.max((pv[a][c] - mean).abs());
-                rms = rms.max(mean.abs());
             }
+            assert!(largest > 0.1, "coarse cells of {f}: not vacuous: {largest}");
+            assert!(
+                worst < 1e-4 * largest,
+                "coarse cells of {f}: {worst} of {largest}"
+            );
+            assert!(
+                point > 0.05 * largest,
+                "coarse cells of {f}: point samples {point}"
+            );
         }
-        assert!(rms > 0.1, "not vacuous: {rms}");
-        assert!(worst < 1e-4 * rms, "{worst} of {rms}");
-        assert!(point > 0.05 * rms, "point samples: {point} of {rms}");
     }
 }
