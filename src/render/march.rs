@@ -839,7 +839,10 @@ impl<'a> Scene<'a> {
             let y1 = lx(c[4], c[5]) + (lx(c[6], c[7]) - lx(c[4], c[5])) * fy;
             let rho = (y0 + (y1 - y0) * fz).max(Vec4::ZERO);
             // `march` skips a sample where σ ≤ 0 (a NaN goes on, as there)
-            let on = [0, 1, 2, 3].map(|i| walking[i] && !(sigma_k * rho[i] <= 0.0));
+            let on = [0, 1, 2, 3].map(|i| {
+                let sigma = sigma_k * rho[i];
+                walking[i] && (sigma > 0.0 || sigma.is_nan())
+            });
             for i in (0..4).filter(|&i| on[i]) {
                 if ts[i] > kb[i].0 {
                     let k = floor(ts[i] / knot) as i64;

@@ -1169,7 +1169,8 @@ fn four_rays_side_by_side_give_each_rays_own_values() {
     // a dense core in thin haze (over part of the box only), and a hard-edged blob
     let mut d = blob(n, Vec3::new(0.45, 0.5, 0.5), 0.15, 8.0, false);
     // cut off at 1 % of its peak: the blocks about its edge hold samples of no smoke
-    d.iter_mut().for_each(|x| *x = if *x < 0.08 { 0.0 } else { *x });
+    d.iter_mut()
+        .for_each(|x| *x = if *x < 0.08 { 0.0 } else { *x });
     let dims = Dims::new(n, n, n);
     for (c, (a, b)) in d
         .iter_mut()
