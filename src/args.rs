@@ -264,6 +264,11 @@ pub struct BenchArgs {
     /// still, alternated this many times (give `--frames 40` for frames 21-40).
     #[arg(long, value_name = "RUNS")]
     pub moving: Option<usize>,
+    /// Only what a final frame costs to render (issue 26): the Jet's last frame at
+    /// 1920×1080 with 4 samples, rendered this many times in-process (wall and CPU
+    /// seconds; give `--frames 40` for the README's frame 40)
+    #[arg(long, value_name = "RUNS")]
+    pub render: Option<usize>,
     #[arg(long)]
     pub threads: Option<usize>,
 }

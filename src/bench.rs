@@ -372,6 +372,63 @@ pub fn moving(o: &BenchOptions, runs: usize) -> anyhow::Result<String> {
     Ok(out)
 }
 
+/// This process's CPU seconds (user + system, all threads) from /proc/self/stat; None
+/// where there is no /proc (the table then leaves the column out). Written here: a
+/// dozen lines, where a crate would be a dependency for one number.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // the fields after the command's closing parenthesis: utime and stime are the 12th
+    // and 13th of them (14th and 15th of the line), in clock ticks
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf reads a constant of the system; no memory is touched
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    (hz > 0).then(|| ticks / hz as f64)
+}
+
+/// What a final frame costs to render (issue 26: a 1920×1080 frame of the Jet with 4
+/// samples a pixel in at most 1 s on two cores): the Jet simulated to `--frames`, then
+/// its last frame rendered `runs` times in this process at that size (the render alone:
+/// no process start, no cache read, no PNG), each run's wall and CPU seconds, and their
+/// medians. `--frames 40` is the frame the README quotes.
+pub fn render_figures(o: &BenchOptions, runs: usize) -> anyhow::Result<String> {
+    let (_, exec) = scene(o, "jet", o.scale)?;
+    let mut r = jet_image(&exec)?;
+    (r.render.width, r.render.height, r.render.samples) = (1920, 1080, 4);
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "the jet's frame {} (scale {}) at 1920x1080, 4 samples a pixel, {} threads\n| run | wall s | CPU s |\n|---|---|---|",
+        o.frames,
+        o.scale,
+        rayon::current_num_threads()
+    );
+    let (mut wall, mut cpu) = (Vec::new(), Vec::new());
+    for run in 1..=runs.max(1) {
+        let c0 = cpu_seconds();
+        let t = Instant::now();
+        let img = exec.render(&r);
+        let w = t.elapsed().as_secs_f64();
+        let c = c0.zip(cpu_seconds()).map(|(a, b)| b - a);
+        std::hint::black_box(img);
+        wall.push(w);
+        let c_text = c.map_or("-".to_string(), |c| format!("{c:.3}"));
+        if let Some(c) = c {
+            cpu.push(c);
+        }
+        let _ = writeln!(out, "| {run} | {w:.3} | {c_text} |");
+    }
+    let cpu_median = (!cpu.is_empty()).then(|| stats(cpu).median);
+    let _ = writeln!(
+        out,
+        "median: {:.3} s wall (target ≤ 1 s), {} CPU",
+        stats(wall).median,
+        cpu_median.map_or("-".to_string(), |c| format!("{c:.3} s"))
+    );
+    Ok(out)
+}
+
 /// The active-cell table of issue 18: per scene, the share of the box a tiled grid would
 /// simulate, the dense state's bytes per box cell and per active cell, and per frame the
 /// active cells against the seconds (written to `csv` where given).
@@ -620,16 +677,20 @@ pub fn run(o: &BenchOptions) -> anyhow::Result<String> {
     Ok(out)
 }
 
+/// The Jet's (first) image output.
+fn jet_image(exec: &Executor) -> anyhow::Result<crate::schedule::ImageOutput> {
+    exec.schedule
+        .images
+        .first()
+        .cloned()
+        .ok_or_else(|| anyhow::anyhow!("jet.ron has no image output"))
+}
+
 /// What writing the jet's last frame costs: a 960x540 render, its VDB (raw and as
 /// written by default), its checkpoint and render cache.
 fn jet_outputs(out: &mut String, jet_exec: &Executor) -> anyhow::Result<()> {
     // a 960x540 render of the jet's last frame
-    let mut r = jet_exec
-        .schedule
-        .images
-        .first()
-        .cloned()
-        .ok_or_else(|| anyhow::anyhow!("jet.ron has no image output"))?;
+    let mut r = jet_image(jet_exec)?;
     r.render.width = 960;
     r.render.height = 540;
     let t = Instant::now();

@@ -343,6 +343,7 @@ fn bench(a: BenchArgs) -> Result<()> {
         sparse,
         fidelity,
         moving,
+        render,
         threads,
     } = a;
     if solver == Some(0) {
@@ -370,6 +371,13 @@ fn bench(a: BenchArgs) -> Result<()> {
     };
     if let Some(runs) = moving {
         print!("{}", pool.install(|| gasfx::bench::moving(&opts, runs))?);
+        return Ok(());
+    }
+    if let Some(runs) = render {
+        print!(
+            "{}",
+            pool.install(|| gasfx::bench::render_figures(&opts, runs))?
+        );
         return Ok(());
     }
     match (solver, activity, sparse) {

@@ -295,6 +295,34 @@ fn bench_prints_the_scene_table() {
     }
 }
 
+/// `bench --render` renders the Jet's last frame at 1920×1080 the asked number of times
+/// and prints each run's seconds and their median.
+#[test]
+fn bench_render_times_the_final_frame() {
+    let o = run(&[
+        "bench",
+        "--graphs",
+        repo_path("graphs").to_str().unwrap(),
+        "--frames",
+        "2",
+        "--scale",
+        "0.125",
+        "--render",
+        "2",
+    ]);
+    assert_success(&o);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("at 1920x1080, 4 samples"), "{text}");
+    let runs: Vec<f64> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("| ").and_then(|r| r.split(" | ").nth(1)))
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    assert_eq!(runs.len(), 2, "two runs timed:\n{text}");
+    assert!(runs.iter().all(|&w| w > 0.0 && w < 60.0), "{runs:?}");
+    assert!(text.contains("median: "), "{text}");
+}
+
 /// `bench --activity` prints the active-cell table and writes its per-frame CSV, whose
 /// counts are whole tiles within the box.
 #[test]
