@@ -372,19 +372,21 @@ pub fn moving(o: &BenchOptions, runs: usize) -> anyhow::Result<String> {
     Ok(out)
 }
 
-/// This process's CPU seconds (user + system, all threads) from /proc/self/stat; None
-/// where there is no /proc (the table then leaves the column out). Written here: a
-/// dozen lines, where a crate would be a dependency for one number.
+/// This process's CPU seconds (user + system, all threads; `getrusage`, to the
+/// microsecond); None off Unix (the table then leaves the column out).
 fn cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // the fields after the command's closing parenthesis: utime and stime are the 12th
-    // and 13th of them (14th and 15th of the line), in clock ticks
-    let rest = stat.rsplit_once(')')?.1;
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    // SAFETY: sysconf reads a constant of the system; no memory is touched
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-    (hz > 0).then(|| ticks / hz as f64)
+    #[cfg(unix)]
+    {
+        // SAFETY: getrusage writes only the struct it is handed
+        let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+        if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
+            return None;
+        }
+        let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+        Some(secs(ru.ru_utime) + secs(ru.ru_stime))
+    }
+    #[cfg(not(unix))]
+    None
 }
 
 /// What a final frame costs to render (issue 26: a 1920×1080 frame of the Jet with 4

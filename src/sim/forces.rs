@@ -4,7 +4,7 @@
 
 use super::active;
 use super::field::Dims;
-use super::grid::{GridParams, GridState};
+use super::grid::{FarField, GridParams, GridState};
 use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -31,6 +31,15 @@ impl Force {
         match self {
             Force::Wind(w) => w.apply(grid, gp, t),
             Force::Turbulence(n) => n.apply(grid, gp, t),
+        }
+    }
+
+    /// The same step's push on a sparse window's far air (the box's air outside the
+    /// window): every force field acts on the whole box.
+    pub fn apply_far(&self, far: &mut FarField, dt: f32, t: f32) {
+        match self {
+            Force::Wind(w) => far.wind(w, dt, t),
+            Force::Turbulence(n) => far.turbulence(n, dt, t),
         }
     }
 }
@@ -208,23 +217,20 @@ impl Turbulence {
                                 // coarse cell either side of its plane (full weighting)
                                 let f = dx / sub as f32;
                                 let (mut ss, mut cs) = (0.0f32, 0.0f32);
-                                let r = sub as i64 - 1;
-                                let taps: Vec<(f32, f32)> = if b == axis {
-                                    (-r..=r)
-                                        .map(|q| {
-                                            let w =
-                                                (sub as i64 - q.abs()) as f32 / (sub * sub) as f32;
-                                            ((i * sub) as f32 + q as f32, w)
-                                        })
-                                        .collect()
-                                } else {
-                                    (0..sub)
-                                        .map(|q| ((i * sub + q) as f32 + 0.5, 1.0 / sub as f32))
-                                        .collect()
-                                };
-                                for (at, w) in taps {
+                                let mut tap = |at: f32, w: f32| {
                                     let (s, c) = (m.k[b] * (o[b] + at * f) + extra).sin_cos();
                                     (ss, cs) = (ss + w * s, cs + w * c);
+                                };
+                                let r = sub as i64 - 1;
+                                if b == axis {
+                                    for q in -r..=r {
+                                        let w = (sub as i64 - q.abs()) as f32 / (sub * sub) as f32;
+                                        tap((i * sub) as f32 + q as f32, w);
+                                    }
+                                } else {
+                                    for q in 0..sub {
+                                        tap((i * sub + q) as f32 + 0.5, 1.0 / sub as f32);
+                                    }
                                 }
                                 (ss, cs)
                             })

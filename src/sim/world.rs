@@ -677,13 +677,8 @@ impl Simulation {
         if !self.setup.forces.is_empty() {
             for f in &self.setup.forces {
                 f.apply(&mut self.grid, gp, t0);
-                // the far air outside a sparse window feels the box's forces too
-                match (f, &mut self.solver.far) {
-                    (super::forces::Force::Wind(w), Some(far)) => far.wind(w, gp.dt, t0),
-                    (super::forces::Force::Turbulence(n), Some(far)) => {
-                        far.turbulence(n, gp.dt, t0)
-                    }
-                    _ => {}
+                if let Some(far) = &mut self.solver.far {
+                    f.apply_far(far, gp.dt, t0);
                 }
             }
             // the particles' drag and conversion read these faces before the grid step
