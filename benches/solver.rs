@@ -1,4 +1,4 @@
-//! Solver benchmarks: pressure solve, full grid step, SPH substep.
+//! Solver benchmarks: pressure solve, full grid step, SPH substep, render splat.
 //! `cargo bench --bench solver`; prints the machine load first (these machines are
 //! shared: compare medians, and ratios measured in one run).
 
@@ -82,6 +82,42 @@ fn sph_substep(c: &mut Criterion) {
     g.finish();
 }
 
+/// The render splat of the 256³ sparse Jet's last frame: its window (144 × 248 × 144
+/// cells of 3.9 mm) and 3,600 particles in a column, radii between r_0 and 2 r_0 (each
+/// splatted over 1.5 radii: ~3,300 cells a particle, 12 M transfers).
+fn render_splat(c: &mut Criterion) {
+    use gasfx::sim::coupling::splat_render_density;
+    use gasfx::sim::grid::Merged;
+    let mut g = c.benchmark_group("render_splat");
+    g.sample_size(10);
+    let d = Dims::new(144, 248, 144);
+    let (mut gp, _) = smoke_state(Dims::new(8, 8, 8), 0.0039);
+    gp.dims = d;
+    let grid = gasfx::sim::GridState::new(d);
+    let sp = gasfx::nodes::sph::defaults();
+    let mut ps = Particles::default();
+    let mut seed = 9;
+    let size = gp.extent();
+    for _ in 0..3600 {
+        let (a, b, h) = (rand01(&mut seed), rand01(&mut seed), rand01(&mut seed));
+        let x = Vec3::new(
+            0.5 + 0.15 * (a - 0.5),
+            0.05 + 0.9 * h,
+            0.5 + 0.15 * (b - 0.5),
+        ) * size;
+        ps.push(x, Vec3::Y, sp.r0 * (1.0 + rand01(&mut seed)), 10.0);
+    }
+    let (mut out, mut lists) = (Merged::default(), Vec::new());
+    g.bench_function("144x248x144_3600", |bench| {
+        bench.iter(|| {
+            out.reset(d.len(), false);
+            splat_render_density(&ps, &grid, &mut out, &gp, 0.5, sp.mass, &mut lists);
+            black_box(out.density()[d.len() / 2])
+        })
+    });
+    g.finish();
+}
+
 fn load(_: &mut Criterion) {
     let l = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     eprintln!(
@@ -91,5 +127,12 @@ fn load(_: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, load, pressure, grid_step, sph_substep);
+criterion_group!(
+    benches,
+    load,
+    pressure,
+    grid_step,
+    sph_substep,
+    render_splat
+);
 criterion_main!(benches);

@@ -246,23 +246,28 @@ pub fn transfer_weights(
     let slack = 1e-3 * (rc2 + 1.0);
     let (gx, gy, gz) = (g.x as f64, g.y as f64, g.z as f64);
     // The Gaussian is separable: exp(−4.5 d²/r²) = Πₐ exp(−4.5 dₐ²/r²), three short
-    // tables of factors per particle instead of an exp per cell.
+    // tables of factors per particle instead of an exp per cell; beside them each axis's
+    // squared offsets dₐ², so a cell's d² is two adds (the same f32 sum as
+    // `(cell_center − x).length_squared()`: (dx² + dy²) + dz²).
     // (indexed from c − reach; entries outside the grid are never read)
-    let factors = |c0: i64, a: usize| -> Vec<f32> {
+    let tables = |c0: i64, a: usize| -> (Vec<f32>, Vec<f32>) {
         (c0 - reach..=c0 + reach)
             .map(|i| {
                 let da = gp.origin[a] + (i as f32 + 0.5) * gp.dx - x[a];
                 // zero past r_t along the axis, where no cell of the ball lies
-                transfer_gaussian(da * da, rt)
+                (transfer_gaussian(da * da, rt), da * da)
             })
-            .collect()
+            .unzip()
     };
-    let (ex, ey, ez) = (factors(ci, 0), factors(cj, 1), factors(ck, 2));
+    let ((ex, sx), (ey, sy), (ez, sz)) = (tables(ci, 0), tables(cj, 1), tables(ck, 2));
+    let rt2 = rt * rt;
     for k in (ck - reach).max(0)..=(ck + reach).min(d.nz as i64 - 1) {
         let dz = k as f64 + 0.5 - gz;
+        let tk = (k - ck + reach) as usize;
         for j in (cj - reach).max(0)..=(cj + reach).min(d.ny as i64 - 1) {
             let dy = j as f64 + 0.5 - gy;
-            let eyz = ez[(k - ck + reach) as usize] * ey[(j - cj + reach) as usize];
+            let tj = (j - cj + reach) as usize;
+            let eyz = ez[tk] * ey[tj];
             let rem = rc2 - dy * dy - dz * dz + slack;
             let home_row = (j as usize, k as usize) == (home.1, home.2);
             let (mut lo, mut hi) = if rem >= 0.0 {
@@ -275,18 +280,23 @@ pub fn transfer_weights(
                 lo = lo.min(home.0 as i64);
                 hi = hi.max(home.0 as i64);
             }
-            for i in lo.max(ci - reach).max(0)..=hi.min(ci + reach).min(d.nx as i64 - 1) {
-                let (iu, ju, ku) = (i as usize, j as usize, k as usize);
-                let c = d.idx(iu, ju, ku);
+            let (lo, hi) = (
+                lo.max(ci - reach).max(0),
+                hi.min(ci + reach).min(d.nx as i64 - 1),
+            );
+            if lo > hi {
+                continue;
+            }
+            let row = d.idx(0, j as usize, k as usize);
+            let (syz_y, syz_z) = (sy[tj], sz[tk]);
+            for i in lo..=hi {
+                let c = row + i as usize;
                 if grid.solid[c] != 0 {
                     continue;
                 }
-                let d2 = (gp.cell_center(iu, ju, ku) - x).length_squared();
-                let mut w = if d2 > rt * rt {
-                    0.0
-                } else {
-                    eyz * ex[(i - ci + reach) as usize]
-                };
+                let ti = (i - ci + reach) as usize;
+                let d2 = (sx[ti] + syz_y) + syz_z;
+                let mut w = if d2 > rt2 { 0.0 } else { eyz * ex[ti] };
                 if c == home_idx && w == 0.0 {
                     w = 1e-30; // r_t smaller than the distance to the nearest centre
                 }
@@ -415,24 +425,36 @@ pub fn splat_render_density(
             transfer_weights(grid, gp, ps.x[i], 1.5 * ps.radius[i], mass, list);
         });
         let batch = &*batch;
-        // per z-slab, the slab of every carried channel's output field
-        let mut slabs: Vec<Vec<&mut [f32]>> = (0..grid.dims.nz).map(|_| Vec::new()).collect();
+        // Only the z-slabs the batch's lists reach (each list ascends in cell order): a
+        // batch of particles spans a few dozen slabs of a window hundreds deep, and each
+        // slab visited searches every list of the batch.
+        let Some((k0, k1)) = batch
+            .iter()
+            .filter_map(|l| Some((l.first()?.cell as usize / ns, l.last()?.cell as usize / ns)))
+            .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
+        else {
+            continue;
+        };
+        let reach = k0 * ns..(k1 + 1) * ns;
+        // per z-slab reached, the slab of every carried channel's output field
+        let mut slabs: Vec<Vec<&mut [f32]>> = (k0..=k1).map(|_| Vec::new()).collect();
         // (smoke and temperature come first in `CHANNELS`)
         let [density, heat, rest @ ..] = out
             .fields
             .many_mut(std::array::from_fn::<_, COUNT, _>(|k| CHANNELS[k].channel));
         let rest = CHANNELS[2..].iter().zip(rest);
         for (_, v) in rest.filter(|(s, _)| carried.contains(&s.channel)) {
-            for (slab, part) in slabs.iter_mut().zip(v.chunks_mut(ns)) {
+            for (slab, part) in slabs.iter_mut().zip(v[reach.clone()].chunks_mut(ns)) {
                 slab.push(part);
             }
         }
-        density
+        density[reach.clone()]
             .par_chunks_mut(ns)
-            .zip(heat.par_chunks_mut(ns))
+            .zip(heat[reach].par_chunks_mut(ns))
             .zip(slabs)
             .enumerate()
-            .for_each(|(k, ((slab, heat), mut own))| {
+            .for_each(|(dk, ((slab, heat), mut own))| {
+                let k = k0 + dk;
                 let (lo, hi) = (k * ns, (k + 1) * ns);
                 for (o, list) in batch.iter().enumerate() {
                     let i = start + o;
