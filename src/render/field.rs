@@ -28,16 +28,23 @@ impl<'a> Field<'a> {
     #[inline(always)]
     pub(super) fn sample(&self, g: Vec3) -> f32 {
         let (c, f) = self.corners(g);
-        let lx = |a: f32, b: f32| a + (b - a) * f.x;
-        let y0 = lx(c[0], c[1]) + (lx(c[2], c[3]) - lx(c[0], c[1])) * f.y;
-        let y1 = lx(c[4], c[5]) + (lx(c[6], c[7]) - lx(c[4], c[5])) * f.y;
-        y0 + (y1 - y0) * f.z
+        trilinear(c, f)
     }
 
     /// The eight samples around `g` (x fastest, then y, then z) and `g`'s fraction
     /// between them, as [`Field::sample`] interpolates them.
     #[inline(always)]
     pub(super) fn corners(&self, g: Vec3) -> ([f32; 8], Vec3) {
+        let s = self.stencil(g);
+        // SAFETY: the stencil is this field's own (`Field::stencil`).
+        (unsafe { self.load(&s) }, s.f)
+    }
+
+    /// Where [`Field::sample`] reads for `g`: its clamps and indices, which any field of
+    /// the same dims interpolates by ([`Field::at`]); the fields of a volume sampled at one
+    /// point share them.
+    #[inline(always)]
+    pub(super) fn stencil(&self, g: Vec3) -> Stencil {
         let d = self.dims;
         // max() before min() also sends a NaN coordinate to 0, keeping indices in range.
         let g = g.max(Vec3::ZERO).min(self.top);
@@ -48,19 +55,40 @@ impl<'a> Field<'a> {
             (g.y as usize).min(d.ny - 1),
             (g.z as usize).min(d.nz - 1),
         );
-        let f = g - Vec3::new(i as f32, j as f32, k as f32);
-        let si = usize::from(i + 1 < d.nx);
-        let sj = if j + 1 < d.ny { d.nx } else { 0 };
-        let sk = if k + 1 < d.nz { d.slab() } else { 0 };
-        let b = d.idx(i, j, k);
-        let a = &self.data[b..];
-        // SAFETY: i ≤ nx − 1, j ≤ ny − 1, k ≤ nz − 1 after the clamps (a NaN goes to 0),
-        // and a step is taken along an axis only where a next sample exists, so every
-        // index b + o + si below is at most d.idx(nx − 1, ny − 1, nz − 1) < data.len()
-        // (asserted by `new`). Unchecked: this is the ray march's innermost load, eight
-        // bounds checks a sample.
+        Stencil {
+            f: g - Vec3::new(i as f32, j as f32, k as f32),
+            si: usize::from(i + 1 < d.nx),
+            sj: if j + 1 < d.ny { d.nx } else { 0 },
+            sk: if k + 1 < d.nz { d.slab() } else { 0 },
+            b: d.idx(i, j, k),
+        }
+    }
+
+    /// This field at the point of stencil `s` (made by a field of the same dims: else
+    /// it panics where `s` reaches past this field's samples), as [`Field::sample`] has
+    /// it there: the same value.
+    #[inline(always)]
+    pub(super) fn at(&self, s: &Stencil) -> f32 {
+        assert!(s.b + s.sk + s.sj + s.si < self.data.len());
+        // SAFETY: the largest index `load` reads is the one just checked.
+        trilinear(unsafe { self.load(s) }, s.f)
+    }
+
+    /// The eight samples of stencil `s`.
+    ///
+    /// # Safety
+    /// `s.b + s.sk + s.sj + s.si < self.data.len()`: true of a stencil of this field's own
+    /// (i ≤ nx − 1, j ≤ ny − 1, k ≤ nz − 1 after its clamps, a NaN going to 0, and a step
+    /// taken along an axis only where a next sample exists, so every index is at most
+    /// d.idx(nx − 1, ny − 1, nz − 1) < data.len(), asserted by `new`).
+    #[inline(always)]
+    unsafe fn load(&self, s: &Stencil) -> [f32; 8] {
+        let (si, sj, sk) = (s.si, s.sj, s.sk);
+        let a = &self.data[s.b..];
+        // Unchecked: this is the ray march's innermost load, eight bounds checks a
+        // sample (the caller's contract above).
         let at = |o: usize| unsafe { *a.get_unchecked(o) };
-        let c = [
+        [
             at(0),
             at(si),
             at(sj),
@@ -69,9 +97,28 @@ impl<'a> Field<'a> {
             at(sk + si),
             at(sk + sj),
             at(sk + sj + si),
-        ];
-        (c, f)
+        ]
     }
+}
+
+/// A lookup's place in a field ([`Field::stencil`]): the lower corner's index, the steps
+/// to the next sample along each axis (0 past the last) and the fraction between them.
+#[derive(Clone, Copy)]
+pub(super) struct Stencil {
+    b: usize,
+    si: usize,
+    sj: usize,
+    sk: usize,
+    f: Vec3,
+}
+
+/// [`Field::sample`]'s interpolation of eight corners at fraction `f`.
+#[inline(always)]
+fn trilinear(c: [f32; 8], f: Vec3) -> f32 {
+    let lx = |a: f32, b: f32| a + (b - a) * f.x;
+    let y0 = lx(c[0], c[1]) + (lx(c[2], c[3]) - lx(c[0], c[1])) * f.y;
+    let y1 = lx(c[4], c[5]) + (lx(c[6], c[7]) - lx(c[4], c[5])) * f.y;
+    y0 + (y1 - y0) * f.z
 }
 
 /// ⌊x⌋ for |x| < 2³¹ (the renderer's coordinates, pixels and cells), without a call:

@@ -103,6 +103,11 @@ pub struct FlameTable {
     pub chroma: Vec<Vec3>,
     pub ln_luminance: Vec<f32>,
     pub step_k: f32,
+    /// Per entry, 1 / its temperature; per interval, 1 / (1/t₁ − 1/t₀) (0 where the two
+    /// are one temperature, below FLAME_MIN_K): `at`'s weight with one division, not four.
+    inv_k: Vec<f32>,
+    inv_span: Vec<f32>,
+    inv_step: f32,
 }
 
 impl FlameTable {
@@ -110,12 +115,27 @@ impl FlameTable {
         let entries = entries.max(2);
         let ln_ref = blackbody_xyz(FLAME_REFERENCE_K as f64)[1].ln();
         let kelvin = |n: usize| (n as f32 * step_k).max(FLAME_MIN_K);
+        let inv_k: Vec<f32> = (0..entries).map(|n| 1.0 / kelvin(n)).collect();
+        let inv_span = inv_k
+            .windows(2)
+            .zip(0..)
+            .map(|(w, n)| {
+                if kelvin(n + 1) > kelvin(n) {
+                    1.0 / (w[1] - w[0])
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         Self {
             chroma: (0..entries).map(|n| blackbody_rgb(kelvin(n))).collect(),
             ln_luminance: (0..entries)
                 .map(|n| (blackbody_xyz(kelvin(n) as f64)[1].ln() - ln_ref) as f32)
                 .collect(),
             step_k,
+            inv_k,
+            inv_span,
+            inv_step: 1.0 / step_k,
         }
     }
 
@@ -125,18 +145,11 @@ impl FlameTable {
     pub fn at(&self, kelvin: f32) -> Vec3 {
         let last = self.chroma.len() - 1;
         let k = kelvin.clamp(FLAME_MIN_K, last as f32 * self.step_k);
-        let x = k / self.step_k;
+        let x = k * self.inv_step;
         let i = (x as usize).min(last - 1);
-        let (t0, t1) = (
-            (i as f32 * self.step_k).max(FLAME_MIN_K),
-            ((i + 1) as f32 * self.step_k).max(FLAME_MIN_K),
-        );
         let c = self.chroma[i].lerp(self.chroma[i + 1], x - i as f32);
-        let w = if t1 > t0 {
-            (1.0 / k - 1.0 / t0) / (1.0 / t1 - 1.0 / t0)
-        } else {
-            0.0
-        };
+        // linear in 1/T between the entries (where Wien's law makes ln Y linear)
+        let w = (1.0 / k - self.inv_k[i]) * self.inv_span[i];
         let ln_y = self.ln_luminance[i] + (self.ln_luminance[i + 1] - self.ln_luminance[i]) * w;
         c * ln_y.exp()
     }

@@ -241,8 +241,16 @@ pub(super) struct Knots {
     ro: Vec3,
     rd: Vec3,
     /// Per slot: (pixel stamp, knot index) and the knot's values.
-    slots: Vec<((u64, i64), (f32, f32))>,
+    slots: Vec<((u64, i64), KnotValues)>,
 }
+
+/// The point lights a scene may hold: the render node's and the flame's.
+pub(super) const MAX_POINTS: usize = 2;
+/// What a knot holds ([`KnotRay::at_all`]): the key's light through the smoke (its
+/// octaves), the sky's, and where the scene lights more than those two (`Scene::lean`
+/// false) the fill's octaves through its transmittance and each point light's.
+const KNOT_VALUES: usize = 3 + MAX_POINTS;
+type KnotValues = [f32; KNOT_VALUES];
 
 impl Knots {
     const SLOTS: usize = 256;
@@ -252,7 +260,7 @@ impl Knots {
             stamp: 0,
             ro: Vec3::ZERO,
             rd: Vec3::Z,
-            slots: vec![((0, 0), (0.0, 0.0)); Self::SLOTS],
+            slots: vec![((0, 0), [0.0; KNOT_VALUES]); Self::SLOTS],
         }
     }
 
@@ -265,7 +273,7 @@ impl Knots {
 
     /// Knot `i`'s values, found by `f` unless this pixel's rays found them already.
     #[inline(always)]
-    fn at(&mut self, i: i64, f: impl FnOnce() -> (f32, f32)) -> (f32, f32) {
+    fn at(&mut self, i: i64, f: impl FnOnce() -> KnotValues) -> KnotValues {
         let slot = &mut self.slots[i.rem_euclid(Self::SLOTS as i64) as usize];
         if slot.0 != (self.stamp, i) {
             *slot = ((self.stamp, i), f());
@@ -284,21 +292,45 @@ struct KnotRay<'v> {
     sky: Option<(Field<'v>, Vec3, Vec3)>,
     /// The knots' spacing along the ray: a coarse cell.
     knot: f32,
+    /// The first ray (world), for the point lights' directions.
+    ro: Vec3,
+    rd: Vec3,
+    octaves: u32,
+    /// Where the scene is not lean: the fill's octaves along the first ray and its
+    /// shadow volume; each point light's position and shadow volume.
+    fill: Option<(Octaves, Field<'v>)>,
+    points: [Option<(Vec3, Field<'v>)>; MAX_POINTS],
 }
 
 impl<'v> KnotRay<'v> {
     fn new(scene: &Scene, v: &'v Prepared, knots: &Knots) -> Self {
         let (ro, rd) = (knots.ro, knots.rd);
+        let lit = !scene.lean;
+        let cd = v.coarse.dims;
         Self {
             key: Octaves::new(scene.p.octaves, rd.dot(scene.light)),
             s0: (ro - v.origin) / v.coarse.cdx - 0.5,
             sd: rd / v.coarse.cdx,
-            shadow: Field::new(v.coarse.dims, &v.shadow),
+            shadow: Field::new(cd, &v.shadow),
             sky: v.sky.as_ref().map(|s| {
                 let o = (ro - s.origin) / s.cell - 0.5;
                 (Field::new(s.dims, &s.light), o, rd / s.cell)
             }),
             knot: v.coarse.cdx,
+            ro,
+            rd,
+            octaves: scene.p.octaves,
+            fill: scene
+                .fill
+                .zip(v.fill_shadow.as_ref())
+                .filter(|_| lit)
+                .map(|((l, _), s)| (Octaves::new(scene.p.octaves, rd.dot(l)), Field::new(cd, s))),
+            points: std::array::from_fn(|j| {
+                v.points
+                    .get(j)
+                    .filter(|_| lit)
+                    .map(|pl| (pl.at, Field::new(cd, &pl.shadow)))
+            }),
         }
     }
 
@@ -306,16 +338,37 @@ impl<'v> KnotRay<'v> {
     /// (its octaves) and the sky's.
     #[inline(always)]
     fn at(&self, knots: &mut Knots, i: i64) -> (f32, f32, f32) {
+        let (t, k) = self.at_all(knots, i);
+        (t, k[0], k[1])
+    }
+
+    /// Knot `i`: its distance along the ray and its values (`KnotValues`). A point
+    /// light's octaves take the angle at the knot between the first ray and the light,
+    /// and its 1/d² is left to the sample (it varies faster than a coarse cell near the
+    /// light).
+    #[inline(always)]
+    fn at_all(&self, knots: &mut Knots, i: i64) -> (f32, KnotValues) {
         let t = i as f32 * self.knot;
-        let (key_t, sky_t) = knots.at(i, || {
-            (
-                self.key.through(self.shadow.sample(self.s0 + self.sd * t)),
-                self.sky
-                    .as_ref()
-                    .map_or(1.0, |(f, o, d)| f.sample(*o + *d * t)),
-            )
+        let values = knots.at(i, || {
+            let s = self.s0 + self.sd * t;
+            let mut k = [0.0; KNOT_VALUES];
+            k[0] = self.key.through(self.shadow.sample(s));
+            k[1] = self
+                .sky
+                .as_ref()
+                .map_or(1.0, |(f, o, d)| f.sample(*o + *d * t));
+            if let Some((o, f)) = &self.fill {
+                k[2] = o.through(f.sample(s));
+            }
+            for (j, point) in self.points.iter().enumerate() {
+                if let Some((at, f)) = point {
+                    let to = (*at - (self.ro + self.rd * t)).normalize_or(self.rd);
+                    k[3 + j] = Octaves::new(self.octaves, self.rd.dot(to)).through(f.sample(s));
+                }
+            }
+            k
         });
-        (t, key_t, sky_t)
+        (t, values)
     }
 }
 
@@ -447,6 +500,11 @@ pub(super) struct Scene<'a> {
     /// Whether the march keeps the passes (emission, direct, depth) beside the beauty:
     /// `render`, which writes the beauty alone, turns them off.
     pub(super) passes: bool,
+    /// Tests only: the fill's and the point lights' shadows and phases looked up at every
+    /// sample (`Scene::lights_at`) instead of at the knots, the reference the knots are
+    /// measured against.
+    #[cfg(test)]
+    pub(super) exact_lights: bool,
 }
 
 impl<'a> Scene<'a> {
@@ -480,6 +538,8 @@ impl<'a> Scene<'a> {
             vol,
             lean,
             passes: true,
+            #[cfg(test)]
+            exact_lights: false,
         }
     }
 
@@ -614,24 +674,31 @@ impl<'a> Scene<'a> {
     /// The light a sample emits at grid point `gc`: blackbody by temperature (the
     /// render's `emission`) and the flame's.
     #[inline(always)]
-    fn emission_at(&self, v: &Prepared, gc: Vec3, inv_te: f32) -> Vec3 {
+    fn emission_at(&self, v: &Prepared, st: &Stencil, inv_te: f32) -> Vec3 {
         let p = self.p;
-        let temp = v.temperature.map_or(0.0, |tf| tf.sample(gc));
+        // the temperature only where something glows by it (most of a fire's smoke has
+        // no flame left, and `FlameColour::at` is 0 without flame)
+        let flame = v.flame.map_or(0.0, |ff| ff.at(st));
+        if p.emission <= 0.0 && flame <= 0.0 {
+            return Vec3::ZERO;
+        }
+        let temp = v.temperature.map_or(0.0, |tf| tf.at(st));
         let mut emit = if p.emission > 0.0 {
             blackbody(temp * inv_te) * p.emission
         } else {
             Vec3::ZERO
         };
-        if let Some(ff) = v.flame {
-            emit += v.flame_colour.at(ff.sample(gc), temp);
+        if v.flame.is_some() {
+            emit += v.flame_colour.at(flame, temp);
         }
         emit
     }
 
     /// The light reaching world point `q` to scatter toward the eye (along −`rd`): the
     /// key's `key_light` and the sky's `sky` (each through the smoke already), the fill
-    /// and the point lights.
-    #[inline(always)]
+    /// and the point lights, each looked up at `q` itself: what the march's knots stand
+    /// for (`Scene::exact_lights`).
+    #[cfg(test)]
     fn lights_at(
         &self,
         v: &Prepared,
@@ -647,7 +714,7 @@ impl<'a> Scene<'a> {
         }
         for pl in &v.points {
             let d2 = pl.at.distance_squared(q).max(pl.min_d2);
-            let o = Octaves::new(self.p.octaves, rd.dot((pl.at - q) / d2.sqrt()));
+            let o = Octaves::new(self.p.octaves, rd.dot((pl.at - q).normalize_or(rd)));
             lights += pl.rad * (o.through(pl.shadow_at(&v.coarse, q)) * self.phase_k / d2);
         }
         lights
@@ -679,6 +746,7 @@ impl<'a> Scene<'a> {
         let sigma_k = p.density_scale.max(0.0);
         let scatter = p.smoke_color * p.albedo * sigma_k;
         let soot_scatter = p.soot_color * sigma_k;
+        #[cfg(test)]
         let fill = self
             .fill
             .map(|(l, rad)| (Octaves::new(p.octaves, rd.dot(l)), rad));
@@ -692,13 +760,17 @@ impl<'a> Scene<'a> {
         // The knots lie at whole multiples of a coarse cell along the pixel's first ray
         // from the eye, which all its rays share (`Knots`: the rays are a fraction of a
         // pixel apart where the knots' lookups vary over a coarse cell).
+        // The fill's and the point lights' octaves through their shadows are looked up
+        // at the knots too where the scene has them (not `LEAN`).
         let kr = KnotRay::new(self, v, knots);
         let knot = kr.knot;
-        let mut at_knot = |i: i64| kr.at(knots, i);
-        let (mut ka, mut kb) = (
-            (f32::NEG_INFINITY, 0.0f32, 1.0f32),
-            (f32::NEG_INFINITY, 0.0f32, 1.0f32),
-        );
+        let mut at_knot = |i: i64| kr.at_all(knots, i);
+        let none = {
+            let mut k = [0.0; KNOT_VALUES];
+            k[1] = 1.0;
+            (f32::NEG_INFINITY, k)
+        };
+        let (mut ka, mut kb) = (none, none);
         // kb's knot index (none yet)
         let mut kb_i = i64::MIN;
         let (mut l, mut trans) = (Vec3::ZERO, 1.0f32);
@@ -709,13 +781,16 @@ impl<'a> Scene<'a> {
             let mut gc = g0 + gd * ts;
             if let (false, Some(([u, w, z], k)), true) = (LEAN, &v.motion, time != 0.0) {
                 // the gas here at shutter time τ was at gc − v·τ at the frame
-                gc -= Vec3::new(u.sample(gc), w.sample(gc), z.sample(gc)) * (time * k);
+                let st = u.stencil(gc);
+                gc -= Vec3::new(u.at(&st), w.at(&st), z.at(&st)) * (time * k);
             }
-            let rho = v.density.sample(gc).max(0.0);
+            // the volume's fields share the lookup's clamps and indices
+            let st = v.density.stencil(gc);
+            let rho = v.density.at(&st).max(0.0);
             let emit = if LEAN {
                 Vec3::ZERO
             } else {
-                self.emission_at(v, gc, inv_te)
+                self.emission_at(v, &st, inv_te)
             };
             let sigma = sigma_k * rho;
             if sigma <= 0.0 && emit == Vec3::ZERO {
@@ -730,14 +805,15 @@ impl<'a> Scene<'a> {
                 kb_i = i + 1;
             }
             let f = (ts - ka.0) / knot;
+            let lerp = |n: usize| ka.1[n] + (kb.1[n] - ka.1[n]) * f;
             // the key's light scattered here per unit radiance (its octaves through the
             // transmittance)
-            let lt = ka.1 + (kb.1 - ka.1) * f;
-            let sky_light = ka.2 + (kb.2 - ka.2) * f;
+            let lt = lerp(0);
+            let sky_light = lerp(1);
             // rho is smoke + soot; each scatters with its own albedo
             let scattering = match v.soot.filter(|_| !LEAN) {
                 Some(sf) => {
-                    let rs = sf.sample(gc).clamp(0.0, rho);
+                    let rs = sf.at(&st).clamp(0.0, rho);
                     scatter * (rho - rs) + soot_scatter * rs
                 }
                 None => scatter * rho,
@@ -746,7 +822,28 @@ impl<'a> Scene<'a> {
             let lights = if LEAN {
                 key_light + self.amb_rad * sky_light
             } else {
-                self.lights_at(v, &fill, rd, ro + rd * ts, key_light, sky_light)
+                let q = ro + rd * ts;
+                let mut lights = key_light + self.amb_rad * sky_light;
+                if let Some((_, rad)) = self.fill {
+                    lights += rad * (lerp(2) * self.phase_k);
+                }
+                for (j, pl) in v.points.iter().enumerate().take(MAX_POINTS) {
+                    let d2 = pl.at.distance_squared(q);
+                    // near the light its direction turns faster than the knots follow:
+                    // its phase and shadow at the sample itself there
+                    let seen = if d2 < pl.near2 {
+                        let to = (pl.at - q).normalize_or(rd);
+                        Octaves::new(p.octaves, rd.dot(to)).through(pl.shadow_at(&v.coarse, q))
+                    } else {
+                        lerp(3 + j)
+                    };
+                    lights += pl.rad * (seen * self.phase_k / d2.max(pl.min_d2));
+                }
+                #[cfg(test)]
+                if self.exact_lights {
+                    lights = self.lights_at(v, &fill, rd, q, key_light, sky_light);
+                }
+                lights
             };
             let source = if LEAN {
                 scattering * lights
@@ -891,8 +988,16 @@ pub(super) struct PointLight {
     pub(super) at: Vec3,
     pub(super) rad: Vec3,
     pub(super) min_d2: f32,
+    /// Within this squared distance of the light the march looks its phase and shadow
+    /// up at every sample, not at the knots ([`NEAR_KNOTS`] knots).
+    pub(super) near2: f32,
     shadow: Vec<f32>,
 }
+
+/// How many knot spacings (coarse cells) from a point light the march takes its phase
+/// and shadow at every sample: beyond, the light's direction turns by less than a
+/// quarter radian between two knots.
+const NEAR_KNOTS: f32 = 4.0;
 
 impl PointLight {
     fn new(coarse: &Coarse, at: Vec3, rad: Vec3, min_d2: f32) -> Self {
@@ -900,6 +1005,7 @@ impl PointLight {
             at,
             rad,
             min_d2,
+            near2: (NEAR_KNOTS * coarse.cdx).powi(2),
             shadow: coarse.transmittance_to(at),
         }
     }

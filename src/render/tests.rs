@@ -543,7 +543,7 @@ fn flame_luminance_follows_plancks_law() {
 }
 
 /// The GPU viewport's coarser table (GPU_TABLE_ENTRIES, GPU_TABLE_STEP_K apart, looked up by
-/// `assets/viewport.wgsl`'s `flame_light` with the same arithmetic as FlameTable::at)
+/// `assets/viewport.wgsl`'s `flame_light` with FlameTable::at's interpolation)
 /// keeps Planck's luminance ratios within 5 % too, and agrees with the renderer's table.
 #[test]
 fn the_viewports_flame_table_keeps_plancks_ratios() {
@@ -1235,4 +1235,73 @@ fn four_rays_side_by_side_give_each_rays_own_values() {
     assert!(stopped > 20, "{stopped} rays stopped by the smoke");
     assert!(mixed > 5, "{mixed} pixels whose rays partly miss the gas");
     assert!(empty_samples > 100, "{empty_samples} samples without smoke");
+}
+
+/// The fill's and the point lights' shadows and phases are looked up at the knots a
+/// coarse cell apart along each pixel's first ray, each point light's 1/d² at the sample
+/// itself: the picture stays within a few per mille of looking all of them up at every
+/// sample (`Scene::exact_lights`), with a point light inside the smoke, where its
+/// direction and distance change fastest (within `NEAR_KNOTS` of it the march looks them
+/// up at every sample too), and the lights make a large part of it.
+#[test]
+fn fill_and_point_lights_at_the_knots_match_every_sample() {
+    let n = 32;
+    let d = blob(n, Vec3::new(0.5, 0.45, 0.5), 0.14, 1.5, false);
+    let v = vol(n, &d);
+    let base = RenderParams {
+        samples: 4,
+        octaves: 4,
+        camera_position: Vec3::new(0.5, 0.6, 2.2),
+        camera_target: Vec3::new(0.5, 0.45, 0.5),
+        ..small(48, 32, false)
+    };
+    let lit = RenderParams {
+        fill_intensity: 1.5,
+        fill_direction: Vec3::new(-1.0, 0.3, 0.4),
+        point_intensity: 0.4,
+        // inside the blob, off its centre
+        point_position: Vec3::new(0.56, 0.5, 0.47),
+        ..base.clone()
+    };
+    let image = |p: &RenderParams, exact: bool| -> Vec<Vec3> {
+        let mut scene = Scene::new(&v, p);
+        scene.exact_lights = exact;
+        assert!(!scene.lean || !exact, "the lit scene is not lean");
+        let cam = Camera::new(p);
+        let mut knots = Knots::new();
+        let (w, h) = (p.width as usize, p.height as usize);
+        (0..w * h)
+            .map(|i| pixel(&scene, &cam, p.samples, i % w, i / w, true, &mut knots).beauty)
+            .collect()
+    };
+    let (knotted, exact, unlit) = (image(&lit, false), image(&lit, true), image(&base, false));
+    let worst = knotted
+        .iter()
+        .zip(&exact)
+        .map(|(a, b)| (*a - *b).abs().max_element())
+        .fold(0.0f32, f32::max);
+    let mean = |a: &[Vec3], b: &[Vec3]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| f64::from((*x - *y).abs().max_element()))
+            .sum::<f64>()
+            / a.len() as f64
+    };
+    let zero = vec![Vec3::ZERO; exact.len()];
+    let (err, lights, level) = (
+        mean(&knotted, &exact),
+        mean(&exact, &unlit),
+        mean(&exact, &zero),
+    );
+    // measured: the lights 47 % of the mean pixel, the worst pixel 2.2 % of it, the
+    // mean difference 0.09 %
+    assert!(
+        lights > 0.3 * level,
+        "the lights matter: {lights} of {level}"
+    );
+    assert!(
+        f64::from(worst) < 0.05 * level,
+        "worst pixel {worst} of {level}"
+    );
+    assert!(err < 0.002 * level, "mean {err} of {level}");
 }
