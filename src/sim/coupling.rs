@@ -219,6 +219,142 @@ pub struct Transfer {
     pub mass: f32,
 }
 
+/// The cells within r_t of a particle, row by row, with the separable Gaussian's
+/// tables: what [`transfer_weights`] and a render splat's [`SplatRuns`] both walk.
+struct Ball {
+    d: crate::sim::Dims,
+    reach: i64,
+    home: (usize, usize, usize),
+    home_idx: usize,
+    c: (i64, i64, i64),
+    rc2: f64,
+    slack: f64,
+    g: (f64, f64, f64),
+    rt2: f32,
+    // per axis, indexed from c − reach: the Gaussian's factor and the squared offset
+    ex: Vec<f32>,
+    sx: Vec<f32>,
+    ey: Vec<f32>,
+    sy: Vec<f32>,
+    ez: Vec<f32>,
+    sz: Vec<f32>,
+}
+
+/// One row of a [`Ball`]: the cells `row + lo ..= row + hi` (lo ≤ hi) that can lie
+/// within r_t, the row's factor e_y e_z and squared offset terms, and whether it holds
+/// the particle's home cell.
+struct BallRow {
+    row: usize,
+    lo: i64,
+    hi: i64,
+    eyz: f32,
+    sy: f32,
+    sz: f32,
+}
+
+impl Ball {
+    fn new(d: crate::sim::Dims, gp: &GridParams, x: Vec3, rt: f32) -> Self {
+        let g = gp.to_grid(x);
+        let reach = (rt / gp.dx).ceil() as i64 + 1;
+        let home = cell_containing(gp, x);
+        let c = (g.x.floor() as i64, g.y.floor() as i64, g.z.floor() as i64);
+        let rc2 = (rt / gp.dx) as f64 * (rt / gp.dx) as f64;
+        // The Gaussian is separable: exp(−4.5 d²/r²) = Πₐ exp(−4.5 dₐ²/r²), three short
+        // tables of factors per particle instead of an exp per cell; beside them each
+        // axis's squared offsets dₐ², so a cell's d² is two adds (the same f32 sum as
+        // `(cell_center − x).length_squared()`: (dx² + dy²) + dz²).
+        // (entries outside the grid are never read)
+        let tables = |c0: i64, a: usize| -> (Vec<f32>, Vec<f32>) {
+            (c0 - reach..=c0 + reach)
+                .map(|i| {
+                    let da = gp.origin[a] + (i as f32 + 0.5) * gp.dx - x[a];
+                    // zero past r_t along the axis, where no cell of the ball lies
+                    (transfer_gaussian(da * da, rt), da * da)
+                })
+                .unzip()
+        };
+        let ((ex, sx), (ey, sy), (ez, sz)) = (tables(c.0, 0), tables(c.1, 1), tables(c.2, 2));
+        Self {
+            d,
+            reach,
+            home,
+            home_idx: d.idx(home.0, home.1, home.2),
+            c,
+            rc2,
+            slack: 1e-3 * (rc2 + 1.0),
+            g: (g.x as f64, g.y as f64, g.z as f64),
+            rt2: rt * rt,
+            ex,
+            sx,
+            ey,
+            sy,
+            ez,
+            sz,
+        }
+    }
+
+    /// Calls `f` for each row of the ball in (k, j) order. Only the cells of each row
+    /// that can lie within r_t are given: the row's chord of the ball (in cells, f64)
+    /// widened by a relative slack far above the f32 rounding of the exact test
+    /// (`Ball::weight`), plus one cell, so that every cell the test accepts is visited,
+    /// in the same order as over the whole cube (same list, same bits). The home cell's
+    /// row always reaches it (the 1e-30 case).
+    fn rows(&self, mut f: impl FnMut(BallRow)) {
+        let (d, reach, (ci, cj, ck)) = (self.d, self.reach, self.c);
+        let (gx, gy, gz) = self.g;
+        for k in (ck - reach).max(0)..=(ck + reach).min(d.nz as i64 - 1) {
+            let dz = k as f64 + 0.5 - gz;
+            let tk = (k - ck + reach) as usize;
+            for j in (cj - reach).max(0)..=(cj + reach).min(d.ny as i64 - 1) {
+                let dy = j as f64 + 0.5 - gy;
+                let tj = (j - cj + reach) as usize;
+                let rem = self.rc2 - dy * dy - dz * dz + self.slack;
+                let (mut lo, mut hi) = if rem >= 0.0 {
+                    let h = rem.sqrt() + 1.0;
+                    ((gx - 0.5 - h).floor() as i64, (gx - 0.5 + h).ceil() as i64)
+                } else {
+                    (i64::MAX, i64::MIN)
+                };
+                if (j as usize, k as usize) == (self.home.1, self.home.2) {
+                    lo = lo.min(self.home.0 as i64);
+                    hi = hi.max(self.home.0 as i64);
+                }
+                let (lo, hi) = (
+                    lo.max(ci - reach).max(0),
+                    hi.min(ci + reach).min(d.nx as i64 - 1),
+                );
+                if lo <= hi {
+                    f(BallRow {
+                        row: d.idx(0, j as usize, k as usize),
+                        lo,
+                        hi,
+                        eyz: self.ez[tk] * self.ey[tj],
+                        sy: self.sy[tj],
+                        sz: self.sz[tk],
+                    });
+                }
+            }
+        }
+    }
+
+    /// The Gaussian's weight of cell `i` of row `r` (0 past r_t); `ti` its index in
+    /// the x tables.
+    #[inline(always)]
+    fn weight(&self, r: &BallRow, i: i64) -> f32 {
+        let ti = self.x_index(i);
+        let d2 = (self.sx[ti] + r.sy) + r.sz;
+        if d2 > self.rt2 {
+            0.0
+        } else {
+            r.eyz * self.ex[ti]
+        }
+    }
+
+    fn x_index(&self, i: i64) -> usize {
+        (i - self.c.0 + self.reach) as usize
+    }
+}
+
 /// Eq 11: the particle's mass spread over the non-solid cells whose centres lie within
 /// r_t, with normalised Gaussian weights (the holding cell always included). Σ m_j = m.
 pub fn transfer_weights(
@@ -230,86 +366,28 @@ pub fn transfer_weights(
     out: &mut Vec<Transfer>,
 ) {
     out.clear();
-    let d = grid.dims;
-    let g = gp.to_grid(x);
-    let reach = (rt / gp.dx).ceil() as i64 + 1;
-    let home = cell_containing(gp, x);
-    let home_idx = d.idx(home.0, home.1, home.2);
-    let (ci, cj, ck) = (g.x.floor() as i64, g.y.floor() as i64, g.z.floor() as i64);
+    let ball = Ball::new(grid.dims, gp, x, rt);
+    let home_idx = ball.home_idx;
     let mut total = 0.0f64;
-    // Only the cells of each row that can lie within r_t are visited: the row's chord
-    // of the ball (in cells, f64) widened by a relative slack far above the f32 rounding
-    // of the exact test below, plus one cell, so that every cell the test accepts is
-    // visited, in the same order as over the whole cube (same list, same bits). The
-    // home cell's row always reaches it (the 1e-30 case).
-    let rc2 = (rt / gp.dx) as f64 * (rt / gp.dx) as f64;
-    let slack = 1e-3 * (rc2 + 1.0);
-    let (gx, gy, gz) = (g.x as f64, g.y as f64, g.z as f64);
-    // The Gaussian is separable: exp(−4.5 d²/r²) = Πₐ exp(−4.5 dₐ²/r²), three short
-    // tables of factors per particle instead of an exp per cell; beside them each axis's
-    // squared offsets dₐ², so a cell's d² is two adds (the same f32 sum as
-    // `(cell_center − x).length_squared()`: (dx² + dy²) + dz²).
-    // (indexed from c − reach; entries outside the grid are never read)
-    let tables = |c0: i64, a: usize| -> (Vec<f32>, Vec<f32>) {
-        (c0 - reach..=c0 + reach)
-            .map(|i| {
-                let da = gp.origin[a] + (i as f32 + 0.5) * gp.dx - x[a];
-                // zero past r_t along the axis, where no cell of the ball lies
-                (transfer_gaussian(da * da, rt), da * da)
-            })
-            .unzip()
-    };
-    let ((ex, sx), (ey, sy), (ez, sz)) = (tables(ci, 0), tables(cj, 1), tables(ck, 2));
-    let rt2 = rt * rt;
-    for k in (ck - reach).max(0)..=(ck + reach).min(d.nz as i64 - 1) {
-        let dz = k as f64 + 0.5 - gz;
-        let tk = (k - ck + reach) as usize;
-        for j in (cj - reach).max(0)..=(cj + reach).min(d.ny as i64 - 1) {
-            let dy = j as f64 + 0.5 - gy;
-            let tj = (j - cj + reach) as usize;
-            let eyz = ez[tk] * ey[tj];
-            let rem = rc2 - dy * dy - dz * dz + slack;
-            let home_row = (j as usize, k as usize) == (home.1, home.2);
-            let (mut lo, mut hi) = if rem >= 0.0 {
-                let h = rem.sqrt() + 1.0;
-                ((gx - 0.5 - h).floor() as i64, (gx - 0.5 + h).ceil() as i64)
-            } else {
-                (i64::MAX, i64::MIN)
-            };
-            if home_row {
-                lo = lo.min(home.0 as i64);
-                hi = hi.max(home.0 as i64);
-            }
-            let (lo, hi) = (
-                lo.max(ci - reach).max(0),
-                hi.min(ci + reach).min(d.nx as i64 - 1),
-            );
-            if lo > hi {
+    ball.rows(|r| {
+        for i in r.lo..=r.hi {
+            let c = r.row + i as usize;
+            if grid.solid[c] != 0 {
                 continue;
             }
-            let row = d.idx(0, j as usize, k as usize);
-            let (syz_y, syz_z) = (sy[tj], sz[tk]);
-            for i in lo..=hi {
-                let c = row + i as usize;
-                if grid.solid[c] != 0 {
-                    continue;
-                }
-                let ti = (i - ci + reach) as usize;
-                let d2 = (sx[ti] + syz_y) + syz_z;
-                let mut w = if d2 > rt2 { 0.0 } else { eyz * ex[ti] };
-                if c == home_idx && w == 0.0 {
-                    w = 1e-30; // r_t smaller than the distance to the nearest centre
-                }
-                if w > 0.0 {
-                    out.push(Transfer {
-                        cell: c as u32,
-                        mass: w,
-                    });
-                    total += w as f64;
-                }
+            let mut w = ball.weight(&r, i);
+            if c == home_idx && w == 0.0 {
+                w = 1e-30; // r_t smaller than the distance to the nearest centre
+            }
+            if w > 0.0 {
+                out.push(Transfer {
+                    cell: c as u32,
+                    mass: w,
+                });
+                total += w as f64;
             }
         }
-    }
+    });
     if out.is_empty() {
         // the holding cell is solid: give it all anyway rather than losing the mass
         out.push(Transfer {
@@ -320,6 +398,130 @@ pub fn transfer_weights(
     }
     for t in out.iter_mut() {
         t.mass = ((t.mass as f64 / total) * mass as f64) as f32;
+    }
+}
+
+/// One particle's render splat ([`splat_render_density`]) without a list of its cells:
+/// the separable Gaussian gives each cell of a run of a row the weight e_y e_z · e_x[i],
+/// so a run is its first cell, its length and the row's factor over the particle's
+/// table e_x, and the adding recomputes each cell's weight with the same arithmetic as
+/// [`transfer_weights`] (the same bits). At 512³ a particle reaches ~10⁴ cells, and the
+/// list's 8 bytes a cell, written and read back, were most of the splat's time. A
+/// particle whose weights are not all such products (its holding cell's 1e-30, or all
+/// of it on the holding cell where every cell is solid) or whose run in a row would
+/// have a gap keeps its list instead.
+#[derive(Debug, Clone, Default)]
+pub struct SplatRuns {
+    ex: Vec<f32>,
+    runs: Vec<Run>,
+    total: f64,
+    /// The transfers listed, where `listed`.
+    list: Vec<Transfer>,
+    listed: bool,
+}
+
+/// Cells `start .. start + len` of a row, taking `eyz · ex[t0 + t]`.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    start: usize,
+    len: usize,
+    t0: usize,
+    eyz: f32,
+}
+
+impl SplatRuns {
+    /// The splat of `mass` at `x` over r_t, as [`transfer_weights`] spreads it.
+    fn build(&mut self, grid: &GridState, gp: &GridParams, x: Vec3, rt: f32, mass: f32) {
+        self.runs.clear();
+        self.list.clear();
+        self.listed = false;
+        let ball = Ball::new(grid.dims, gp, x, rt);
+        let (mut total, mut ok) = (0.0f64, x.is_finite() && rt.is_finite());
+        ball.rows(|r| {
+            // (first, last) accepted cell, and whether a cell after the run failed
+            let (mut run, mut ended) = (None::<(i64, i64)>, false);
+            for i in r.lo..=r.hi {
+                let c = r.row + i as usize;
+                if !ok || grid.solid[c] != 0 {
+                    continue;
+                }
+                let w = ball.weight(&r, i);
+                if w > 0.0 {
+                    if ended {
+                        ok = false; // a gap: not one run
+                    }
+                    run = Some(run.map_or((i, i), |(a, _)| (a, i)));
+                    total += w as f64;
+                } else if c == ball.home_idx || w.is_nan() {
+                    ok = false; // the 1e-30 case
+                } else {
+                    ended = run.is_some();
+                }
+            }
+            if let (true, Some((a, b))) = (ok, run) {
+                self.runs.push(Run {
+                    start: r.row + a as usize,
+                    len: (b - a + 1) as usize,
+                    t0: ball.x_index(a),
+                    eyz: r.eyz,
+                });
+            }
+        });
+        if !ok || self.runs.is_empty() {
+            self.listed = true;
+            transfer_weights(grid, gp, x, rt, mass, &mut self.list);
+            return;
+        }
+        self.total = total;
+        self.ex.clear();
+        self.ex.extend_from_slice(&ball.ex);
+    }
+
+    /// Calls `f(cell, m_j)` for the splat's cells in [lo, hi), in ascending order, `m_j`
+    /// as [`transfer_weights`] gives it for a particle of `mass`.
+    #[inline]
+    fn each_in(
+        &self,
+        grid: &GridState,
+        lo: usize,
+        hi: usize,
+        mass: f32,
+        mut f: impl FnMut(usize, f32),
+    ) {
+        if self.listed {
+            let a = self.list.partition_point(|t| (t.cell as usize) < lo);
+            let b = self.list.partition_point(|t| (t.cell as usize) < hi);
+            for t in &self.list[a..b] {
+                f(t.cell as usize, t.mass);
+            }
+            return;
+        }
+        let a = self.runs.partition_point(|r| r.start < lo);
+        let b = self.runs.partition_point(|r| r.start < hi);
+        for r in &self.runs[a..b] {
+            let ex = &self.ex[r.t0..r.t0 + r.len];
+            let solid = &grid.solid[r.start..r.start + r.len];
+            for (t, (&e, &s)) in ex.iter().zip(solid).enumerate() {
+                if s != 0 {
+                    continue;
+                }
+                let w = r.eyz * e;
+                f(r.start + t, ((w as f64 / self.total) * mass as f64) as f32);
+            }
+        }
+    }
+
+    /// The z-slabs of `ns` cells the splat reaches (first, last), None if none.
+    fn slabs(&self, ns: usize) -> Option<(usize, usize)> {
+        if self.listed {
+            Some((
+                self.list.first()?.cell as usize / ns,
+                self.list.last()?.cell as usize / ns,
+            ))
+        } else {
+            let (a, b) = (self.runs.first()?, self.runs.last()?);
+            Some((a.start / ns, (b.start + b.len - 1) / ns))
+        }
     }
 }
 
@@ -402,13 +604,13 @@ pub fn splat_render_density(
     gp: &GridParams,
     alpha: f32,
     mass: f32,
-    lists: &mut Vec<Vec<Transfer>>,
+    lists: &mut Vec<SplatRuns>,
 ) {
     const BATCH: usize = 64;
     // grown, never shrunk: a frame with fewer particles keeps the lists' buffers
     let want = BATCH.min(ps.len());
     if lists.len() < want {
-        lists.resize_with(want, Vec::new);
+        lists.resize_with(want, SplatRuns::default);
     }
     let ns = grid.dims.slab();
     // the carried channels the output has a field for, in `CHANNELS` order
@@ -422,7 +624,7 @@ pub fn splat_render_density(
         let batch = &mut lists[..BATCH.min(ps.len() - start)];
         batch.par_iter_mut().enumerate().for_each(|(o, list)| {
             let i = start + o;
-            transfer_weights(grid, gp, ps.x[i], 1.5 * ps.radius[i], mass, list);
+            list.build(grid, gp, ps.x[i], 1.5 * ps.radius[i], mass);
         });
         let batch = &*batch;
         // Only the z-slabs the batch's lists reach (each list ascends in cell order): a
@@ -430,7 +632,7 @@ pub fn splat_render_density(
         // slab visited searches every list of the batch.
         let Some((k0, k1)) = batch
             .iter()
-            .filter_map(|l| Some((l.first()?.cell as usize / ns, l.last()?.cell as usize / ns)))
+            .filter_map(|l| l.slabs(ns))
             .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
         else {
             continue;
@@ -459,17 +661,15 @@ pub fn splat_render_density(
                 for (o, list) in batch.iter().enumerate() {
                     let i = start + o;
                     let t_i = ps.temperature[i];
-                    let a = list.partition_point(|t| (t.cell as usize) < lo);
-                    let b = list.partition_point(|t| (t.cell as usize) < hi);
-                    for t in &list[a..b] {
-                        let c = t.cell as usize - lo;
-                        let left = t.mass * gp.deposit;
+                    list.each_in(grid, lo, hi, mass, |cell, m| {
+                        let c = cell - lo;
+                        let left = m * gp.deposit;
                         slab[c] += alpha * left;
                         heat[c] += alpha * left * t_i;
                         for (f, &ch) in own.iter_mut().zip(&carried) {
                             f[c] += ps.carried[ch][i] * left;
                         }
-                    }
+                    });
                 }
             });
     }
@@ -550,11 +750,32 @@ mod tests {
 
     #[test]
     fn parallel_splat_equals_the_serial_loop_bit_for_bit() {
-        let (g, gp) = setup();
+        let (mut g, gp) = setup();
+        // a solid wall through some of the particles' balls (its cells take nothing)
+        for j in 6..12 {
+            for k in 3..8 {
+                g.solid[g.dims.idx(5, j, k)] = 1;
+            }
+        }
         let mut ps = particles();
         for (n, r) in ps.radius.iter_mut().enumerate() {
             *r = 0.005 + 0.0007 * (n % 13) as f32;
         }
+        // both of a splat's forms are taken: row runs, and the list where the holding
+        // cell takes the 1e-30 (a transfer radius short of the nearest cell centre)
+        let listed: Vec<bool> = (0..ps.len())
+            .map(|i| {
+                let mut s = SplatRuns::default();
+                s.build(&g, &gp, ps.x[i], 1.5 * ps.radius[i], 0.3);
+                s.listed
+            })
+            .collect();
+        let runs = listed.iter().filter(|&&l| !l).count();
+        assert!(
+            runs > 10 && runs < ps.len(),
+            "{runs} of {} as runs",
+            ps.len()
+        );
         let mut want = vec![0.0f32; g.dims.len()];
         let mut list = Vec::new();
         for i in 0..ps.len() {

@@ -113,7 +113,7 @@ pub struct Simulation {
     acc: Vec<Vec3>,
     transfer: Vec<Transfer>,
     /// Per-particle transfer lists of the render splat (one batch, reused).
-    splat_lists: Vec<Vec<Transfer>>,
+    splat_lists: Vec<coupling::SplatRuns>,
     merged: Merged,
     /// `set_memory_limit`.
     memory_limit: Option<u64>,
