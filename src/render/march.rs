@@ -173,6 +173,11 @@ impl<'a> Prepared<'a> {
         points.extend(
             flame_point_light(vol, p).map(|f| PointLight::new(&coarse, f.at, f.rad, f.min_d2)),
         );
+        // (a knot has a slot for each: `KnotValues`)
+        assert!(
+            points.len() <= MAX_POINTS,
+            "the render node's and the flame's"
+        );
         let ground_shadow = p
             .ground
             .then(|| GroundShadow::new(&coarse, light_dir(p), vol.ground));
@@ -299,7 +304,7 @@ struct KnotRay<'v> {
     /// Where the scene is not lean: the fill's octaves along the first ray and its
     /// shadow volume; each point light's position and shadow volume.
     fill: Option<(Octaves, Field<'v>)>,
-    points: [Option<(Vec3, Field<'v>)>; MAX_POINTS],
+    points: [Option<(&'v PointLight, Field<'v>)>; MAX_POINTS],
 }
 
 impl<'v> KnotRay<'v> {
@@ -329,7 +334,7 @@ impl<'v> KnotRay<'v> {
                 v.points
                     .get(j)
                     .filter(|_| lit)
-                    .map(|pl| (pl.at, Field::new(cd, &pl.shadow)))
+                    .map(|pl| (pl, Field::new(cd, &pl.shadow)))
             }),
         }
     }
@@ -361,9 +366,8 @@ impl<'v> KnotRay<'v> {
                 k[2] = o.through(f.sample(s));
             }
             for (j, point) in self.points.iter().enumerate() {
-                if let Some((at, f)) = point {
-                    let to = (*at - (self.ro + self.rd * t)).normalize_or(self.rd);
-                    k[3 + j] = Octaves::new(self.octaves, self.rd.dot(to)).through(f.sample(s));
+                if let Some((pl, f)) = point {
+                    k[3 + j] = pl.seen(self.octaves, self.rd, self.ro + self.rd * t, f.sample(s));
                 }
             }
             k
@@ -714,8 +718,8 @@ impl<'a> Scene<'a> {
         }
         for pl in &v.points {
             let d2 = pl.at.distance_squared(q).max(pl.min_d2);
-            let o = Octaves::new(self.p.octaves, rd.dot((pl.at - q).normalize_or(rd)));
-            lights += pl.rad * (o.through(pl.shadow_at(&v.coarse, q)) * self.phase_k / d2);
+            let seen = pl.seen(self.p.octaves, rd, q, pl.shadow_at(&v.coarse, q));
+            lights += pl.rad * (seen * self.phase_k / d2);
         }
         lights
     }
@@ -827,13 +831,12 @@ impl<'a> Scene<'a> {
                 if let Some((_, rad)) = self.fill {
                     lights += rad * (lerp(2) * self.phase_k);
                 }
-                for (j, pl) in v.points.iter().enumerate().take(MAX_POINTS) {
+                for (j, pl) in v.points.iter().enumerate() {
                     let d2 = pl.at.distance_squared(q);
                     // near the light its direction turns faster than the knots follow:
                     // its phase and shadow at the sample itself there
                     let seen = if d2 < pl.near2 {
-                        let to = (pl.at - q).normalize_or(rd);
-                        Octaves::new(p.octaves, rd.dot(to)).through(pl.shadow_at(&v.coarse, q))
+                        pl.seen(p.octaves, rd, q, pl.shadow_at(&v.coarse, q))
                     } else {
                         lerp(3 + j)
                     };
@@ -1012,6 +1015,14 @@ impl PointLight {
 
     pub(super) fn shadow_at(&self, coarse: &Coarse, pt: Vec3) -> f32 {
         coarse.sample(&self.shadow, pt)
+    }
+
+    /// The light scattered toward the eye along −`rd` at `q` per unit of its radiance
+    /// and 1/d², through transmittance `t` (its `octaves`, the phase at the angle between
+    /// `rd` and the light).
+    #[inline(always)]
+    pub(super) fn seen(&self, octaves: u32, rd: Vec3, q: Vec3, t: f32) -> f32 {
+        Octaves::new(octaves, rd.dot((self.at - q).normalize_or(rd))).through(t)
     }
 }
 

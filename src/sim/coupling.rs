@@ -241,8 +241,7 @@ struct Ball {
 }
 
 /// One row of a [`Ball`]: the cells `row + lo ..= row + hi` (lo ≤ hi) that can lie
-/// within r_t, the row's factor e_y e_z and squared offset terms, and whether it holds
-/// the particle's home cell.
+/// within r_t, the row's factor e_y e_z and its squared offsets along y and z.
 struct BallRow {
     row: usize,
     lo: i64,
@@ -337,8 +336,7 @@ impl Ball {
         }
     }
 
-    /// The Gaussian's weight of cell `i` of row `r` (0 past r_t); `ti` its index in
-    /// the x tables.
+    /// The Gaussian's weight of cell `i` of row `r` (0 past r_t).
     #[inline(always)]
     fn weight(&self, r: &BallRow, i: i64) -> f32 {
         let ti = self.x_index(i);
@@ -453,7 +451,7 @@ impl SplatRuns {
                     run = Some(run.map_or((i, i), |(a, _)| (a, i)));
                     total += w as f64;
                 } else if c == ball.home_idx || w.is_nan() {
-                    ok = false; // the 1e-30 case
+                    ok = false; // the holding cell's 1e-30, or a NaN: the list has them
                 } else {
                     ended = run.is_some();
                 }
@@ -473,8 +471,7 @@ impl SplatRuns {
             return;
         }
         self.total = total;
-        self.ex.clear();
-        self.ex.extend_from_slice(&ball.ex);
+        self.ex = ball.ex;
     }
 
     /// Calls `f(cell, m_j)` for the splat's cells in [lo, hi), in ascending order, `m_j`
@@ -627,7 +624,7 @@ pub fn splat_render_density(
             list.build(grid, gp, ps.x[i], 1.5 * ps.radius[i], mass);
         });
         let batch = &*batch;
-        // Only the z-slabs the batch's lists reach (each list ascends in cell order): a
+        // Only the z-slabs the batch's splats reach (each ascends in cell order): a
         // batch of particles spans a few dozen slabs of a window hundreds deep, and each
         // slab visited searches every list of the batch.
         let Some((k0, k1)) = batch
