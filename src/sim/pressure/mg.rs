@@ -3,7 +3,7 @@
 //! prolongation), M⁻¹ of the CG in `cg`.
 
 use super::smoother::{Pass, passes, smooth, smooth_dot};
-use super::system::{Level, Weights, plain_diag, plain_face_weight, weighted_diag};
+use super::system::{HELD, Level, Weights, plain_diag, plain_face_weight, weighted_diag};
 use super::transfer::{Coarse, Transfer, restrict};
 use super::{PoissonSolver, Sides};
 use crate::sim::field::Dims;
@@ -32,23 +32,32 @@ impl Inputs {
     }
 }
 
-/// Coarse cell c of `cd`, made from level `f`: whether any of its children is fluid,
-/// and whether all of them are.
+/// Coarse cell c of `cd`, made from level `f`: its input (1 where any of its children
+/// is fluid, else `HELD` where one is held, else 0), and whether all of them are fluid.
 #[inline(always)]
 fn coarsen(f: &Level, cd: Dims, c: usize) -> (u8, u8) {
     let fd = f.dims;
     let (ci, cj, ck) = cd.ijk(c);
-    let (mut any, mut all) = (false, true);
+    let (mut any, mut all, mut held) = (false, true, false);
     for k in 2 * ck..(2 * ck + 2).min(fd.nz) {
         for j in 2 * cj..(2 * cj + 2).min(fd.ny) {
             for i in 2 * ci..(2 * ci + 2).min(fd.nx) {
-                let fl = f.fluid[fd.idx(i, j, k)] != 0;
+                let n = fd.idx(i, j, k);
+                let fl = f.fluid[n] != 0;
                 any |= fl;
                 all &= fl;
+                held |= f.held.get(n) == Some(&HELD);
             }
         }
     }
-    (u8::from(any), u8::from(all))
+    let input = if any {
+        1
+    } else if held {
+        HELD
+    } else {
+        0
+    };
+    (input, u8::from(all))
 }
 
 /// The dims of the level below `fd`.

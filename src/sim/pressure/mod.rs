@@ -23,6 +23,7 @@ mod transfer;
 use super::field::{Dims, SUM_CHUNK, det_dot, det_sum};
 use mg::{Inputs, hierarchy, update};
 use rayon::prelude::*;
+pub use system::HELD;
 use system::{Level, residual, residual_dot};
 use transfer::Transfer;
 
@@ -89,10 +90,17 @@ pub struct PoissonSolver {
     /// What the levels were made from, once the solver has been rebuilt (a moving
     /// solid): the next rebuild redoes only what changed (`mg::update`).
     inputs: Option<Inputs>,
+    /// Whether the finest level holds `HELD` cells (then the system is not singular
+    /// even in a closed box).
+    held: bool,
 }
 
 impl PoissonSolver {
-    /// `fluid[c] = 1` for cells that are unknowns (not solid).
+    /// `fluid[c] = 1` for cells that are unknowns, 0 for solid ones, and [`HELD`] for
+    /// cells held at a pressure the caller gives (Dirichlet cells inside the domain, as
+    /// an open side is outside it: `A p = b` on the unknowns with the held cells counted
+    /// in their neighbours' diagonals; the caller adds each held neighbour's pressure
+    /// to a cell's `b`, and `p` is 0 at the held cells on return).
     pub fn new(dims: Dims, fluid: &[u8], open: Sides) -> Self {
         let mut s = Self::lent(dims, fluid, open);
         let n = dims.len();
@@ -108,6 +116,7 @@ impl PoissonSolver {
     /// cell less). A plain `solve` on it makes four for that solve.
     pub fn lent(dims: Dims, fluid: &[u8], open: Sides) -> Self {
         let fluid = without_sealed_pockets(dims, fluid, &open);
+        let held = has_held(&fluid);
         let (mut levels, transfers, _) = hierarchy(dims, &fluid, &open, false);
         // the finest level's b, x and r are the CG's r, z and q, lent for each V-cycle
         // (`precondition`): only the coarse levels have their own
@@ -129,6 +138,7 @@ impl PoissonSolver {
                 Vec::new()
             },
             inputs: None,
+            held,
         }
     }
 
@@ -142,7 +152,16 @@ impl PoissonSolver {
     pub fn rebuild(&mut self, fluid: &[u8]) {
         let dims = self.levels[0].dims;
         let fluid = without_sealed_pockets(dims, fluid, &self.open);
-        let fluid = match &mut self.inputs {
+        let held = has_held(&fluid);
+        // held cells change from step to step where they are used (the sparse window's
+        // tiles without gas): the hierarchy is built anew for them, not updated
+        let update_from = if held || self.held {
+            None
+        } else {
+            self.inputs.as_mut()
+        };
+        self.held = held;
+        let fluid = match update_from {
             Some(inputs) => {
                 if update(&mut self.levels, inputs, fluid, &self.open) {
                     return;
@@ -152,14 +171,14 @@ impl PoissonSolver {
             }
             None => fluid,
         };
-        let (mut levels, transfers, inputs) = hierarchy(dims, &fluid, &self.open, true);
+        let (mut levels, transfers, inputs) = hierarchy(dims, &fluid, &self.open, !held);
         let mut old = std::mem::take(&mut self.levels);
         for (l, lv) in levels.iter_mut().enumerate().skip(1) {
             lv.take_vectors(old.get_mut(l));
         }
         self.levels = levels;
         self.transfers = transfers;
-        self.inputs = Some(inputs);
+        self.inputs = (!held).then_some(inputs);
     }
 
     /// Bytes of the hierarchy and the CG vectors (not the transfer tables, which are per
@@ -209,7 +228,7 @@ impl PoissonSolver {
     /// True when no side is open: the system is singular (pressure up to a constant) and
     /// the right-hand side is projected onto the range.
     fn all_closed(&self) -> bool {
-        !self.open.iter().any(|&o| o)
+        !self.held && !self.open.iter().any(|&o| o)
     }
 
     /// Solves `A p = b` starting from the given `p`. Entries of `b` outside the fluid are
@@ -342,7 +361,13 @@ fn remove_mean(v: &mut [f32], fluid: &[u8]) {
     }
 }
 
-/// `fluid` less the sealed pockets: fluid regions (6-connected) that no open side bounds
+/// Whether an input mask holds a `HELD` cell.
+fn has_held(fluid: &[u8]) -> bool {
+    fluid.par_iter().any(|&f| f == HELD)
+}
+
+/// `fluid` less the sealed pockets: fluid regions (6-connected) that no open side or
+/// held cell bounds
 /// have a singular system (their pressure is defined up to a constant, and a right-hand
 /// side with a mean makes CG diverge), like air sealed between a coarse grid's solid
 /// cells. They leave the system as a single sealed cell already does; their faces keep
@@ -438,7 +463,9 @@ fn without_sealed_pockets(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
                 let g = root(&mut parent, x as u32) as usize;
                 run_root[x] = g as u32;
                 cells[g] += (b - a) as usize;
-                open_side[g] |= row_side || (a == 0 && open[0]) || (b as usize == nx && open[1]);
+                let held = fluid[r * nx + a as usize..r * nx + b as usize].contains(&HELD);
+                open_side[g] |=
+                    held || row_side || (a == 0 && open[0]) || (b as usize == nx && open[1]);
             }
         }
     }
@@ -457,7 +484,8 @@ fn without_sealed_pockets(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
         for x in first[r]..first[r + 1] {
             if kept[x] {
                 let (a, b) = runs[x];
-                row[a as usize..b as usize].fill(1);
+                let (a, b) = (a as usize, b as usize);
+                row[a..b].copy_from_slice(&fluid[r * nx + a..r * nx + b]);
             }
         }
     });

@@ -9,12 +9,22 @@ use crate::sim::field::{Dims, SUM_CHUNK, SharedMut, det_dot};
 use crate::sim::simd::chunk_dot;
 use rayon::prelude::*;
 
+/// A level's input mask: a cell held at a pressure its caller gives (a Dirichlet cell
+/// inside the domain: not an unknown, counted in its fluid neighbours' diagonals like an
+/// open side, and its value moved to their right-hand sides by the caller). The other
+/// values: 1 fluid (an unknown), 0 solid.
+pub const HELD: u8 = 2;
+
 /// One multigrid level: its cells, which are fluid, and the stencil diagonal.
 #[derive(Debug, Clone)]
 pub(super) struct Level {
     pub(super) dims: Dims,
     /// 1 = fluid (an unknown), 0 = solid / not part of the system.
     pub(super) fluid: Vec<u8>,
+    /// The input mask with its `HELD` cells, kept only where the level has some (its
+    /// faces' weights need them: a face between fluid and a held cell is open); empty
+    /// otherwise.
+    pub(super) held: Vec<u8>,
     /// Diagonal of the plain operator (a count of open faces, 0..=6, so a byte holds it
     /// exactly: a quarter of the memory and bandwidth of f32); 0 outside the fluid.
     /// Empty on a level with `weights`, whose diagonal is `Weights::diag`.
@@ -39,9 +49,10 @@ pub(super) struct Weights {
     pub(super) diag: Vec<f32>,
 }
 
-/// Weight of face `fi` (an index triple of `d.face(a)`) in the plain operator on `fluid`:
-/// 1 between two fluid cells and between a fluid cell and an open side, else 0 (the
-/// counts `build_diag` adds up).
+/// Weight of face `fi` (an index triple of `d.face(a)`) in the plain operator on the
+/// input mask `fluid` (0, 1 or `HELD`): 1 between two fluid cells, between a fluid and a
+/// held cell and between a fluid cell and an open side, else 0 (the counts `build_diag`
+/// adds up).
 pub(super) fn plain_face_weight(
     d: Dims,
     fluid: &[u8],
@@ -53,14 +64,15 @@ pub(super) fn plain_face_weight(
     let cell = |back: usize| {
         let mut c = fi;
         c[a] -= back;
-        fluid[d.idx(c[0], c[1], c[2])] != 0
+        fluid[d.idx(c[0], c[1], c[2])]
     };
     let open_face = if fi[a] == 0 {
-        open[2 * a] && cell(0)
+        open[2 * a] && cell(0) == 1
     } else if fi[a] == d.axis_len(a) {
-        open[2 * a + 1] && cell(1)
+        open[2 * a + 1] && cell(1) == 1
     } else {
-        cell(0) && cell(1)
+        let (lo, hi) = (cell(1), cell(0));
+        (lo == 1 && hi != 0) || (lo != 0 && hi == 1)
     };
     f32::from(u8::from(open_face))
 }
@@ -70,7 +82,8 @@ impl Level {
     fn face_weight(&self, a: usize, fi: [usize; 3], open: &Sides) -> f32 {
         match &self.weights {
             Some(w) => w.w[a][self.dims.face(a).idx(fi[0], fi[1], fi[2])],
-            None => plain_face_weight(self.dims, &self.fluid, a, fi, open),
+            None if self.held.is_empty() => plain_face_weight(self.dims, &self.fluid, a, fi, open),
+            None => plain_face_weight(self.dims, &self.held, a, fi, open),
         }
     }
 
@@ -166,18 +179,20 @@ impl Level {
         sum / 4.0
     }
 
+    /// The plain level on the input mask `fluid` (0, 1 or `HELD`).
     pub(super) fn new(dims: Dims, fluid: Vec<u8>, open: &Sides) -> Self {
         let diag = build_diag(dims, &fluid, open);
         // A fluid cell whose every neighbour is solid or a closed side has no equation:
         // drop it from the system so the operator stays non-singular on that cell.
-        let fluid: Vec<u8> = fluid
+        let unknowns: Vec<u8> = fluid
             .par_iter()
             .zip(&diag)
             .map(|(&f, &d)| u8::from(f == 1 && d > 0))
             .collect();
         Self {
             dims,
-            fluid,
+            held: held_input(fluid),
+            fluid: unknowns,
             diag,
             x: Vec::new(),
             b: Vec::new(),
@@ -189,7 +204,7 @@ impl Level {
     /// A coarse level with face fractions `w` (see `Weights`): cells without an open
     /// face leave the system.
     pub(super) fn weighted(dims: Dims, fluid: Vec<u8>, w: Weights) -> Self {
-        let fluid: Vec<u8> = fluid
+        let unknowns: Vec<u8> = fluid
             .iter()
             .zip(&w.diag)
             .map(|(&f, &d)| u8::from(f == 1 && d > 0.0))
@@ -197,7 +212,8 @@ impl Level {
         Self {
             dims,
             diag: Vec::new(),
-            fluid,
+            held: held_input(fluid),
+            fluid: unknowns,
             x: Vec::new(),
             b: Vec::new(),
             r: Vec::new(),
@@ -258,6 +274,15 @@ pub(super) fn weighted_nb_sum(
     s
 }
 
+/// The input mask where it holds a `HELD` cell (a level keeps it), else nothing.
+fn held_input(fluid: Vec<u8>) -> Vec<u8> {
+    if fluid.par_iter().any(|&f| f == HELD) {
+        fluid
+    } else {
+        Vec::new()
+    }
+}
+
 fn build_diag(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
     let mut diag = vec![0u8; d.len()];
     diag.par_chunks_mut(d.slab())
@@ -272,8 +297,8 @@ fn build_diag(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
     diag
 }
 
-/// The plain operator's diagonal at cell (i, j, k) of `fluid`: its fluid neighbours
-/// and open sides (0 outside the fluid).
+/// The plain operator's diagonal at cell (i, j, k) of the input mask `fluid`: its fluid
+/// and held neighbours and open sides (0 outside the fluid).
 #[inline(always)]
 pub(super) fn plain_diag(
     d: Dims,
@@ -282,13 +307,13 @@ pub(super) fn plain_diag(
     (i, j, k): (usize, usize, usize),
 ) -> u8 {
     let c = d.idx(i, j, k);
-    if fluid[c] == 0 {
+    if fluid[c] != 1 {
         return 0;
     }
     let mut n = 0u8;
     let mut side = |inside: bool, nb: usize, open_side: bool| {
         if inside {
-            n += fluid[nb];
+            n += u8::from(fluid[nb] != 0);
         } else if open_side {
             n += 1;
         }
@@ -303,10 +328,10 @@ pub(super) fn plain_diag(
 }
 
 /// A weighted level's diagonal at cell c: the fractions of its faces (0 outside the
-/// fluid `cfluid`).
+/// fluid of the input mask `cfluid`).
 #[inline(always)]
 pub(super) fn weighted_diag(cd: Dims, w: &[Vec<f32>; 3], cfluid: &[u8], c: usize) -> f32 {
-    if cfluid[c] == 0 {
+    if cfluid[c] != 1 {
         return 0.0;
     }
     let (i, j, k) = cd.ijk(c);

@@ -581,3 +581,103 @@ fn a_rebuild_for_a_moved_solid_equals_a_solver_built_anew() {
     }
     assert!(updates > 40, "{updates} rebuilds after the first");
 }
+
+/// Held cells (Dirichlet cells inside the domain, `HELD`) against the whole system: a
+/// pressure p* over every non-solid cell of a box with a solid block, its right-hand
+/// side b = A p* from the solver without held cells; then tiles of 8³ held (as a sparse
+/// window's tiles without gas are), each fluid cell's b plus its held neighbours' p*,
+/// solved: p* again on the fluid cells. Closed all round the held cells alone bound
+/// the system (no mean taken out); with an open side too. The multigrid keeps its
+/// iteration count (the held tiles' faces reach the coarse levels as open faces), and
+/// a held pocket behind a solid wall keeps the fluid beside it in the system.
+#[test]
+fn held_cells_give_the_whole_systems_pressure_on_the_fluid() {
+    let d = Dims::new(40, 32, 24);
+    let mut fluid = vec![1u8; d.len()];
+    for (c, f) in fluid.iter_mut().enumerate() {
+        let (i, j, k) = d.ijk(c);
+        if (12..20).contains(&i) && (4..10).contains(&j) && (6..18).contains(&k) {
+            *f = 0;
+        }
+    }
+    let want: Vec<f32> = random_rhs(d.len(), 11)
+        .iter()
+        .zip(&fluid)
+        .map(|(&x, &f)| if f != 0 { x } else { 0.0 })
+        .collect();
+    // held: the tiles (i/8, j/8, k/8) with i/8 ≥ 3 (a slab of tiles along +x), and the
+    // tile (0, 2, 1) (one inside the box, touching the −x side)
+    let held_cell = |c: usize| {
+        let (i, j, k) = d.ijk(c);
+        i / 8 >= 3 || (i / 8, j / 8, k / 8) == (0, 2, 1)
+    };
+    for open in [[false; 6], [false, false, false, true, false, false]] {
+        let whole = PoissonSolver::new(d, &fluid, open);
+        let mut b = vec![0.0; d.len()];
+        whole.apply(&want, &mut b);
+        let mut dense_p = vec![0.0; d.len()];
+        let mut dense_b = b.clone();
+        let mut whole = whole;
+        let dense = whole.solve(&mut dense_b, &mut dense_p, SolveParams::default());
+        let input: Vec<u8> = (0..d.len())
+            .map(|c| {
+                if fluid[c] != 0 && held_cell(c) {
+                    HELD
+                } else {
+                    fluid[c]
+                }
+            })
+            .collect();
+        let mut solver = PoissonSolver::new(d, &input, open);
+        for c in 0..d.len() {
+            let (i, j, k) = d.ijk(c);
+            if solver.fluid()[c] == 0 {
+                continue;
+            }
+            let nbs = [
+                (i > 0).then(|| c - 1),
+                (i + 1 < d.nx).then(|| c + 1),
+                (j > 0).then(|| c - d.nx),
+                (j + 1 < d.ny).then(|| c + d.nx),
+                (k > 0).then(|| c - d.slab()),
+                (k + 1 < d.nz).then(|| c + d.slab()),
+            ];
+            for n in nbs.into_iter().flatten() {
+                if input[n] == HELD {
+                    b[c] += want[n];
+                }
+            }
+        }
+        let mut p = vec![0.0; d.len()];
+        let st = solver.solve(
+            &mut b,
+            &mut p,
+            SolveParams {
+                tolerance: 1e-6,
+                ..Default::default()
+            },
+        );
+        assert!(st.relative_residual <= 1e-6, "{open:?}: {st:?}");
+        assert!(
+            st.iterations <= dense.iterations + 4,
+            "{open:?}: {} iterations against {} without held cells",
+            st.iterations,
+            dense.iterations
+        );
+        let scale = want.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+        let mut worst = 0.0f32;
+        for c in 0..d.len() {
+            if input[c] == HELD {
+                assert_eq!(p[c], 0.0, "a held cell's p stays 0");
+            } else if fluid[c] != 0 {
+                assert_eq!(solver.fluid()[c], 1, "{:?} is an unknown", d.ijk(c));
+                worst = worst.max((p[c] - want[c]).abs());
+            }
+        }
+        eprintln!(
+            "{open:?}: {} iterations ({} whole), worst {worst:e} of {scale}",
+            st.iterations, dense.iterations
+        );
+        assert!(worst <= 1e-3 * scale, "{open:?}: worst {worst} of {scale}");
+    }
+}
