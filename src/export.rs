@@ -155,7 +155,7 @@ pub fn stats_record(r: &FrameReport, render_seconds: f64, hash: &str) -> serde_j
         .iter()
         .map(|(n, s)| (n.clone(), serde_json::json!(s)))
         .collect();
-    serde_json::json!({
+    let mut rec = serde_json::json!({
         "frame": r.frame,
         "time": r.time,
         "particles": r.particles,
@@ -182,7 +182,12 @@ pub fn stats_record(r: &FrameReport, render_seconds: f64, hash: &str) -> serde_j
         "render_seconds": render_seconds,
         "density_hash": hash,
         "stages": stages,
-    })
+    });
+    if r.held_cells > 0 {
+        // a window's tiles held at the far field (`window::tiles_requested`) only
+        rec["held_cells"] = serde_json::json!(r.held_cells);
+    }
+    rec
 }
 
 #[cfg(test)]

@@ -23,6 +23,11 @@ pub struct FrameReport {
     /// A sparse simulation's window at the end of the frame: its first cell in the box
     /// and its cells along x, y, z (None for a dense one).
     pub window: Option<[usize; 6]>,
+    /// Of `cells`, those held at the far field's pressure and velocity at the end of the
+    /// frame (a window's tiles without gas, `window::tiles_requested`); 0, and left out
+    /// of `stats.jsonl`, where none are.
+    #[serde(default)]
+    pub held_cells: usize,
     /// Bytes the grid holds at the end of the frame (`Simulation::grid_bytes`: state,
     /// solver, output fields).
     pub grid_bytes: usize,

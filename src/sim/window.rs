@@ -168,34 +168,14 @@ impl Need {
         }
     }
 
-    /// Adds the cells that the world box [lo, hi] touches in the box `gp` (non-finite
-    /// corners are ignored).
-    pub fn add_world(&mut self, gp: &GridParams, lo: Vec3, hi: Vec3) {
-        if !lo.is_finite() || !hi.is_finite() {
-            return;
-        }
-        let (a, b) = (gp.to_grid(lo).floor(), gp.to_grid(hi).floor());
-        let cap = |x: f32| x.clamp(-1e9, 1e9) as i64;
-        self.add_cells(
-            [cap(a.x), cap(a.y), cap(a.z)],
-            [cap(b.x) + 1, cap(b.y) + 1, cap(b.z) + 1],
-        );
-    }
-
     /// Adds the cells of `window` (coordinates of its grid) where some channel of
     /// `state` exceeds `tolerance` of its maximum. Independent of the thread count: the
     /// maxima and the per-slab extents are exact reductions.
     pub fn add_gas(&mut self, state: &GridState, window: &Window, tolerance: f32) {
         let d = state.dims;
-        for (_, f) in state.scalars.iter() {
-            let max = f
-                .par_chunks(1 << 16)
-                .map(|c| c.iter().fold(0.0f32, |m, x| m.max(x.abs())))
-                .reduce(|| 0.0, f32::max);
-            if max.is_nan() || max <= 0.0 {
-                continue;
-            }
-            let th = tolerance * max;
+        let th = gas_thresholds(state, tolerance);
+        for ((_, f), th) in state.scalars.iter().zip(th) {
+            let Some(th) = th else { continue };
             let slabs: Vec<Option<[usize; 4]>> = f
                 .par_chunks(d.slab())
                 .map(|slab| {
@@ -244,6 +224,236 @@ impl Need {
                 |(a, b), (c, e)| (a.min(c), b.max(e)),
             );
         self.add_world(gp, lo - reach, hi + reach);
+    }
+}
+
+/// What must be simulated, gathered by `Simulation::sparse_need`: as one box of cells
+/// ([`Need`], the window's) or tile by tile ([`Tiles`], the window's tiles with gas).
+pub trait NeedSink {
+    /// Adds the cells [lo, hi) (box coordinates).
+    fn add_cells(&mut self, lo: [i64; 3], hi: [i64; 3]);
+    /// Adds the cells of `window` where some channel of `state` exceeds `tolerance` of
+    /// its maximum.
+    fn add_gas(&mut self, state: &GridState, window: &Window, tolerance: f32);
+    /// Adds what particles at `x` moving at `v` cover over `dt` in the box `gp`, each
+    /// grown by `reach` metres (their kernel and transfer radius).
+    fn add_particles(&mut self, gp: &GridParams, x: &[Vec3], v: &[Vec3], dt: f32, reach: f32);
+
+    /// Adds the cells that the world box [lo, hi] touches in the box `gp` (non-finite
+    /// corners are ignored).
+    fn add_world(&mut self, gp: &GridParams, lo: Vec3, hi: Vec3) {
+        if !lo.is_finite() || !hi.is_finite() {
+            return;
+        }
+        let (a, b) = (gp.to_grid(lo).floor(), gp.to_grid(hi).floor());
+        let cap = |x: f32| x.clamp(-1e9, 1e9) as i64;
+        self.add_cells(
+            [cap(a.x), cap(a.y), cap(a.z)],
+            [cap(b.x) + 1, cap(b.y) + 1, cap(b.z) + 1],
+        );
+    }
+}
+
+/// The thresholds of `add_gas`: per channel of `state`, `tolerance` of its maximum
+/// magnitude (exact reductions: the same whatever the thread count); None for a channel
+/// that is empty or not finite.
+fn gas_thresholds(state: &GridState, tolerance: f32) -> Vec<Option<f32>> {
+    state
+        .scalars
+        .iter()
+        .map(|(_, f)| {
+            let max = f
+                .par_chunks(1 << 16)
+                .map(|c| c.iter().fold(0.0f32, |m, x| m.max(x.abs())))
+                .reduce(|| 0.0, f32::max);
+            (!max.is_nan() && max > 0.0).then_some(tolerance * max)
+        })
+        .collect()
+}
+
+/// Whether the window's tiles without gas are held at the far field (`Tiles`): an
+/// experimental switch, `GASFX_SPARSE_TILES=1`, while its fidelity and cost are measured
+/// (docs/sparse.md); it becomes a grid parameter once it holds the dense runs' figures.
+pub fn tiles_requested() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var("GASFX_SPARSE_TILES").is_ok_and(|v| v == "1"))
+}
+
+/// The tiles of a window that must be simulated (`tiles_requested`): 8³ tiles of the
+/// window's cells (the last along an axis may be partial) holding gas, a particle's
+/// reach, a source or an emitter, grown by a margin (`grow`). The others are held at the
+/// far field's pressure and velocity (`GridSolver::set_tiles`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Tiles {
+    /// The window's first cell in the box, and its cells.
+    pub offset: [usize; 3],
+    pub dims: Dims,
+    /// Tiles along each axis.
+    pub n: [usize; 3],
+    /// 1 where the tile is simulated, x fastest.
+    pub on: Vec<u8>,
+}
+
+impl Tiles {
+    /// No tile of `window` on yet.
+    pub fn new(window: &Window) -> Self {
+        let d = window.dims;
+        let n = [
+            d.nx.div_ceil(TILE),
+            d.ny.div_ceil(TILE),
+            d.nz.div_ceil(TILE),
+        ];
+        Self {
+            offset: window.offset,
+            dims: d,
+            n,
+            on: vec![0; n[0] * n[1] * n[2]],
+        }
+    }
+
+    fn idx(&self, t: [usize; 3]) -> usize {
+        t[0] + self.n[0] * (t[1] + self.n[1] * t[2])
+    }
+
+    /// Whether the tile holding window cell (i, j, k) is simulated.
+    #[inline]
+    pub fn cell_on(&self, i: usize, j: usize, k: usize) -> bool {
+        self.on[self.idx([i / TILE, j / TILE, k / TILE])] != 0
+    }
+
+    /// The tiles [lo, hi) of the window's tile grid that the window cells [lo, hi)
+    /// (clamped to it) touch; None where they miss it.
+    fn tile_range(&self, lo: [i64; 3], hi: [i64; 3]) -> Option<([usize; 3], [usize; 3])> {
+        let mut a = [0; 3];
+        let mut b = [0; 3];
+        for x in 0..3 {
+            let len = self.dims.axis_len(x) as i64;
+            let (l, h) = (lo[x].clamp(0, len), hi[x].clamp(0, len));
+            if l >= h {
+                return None;
+            }
+            a[x] = l as usize / TILE;
+            b[x] = (h as usize).div_ceil(TILE);
+        }
+        Some((a, b))
+    }
+
+    fn set_range(&mut self, (a, b): ([usize; 3], [usize; 3])) {
+        for tk in a[2]..b[2] {
+            for tj in a[1]..b[1] {
+                let r = self.idx([0, tj, tk]);
+                self.on[r + a[0]..r + b[0]].fill(1);
+            }
+        }
+    }
+
+    /// The tiles grown by `margin` cells on each side (−x, +x, −y, +y, −z, +z), in whole
+    /// tiles (a tile at the least).
+    pub fn grow(&mut self, margin: [usize; 6]) {
+        let by: [usize; 6] = margin.map(|m| m.div_ceil(TILE).max(1));
+        for a in 0..3 {
+            let src = self.on.clone();
+            let n = self.n;
+            let step = [1, n[0], n[0] * n[1]][a];
+            for (t, o) in self.on.iter_mut().enumerate() {
+                if *o != 0 {
+                    continue;
+                }
+                let x = [t % n[0], (t / n[0]) % n[1], t / (n[0] * n[1])][a];
+                // a tile is on if one within `by` below it (which grows +) or above it
+                // (which grows −) along a was
+                let lo = x.saturating_sub(by[2 * a + 1]);
+                let hi = (x + by[2 * a]).min(n[a] - 1);
+                *o = u8::from((lo..=hi).any(|y| src[t - x * step + y * step] != 0));
+            }
+        }
+    }
+
+    /// The Poisson solver's input mask on the window: 0 solid, 1 fluid in a tile that is
+    /// simulated, `HELD` in one that is not.
+    pub fn input(&self, solid: &[u8]) -> Vec<u8> {
+        let d = self.dims;
+        let mut out = vec![0u8; d.len()];
+        out.par_chunks_mut(d.slab())
+            .enumerate()
+            .for_each(|(k, slab)| {
+                for j in 0..d.ny {
+                    for i in 0..d.nx {
+                        let c = j * d.nx + i;
+                        slab[c] = if solid[k * d.slab() + c] != 0 {
+                            0
+                        } else if self.cell_on(i, j, k) {
+                            1
+                        } else {
+                            crate::sim::pressure::HELD
+                        };
+                    }
+                }
+            });
+        out
+    }
+
+    /// The share of the window's tiles that are simulated.
+    pub fn share(&self) -> f64 {
+        self.on.iter().filter(|&&o| o != 0).count() as f64 / self.on.len().max(1) as f64
+    }
+}
+
+impl NeedSink for Tiles {
+    fn add_cells(&mut self, lo: [i64; 3], hi: [i64; 3]) {
+        let o = self.offset.map(|x| x as i64);
+        if let Some(r) = self.tile_range(
+            [lo[0] - o[0], lo[1] - o[1], lo[2] - o[2]],
+            [hi[0] - o[0], hi[1] - o[1], hi[2] - o[2]],
+        ) {
+            self.set_range(r);
+        }
+    }
+
+    fn add_gas(&mut self, state: &GridState, _window: &Window, tolerance: f32) {
+        let d = state.dims;
+        let th = gas_thresholds(state, tolerance);
+        let n = self.n;
+        // per tile, whether a channel exceeds its threshold in it (each tile its own)
+        let on: Vec<u8> = (0..self.on.len())
+            .into_par_iter()
+            .map(|t| {
+                let (ti, tj, tk) = (t % n[0], (t / n[0]) % n[1], t / (n[0] * n[1]));
+                let (i0, i1) = (ti * TILE, ((ti + 1) * TILE).min(d.nx));
+                let hit = state.scalars.iter().zip(&th).any(|((_, f), th)| {
+                    let Some(th) = *th else { return false };
+                    (tk * TILE..((tk + 1) * TILE).min(d.nz)).any(|k| {
+                        (tj * TILE..((tj + 1) * TILE).min(d.ny)).any(|j| {
+                            let c = d.idx(0, j, k);
+                            f[c + i0..c + i1].iter().any(|x| x.abs() > th)
+                        })
+                    })
+                });
+                u8::from(hit)
+            })
+            .collect();
+        for (o, g) in self.on.iter_mut().zip(on) {
+            *o |= g;
+        }
+    }
+
+    fn add_particles(&mut self, gp: &GridParams, x: &[Vec3], v: &[Vec3], dt: f32, reach: f32) {
+        for (x, v) in x.iter().zip(v) {
+            let y = *x + *v * dt;
+            self.add_world(gp, x.min(y) - reach, x.max(y) + reach);
+        }
+    }
+}
+
+impl NeedSink for Need {
+    fn add_cells(&mut self, lo: [i64; 3], hi: [i64; 3]) {
+        Need::add_cells(self, lo, hi);
+    }
+    fn add_gas(&mut self, state: &GridState, window: &Window, tolerance: f32) {
+        Need::add_gas(self, state, window, tolerance);
+    }
+    fn add_particles(&mut self, gp: &GridParams, x: &[Vec3], v: &[Vec3], dt: f32, reach: f32) {
+        Need::add_particles(self, gp, x, v, dt, reach);
     }
 }
 

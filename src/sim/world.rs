@@ -17,7 +17,7 @@ use super::shapes::Shape;
 use super::sph::{self, NeighbourGrid, Particles};
 use super::stages::Stages;
 use super::tiles::TILE;
-use super::window::{self, Need, Window};
+use super::window::{self, Need, NeedSink, Tiles, Window};
 use glam::Vec3;
 use rayon::prelude::*;
 
@@ -235,9 +235,17 @@ impl Simulation {
     /// gas, the particles and where they fly in the step, and the active sources and
     /// emitters (in the box's cells).
     fn sparse_need(&self, tolerance: f32, t0: f32) -> Need {
+        let mut need = Need::EMPTY;
+        self.sparse_need_into(tolerance, t0, &mut need);
+        need
+    }
+
+    /// What grid step `t0` must simulate (the gas above `tolerance` of each channel's
+    /// maximum, the particles, the active sources and emitters) into `need`: one box
+    /// (`Need`) or the window's tiles (`window::Tiles`).
+    fn sparse_need_into(&self, tolerance: f32, t0: f32, need: &mut impl NeedSink) {
         let bx = &self.setup.grid;
         let dt = bx.dt;
-        let mut need = Need::EMPTY;
         need.add_gas(&self.grid, &self.window, tolerance);
         let rt = self.setup.coupling.convert.map_or(0.0, |c| c.rt);
         let reach = self.setup.sph.map_or(0.0, |s| sph::max_radius(&s)).max(rt) + bx.dx;
@@ -270,7 +278,6 @@ impl Simulation {
             let (lo, hi) = e.bounds(t0, dt, frame_time);
             need.add_world(bx, lo - reach, hi + reach);
         }
-        need
     }
 
     /// Moves a sparse simulation's window to cover what grid step `step` (starting at
@@ -306,6 +313,14 @@ impl Simulation {
         }
         if to != self.window {
             self.set_window(to, step);
+        }
+        if window::tiles_requested() && self.solver.far.is_some() {
+            // the window's tiles without gas, particles or sources, beyond the margin,
+            // are held at the far field's pressure and velocity
+            let mut tiles = Tiles::new(&self.window);
+            self.sparse_need_into(sp.tolerance, t0, &mut tiles);
+            tiles.grow(margin);
+            self.solver.set_tiles(Some(tiles));
         }
         Ok(())
     }
@@ -624,6 +639,7 @@ impl Simulation {
         rep.momentum = [0, 1, 2].map(|a| pg[a] + pp[a] + far[a] * mg);
         rep.particles = self.particles.len();
         rep.cells = self.grid.dims.len();
+        rep.held_cells = self.solver.held_cells();
         rep.grid_bytes = self.grid_bytes();
         rep.window = self.setup.grid.sparse.map(|_| {
             let (o, d) = (self.window.offset, self.window.dims);

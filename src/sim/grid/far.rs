@@ -22,7 +22,7 @@
 use super::*;
 use crate::sim::advect::{Layout, sample};
 use crate::sim::field::Dims;
-use crate::sim::pressure::{PoissonSolver, SolveParams};
+use crate::sim::pressure::{HELD, PoissonSolver, SolveParams};
 use crate::sim::shapes::Shape;
 use rayon::prelude::*;
 
@@ -171,11 +171,15 @@ impl FarField {
     /// ghosts from the coarse pressure, added to the window's right-hand side `rhs` of
     /// `A p = rhs` (`GridSolver::projection_rhs`): a Dirichlet value g beyond a cell's
     /// face makes it `A p = rhs + g` there.
+    /// With `held` (the Poisson solver's input mask, `HELD` at the window's cells held
+    /// at the far field, `GridSolver::set_tiles`), each fluid cell beside held ones
+    /// takes their pressure as its ghosts too.
     pub(super) fn apply(
         &mut self,
         rhs: &mut [f32],
         s: &GridState,
         fluid: &[u8],
+        held: Option<&[u8]>,
         (dx, dt): (f32, f32),
         solve: SolveParams,
     ) {
@@ -207,6 +211,91 @@ impl FarField {
                     rhs[c] += g[n];
                 }
             });
+        }
+        if let Some(held) = held {
+            let me = &*self;
+            rhs.par_chunks_mut(d.slab())
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    for j in 0..d.ny {
+                        for i in 0..d.nx {
+                            let c = d.idx(i, j, k);
+                            if fluid[c] == 0 {
+                                continue;
+                            }
+                            // the six neighbours in `nb_sum_by`'s order
+                            let nbs = [
+                                (i > 0).then(|| c - 1),
+                                (i + 1 < d.nx).then(|| c + 1),
+                                (j > 0).then(|| c - d.nx),
+                                (j + 1 < d.ny).then(|| c + d.nx),
+                                (k > 0).then(|| c - d.slab()),
+                                (k + 1 < d.nz).then(|| c + d.slab()),
+                            ];
+                            for n in nbs.into_iter().flatten() {
+                                if held[n] == HELD {
+                                    slab[c - k * d.slab()] += me.cell_pressure(n);
+                                }
+                            }
+                        }
+                    }
+                });
+        }
+    }
+
+    /// The coarse pressure of the last projection at the centre of window cell `c`.
+    #[inline]
+    pub(super) fn cell_pressure(&self, c: usize) -> f32 {
+        let (i, j, k) = self.window.ijk(c);
+        let off = self.offset;
+        let at = glam::Vec3::new(
+            (off[0] + i) as f32 + 0.5,
+            (off[1] + j) as f32 + 0.5,
+            (off[2] + k) as f32 + 0.5,
+        ) / self.factor as f32;
+        sample(&self.p, Layout::cells(self.coarse), at)
+    }
+
+    /// The faces of the window that no fluid cell has and a held cell does (`held`: the
+    /// Poisson solver's input mask) take the far air's velocity there, as the faces of
+    /// a grown window's new cells do (`fill_new`).
+    pub(super) fn fill_held(&self, s: &mut GridState, held: &[u8]) {
+        let f = self.factor as f32;
+        let (w, off) = (self.window, self.offset);
+        let is_held = |c: usize| held[c] == HELD;
+        for a in 0..3 {
+            let l = Layout::face(self.coarse, a);
+            let fd = w.face(a);
+            let u = &self.vel[a];
+            s.face_array_mut(a)
+                .par_chunks_mut(fd.slab())
+                .enumerate()
+                .for_each(|(k, slab)| {
+                    for j in 0..fd.ny {
+                        for (i, o) in slab[j * fd.nx..(j + 1) * fd.nx].iter_mut().enumerate() {
+                            let fi = [i, j, k];
+                            // the cells below and above the face along a, where inside
+                            let hi = (fi[a] < w.axis_len(a)).then(|| w.idx(fi[0], fi[1], fi[2]));
+                            let lo = (fi[a] > 0).then(|| {
+                                let mut c = fi;
+                                c[a] -= 1;
+                                w.idx(c[0], c[1], c[2])
+                            });
+                            let fluid = |c: Option<usize>| c.is_some_and(|c| held[c] == 1);
+                            let any_held = lo.is_some_and(is_held) || hi.is_some_and(is_held);
+                            if !any_held || fluid(lo) || fluid(hi) {
+                                continue;
+                            }
+                            let mut at = glam::Vec3::new(
+                                (off[0] + i) as f32 + 0.5,
+                                (off[1] + j) as f32 + 0.5,
+                                (off[2] + k) as f32 + 0.5,
+                            );
+                            at[a] -= 0.5;
+                            *o = sample(u, l, at / f);
+                        }
+                    }
+                });
         }
     }
 

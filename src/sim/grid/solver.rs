@@ -5,8 +5,9 @@ use super::*;
 use crate::sim::channels;
 use crate::sim::error::{SimError, check_finite, check_finite_cells};
 use crate::sim::field::Dims;
-use crate::sim::pressure::{PoissonSolver, SolveStats};
+use crate::sim::pressure::{HELD, PoissonSolver, SolveStats};
 use crate::sim::stages::Stages;
+use crate::sim::window::Tiles;
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -130,6 +131,14 @@ pub struct GridSolver {
     /// A sparse window's far field (`far.rs`): the ghost pressures of its sides inside
     /// the box; None for the whole box, or where it is off (`Sparse::far_field`).
     pub far: Option<FarField>,
+    /// The window's tiles that are simulated (`window::tiles_requested`); the others are held
+    /// at the far field's pressure and velocity. None: every cell is simulated.
+    tiles: Option<Tiles>,
+    /// With `tiles`: the Poisson solver's input mask (0 solid, 1 fluid, `HELD`) it was
+    /// built on; empty without.
+    input: Vec<u8>,
+    /// Whether `tiles` changed since the solver was built for them.
+    tiles_changed: bool,
 }
 
 impl GridSolver {
@@ -158,6 +167,9 @@ impl GridSolver {
             blocked: Default::default(),
             blocked_closed: None,
             far: None,
+            tiles: None,
+            input: Vec::new(),
+            tiles_changed: false,
             targets: Vec::new(),
             effective: Vec::new(),
             params,
@@ -221,11 +233,21 @@ impl GridSolver {
     /// Whether it rebuilt.
     pub(super) fn ensure_built(&mut self, s: &GridState) -> bool {
         let d = self.params.dims;
-        let rebuild = s.solid.len() != d.len() || !same_solids(d, &s.solid, &self.solid_cells);
+        let solids = s.solid.len() != d.len() || !same_solids(d, &s.solid, &self.solid_cells);
+        let rebuild = solids || self.tiles_changed;
         if rebuild {
             // what depends on the mask; the scratch buffers are kept (each pass writes
             // them before reading), so a moving solid does not reallocate them each step
-            let fluid: Vec<u8> = s.solid.par_iter().map(|&c| u8::from(c == 0)).collect();
+            let fluid: Vec<u8> = match &self.tiles {
+                Some(t) => t.input(&s.solid),
+                None => s.solid.par_iter().map(|&c| u8::from(c == 0)).collect(),
+            };
+            self.input = if self.tiles.is_some() {
+                fluid.clone()
+            } else {
+                Vec::new()
+            };
+            self.tiles_changed = false;
             if self.poisson.dims() == d && self.poisson.open() == self.params.open_sides() {
                 self.poisson.rebuild(&fluid);
             } else {
@@ -236,6 +258,27 @@ impl GridSolver {
         }
         self.refresh_blocked(&s.solid);
         rebuild
+    }
+
+    /// Holds the window's tiles that `tiles` leaves off at the far field's pressure and
+    /// velocity from the next projection on (None: every cell simulated again). Needs
+    /// the far field; the solver is rebuilt where they changed.
+    pub fn set_tiles(&mut self, tiles: Option<Tiles>) {
+        let tiles = tiles.filter(|t| t.dims == self.params.dims && self.far.is_some());
+        if tiles != self.tiles {
+            self.tiles = tiles;
+            self.tiles_changed = true;
+        }
+    }
+
+    /// Cells held at the far field (`set_tiles`) in the solver as last built.
+    pub fn held_cells(&self) -> usize {
+        self.input.par_iter().filter(|&&c| c == HELD).count()
+    }
+
+    /// The simulated tiles, where some are held (`set_tiles`).
+    pub fn tiles(&self) -> Option<&Tiles> {
+        self.tiles.as_ref()
     }
 
     /// Finds `blocked` where the solid mask (`solid`, the one built for) or the closed
@@ -340,7 +383,8 @@ impl GridSolver {
         let [rhs, t1, t2, t3, ..] = &mut self.cell_tmp;
         if let Some(far) = &mut self.far {
             let (p, t) = (&self.params, Instant::now());
-            far.apply(rhs, s, self.poisson.fluid(), (p.dx, p.dt), p.pressure);
+            let held = (!self.input.is_empty()).then_some(&self.input[..]);
+            far.apply(rhs, s, self.poisson.fluid(), held, (p.dx, p.dt), p.pressure);
             far.seconds = t.elapsed().as_secs_f64();
         }
         let d = self.params.dims;
@@ -358,6 +402,10 @@ impl GridSolver {
         self.subtract_gradient(s);
         if let Some(far) = &mut self.far {
             let t = Instant::now();
+            if !self.input.is_empty() {
+                far.fill_held(s, &self.input);
+                zero_blocked(&self.blocked, s);
+            }
             far.after(s);
             far.seconds += t.elapsed().as_secs_f64();
         }
@@ -377,7 +425,8 @@ impl GridSolver {
             .filter(|&&(c, _)| {
                 let c = c as usize;
                 let fluid = self.poisson.fluid()[c] != 0;
-                let sealed = !fluid && s.solid[c] == 0;
+                let held = self.input.get(c) == Some(&HELD);
+                let sealed = !fluid && s.solid[c] == 0 && !held;
                 sealed || (all_closed && fluid)
             })
             .map(|&(_, dv)| dv as f64 * volume)
@@ -446,6 +495,7 @@ impl GridSolver {
         let scale = dt / dx;
         let open = p.open_sides();
         let far = self.far.as_ref();
+        let held = (!self.input.is_empty()).then_some(&self.input[..]);
         for axis in 0..3 {
             for_each_face_row(
                 d,
@@ -455,12 +505,33 @@ impl GridSolver {
                     let n = faces.len();
                     let (fl, fh) = (&fluid[lo..lo + n], &fluid[hi..hi + n]);
                     let (tl, th) = (&total[lo..lo + n], &total[hi..hi + n]);
+                    let Some((h, far)) = held.zip(far) else {
+                        for (i, o) in faces.iter_mut().enumerate() {
+                            let g = *o - scale * (th[i] - tl[i]);
+                            // fluid on both sides: the gradient; fluid on one side: a
+                            // face against a solid, no flow through it; none: untouched
+                            *o = if (fl[i] & fh[i]) != 0 {
+                                g
+                            } else if (fl[i] | fh[i]) != 0 {
+                                0.0
+                            } else {
+                                *o
+                            };
+                        }
+                        return;
+                    };
+                    // with held cells: a face between fluid and a held cell takes the
+                    // gradient to the far field's pressure there (a held cell's total
+                    // is 0); the faces of held cells alone are the far field's
+                    // (`FarField::fill_held`, after)
+                    let (hl, hh) = (&h[lo..lo + n], &h[hi..hi + n]);
                     for (i, o) in faces.iter_mut().enumerate() {
-                        let g = *o - scale * (th[i] - tl[i]);
-                        // fluid on both sides: the gradient; fluid on one side: a face
-                        // against a solid, no flow through it; none: untouched
                         *o = if (fl[i] & fh[i]) != 0 {
-                            g
+                            *o - scale * (th[i] - tl[i])
+                        } else if fl[i] != 0 && hh[i] == HELD {
+                            *o - scale * (far.cell_pressure(hi + i) - tl[i])
+                        } else if fh[i] != 0 && hl[i] == HELD {
+                            *o - scale * (th[i] - far.cell_pressure(lo + i))
                         } else if (fl[i] | fh[i]) != 0 {
                             0.0
                         } else {

@@ -28,6 +28,7 @@ impl PoissonSolver {
                 d,
                 &lv0.diag,
                 &lv0.fluid,
+                &lv0.spans,
                 &self.s,
                 None,
                 &mut self.q,

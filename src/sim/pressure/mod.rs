@@ -164,6 +164,9 @@ impl PoissonSolver {
         let fluid = match update_from {
             Some(inputs) => {
                 if update(&mut self.levels, inputs, fluid, &self.open) {
+                    for lv in &mut self.levels {
+                        lv.find_spans();
+                    }
                     return;
                 }
                 // (update keeps the new mask as the finest level's input)
@@ -314,6 +317,7 @@ impl PoissonSolver {
                 d,
                 &lv0.diag,
                 &lv0.fluid,
+                &lv0.spans,
                 p,
                 Some(b),
                 &mut self.r,
@@ -343,7 +347,17 @@ impl PoissonSolver {
     /// `out = A x` on the finest level (for tests and diagnostics).
     pub fn apply(&self, x: &[f32], out: &mut [f32]) {
         let lv = &self.levels[0];
-        residual(lv.dims, &lv.diag, None, &lv.fluid, x, None, out, |_, _| ());
+        residual(
+            lv.dims,
+            &lv.diag,
+            None,
+            &lv.fluid,
+            &lv.spans,
+            x,
+            None,
+            out,
+            |_, _| (),
+        );
     }
 }
 

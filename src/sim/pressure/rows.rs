@@ -7,20 +7,6 @@ use super::system::{Weights, inner_row};
 use crate::sim::field::Dims;
 use crate::sim::simd::avx2_dispatch;
 
-/// The five rows of `x` around interior row (j, k) that the 7-point stencil reads: the
-/// row itself (for x−, x+), y−, y+, z−, z+ (each `nx` long).
-#[inline(always)]
-fn stencil_rows(x: &[f32], d: Dims, row: usize) -> [&[f32]; 5] {
-    let (nx, s) = (d.nx, d.slab());
-    [
-        &x[row..row + nx],
-        &x[row - nx..row],
-        &x[row + nx..row + 2 * nx],
-        &x[row - s..row - s + nx],
-        &x[row + s..row + s + nx],
-    ]
-}
-
 /// The neighbour sum of cell i of an interior row, in `nb_sum_by`'s order.
 #[inline(always)]
 fn row_nb([xc, ym, yp, zm, zp]: &[&[f32]; 5], i: usize) -> f32 {
@@ -74,6 +60,27 @@ pub(super) enum RowDiag<'a> {
     Weighted([&'a [f32]; 5], &'a [f32]),
 }
 
+impl<'a> RowDiag<'a> {
+    /// The part of the row's diagonal for its cells [s0, s1) (a row's fluid span,
+    /// `Level::span`).
+    #[inline(always)]
+    pub(super) fn span(self, (s0, s1): (usize, usize)) -> RowDiag<'a> {
+        match self {
+            RowDiag::Plain(d) => RowDiag::Plain(&d[s0..s1]),
+            RowDiag::Weighted([wx, a, b, c, e], wd) => RowDiag::Weighted(
+                [
+                    &wx[s0..s1 + 1],
+                    &a[s0..s1],
+                    &b[s0..s1],
+                    &c[s0..s1],
+                    &e[s0..s1],
+                ],
+                &wd[s0..s1],
+            ),
+        }
+    }
+}
+
 /// The diagonal of row (j, k): the plain operator's bytes, or the level's face-fraction
 /// rows and sums.
 #[inline(always)]
@@ -91,22 +98,38 @@ pub(super) fn row_diag<'a>(
     }
 }
 
-/// nb[i] = the (weighted) neighbour sum of every cell of row (j, k) of `x`, as
-/// `nb_sum_by` / `weighted_nb_sum` form it (nx ≥ 3).
+/// nb[i] = the (weighted) neighbour sum of the cells [s0, s1) of row (j, k) of `x` (`dg`
+/// and `nb` of that span), as `nb_sum_by` / `weighted_nb_sum` form it: the same values
+/// as over the whole row on every cell but the span's two ends where those lie inside
+/// the row (a fluid span has a non-fluid cell at either end, `Level::span`; s1 − s0 ≥ 3).
 #[inline(always)]
-pub(super) fn row_nb_sums(d: Dims, x: &[f32], j: usize, k: usize, dg: RowDiag, nb: &mut [f32]) {
-    let (nx, row) = (d.nx, d.idx(0, j, k));
+pub(super) fn row_nb_sums(
+    d: Dims,
+    x: &[f32],
+    (j, k): (usize, usize),
+    (s0, s1): (usize, usize),
+    dg: RowDiag,
+    nb: &mut [f32],
+) {
+    let (nx, row, n) = (d.nx, d.idx(s0, j, k), s1 - s0);
     if inner_row(d, j, k) {
-        let rows = stencil_rows(x, d, row);
+        let s = d.slab();
+        let rows = [
+            &x[row..row + n],
+            &x[row - nx..row - nx + n],
+            &x[row + nx..row + nx + n],
+            &x[row - s..row - s + n],
+            &x[row + s..row + s + n],
+        ];
         inner_nb(&rows, dg, nb);
     } else {
         let present = [
-            (j > 0).then(|| &x[row - nx..row]),
-            (j + 1 < d.ny).then(|| &x[row + nx..row + 2 * nx]),
-            (k > 0).then(|| &x[row - d.slab()..row - d.slab() + nx]),
-            (k + 1 < d.nz).then(|| &x[row + d.slab()..row + d.slab() + nx]),
+            (j > 0).then(|| &x[row - nx..row - nx + n]),
+            (j + 1 < d.ny).then(|| &x[row + nx..row + nx + n]),
+            (k > 0).then(|| &x[row - d.slab()..row - d.slab() + n]),
+            (k + 1 < d.nz).then(|| &x[row + d.slab()..row + d.slab() + n]),
         ];
-        edge_nb(&x[row..row + nx], present, dg, nb);
+        edge_nb(&x[row..row + n], present, dg, nb);
     }
 }
 

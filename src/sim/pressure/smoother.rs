@@ -61,9 +61,22 @@ fn first_red_slab(lv: &Level, k: usize, own: &mut [f32]) {
     let weights = lv.weights.as_ref();
     for (j, row) in own.chunks_mut(nx).enumerate() {
         let c0 = base + j * nx;
-        let first = ((j + k) % 2) as u32;
-        let (fl, bb) = (&fluid[c0..c0 + nx], &b[c0..c0 + nx]);
-        first_red_row(row, bb, row_diag(d, diag, weights, j, k), fl, first);
+        // the row's fluid span (`Level::spans`), 0 outside it
+        let (s0, s1) = if nx < 3 {
+            (0, nx)
+        } else {
+            lv.spans[j + d.ny * k]
+        };
+        row[..s0].fill(0.0);
+        row[s1..].fill(0.0);
+        if s0 == s1 {
+            continue;
+        }
+        let first = ((j + k + s0) % 2) as u32;
+        let (fl, bb) = (&fluid[c0 + s0..c0 + s1], &b[c0 + s0..c0 + s1]);
+        let dg = row_diag(d, diag, weights, j, k);
+        let dg = if nx < 3 { dg } else { dg.span((s0, s1)) };
+        first_red_row(&mut row[s0..s1], bb, dg, fl, first);
     }
 }
 
@@ -156,36 +169,47 @@ unsafe fn smooth_slab(lv: &Level, [x, r]: [SharedMut; 2], pass: Pass, k: usize, 
             continue;
         }
         {
-            let c0 = base + row;
-            let dg = row_diag(d, diag, weights, j, k);
-            let (bb, t) = (&b[c0..c0 + nx], &mut tmp[..nx]);
+            // the row's fluid span (`Level::spans`): the cells outside it are not fluid,
+            // so a colour pass leaves them and the residual is 0 there
+            let (s0, s1) = lv.spans[j + d.ny * k];
+            if colour.is_none() {
+                out[row..row + s0].fill(0.0);
+                out[row + s1..row + nx].fill(0.0);
+            }
+            if s0 == s1 {
+                continue;
+            }
+            let (n, first) = (s1 - s0, (first + s0) % 2);
+            let (c0, row) = (base + row + s0, row + s0);
+            let dg = row_diag(d, diag, weights, j, k).span((s0, s1));
+            let (bb, t) = (&b[c0..c0 + n], &mut tmp[..n]);
             if inner {
                 let rows = [
-                    &own[row..row + nx],
-                    &own[row - nx..row],
-                    &own[row + nx..row + 2 * nx],
-                    &below[row..row + nx],
-                    &above[row..row + nx],
+                    &own[row..row + n],
+                    &own[row - nx..row - nx + n],
+                    &own[row + nx..row + nx + n],
+                    &below[row..row + n],
+                    &above[row..row + n],
                 ];
                 inner_nb(&rows, dg, t);
             } else {
                 let present = [
-                    (j > 0).then(|| &own[row - nx..row]),
-                    (j + 1 < d.ny).then(|| &own[row + nx..row + 2 * nx]),
-                    (k > 0).then(|| &below[row..row + nx]),
-                    (k + 1 < d.nz).then(|| &above[row..row + nx]),
+                    (j > 0).then(|| &own[row - nx..row - nx + n]),
+                    (j + 1 < d.ny).then(|| &own[row + nx..row + nx + n]),
+                    (k > 0).then(|| &below[row..row + n]),
+                    (k + 1 < d.nz).then(|| &above[row..row + n]),
                 ];
-                edge_nb(&own[row..row + nx], present, dg, t);
+                edge_nb(&own[row..row + n], present, dg, t);
             }
-            let fl = &fluid[c0..c0 + nx];
+            let fl = &fluid[c0..c0 + n];
             match colour {
                 Some(_) => {
                     finish_smooth_row(bb, dg, t);
-                    store_colour(&mut own[row..row + nx], t, fl, first);
+                    store_colour(&mut own[row..row + n], t, fl, first);
                 }
                 None => {
-                    let o = &mut out[row..row + nx];
-                    residual_row(o, &own[row..row + nx], t, dg, Some(bb), fl);
+                    let o = &mut out[row..row + n];
+                    residual_row(o, &own[row..row + n], t, dg, Some(bb), fl);
                 }
             }
         }

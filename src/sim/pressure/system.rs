@@ -25,6 +25,11 @@ pub(super) struct Level {
     /// faces' weights need them: a face between fluid and a held cell is open); empty
     /// otherwise.
     pub(super) held: Vec<u8>,
+    /// Per row (j + ny·k), the cells [s0, s1) the row kernels visit: its fluid cells and
+    /// one more either side (so that the span's fluid cells never lie at its ends
+    /// inside the row), the whole row where that would be under 3 cells, (0, 0) for a
+    /// row without fluid. Outside it a row's x and r are 0 (`Level::find_spans`).
+    pub(super) spans: Vec<(usize, usize)>,
     /// Diagonal of the plain operator (a count of open faces, 0..=6, so a byte holds it
     /// exactly: a quarter of the memory and bandwidth of f32); 0 outside the fluid.
     /// Empty on a level with `weights`, whose diagonal is `Weights::diag`.
@@ -189,16 +194,19 @@ impl Level {
             .zip(&diag)
             .map(|(&f, &d)| u8::from(f == 1 && d > 0))
             .collect();
-        Self {
+        let mut lv = Self {
             dims,
             held: held_input(fluid),
             fluid: unknowns,
             diag,
+            spans: Vec::new(),
             x: Vec::new(),
             b: Vec::new(),
             r: Vec::new(),
             weights: None,
-        }
+        };
+        lv.find_spans();
+        lv
     }
 
     /// A coarse level with face fractions `w` (see `Weights`): cells without an open
@@ -209,16 +217,36 @@ impl Level {
             .zip(&w.diag)
             .map(|(&f, &d)| u8::from(f == 1 && d > 0.0))
             .collect();
-        Self {
+        let mut lv = Self {
             dims,
             diag: Vec::new(),
             held: held_input(fluid),
             fluid: unknowns,
+            spans: Vec::new(),
             x: Vec::new(),
             b: Vec::new(),
             r: Vec::new(),
             weights: Some(w),
-        }
+        };
+        lv.find_spans();
+        lv
+    }
+
+    /// The rows' fluid spans (`spans`) from `fluid`.
+    pub(super) fn find_spans(&mut self) {
+        let nx = self.dims.nx;
+        self.spans = self
+            .fluid
+            .par_chunks(nx)
+            .map(|row| {
+                let Some(a) = row.iter().position(|&f| f != 0) else {
+                    return (0, 0);
+                };
+                let b = row.iter().rposition(|&f| f != 0).unwrap_or(a) + 1;
+                let (s0, s1) = (a.saturating_sub(1), (b + 1).min(nx));
+                if s1 - s0 < 3 { (0, nx) } else { (s0, s1) }
+            })
+            .collect();
     }
 
     /// Gives the level its vectors x, b and r: `old`'s where it has them at this size
@@ -402,6 +430,7 @@ pub(super) fn residual<R: Send>(
     diag: &[u8],
     weights: Option<&Weights>,
     fluid: &[u8],
+    spans: &[(usize, usize)],
     x: &[f32],
     b: Option<&[f32]>,
     out: &mut [f32],
@@ -438,17 +467,24 @@ pub(super) fn residual<R: Send>(
                         }
                         continue;
                     }
-                    let dg = row_diag(d, diag, weights, j, k);
-                    let nb = &mut nb[..nx];
-                    row_nb_sums(d, x, j, k, dg, nb);
-                    let fl = &fluid[row..row + nx];
+                    // the row's fluid span; 0 outside it
+                    let (s0, s1) = spans[j + d.ny * k];
+                    o[..s0].fill(0.0);
+                    o[s1..].fill(0.0);
+                    if s0 == s1 {
+                        continue;
+                    }
+                    let dg = row_diag(d, diag, weights, j, k).span((s0, s1));
+                    let nb = &mut nb[..s1 - s0];
+                    row_nb_sums(d, x, (j, k), (s0, s1), dg, nb);
+                    let (a, z) = (row + s0, row + s1);
                     residual_row(
-                        o,
-                        &x[row..row + nx],
+                        &mut o[s0..s1],
+                        &x[a..z],
                         nb,
                         dg,
-                        b.map(|b| &b[row..row + nx]),
-                        fl,
+                        b.map(|b| &b[a..z]),
+                        &fluid[a..z],
                     );
                 }
                 after(k, slab)
@@ -466,6 +502,7 @@ pub(super) fn residual_dot(
     d: Dims,
     diag: &[u8],
     fluid: &[u8],
+    spans: &[(usize, usize)],
     x: &[f32],
     b: Option<&[f32]>,
     out: &mut [f32],
@@ -474,7 +511,7 @@ pub(super) fn residual_dot(
 ) -> f64 {
     let ns = d.slab();
     if slots.is_empty() {
-        residual(d, diag, None, fluid, x, b, out, |_, _| ());
+        residual(d, diag, None, fluid, spans, x, b, out, |_, _| ());
         let out = &*out;
         return det_dot(out, with.unwrap_or(out));
     }
@@ -484,7 +521,7 @@ pub(super) fn residual_dot(
         "residual_dot: one slot per chunk of whole-chunk slabs"
     );
     let sp = SharedMut(slots.as_mut_ptr());
-    residual(d, diag, None, fluid, x, b, out, |k, slab| {
+    residual(d, diag, None, fluid, spans, x, b, out, |k, slab| {
         for (c, ch) in slab.chunks(SUM_CHUNK).enumerate() {
             let lo = k * ns + c * SUM_CHUNK;
             let v = chunk_dot(ch, with.map_or(ch, |w| &w[lo..lo + ch.len()]));

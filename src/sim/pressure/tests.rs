@@ -176,7 +176,31 @@ fn fused_smoothing_and_the_residual_equal_the_per_cell_definitions_bit_for_bit()
         plain.levels[0].weights.is_none() && weighted.levels[1].weights.is_some(),
         "one plain level and one with face fractions are under test"
     );
-    for mut lv in [plain.levels[0].clone(), weighted.levels[1].clone()] {
+    // and a level with held tiles: rows that hold no fluid, and rows whose fluid span
+    // ends inside the row (the kernels visit the spans only)
+    let held_input: Vec<u8> = (0..d.len())
+        .map(|c| {
+            let (i, j, k) = d.ijk(c);
+            if fluid[c] == 0 {
+                0
+            } else if i / 8 >= 3 || (j / 8 == 2 && k / 8 != 1) || (i < 2 && j > 30) {
+                HELD
+            } else {
+                1
+            }
+        })
+        .collect();
+    let held = PoissonSolver::new(d, &held_input, [false; 6]);
+    assert!(
+        held.levels[0].spans.iter().any(|&(a, b)| a == b)
+            && held.levels[0].spans.iter().any(|&(a, b)| a > 0 && b < d.nx),
+        "empty rows and inner spans are under test"
+    );
+    for mut lv in [
+        plain.levels[0].clone(),
+        weighted.levels[1].clone(),
+        held.levels[0].clone(),
+    ] {
         assert!(
             lv.dims.len() >= SERIAL_BELOW,
             "the parallel schedule is under test"
@@ -218,6 +242,7 @@ fn fused_smoothing_and_the_residual_equal_the_per_cell_definitions_bit_for_bit()
             &lv.diag,
             lv.weights.as_ref(),
             &lv.fluid,
+            &lv.spans,
             &x,
             Some(&lv.b),
             &mut r,
