@@ -616,6 +616,8 @@ fn a_rebuild_for_a_moved_solid_equals_a_solver_built_anew() {
 /// iteration count (the held tiles' faces reach the coarse levels as open faces), and
 /// a held pocket behind a solid wall keeps the fluid beside it in the system.
 #[test]
+// the loops read a cell's neighbours by index
+#[allow(clippy::needless_range_loop)]
 fn held_cells_give_the_whole_systems_pressure_on_the_fluid() {
     let d = Dims::new(40, 32, 24);
     let mut fluid = vec![1u8; d.len()];
