@@ -315,6 +315,35 @@ impl Tiles {
         t[0] + self.n[0] * (t[1] + self.n[1] * t[2])
     }
 
+    /// Whether tile (ti, tj, tk) is held: inside the tile grid and not simulated.
+    #[inline]
+    pub fn tile_held(&self, ti: usize, tj: usize, tk: usize) -> bool {
+        ti < self.n[0] && tj < self.n[1] && tk < self.n[2] && self.on[self.idx([ti, tj, tk])] == 0
+    }
+
+    /// Per tile, whether it or a tile beside it (across a face) is held: the tiles whose
+    /// cells can have a held neighbour.
+    pub fn near_held(&self) -> Vec<bool> {
+        let n = self.n;
+        (0..self.on.len())
+            .map(|t| {
+                let (i, j, k) = (t % n[0], (t / n[0]) % n[1], t / (n[0] * n[1]));
+                let h = |i: Option<usize>, j: Option<usize>, k: Option<usize>| match (i, j, k) {
+                    (Some(i), Some(j), Some(k)) => self.tile_held(i, j, k),
+                    _ => false,
+                };
+                let (s, m) = (Some, |x: usize| x.checked_sub(1));
+                h(s(i), s(j), s(k))
+                    || h(m(i), s(j), s(k))
+                    || h(s(i + 1), s(j), s(k))
+                    || h(s(i), m(j), s(k))
+                    || h(s(i), s(j + 1), s(k))
+                    || h(s(i), s(j), m(k))
+                    || h(s(i), s(j), s(k + 1))
+            })
+            .collect()
+    }
+
     /// Whether the tile holding window cell (i, j, k) is simulated.
     #[inline]
     pub fn cell_on(&self, i: usize, j: usize, k: usize) -> bool {

@@ -158,6 +158,26 @@ pub fn sample(f: &[f32], l: Layout, g: Vec3) -> f32 {
     lerp8(&corners(f, b, s), t)
 }
 
+/// The stencils along one axis of layout `l` (0 x, 1 y, 2 z) at grid-space coordinates
+/// `g` (one per point): a row of samples at points that differ along that axis alone
+/// shares the others' (`sample_axes`).
+pub fn axis_stencils(l: Layout, a: usize, g: impl Iterator<Item = f32>) -> Vec<(usize, f32)> {
+    let n = l.dims.axis_len(a);
+    g.map(|g| axis(g - l.offset[a], n)).collect()
+}
+
+/// `sample` at the point whose stencils along x, y and z are `x`, `y`, `z`
+/// (`axis_stencils`): the same value, bit for bit.
+#[inline(always)]
+pub fn sample_axes(f: &[f32], l: Layout, x: (usize, f32), y: (usize, f32), z: (usize, f32)) -> f32 {
+    let d = l.dims;
+    let s = [1, d.nx, d.nx * d.ny];
+    lerp8(
+        &corners(f, d.idx(x.0, y.0, z.0), s),
+        Vec3::new(x.1, y.1, z.1),
+    )
+}
+
 /// Trilinear sample at a point whose weights are mostly 0 (a lattice point of another
 /// layout: the first RK2 stage of a backtrace starts on one). It loads only the corners
 /// with non-zero weight and gives the value `sample` gives, up to the sign of a zero

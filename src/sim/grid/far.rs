@@ -20,10 +20,12 @@
 //! same run.
 
 use super::*;
-use crate::sim::advect::{Layout, sample};
+use crate::sim::advect::{Layout, axis_stencils, sample, sample_axes};
 use crate::sim::field::Dims;
 use crate::sim::pressure::{HELD, PoissonSolver, SolveParams};
 use crate::sim::shapes::Shape;
+use crate::sim::tiles::TILE;
+use crate::sim::window::Tiles;
 use rayon::prelude::*;
 
 /// The coarse grid's longest axis is at most this many cells.
@@ -179,7 +181,7 @@ impl FarField {
         rhs: &mut [f32],
         s: &GridState,
         fluid: &[u8],
-        held: Option<&[u8]>,
+        held: Option<(&[u8], &Tiles)>,
         (dx, dt): (f32, f32),
         solve: SolveParams,
     ) {
@@ -212,13 +214,20 @@ impl FarField {
                 }
             });
         }
-        if let Some(held) = held {
+        if let Some((held, tiles)) = held {
             let me = &*self;
+            let near = tiles.near_held();
+            let tn = tiles.n;
             rhs.par_chunks_mut(d.slab())
                 .enumerate()
                 .for_each(|(k, slab)| {
                     for j in 0..d.ny {
                         for i in 0..d.nx {
+                            // only the tiles beside a held one have held neighbours
+                            let t = i / TILE + tn[0] * (j / TILE + tn[1] * (k / TILE));
+                            if !near[t] {
+                                continue;
+                            }
                             let c = d.idx(i, j, k);
                             if fluid[c] == 0 {
                                 continue;
@@ -259,40 +268,67 @@ impl FarField {
     /// The faces of the window that no fluid cell has and a held cell does (`held`: the
     /// Poisson solver's input mask) take the far air's velocity there, as the faces of
     /// a grown window's new cells do (`fill_new`).
-    pub(super) fn fill_held(&self, s: &mut GridState, held: &[u8]) {
+    pub(super) fn fill_held(&self, s: &mut GridState, held: &[u8], tiles: &Tiles) {
+        let w = self.window;
+        let near = tiles.near_held();
+        let tn = tiles.n;
+        self.fill_faces(s, self.offset, w, |a, fi| {
+            // the faces of tiles away from every held one have no held cell on either
+            // side (a face's cells lie in the tile of its index, clamped, and the one
+            // below it along a)
+            let t = [0, 1, 2].map(|x| (fi[x] / TILE).min(tn[x] - 1));
+            if !near[t[0] + tn[0] * (t[1] + tn[1] * t[2])] {
+                return false;
+            }
+            // the cells below and above the face along a, where inside
+            let hi = (fi[a] < w.axis_len(a)).then(|| w.idx(fi[0], fi[1], fi[2]));
+            let lo = (fi[a] > 0).then(|| {
+                let mut c = fi;
+                c[a] -= 1;
+                w.idx(c[0], c[1], c[2])
+            });
+            let is = |c: Option<usize>, v: u8| c.is_some_and(|c| held[c] == v);
+            (is(lo, HELD) || is(hi, HELD)) && !is(lo, 1) && !is(hi, 1)
+        });
+    }
+
+    /// Every face `fi` (indices of `window.face(a)`) of a window at `offset` with `want(a,
+    /// fi)` takes the far air's velocity there (the coarse faces' trilinear sample; per
+    /// row the stencils along x are shared, the same values as a sample each).
+    fn fill_faces(
+        &self,
+        s: &mut GridState,
+        offset: [usize; 3],
+        window: Dims,
+        want: impl Fn(usize, [usize; 3]) -> bool + Sync,
+    ) {
         let f = self.factor as f32;
-        let (w, off) = (self.window, self.offset);
-        let is_held = |c: usize| held[c] == HELD;
         for a in 0..3 {
             let l = Layout::face(self.coarse, a);
-            let fd = w.face(a);
+            let fd = window.face(a);
             let u = &self.vel[a];
+            // a face's box position: its cell's centre, less half a cell along a, in
+            // coarse grid-space units (what `sample` divides by the factor)
+            let coords = |x: usize, n: usize| {
+                axis_stencils(
+                    l,
+                    x,
+                    (0..n).map(move |i| {
+                        let c = (offset[x] + i) as f32 + if x == a { 0.0 } else { 0.5 };
+                        c / f
+                    }),
+                )
+            };
+            let (sx, sy, sz) = (coords(0, fd.nx), coords(1, fd.ny), coords(2, fd.nz));
             s.face_array_mut(a)
                 .par_chunks_mut(fd.slab())
                 .enumerate()
                 .for_each(|(k, slab)| {
                     for j in 0..fd.ny {
                         for (i, o) in slab[j * fd.nx..(j + 1) * fd.nx].iter_mut().enumerate() {
-                            let fi = [i, j, k];
-                            // the cells below and above the face along a, where inside
-                            let hi = (fi[a] < w.axis_len(a)).then(|| w.idx(fi[0], fi[1], fi[2]));
-                            let lo = (fi[a] > 0).then(|| {
-                                let mut c = fi;
-                                c[a] -= 1;
-                                w.idx(c[0], c[1], c[2])
-                            });
-                            let fluid = |c: Option<usize>| c.is_some_and(|c| held[c] == 1);
-                            let any_held = lo.is_some_and(is_held) || hi.is_some_and(is_held);
-                            if !any_held || fluid(lo) || fluid(hi) {
-                                continue;
+                            if want(a, [i, j, k]) {
+                                *o = sample_axes(u, l, sx[i], sy[j], sz[k]);
                             }
-                            let mut at = glam::Vec3::new(
-                                (off[0] + i) as f32 + 0.5,
-                                (off[1] + j) as f32 + 0.5,
-                                (off[2] + k) as f32 + 0.5,
-                            );
-                            at[a] -= 0.5;
-                            *o = sample(u, l, at / f);
                         }
                     }
                 });
@@ -591,39 +627,13 @@ impl FarField {
     /// The faces of a new window (`to`: offset, cells) that the old one (`from`) did not
     /// hold take the far air's velocity there (`window::resize` leaves them 0).
     pub fn fill_new(&self, s: &mut GridState, from: ([usize; 3], Dims), to: ([usize; 3], Dims)) {
-        let f = self.factor as f32;
-        for a in 0..3 {
-            let l = Layout::face(self.coarse, a);
-            let fd = to.1.face(a);
-            let u = &self.vel[a];
+        self.fill_faces(s, to.0, to.1, |a, fi| {
             // the old window's faces, in box indices: [lo, hi) per axis
-            let (lo, hi): ([usize; 3], [usize; 3]) = (
-                from.0,
-                std::array::from_fn(|x| from.0[x] + from.1.axis_len(x) + usize::from(x == a)),
-            );
-            // slab by slab in parallel: each face's value is its own
-            s.face_array_mut(a)
-                .par_chunks_mut(fd.slab())
-                .enumerate()
-                .for_each(|(k, slab)| {
-                    let bk = to.0[2] + k;
-                    let slab_held = bk >= lo[2] && bk < hi[2];
-                    for j in 0..fd.ny {
-                        let bj = to.0[1] + j;
-                        let row_held = slab_held && bj >= lo[1] && bj < hi[1];
-                        for (i, o) in slab[j * fd.nx..(j + 1) * fd.nx].iter_mut().enumerate() {
-                            let bi = to.0[0] + i;
-                            if row_held && bi >= lo[0] && bi < hi[0] {
-                                continue;
-                            }
-                            let mut at =
-                                glam::Vec3::new(bi as f32 + 0.5, bj as f32 + 0.5, bk as f32 + 0.5);
-                            at[a] -= 0.5;
-                            *o = sample(u, l, at / f);
-                        }
-                    }
-                });
-        }
+            !(0..3).all(|x| {
+                let b = to.0[x] + fi[x];
+                b >= from.0[x] && b < from.0[x] + from.1.axis_len(x) + usize::from(x == a)
+            })
+        });
     }
 }
 

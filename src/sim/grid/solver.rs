@@ -383,7 +383,7 @@ impl GridSolver {
         let [rhs, t1, t2, t3, ..] = &mut self.cell_tmp;
         if let Some(far) = &mut self.far {
             let (p, t) = (&self.params, Instant::now());
-            let held = (!self.input.is_empty()).then_some(&self.input[..]);
+            let held = self.tiles.as_ref().map(|t| (&self.input[..], t));
             far.apply(rhs, s, self.poisson.fluid(), held, (p.dx, p.dt), p.pressure);
             far.seconds = t.elapsed().as_secs_f64();
         }
@@ -402,8 +402,8 @@ impl GridSolver {
         self.subtract_gradient(s);
         if let Some(far) = &mut self.far {
             let t = Instant::now();
-            if !self.input.is_empty() {
-                far.fill_held(s, &self.input);
+            if let Some(tiles) = &self.tiles {
+                far.fill_held(s, &self.input, tiles);
                 zero_blocked(&self.blocked, s);
             }
             far.after(s);

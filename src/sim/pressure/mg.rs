@@ -3,7 +3,7 @@
 //! prolongation), M⁻¹ of the CG in `cg`.
 
 use super::smoother::{Pass, passes, smooth, smooth_dot};
-use super::system::{HELD, Level, Weights, plain_diag, plain_face_weight, weighted_diag};
+use super::system::{HELD, Level, WHOLE, Weights, plain_diag, plain_face_weight, weighted_diag};
 use super::transfer::{Coarse, Transfer, restrict};
 use super::{PoissonSolver, Sides};
 use crate::sim::field::Dims;
@@ -33,20 +33,23 @@ impl Inputs {
 }
 
 /// Coarse cell c of `cd`, made from level `f`: its input (1 where any of its children
-/// is fluid, else `HELD` where one is held, else 0), and whether all of them are fluid.
+/// is fluid, else `HELD` where one is held, else 0), and what all of them are (`WHOLE`
+/// fluid, `HELD` every one, else 0).
 #[inline(always)]
 fn coarsen(f: &Level, cd: Dims, c: usize) -> (u8, u8) {
     let fd = f.dims;
     let (ci, cj, ck) = cd.ijk(c);
-    let (mut any, mut all, mut held) = (false, true, false);
+    let (mut any, mut all, mut held, mut all_held) = (false, true, false, true);
     for k in 2 * ck..(2 * ck + 2).min(fd.nz) {
         for j in 2 * cj..(2 * cj + 2).min(fd.ny) {
             for i in 2 * ci..(2 * ci + 2).min(fd.nx) {
                 let n = fd.idx(i, j, k);
                 let fl = f.fluid[n] != 0;
+                let h = f.held.get(n) == Some(&HELD);
                 any |= fl;
                 all &= fl;
-                held |= f.held.get(n) == Some(&HELD);
+                held |= h;
+                all_held &= h;
             }
         }
     }
@@ -57,7 +60,14 @@ fn coarsen(f: &Level, cd: Dims, c: usize) -> (u8, u8) {
     } else {
         0
     };
-    (input, u8::from(all))
+    let whole = if all {
+        WHOLE
+    } else if all_held {
+        HELD
+    } else {
+        0
+    };
+    (input, whole)
 }
 
 /// The dims of the level below `fd`.
@@ -213,7 +223,7 @@ pub(super) fn update(
         let cd = lv.dims;
         let cells = region.halved(cd);
         let around = cells.grown(cd);
-        let whole = |c: usize| coarsen(f, cd, c).1 != 0;
+        let whole = |c: usize| coarsen(f, cd, c).1;
         let input = &mut inputs.fluid[l];
         // the faces of the changed cells: those that differed from the plain operator
         let inexact = |input: &[u8], w: &Weights| -> usize {

@@ -15,6 +15,9 @@ use rayon::prelude::*;
 /// values: 1 fluid (an unknown), 0 solid.
 pub const HELD: u8 = 2;
 
+/// What `mg::coarsen` says of a coarse cell whose children are all fluid.
+pub(super) const WHOLE: u8 = 1;
+
 /// One multigrid level: its cells, which are fluid, and the stencil diagonal.
 #[derive(Debug, Clone)]
 pub(super) struct Level {
@@ -96,7 +99,8 @@ impl Level {
     /// faces whose fraction differs from the plain operator's on `cfluid` (with `count`;
     /// else 1 for any); None when there are none (every fraction 0 or 1 and as the plain
     /// operator has it).
-    /// `whole[c]`: every child of coarse cell c is fluid on this level.
+    /// `whole[c]`: `WHOLE` where every child of coarse cell c is fluid on this level,
+    /// `HELD` where every one is held, else 0.
     pub(super) fn coarse_weights(
         &self,
         cd: Dims,
@@ -105,7 +109,7 @@ impl Level {
         open: &Sides,
         count: bool,
     ) -> Option<(Weights, usize)> {
-        let whole = |c: usize| whole[c] != 0;
+        let whole = |c: usize| whole[c];
         let w: [Vec<f32>; 3] = std::array::from_fn(|a| {
             (0..cd.face(a).len())
                 .into_par_iter()
@@ -139,15 +143,15 @@ impl Level {
     }
 
     /// The fraction of the fine faces under face `f` of `cd.face(a)` (the coarse level
-    /// of dims `cd` made from this one) that are open; `whole(c)`: every child of coarse
-    /// cell c is fluid on this level (on a plain level a face between two such cells
-    /// with all four fine faces under it has them open: weight 1, as the plain
-    /// operator's).
+    /// of dims `cd` made from this one) that are open; `whole(c)`: `WHOLE` where every
+    /// child of coarse cell c is fluid on this level, `HELD` where every one is held
+    /// (on a plain level a face with all four fine faces under it between two such
+    /// cells has them all open, weight 1, but between two held ones all shut, 0).
     #[inline(always)]
     pub(super) fn coarse_face_weight(
         &self,
         cd: Dims,
-        whole: &impl Fn(usize) -> bool,
+        whole: &impl Fn(usize) -> u8,
         a: usize,
         f: usize,
         open: &Sides,
@@ -165,8 +169,10 @@ impl Level {
         {
             let hi = cd.idx(i, j, k);
             let lo = hi - [1, cd.nx, cd.slab()][a];
-            if whole(lo) && whole(hi) {
-                return 1.0;
+            match (whole(lo), whole(hi)) {
+                (WHOLE, WHOLE) | (WHOLE, HELD) | (HELD, WHOLE) => return 1.0,
+                (HELD, HELD) => return 0.0,
+                _ => {}
             }
         }
         let mut sum = 0.0f32;
