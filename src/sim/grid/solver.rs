@@ -226,6 +226,7 @@ impl GridSolver {
                 * 4
             + self.blocked.iter().map(|b| b.len() * 8).sum::<usize>()
             + self.far.as_ref().map_or(0, FarField::bytes)
+            + self.input.len()
     }
 
     /// Rebuilds the solver for a changed solid mask, and the blocked-face runs for
@@ -253,8 +254,10 @@ impl GridSolver {
             } else {
                 self.poisson = PoissonSolver::lent(d, &fluid, self.params.open_sides());
             }
-            self.solid_cells = solid_cells(d, &s.solid);
-            self.blocked_closed = None;
+            if solids {
+                self.solid_cells = solid_cells(d, &s.solid);
+                self.blocked_closed = None;
+            }
         }
         self.refresh_blocked(&s.solid);
         rebuild

@@ -115,6 +115,7 @@ impl PoissonSolver {
     /// scratch is free while it runs (the grid solver's cell temporaries: 16 bytes a
     /// cell less). A plain `solve` on it makes four for that solve.
     pub fn lent(dims: Dims, fluid: &[u8], open: Sides) -> Self {
+        debug_assert!(fluid.iter().all(|&f| f <= HELD), "a mask of 0, 1 and HELD");
         let fluid = without_sealed_pockets(dims, fluid, &open);
         let held = has_held(&fluid);
         let (mut levels, transfers, _) = hierarchy(dims, &fluid, &open, false);
@@ -150,6 +151,7 @@ impl PoissonSolver {
     /// values, tested), unless a coarse level changes between the plain and the
     /// weighted operator.
     pub fn rebuild(&mut self, fluid: &[u8]) {
+        debug_assert!(fluid.iter().all(|&f| f <= HELD), "a mask of 0, 1 and HELD");
         let dims = self.levels[0].dims;
         let fluid = without_sealed_pockets(dims, fluid, &self.open);
         let held = has_held(&fluid);
@@ -192,6 +194,8 @@ impl PoissonSolver {
             .iter()
             .map(|l| {
                 l.fluid.len()
+                    + l.held.len()
+                    + l.spans.len() * std::mem::size_of::<(usize, usize)>()
                     + l.diag.len()
                     + f(&l.x)
                     + f(&l.b)
@@ -483,7 +487,9 @@ fn without_sealed_pockets(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
             }
         }
     }
-    let all_closed = !open.iter().any(|&o| o);
+    // (with held cells every region must touch one or an open side: none is kept for
+    // its size, as the solve then takes no mean out)
+    let all_closed = !open.iter().any(|&o| o) && !has_held(fluid);
     // the first of the largest (the region of the lowest cell among them), so the choice
     // does not depend on anything but the mask
     let largest = (0..runs.len())

@@ -708,3 +708,33 @@ fn held_cells_give_the_whole_systems_pressure_on_the_fluid() {
         assert!(worst <= 1e-3 * scale, "{open:?}: worst {worst} of {scale}");
     }
 }
+
+/// In a closed box with held cells every region must touch one: a region a solid wall
+/// seals off from them leaves the system (it would be singular, and with held cells no
+/// mean is taken out), however large it is, and the solve converges.
+#[test]
+fn with_held_cells_a_region_away_from_them_is_a_sealed_pocket() {
+    let d = Dims::new(24, 16, 16);
+    let input: Vec<u8> = (0..d.len())
+        .map(|c| match d.ijk(c).0 {
+            0..4 => HELD,
+            8 => 0,
+            _ => 1,
+        })
+        .collect();
+    let mut solver = PoissonSolver::new(d, &input, [false; 6]);
+    assert_eq!(
+        solver.fluid()[d.idx(6, 5, 5)],
+        1,
+        "the side with held cells"
+    );
+    assert_eq!(
+        solver.fluid()[d.idx(20, 5, 5)],
+        0,
+        "the larger side, sealed off"
+    );
+    let mut b: Vec<f32> = random_rhs(d.len(), 4).iter().map(|x| x + 0.3).collect();
+    let mut p = vec![0.0; d.len()];
+    let st = solver.solve(&mut b, &mut p, SolveParams::default());
+    assert!(st.relative_residual <= 1e-5, "{st:?}");
+}
