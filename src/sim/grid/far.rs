@@ -272,35 +272,63 @@ impl FarField {
         let w = self.window;
         let near = tiles.near_held();
         let tn = tiles.n;
-        self.fill_faces(s, self.offset, w, |a, fi| {
-            // the faces of tiles away from every held one have no held cell on either
-            // side (a face's cells lie in the tile of its index, clamped, and the one
-            // below it along a)
-            let t = [0, 1, 2].map(|x| (fi[x] / TILE).min(tn[x] - 1));
-            if !near[t[0] + tn[0] * (t[1] + tn[1] * t[2])] {
+        // whether the row of window cells (j, k) along x crosses a tile beside a held one
+        let near_row = |j: usize, k: usize| {
+            let r = tn[0] * (j / TILE + tn[1] * (k / TILE));
+            near[r..r + tn[0]].iter().any(|&n| n)
+        };
+        self.fill_faces(s, self.offset, w, |a, j, k, want| {
+            // the rows of cells below and above the face row along a (None outside);
+            // a face is wanted where neither is fluid and one is held
+            let (lo, hi) = if a == 0 {
+                (Some(w.idx(0, j, k)), Some(w.idx(0, j, k)))
+            } else {
+                let at = |x: usize| {
+                    let mut ijk = [0, j, k];
+                    ijk[a] = x;
+                    w.idx(ijk[0], ijk[1], ijk[2])
+                };
+                let x = [0, j, k][a];
+                (x.checked_sub(1).map(at), (x < w.axis_len(a)).then(|| at(x)))
+            };
+            let rows =
+                |c: Option<usize>| c.map(|c| w.ijk(c)).is_some_and(|(_, j, k)| near_row(j, k));
+            if !rows(lo) && !rows(hi) {
                 return false;
             }
-            // the cells below and above the face along a, where inside
-            let hi = (fi[a] < w.axis_len(a)).then(|| w.idx(fi[0], fi[1], fi[2]));
-            let lo = (fi[a] > 0).then(|| {
-                let mut c = fi;
-                c[a] -= 1;
-                w.idx(c[0], c[1], c[2])
-            });
-            let is = |c: Option<usize>, v: u8| c.is_some_and(|c| held[c] == v);
-            (is(lo, HELD) || is(hi, HELD)) && !is(lo, 1) && !is(hi, 1)
+            let nx = w.nx;
+            let cells = |c: Option<usize>| c.map(|c| &held[c..c + nx]);
+            let (lo, hi) = (cells(lo), cells(hi));
+            let put = |l: Option<u8>, h: Option<u8>| {
+                let (l, h) = (l.unwrap_or(0), h.unwrap_or(0));
+                (l == HELD || h == HELD) && l != 1 && h != 1
+            };
+            if a == 0 {
+                // face i lies between cells i − 1 and i
+                let row = hi.unwrap_or(&[]);
+                for (i, o) in want.iter_mut().enumerate() {
+                    let l = i.checked_sub(1).map(|x| row[x]);
+                    *o = put(l, row.get(i).copied());
+                }
+            } else {
+                for (i, o) in want.iter_mut().enumerate() {
+                    *o = put(lo.map(|r| r[i]), hi.map(|r| r[i]));
+                }
+            }
+            true
         });
     }
 
-    /// Every face `fi` (indices of `window.face(a)`) of a window at `offset` with `want(a,
-    /// fi)` takes the far air's velocity there (the coarse faces' trilinear sample; per
-    /// row the stencils along x are shared, the same values as a sample each).
+    /// The faces of a window at `offset` that `want(a, j, k, mask)` marks in `mask` (one
+    /// flag per face of row (j, k) of `window.face(a)`; it returns false for a row
+    /// without any) take the far air's velocity there (the coarse faces' trilinear
+    /// sample; per row the stencils along x are shared, the same values as a sample each).
     fn fill_faces(
         &self,
         s: &mut GridState,
         offset: [usize; 3],
         window: Dims,
-        want: impl Fn(usize, [usize; 3]) -> bool + Sync,
+        want: impl Fn(usize, usize, usize, &mut [bool]) -> bool + Sync,
     ) {
         let f = self.factor as f32;
         for a in 0..3 {
@@ -323,15 +351,22 @@ impl FarField {
             s.face_array_mut(a)
                 .par_chunks_mut(fd.slab())
                 .enumerate()
-                .for_each(|(k, slab)| {
-                    for j in 0..fd.ny {
-                        for (i, o) in slab[j * fd.nx..(j + 1) * fd.nx].iter_mut().enumerate() {
-                            if want(a, [i, j, k]) {
-                                *o = sample_axes(u, l, sx[i], sy[j], sz[k]);
+                .for_each_init(
+                    || vec![false; fd.nx],
+                    |mask, (k, slab)| {
+                        for j in 0..fd.ny {
+                            if !want(a, j, k, mask) {
+                                continue;
+                            }
+                            let row = &mut slab[j * fd.nx..(j + 1) * fd.nx];
+                            for (i, (o, &m)) in row.iter_mut().zip(mask.iter()).enumerate() {
+                                if m {
+                                    *o = sample_axes(u, l, sx[i], sy[j], sz[k]);
+                                }
                             }
                         }
-                    }
-                });
+                    },
+                );
         }
     }
 
@@ -627,12 +662,17 @@ impl FarField {
     /// The faces of a new window (`to`: offset, cells) that the old one (`from`) did not
     /// hold take the far air's velocity there (`window::resize` leaves them 0).
     pub fn fill_new(&self, s: &mut GridState, from: ([usize; 3], Dims), to: ([usize; 3], Dims)) {
-        self.fill_faces(s, to.0, to.1, |a, fi| {
+        self.fill_faces(s, to.0, to.1, |a, j, k, want| {
             // the old window's faces, in box indices: [lo, hi) per axis
-            !(0..3).all(|x| {
-                let b = to.0[x] + fi[x];
+            let inside = |x: usize, i: usize| {
+                let b = to.0[x] + i;
                 b >= from.0[x] && b < from.0[x] + from.1.axis_len(x) + usize::from(x == a)
-            })
+            };
+            let row_old = inside(1, j) && inside(2, k);
+            for (i, o) in want.iter_mut().enumerate() {
+                *o = !(row_old && inside(0, i));
+            }
+            true
         });
     }
 }
