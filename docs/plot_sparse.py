@@ -2,7 +2,8 @@
 """Plots `gasfx bench --sparse docs/sparse.csv` as docs/sparse.svg (no dependencies):
 left, the cells each run simulates per frame (the dense Jet's box; the sparse Jet's
 window in boxes of 128³, 192³ and 256³; the window of two Jets 0.7 m apart, and the
-cells of its tiles that hold gas, what a pool of tiles would simulate); right, seconds
+cells of its tiles that hold gas, what a pool of tiles would simulate; "+held": the
+window's cells less those held at the far field, `Simulation::set_hold_tiles`); right, seconds
 per frame against those cells. The sparse runs' cost follows the cells their window
 holds, not their box."""
 import csv
@@ -20,7 +21,7 @@ for r in csv.DictReader(open(src)):
     rows[label].append((int(r["frame"]), int(r["cells"]), float(r["seconds"])))
     if r["graph"] == "two_plumes":
         rows[f"{r['graph']} {side}³ gas tiles"].append((int(r["frame"]), int(r["gas_tile_cells"]), None))
-colours = ["#000000", "#1f77b4", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
+colours = ["#000000", "#1f77b4", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#ff7f0e", "#7f7f7f"]
 svg = start()
 
 

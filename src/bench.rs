@@ -294,6 +294,19 @@ fn scene_frames(
     name: &str,
     scale: f32,
     sets: &[&str],
+    each: impl FnMut(usize, &FrameReport, &Executor),
+) -> anyhow::Result<(Times, Executor)> {
+    scene_frames_holding(o, name, scale, sets, false, each)
+}
+
+/// `scene_frames`, with a sparse window's tiles without gas held at the far field
+/// where `hold` (`Simulation::set_hold_tiles`).
+fn scene_frames_holding(
+    o: &BenchOptions,
+    name: &str,
+    scale: f32,
+    sets: &[&str],
+    hold: bool,
     mut each: impl FnMut(usize, &FrameReport, &Executor),
 ) -> anyhow::Result<(Times, Executor)> {
     let path = o.graphs_dir.join(format!("{name}.ron"));
@@ -303,6 +316,9 @@ fn scene_frames(
     }
     let s = compile::compile(&g, &path.display().to_string(), scale)?;
     let mut exec = Executor::new(s);
+    if hold {
+        exec.sim.set_hold_tiles(true);
+    }
     let mut t = Vec::new();
     for f in 1..=o.frames {
         let r = exec.step()?;
@@ -521,12 +537,17 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
     let mut dense = None;
     // two_plumes: two Jets 0.7 m apart, whose window is the box around both (issue 29:
     // what a pool of tiles would leave out is the air between them)
-    for (name, scale) in [
-        ("jet", 1.0f32),
-        ("jet_sparse", 0.5),
-        ("jet_sparse", 0.75),
-        ("jet_sparse", 1.0),
-        ("two_plumes", 1.0),
+    // the last two with the window's tiles without gas held at the far field
+    // (`Simulation::set_hold_tiles`, experimental): their simulated cells are the
+    // window's less the held ones
+    for (name, scale, hold) in [
+        ("jet", 1.0f32, false),
+        ("jet_sparse", 0.5, false),
+        ("jet_sparse", 0.75, false),
+        ("jet_sparse", 1.0, false),
+        ("two_plumes", 1.0, false),
+        ("jet_sparse", 1.0, true),
+        ("two_plumes", 1.0, true),
     ] {
         let mut cells = Vec::new();
         // the cells of the 8³ tiles that hold gas, particles or sources (grown by a
@@ -534,18 +555,19 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
         let mut tiles = Vec::new();
         // the process's peak from here on: the run's own (the last run's state is freed)
         let reset = reset_peak_rss();
-        let (t, exec) = scene_frames(o, name, scale * o.scale, &[], |f, r, exec| {
+        let label = if hold { "+held" } else { "" };
+        let (t, exec) = scene_frames_holding(o, name, scale * o.scale, &[], hold, |f, r, exec| {
             let box_cells = exec.schedule.setup.grid.dims.len();
             let gas = exec.sim.activity(false).active_cells();
+            let simulated = r.cells - r.held_cells;
             if f >= 6.min(o.frames) {
-                cells.push(r.cells as f64);
+                cells.push(simulated as f64);
                 tiles.push(gas as f64);
             }
             let secs = r.sph_seconds + r.grid_seconds;
             let _ = writeln!(
                 rows,
-                "{name},{scale},{box_cells},{f},{},{secs:.4},{gas}",
-                r.cells
+                "{name}{label},{scale},{box_cells},{f},{simulated},{secs:.4},{gas}",
             );
         })?;
         let box_cells = exec.schedule.setup.grid.dims.len();
@@ -565,7 +587,8 @@ pub fn sparse(o: &BenchOptions, csv: Option<&std::path::Path>) -> anyhow::Result
         };
         let _ = writeln!(
             out,
-            "| {name} ×{scale} | {box_cells} | {:.0} | {:.1} % | {last} | {:.0} | {:.2} | {:.1} ({}) | {rss} | {:.3} | {ratio:.2}× | {:.3} |",
+            "| {name} ×{scale}{} | {box_cells} | {:.0} | {:.1} % | {last} | {:.0} | {:.2} | {:.1} ({}) | {rss} | {:.3} | {ratio:.2}× | {:.3} |",
+            if hold { ", tiles held" } else { "" },
             c.median,
             100.0 * c.median / box_cells as f64,
             g.median,

@@ -117,6 +117,8 @@ pub struct Simulation {
     merged: Merged,
     /// `set_memory_limit`.
     memory_limit: Option<u64>,
+    /// `set_hold_tiles`.
+    hold_tiles: bool,
     /// With moving obstacles: the still obstacles' cells and the moving part.
     fixed_solid: Vec<u8>,
     mover: Option<Shape>,
@@ -169,6 +171,7 @@ impl Simulation {
             mover,
             window,
             memory_limit: None,
+            hold_tiles: window::tiles_requested(),
             base: setup.clone(),
             setup,
         };
@@ -185,6 +188,17 @@ impl Simulation {
     /// the step with `SimError::Memory` instead of running the machine out of memory.
     /// None (the default): what the system has available when the window grows
     /// (`memory::available`), plus what the window holds then.
+    /// Whether a sparse window's tiles without gas, particles or sources are held at
+    /// the far field's pressure and velocity (`window::Tiles`; the default is
+    /// `window::tiles_requested`, the experimental `GASFX_SPARSE_TILES=1`). Takes effect
+    /// at the next grid step.
+    pub fn set_hold_tiles(&mut self, on: bool) {
+        self.hold_tiles = on;
+        if !on {
+            self.solver.set_tiles(None);
+        }
+    }
+
     pub fn set_memory_limit(&mut self, bytes: Option<u64>) {
         self.memory_limit = bytes;
     }
@@ -314,7 +328,7 @@ impl Simulation {
         if to != self.window {
             self.set_window(to, step);
         }
-        if window::tiles_requested() && self.solver.far.is_some() {
+        if self.hold_tiles && self.solver.far.is_some() {
             // the window's tiles without gas, particles or sources, beyond the margin,
             // are held at the far field's pressure and velocity
             let mut tiles = Tiles::new(&self.window);
