@@ -59,6 +59,21 @@ impl Dims {
     pub const fn slab(&self) -> usize {
         self.nx * self.ny
     }
+
+    /// The face neighbours of cell c (None beyond the grid), in the order −x, +x, −y,
+    /// +y, −z, +z (the pressure stencil's, `nb_sum_by`).
+    #[inline]
+    pub fn neighbours(&self, c: usize) -> [Option<usize>; 6] {
+        let (i, j, k) = self.ijk(c);
+        [
+            (i > 0).then(|| c - 1),
+            (i + 1 < self.nx).then(|| c + 1),
+            (j > 0).then(|| c - self.nx),
+            (j + 1 < self.ny).then(|| c + self.nx),
+            (k > 0).then(|| c - self.slab()),
+            (k + 1 < self.nz).then(|| c + self.slab()),
+        ]
+    }
 }
 
 /// A raw pointer to an array (of f32 unless said) shared by the tasks of a parallel pass that each write

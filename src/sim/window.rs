@@ -157,74 +157,6 @@ impl Need {
     pub fn is_empty(&self) -> bool {
         (0..3).any(|a| self.lo[a] >= self.hi[a])
     }
-
-    /// Adds the cells [lo, hi).
-    pub fn add_cells(&mut self, lo: [i64; 3], hi: [i64; 3]) {
-        for a in 0..3 {
-            if lo[a] < hi[a] {
-                self.lo[a] = self.lo[a].min(lo[a]);
-                self.hi[a] = self.hi[a].max(hi[a]);
-            }
-        }
-    }
-
-    /// Adds the cells of `window` (coordinates of its grid) where some channel of
-    /// `state` exceeds `tolerance` of its maximum. Independent of the thread count: the
-    /// maxima and the per-slab extents are exact reductions.
-    pub fn add_gas(&mut self, state: &GridState, window: &Window, tolerance: f32) {
-        let d = state.dims;
-        let th = gas_thresholds(state, tolerance);
-        for ((_, f), th) in state.scalars.iter().zip(th) {
-            let Some(th) = th else { continue };
-            let slabs: Vec<Option<[usize; 4]>> = f
-                .par_chunks(d.slab())
-                .map(|slab| {
-                    let mut e: Option<[usize; 4]> = None;
-                    for (j, row) in slab.chunks(d.nx).enumerate() {
-                        let Some(i0) = row.iter().position(|x| x.abs() > th) else {
-                            continue;
-                        };
-                        let i1 = row.iter().rposition(|x| x.abs() > th).unwrap_or(i0);
-                        e = Some(match e {
-                            None => [i0, i1, j, j],
-                            Some([a, b, c, _]) => [a.min(i0), b.max(i1), c, j],
-                        });
-                    }
-                    e
-                })
-                .collect();
-            let o = window.offset.map(|x| x as i64);
-            for (k, e) in slabs.iter().enumerate() {
-                if let Some([i0, i1, j0, j1]) = *e {
-                    let k = k as i64;
-                    self.add_cells(
-                        [o[0] + i0 as i64, o[1] + j0 as i64, o[2] + k],
-                        [o[0] + i1 as i64 + 1, o[1] + j1 as i64 + 1, o[2] + k + 1],
-                    );
-                }
-            }
-        }
-    }
-
-    /// Adds what particles at `x` moving at `v` cover over `dt` in the box `gp`, each
-    /// grown by `reach` metres (their kernel and transfer radius).
-    pub fn add_particles(&mut self, gp: &GridParams, x: &[Vec3], v: &[Vec3], dt: f32, reach: f32) {
-        if x.is_empty() {
-            return;
-        }
-        let (lo, hi) = x
-            .par_iter()
-            .zip(v.par_iter())
-            .map(|(x, v)| {
-                let y = *x + *v * dt;
-                (x.min(y), x.max(y))
-            })
-            .reduce(
-                || (Vec3::INFINITY, Vec3::NEG_INFINITY),
-                |(a, b), (c, e)| (a.min(c), b.max(e)),
-            );
-        self.add_world(gp, lo - reach, hi + reach);
-    }
 }
 
 /// What must be simulated, gathered by `Simulation::sparse_need`: as one box of cells
@@ -421,11 +353,6 @@ impl Tiles {
             });
         out
     }
-
-    /// The share of the window's tiles that are simulated.
-    pub fn share(&self) -> f64 {
-        self.on.iter().filter(|&&o| o != 0).count() as f64 / self.on.len().max(1) as f64
-    }
 }
 
 impl NeedSink for Tiles {
@@ -475,14 +402,72 @@ impl NeedSink for Tiles {
 }
 
 impl NeedSink for Need {
+    /// Adds the cells [lo, hi).
     fn add_cells(&mut self, lo: [i64; 3], hi: [i64; 3]) {
-        Need::add_cells(self, lo, hi);
+        for a in 0..3 {
+            if lo[a] < hi[a] {
+                self.lo[a] = self.lo[a].min(lo[a]);
+                self.hi[a] = self.hi[a].max(hi[a]);
+            }
+        }
     }
+
+    /// Adds the cells of `window` (coordinates of its grid) where some channel of
+    /// `state` exceeds `tolerance` of its maximum. Independent of the thread count: the
+    /// maxima and the per-slab extents are exact reductions.
     fn add_gas(&mut self, state: &GridState, window: &Window, tolerance: f32) {
-        Need::add_gas(self, state, window, tolerance);
+        let d = state.dims;
+        let th = gas_thresholds(state, tolerance);
+        for ((_, f), th) in state.scalars.iter().zip(th) {
+            let Some(th) = th else { continue };
+            let slabs: Vec<Option<[usize; 4]>> = f
+                .par_chunks(d.slab())
+                .map(|slab| {
+                    let mut e: Option<[usize; 4]> = None;
+                    for (j, row) in slab.chunks(d.nx).enumerate() {
+                        let Some(i0) = row.iter().position(|x| x.abs() > th) else {
+                            continue;
+                        };
+                        let i1 = row.iter().rposition(|x| x.abs() > th).unwrap_or(i0);
+                        e = Some(match e {
+                            None => [i0, i1, j, j],
+                            Some([a, b, c, _]) => [a.min(i0), b.max(i1), c, j],
+                        });
+                    }
+                    e
+                })
+                .collect();
+            let o = window.offset.map(|x| x as i64);
+            for (k, e) in slabs.iter().enumerate() {
+                if let Some([i0, i1, j0, j1]) = *e {
+                    let k = k as i64;
+                    self.add_cells(
+                        [o[0] + i0 as i64, o[1] + j0 as i64, o[2] + k],
+                        [o[0] + i1 as i64 + 1, o[1] + j1 as i64 + 1, o[2] + k + 1],
+                    );
+                }
+            }
+        }
     }
+
+    /// Adds what particles at `x` moving at `v` cover over `dt` in the box `gp`, each
+    /// grown by `reach` metres (their kernel and transfer radius).
     fn add_particles(&mut self, gp: &GridParams, x: &[Vec3], v: &[Vec3], dt: f32, reach: f32) {
-        Need::add_particles(self, gp, x, v, dt, reach);
+        if x.is_empty() {
+            return;
+        }
+        let (lo, hi) = x
+            .par_iter()
+            .zip(v.par_iter())
+            .map(|(x, v)| {
+                let y = *x + *v * dt;
+                (x.min(y), x.max(y))
+            })
+            .reduce(
+                || (Vec3::INFINITY, Vec3::NEG_INFINITY),
+                |(a, b), (c, e)| (a.min(c), b.max(e)),
+            );
+        self.add_world(gp, lo - reach, hi + reach);
     }
 }
 

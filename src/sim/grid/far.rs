@@ -232,16 +232,7 @@ impl FarField {
                             if fluid[c] == 0 {
                                 continue;
                             }
-                            // the six neighbours in `nb_sum_by`'s order
-                            let nbs = [
-                                (i > 0).then(|| c - 1),
-                                (i + 1 < d.nx).then(|| c + 1),
-                                (j > 0).then(|| c - d.nx),
-                                (j + 1 < d.ny).then(|| c + d.nx),
-                                (k > 0).then(|| c - d.slab()),
-                                (k + 1 < d.nz).then(|| c + d.slab()),
-                            ];
-                            for n in nbs.into_iter().flatten() {
+                            for n in d.neighbours(c).into_iter().flatten() {
                                 if held[n] == HELD {
                                     slab[c - k * d.slab()] += me.cell_pressure(n);
                                 }
@@ -278,26 +269,20 @@ impl FarField {
             near[r..r + tn[0]].iter().any(|&n| n)
         };
         self.fill_faces(s, self.offset, w, |a, j, k, want| {
-            // the rows of cells below and above the face row along a (None outside);
-            // a face is wanted where neither is fluid and one is held
+            // the rows of cells below and above the face row along a (None outside); a
+            // face is wanted where neither is fluid and one is held
             let (lo, hi) = if a == 0 {
-                (Some(w.idx(0, j, k)), Some(w.idx(0, j, k)))
+                (Some((j, k)), Some((j, k)))
             } else {
-                let at = |x: usize| {
-                    let mut ijk = [0, j, k];
-                    ijk[a] = x;
-                    w.idx(ijk[0], ijk[1], ijk[2])
-                };
                 let x = [0, j, k][a];
+                let at = |x: usize| if a == 1 { (x, k) } else { (j, x) };
                 (x.checked_sub(1).map(at), (x < w.axis_len(a)).then(|| at(x)))
             };
-            let rows =
-                |c: Option<usize>| c.map(|c| w.ijk(c)).is_some_and(|(_, j, k)| near_row(j, k));
-            if !rows(lo) && !rows(hi) {
+            if !lo.is_some_and(|(j, k)| near_row(j, k)) && !hi.is_some_and(|(j, k)| near_row(j, k))
+            {
                 return false;
             }
-            let nx = w.nx;
-            let cells = |c: Option<usize>| c.map(|c| &held[c..c + nx]);
+            let cells = |r: Option<(usize, usize)>| r.map(|(j, k)| &held[w.idx(0, j, k)..][..w.nx]);
             let (lo, hi) = (cells(lo), cells(hi));
             let put = |l: Option<u8>, h: Option<u8>| {
                 let (l, h) = (l.unwrap_or(0), h.unwrap_or(0));

@@ -279,11 +279,6 @@ impl GridSolver {
         self.input.par_iter().filter(|&&c| c == HELD).count()
     }
 
-    /// The simulated tiles, where some are held (`set_tiles`).
-    pub fn tiles(&self) -> Option<&Tiles> {
-        self.tiles.as_ref()
-    }
-
     /// Finds `blocked` where the solid mask (`solid`, the one built for) or the closed
     /// sides changed.
     pub(super) fn refresh_blocked(&mut self, solid: &[u8]) {

@@ -116,8 +116,9 @@ impl PoissonSolver {
     /// cell less). A plain `solve` on it makes four for that solve.
     pub fn lent(dims: Dims, fluid: &[u8], open: Sides) -> Self {
         debug_assert!(fluid.iter().all(|&f| f <= HELD), "a mask of 0, 1 and HELD");
-        let fluid = without_sealed_pockets(dims, fluid, &open);
-        let held = has_held(&fluid);
+        // (held cells always bound their region, so the pockets' removal keeps them all)
+        let held = has_held(fluid);
+        let fluid = without_sealed_pockets(dims, fluid, &open, held);
         let (mut levels, transfers, _) = hierarchy(dims, &fluid, &open, false);
         // the finest level's b, x and r are the CG's r, z and q, lent for each V-cycle
         // (`precondition`): only the coarse levels have their own
@@ -153,8 +154,8 @@ impl PoissonSolver {
     pub fn rebuild(&mut self, fluid: &[u8]) {
         debug_assert!(fluid.iter().all(|&f| f <= HELD), "a mask of 0, 1 and HELD");
         let dims = self.levels[0].dims;
-        let fluid = without_sealed_pockets(dims, fluid, &self.open);
-        let held = has_held(&fluid);
+        let held = has_held(fluid);
+        let fluid = without_sealed_pockets(dims, fluid, &self.open, held);
         // held cells change from step to step where they are used (the sparse window's
         // tiles without gas): the hierarchy is built anew for them, not updated
         let update_from = if held || self.held {
@@ -391,7 +392,8 @@ fn has_held(fluid: &[u8]) -> bool {
 /// cells. They leave the system as a single sealed cell already does; their faces keep
 /// the velocity advection gave them. With every side closed the largest region stays:
 /// removing the mean fixes its constant.
-fn without_sealed_pockets(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
+/// `held`: whether `fluid` holds a `HELD` cell.
+fn without_sealed_pockets(d: Dims, fluid: &[u8], open: &Sides, held: bool) -> Vec<u8> {
     // without a solid cell the fluid is one region, which keeps every cell (bounded by
     // an open side, or the largest when every side is closed): no fill to run
     if fluid.par_iter().all(|&f| f != 0) {
@@ -489,7 +491,7 @@ fn without_sealed_pockets(d: Dims, fluid: &[u8], open: &Sides) -> Vec<u8> {
     }
     // (with held cells every region must touch one or an open side: none is kept for
     // its size, as the solve then takes no mean out)
-    let all_closed = !open.iter().any(|&o| o) && !has_held(fluid);
+    let all_closed = !open.iter().any(|&o| o) && !held;
     // the first of the largest (the region of the lowest cell among them), so the choice
     // does not depend on anything but the mask
     let largest = (0..runs.len())

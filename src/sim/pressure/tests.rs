@@ -488,7 +488,7 @@ fn sealed_pockets_by_runs_are_the_flood_fills() {
                 .collect();
             let want = flood(d, &fluid, &open);
             assert_eq!(
-                without_sealed_pockets(d, &fluid, &open),
+                without_sealed_pockets(d, &fluid, &open, false),
                 want,
                 "{solid_share} {sides:b}"
             );
@@ -639,12 +639,11 @@ fn held_cells_give_the_whole_systems_pressure_on_the_fluid() {
         i / 8 >= 3 || (i / 8, j / 8, k / 8) == (0, 2, 1)
     };
     for open in [[false; 6], [false, false, false, true, false, false]] {
-        let whole = PoissonSolver::new(d, &fluid, open);
+        let mut whole = PoissonSolver::new(d, &fluid, open);
         let mut b = vec![0.0; d.len()];
         whole.apply(&want, &mut b);
         let mut dense_p = vec![0.0; d.len()];
         let mut dense_b = b.clone();
-        let mut whole = whole;
         let dense = whole.solve(&mut dense_b, &mut dense_p, SolveParams::default());
         let input: Vec<u8> = (0..d.len())
             .map(|c| {
@@ -657,19 +656,10 @@ fn held_cells_give_the_whole_systems_pressure_on_the_fluid() {
             .collect();
         let mut solver = PoissonSolver::new(d, &input, open);
         for c in 0..d.len() {
-            let (i, j, k) = d.ijk(c);
             if solver.fluid()[c] == 0 {
                 continue;
             }
-            let nbs = [
-                (i > 0).then(|| c - 1),
-                (i + 1 < d.nx).then(|| c + 1),
-                (j > 0).then(|| c - d.nx),
-                (j + 1 < d.ny).then(|| c + d.nx),
-                (k > 0).then(|| c - d.slab()),
-                (k + 1 < d.nz).then(|| c + d.slab()),
-            ];
-            for n in nbs.into_iter().flatten() {
+            for n in d.neighbours(c).into_iter().flatten() {
                 if input[n] == HELD {
                     b[c] += want[n];
                 }
